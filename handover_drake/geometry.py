@@ -129,10 +129,30 @@ def quaternion_product(Q1, Q2) -> np.ndarray:
     return np.concatenate([eta, eps], axis=-1)
 
 
+#: |η| below which a quaternion counts as a half-turn, where ``η ≥ 0`` does not decide the sign.
+HALF_TURN_TOLERANCE = 1e-12
+
+
+def _hemisphere_sign(eta, eps) -> np.ndarray:
+    """+1 or -1 per sample, making ``η ≥ 0``; at a half turn (η ≈ 0) the first
+    non-zero component of ``ε`` is made positive, so ``Q`` and ``-Q`` always agree."""
+    eta = np.asarray(eta, float)[..., 0]
+    eps = np.asarray(eps, float)
+    nonzero = np.abs(eps) > HALF_TURN_TOLERANCE
+    first = np.take_along_axis(eps, np.argmax(nonzero, axis=-1)[..., None], axis=-1)[..., 0]
+    half_turn = np.abs(eta) <= HALF_TURN_TOLERANCE
+    negative = np.where(half_turn, first < 0.0, eta < 0.0)
+    return np.where(negative, -1.0, 1.0)[..., None]
+
+
 def canonical_hemisphere(Q) -> np.ndarray:
-    """``Q`` or ``-Q``, whichever has ``η ≥ 0`` (the same rotation)."""
+    """``Q`` or ``-Q`` (the same rotation), whichever has ``η ≥ 0``.
+
+    At a half turn (``η = 0``) the first non-zero component of ``ε`` is made
+    positive, so the choice is unique for every rotation.
+    """
     q = np.asarray(Q, dtype=float)
-    return np.where(q[..., :1] < 0.0, -q, q)
+    return q * _hemisphere_sign(q[..., :1], q[..., 1:])
 
 
 def quaternion_error(Q, Q_d) -> np.ndarray:
@@ -161,7 +181,8 @@ def orientation_error(Q, Q_d) -> np.ndarray:
 
     The vector part of the error quaternion (eq. 27) taken on the hemisphere
     ``Δη ≥ 0``, so ``Q`` and ``-Q`` (or ``Q_d`` and ``-Q_d``) give the same
-    ``e_o``. Shape ``(..., 3)``.
+    ``e_o`` (at a half turn, ``Δη = 0``, the tie is broken as in
+    :func:`canonical_hemisphere`). Shape ``(..., 3)``.
     """
     q = np.asarray(Q, dtype=float)
     qd = np.asarray(Q_d, dtype=float)
@@ -169,7 +190,7 @@ def orientation_error(Q, Q_d) -> np.ndarray:
     eta_d, eps_d = qd[..., :1], qd[..., 1:]
     e_o = eta_d * eps - eta * eps_d - np.cross(eps, eps_d)
     delta_eta = eta * eta_d + np.sum(eps * eps_d, axis=-1, keepdims=True)
-    return np.where(delta_eta < 0.0, -e_o, e_o)
+    return e_o * _hemisphere_sign(delta_eta, e_o)
 
 
 def orientation_error_jacobian_form(Q, Q_d) -> np.ndarray:
@@ -346,7 +367,8 @@ def check_time_stamps(t, name: str = "time stamps") -> np.ndarray:
     if t.ndim != 1 or t.size < 2:
         raise HandoverError(f"{name} must be a 1-D array of at least 2 samples; got {t.shape}")
     if not np.all(np.isfinite(t)):
-        raise HandoverError(f"{name} contain a non-finite value at sample {np.argmax(~np.isfinite(t))}")
+        i = int(np.argmax(~np.isfinite(t)))
+        raise HandoverError(f"{name} contain a non-finite value at sample {i}")
     dt = np.diff(t)
     if np.any(dt <= 0):
         i = int(np.argmax(dt <= 0))

@@ -15,5 +15,5 @@ def resource_path(name: str) -> Path:
 
 
 def default_model_path() -> Path:
-    """Path of the shipped default pose DS (trained by ``handover-drake train --preset default``)."""
+    """Path of the shipped default pose DS (``handover-drake train --preset default``)."""
     return resource_path("default_model.npz")
