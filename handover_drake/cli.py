@@ -50,5 +50,286 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+# --- evaluation (section 3.2, 4.2-4.3) --------------------------------------------------
+
+
+def _add_evaluate(sub):
+    p = sub.add_parser(
+        "evaluate",
+        help="M1-M3 of a model on train/test demonstrations (Table 1, Fig. 5), or the "
+        "moving-target comparison on recorded handovers",
+    )
+    p.add_argument("--model", default=None,
+                   help="model file (.npz); default: the shipped default model")
+    p.add_argument("--data", default=None,
+                   help="demonstrations (file or folder); default: SYNTHETIC handovers")
+    p.add_argument("--format", default=None, help="kth, stl, robottasks, lasa or csv")
+    p.add_argument("--experiment", choices=("table1", "moving-target"), default="table1",
+                   help="table1: roll out the model from every demonstration (fixed targets); "
+                   "moving-target: train the position DS and two baselines on part of the STL "
+                   "KTH handovers and test them against the recorded moving taker hand")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--n-train", type=int, default=None,
+                   help="training demonstrations (table1; default half)")
+    p.add_argument("--train-fraction", type=float, default=0.5,
+                   help="moving-target: fraction of participant pairs used for training")
+    p.add_argument("--n-components", type=int, default=4, help="moving-target: Gaussians")
+    p.add_argument("--max-test", type=int, default=None,
+                   help="moving-target: evaluate at most this many test handovers")
+    p.add_argument("--out", default="out/evaluate", help="output folder")
+    p.set_defaults(run=_run_evaluate)
+
+
+def _run_evaluate(args):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from handover_drake.evaluation import experiments as ex
+
+    if args.experiment == "moving-target":
+        if args.data is None:
+            raise HandoverError(
+                "--experiment moving-target needs --data: the STL KTH handovers folder "
+                "(stl_kth_handovers/ or its learning_data/)")
+        s = ex.run_moving_target(args.data, args.out, train_fraction=args.train_fraction,
+                                 n_components=args.n_components, seed=args.seed,
+                                 max_test=args.max_test)
+        print(f"moving-target test on {s['info']['n_test']} handovers "
+              f"(trained on {s['info']['n_train']}):")
+        for name, row in s["methods"].items():
+            print(f"  {name:34s} M1={row['M1']:.4f} M2={row['M2']:.4f} M3={row['M3']:.4f} "
+                  f"gap={row['mean_aligned_position_gap_m'] * 100:.1f} cm")
+    else:
+        from handover_drake.ds import load_model
+        from handover_drake.resources import default_model_path
+
+        path = args.model or default_model_path()
+        model = load_model(path)
+        train, test, source = ex.evaluation_demonstrations(
+            args.data, args.format, seed=args.seed, n_train=args.n_train)
+        s = ex.run_evaluation(model, train, test, args.out, source=f"{source}; model {path}")
+        print(f"Table 1 on {source} with model {path}:")
+        for name, row in s["table1"].items():
+            print(f"  {name:5s} ({row['n_trajectories']:3d}) M1={row['M1']:.4f} "
+                  f"M2={row['M2']:.4f} M3={row['M3']:.4f}")
+        if s["figure5"]:
+            for name, row in s["figure5"].items():
+                print(f"  x̂>0, {name:13s} M1={row['M1']:.4f} M2={row['M2']:.4f} "
+                      f"M3={row['M3']:.4f}")
+    print(f"wrote {args.out}/summary.json")
+    return 0
+
+
+def _add_validate_mirroring(sub):
+    p = sub.add_parser(
+        "validate-mirroring",
+        help="section 3.2 mirroring test: repetitions from a pose P and its mirror P_m",
+    )
+    p.add_argument("--data-p", default=None, help="repetitions from P (file or folder)")
+    p.add_argument("--data-pm", default=None, help="repetitions from the mirrored pose P_m")
+    p.add_argument("--format", default=None, help="format of --data-p/--data-pm")
+    p.add_argument("--synthetic", choices=("obey", "violate"), default="obey",
+                   help="without data: SYNTHETIC repetitions that obey or violate mirroring")
+    p.add_argument("--repetitions", type=int, default=10)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="out/validate-mirroring", help="output folder")
+    p.set_defaults(run=_run_validate_mirroring)
+
+
+def _run_validate_mirroring(args):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from handover_drake.evaluation import experiments as ex
+    from handover_drake.evaluation.mirroring import synthetic_mirroring_demonstrations
+
+    if (args.data_p is None) != (args.data_pm is None):
+        raise HandoverError("give both --data-p and --data-pm, or neither (synthetic data)")
+    if args.data_p is not None:
+        if args.format is None:
+            raise HandoverError("--data-p/--data-pm need --format (kth, stl, robottasks, csv)")
+        from handover_drake.data import load_demonstrations
+
+        A = load_demonstrations(args.data_p, args.format)
+        B = load_demonstrations(args.data_pm, args.format)
+        source = f"{args.data_p} vs {args.data_pm}"
+    else:
+        A, B = synthetic_mirroring_demonstrations(
+            args.repetitions, obey=args.synthetic == "obey", seed=args.seed)
+        source = f"SYNTHETIC ({args.synthetic}s mirroring, seed {args.seed})"
+    s = ex.run_mirroring_validation(A, B, args.out, source=source)
+    print(f"mirroring test, {source}: {s['inside_fraction']:.1%} of the mirrored distance "
+          f"samples inside the admissible region (the repetitions from P themselves: "
+          f"{s['within_inside_fraction']:.1%}; ratio {s['relative_inside_fraction']:.2f})")
+    print(f"wrote {args.out}/summary.json")
+    return 0
+
+
+def _add_report(sub):
+    p = sub.add_parser("report", help="one self-contained HTML page with every evaluation")
+    p.add_argument("--out", default="out/report", help="output folder (index.html)")
+    p.add_argument("--model", default=None, help="model file; default: the shipped one")
+    p.add_argument("--kth", default=None,
+                   help="STL KTH handovers folder for the moving-target test (skipped if absent)")
+    p.add_argument("--max-test", type=int, default=None,
+                   help="evaluate at most this many KTH test handovers")
+    p.add_argument("--no-simulation", action="store_true", help="skip the simulation sections")
+    p.add_argument("--seed", type=int, default=0)
+    p.set_defaults(run=_run_report)
+
+
+def _run_report(args):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from handover_drake.evaluation.report import build_report
+
+    s = build_report(args.out, model_path=args.model, kth_path=args.kth, seed=args.seed,
+                     max_test=args.max_test, simulation=not args.no_simulation,
+                     argv=sys.argv)
+    for name, status in s["sections"].items():
+        print(f"  {name:28s} {status}")
+    print(f"wrote {s['html']}")
+    return 0
+
+
+COMMANDS += [_add_evaluate, _add_validate_mirroring, _add_report]
+
+
+# --- train (section 2.2) ---------------------------------------------------------------
+
+
+def _add_train(sub):
+    p = sub.add_parser(
+        "train",
+        help="learn a globally stable DS (SEDS, eq. 11) from ξ/V pairs or demonstrations",
+    )
+    p.add_argument("--data", default=None,
+                   help=".npz with arrays X (ξ) and Y (V), a CSV of ξ then V columns, or "
+                   "demonstrations with --format")
+    p.add_argument("--out", default=None, help="model file to write (.npz)")
+    p.add_argument("--components", default="4", help="number of Gaussians K, or 'auto' (BIC)")
+    p.add_argument("--method", choices=("sdp", "seds"), default="sdp",
+                   help="sdp: gains by one SDP (default); seds: full SEDS with SNOPT/IPOPT")
+    p.add_argument("--solver", default=None,
+                   help="Drake solver: Clarabel (default for sdp), SCS; SNOPT (default for "
+                   "seds), IPOPT")
+    p.add_argument("--half-space", action="store_true",
+                   help="train on the half-space x̂ < 0 (the model is used with mirroring)")
+    p.add_argument("--format", default=None,
+                   choices=("xy", "kth", "stl", "robottasks", "lasa", "csv"),
+                   help="xy (default for .npz and .csv): ξ/V pairs; otherwise a "
+                   "demonstration format")
+    p.add_argument("--epsilon", type=float, default=1e-3,
+                   help="stability margin: (A + Aᵀ)/2 ⪯ -εI")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--preset", default=None, help="a named recipe, e.g. 'default'")
+    p.set_defaults(run=_run_train)
+
+
+def _run_train(args):
+    from pathlib import Path
+
+    from handover_drake.ds.learning import fit_stable_ds, mirror_into_half_space, velocity_rmse
+    from handover_drake.ds.model_io import load_training_pairs
+    from handover_drake.fileio import write_json
+
+    if args.preset is not None:
+        return _run_train_preset(args)
+    if args.data is None or args.out is None:
+        raise HandoverError("train needs --data FILE and --out MODEL (or --preset NAME)")
+    components = args.components
+    if components != "auto":
+        try:
+            components = int(components)
+        except ValueError:
+            raise HandoverError(
+                f"--components must be an integer or 'auto'; got {args.components!r}") from None
+    data = Path(args.data)
+    fmt = args.format
+    if fmt is None:
+        if data.suffix.lower() not in (".npz", ".csv"):
+            raise HandoverError(
+                f"cannot tell the format of {data}; pass --format (xy for ξ/V pairs, or kth, "
+                "stl, robottasks, lasa, csv for demonstrations)")
+        fmt = "xy"
+    summary = {"data": str(data), "format": fmt, "half_space": bool(args.half_space)}
+    if fmt == "xy":
+        X, Y = load_training_pairs(data)
+        if args.half_space:
+            X, Y = mirror_into_half_space(X, Y)
+        X_test = Y_test = None
+    else:
+        from handover_drake.data import load_training_set
+
+        ts = load_training_set(data, fmt, half_space=args.half_space, seed=args.seed)
+        X, Y, X_test, Y_test = ts.X_train, ts.Y_train, ts.X_test, ts.Y_test
+        summary["data_info"] = ts.info
+    model = fit_stable_ds(X, Y, n_components=components, method=args.method,
+                          solver=args.solver, seed=args.seed, epsilon=args.epsilon)
+    model.info.update(source=str(data), half_space=bool(args.half_space), format=fmt)
+    info = model.info
+    summary.update(
+        model=str(args.out), dim=model.dim, n_components=model.n_components,
+        method=info["method"], solver=info["solver"], objective=info["objective"],
+        stability_margin=model.stability_margin(), epsilon=info["epsilon"],
+        train_rmse=info["rmse"], solve_time=info["solve_time"],
+        setup_time=info["setup_time"], total_time=info["total_time"],
+        n_train=int(len(X)),
+    )
+    if "bic" in info:
+        summary["bic"] = info["bic"]
+    if X_test is not None:
+        summary["n_test"] = int(len(X_test))
+        summary["train_rmse"] = velocity_rmse(model, X, Y)
+        summary["test_rmse"] = (
+            velocity_rmse(model, X_test, Y_test, mirroring=args.half_space)
+            if len(X_test) else None)
+    model.save(args.out)
+    out = Path(args.out)
+    write_json(out.parent / "summary.json", summary)
+    print(f"trained {model.dim}-D model, K = {model.n_components}, method {info['method']} "
+          f"({info['solver']}), {len(X)} samples")
+    print(f"  objective (eq. 11) {info['objective']:.6g}, train velocity RMSE "
+          f"{summary['train_rmse']:.4g}"
+          + (f", test RMSE {summary['test_rmse']:.4g}" if summary.get("test_rmse") else ""))
+    print(f"  stability margin max λ((A+Aᵀ)/2) = {model.stability_margin():.4g} (≤ -ε = "
+          f"{-info['epsilon']:.3g}); solve time {info['solve_time'] * 1e3:.1f} ms "
+          f"(set-up {info['setup_time'] * 1e3:.1f} ms, total {info['total_time']:.2f} s)")
+    print(f"wrote {out} and {out.parent / 'summary.json'}")
+    return 0
+
+
+def _run_train_preset(args):
+    from pathlib import Path
+
+    from handover_drake.data.presets import train_preset
+    from handover_drake.fileio import write_json
+
+    if args.out is None:
+        raise HandoverError("--preset needs --out MODEL (e.g. handover_drake/resources/"
+                            "default_model.npz)")
+    model, report = train_preset(args.preset, out=args.out, seed=args.seed)
+    out = Path(args.out)
+    if not out.exists():
+        model.save(out)
+    summary = {
+        "preset": args.preset, "model": str(out), "dim": model.dim,
+        "n_components": model.n_components, "method": model.info.get("method"),
+        "solver": model.info.get("solver"), "objective": model.info.get("objective"),
+        "stability_margin": model.stability_margin(),
+        "solve_time": model.info.get("solve_time"), "report": report,
+    }
+    write_json(out.parent / "summary.json", summary)
+    print(f"trained preset {args.preset!r}: {model.dim}-D, K = {model.n_components}, "
+          f"objective {summary['objective']:.6g}, margin {summary['stability_margin']:.4g}, "
+          f"solve time {(summary['solve_time'] or 0) * 1e3:.1f} ms")
+    print(f"wrote {out} and {out.parent / 'summary.json'}")
+    return 0
+
+
+COMMANDS.append(_add_train)
+
+
 if __name__ == "__main__":
     sys.exit(main())

@@ -1,0 +1,151 @@
+"""Named training recipes; ``"default"`` reproduces the shipped default model.
+
+The default model is learned from SYNTHETIC demonstrations
+(:func:`handover_drake.data.synthetic.synthetic_handovers`) laid out as the
+paper's data set (section 4.1): 50 handovers toward a fixed receiver hand, 25
+starting in the half-space ``x̂ < 0`` of the target frame used for training, 25
+starting anywhere used for testing. Everything is seeded, so
+``train_preset("default", seed=0)`` gives the same model arrays every time.
+
+The test error is that of the pose DS with mirroring (Algorithm 1): a test state
+with ``x̂ > 0`` is mirrored into the trained half-space, and the model's twist is
+mirrored back (eq. 12-16).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from handover_drake import geometry
+from handover_drake.data.preprocessing import make_training_set, trim_still
+from handover_drake.data.synthetic import synthetic_handovers
+from handover_drake.errors import DataError
+
+#: Recipes: how many demonstrations of which side, and the learner's settings.
+PRESETS = {
+    "default": {
+        "description": "synthetic handovers toward a fixed receiver hand, as section 4.1: "
+        "25 from x̂ < 0 train, 25 from anywhere test",
+        "n_train": 25,
+        "n_test": 25,
+        "n_components": 4,
+        "method": "sdp",
+        "epsilon": 1e-3,
+        "filter_window": 5,
+        "still_fraction": 0.1,
+    },
+}
+
+
+def preset_demonstrations(name: str = "default", seed: int = 0):
+    """The (trimmed) training and test demonstrations of a preset: ``(train, test)``."""
+    cfg = _preset(name)
+    train = synthetic_handovers(cfg["n_train"], seed=2 * seed, sides="negative")
+    test = synthetic_handovers(cfg["n_test"], seed=2 * seed + 1, sides="both")
+    trim = cfg["still_fraction"]
+    return [trim_still(d, trim) for d in train], [trim_still(d, trim) for d in test]
+
+
+def predict_with_mirroring(model, X) -> np.ndarray:
+    """The model's ``V̂`` with Algorithm 1's mirroring: states with ``x̂ > 0`` are mirrored
+    (eq. 12, 14) before the model and its output mirrored back (eq. 15, 16)."""
+    X = np.asarray(X, float)
+    mirrored = X[:, 0] > 0.0
+    if X.shape[1] == 2:
+        M = np.array([-1.0, 1.0])
+        V = model.predict(np.where(mirrored[:, None], X * M, X))
+        return np.where(mirrored[:, None], V * M, V)
+    mirror = geometry.mirror_state if X.shape[1] == 6 else geometry.reflect_polar
+    back = geometry.mirror_twist if X.shape[1] == 6 else geometry.reflect_polar
+    V = model.predict(np.where(mirrored[:, None], mirror(X), X))
+    return np.where(mirrored[:, None], back(V), V)
+
+
+def velocity_rmse(model, X, Y, mirroring: bool = True) -> dict:
+    """Velocity RMSE ``sqrt(mean ‖V̂_model − V̂‖²)``, overall and for ``v`` and ``ω`` apart."""
+    if len(X) == 0:
+        return {"rmse": float("nan")}
+    P = predict_with_mirroring(model, X) if mirroring else model.predict(X)
+    r = P - np.asarray(Y, float)
+    out = {"rmse": float(np.sqrt(np.mean(np.sum(r**2, axis=1))))}
+    if r.shape[1] == 6:
+        out["rmse_linear"] = float(np.sqrt(np.mean(np.sum(r[:, :3] ** 2, axis=1))))
+        out["rmse_angular"] = float(np.sqrt(np.mean(np.sum(r[:, 3:] ** 2, axis=1))))
+    return out
+
+
+def rollout_check(model, demos, duration: float = 8.0, dt: float = 0.01, tol: float = 1e-3):
+    """Roll the pose DS (with mirroring) out from each demonstration's start to its target.
+
+    Returns the fraction that reached ``‖ξ‖ ≤ tol`` within ``duration`` and the largest
+    final ``‖ξ‖``.
+    """
+    from handover_drake.ds import PoseDS, rollout
+
+    pds = PoseDS(model, mirroring=True)
+    p0 = np.array([d.p[0] for d in demos])
+    Q0 = np.array([d.Q[0] for d in demos])
+    target = (np.array([d.target_positions()[0] for d in demos]),
+              np.array([d.target_quaternions()[0] for d in demos]))
+    r = rollout(pds, p0, Q0, target, dt=dt, duration=duration)
+    final = np.linalg.norm(r.xi[-1], axis=-1)
+    return {"rollouts_converged": float(np.mean(final <= tol)),
+            "rollout_final_xi_max": float(final.max()),
+            "rollout_duration": float(duration)}
+
+
+def train_preset(name: str = "default", out=None, seed: int = 0):
+    """Train a preset; return ``(model, report)`` and write the model to ``out`` if given.
+
+    ``report`` holds K, the stability margin, train and test velocity RMSE (the test
+    with mirroring), the fit time, the numbers of demonstrations and pairs and a
+    rollout check. ``train_preset("default", out=default_model_path())`` rebuilds the
+    shipped model.
+    """
+    from handover_drake.ds import fit_stable_ds
+
+    cfg = _preset(name)
+    t0 = time.perf_counter()
+    train, test = preset_demonstrations(name, seed)
+    ts = make_training_set(train, test, filter_window=cfg["filter_window"],
+                           info={"preset": name, "synthetic": True, "seed": int(seed)})
+    t_fit = time.perf_counter()
+    model = fit_stable_ds(ts.X_train, ts.Y_train, n_components=cfg["n_components"],
+                          method=cfg["method"], seed=seed, epsilon=cfg["epsilon"])
+    fit_time = time.perf_counter() - t_fit
+    tr = velocity_rmse(model, ts.X_train, ts.Y_train)
+    te = velocity_rmse(model, ts.X_test, ts.Y_test)
+    report = {
+        "preset": name,
+        "description": cfg["description"],
+        "synthetic": True,
+        "seed": int(seed),
+        "dim": ts.dim,
+        "n_components": model.n_components,
+        "method": cfg["method"],
+        "stability_margin": float(model.stability_margin()),
+        **{f"train_{k}": v for k, v in tr.items()},
+        **{f"test_{k}": v for k, v in te.items()},
+        **{k: ts.info[k] for k in ("n_demos_train", "n_demos_test", "n_pairs_train",
+                                   "n_pairs_test", "filter_window")},
+        "test_demos_x_positive": int(sum(d.meta.get("mirrored", False) for d in test)),
+        "fit_time": fit_time,
+    }
+    report.update(rollout_check(model, test))
+    report["total_time"] = time.perf_counter() - t0
+    model.info.update(source=f"train_preset({name!r}, seed={seed}) on synthetic_handovers",
+                      half_space="x̂ < 0 of the target frame", preset=name,
+                      train_rmse=tr["rmse"], test_rmse=te["rmse"])
+    if out is not None:
+        model.save(Path(out))
+        report["model_path"] = str(out)
+    return model, report
+
+
+def _preset(name: str) -> dict:
+    if name not in PRESETS:
+        raise DataError(f"unknown preset {name!r}; available: {', '.join(PRESETS)}")
+    return PRESETS[name]

@@ -1,0 +1,209 @@
+"""Model files: a compressed ``.npz`` of the model arrays plus a JSON header.
+
+The header (array ``header``, a JSON string) holds the format name and version, d,
+K, the learning method and solver, the stability margin, whether the model is
+certified stable, and the training summary (``model.info``). Loading checks the
+header, every array's shape and values, and recomputes the margin: a corrupt,
+truncated, mislabelled or future-version file raises :class:`ModelError`. Files
+are written atomically (temporary name, then rename).
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from handover_drake.ds.gmr import GMRDynamicalSystem
+from handover_drake.errors import HandoverError, ModelError
+from handover_drake.fileio import atomic_path
+
+FORMAT_NAME = "handover_drake.gmr_ds"
+FORMAT_VERSION = 1
+
+ARRAY_SHAPES = {
+    "priors": ("K",),
+    "means": ("K", "d"),
+    "covariances": ("K", "d", "d"),
+    "gains": ("K", "d", "d"),
+    "offsets": ("K", "d"),
+    "velocity_means": ("K", "d"),
+    "cross_covariances": ("K", "d", "d"),
+    "velocity_covariances": ("K", "d", "d"),
+}
+
+#: Allowed difference between the recorded and the recomputed margin.
+_MARGIN_ATOL = 1e-9
+
+
+def _to_json(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"cannot write {type(o).__name__} into a model header")
+
+
+def model_header(model: GMRDynamicalSystem) -> dict:
+    """The JSON header written with a model."""
+    info = model.info
+    return {
+        "format": FORMAT_NAME,
+        "format_version": FORMAT_VERSION,
+        "dim": model.dim,
+        "n_components": model.n_components,
+        "method": info.get("method"),
+        "solver": info.get("solver"),
+        "stability_margin": model.stability_margin(),
+        "certified": bool(model.is_stable),
+        "epsilon": info.get("epsilon"),
+        "training": {
+            k: info[k]
+            for k in ("n_samples", "objective", "rmse", "seed", "source", "half_space")
+            if k in info
+        },
+        "info": info,
+    }
+
+
+def save_model(model: GMRDynamicalSystem, path) -> Path:
+    """Write ``model`` to ``path`` (``.npz``) atomically; returns the path."""
+    path = Path(path)
+    header = json.dumps(model_header(model), default=_to_json, allow_nan=True)
+    arrays = {name: getattr(model, name) for name in ARRAY_SHAPES}
+    with atomic_path(path, suffix=".npz") as tmp, open(tmp, "wb") as f:
+        np.savez_compressed(f, header=np.array(header), **arrays)
+    return path
+
+
+def load_model(path) -> GMRDynamicalSystem:
+    """Read a model written by :func:`save_model`; raise :class:`ModelError` if it is not valid."""
+    path = Path(path)
+    if not path.is_file():
+        raise ModelError(
+            f"model file {path} not found; train one with `handover-drake train` or pass the "
+            "path of an existing .npz model"
+        )
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            names = set(z.files)
+            if "header" not in names:
+                raise ModelError(
+                    f"{path} is not a handover_drake model (no header); was it written by "
+                    "model.save()?"
+                )
+            header_text = str(z["header"][()])
+            arrays = {name: z[name] for name in ARRAY_SHAPES if name in names}
+    except ModelError:
+        raise
+    except (zipfile.BadZipFile, EOFError, OSError, ValueError, KeyError) as exc:
+        raise ModelError(
+            f"{path} is corrupt or truncated ({type(exc).__name__}: {exc}); re-train or "
+            "re-copy the model file"
+        ) from None
+    try:
+        header = json.loads(header_text)
+    except json.JSONDecodeError as exc:
+        raise ModelError(f"{path} has a corrupt header ({exc}); re-train the model") from None
+    if not isinstance(header, dict) or header.get("format") != FORMAT_NAME:
+        raise ModelError(f"{path} is not a handover_drake model file (format {header!r:.60})")
+    version = header.get("format_version")
+    if not isinstance(version, int) or version < 1:
+        raise ModelError(f"{path} has an invalid format_version {version!r}")
+    if version > FORMAT_VERSION:
+        raise ModelError(
+            f"{path} was written in model format {version}, newer than this package reads "
+            f"({FORMAT_VERSION}); update handover_drake"
+        )
+    missing = [n for n in ARRAY_SHAPES if n not in arrays]
+    if missing:
+        raise ModelError(f"{path} lacks the array(s) {missing}; the file is corrupt")
+    try:
+        d, K = int(header["dim"]), int(header["n_components"])
+    except (KeyError, TypeError, ValueError):
+        raise ModelError(f"{path} header lacks valid 'dim' and 'n_components'") from None
+    sizes = {"K": K, "d": d}
+    for name, dims in ARRAY_SHAPES.items():
+        want = tuple(sizes[s] for s in dims)
+        if arrays[name].shape != want:
+            raise ModelError(
+                f"{path}: array {name} has shape {arrays[name].shape}, the header says "
+                f"{want} (d={d}, K={K}); the file is corrupt"
+            )
+    try:
+        model = GMRDynamicalSystem(**arrays, info=header.get("info") or {})
+    except ModelError as exc:
+        raise ModelError(f"{path}: {exc}") from None
+    except HandoverError as exc:  # pragma: no cover - any other validation message
+        raise ModelError(f"{path}: {exc}") from None
+    margin = model.stability_margin()
+    recorded = header.get("stability_margin")
+    if not isinstance(recorded, int | float) or abs(recorded - margin) > _MARGIN_ATOL * max(
+        1.0, abs(margin)
+    ):
+        raise ModelError(
+            f"{path}: the recorded stability margin {recorded!r} does not match the gains' "
+            f"margin {margin:.6g}; the file was altered or is corrupt"
+        )
+    if header.get("certified") and not model.is_stable:
+        raise ModelError(
+            f"{path} claims a certified stable model but its gains are not (margin "
+            f"{margin:.3g}, offsets non-zero: {bool(np.any(model.offsets))}); re-train it"
+        )
+    return model
+
+
+def load_training_pairs(path) -> tuple[np.ndarray, np.ndarray]:
+    """Training pairs ``(X, Y)`` = ``(ξ, V)`` from an ``.npz`` (arrays ``X``, ``Y``) or a CSV.
+
+    A CSV holds one sample per row, the d state columns then the d velocity columns
+    (comma-separated; one header row and ``#`` comment lines allowed).
+    """
+    from handover_drake.errors import DataError
+
+    path = Path(path)
+    if not path.is_file():
+        raise DataError(f"training data file {path} not found")
+    suffix = path.suffix.lower()
+    if suffix == ".npz":
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                if "X" not in z.files or "Y" not in z.files:
+                    raise DataError(
+                        f"{path} must hold arrays 'X' (states ξ, N×d) and 'Y' (velocities V, "
+                        f"N×d); it has {sorted(z.files)}"
+                    )
+                return np.asarray(z["X"], float), np.asarray(z["Y"], float)
+        except DataError:
+            raise
+        except (zipfile.BadZipFile, EOFError, OSError, ValueError) as exc:
+            raise DataError(f"{path} is not a readable .npz file ({exc})") from None
+    if suffix == ".csv":
+        lines = [
+            ln for ln in path.read_text(errors="replace").splitlines()
+            if ln.strip() and not ln.lstrip().startswith("#")
+        ]
+        if lines:
+            try:
+                [float(v) for v in lines[0].split(",")]
+            except ValueError:
+                lines = lines[1:]  # a header row
+        try:
+            data = np.array([[float(v) for v in ln.split(",")] for ln in lines], dtype=float)
+        except ValueError as exc:
+            raise DataError(f"{path}: a row is not numeric ({exc}); fix the CSV") from None
+        if data.ndim != 2 or data.shape[0] == 0 or data.shape[1] % 2:
+            raise DataError(
+                f"{path} must have an even number of columns (ξ then V) and at least one row; "
+                f"got shape {data.shape}"
+            )
+        d = data.shape[1] // 2
+        return data[:, :d], data[:, d:]
+    raise DataError(
+        f"{path}: unknown training file type {suffix!r}; give an .npz with X and Y, a CSV of "
+        "ξ then V columns, or a demonstration file with --format kth|stl|robottasks|lasa|csv"
+    )

@@ -1,0 +1,50 @@
+"""Evaluation as in the paper: DTW (eq. 17-18), metrics M1-M3 (eq. 19-20), the mirroring test
+(section 3.2), the experiments of section 4.3 and a moving-target test on real handovers."""
+
+from handover_drake.evaluation.dtw import (
+    Alignment,
+    align_cost_matrix,
+    align_poses,
+    normalized_distance,
+    orientation_distance,
+    pose_cost_matrix,
+)
+from handover_drake.evaluation.metrics import (
+    REST_SPEED,
+    Metrics,
+    Trajectory,
+    TrajectoryComparison,
+    compare_trajectories,
+    cosine_distance,
+    demonstration_trajectory,
+    distance_metrics,
+    evaluate_pairs,
+    pose_distance,
+    quaternion_cosine_distance,
+    trajectory_in_target_frame,
+    velocity_direction_distance,
+    velocity_distance,
+)
+
+__all__ = [
+    "REST_SPEED",
+    "Alignment",
+    "Metrics",
+    "Trajectory",
+    "TrajectoryComparison",
+    "align_cost_matrix",
+    "align_poses",
+    "compare_trajectories",
+    "cosine_distance",
+    "demonstration_trajectory",
+    "distance_metrics",
+    "evaluate_pairs",
+    "normalized_distance",
+    "orientation_distance",
+    "pose_cost_matrix",
+    "pose_distance",
+    "quaternion_cosine_distance",
+    "trajectory_in_target_frame",
+    "velocity_direction_distance",
+    "velocity_distance",
+]

@@ -1,0 +1,557 @@
+"""The paper's evaluation experiments (section 4.3) and a moving-target test on real people.
+
+* :func:`table1` — roll the model out from the initial pose of every training and
+  every test demonstration to its fixed target and report M1-M3 on both sets (Table 1).
+* :func:`figure5` — the demonstrations that start in the untrained half-space
+  ``x̂ > 0``, rolled out with mirroring off and on (Fig. 5).
+* :func:`moving_target_experiment` — recorded human-human handovers (the STL KTH set:
+  positions only, both hands move): the giver's position DS is rolled out from the
+  recorded giver start with the recorded taker hand (time-interpolated) as its moving
+  target and compared with the recorded giver path by the position-only metrics,
+  against a linear DS ``V = −ξ`` and an unconstrained GMR, all trained/tested on the
+  same split (by participant pair).
+
+Every rollout is integrated with a step of at most ``max_step`` seconds and sampled at
+the demonstration's own rate, for the demonstration's duration times
+``duration_factor``, so DTW compares equally dense trajectories.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from handover_drake.errors import DataError, HandoverError
+from handover_drake.evaluation.metrics import (
+    REST_SPEED,
+    Metrics,
+    Trajectory,
+    compare_trajectories,
+    demonstration_trajectory,
+    distance_metrics,
+    trajectory_in_target_frame,
+)
+from handover_drake.geometry import IDENTITY_QUATERNION
+
+#: Largest integration step of the rollouts (s).
+MAX_STEP = 0.01
+
+#: Fixed-target rollouts (Table 1, Fig. 5) last up to this many times their demonstration.
+FIXED_TARGET_DURATION_FACTOR = 2.0
+
+#: Moving-average window of the demonstrations' finite-difference velocities (section 4.1).
+FILTER_WINDOW = 5
+
+
+# ---------------------------------------------------------------------------
+# Rollouts from demonstrations
+# ---------------------------------------------------------------------------
+
+
+def _target_samples(demo):
+    """Per-sample target positions (N, 3) and quaternions (N, 4) of a demonstration."""
+    tp = np.broadcast_to(np.asarray(demo.target_p, float), demo.p.shape)
+    tq = IDENTITY_QUATERNION if demo.target_Q is None else np.asarray(demo.target_Q, float)
+    return tp, np.broadcast_to(tq, (demo.p.shape[0], 4))
+
+
+def interpolated_target(t, target_p, target_Q=None) -> Callable:
+    """A moving target ``τ -> (p_d, Q_d)`` from samples: positions interpolated linearly in
+    time (held before the first and after the last sample); orientations taken at the
+    nearest earlier sample (identity if ``target_Q`` is None)."""
+    t = np.asarray(t, float)
+    tp = np.asarray(target_p, float)
+    tq = None if target_Q is None else np.asarray(target_Q, float)
+
+    def target(tau):
+        p = np.array([np.interp(tau, t, tp[:, j]) for j in range(3)])
+        if tq is None:
+            return p, IDENTITY_QUATERNION
+        k = int(np.clip(np.searchsorted(t, tau, side="right") - 1, 0, len(t) - 1))
+        return p, tq[k]
+
+    return target
+
+
+def _target_function(demo, moving_target: bool) -> Callable:
+    tp, tq = _target_samples(demo)
+    if moving_target and demo.moving_target:
+        return interpolated_target(demo.t - demo.t[0], tp, tq)
+    p0, q0 = tp[0].copy(), tq[0].copy()
+    return lambda tau: (p0, q0)
+
+
+@dataclass
+class DemoRollout:
+    """One rollout sampled at its demonstration's time stamps (relative to the start)."""
+
+    t: np.ndarray
+    p: np.ndarray
+    Q: np.ndarray
+    V: np.ndarray
+    target_p: np.ndarray
+    target_Q: np.ndarray
+
+
+def rollout_demonstrations(
+    pose_ds, demos: Sequence, *, duration_factor: float = 1.0, max_step: float = MAX_STEP,
+    moving_target: bool = True, stop_at_human_end: bool = False,
+) -> list[DemoRollout]:
+    """Roll ``pose_ds`` out from each demonstration's initial pose toward its target.
+
+    A fixed target is used as it is; a per-sample target (a moving receiver hand) is
+    interpolated in time (:func:`interpolated_target`), or, with ``moving_target=False``,
+    frozen at its first sample. Each rollout lasts ``duration_factor`` times its
+    demonstration; with ``stop_at_human_end`` it ends earlier, at the first sample as
+    close to the target as the demonstration's last one (at least 1 mm), so a model
+    slower than the human is compared over its whole path, not cut off mid-way.
+    Demonstrations with the same sample period are rolled out as one vectorised batch.
+    """
+    from handover_drake.ds import rollout
+
+    if not demos:
+        return []
+    if not duration_factor > 0:
+        raise HandoverError(f"duration_factor must be positive; got {duration_factor}")
+    periods = [float(np.median(np.diff(d.t))) for d in demos]
+    groups: dict[float, list[int]] = {}
+    for i, h in enumerate(periods):
+        groups.setdefault(round(h, 9), []).append(i)
+    out: list[DemoRollout | None] = [None] * len(demos)
+    for h, idx in groups.items():
+        m = max(1, int(np.ceil(h / max_step - 1e-9)))
+        dt = h / m
+        ds = [demos[i] for i in idx]
+        n_out = [max(round(duration_factor * (d.t[-1] - d.t[0]) / h) + 1, 2) for d in ds]
+        fns = [_target_function(d, moving_target) for d in ds]
+
+        def batch_target(tau, fns=fns):
+            pq = [f(tau) for f in fns]
+            return np.stack([a for a, _ in pq]), np.stack([b for _, b in pq])
+
+        p0 = np.stack([d.p[0] for d in ds])
+        Q0 = np.stack([
+            IDENTITY_QUATERNION if d.Q is None else d.Q[0] for d in ds
+        ])
+        r = rollout(pose_ds, p0, Q0, batch_target, dt=dt, duration=(max(n_out) - 1) * h)
+        for j, i in enumerate(idx):
+            stop = (n_out[j] - 1) * m + 1
+            if stop_at_human_end:
+                d = ds[j]
+                tp, _ = _target_samples(d)
+                reach = max(float(np.linalg.norm(d.p[-1] - tp[-1])), 1e-3)
+                gap = np.linalg.norm(r.p[:stop:m, j] - r.target_p[:stop:m, j], axis=1)
+                hit = np.flatnonzero(gap <= reach)
+                if hit.size:
+                    stop = max(int(hit[0]), 1) * m + 1
+            sl = slice(0, stop, m)
+            out[i] = DemoRollout(
+                t=r.t[sl], p=r.p[sl, j], Q=r.Q[sl, j], V=r.V[sl, j],
+                target_p=r.target_p[sl, j], target_Q=r.target_Q[sl, j],
+            )
+    return out  # type: ignore[return-value]
+
+
+def rollout_trajectory(r: DemoRollout, position_only: bool) -> Trajectory:
+    """The :class:`Trajectory` of a rollout (target-frame poses, world-frame twists)."""
+    if position_only:
+        return trajectory_in_target_frame(r.t, r.p, None, r.V[:, :3], r.target_p, None)
+    return trajectory_in_target_frame(r.t, r.p, r.Q, r.V, r.target_p, r.target_Q)
+
+
+# ---------------------------------------------------------------------------
+# Table 1 and Figure 5
+# ---------------------------------------------------------------------------
+
+
+@dataclass
+class ModelEvaluation:
+    """M1-M3 of one model on one set of demonstrations, with the paths for figures."""
+
+    metrics: Metrics
+    cases: list = field(default_factory=list, repr=False)
+    extra: dict = field(default_factory=dict)
+
+    def as_dict(self) -> dict:
+        d = self.metrics.as_dict()
+        d.update(self.extra)
+        return d
+
+
+def evaluate_model(
+    pose_ds, demos: Sequence, *, filter_window: int = FILTER_WINDOW,
+    rest_speed: float = REST_SPEED, duration_factor: float = 1.0, position_only: bool | None = None,
+    moving_target: bool = True, stop_at_human_end: bool = False,
+) -> ModelEvaluation:
+    """Roll out from every demonstration's start, DTW-align with it, and average d₁-d₃.
+
+    ``position_only`` defaults to whether the demonstrations lack orientations; a 6-D
+    model can be scored on positions only by passing True.
+    """
+    demos = list(demos)
+    if not demos:
+        raise DataError("no demonstrations to evaluate on")
+    if position_only is None:
+        position_only = any(d.Q is None for d in demos) or getattr(pose_ds, "position_only", False)
+    rolls = rollout_demonstrations(pose_ds, demos, duration_factor=duration_factor,
+                                   moving_target=moving_target,
+                                   stop_at_human_end=stop_at_human_end)
+    comps, cases, gaps, ends = [], [], [], []
+    for d, r in zip(demos, rolls, strict=True):
+        human = demonstration_trajectory(d, filter_window)
+        if position_only and not human.position_only:
+            human = Trajectory(human.t, human.p, None, human.V[:, :3])
+        learned = rollout_trajectory(r, position_only)
+        c = compare_trajectories(learned, human, rest_speed=rest_speed, label=d.source)
+        comps.append(c)
+        i, j = c.alignment.index1, c.alignment.index2
+        gaps.append(np.linalg.norm(learned.p[i] - human.p[j], axis=1))
+        ends.append(float(np.linalg.norm(r.p[-1] - d.p[-1])))
+        cases.append({
+            "label": d.source,
+            "start_x_hat": float(human.p[0, 0]),
+            "human": (human.p, human.Q),
+            "model": (learned.p, learned.Q),
+            "world": {"giver": d.p, "target": r.target_p, "model": r.p},
+        })
+    gap = np.concatenate(gaps)
+    extra = {
+        "mean_aligned_position_gap_m": float(gap.mean()),
+        "mean_final_position_error_m": float(np.mean(ends)),
+    }
+    return ModelEvaluation(distance_metrics(comps, position_only=position_only), cases, extra)
+
+
+def table1(model, demos_train: Sequence, demos_test: Sequence, *, mirroring: bool = True,
+           **kw) -> dict[str, ModelEvaluation]:
+    """Table 1: M1-M3 of the model rolled out from every train and test demonstration.
+
+    Fixed targets: each rollout runs up to :data:`FIXED_TARGET_DURATION_FACTOR` times
+    its demonstration's duration and stops once as close to the target as the human
+    ended (``stop_at_human_end``); keyword arguments go to :func:`evaluate_model`.
+    """
+    from handover_drake.ds import PoseDS
+
+    kw.setdefault("duration_factor", FIXED_TARGET_DURATION_FACTOR)
+    kw.setdefault("stop_at_human_end", True)
+    pose_ds = PoseDS(model, mirroring=mirroring)
+    out = {"train": evaluate_model(pose_ds, demos_train, **kw)}
+    if demos_test:
+        out["test"] = evaluate_model(pose_ds, demos_test, **kw)
+    return out
+
+
+def untrained_side(demos: Sequence) -> list:
+    """The demonstrations that start at ``x̂ > 0`` of their target frame (Fig. 5)."""
+    from handover_drake.evaluation.mirroring import pose_trajectory_from_demonstration
+
+    return [d for d in demos if pose_trajectory_from_demonstration(d).p[0, 0] > 0.0]
+
+
+def figure5(model, demos: Sequence, **kw) -> dict[str, ModelEvaluation]:
+    """Fig. 5: demonstrations from the untrained half-space with mirroring off and on.
+
+    Rollout settings as in :func:`table1`.
+    """
+    from handover_drake.ds import PoseDS
+
+    kw.setdefault("duration_factor", FIXED_TARGET_DURATION_FACTOR)
+    kw.setdefault("stop_at_human_end", True)
+    unseen = untrained_side(demos)
+    if not unseen:
+        raise DataError(
+            "no demonstration starts in the untrained half-space x̂ > 0 of its target frame; "
+            "Figure 5 needs at least one"
+        )
+    return {
+        "mirroring_off": evaluate_model(PoseDS(model, mirroring=False), unseen, **kw),
+        "mirroring_on": evaluate_model(PoseDS(model, mirroring=True), unseen, **kw),
+    }
+
+
+def figure5_cases(result: dict[str, ModelEvaluation], max_cases: int = 4) -> list[dict]:
+    """Paths of :func:`figure5` in the form :func:`figures.plot_mirroring_paths` takes."""
+    off, on = result["mirroring_off"].cases, result["mirroring_on"].cases
+    return [
+        {"human": a["human"][0], "mirroring_on": b["model"][0], "mirroring_off": a["model"][0]}
+        for a, b in list(zip(off, on, strict=True))[:max_cases]
+    ]
+
+
+# ---------------------------------------------------------------------------
+# Moving targets on real people (STL KTH handovers)
+# ---------------------------------------------------------------------------
+
+
+def linear_ds(dim: int = 3):
+    """The linear baseline ``V = −ξ`` as a one-component GMR dynamical system."""
+    from handover_drake.ds.gmr import GMRDynamicalSystem
+
+    eye = np.eye(dim)
+    return GMRDynamicalSystem(
+        priors=[1.0], means=np.zeros((1, dim)), covariances=eye[None], gains=-eye[None],
+        info={"method": "linear", "description": "V = -xi"},
+    )
+
+
+_PAIR = re.compile(r"P(\d+)_S\d+_handover")
+
+
+def participant_pair(demo) -> str:
+    """The participant-pair id ``P<n>`` of an STL KTH handover file (its source name)."""
+    m = _PAIR.search(str(demo.source))
+    return f"P{m.group(1)}" if m else str(demo.source)
+
+
+def split_by_pair(demos: Sequence, train_fraction: float = 0.5, seed: int = 0):
+    """Split handovers into train/test by participant pair (no pair in both), seeded."""
+    if not 0.0 < train_fraction < 1.0:
+        raise HandoverError(f"train_fraction must be in (0, 1); got {train_fraction}")
+    pairs = sorted({participant_pair(d) for d in demos})
+    if len(pairs) < 2:
+        raise DataError("need handovers of at least 2 participant pairs to split by pair")
+    rng = np.random.default_rng(seed)
+    n = min(max(1, round(train_fraction * len(pairs))), len(pairs) - 1)
+    train_pairs = set(rng.choice(np.array(pairs), size=n, replace=False).tolist())
+    train = [d for d in demos if participant_pair(d) in train_pairs]
+    test = [d for d in demos if participant_pair(d) not in train_pairs]
+    return train, test, sorted(train_pairs)
+
+
+def _with_target_offset(demo, offset):
+    from handover_drake.data import Demonstration
+
+    return Demonstration(t=demo.t, p=demo.p, Q=None, target_p=np.asarray(demo.target_p) + offset,
+                         target_Q=None, source=demo.source, meta=dict(demo.meta))
+
+
+@dataclass
+class MovingTargetResult:
+    """The moving-target comparison: metrics per method on the same test handovers."""
+
+    methods: dict[str, ModelEvaluation]
+    info: dict
+
+    def as_dict(self) -> dict:
+        return {"info": self.info, "methods": {k: v.as_dict() for k, v in self.methods.items()}}
+
+    def figure_cases(self, max_cases: int = 4) -> list[dict]:
+        names = list(self.methods)
+        first = self.methods[names[0]].cases
+        out = []
+        for k in range(min(max_cases, len(first))):
+            w = first[k]["world"]
+            out.append({
+                "label": first[k]["label"].rsplit("/", 1)[-1],
+                "taker": w["target"] - self.info["target_offset_m"],
+                "giver": w["giver"],
+                "methods": {n: self.methods[n].cases[k]["world"]["model"] for n in names},
+            })
+        return out
+
+
+def moving_target_experiment(
+    path,
+    *,
+    train_fraction: float = 0.5,
+    n_components: int = 4,
+    seed: int = 0,
+    max_train: int | None = None,
+    max_test: int | None = None,
+    method: str = "sdp",
+    filter_window: int = FILTER_WINDOW,
+    frozen_target_row: bool = True,
+) -> MovingTargetResult:
+    """The giver's position DS against a moving, recorded receiver hand (STL KTH set).
+
+    1. Load the handovers (``format="stl"``), trim the still start and the padded end.
+    2. Split by participant pair (``train_fraction`` of the pairs train, seeded).
+    3. The giver's target is the taker's hand plus a constant offset: the mean final
+       giver-minus-taker position over the training handovers (section 3's constant
+       offset; it is not learned per handover).
+    4. Fit on the training handovers' pairs ``(ξ = p − p_d(t), v)``: the stable DS
+       (``fit_stable_ds``), the unconstrained GMR baseline (``fit_unconstrained_gmr``)
+       with the same ``n_components``, and the linear baseline ``V = −ξ``.
+    5. For every test handover roll each out from the recorded giver start toward the
+       recorded taker hand (interpolated in time) for the recorded duration, and score
+       it against the recorded giver path with the position-only M1-M3. With
+       ``frozen_target_row`` the stable DS is also scored with the target frozen at the
+       taker's initial hand position, to show what following the moving hand buys.
+    """
+    from handover_drake.data import load_demonstrations, prepare, training_pairs
+    from handover_drake.ds import PoseDS, fit_stable_ds, fit_unconstrained_gmr
+
+    demos = [prepare(d) for d in load_demonstrations(path, "stl")]
+    train, test, train_pairs = split_by_pair(demos, train_fraction, seed)
+    rng = np.random.default_rng(seed)
+    if max_train is not None and len(train) > max_train:
+        train = [train[i] for i in sorted(rng.choice(len(train), max_train, replace=False))]
+    if max_test is not None and len(test) > max_test:
+        test = [test[i] for i in sorted(rng.choice(len(test), max_test, replace=False))]
+    offset = np.mean([d.p[-1] - np.asarray(d.target_p)[-1] for d in train], axis=0)
+    train = [_with_target_offset(d, offset) for d in train]
+    test = [_with_target_offset(d, offset) for d in test]
+    X, Y = training_pairs(train, filter_window)
+    models = {
+        "stable DS (SEDS)": fit_stable_ds(X, Y, n_components=n_components, method=method,
+                                          seed=seed),
+        "unconstrained GMR": fit_unconstrained_gmr(X, Y, n_components, seed=seed),
+        "linear DS (V = -xi)": linear_ds(3),
+    }
+    methods = {
+        name: evaluate_model(PoseDS(m, mirroring=False), test, filter_window=filter_window,
+                             position_only=True)
+        for name, m in models.items()
+    }
+    if frozen_target_row:
+        methods["stable DS, target frozen at start"] = evaluate_model(
+            PoseDS(models["stable DS (SEDS)"], mirroring=False), test,
+            filter_window=filter_window, position_only=True, moving_target=False)
+    info = {
+        "path": str(path),
+        "n_handovers": len(demos),
+        "n_train": len(train),
+        "n_test": len(test),
+        "train_pairs": train_pairs,
+        "n_training_pairs": int(X.shape[0]),
+        "target_offset_m": offset,
+        "n_components": n_components,
+        "method": method,
+        "seed": seed,
+        "stability_margin": {k: float(m.stability_margin()) for k, m in models.items()},
+    }
+    return MovingTargetResult(methods, info)
+
+
+# ---------------------------------------------------------------------------
+# Runners writing figures and summary.json (used by the CLI and the report)
+# ---------------------------------------------------------------------------
+
+
+def _row(ev: ModelEvaluation) -> dict:
+    return ev.as_dict()
+
+
+def run_evaluation(model, demos_train: Sequence, demos_test: Sequence, out=None, *,
+                   source: str = "", figures: bool = True) -> dict:
+    """Table 1 and Figure 5 for ``model``; with ``out``, write figures and ``summary.json``.
+
+    Returns the summary: ``table1`` (train/test M1-M3 and path gaps), ``figure5``
+    (mirroring off/on on the test demonstrations that start at ``x̂ > 0``; absent if
+    there are none), and the inputs. The figure objects are returned under ``"_figures"``
+    (not written to JSON).
+    """
+    from handover_drake.evaluation import figures as fg
+
+    t1 = table1(model, demos_train, demos_test)
+    summary: dict = {
+        "source": source,
+        "model": {"dim": int(model.dim), "n_components": int(model.n_components),
+                  "stability_margin": float(model.stability_margin()),
+                  "method": model.info.get("method")},
+        "n_train": len(demos_train),
+        "n_test": len(demos_test),
+        "table1": {k: _row(v) for k, v in t1.items()},
+    }
+    figs = {}
+    unseen = untrained_side(demos_test)
+    f5 = figure5(model, demos_test) if unseen else None
+    if f5 is not None:
+        summary["figure5"] = {k: _row(v) for k, v in f5.items()}
+    else:
+        summary["figure5"] = None
+        summary["figure5_skipped"] = "no test demonstration starts at x̂ > 0"
+    if figures:
+        figs["table1"] = fg.plot_metric_bars({k: v.as_dict() for k, v in t1.items()},
+                                             title="Table 1: M1-M3 on the train and test sets")
+        for name, ev in t1.items():
+            pairs = [(c["human"], c["model"]) for c in ev.cases[:4]]
+            every = max(len(pairs[0][0][0]) // 6, 1) if pairs and pairs[0][0][1] is not None else 0
+            figs[f"paths_{name}"] = fg.plot_paths_3d(
+                pairs, title=f"{name} set: human (dashed) and DS (solid), target frame",
+                frames_every=every)
+        if f5 is not None:
+            figs["figure5"] = fg.plot_mirroring_paths(
+                figure5_cases(f5), title="untrained half-space x̂ > 0: mirroring on vs off")
+    if out is not None:
+        _write(out, summary, figs)
+    summary["_figures"] = figs
+    return summary
+
+
+def run_moving_target(path, out=None, *, figures: bool = True, **kw) -> dict:
+    """:func:`moving_target_experiment`; with ``out``, write figures and ``summary.json``."""
+    from handover_drake.evaluation import figures as fg
+
+    res = moving_target_experiment(path, **kw)
+    summary = res.as_dict()
+    figs = {}
+    if figures:
+        figs["moving_target_metrics"] = fg.plot_metric_bars(
+            {k: v.as_dict() for k, v in res.methods.items()},
+            title="moving receiver hand (STL KTH, test pairs): position-only M1-M3")
+        figs["moving_target_paths"] = fg.plot_moving_target_cases(res.figure_cases(4))
+    if out is not None:
+        _write(out, summary, figs)
+    summary["_figures"] = figs
+    return summary
+
+
+def run_mirroring_validation(from_P, from_Pm, out=None, *, source: str = "",
+                             figures: bool = True) -> dict:
+    """:func:`~handover_drake.evaluation.mirroring.validate_mirroring` with figure and summary."""
+    from handover_drake.evaluation import figures as fg
+    from handover_drake.evaluation.mirroring import validate_mirroring
+
+    res = validate_mirroring(from_P, from_Pm)
+    summary = {"source": source, **res.as_dict()}
+    figs = {}
+    if figures:
+        figs["admissible_region"] = fg.plot_admissible_region(
+            res, title=f"{source}: {res.inside_fraction:.0%} of mirrored samples inside "
+                       f"(within-P: {res.within_inside_fraction:.0%})")
+    if out is not None:
+        _write(out, summary, figs)
+    summary["_figures"] = figs
+    summary["_result"] = res
+    return summary
+
+
+def _write(out, summary: dict, figs: dict) -> None:
+    from pathlib import Path
+
+    from handover_drake.evaluation.figures import save_figure
+    from handover_drake.fileio import write_json
+
+    out = Path(out)
+    names = {}
+    for name, fig in figs.items():
+        save_figure(fig, out / f"{name}.png")
+        names[name] = f"{name}.png"
+    write_json(out / "summary.json", {**summary, "figures": names})
+
+
+def evaluation_demonstrations(data=None, format: str | None = None, *, seed: int = 0,
+                              n_train: int | None = None, preset: str = "default"):
+    """Train/test demonstrations for :func:`run_evaluation` and a description of them.
+
+    With ``data`` (a path) and ``format``: :func:`handover_drake.data.load_training_set`
+    (preprocessed, split into the half-space ``x̂ < 0`` for training and the rest).
+    Without: the SYNTHETIC train/test demonstrations of the training preset the shipped
+    default model was trained on (:func:`handover_drake.data.presets.preset_demonstrations`:
+    25 from ``x̂ < 0`` and 25 from anywhere, as section 4.1).
+    """
+    from handover_drake.data import load_training_set
+
+    if data is None:
+        from handover_drake.data.presets import preset_demonstrations
+
+        train, test = preset_demonstrations(preset, seed=seed)
+        return train, test, f"SYNTHETIC: preset_demonstrations({preset!r}, seed={seed})"
+    if format is None:
+        raise DataError("--data needs --format (kth, stl, robottasks, lasa or csv)")
+    ts = load_training_set(data, format, seed=seed, n_train=n_train)
+    return ts.demos_train, ts.demos_test, f"{data} ({format})"

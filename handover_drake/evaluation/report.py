@@ -1,0 +1,363 @@
+"""``handover-drake report``: one self-contained HTML page with every evaluation.
+
+Sections: Table 1 and Fig. 5 of the default (or a given) model on its SYNTHETIC
+train/test demonstrations; the section 3.2 mirroring test on SYNTHETIC repetitions
+that obey and that violate mirroring; the moving-target test on the real STL KTH
+handovers (when their folder is given or found); the simulated handover cases and the
+diagram (when the simulation layer imports and runs). Every figure is embedded as
+base64 PNG (the diagram as inline SVG), so the page needs no other file. The page ends
+with the exact commands and package versions that made it. A skipped section says why.
+"""
+
+from __future__ import annotations
+
+import html
+import importlib.metadata
+import math
+import os
+import platform
+import time
+import traceback
+from pathlib import Path
+
+import numpy as np
+
+from handover_drake.errors import HandoverError
+from handover_drake.fileio import write_json, write_text
+
+#: The paper's Table 1, for comparison on the page.
+PAPER_TABLE1 = {"train": {"M1": 0.0177, "M2": 0.1708, "M3": 0.1523},
+                "test": {"M1": 0.0159, "M2": 0.199, "M3": 0.206}}
+
+#: Where the development checkout keeps the real data (used only if it exists).
+_KTH_CANDIDATES = ("../shared/data/stl_kth_handovers", "shared/data/stl_kth_handovers")
+
+_PACKAGES = ("handover_drake", "drake", "numpy", "scipy", "scikit-learn", "matplotlib",
+             "dtw-python", "pydot")
+
+
+def find_kth_data() -> Path | None:
+    """The STL KTH handovers folder, from ``HANDOVER_SHARED_DATA`` or the usual places."""
+    env = os.environ.get("HANDOVER_SHARED_DATA")
+    cands = [Path(env) / "stl_kth_handovers"] if env else []
+    cands += [Path(c) for c in _KTH_CANDIDATES]
+    cands.append(Path(__file__).resolve().parents[3] / "shared/data/stl_kth_handovers")
+    for c in cands:
+        if c.is_dir() and ((c / "learning_data").is_dir() or any(c.glob("*.csv"))):
+            return c.resolve()
+    return None
+
+
+def versions() -> dict:
+    out = {"python": platform.python_version(), "platform": platform.platform()}
+    for p in _PACKAGES:
+        try:
+            out[p] = importlib.metadata.version(p)
+        except importlib.metadata.PackageNotFoundError:
+            out[p] = "not installed"
+    return out
+
+
+# ---------------------------------------------------------------------------
+# HTML helpers
+# ---------------------------------------------------------------------------
+
+
+def _esc(x) -> str:
+    return html.escape(str(x))
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool) or v is None:
+        return _esc(v)
+    if isinstance(v, float | np.floating):
+        return "–" if not math.isfinite(v) else f"{v:.4f}"
+    return _esc(v)
+
+
+def _table(rows: dict, columns, *, first: str = "") -> str:
+    head = "".join(f"<th>{_esc(c)}</th>" for c in [first, *columns])
+    body = ""
+    for name, row in rows.items():
+        cells = "".join(f"<td>{_fmt(row.get(c))}</td>" for c in columns)
+        body += f"<tr><th>{_esc(name)}</th>{cells}</tr>"
+    return f"<table><tr>{head}</tr>{body}</table>"
+
+
+def _img(fig, alt: str) -> str:
+    from handover_drake.evaluation.figures import figure_to_base64
+
+    return (f'<figure><img alt="{_esc(alt)}" src="data:image/png;base64,'
+            f'{figure_to_base64(fig)}"><figcaption>{_esc(alt)}</figcaption></figure>')
+
+
+def _cmd(text: str) -> str:
+    return f"<pre><code>{_esc(text)}</code></pre>"
+
+
+_CSS = """
+body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
+h1{font-size:1.6em}h2{border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:2em}
+table{border-collapse:collapse;margin:.8em 0}td,th{border:1px solid #bbb;padding:.25em .6em;
+text-align:right}th{background:#f3f3f3}figure{display:inline-block;margin:.5em;vertical-align:top}
+img{max-width:100%}figcaption{font-size:.85em;color:#555}pre{background:#f6f6f6;padding:.6em;
+overflow-x:auto}.skip{background:#fff3cd;padding:.6em;border-left:4px solid #e0a800}
+.note{color:#555;font-size:.92em}.svg{overflow:auto;max-height:700px;border:1px solid #ddd}
+"""
+
+
+# ---------------------------------------------------------------------------
+# Sections
+# ---------------------------------------------------------------------------
+
+
+def _section_table1(model, model_label: str, seed: int, cmds: list) -> tuple[str, dict]:
+    from handover_drake.evaluation.experiments import evaluation_demonstrations, run_evaluation
+
+    train, test, source = evaluation_demonstrations(seed=seed)
+    s = run_evaluation(model, train, test, source=source)
+    figs = s.pop("_figures")
+    cols = ["M1", "M2", "M3", "n_trajectories", "n_samples", "mean_aligned_position_gap_m"]
+    rows = dict(s["table1"])
+    rows.update({f"paper, {k}": v for k, v in PAPER_TABLE1.items()})
+    parts = [
+        "<h2>Table 1: accuracy of the learned pose DS (eq. 19-20)</h2>",
+        f"<p>Model: {_esc(model_label)}. Demonstrations: {_esc(source)} — generated, not "
+        "recorded (no real 6-D fixed-target handover set is available). Each rollout starts "
+        "at the demonstration's initial pose, runs toward its fixed target for up to twice "
+        "its duration and stops once as close to the target as the human ended; both are "
+        "DTW-aligned with the local distance d_n + d_o (eq. 17-18).</p>",
+        _table(rows, cols, first="set"),
+        "<p class=note>M2 uses d_c = 1 − cos exactly as written, so it can reach 2 for "
+        "opposite velocities (the paper states [0, 1]); zero velocities (≤ 1 mm/s, "
+        "1 mrad/s) count as rest: d_c(0,0) = 0, d_c(0,u) = 1.</p>",
+        _img(figs["table1"], "M1-M3 on the training and test sets"),
+        _img(figs["paths_train"], "Fig. 4a analogue: training-set paths"),
+        _img(figs["paths_test"], "Fig. 4b analogue: test-set paths (x̂ > 0 via mirroring)"),
+    ]
+    if s.get("figure5"):
+        parts += [
+            "<h2>Figure 5: the untrained half-space, mirroring off vs on</h2>",
+            f"<p>The {s['figure5']['mirroring_on']['n_trajectories']} test demonstrations "
+            "that start at x̂ > 0 of the target frame, rolled out without and with Algorithm "
+            "1's mirroring.</p>",
+            _table(s["figure5"], cols, first="rollout"),
+            _img(figs["figure5"], "Fig. 5 analogue"),
+        ]
+    cmds.append("handover-drake evaluate" + ("" if model_label.startswith("shipped")
+                                             else f" --model {model_label}")
+                + f" --seed {seed} --out out/evaluate")
+    return "\n".join(parts), s
+
+
+def _section_mirroring(seed: int, cmds: list) -> tuple[str, dict]:
+    from handover_drake.evaluation.experiments import run_mirroring_validation
+    from handover_drake.evaluation.mirroring import synthetic_mirroring_demonstrations
+
+    out, parts = {}, [
+        "<h2>Section 3.2: the mirroring hypothesis test</h2>",
+        "<p>SYNTHETIC repeated demonstrations (10 from a pose P, 10 from its mirror P_m, with "
+        "start errors of about 2 cm, timing variability and 2 mm noise): one set obeys "
+        "mirroring by construction, the other starts from P_m but bows and turns the wrist "
+        "the same way as from P. The paper's own recordings are not available. Region = "
+        "mean ± std of the 45 within-P distance trajectories (positions: Euclidean, m; "
+        "orientations: 1 − |Q₁ᵀQ₂|); red: the 100 distance trajectories {T_i, T̂_mj}.</p>",
+    ]
+    figs = []
+    for mode in ("obey", "violate"):
+        A, B = synthetic_mirroring_demonstrations(10, obey=mode == "obey", seed=seed)
+        s = run_mirroring_validation(A, B, source=f"SYNTHETIC, {mode}s mirroring")
+        figs.append(s.pop("_figures")["admissible_region"])
+        s.pop("_result")
+        out[mode] = s
+        cmds.append(f"handover-drake validate-mirroring --synthetic {mode} --seed {seed} "
+                    f"--out out/mirroring-{mode}")
+    cols = ["inside_fraction", "within_inside_fraction", "relative_inside_fraction",
+            "below_upper_fraction", "inside_fraction_position", "inside_fraction_orientation"]
+    parts.append(_table(out, cols, first="data"))
+    parts.append("<p class=note>Because the region is mean ± one std, even the within-P "
+                 "distance trajectories are only partly inside it (within_inside_fraction); "
+                 "the ratio to it is about 1 when mirroring holds.</p>")
+    parts += [_img(f, f"admissible region, data that {m}s mirroring")
+              for f, m in zip(figs, ("obey", "violate"), strict=True)]
+    return "\n".join(parts), out
+
+
+def _section_moving(kth_path, seed: int, max_test, cmds: list) -> tuple[str, dict]:
+    from handover_drake.evaluation.experiments import run_moving_target
+
+    s = run_moving_target(kth_path, seed=seed, max_test=max_test)
+    figs = s.pop("_figures")
+    info = s["info"]
+    cols = ["M1", "M2", "M3", "mean_aligned_position_gap_m", "mean_final_position_error_m",
+            "n_trajectories"]
+    parts = [
+        "<h2>Moving targets on real people (STL KTH handovers)</h2>",
+        f"<p>{info['n_handovers']} recorded human-human handovers (Khanna et al., RO-MAN 2023; "
+        "preprocessing by Fredberg 2023; MIT licence), right-hand positions at 24 Hz, both "
+        f"hands moving. Split by participant pair: {', '.join(info['train_pairs'])} train "
+        f"({info['n_train']} handovers, {info['n_training_pairs']} pairs (ξ, v)), the other "
+        f"pairs test ({info['n_test']} handovers). The giver's target is the taker's hand "
+        f"plus the constant offset {np.round(info['target_offset_m'], 3).tolist()} m (mean "
+        "final giver − taker position of the training handovers). Each model is rolled out "
+        "from the recorded giver start toward the recorded taker hand (interpolated in "
+        "time) for the recorded duration, and compared with the recorded giver path by the "
+        f"position-only M1-M3 (K = {info['n_components']} Gaussians for both GMR models).</p>",
+        _table(s["methods"], cols, first="method"),
+        "<p class=note>Stability margins (max eig of (A+Aᵀ)/2; &lt; 0 certifies global "
+        "stability): " + ", ".join(f"{_esc(k)}: {v:.3g}" for k, v in
+                                   info["stability_margin"].items()) + ".</p>",
+        _img(figs["moving_target_metrics"], "moving-target comparison"),
+        _img(figs["moving_target_paths"], "example test handovers (world frame)"),
+    ]
+    cmds.append(f"handover-drake evaluate --experiment moving-target --data {kth_path} "
+                f"--seed {seed}" + (f" --max-test {max_test}" if max_test else "")
+                + " --out out/moving-target")
+    return "\n".join(parts), s
+
+
+def _section_simulation(model, max_cases: int, cmds: list) -> tuple[str, dict]:
+    from handover_drake.evaluation.figures import plot_simulation_cases
+    from handover_drake.scenario import load_scenario, preset_names
+    from handover_drake.scenario.simulate import simulate
+
+    names = list(preset_names())[:max_cases]
+    if not names:
+        raise HandoverError("the simulation layer has no scenario presets yet")
+    results, rows = [], {}
+    for name in names:
+        r = simulate(load_scenario(name), model=model)
+        results.append(r)
+        summ = r.summary()
+        rows[name] = {"target case": summ.get("target_case"), "receiver": summ.get("receiver"),
+                      "success": summ.get("success"),
+                      "release [s]": summ["events"].get("release"),
+                      "simulated [s]": r.timing.get("simulated_s"),
+                      "wall [s]": r.timing.get("wall_s")}
+        cmds.append(f"handover-drake simulate --scenario {name}")
+    cols = ["target case", "receiver", "success", "release [s]", "simulated [s]", "wall [s]"]
+    parts = ["<h2>Simulated handovers (Table 2 cases and variations)</h2>",
+             _table(rows, cols, first="scenario"),
+             _img(plot_simulation_cases(results),
+                  "paths, giver speed and wrist loads of each case, side by side")]
+    svg = _diagram_svg(load_scenario(names[0]), model)
+    parts.append(f"<h3>Diagram of '{_esc(names[0])}'</h3>")
+    parts.append(f"<div class=svg>{svg}</div>" if svg.startswith("<")
+                 else f"<p class=skip>Diagram SVG skipped: {_esc(svg)}</p>")
+    return "\n".join(parts), {"cases": rows}
+
+
+def _diagram_svg(scenario, model) -> str:
+    """Inline SVG of the handover diagram, or the reason it could not be made."""
+    try:
+        import pydot
+
+        from handover_drake.scenario.builder import build_handover
+
+        hd = build_handover(scenario, model)
+        graphs = pydot.graph_from_dot_data(hd.diagram.GetGraphvizString(max_depth=1))
+        svg = graphs[0].create_svg().decode("utf-8")
+        return svg[svg.index("<svg"):]
+    except Exception as exc:  # the SVG is optional: Graphviz 'dot' may be missing
+        return f"{type(exc).__name__}: {exc}"
+
+
+# ---------------------------------------------------------------------------
+# The page
+# ---------------------------------------------------------------------------
+
+
+def build_report(out, *, model_path=None, kth_path=None, seed: int = 0, max_test=None,
+                 simulation: bool = True, max_simulation_cases: int = 6,
+                 argv=None) -> dict:
+    """Run every evaluation and write ``out/index.html`` and ``out/summary.json``.
+
+    ``model_path`` defaults to the shipped model; ``kth_path`` to the STL KTH folder if
+    :func:`find_kth_data` finds it (the section is skipped otherwise, saying so);
+    ``simulation=False`` skips the simulated cases. Returns the summary (with the
+    status of each section and the path of the page).
+    """
+    from handover_drake.ds import load_model
+    from handover_drake.resources import default_model_path
+
+    t0 = time.perf_counter()
+    out = Path(out)
+    path = Path(model_path) if model_path else default_model_path()
+    if not path.is_file():
+        raise HandoverError(f"model file {path} not found; pass --model PATH or train one with "
+                            "`handover-drake train --preset default`")
+    model = load_model(path)
+    label = str(path) if model_path else f"shipped default model ({path.name})"
+    cmds: list[str] = []
+    sections: dict[str, str] = {}
+    body: list[str] = []
+    summary: dict = {"model": str(path), "seed": seed}
+
+    def run(name, fn, *a):
+        ts = time.perf_counter()
+        try:
+            h, s = fn(*a)
+            body.append(h)
+            summary[name] = s
+            sections[name] = f"ok ({time.perf_counter() - ts:.1f} s)"
+        except Exception as exc:
+            if not isinstance(exc, HandoverError | ImportError | ModuleNotFoundError):
+                detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
+            else:
+                detail = f"{type(exc).__name__}: {exc}"
+            body.append(f"<h2>{_esc(name)}</h2><p class=skip>Skipped: {_esc(detail)}</p>")
+            sections[name] = f"skipped: {detail}"
+
+    run("table1", _section_table1, model, label, seed, cmds)
+    run("mirroring", _section_mirroring, seed, cmds)
+    kth = Path(kth_path) if kth_path else find_kth_data()
+    if kth is None or not kth.exists():
+        why = (f"{kth_path} does not exist" if kth_path else
+               "the STL KTH handovers folder was not found (pass --kth PATH or set "
+               "HANDOVER_SHARED_DATA)")
+        body.append(f"<h2>Moving targets on real people</h2><p class=skip>Skipped: {_esc(why)}"
+                    "</p>")
+        sections["moving_target"] = f"skipped: {why}"
+    else:
+        run("moving_target", _section_moving, kth, seed, max_test, cmds)
+    if simulation:
+        try:
+            import handover_drake.scenario
+            import handover_drake.scenario.simulate  # noqa: F401
+        except Exception as exc:
+            why = f"the simulation layer does not import ({type(exc).__name__}: {exc})"
+            body.append(f"<h2>Simulated handovers</h2><p class=skip>Skipped: {_esc(why)}</p>")
+            sections["simulation"] = f"skipped: {why}"
+        else:
+            run("simulation", _section_simulation, model, max_simulation_cases, cmds)
+    else:
+        body.append("<h2>Simulated handovers</h2><p class=skip>Skipped: --no-simulation was "
+                    "given.</p>")
+        sections["simulation"] = "skipped: --no-simulation"
+
+    vers = versions()
+    made = " ".join(argv) if argv else "build_report(...)"
+    elapsed = time.perf_counter() - t0
+    foot = [
+        "<h2>How this page was made</h2>",
+        f"<p>Generated {time.strftime('%Y-%m-%d %H:%M:%S UTC', time.gmtime())} in "
+        f"{elapsed:.0f} s by:</p>", _cmd(made),
+        "<p>Each section alone:</p>", _cmd("\n".join(cmds)),
+        _table({k: {"version": v} for k, v in vers.items()}, ["version"], first="package"),
+    ]
+    page = (
+        "<!DOCTYPE html><html lang=en><head><meta charset=utf-8>"
+        "<title>handover_drake evaluation report</title>"
+        f"<style>{_CSS}</style></head><body>"
+        "<h1>handover_drake: evaluation report</h1>"
+        "<p>Measurements after sections 3.2 and 4.2-4.3 of the paper, plus a moving-target "
+        "test on recorded human handovers. Sections: "
+        + ", ".join(f"{_esc(k)} — {_esc(v)}" for k, v in sections.items()) + ".</p>"
+        + "\n".join(body) + "\n".join(foot) + "</body></html>"
+    )
+    html_path = out / "index.html"
+    write_text(html_path, page)
+    summary.update(sections=sections, versions=vers, commands=cmds, command=made,
+                   elapsed_s=round(elapsed, 1), html=str(html_path))
+    write_json(out / "summary.json", summary)
+    return summary

@@ -1,0 +1,390 @@
+"""The full handover diagram of a scenario (sections 5-7 wired around the station's plant).
+
+Giver (the robot)::
+
+    giver_hand_pose ─┐
+    receiver_hand_pose (or the exchange site) ─> giver_ds ─> giver_velocity_filter
+        ─> giver_diff_ik ─> plant (giver arm desired state)
+    plant reaction forces ─> giver_wrist_load ─> release_logic ─> giver_gripper_command
+    release_logic.motion_scale ─> giver_ds.speed_scale; release_logic.retract ─> giver_diff_ik
+
+Receiver, ``arm_ds`` / ``fixed_site``: a second arm driven by the same DS toward the giver's
+hand (or the exchange site) through ``receiver_grasp_logic`` (closes at the target, then
+pulls up) and its own filter and IK. ``replay`` / ``scripted``: a floating hand whose mount
+follows a recorded human hand (``receiver_replayed_hand``) or a hand that jumps three times
+(``receiver_scripted_hand``), plus the grasp logic's pull.
+
+Every system is named; :func:`build_handover` returns the diagram and the handles that
+:func:`~handover_drake.scenario.simulate.simulate` logs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import LogVectorOutput
+
+from handover_drake.errors import ModelError, ScenarioError
+from handover_drake.scenario import station as st
+from handover_drake.systems import (
+    AddDSVelocitySource,
+    AddFingerSensor,
+    AddFramePoseSource,
+    AddGripperCommand,
+    AddHandTarget,
+    AddReceiverGraspLogic,
+    AddReleaseLogic,
+    AddVelocityFilter,
+    AddWristLoadEstimator,
+    FixedSiteTarget,
+    ReplayedHandTarget,
+    ScriptedTarget,
+)
+from handover_drake.systems.ik import AddDifferentialIK
+from handover_drake.systems.poses import pose_vector
+
+#: Sample period of the logs, s.
+LOG_PERIOD = 0.01
+#: Frame of the shipped KTH sample at which the taker's grip force passes 1 N (the
+#: recorded grasp); the replay runs up to it and then holds, waiting for the robot.
+KTH_GRASP_FRAME = 374
+
+
+def grasp_offset(separation: float) -> RigidTransform:
+    """X_TD: the DS target D in the other hand's grasp frame T (section 3).
+
+    The other hand's frame rotated 180° about its y axis (the hands face each other) and
+    shifted by ``separation`` along its x (toward the object's free part: the giver grips
+    the lower part, the receiver the upper one; the giver's x points up, the receiver's
+    down, so the same offset serves both hands).
+    """
+    return RigidTransform(RotationMatrix.MakeYRotation(np.pi), [separation, 0.0, 0.0])
+
+
+class ApproachGate(LeafSystem):
+    """The giver's approach speed factor: the release logic's ``motion_scale`` times the
+    receiver's: once the receiver has reached the giver's hand and closes its fingers (seen
+    by the giver, the paper's visual cue), the giver halts and lets the receiver lead the
+    load transfer (section 5).
+
+    Input ports:
+        motion_scale (1): from the release logic, unitless.
+        receiver_motion_scale (1): the receiver's grasp logic's ``motion_scale`` (1 while
+            it approaches, 0 once it closes).
+
+    Output ports:
+        speed_scale (1): the product, clipped to [0, 1].
+    """
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorInputPort("motion_scale", 1)
+        self.DeclareVectorInputPort("receiver_motion_scale", 1)
+        self.DeclareVectorOutputPort("speed_scale", 1, self._calc)
+
+    def _calc(self, context, output):
+        m = self.get_input_port(0).Eval(context)[0]
+        r = self.get_input_port(1).Eval(context)[0]
+        output.SetAtIndex(0, min(max(m * r, 0.0), 1.0))
+
+
+@dataclasses.dataclass
+class HandoverDiagram:
+    """The built diagram and the systems whose outputs and states make up the result."""
+
+    diagram: object
+    station: st.Station
+    scenario: object
+    giver_q0: np.ndarray
+    receiver_q0: np.ndarray
+    systems: dict
+    loggers: dict
+    initial_targets: dict
+
+
+def load_pose_ds(model, scenario, speed_scale: float):
+    """A PoseDS of a model path or object (default: the shipped default model)."""
+    from handover_drake.ds import GMRDynamicalSystem, PoseDS, load_model
+    from handover_drake.resources import default_model_path
+
+    if model is None:
+        path = default_model_path()
+        if not Path(path).is_file():
+            raise ModelError(
+                f"the shipped default model {path} is missing; train one with "
+                "`handover-drake train --preset default` or pass --model PATH"
+            )
+        model = load_model(path)
+    elif not isinstance(model, GMRDynamicalSystem):
+        model = load_model(model)
+    return PoseDS(model, mirroring=scenario.mirroring, speed_scale=speed_scale)
+
+
+def replay_poses(path: str | Path | None, X_W_exchange: RigidTransform, giver_direction):
+    """The recorded taker's right hand placed in the world: ``(t, p (N, 3), Q (N, 4))``.
+
+    The recording is cut at its grasp frame (:data:`KTH_GRASP_FRAME`) and placed by a yaw
+    rotation (its giver-to-taker direction along ``giver_direction``'s horizontal part) and
+    a translation (its grasp position at ``X_W_exchange``). The hand's orientation is the
+    exchange orientation of ``X_W_exchange`` composed with the recorded rotation relative
+    to the grasp frame, so the person's wrist turns are replayed on a robot-hand convention.
+    """
+    from handover_drake import geometry as geo
+    from handover_drake.resources import resource_path
+
+    path = resource_path("kth_sample_hands.npz") if not path else Path(path)
+    if not Path(path).is_file():
+        raise ScenarioError(
+            f"the recorded receiver {path} is missing; give receiver.replay_file "
+            "(an npz with t, taker_p, taker_Q, giver_p)"
+        )
+    with np.load(path) as data:
+        try:
+            t, p, Q, pg = (np.array(data[k], float) for k in ("t", "taker_p", "taker_Q", "giver_p"))
+        except KeyError as exc:
+            raise ScenarioError(f"{path} lacks the array {exc}; it has {data.files}") from None
+    k = min(KTH_GRASP_FRAME, t.size - 1)
+    t, p, Q, pg = t[: k + 1], p[: k + 1], Q[: k + 1], pg[: k + 1]
+    Q = geo.make_sign_continuous(geo.as_unit_quaternions(Q, "taker_Q", tol=1e-3, normalize=True))
+    d_rec = p[0] - pg[0]
+    d_world = np.asarray(giver_direction, float)
+    yaw = np.arctan2(d_world[1], d_world[0]) - np.arctan2(d_rec[1], d_rec[0])
+    R_yaw = RotationMatrix.MakeZRotation(yaw).matrix()
+    p_w = (p - p[-1]) @ R_yaw.T + X_W_exchange.translation()
+    R_rec = geo.quaternion_to_rotation_matrix(Q)
+    R_rel = np.einsum("ji,njk->nik", R_rec[-1], R_rec)  # R_rec(t_ex)ᵀ R_rec(t)
+    R_w = np.einsum("ij,njk->nik", X_W_exchange.rotation().matrix(), R_rel)
+    return t - t[0], p_w, geo.rotation_matrix_to_quaternion(R_w)
+
+
+def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
+    """Build the diagram of ``scenario`` with the pose DS ``model`` (path, model or None)."""
+    s = scenario
+    dt, ts = s.control_period, s.sensing_period
+    builder = DiagramBuilder()
+    station = st.add_station(builder, s)
+    plant = station.plant
+    giver_pose_ds = load_pose_ds(model, s, s.giver.speed_scale)
+    receiver_pose_ds = load_pose_ds(giver_pose_ds.model, s, s.receiver.speed_scale)
+    offset = grasp_offset(s.grasp_separation)
+    X_W_site = st.pose_from_config(s.exchange_site.xyz, s.exchange_site.rpy_deg)
+    systems: dict = {}
+
+    # Hands and the object as poses.
+    giver_hand = AddFramePoseSource(builder, plant, station.giver_grasp, "giver_hand_pose")
+    receiver_hand = AddFramePoseSource(
+        builder, plant, station.receiver_grasp, "receiver_hand_pose"
+    )
+    object_pose = AddFramePoseSource(
+        builder, plant, station.object_body.body_frame(), "object_pose"
+    )
+
+    # Giver: DS -> filter -> differential IK -> arm.
+    giver_q0 = np.radians(s.giver.q0_deg)
+    control_plant, control_grasp = st.add_control_arm(station.X_W_giver_base)
+    # Moving and mixed cases: the DS target is the receiver's hand composed with the grasp
+    # offset; fixed case: the exchange site itself (the giver's grasp pose there).
+    giver_ds = AddDSVelocitySource(
+        builder, giver_pose_ds, None if s.target_case == "fixed" else offset, name="giver_ds"
+    )
+    builder.Connect(giver_hand.get_output_port(), giver_ds.GetInputPort("hand_pose"))
+    if s.target_case == "fixed":
+        site = AddHandTarget(builder, FixedSiteTarget(X_W_site), "giver_exchange_site")
+        builder.Connect(site.GetOutputPort("pose"), giver_ds.GetInputPort("target_pose"))
+    giver_filter = AddVelocityFilter(
+        builder, dt, s.velocity_filter_time_constant, "giver_velocity_filter"
+    )
+    builder.Connect(giver_ds.GetOutputPort("twist"), giver_filter.GetInputPort("twist_desired"))
+    giver_ik = AddDifferentialIK(
+        builder, control_plant, control_grasp, dt, giver_q0, name="giver_diff_ik"
+    )
+    builder.Connect(giver_filter.GetOutputPort("twist_command"), giver_ik.GetInputPort("twist_command"))
+    builder.Connect(
+        giver_ik.GetOutputPort("state_desired"), plant.get_desired_state_input_port(station.giver_arm)
+    )
+    giver_load = AddWristLoadEstimator(
+        builder, plant, station.giver_weld, station.gripper_mass, s.release.load_time_constant,
+        ts, plant.GetBodyByName("palm", station.giver_gripper), name="giver_wrist_load",
+    )
+    receiver_load = AddWristLoadEstimator(
+        builder, plant, station.receiver_weld, station.gripper_mass,
+        s.release.load_time_constant, LOG_PERIOD,
+        plant.GetBodyByName("palm", station.receiver_gripper),
+        name="receiver_wrist_load",
+    )
+    release = AddReleaseLogic(
+        builder, giver_load, ts, name="release_logic",
+        release_threshold=s.release.zero_crossing_threshold,
+        debounce_time=s.release.debounce_time,
+        transfer_timeout=s.release.timeout,
+        deceleration_time=s.release.stop_time,
+    )
+    gate = builder.AddSystem(ApproachGate())
+    gate.set_name("giver_approach_gate")
+    builder.Connect(release.GetOutputPort("motion_scale"), gate.GetInputPort("motion_scale"))
+    builder.Connect(gate.GetOutputPort("speed_scale"), giver_ds.GetInputPort("speed_scale"))
+    builder.Connect(release.GetOutputPort("retract"), giver_ik.GetInputPort("retract"))
+    giver_gripper = AddGripperCommand(
+        builder, plant, station.giver_gripper,
+        station.finger_positions(False), station.finger_positions(True),
+        name="giver_gripper_command", closing_speed=0.2, time_step=dt, initially_closed=True,
+    )
+    builder.Connect(release.GetOutputPort("grip"), giver_gripper.GetInputPort("grip"))
+
+    # Receiver.
+    receiver_ds_source = AddDSVelocitySource(
+        builder, receiver_pose_ds, offset, name="receiver_ds"
+    )
+    builder.Connect(receiver_hand.get_output_port(), receiver_ds_source.GetInputPort("hand_pose"))
+    if s.receiver.behaviour == "fixed_site":
+        rsite = AddHandTarget(
+            builder, FixedSiteTarget(X_W_site), "receiver_exchange_site"
+        )
+        builder.Connect(rsite.GetOutputPort("pose"), receiver_ds_source.GetInputPort("target_pose"))
+    else:
+        builder.Connect(giver_hand.get_output_port(), receiver_ds_source.GetInputPort("target_pose"))
+    grasp_logic = AddReceiverGraspLogic(
+        builder, name="receiver_grasp_logic", time_step=dt,
+        position_tolerance=s.receiver.reach_tolerance,
+        grasp_force_threshold=s.receiver.grip_force_threshold,
+        pull_speed=max(s.receiver.pull_speed, 1e-6),
+        pull_distance=max(s.receiver.pull_distance, 1e-6),
+        pulls=s.receiver.pulls and s.receiver.pull_distance > 0 and s.receiver.pull_speed > 0,
+    )
+    builder.Connect(receiver_hand.get_output_port(), grasp_logic.GetInputPort("hand_pose"))
+    fingers = AddFingerSensor(builder, plant, station.receiver_gripper, "receiver_finger_sensor")
+    builder.Connect(fingers.GetOutputPort("finger_force"), grasp_logic.GetInputPort("finger_force"))
+    builder.Connect(fingers.GetOutputPort("finger_width"), grasp_logic.GetInputPort("finger_width"))
+    receiver_gripper = AddGripperCommand(
+        builder, plant, station.receiver_gripper,
+        station.finger_positions(False), station.finger_positions(True),
+        name="receiver_gripper_command", closing_speed=0.1, time_step=dt,
+    )
+    builder.Connect(grasp_logic.GetOutputPort("grip"), receiver_gripper.GetInputPort("grip"))
+    builder.Connect(grasp_logic.GetOutputPort("joint_grasp"), release.GetInputPort("joint_grasp"))
+    builder.Connect(
+        grasp_logic.GetOutputPort("motion_scale"), gate.GetInputPort("receiver_motion_scale")
+    )
+
+    if station.receiver_is_arm:
+        receiver_q0 = np.radians(s.receiver.q0_deg)
+        builder.Connect(
+            receiver_ds_source.GetOutputPort("target"), grasp_logic.GetInputPort("target_pose")
+        )
+        builder.Connect(
+            receiver_ds_source.GetOutputPort("twist"), grasp_logic.GetInputPort("twist_approach")
+        )
+        receiver_filter = AddVelocityFilter(
+            builder, dt, s.velocity_filter_time_constant, "receiver_velocity_filter"
+        )
+        builder.Connect(
+            grasp_logic.GetOutputPort("twist"), receiver_filter.GetInputPort("twist_desired")
+        )
+        rplant, rgrasp = st.add_control_arm(station.X_W_receiver_base)
+        receiver_ik = AddDifferentialIK(
+            builder, rplant, rgrasp, dt, receiver_q0, name="receiver_diff_ik"
+        )
+        builder.Connect(
+            receiver_filter.GetOutputPort("twist_command"),
+            receiver_ik.GetInputPort("twist_command"),
+        )
+        builder.Connect(
+            receiver_ik.GetOutputPort("state_desired"),
+            plant.get_desired_state_input_port(station.receiver_arm),
+        )
+        systems.update(receiver_filter=receiver_filter, receiver_ik=receiver_ik)
+        receiver_twist_port = receiver_filter.GetOutputPort("twist_command")
+    else:
+        # A floating human hand: the giver's hand (with the offset) is what it waits for.
+        builder.Connect(
+            receiver_ds_source.GetOutputPort("target"), grasp_logic.GetInputPort("target_pose")
+        )
+        X_W_exchange = X_W_site @ offset
+        if s.receiver.behaviour == "replay":
+            t, p, Q = replay_poses(
+                s.receiver.replay_file, X_W_exchange,
+                station.X_W_receiver_base.translation() - station.X_W_giver_base.translation(),
+            )
+            hand = ReplayedHandTarget(t, p, Q, time_scale=s.receiver.replay_speed,
+                                      smoothing_window=9)
+            source = AddHandTarget(builder, hand, "receiver_replayed_hand")
+        else:
+            changes = [
+                (float(ti), st.pose_from_config(pc.xyz, pc.rpy_deg))
+                for ti, pc in zip(s.receiver.scripted_times, s.receiver.scripted_poses,
+                                  strict=True)
+            ]
+            source = AddHandTarget(builder, ScriptedTarget(changes, 0.4), "receiver_scripted_hand")
+        builder.Connect(grasp_logic.GetOutputPort("pull_offset"), source.GetInputPort("displacement"))
+        mount = builder.AddSystem(st.HandMountReference())
+        mount.set_name("receiver_hand_mount_reference")
+        builder.Connect(source.GetOutputPort("pose"), mount.GetInputPort("pose"))
+        builder.Connect(source.GetOutputPort("twist"), mount.GetInputPort("twist"))
+        builder.Connect(
+            mount.GetOutputPort("state_desired"),
+            plant.get_desired_state_input_port(station.receiver_arm),
+        )
+        systems.update(receiver_hand_source=source, receiver_mount=mount)
+        receiver_q0 = st.mount_coordinates(_first_pose(source))
+        receiver_twist_port = source.GetOutputPort("twist")
+
+    if s.target_case != "fixed":
+        builder.Connect(receiver_hand.get_output_port(), giver_ds.GetInputPort("target_pose"))
+
+    if meshcat is not None:
+        from pydrake.visualization import AddDefaultVisualization
+
+        AddDefaultVisualization(builder, meshcat=meshcat)
+
+    loggers = {
+        "giver_pose": LogVectorOutput(giver_hand.get_output_port(), builder, LOG_PERIOD),
+        "receiver_pose": LogVectorOutput(receiver_hand.get_output_port(), builder, LOG_PERIOD),
+        "object_pose": LogVectorOutput(object_pose.get_output_port(), builder, LOG_PERIOD),
+        "giver_twist_command": LogVectorOutput(
+            giver_filter.GetOutputPort("twist_command"), builder, LOG_PERIOD
+        ),
+        "receiver_twist_command": LogVectorOutput(receiver_twist_port, builder, LOG_PERIOD),
+        "giver_load": LogVectorOutput(giver_load.GetOutputPort("load"), builder, LOG_PERIOD),
+        "receiver_load": LogVectorOutput(
+            receiver_load.GetOutputPort("load"), builder, LOG_PERIOD
+        ),
+        "giver_fingers": LogVectorOutput(
+            plant.get_state_output_port(station.giver_gripper), builder, LOG_PERIOD
+        ),
+        "receiver_fingers": LogVectorOutput(
+            plant.get_state_output_port(station.receiver_gripper), builder, LOG_PERIOD
+        ),
+        "release_phase": LogVectorOutput(release.GetOutputPort("phase"), builder, LOG_PERIOD),
+        "receiver_phase": LogVectorOutput(
+            grasp_logic.GetOutputPort("phase"), builder, LOG_PERIOD
+        ),
+    }
+    for name, logger in loggers.items():
+        logger.set_name(f"log_{name}")
+    systems.update(
+        giver_hand=giver_hand, receiver_hand=receiver_hand, object_pose=object_pose,
+        giver_ds=giver_ds, giver_filter=giver_filter, giver_ik=giver_ik,
+        giver_load=giver_load, receiver_load=receiver_load, release=release,
+        giver_gripper=giver_gripper, receiver_ds=receiver_ds_source, grasp_logic=grasp_logic,
+        receiver_fingers=fingers, receiver_gripper=receiver_gripper,
+    )
+    diagram = builder.Build()
+    diagram.set_name(f"handover_{s.name}")
+    return HandoverDiagram(
+        diagram=diagram, station=station, scenario=s, giver_q0=giver_q0,
+        receiver_q0=np.asarray(receiver_q0, float), systems=systems, loggers=loggers,
+        initial_targets={},
+    )
+
+
+def _first_pose(source) -> RigidTransform:
+    from handover_drake.systems.poses import pose_from_vector
+
+    return pose_from_vector(source.pose_at(0.0))
+
+
+__all__ = ["HandoverDiagram", "build_handover", "grasp_offset", "pose_vector", "replay_poses"]

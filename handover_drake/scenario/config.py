@@ -1,0 +1,307 @@
+"""Scenario settings: dataclasses read from YAML with ``pydrake.common.yaml.yaml_load_typed``.
+
+A scenario says who targets what (the paper's Table 2 cases), how the receiver behaves,
+which object is handed over, the speed scales, the initial arm configurations, the plant's
+time step and contact model, the release thresholds and how long to simulate. Presets ship
+in ``handover_drake/scenario/presets/*.yaml``; :func:`load_scenario` takes a preset name or a
+file. Unknown keys and wrong types raise :class:`~handover_drake.errors.ScenarioError`.
+
+Poses in the files are positions in metres and roll-pitch-yaw angles in degrees (Drake's
+convention, ``R = Rz(yaw) Ry(pitch) Rx(roll)``), in the world frame (z up).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from importlib.resources import files
+from pathlib import Path
+
+from handover_drake.errors import ScenarioError
+
+TARGET_CASES = ("moving", "mixed", "fixed")
+RECEIVER_BEHAVIOURS = ("arm_ds", "fixed_site", "replay", "scripted")
+CONTACT_MODELS = ("point", "hydroelastic_with_fallback", "hydroelastic")
+CONTACT_APPROXIMATIONS = ("sap", "tamsi", "similar", "lagged")
+
+
+@dataclasses.dataclass
+class PoseConfig:
+    """A pose: ``xyz`` in metres, ``rpy_deg`` roll-pitch-yaw in degrees (world frame)."""
+
+    xyz: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    rpy_deg: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+
+
+@dataclasses.dataclass
+class GiverConfig:
+    """The robot giver: an LWR4+ at ``base_xyz``/``base_rpy_deg`` starting at ``q0_deg``."""
+
+    base_xyz: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.6])
+    base_rpy_deg: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
+    #: Holds the object upright low in front, hand at (0.55, 0.05, 0.66) m turned 15°
+    #: about the vertical.
+    q0_deg: list[float] = dataclasses.field(
+        default_factory=lambda: [43.77, 76.01, -27.41, -111.99, -133.06, 73.75, 22.14]
+    )
+    #: Scales the DS output (figures 12-14 use 1.2).
+    speed_scale: float = 1.0
+    #: How far below the object's centre the giver grips it, m (the receiver takes the
+    #: free upper part).
+    grip_below_centre: float = 0.05
+
+
+@dataclasses.dataclass
+class ReceiverConfig:
+    """The receiver: an arm driven by the DS (``arm_ds``), an arm that goes to the exchange
+    site regardless of the giver (``fixed_site``), a floating hand replaying a recorded
+    human receiver (``replay``), or an arm whose target jumps three times (``scripted``).
+    """
+
+    behaviour: str = "arm_ds"
+    base_xyz: list[float] = dataclasses.field(default_factory=lambda: [1.5, 0.0, 0.6])
+    base_rpy_deg: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 180.0])
+    #: Hand raised at (0.93, -0.05, 1.15) m, turned 15° and rolled 17° away from facing
+    #: the giver.
+    q0_deg: list[float] = dataclasses.field(
+        default_factory=lambda: [10.35, 3.95, 5.59, -110.15, 55.50, -38.58, -31.93]
+    )
+    speed_scale: float = 1.0
+    #: Fingers close once the giver's hand is this close to the receiver's target (m).
+    reach_tolerance: float = 0.02
+    #: Contact force on the pads that ends the closing (N).
+    grip_force_threshold: float = 5.0
+    #: Upward pull after the grasp (m and m/s); ``pulls: false`` never pulls.
+    pulls: bool = True
+    pull_distance: float = 0.08
+    pull_speed: float = 0.15
+    #: ``replay``: recording (npz with t, taker_p, taker_Q, ...); empty = the shipped sample.
+    replay_file: str = ""
+    #: ``replay``: playback speed factor and where the recording's exchange lands in W.
+    replay_speed: float = 1.0
+    #: ``scripted``: the receiver's successive target poses and the times they take effect.
+    scripted_poses: list[PoseConfig] = dataclasses.field(default_factory=list)
+    scripted_times: list[float] = dataclasses.field(default_factory=list)
+
+
+@dataclasses.dataclass
+class ReleaseConfig:
+    """Section 5's haptic release (the giver) and the joint-grasp check."""
+
+    #: Release when the giver's load estimate falls below ``-zero_crossing_threshold`` (N).
+    zero_crossing_threshold: float = 0.3
+    #: ...for this long without interruption (s).
+    debounce_time: float = 0.01
+    #: Joint grasp = the receiver's fingers closed within this distance of the object (m).
+    joint_grasp_distance: float = 0.03
+    #: Time constant of the load estimate's low-pass filter (s).
+    load_time_constant: float = 0.01
+    #: Give up (keep the object) this long after the joint grasp without a release (s).
+    timeout: float = 3.0
+    #: Deceleration time after release (s).
+    stop_time: float = 0.3
+
+
+@dataclasses.dataclass
+class Scenario:
+    """One handover: everything :func:`handover_drake.scenario.simulate` needs."""
+
+    name: str = "custom"
+    description: str = ""
+    #: Table 2: ``moving`` (both target the other's hand), ``mixed`` (giver -> receiver's
+    #: hand, receiver -> exchange site), ``fixed`` (both -> exchange site).
+    target_case: str = "moving"
+    object: str = "cylinder_300g"
+    giver: GiverConfig = dataclasses.field(default_factory=GiverConfig)
+    receiver: ReceiverConfig = dataclasses.field(default_factory=ReceiverConfig)
+    #: The final exchange site of cases 2 and 3 (the giver's grasp pose there).
+    exchange_site: PoseConfig = dataclasses.field(
+        default_factory=lambda: PoseConfig([0.65, 0.0, 1.05], [0.0, -90.0, 0.0])
+    )
+    #: How far above the giver's grasp point the receiver grips the object (m).
+    grasp_separation: float = 0.10
+    mirroring: bool = True
+    #: Time constant of the twist filter (section 7), s.
+    velocity_filter_time_constant: float = 0.1
+    #: Plant time step (s), and the periods of the controllers (DS, twist filter,
+    #: differential IK, receiver logic, grippers) and of the wrist sensing (load estimate,
+    #: release logic), s.
+    time_step: float = 1e-3
+    control_period: float = 0.01
+    sensing_period: float = 0.002
+    contact_model: str = "point"
+    discrete_contact_approximation: str = "sap"
+    release: ReleaseConfig = dataclasses.field(default_factory=ReleaseConfig)
+    duration: float = 8.0
+
+
+def _check_vector(value, n, name):
+    if len(value) != n or not all(math.isfinite(v) for v in value):
+        raise ScenarioError(f"{name} must be a list of {n} finite numbers; got {value}")
+
+
+def validate(s: Scenario) -> Scenario:
+    """Raise :class:`ScenarioError` if ``s`` is inconsistent or physically impossible."""
+    from handover_drake.scenario.station import OBJECTS
+
+    if s.target_case not in TARGET_CASES:
+        raise ScenarioError(f"target_case {s.target_case!r} unknown; use one of {TARGET_CASES}")
+    b = s.receiver.behaviour
+    if b not in RECEIVER_BEHAVIOURS:
+        raise ScenarioError(
+            f"receiver.behaviour {b!r} unknown; use one of {RECEIVER_BEHAVIOURS}"
+        )
+    if s.target_case == "moving" and b == "fixed_site":
+        raise ScenarioError(
+            "target_case 'moving' needs a receiver that targets the giver's hand "
+            "(arm_ds, replay or scripted); a fixed_site receiver is case 'mixed' or 'fixed'"
+        )
+    if s.target_case in ("mixed", "fixed") and b != "fixed_site":
+        raise ScenarioError(
+            f"target_case {s.target_case!r} has the receiver going to the exchange site; "
+            "set receiver.behaviour: fixed_site"
+        )
+    if s.object not in OBJECTS:
+        raise ScenarioError(f"object {s.object!r} unknown; use one of {sorted(OBJECTS)}")
+    if s.contact_model not in CONTACT_MODELS:
+        raise ScenarioError(f"contact_model {s.contact_model!r} unknown; use one of {CONTACT_MODELS}")
+    if s.discrete_contact_approximation not in CONTACT_APPROXIMATIONS:
+        raise ScenarioError(
+            f"discrete_contact_approximation {s.discrete_contact_approximation!r} unknown; "
+            f"use one of {CONTACT_APPROXIMATIONS}"
+        )
+    for name, v, n in (
+        ("giver.base_xyz", s.giver.base_xyz, 3),
+        ("giver.base_rpy_deg", s.giver.base_rpy_deg, 3),
+        ("giver.q0_deg", s.giver.q0_deg, 7),
+        ("receiver.base_xyz", s.receiver.base_xyz, 3),
+        ("receiver.base_rpy_deg", s.receiver.base_rpy_deg, 3),
+        ("receiver.q0_deg", s.receiver.q0_deg, 7),
+        ("exchange_site.xyz", s.exchange_site.xyz, 3),
+        ("exchange_site.rpy_deg", s.exchange_site.rpy_deg, 3),
+    ):
+        _check_vector(v, n, name)
+    limits = (170, 120, 170, 120, 170, 120, 170)
+    for who, q in (("giver", s.giver.q0_deg), ("receiver", s.receiver.q0_deg)):
+        for i, (qi, lim) in enumerate(zip(q, limits, strict=True)):
+            if abs(qi) > lim:
+                raise ScenarioError(
+                    f"{who}.q0_deg[{i}] = {qi} is outside the LWR4+ joint limit ±{lim}°"
+                )
+    positive = {
+        "time_step": s.time_step,
+        "duration": s.duration,
+        "giver.speed_scale": s.giver.speed_scale,
+        "receiver.speed_scale": s.receiver.speed_scale,
+        "receiver.replay_speed": s.receiver.replay_speed,
+        "receiver.grip_force_threshold": s.receiver.grip_force_threshold,
+        "receiver.reach_tolerance": s.receiver.reach_tolerance,
+        "release.zero_crossing_threshold": s.release.zero_crossing_threshold,
+        "release.joint_grasp_distance": s.release.joint_grasp_distance,
+        "release.timeout": s.release.timeout,
+        "grasp_separation": s.grasp_separation,
+    }
+    for name, v in positive.items():
+        if not (math.isfinite(v) and v > 0):
+            raise ScenarioError(f"{name} must be a positive number; got {v}")
+    for name in ("control_period", "sensing_period"):
+        period = getattr(s, name)
+        if not (math.isfinite(period) and period >= s.time_step):
+            raise ScenarioError(
+                f"{name} {period} s must be at least the plant time_step {s.time_step} s"
+            )
+    if s.time_step > 5e-3:
+        raise ScenarioError(
+            f"time_step {s.time_step} s is too coarse for the grasp contact; use at most 5e-3"
+        )
+    nonneg = {
+        "velocity_filter_time_constant": s.velocity_filter_time_constant,
+        "release.debounce_time": s.release.debounce_time,
+        "release.load_time_constant": s.release.load_time_constant,
+        "release.stop_time": s.release.stop_time,
+        "receiver.pull_distance": s.receiver.pull_distance,
+        "receiver.pull_speed": s.receiver.pull_speed,
+    }
+    for name, v in nonneg.items():
+        if not (math.isfinite(v) and v >= 0):
+            raise ScenarioError(f"{name} must be zero or positive; got {v}")
+    if not 0.0 <= s.giver.grip_below_centre <= 0.07:
+        raise ScenarioError(
+            f"giver.grip_below_centre {s.giver.grip_below_centre} m must lie in [0, 0.07] "
+            "to grip the object"
+        )
+    if b == "scripted":
+        if len(s.receiver.scripted_poses) != len(s.receiver.scripted_times) or not (
+            s.receiver.scripted_poses
+        ):
+            raise ScenarioError(
+                "a scripted receiver needs as many receiver.scripted_poses as "
+                "receiver.scripted_times (at least one)"
+            )
+        if any(b2 <= a for a, b2 in zip(s.receiver.scripted_times, s.receiver.scripted_times[1:],
+                                         strict=False)):
+            raise ScenarioError("receiver.scripted_times must be strictly increasing")
+        for i, p in enumerate(s.receiver.scripted_poses):
+            _check_vector(p.xyz, 3, f"receiver.scripted_poses[{i}].xyz")
+            _check_vector(p.rpy_deg, 3, f"receiver.scripted_poses[{i}].rpy_deg")
+    if b == "replay" and s.receiver.replay_file and not Path(s.receiver.replay_file).is_file():
+        raise ScenarioError(f"receiver.replay_file {s.receiver.replay_file!r} does not exist")
+    return s
+
+
+def preset_names() -> list[str]:
+    """Names of the shipped presets (``handover_drake/scenario/presets/*.yaml``)."""
+    folder = files("handover_drake.scenario.presets")
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
+def preset_path(name: str) -> Path:
+    """Path of a shipped preset."""
+    path = Path(str(files("handover_drake.scenario.presets").joinpath(f"{name}.yaml")))
+    if not path.is_file():
+        raise ScenarioError(
+            f"no scenario preset named {name!r}; choose one of {preset_names()} or give a "
+            "YAML file path"
+        )
+    return path
+
+
+def load_scenario(name_or_file: str | Path = "moving") -> Scenario:
+    """The :class:`Scenario` of a preset name (``moving``) or a YAML file path."""
+    path = Path(name_or_file)
+    if not (path.suffix in (".yaml", ".yml") or path.is_file()):
+        path = preset_path(str(name_or_file))
+    if not path.is_file():
+        raise ScenarioError(f"scenario file {str(path)!r} does not exist")
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ScenarioError(f"cannot read scenario file {path}: {exc.strerror}") from None
+    scenario = scenario_from_yaml(text, source=str(path))
+    if scenario.name == "custom" and path.parent != preset_path("moving").parent:
+        scenario.name = path.stem
+    return scenario
+
+
+def scenario_from_yaml(text: str, source: str = "<string>") -> Scenario:
+    """Parse and validate a scenario from YAML text (unknown keys are errors)."""
+    from pydrake.common.yaml import yaml_load_typed
+
+    if not text.strip():
+        raise ScenarioError(f"scenario {source} is empty")
+    try:
+        scenario = yaml_load_typed(schema=Scenario, data=text)
+    except RuntimeError as exc:
+        msg = str(exc).splitlines()[0]
+        raise ScenarioError(
+            f"scenario {source} is malformed: {msg}. Check key names and value types against "
+            "handover_drake.scenario.config.Scenario"
+        ) from None
+    return validate(scenario)
+
+
+def scenario_to_yaml(s: Scenario) -> str:
+    """YAML text of a scenario (round-trips through :func:`scenario_from_yaml`)."""
+    from pydrake.common.yaml import yaml_dump_typed
+
+    return yaml_dump_typed(s)

@@ -1,0 +1,286 @@
+"""The handover station: one ``MultibodyPlant`` with the giver's and the receiver's arms.
+
+Layout (world frame W, metres, z up): the giver's KUKA LWR4+ stands at the origin on a
+pedestal, the receiver's arm (or, for a recorded human receiver, a floating hand mount)
+faces it along x. Each arm carries a parallel gripper welded to its flange; the welds are
+the wrist "force/torque sensors" (their reaction forces give the load along gravity).
+
+Modelling choices (see the models' comments for the numbers):
+
+- Joint PD control inside the plant (``drake:controller_gains``): the desired-state input of
+  each arm takes the integrated joint references of the differential IK.
+- The arms' own link weights are compensated exactly, as the LWR's internal gravity model
+  does, by disabling gravity on the arm model instances. The grippers and the object keep
+  their weight, so the wrist welds carry the gripper's and the held object's weight and the
+  joint PD carries them.
+- Discrete plant (default 1 ms) with the SAP contact solver and point contact; each finger
+  pad is a column of four spheres so that a held cylinder cannot pivot.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.geometry import HalfSpace
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    CoulombFriction,
+    MultibodyPlant,
+    MultibodyPlantConfig,
+)
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+
+from handover_drake.errors import ScenarioError
+from handover_drake.models import models_dir, package_url
+
+#: Models of the paper's objects: (file, half width across the closing axis in m,
+#: half length along the object's axis in m).
+OBJECTS = {
+    "cylinder_300g": ("cylinder_300g.sdf", 0.044, 0.11),
+    "cuboid_100g": ("cuboid_100g.sdf", 0.03, 0.08),
+    "cylinder_1kg": ("cylinder_1kg.sdf", 0.044, 0.11),
+}
+
+#: Distance from the flange (gripper palm frame) to the grasp frame between the pads, m.
+FLANGE_TO_GRASP = 0.13
+#: Finger opening when open (pad distance from the grasp frame's x-z plane), m.
+FINGER_OPEN = 0.07
+#: How far inside the object's surface a closed finger is commanded, m: with the finger PD
+#: stiffness of 1000 N/m each pad presses with about 20 N.
+FINGER_SQUEEZE = 0.02
+ARM_JOINTS = 7
+
+
+def add_package(parser: Parser) -> None:
+    """Register ``package://handover_drake_models`` with the parser (no network)."""
+    pm = parser.package_map()
+    if not pm.Contains("handover_drake_models"):
+        pm.AddPackageXml(str(models_dir() / "package.xml"))
+
+
+def pose_from_config(xyz, rpy_deg) -> RigidTransform:
+    """Pose of a position (m) and roll-pitch-yaw angles (degrees, Drake's convention)."""
+    return RigidTransform(RollPitchYaw(np.radians(np.asarray(rpy_deg, float))), np.asarray(xyz, float))
+
+
+def object_in_grasp(grip_below_centre: float) -> RigidTransform:
+    """X_GO: the object's frame in a grasp frame that holds it ``grip_below_centre`` m below
+    its centre (the grasp frame's x points up, along the object's long axis, its z)."""
+    return RigidTransform(RotationMatrix.MakeYRotation(np.pi / 2), [grip_below_centre, 0.0, 0.0])
+
+
+@dataclasses.dataclass
+class Station:
+    """The plant and the handles the diagram builder needs."""
+
+    plant: MultibodyPlant
+    scene_graph: object
+    giver_arm: object
+    giver_gripper: object
+    receiver_arm: object  # an LWR4+ instance, or the floating hand mount
+    receiver_gripper: object
+    object_instance: object
+    object_body: object
+    giver_weld: object
+    receiver_weld: object
+    giver_grasp: object
+    receiver_grasp: object
+    receiver_is_arm: bool
+    object_name: str
+    object_half_width: float
+    gripper_mass: float
+    X_W_giver_base: RigidTransform
+    X_W_receiver_base: RigidTransform
+
+    def finger_positions(self, closed: bool) -> np.ndarray:
+        """Finger joint targets (m) for an open or a force-limited closed grip."""
+        q = max(self.object_half_width - FINGER_SQUEEZE, 0.0) if closed else FINGER_OPEN
+        return np.array([q, q])
+
+
+def _add_arm(plant, parser_prefix_plant, prefix: str, X_WB: RigidTransform):
+    parser = Parser(parser_prefix_plant, prefix)
+    add_package(parser)
+    (arm,) = parser.AddModels(url=package_url("lwr4.urdf"))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm), X_WB)
+    return arm
+
+
+def add_control_arm(X_WB: RigidTransform, time_step: float = 0.0) -> tuple:
+    """A plant of one arm alone (the differential-IK model) with its grasp frame.
+
+    Returns ``(plant, grasp_frame)``; the plant is finalised.
+    """
+    plant = MultibodyPlant(time_step)
+    arm = _add_arm(plant, plant, "control", X_WB)
+    grasp = plant.AddFrame(
+        _fixed_frame("grasp", plant.GetFrameByName("tool0", arm), [0, 0, FLANGE_TO_GRASP])
+    )
+    plant.Finalize()
+    return plant, grasp
+
+
+def _fixed_frame(name, parent, xyz):
+    from pydrake.multibody.tree import FixedOffsetFrame
+
+    return FixedOffsetFrame(name, parent, RigidTransform(np.asarray(xyz, float)))
+
+
+def add_station(builder: DiagramBuilder, scenario) -> Station:
+    """Add the plant and scene graph of ``scenario`` to ``builder`` and finalise the plant."""
+    if scenario.object not in OBJECTS:
+        raise ScenarioError(
+            f"unknown object {scenario.object!r}; choose one of {sorted(OBJECTS)}"
+        )
+    config = MultibodyPlantConfig(
+        time_step=scenario.time_step,
+        contact_model=scenario.contact_model,
+        discrete_contact_approximation=scenario.discrete_contact_approximation,
+    )
+    try:
+        plant, scene_graph = AddMultibodyPlant(config, builder)
+    except RuntimeError as exc:
+        raise ScenarioError(f"invalid plant settings: {exc}") from None
+    plant.set_name("plant")
+    scene_graph.set_name("scene_graph")
+
+    X_WG = pose_from_config(scenario.giver.base_xyz, scenario.giver.base_rpy_deg)
+    X_WR = pose_from_config(scenario.receiver.base_xyz, scenario.receiver.base_rpy_deg)
+    giver_arm = _add_arm(plant, plant, "giver", X_WG)
+    receiver_is_arm = scenario.receiver.behaviour != "replay"
+    if receiver_is_arm:
+        receiver_arm = _add_arm(plant, plant, "receiver", X_WR)
+    else:
+        parser = Parser(plant, "receiver")
+        add_package(parser)
+        (receiver_arm,) = parser.AddModels(url=package_url("floating_hand_mount.urdf"))
+        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("mount_base", receiver_arm))
+
+    grippers, welds = [], []
+    for prefix, arm in (("giver", giver_arm), ("receiver", receiver_arm)):
+        parser = Parser(plant, prefix)
+        add_package(parser)
+        (gripper,) = parser.AddModels(url=package_url("parallel_gripper.urdf"))
+        X_FP = RigidTransform() if receiver_is_arm or prefix == "giver" else _mount_to_palm()
+        weld = plant.WeldFrames(
+            plant.GetFrameByName("tool0", arm), plant.GetFrameByName("palm", gripper), X_FP
+        )
+        grippers.append(gripper)
+        welds.append(weld)
+
+    file, half_width, _ = OBJECTS[scenario.object]
+    parser = Parser(plant)
+    add_package(parser)
+    (obj,) = parser.AddModels(url=package_url(file))
+
+    plant.RegisterCollisionGeometry(
+        plant.world_body(), RigidTransform(), HalfSpace(), "floor", CoulombFriction(0.8, 0.6)
+    )
+    plant.set_gravity_enabled(giver_arm, False)
+    plant.set_gravity_enabled(receiver_arm, False)
+    plant.Finalize()
+
+    gripper_mass = sum(
+        plant.get_body(b).default_mass() for b in plant.GetBodyIndices(grippers[0])
+    )
+    return Station(
+        plant=plant,
+        scene_graph=scene_graph,
+        giver_arm=giver_arm,
+        giver_gripper=grippers[0],
+        receiver_arm=receiver_arm,
+        receiver_gripper=grippers[1],
+        object_instance=obj,
+        object_body=plant.GetBodyByName("object", obj),
+        giver_weld=welds[0],
+        receiver_weld=welds[1],
+        giver_grasp=plant.GetFrameByName("grasp", grippers[0]),
+        receiver_grasp=plant.GetFrameByName("grasp", grippers[1]),
+        receiver_is_arm=receiver_is_arm,
+        object_name=scenario.object,
+        object_half_width=half_width,
+        gripper_mass=float(gripper_mass),
+        X_W_giver_base=X_WG,
+        X_W_receiver_base=X_WR,
+    )
+
+
+#: Nominal orientation of a receiver's grasp frame facing the giver (which stands at the
+#: origin): approach z along -x of W, pads' x pointing down, closing axis y along -y of W.
+R_NOMINAL_RECEIVER = RotationMatrix(np.array([[0.0, 0.0, -1.0], [0.0, -1.0, 0.0], [-1.0, 0.0, 0.0]]))
+
+
+def _mount_to_palm() -> RigidTransform:
+    """Palm pose on the floating mount's last link M: the grasp frame lands on M's origin,
+    rotated by the nominal receiver orientation (so the mount's angles are near zero and far
+    from the gimbal lock of its z-y-x rotations)."""
+    R0 = R_NOMINAL_RECEIVER
+    return RigidTransform(R0, -(R0.matrix() @ np.array([0.0, 0.0, FLANGE_TO_GRASP])))
+
+
+def mount_coordinates(X_WGrasp: RigidTransform) -> np.ndarray:
+    """Joint positions ``[x, y, z, yaw, pitch, roll]`` of the floating mount for a grasp pose.
+
+    The mount's joints are x, y, z slides then rotations about z, y, x, so its last link's
+    orientation is ``R_WM = Rz(yaw) Ry(pitch) Rx(roll)`` (Drake's roll-pitch-yaw) with
+    ``R_WM = R_WGrasp R0ᵀ``.
+    """
+    R_WM = X_WGrasp.rotation() @ R_NOMINAL_RECEIVER.inverse()
+    rpy = RollPitchYaw(R_WM)
+    return np.concatenate(
+        [X_WGrasp.translation(), [rpy.yaw_angle(), rpy.pitch_angle(), rpy.roll_angle()]]
+    )
+
+
+def set_initial_state(
+    station: Station, plant_context, giver_q0, receiver_q0, grip_below_centre: float
+):
+    """Arms at their initial joint angles (rad), the object in the giver's closed grip
+    (``grip_below_centre`` m below its centre), the receiver's fingers open, all at rest.
+
+    ``receiver_q0`` is the receiver arm's joints, or the floating mount's coordinates.
+    """
+    plant = station.plant
+    plant.SetPositions(plant_context, station.giver_arm, np.asarray(giver_q0, float))
+    plant.SetPositions(plant_context, station.receiver_arm, np.asarray(receiver_q0, float))
+    w = station.object_half_width
+    plant.SetPositions(plant_context, station.giver_gripper, np.array([w, w]) - 2e-4)
+    plant.SetPositions(plant_context, station.receiver_gripper, np.full(2, FINGER_OPEN))
+    X_WGrasp = station.giver_grasp.CalcPoseInWorld(plant_context)
+    X_WO = X_WGrasp @ object_in_grasp(grip_below_centre)
+    plant.SetFreeBodyPose(plant_context, station.object_body, X_WO)
+    plant.SetVelocities(plant_context, np.zeros(plant.num_velocities()))
+
+
+class HandMountReference(LeafSystem):
+    """Desired state of the floating hand mount from a hand pose and twist.
+
+    Input ports:
+        pose (7): X_WG of the receiver's grasp frame, ``[x, y, z, qw, qx, qy, qz]``, world, m.
+        twist (6, optional): its rate [v; ω], world, m/s and rad/s (unconnected: 0).
+
+    Output ports:
+        state_desired (12): the mount's ``[x, y, z, yaw, pitch, roll]`` and their rates.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self._pose = self.DeclareVectorInputPort("pose", 7)
+        self._twist = self.DeclareVectorInputPort("twist", 6)
+        self.DeclareVectorOutputPort("state_desired", 12, self._calc)
+
+    def _calc(self, context, output):
+        x = self._pose.Eval(context)
+        X = RigidTransform(Quaternion(x[3:] / np.linalg.norm(x[3:])), x[:3])
+        q = mount_coordinates(X)
+        qd = np.zeros(6)
+        if self._twist.HasValue(context):
+            V = self._twist.Eval(context)
+            rpy = RollPitchYaw(roll=q[5], pitch=q[4], yaw=q[3])
+            rpy_dt = rpy.CalcRpyDtFromAngularVelocityInParent(V[3:])
+            qd = np.concatenate([V[:3], [rpy_dt[2], rpy_dt[1], rpy_dt[0]]])
+        output.SetFromVector(np.concatenate([q, qd]))

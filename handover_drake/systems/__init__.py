@@ -1,0 +1,83 @@
+"""Drake LeafSystems of the handover: thin adapters around the package's pure code.
+
+Poses travel on vector ports as 7-vectors ``[x, y, z, qw, qx, qy, qz]`` (world
+frame, metres), twists as 6-vectors ``[v; ω]`` (world frame, m/s and rad/s).
+"""
+
+from handover_drake.systems.conversions import (
+    spatial_velocity_to_twist,
+    twist_to_spatial_velocity,
+)
+from handover_drake.systems.ds_source import AddDSVelocitySource, DSVelocitySource
+from handover_drake.systems.gripper import (
+    AddFingerSensor,
+    AddGripperCommand,
+    FingerSensor,
+    GripperCommand,
+)
+from handover_drake.systems.load_estimator import AddWristLoadEstimator, WristLoadEstimator
+from handover_drake.systems.poses import (
+    AddFramePoseSource,
+    FramePoseSource,
+    pose_from_vector,
+    pose_vector,
+)
+from handover_drake.systems.receiver import (
+    RECEIVER_EVENTS,
+    AddHandTarget,
+    AddReceiverGraspLogic,
+    FixedSiteTarget,
+    ReceiverGraspLogic,
+    ReceiverPhase,
+    ReplayedHandTarget,
+    ScriptedTarget,
+    figure18_pose_changes,
+)
+from handover_drake.systems.release import (
+    RELEASE_EVENTS,
+    AddReleaseLogic,
+    ReleaseLogic,
+    ReleaseOutputs,
+    ReleasePhase,
+    ReleaseStateMachine,
+)
+from handover_drake.systems.velocity_filter import (
+    AddVelocityFilter,
+    VelocityFilter,
+    lag_coefficient,
+)
+
+__all__ = [
+    "RECEIVER_EVENTS",
+    "RELEASE_EVENTS",
+    "AddDSVelocitySource",
+    "AddFingerSensor",
+    "AddFramePoseSource",
+    "AddGripperCommand",
+    "AddHandTarget",
+    "AddReceiverGraspLogic",
+    "AddReleaseLogic",
+    "AddVelocityFilter",
+    "AddWristLoadEstimator",
+    "DSVelocitySource",
+    "FingerSensor",
+    "FixedSiteTarget",
+    "FramePoseSource",
+    "GripperCommand",
+    "ReceiverGraspLogic",
+    "ReceiverPhase",
+    "ReleaseLogic",
+    "ReleaseOutputs",
+    "ReleasePhase",
+    "ReleaseStateMachine",
+    "ReplayedHandTarget",
+    "ScriptedTarget",
+    "VelocityFilter",
+    "WristLoadEstimator",
+    "figure18_pose_changes",
+    "lag_coefficient",
+    "pose_from_vector",
+    "pose_vector",
+    "spatial_velocity_to_twist",
+    "twist_to_spatial_velocity",
+]

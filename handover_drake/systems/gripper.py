@@ -1,0 +1,141 @@
+"""Commands and sensing for a two-finger gripper held by plant-internal joint PD.
+
+Each finger is a prismatic joint whose position is its distance from the grasp
+frame's mid-plane (so the opening is the sum of the finger positions), driven
+by a PD controller inside the plant (``drake:controller_gains``) whose target
+is the instance's desired-state input. A closed target inside the object plus
+the PD effort limit gives a force-limited grip.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from handover_drake.errors import HandoverError
+
+
+class GripperCommand(LeafSystem):
+    """Finger position targets from a grip command, moved at a finite finger speed.
+
+    The targets move from their current value toward ``closed_positions`` (grip
+    1) or ``open_positions`` (grip 0) at ``closing_speed`` / ``opening_speed``
+    (m/s per finger), the paper's "fingers close with a predefined velocity".
+
+    Input ports:
+        grip (1): 1 close, 0 open (threshold 0.5).
+
+    Output ports:
+        desired_state (2n): ``[q_d; v_d]`` for the plant's
+            ``get_desired_state_input_port(gripper_instance)``: finger targets, m,
+            and their rates, m/s.
+    """
+
+    def __init__(
+        self,
+        open_positions,
+        closed_positions,
+        closing_speed: float = 0.1,
+        opening_speed: float | None = None,
+        time_step: float = 1e-3,
+        initially_closed: bool = False,
+    ):
+        super().__init__()
+        q_open = np.asarray(open_positions, dtype=float).ravel()
+        q_closed = np.asarray(closed_positions, dtype=float).ravel()
+        if q_open.shape != q_closed.shape or q_open.size == 0:
+            raise HandoverError(
+                f"open and closed finger positions must have one equal size; got "
+                f"{q_open.shape} and {q_closed.shape}"
+            )
+        opening_speed = closing_speed if opening_speed is None else opening_speed
+        for name, value in (
+            ("closing_speed", closing_speed),
+            ("opening_speed", opening_speed),
+            ("time_step", time_step),
+        ):
+            if not (math.isfinite(value) and value > 0.0):
+                raise HandoverError(f"{name} must be positive; got {value}")
+        self._q_open, self._q_closed = q_open, q_closed
+        self._speeds = (float(opening_speed), float(closing_speed))
+        self.time_step = float(time_step)
+        n = q_open.size
+        self._grip = self.DeclareVectorInputPort("grip", 1)
+        # State: the finger targets and their current rates.
+        x0 = np.concatenate([q_closed if initially_closed else q_open, np.zeros(n)])
+        self._state = self.DeclareDiscreteState(BasicVector(x0))
+        self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
+        self.DeclareStateOutputPort("desired_state", self._state)
+
+    def _update(self, context, discrete_state):
+        n = self._q_open.size
+        q = context.get_discrete_state_vector().value()[:n]
+        closing = self._grip.Eval(context)[0] >= 0.5
+        goal = self._q_closed if closing else self._q_open
+        max_step = self._speeds[int(closing)] * self.time_step
+        step = np.clip(goal - q, -max_step, max_step)
+        discrete_state.get_mutable_vector().SetFromVector(
+            np.concatenate([q + step, step / self.time_step])
+        )
+
+
+class FingerSensor(LeafSystem):
+    """Squeeze force and opening of a two-finger gripper instance.
+
+    Input ports:
+        generalized_contact_forces (n): the plant's
+            ``get_generalized_contact_forces_output_port(gripper_instance)``, N.
+        state (2n): the plant's ``get_state_output_port(gripper_instance)``, m, m/s.
+
+    Output ports:
+        finger_force (1): the smaller of the fingers' contact force magnitudes
+            along their axes, N (both fingers must press for a squeeze).
+        finger_width (1): the opening, the sum of the finger positions, m.
+    """
+
+    def __init__(self, plant, gripper_instance):
+        super().__init__()
+        nq = plant.num_positions(gripper_instance)
+        nv = plant.num_velocities(gripper_instance)
+        if nq < 1 or nq != nv:
+            raise HandoverError(
+                f"model instance {plant.GetModelInstanceName(gripper_instance)!r} is not a "
+                "welded finger gripper (it needs one prismatic joint per finger)"
+            )
+        self._nq = nq
+        self._forces = self.DeclareVectorInputPort("generalized_contact_forces", nv)
+        self._fstate = self.DeclareVectorInputPort("state", nq + nv)
+        self.DeclareVectorOutputPort("finger_force", 1, self._calc_force)
+        self.DeclareVectorOutputPort("finger_width", 1, self._calc_width)
+
+    def _calc_force(self, context, output):
+        output.SetAtIndex(0, float(np.min(np.abs(self._forces.Eval(context)))))
+
+    def _calc_width(self, context, output):
+        output.SetAtIndex(0, float(np.sum(self._fstate.Eval(context)[: self._nq])))
+
+
+def AddGripperCommand(
+    builder, plant, gripper_instance, open_positions, closed_positions, name=None, **kwargs
+) -> GripperCommand:
+    """Add a :class:`GripperCommand` wired to the plant's desired-state input of the gripper."""
+    system = builder.AddSystem(GripperCommand(open_positions, closed_positions, **kwargs))
+    system.set_name(name or f"{plant.GetModelInstanceName(gripper_instance)}_command")
+    builder.Connect(
+        system.GetOutputPort("desired_state"), plant.get_desired_state_input_port(gripper_instance)
+    )
+    return system
+
+
+def AddFingerSensor(builder, plant, gripper_instance, name=None) -> FingerSensor:
+    """Add a :class:`FingerSensor` wired to the plant's contact forces and state of the gripper."""
+    system = builder.AddSystem(FingerSensor(plant, gripper_instance))
+    system.set_name(name or f"{plant.GetModelInstanceName(gripper_instance)}_fingers")
+    builder.Connect(
+        plant.get_generalized_contact_forces_output_port(gripper_instance),
+        system.GetInputPort("generalized_contact_forces"),
+    )
+    builder.Connect(plant.get_state_output_port(gripper_instance), system.GetInputPort("state"))
+    return system

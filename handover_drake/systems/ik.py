@@ -1,0 +1,217 @@
+"""Differential inverse kinematics: a commanded hand twist -> integrated joint references.
+
+Section 7: the DS twist (filtered) is mapped by first-order inverse kinematics to joint
+velocities, which are integrated and handed to the arm's joint controllers as references.
+Each step solves Drake's ``DoDifferentialInverseKinematics`` QP on a plant of the arm
+alone (the control plant):
+
+    min  -100 α + |P (v - N⁺ K (q_nominal - q))|²
+    s.t. J v = α V,  0 ≤ α ≤ 1,  q_min ≤ q + v Δt ≤ q_max,  |v| ≤ v_max,
+
+so the hand moves along the commanded twist (scaled down when a limit binds), the joint
+position and velocity limits are never exceeded, and the null space is pulled gently
+toward the initial configuration.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.multibody.inverse_kinematics import (
+    DifferentialInverseKinematicsParameters,
+    DifferentialInverseKinematicsStatus,
+    DoDifferentialInverseKinematics,
+)
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from handover_drake.errors import HandoverError
+from handover_drake.systems.conversions import twist_to_spatial_velocity
+
+STATUS_CODES = {
+    DifferentialInverseKinematicsStatus.kSolutionFound: 0,
+    DifferentialInverseKinematicsStatus.kNoSolutionFound: 1,
+    DifferentialInverseKinematicsStatus.kStuck: 2,
+}
+
+
+def differential_ik_parameters(
+    plant,
+    time_step: float,
+    q_nominal,
+    position_margin: float = 0.02,
+    velocity_fraction: float = 0.9,
+    centering_gain: float = 0.5,
+) -> DifferentialInverseKinematicsParameters:
+    """QP parameters from the plant's joint limits.
+
+    Position limits are tightened by ``position_margin`` (rad), velocity limits scaled by
+    ``velocity_fraction``; ``centering_gain`` (1/s) pulls the null space toward
+    ``q_nominal``.
+    """
+    n = plant.num_positions()
+    params = DifferentialInverseKinematicsParameters(n, plant.num_velocities())
+    params.set_time_step(time_step)
+    lower = plant.GetPositionLowerLimits() + position_margin
+    upper = plant.GetPositionUpperLimits() - position_margin
+    params.set_joint_position_limits((lower, upper))
+    vmax = plant.GetVelocityUpperLimits() * velocity_fraction
+    params.set_joint_velocity_limits((-vmax, vmax))
+    params.set_nominal_joint_position(np.asarray(q_nominal, dtype=float))
+    params.set_joint_centering_gain(centering_gain * np.eye(n))
+    return params
+
+
+class DifferentialIK(LeafSystem):
+    """Commanded twist of a frame E -> joint velocities -> integrated joint references.
+
+    The joint references ``q_ref`` are the system's discrete state, starting at ``q0``;
+    each step of ``time_step`` solves the differential-IK QP at ``q_ref`` and integrates
+    ``q_ref += v Δt``. Between steps the output is interpolated linearly
+    (``q_ref(t) = q_k + v_k (t - t_k)``), so the joint controllers see a continuous reference
+    even when the IK runs slower than the plant.
+
+    With ``retract`` ≥ 0.5 the twist is ignored and the arm retreats: first it withdraws
+    frame E along its own −z (the approach axis) at ``withdraw_speed`` for
+    ``withdraw_time`` (the open fingers slide off the object instead of sweeping across
+    it), then ``q_ref`` returns to ``q0`` in joint space (velocity
+    ``(q0 - q_ref) / retract_time_constant``, clipped to the velocity limits, with at most
+    ``retract_acceleration`` rad/s²).
+
+    Input ports:
+        twist_command (6): V_WE = [v; ω] of frame E's origin, world frame, m/s and rad/s.
+        retract (1, optional): 1 = go back to the initial configuration.
+
+    Output ports:
+        state_desired (14 = 2n): [q_ref; v_ref] for the plant's desired-state input
+            (rad, rad/s).
+        position_desired (n): q_ref, rad.
+        status (1): 0 solution found, 1 no solution (q_ref held), 2 stuck (α ≈ 0).
+    """
+
+    def __init__(
+        self,
+        control_plant,
+        frame_E,
+        time_step: float,
+        q0,
+        parameters: DifferentialInverseKinematicsParameters | None = None,
+        retract_time_constant: float = 0.5,
+        retract_acceleration: float = 3.0,
+        withdraw_speed: float = 0.15,
+        withdraw_time: float = 0.8,
+    ):
+        super().__init__()
+        if not time_step > 0:
+            raise HandoverError(f"time_step must be positive seconds; got {time_step}")
+        self._plant = control_plant
+        self._plant_context = control_plant.CreateDefaultContext()
+        self._frame_E = frame_E
+        n = control_plant.num_positions()
+        q0 = np.asarray(q0, dtype=float)
+        if q0.shape != (n,) or not np.all(np.isfinite(q0)):
+            raise HandoverError(f"q0 must be {n} finite joint angles (rad); got {q0}")
+        lo, hi = control_plant.GetPositionLowerLimits(), control_plant.GetPositionUpperLimits()
+        if np.any(q0 < lo) or np.any(q0 > hi):
+            raise HandoverError(f"q0 {np.degrees(q0).round(1)}° is outside the joint limits")
+        self._n = n
+        self._q0 = q0
+        self._dt = float(time_step)
+        self._params = parameters or differential_ik_parameters(control_plant, time_step, q0)
+        self._vmax = self._params.get_joint_velocity_limits()[1]
+        self._qlim = self._params.get_joint_position_limits()
+        self._retract_tau = float(retract_time_constant)
+        self._retract_dv = float(retract_acceleration) * self._dt
+        self._withdraw_speed = float(withdraw_speed)
+        self._withdraw_time = float(withdraw_time)
+        self._twist = self.DeclareVectorInputPort("twist_command", 6)
+        self._retract = self.DeclareVectorInputPort("retract", 1)
+        # State: q_ref after the last step, v of that step, status, time of that step,
+        # time the retreat began (NaN before).
+        x0 = np.concatenate([q0, np.zeros(n), [0.0, -time_step, np.nan]])
+        self._state = self.DeclareDiscreteState(BasicVector(x0))
+        self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
+        deps = {self.xd_ticket(), self.time_ticket()}
+        self.DeclareVectorOutputPort(
+            "state_desired", 2 * n, self._calc_state, prerequisites_of_calc=deps
+        )
+        self.DeclareVectorOutputPort(
+            "position_desired", n, self._calc_position, prerequisites_of_calc=deps
+        )
+        self.DeclareVectorOutputPort(
+            "status", 1, self._calc_status, prerequisites_of_calc={self.xd_ticket()}
+        )
+
+    @property
+    def q0(self) -> np.ndarray:
+        return self._q0.copy()
+
+    def joint_velocities(self, q, v, V) -> tuple[np.ndarray, int]:
+        """Solve the QP once: joint velocities (rad/s) for twist ``V = [v; ω]`` at ``q``."""
+        self._plant.SetPositions(self._plant_context, q)
+        self._plant.SetVelocities(self._plant_context, v)
+        result = DoDifferentialInverseKinematics(
+            self._plant, self._plant_context, twist_to_spatial_velocity(V).get_coeffs(), self._frame_E,
+            self._params,
+        )
+        code = STATUS_CODES.get(result.status, 1)
+        if result.joint_velocities is None or code == 1:
+            return np.zeros(self._n), 1
+        return np.asarray(result.joint_velocities, dtype=float).reshape(-1), code
+
+    def _update(self, context, discrete_state):
+        t = context.get_time()
+        x = context.get_discrete_state_vector().value()
+        n = self._n
+        q, v = x[:n], x[n : 2 * n]
+        t_retract = x[2 * n + 2]
+        retract = self._retract.HasValue(context) and self._retract.Eval(context)[0] >= 0.5
+        if retract:
+            if np.isnan(t_retract):
+                t_retract = t
+            if t - t_retract < self._withdraw_time:
+                self._plant.SetPositions(self._plant_context, q)
+                R_WE = self._frame_E.CalcPoseInWorld(self._plant_context).rotation().matrix()
+                V = np.concatenate([-self._withdraw_speed * R_WE[:, 2], np.zeros(3)])
+                v_next, code = self.joint_velocities(q, v, V)
+            else:
+                v_goal = np.clip((self._q0 - q) / self._retract_tau, -self._vmax, self._vmax)
+                v_next = v + np.clip(v_goal - v, -self._retract_dv, self._retract_dv)
+                code = 0
+        else:
+            V = self._twist.Eval(context)
+            v_next, code = self.joint_velocities(q, v, V)
+        q_next = np.clip(q + v_next * self._dt, self._qlim[0], self._qlim[1])
+        discrete_state.get_mutable_vector().SetFromVector(
+            np.concatenate([q_next, v_next, [float(code), t, t_retract]])
+        )
+
+    def _reference(self, context) -> tuple[np.ndarray, np.ndarray]:
+        x = context.get_discrete_state_vector().value()
+        n = self._n
+        q_next, v, t_k = x[:n], x[n : 2 * n], x[2 * n + 1]
+        lag = min(max(t_k + self._dt - context.get_time(), 0.0), self._dt)
+        return q_next - v * lag, v
+
+    def _calc_state(self, context, output):
+        q, v = self._reference(context)
+        output.SetFromVector(np.concatenate([q, v]))
+
+    def _calc_position(self, context, output):
+        output.SetFromVector(self._reference(context)[0])
+
+    def _calc_status(self, context, output):
+        output.SetAtIndex(0, context.get_discrete_state_vector().GetAtIndex(2 * self._n))
+
+
+def AddDifferentialIK(
+    builder,
+    control_plant,
+    frame_E,
+    time_step: float,
+    q0,
+    parameters: DifferentialInverseKinematicsParameters | None = None,
+    name: str = "differential_ik",
+) -> DifferentialIK:
+    """Add a :class:`DifferentialIK` to ``builder`` (ports left unconnected) and return it."""
+    system = builder.AddSystem(DifferentialIK(control_plant, frame_E, time_step, q0, parameters))
+    system.set_name(name)
+    return system

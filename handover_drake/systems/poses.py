@@ -1,0 +1,82 @@
+"""Poses on vector ports, and the pose of a plant frame as a 7-vector.
+
+A pose travels between systems as ``[x, y, z, qw, qx, qy, qz]``: the position
+in metres and a scalar-first unit quaternion, both in the world frame W.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import LeafSystem
+
+from handover_drake.errors import HandoverError
+
+#: Largest accepted deviation of the quaternion norm from 1 in a pose vector;
+#: within it the quaternion is renormalised.
+POSE_QUATERNION_TOLERANCE = 1e-3
+
+
+def pose_vector(X: RigidTransform) -> np.ndarray:
+    """7-vector ``[x, y, z, qw, qx, qy, qz]`` of a pose (quaternion with ``qw ≥ 0``)."""
+    q = X.rotation().ToQuaternion().wxyz()
+    if q[0] < 0.0:
+        q = -q
+    return np.concatenate([X.translation(), q])
+
+
+def pose_from_vector(x) -> RigidTransform:
+    """``RigidTransform`` of a 7-vector ``[x, y, z, qw, qx, qy, qz]``.
+
+    Raises :class:`HandoverError` if the vector has the wrong size, is not
+    finite, or its quaternion is not unit length within
+    :data:`POSE_QUATERNION_TOLERANCE` (then it is renormalised).
+    """
+    a = np.asarray(x, dtype=float)
+    if a.shape != (7,):
+        raise HandoverError(
+            f"a pose vector must have 7 entries [x, y, z, qw, qx, qy, qz]; got shape {a.shape}"
+        )
+    if not np.all(np.isfinite(a)):
+        raise HandoverError(f"the pose vector contains a non-finite value: {a.tolist()}")
+    q = a[3:]
+    norm = float(np.linalg.norm(q))
+    if abs(norm - 1.0) > POSE_QUATERNION_TOLERANCE:
+        raise HandoverError(
+            f"the pose vector's quaternion {q.tolist()} has norm {norm:.6g}, not 1; poses are "
+            "[x, y, z, qw, qx, qy, qz] with a scalar-first unit quaternion"
+        )
+    return RigidTransform(Quaternion(q / norm), a[:3])
+
+
+class FramePoseSource(LeafSystem):
+    """The world pose of one frame of a plant as a 7-vector.
+
+    Input ports:
+        body_poses: the plant's ``get_body_poses_output_port()`` (list of X_WB).
+
+    Output ports:
+        pose (7): X_WF of the frame, ``[x, y, z, qw, qx, qy, qz]`` in the world
+            frame (m, unit quaternion).
+    """
+
+    def __init__(self, plant, frame):
+        super().__init__()
+        self._body_index = int(frame.body().index())
+        self._X_BF = frame.GetFixedPoseInBodyFrame()
+        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        self.DeclareVectorOutputPort("pose", 7, self._calc_pose)
+
+    def _calc_pose(self, context, output):
+        X_WB = self.get_input_port(0).Eval(context)[self._body_index]
+        output.SetFromVector(pose_vector(X_WB @ self._X_BF))
+
+
+def AddFramePoseSource(builder, plant, frame, name: str | None = None) -> FramePoseSource:
+    """Add a :class:`FramePoseSource` for ``frame`` and connect the plant's body poses to it."""
+    system = builder.AddSystem(FramePoseSource(plant, frame))
+    system.set_name(name or f"{frame.name()}_pose")
+    builder.Connect(plant.get_body_poses_output_port(), system.get_input_port(0))
+    return system

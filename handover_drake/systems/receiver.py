@@ -1,0 +1,580 @@
+"""The receiver's side: where its hand goes, and how it takes the object.
+
+Target sources give the receiver hand's goal (or, for a pose-driven floating
+hand, its pose) as a 7-vector ``[x, y, z, qw, qx, qy, qz]`` in the world frame:
+
+* :class:`FixedSiteTarget` — an exchange site fixed in advance (Table 2, cases 2-3);
+* :class:`ReplayedHandTarget` — a recorded human hand trajectory, optionally time
+  scaled (section 7's experiments);
+* :class:`ScriptedTarget` — a hand that changes its pose at given times (figure 18).
+
+:class:`ReceiverGraspLogic` is the receiver's behaviour at the target (section 6):
+once its hand is within a tolerance of its target (or when told), it closes its
+fingers until the finger force exceeds a threshold, and then pulls the object
+upward (or along any direction) for a set distance.
+"""
+
+from __future__ import annotations
+
+import math
+from enum import IntEnum
+from pathlib import Path
+
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.trajectories import PiecewisePose
+
+from handover_drake.errors import DataError, HandoverError
+from handover_drake.geometry import (
+    as_unit_quaternions,
+    as_vectors,
+    check_time_stamps,
+    make_sign_continuous,
+    moving_average,
+    quaternion_error,
+)
+from handover_drake.systems.poses import pose_from_vector, pose_vector
+
+# ---------------------------------------------------------------------------
+# Target sources
+# ---------------------------------------------------------------------------
+
+
+class _HandTargetSource(LeafSystem):
+    """Common ports of the target sources.
+
+    Input ports:
+        displacement (3, optional): added to the position, world frame, m
+            (unconnected: 0), e.g. :class:`ReceiverGraspLogic` ``pull_offset`` to
+            make a pose-driven hand pull the object away.
+
+    Output ports:
+        pose (7): X_WT, world frame, ``[x, y, z, qw, qx, qy, qz]``, m.
+        twist (6): its rate V = [v; ω], world frame, m/s and rad/s (the
+            displacement's rate is not included).
+    """
+
+    def __init__(self):
+        super().__init__()
+        self._displacement = self.DeclareVectorInputPort("displacement", 3)
+        self.DeclareVectorOutputPort(
+            "pose",
+            7,
+            self._calc_pose,
+            prerequisites_of_calc={self.all_input_ports_ticket(), self.time_ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "twist", 6, self._calc_twist, prerequisites_of_calc={self.time_ticket()}
+        )
+
+    def pose_at(self, t: float) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def twist_at(self, t: float) -> np.ndarray:
+        return np.zeros(6)
+
+    def _calc_pose(self, context, output):
+        x = np.array(self.pose_at(context.get_time()))
+        if self._displacement.HasValue(context):
+            x[:3] += self._displacement.Eval(context)
+        output.SetFromVector(x)
+
+    def _calc_twist(self, context, output):
+        output.SetFromVector(self.twist_at(context.get_time()))
+
+
+class FixedSiteTarget(_HandTargetSource):
+    """A fixed exchange site X_WS (cases 2 and 3 of Table 2).
+
+    Output ports: pose (7) = X_WS (plus the optional displacement), twist (6) = 0.
+    """
+
+    def __init__(self, X_WS):
+        super().__init__()
+        self._pose = pose_vector(RigidTransform(X_WS))
+
+    def pose_at(self, t: float) -> np.ndarray:
+        return self._pose
+
+
+class ReplayedHandTarget(_HandTargetSource):
+    """A recorded hand trajectory played back in the world frame.
+
+    The recorded poses ``(p, Q)`` at times ``t`` (recording frame R, scalar-first
+    quaternions) are placed in the world by ``X_WR`` and interpolated linearly in
+    position and by slerp in orientation (``PiecewisePose.MakeLinear``). At
+    simulation time ``s`` the recording is at ``t[0] + time_scale · (s - start_time)``,
+    held at its first pose before and at its last pose after. An optional
+    centred moving average of ``smoothing_window`` samples removes tracking noise
+    first (section 4.1).
+
+    Output ports: pose (7), twist (6) (``time_scale`` times the recorded rate).
+    """
+
+    def __init__(
+        self,
+        t,
+        p,
+        Q,
+        X_WR=None,
+        time_scale: float = 1.0,
+        start_time: float = 0.0,
+        smoothing_window: int = 1,
+    ):
+        super().__init__()
+        t = check_time_stamps(t, "recorded time stamps")
+        p = as_vectors(p, "recorded positions")
+        Q = as_unit_quaternions(Q, "recorded quaternions", tol=1e-3, normalize=True)
+        if p.shape != (t.size, 3) or Q.shape != (t.size, 4):
+            raise DataError(
+                f"a recorded hand needs t (N,), p (N, 3), Q (N, 4) of one length N; got "
+                f"{t.shape}, {p.shape}, {Q.shape}"
+            )
+        if not (math.isfinite(time_scale) and time_scale > 0.0):
+            raise HandoverError(f"time_scale must be a positive factor; got {time_scale}")
+        Q = make_sign_continuous(Q)
+        if smoothing_window > 1:
+            p = moving_average(p, smoothing_window)
+            Q = moving_average(Q, smoothing_window)
+            Q /= np.linalg.norm(Q, axis=1, keepdims=True)
+        X_WR = RigidTransform() if X_WR is None else RigidTransform(X_WR)
+        poses = [
+            X_WR @ pose_from_vector(np.concatenate([pi, qi])) for pi, qi in zip(p, Q, strict=True)
+        ]
+        self._trajectory = PiecewisePose.MakeLinear(list(t - t[0]), poses)
+        self.duration = float(t[-1] - t[0])
+        self.time_scale = float(time_scale)
+        self.start_time = float(start_time)
+        self._first = pose_vector(poses[0])
+        self._last = pose_vector(poses[-1])
+
+    @classmethod
+    def from_npz(cls, path, hand: str = "taker", **kwargs) -> ReplayedHandTarget:
+        """Replay ``{hand}_p`` / ``{hand}_Q`` against ``t`` of an ``.npz`` file (e.g. the
+        shipped ``kth_sample_hands.npz``, whose hands are ``giver`` and ``taker``)."""
+        path = Path(path)
+        if not path.is_file():
+            raise DataError(f"recorded hand file {path} not found")
+        with np.load(path) as data:
+            keys = ("t", f"{hand}_p", f"{hand}_Q")
+            missing = [k for k in keys if k not in data]
+            if missing:
+                raise DataError(
+                    f"{path} lacks {missing}; it has {sorted(data.files)}. "
+                    "Pick a hand whose _p and _Q arrays it contains."
+                )
+            t, p, Q = (np.array(data[k]) for k in keys)
+        return cls(t, p, Q, **kwargs)
+
+    def _recording_time(self, s: float) -> float | None:
+        tau = self.time_scale * (s - self.start_time)
+        if tau <= 0.0 or tau >= self.duration:
+            return None
+        return tau
+
+    def pose_at(self, s: float) -> np.ndarray:
+        tau = self.time_scale * (s - self.start_time)
+        if tau <= 0.0:
+            return self._first
+        if tau >= self.duration:
+            return self._last
+        return pose_vector(self._trajectory.GetPose(tau))
+
+    def twist_at(self, s: float) -> np.ndarray:
+        tau = self._recording_time(s)
+        if tau is None:
+            return np.zeros(6)
+        w_v = np.asarray(self._trajectory.GetVelocity(tau)).ravel()  # [ω; v]
+        return self.time_scale * np.concatenate([w_v[3:], w_v[:3]])
+
+
+class ScriptedTarget(_HandTargetSource):
+    """A hand that changes its pose at given times (figure 18: three changes mid-approach).
+
+    ``changes`` is a list of ``(time_s, X_W)`` in increasing time; the first pose
+    holds until the second change begins. Each change moves from the previous
+    pose to the new one over ``transition_time`` seconds (linear position,
+    slerp orientation; ``0`` gives a step).
+
+    Output ports: pose (7), twist (6).
+    """
+
+    def __init__(self, changes, transition_time: float = 0.3):
+        super().__init__()
+        changes = list(changes)
+        if len(changes) < 1:
+            raise HandoverError("a scripted target needs at least one (time, pose) entry")
+        if not (math.isfinite(transition_time) and transition_time >= 0.0):
+            raise HandoverError(f"transition_time must be ≥ 0 s; got {transition_time}")
+        times = np.array([float(c[0]) for c in changes])
+        if np.any(np.diff(times) < transition_time) or np.any(np.diff(times) <= 0.0):
+            raise HandoverError(
+                f"scripted pose changes at {times.tolist()} s must be increasing and at least "
+                f"transition_time = {transition_time} s apart"
+            )
+        self.times = times
+        self.poses = [RigidTransform(c[1]) for c in changes]
+        self.transition_time = float(transition_time)
+        self._trajectory = None
+        if transition_time > 0.0 and len(changes) > 1:
+            knot_t = [times[0] - 1.0, times[1]]
+            knots = [self.poses[0], self.poses[0]]
+            for i in range(1, len(changes)):
+                knot_t += [times[i] + transition_time]
+                knots += [self.poses[i]]
+                if i + 1 < len(changes):
+                    knot_t += [times[i + 1]]
+                    knots += [self.poses[i]]
+            keep = np.concatenate([[True], np.diff(knot_t) > 0.0])
+            self._trajectory = PiecewisePose.MakeLinear(
+                [k for k, m in zip(knot_t, keep, strict=True) if m],
+                [k for k, m in zip(knots, keep, strict=True) if m],
+            )
+        self._vectors = [pose_vector(X) for X in self.poses]
+
+    def _inside(self, t: float) -> bool:
+        return (
+            self._trajectory is not None
+            and self._trajectory.start_time() < t < self._trajectory.end_time()
+        )
+
+    def pose_at(self, t: float) -> np.ndarray:
+        if self._inside(t):
+            return pose_vector(self._trajectory.GetPose(t))
+        i = int(np.searchsorted(self.times, t, side="right")) - 1
+        return self._vectors[max(i, 0)]
+
+    def twist_at(self, t: float) -> np.ndarray:
+        if not self._inside(t):
+            return np.zeros(6)
+        w_v = np.asarray(self._trajectory.GetVelocity(t)).ravel()
+        return np.concatenate([w_v[3:], w_v[:3]])
+
+
+def figure18_pose_changes(
+    X_W0, times=(1.0, 2.0, 3.0), shift: float = 0.1, turn_deg: float = 20.0
+) -> list:
+    """The three-pose-changes script of figure 18 around a start pose ``X_W0``.
+
+    After starting at ``X_W0`` the hand moves, at each of the three ``times``, by
+    ``shift`` metres (sideways, up, then back toward the giver) and turns by
+    ``turn_deg`` about a different axis of its own frame. Returns the
+    ``(time, pose)`` list for :class:`ScriptedTarget` (starting at time 0).
+    """
+    X_W0 = RigidTransform(X_W0)
+    if len(times) != 3:
+        raise HandoverError(f"figure 18 has three pose changes; got times {list(times)}")
+    a = math.radians(turn_deg)
+    steps = [
+        (np.array([0.0, shift, 0.0]), RotationMatrix.MakeZRotation(a)),
+        (np.array([0.0, 0.0, shift]), RotationMatrix.MakeXRotation(-a)),
+        (np.array([-shift, -shift, -0.5 * shift]), RotationMatrix.MakeYRotation(a)),
+    ]
+    changes = [(0.0, X_W0)]
+    X = X_W0
+    for t, (dp, R) in zip(times, steps, strict=True):
+        X = RigidTransform(X.rotation() @ R, X.translation() + dp)
+        changes.append((float(t), X))
+    return changes
+
+
+def AddHandTarget(builder, source, name: str) -> _HandTargetSource:
+    """Add a target source (fixed, replayed or scripted) and return it."""
+    system = builder.AddSystem(source)
+    system.set_name(name)
+    return system
+
+
+# ---------------------------------------------------------------------------
+# Grasp logic
+# ---------------------------------------------------------------------------
+
+
+class ReceiverPhase(IntEnum):
+    """Phases of :class:`ReceiverGraspLogic` (values of its ``phase`` port)."""
+
+    APPROACH = 0
+    CLOSING = 1
+    GRASPED = 2
+    PULLING = 3
+    HOLDING = 4
+    MISSED = 5
+
+
+#: Event names, in the order of the receiver's ``event_times`` port.
+RECEIVER_EVENTS = ("close", "grasp", "pull_start", "pull_end", "missed")
+
+_R_FIELDS = (
+    "phase", "near_since", "force_since", "start_x", "start_y", "start_z",
+    *(f"t_{e}" for e in RECEIVER_EVENTS),
+)
+_R = {name: i for i, name in enumerate(_R_FIELDS)}
+
+#: The pull counts as done once the hand has moved this close to the pull distance, m.
+PULL_DISTANCE_TOLERANCE = 1e-3
+
+
+class ReceiverGraspLogic(LeafSystem):
+    """The receiver closes its fingers at the target and then pulls the object away.
+
+    Approach: the hand is driven by ``twist_approach`` (passed to ``twist``). When
+    the hand has been within ``position_tolerance`` (m) and
+    ``orientation_tolerance`` (rad) of ``target_pose`` for ``dwell_time`` — or
+    ``close`` is 1 — it stops and closes (``grip`` 1). Once ``finger_force``
+    stays at or above ``grasp_force_threshold`` for ``grasp_confirm_time`` the
+    grasp is joint (``joint_grasp`` 1). If instead the fingers close to
+    ``closed_width`` or ``close_timeout`` passes, the grasp is missed (fingers
+    reopen, ``joint_grasp`` stays 0). After ``pull_delay`` the hand pulls along
+    ``pull_direction`` at ``pull_speed`` until it has moved ``pull_distance``
+    (or ``pull_timeout`` passes), then holds. With ``pulls=False`` it closes
+    but never pulls (an unreliable receiver).
+
+    Input ports:
+        hand_pose (7): X_WH of the receiver's hand (grasp frame), world, m.
+        target_pose (7): where the receiver is heading (e.g. its
+            DSVelocitySource's ``target``), world, m.
+        finger_force (1): squeeze force of the fingers on the object, N.
+        finger_width (1, optional): finger opening, m (unconnected: no width check).
+        close (1, optional): 1 = close now, whatever the distance.
+        twist_approach (6, optional): the approach twist [v; ω], world, m/s, rad/s.
+
+    Output ports:
+        grip (1): 1 close the fingers, 0 open.
+        joint_grasp (1): 1 while the fingers hold the object (grasped, pulling,
+            holding), for the giver's ReleaseLogic.
+        phase (1): 0 approach, 1 closing, 2 grasped, 3 pulling, 4 holding, 5 missed.
+        motion_scale (1): 1 during the approach, 0 after it.
+        pull_twist (6): the pull's twist [v; ω], world, m/s (zero unless pulling).
+        pull_offset (3): the commanded pull displacement so far, world, m (for a
+            pose-driven hand: feed it to its target's ``displacement`` input).
+        twist (6): ``motion_scale · twist_approach + pull_twist``, world.
+        event_times (5): times in s of close, grasp, pull_start, pull_end,
+            missed (NaN until they happen).
+    """
+
+    def __init__(
+        self,
+        time_step: float = 1e-3,
+        position_tolerance: float = 0.02,
+        orientation_tolerance: float = 0.3,
+        dwell_time: float = 0.0,
+        grasp_force_threshold: float = 5.0,
+        grasp_confirm_time: float = 0.01,
+        closed_width: float = 0.005,
+        close_timeout: float = 2.0,
+        pull_delay: float = 0.1,
+        pull_direction=(0.0, 0.0, 1.0),
+        pull_speed: float = 0.1,
+        pull_distance: float = 0.05,
+        pull_timeout: float | None = None,
+        pulls: bool = True,
+    ):
+        super().__init__()
+        positive = {
+            "time_step": time_step,
+            "position_tolerance": position_tolerance,
+            "orientation_tolerance": orientation_tolerance,
+            "grasp_force_threshold": grasp_force_threshold,
+            "close_timeout": close_timeout,
+            "pull_speed": pull_speed,
+            "pull_distance": pull_distance,
+        }
+        for name, value in positive.items():
+            if not (math.isfinite(value) and value > 0.0):
+                raise HandoverError(f"{name} must be a positive number; got {value}")
+        for name, value in (
+            ("dwell_time", dwell_time),
+            ("grasp_confirm_time", grasp_confirm_time),
+            ("closed_width", closed_width),
+            ("pull_delay", pull_delay),
+        ):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise HandoverError(f"{name} must be ≥ 0; got {value}")
+        d = as_vectors(pull_direction, "pull_direction")
+        if np.linalg.norm(d) < 1e-9:
+            raise HandoverError("pull_direction must be a non-zero vector (world frame)")
+        self.time_step = float(time_step)
+        self.position_tolerance = float(position_tolerance)
+        self.orientation_tolerance = float(orientation_tolerance)
+        self.dwell_time = float(dwell_time)
+        self.grasp_force_threshold = float(grasp_force_threshold)
+        self.grasp_confirm_time = float(grasp_confirm_time)
+        self.closed_width = float(closed_width)
+        self.close_timeout = float(close_timeout)
+        self.pull_delay = float(pull_delay)
+        self.pull_direction = d / np.linalg.norm(d)
+        self.pull_speed = float(pull_speed)
+        self.pull_distance = float(pull_distance)
+        self.pull_timeout = (
+            3.0 * pull_distance / pull_speed if pull_timeout is None else float(pull_timeout)
+        )
+        self.pulls = bool(pulls)
+
+        self._hand_pose = self.DeclareVectorInputPort("hand_pose", 7)
+        self._target_pose = self.DeclareVectorInputPort("target_pose", 7)
+        self._finger_force = self.DeclareVectorInputPort("finger_force", 1)
+        self._finger_width = self.DeclareVectorInputPort("finger_width", 1)
+        self._close = self.DeclareVectorInputPort("close", 1)
+        self._twist_approach = self.DeclareVectorInputPort("twist_approach", 6)
+        x0 = np.full(len(_R_FIELDS), np.nan)
+        x0[_R["phase"]] = float(ReceiverPhase.APPROACH)
+        self.DeclareDiscreteState(BasicVector(x0))
+        self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
+        deps = {self.time_ticket(), self.xd_ticket()}
+        for name in ("grip", "joint_grasp", "phase", "motion_scale"):
+            self.DeclareVectorOutputPort(
+                name, 1, self._scalar_output(name), prerequisites_of_calc=deps
+            )
+        self.DeclareVectorOutputPort(
+            "pull_twist", 6, self._calc_pull_twist, prerequisites_of_calc=deps
+        )
+        self.DeclareVectorOutputPort(
+            "pull_offset", 3, self._calc_pull_offset, prerequisites_of_calc=deps
+        )
+        self.DeclareVectorOutputPort(
+            "twist",
+            6,
+            self._calc_twist,
+            prerequisites_of_calc={
+                self.time_ticket(), self.xd_ticket(), self._twist_approach.ticket()
+            },
+        )
+        self.DeclareVectorOutputPort(
+            "event_times", len(RECEIVER_EVENTS), self._calc_events, prerequisites_of_calc=deps
+        )
+
+    # -- queries --------------------------------------------------------------
+
+    def phase(self, context) -> ReceiverPhase:
+        return ReceiverPhase(int(context.get_discrete_state_vector()[_R["phase"]]))
+
+    def events(self, context) -> dict[str, float]:
+        """Event times (s) recorded in ``context``; NaN for events that did not happen."""
+        x = context.get_discrete_state_vector().value()
+        return {e: float(x[_R[f"t_{e}"]]) for e in RECEIVER_EVENTS}
+
+    def is_near(self, hand, target) -> bool:
+        """Whether the hand pose is within the tolerances of the target pose (7-vectors)."""
+        hand, target = np.asarray(hand, float), np.asarray(target, float)
+        if np.linalg.norm(hand[:3] - target[:3]) > self.position_tolerance:
+            return False
+        dq = quaternion_error(hand[3:], target[3:])
+        angle = 2.0 * math.atan2(float(np.linalg.norm(dq[1:])), float(abs(dq[0])))
+        return angle <= self.orientation_tolerance
+
+    # -- dynamics -------------------------------------------------------------
+
+    def _pulled(self, x, t: float) -> float:
+        """Commanded pull distance so far, m."""
+        start = x[_R["t_pull_start"]]
+        if math.isnan(start):
+            return 0.0
+        end = x[_R["t_pull_end"]]
+        t_stop = t if math.isnan(end) else min(t, end)
+        return min(self.pull_distance, self.pull_speed * max(0.0, t_stop - start))
+
+    def _update(self, context, discrete_state):
+        t = context.get_time()
+        x = context.get_discrete_state_vector().value().copy()
+        phase = ReceiverPhase(int(x[_R["phase"]]))
+        eps = 1e-9
+
+        if phase == ReceiverPhase.APPROACH:
+            told = self._close.HasValue(context) and self._close.Eval(context)[0] >= 0.5
+            near = self.is_near(self._hand_pose.Eval(context), self._target_pose.Eval(context))
+            if near:
+                if math.isnan(x[_R["near_since"]]):
+                    x[_R["near_since"]] = t
+            else:
+                x[_R["near_since"]] = np.nan
+            if told or (near and t - x[_R["near_since"]] >= self.dwell_time - eps):
+                phase = ReceiverPhase.CLOSING
+                x[_R["t_close"]] = t
+        elif phase == ReceiverPhase.CLOSING:
+            force = float(self._finger_force.Eval(context)[0])
+            if force >= self.grasp_force_threshold:
+                if math.isnan(x[_R["force_since"]]):
+                    x[_R["force_since"]] = t
+                if t - x[_R["force_since"]] >= self.grasp_confirm_time - eps:
+                    phase = ReceiverPhase.GRASPED
+                    x[_R["t_grasp"]] = t
+            else:
+                x[_R["force_since"]] = np.nan
+                width_closed = (
+                    self._finger_width.HasValue(context)
+                    and self._finger_width.Eval(context)[0] <= self.closed_width
+                )
+                if width_closed or t - x[_R["t_close"]] >= self.close_timeout - eps:
+                    phase = ReceiverPhase.MISSED
+                    x[_R["t_missed"]] = t
+        elif phase == ReceiverPhase.GRASPED:
+            if self.pulls and t - x[_R["t_grasp"]] >= self.pull_delay - eps:
+                phase = ReceiverPhase.PULLING
+                x[_R["t_pull_start"]] = t
+                x[_R["start_x"] : _R["start_z"] + 1] = self._hand_pose.Eval(context)[:3]
+        elif phase == ReceiverPhase.PULLING:
+            hand = self._hand_pose.Eval(context)[:3]
+            moved = float((hand - x[_R["start_x"] : _R["start_z"] + 1]) @ self.pull_direction)
+            reached = moved >= self.pull_distance - PULL_DISTANCE_TOLERANCE
+            if reached or t - x[_R["t_pull_start"]] >= self.pull_timeout - eps:
+                phase = ReceiverPhase.HOLDING
+                x[_R["t_pull_end"]] = t
+        x[_R["phase"]] = float(phase)
+        discrete_state.get_mutable_vector().SetFromVector(x)
+
+    # -- outputs --------------------------------------------------------------
+
+    def _values(self, context) -> dict:
+        x = context.get_discrete_state_vector().value()
+        phase = ReceiverPhase(int(x[_R["phase"]]))
+        closed = phase in (
+            ReceiverPhase.CLOSING,
+            ReceiverPhase.GRASPED,
+            ReceiverPhase.PULLING,
+            ReceiverPhase.HOLDING,
+        )
+        grasped = phase in (ReceiverPhase.GRASPED, ReceiverPhase.PULLING, ReceiverPhase.HOLDING)
+        return {
+            "grip": 1.0 if closed else 0.0,
+            "joint_grasp": 1.0 if grasped else 0.0,
+            "phase": float(phase),
+            "motion_scale": 1.0 if phase == ReceiverPhase.APPROACH else 0.0,
+        }
+
+    def _scalar_output(self, name):
+        def calc(context, output):
+            output.SetAtIndex(0, self._values(context)[name])
+
+        return calc
+
+    def pull_twist(self, context) -> np.ndarray:
+        x = context.get_discrete_state_vector().value()
+        V = np.zeros(6)
+        if int(x[_R["phase"]]) == ReceiverPhase.PULLING:
+            V[:3] = self.pull_speed * self.pull_direction
+        return V
+
+    def _calc_pull_twist(self, context, output):
+        output.SetFromVector(self.pull_twist(context))
+
+    def _calc_pull_offset(self, context, output):
+        x = context.get_discrete_state_vector().value()
+        output.SetFromVector(self._pulled(x, context.get_time()) * self.pull_direction)
+
+    def _calc_twist(self, context, output):
+        V = self.pull_twist(context)
+        if self._values(context)["motion_scale"] > 0.0 and self._twist_approach.HasValue(context):
+            V = V + self._twist_approach.Eval(context)
+        output.SetFromVector(V)
+
+    def _calc_events(self, context, output):
+        events = self.events(context)
+        output.SetFromVector(np.array([events[e] for e in RECEIVER_EVENTS]))
+
+
+def AddReceiverGraspLogic(builder, name: str = "receiver_grasp_logic", **parameters):
+    """Add a :class:`ReceiverGraspLogic` and return it (ports left to the caller)."""
+    system = builder.AddSystem(ReceiverGraspLogic(**parameters))
+    system.set_name(name)
+    return system

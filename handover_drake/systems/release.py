@@ -1,0 +1,374 @@
+"""The giver's haptic release strategy (section 5) as a state machine.
+
+Receiver-initiated: the giver holds the object until (a) a joint grasp has been
+confirmed (the receiver's fingers closed on the object; a proximity check stands
+in for the paper's visual confirmation) and then (b) its own wrist load estimate
+along gravity has crossed zero beyond a threshold, i.e. the receiver carries the
+whole weight and pulls. Only then does it open the grip, decelerate to rest and
+retract to its initial pose. Before a joint grasp the detector is not armed, so
+disturbances of the approach (arm inertia, the receiver's fingers closing) can
+never open the grip; the crossing must last a debounce time, so short contact
+spikes cannot either. If no transfer happens within a time-out after the joint
+grasp, the giver keeps the object and retracts with it.
+
+Phases (the ``phase`` output): 0 approach, 1 joint grasp, 2 load transfer,
+3 released (decelerating), 4 retract, 5 timed out (keeps the object, retracts).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from handover_drake.errors import HandoverError
+
+
+class ReleasePhase(IntEnum):
+    """Phases of :class:`ReleaseStateMachine` (values of the ``phase`` port)."""
+
+    APPROACH = 0
+    JOINT_GRASP = 1
+    LOAD_TRANSFER = 2
+    RELEASED = 3
+    RETRACT = 4
+    TIMED_OUT = 5
+
+
+#: Event names, in the order of the ``event_times`` port (NaN until they happen).
+RELEASE_EVENTS = ("joint_grasp", "load_transfer", "zero_crossing", "release", "retract", "timeout")
+
+# Layout of the state vector: the phase, the running quantities, the events.
+_STATE_FIELDS = (
+    "phase", "last_t", "weight", "weight_samples", "armed_at", "relieved_since",
+    "zero_since", "below_since",
+    *(f"t_{name}" for name in RELEASE_EVENTS),
+)
+_IDX = {name: i for i, name in enumerate(_STATE_FIELDS)}
+
+
+@dataclass(frozen=True)
+class ReleaseOutputs:
+    """What the state machine commands at one instant."""
+
+    grip: float  #: 1 keep the grip closed, 0 open it
+    phase: int  #: a :class:`ReleasePhase`
+    motion_scale: float  #: factor on the giver's approach twist, in [0, 1]
+    retract: float  #: 1 when the giver should head back to its initial pose
+
+
+class ReleaseStateMachine:
+    """Pure-Python release logic; feed it samples with :meth:`step`.
+
+    Parameters (times in s, forces in N):
+        release_threshold: the load must fall to ``-release_threshold`` or below
+            (zero crossed "beyond a threshold") to count toward release.
+        debounce_time: ... and stay there this long without interruption.
+        transfer_fraction: the load-transfer phase begins once the load has
+            fallen by this fraction of the object weight after the joint grasp
+            (for ``debounce_time``; the event time is when the fall began).
+        transfer_timeout: without release this long after the joint grasp, the
+            giver keeps the object and retracts (phase 5).
+        deceleration_time: after release (or time-out) ``motion_scale`` ramps
+            linearly from 1 to 0 over this time; then retraction begins.
+        retract_ramp_time: during retraction ``motion_scale`` ramps back from 0
+            to 1 over this time.
+        object_weight: the object's weight if known; otherwise it is estimated
+            as the running mean of the load during the approach, with time
+            constant ``weight_time_constant``.
+
+    The state is a flat float vector (:meth:`to_vector` / :meth:`from_vector`) so
+    that a Drake system can keep it in its discrete state.
+    """
+
+    def __init__(
+        self,
+        release_threshold: float = 0.1,
+        debounce_time: float = 0.02,
+        transfer_fraction: float = 0.2,
+        transfer_timeout: float = 3.0,
+        deceleration_time: float = 0.3,
+        retract_ramp_time: float = 0.5,
+        object_weight: float | None = None,
+        weight_time_constant: float = 0.2,
+    ):
+        for name, value in (
+            ("release_threshold", release_threshold),
+            ("debounce_time", debounce_time),
+            ("deceleration_time", deceleration_time),
+            ("retract_ramp_time", retract_ramp_time),
+        ):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise HandoverError(f"{name} must be a finite value ≥ 0; got {value}")
+        if not (math.isfinite(transfer_timeout) and transfer_timeout > 0.0):
+            raise HandoverError(f"transfer_timeout must be > 0 s; got {transfer_timeout}")
+        if not (0.0 < transfer_fraction < 1.0):
+            raise HandoverError(f"transfer_fraction must lie in (0, 1); got {transfer_fraction}")
+        if object_weight is not None and not (math.isfinite(object_weight) and object_weight > 0):
+            raise HandoverError(
+                f"object_weight must be a positive weight in N; got {object_weight}"
+            )
+        if not (math.isfinite(weight_time_constant) and weight_time_constant > 0.0):
+            raise HandoverError(
+                f"weight_time_constant must be > 0 s; got {weight_time_constant}"
+            )
+        self.release_threshold = float(release_threshold)
+        self.debounce_time = float(debounce_time)
+        self.transfer_fraction = float(transfer_fraction)
+        self.transfer_timeout = float(transfer_timeout)
+        self.deceleration_time = float(deceleration_time)
+        self.retract_ramp_time = float(retract_ramp_time)
+        self.object_weight = None if object_weight is None else float(object_weight)
+        self.weight_time_constant = float(weight_time_constant)
+        self._x = self.initial_vector()
+
+    # -- state ----------------------------------------------------------------
+
+    def initial_vector(self) -> np.ndarray:
+        x = np.full(len(_STATE_FIELDS), np.nan)
+        x[_IDX["phase"]] = float(ReleasePhase.APPROACH)
+        x[_IDX["weight_samples"]] = 0.0
+        if self.object_weight is not None:
+            x[_IDX["weight"]] = self.object_weight
+        return x
+
+    def to_vector(self) -> np.ndarray:
+        return self._x.copy()
+
+    def from_vector(self, x) -> None:
+        x = np.asarray(x, dtype=float)
+        if x.shape != (len(_STATE_FIELDS),):
+            raise HandoverError(f"release state must have {len(_STATE_FIELDS)} entries")
+        self._x = x.copy()
+
+    @property
+    def phase(self) -> ReleasePhase:
+        return ReleasePhase(int(self._x[_IDX["phase"]]))
+
+    @property
+    def weight(self) -> float:
+        """The object weight used (given, or estimated during the approach), N; NaN if unknown."""
+        return float(self._x[_IDX["weight"]])
+
+    @property
+    def events(self) -> dict[str, float]:
+        """Event times in s (``NaN`` for events that have not happened)."""
+        return {name: float(self._x[_IDX[f"t_{name}"]]) for name in RELEASE_EVENTS}
+
+    # -- dynamics -------------------------------------------------------------
+
+    def _set(self, name, value):
+        self._x[_IDX[name]] = value
+
+    def _get(self, name) -> float:
+        return float(self._x[_IDX[name]])
+
+    def _event(self, name, t):
+        if math.isnan(self._get(f"t_{name}")):
+            self._set(f"t_{name}", t)
+
+    def _stop(self, phase: ReleasePhase, event: str, t: float):
+        self._set("phase", float(phase))
+        self._event(event, t)
+
+    def step(self, t: float, load: float, joint_grasp: float, load_valid: bool = True) -> None:
+        """Advance with the sample ``(load [N], joint_grasp [0/1])`` taken at time ``t`` [s].
+
+        A sample with ``load_valid`` false or a non-finite load is no measurement:
+        it only advances the clocks (time-out, deceleration).
+        """
+        phase = self.phase
+        valid = bool(load_valid) and math.isfinite(load)
+        grasped = joint_grasp >= 0.5
+        last_t = self._get("last_t")
+        dt = t - last_t if math.isfinite(last_t) else 0.0
+        self._set("last_t", t)
+
+        if phase == ReleasePhase.APPROACH:
+            if valid and self.object_weight is None:
+                n = self._get("weight_samples")
+                w = self._get("weight")
+                if n == 0 or math.isnan(w):
+                    w = load
+                else:
+                    w += (1.0 - math.exp(-dt / self.weight_time_constant)) * (load - w)
+                self._set("weight", w)
+                self._set("weight_samples", n + 1)
+            if grasped:
+                self._set("phase", float(ReleasePhase.JOINT_GRASP))
+                self._set("armed_at", t)
+                self._set("relieved_since", math.nan)
+                self._set("zero_since", math.nan)
+                self._set("below_since", math.nan)
+                self._event("joint_grasp", t)
+                phase = ReleasePhase.JOINT_GRASP
+            else:
+                return
+
+        if phase in (ReleasePhase.JOINT_GRASP, ReleasePhase.LOAD_TRANSFER):
+            if not grasped:  # the receiver let go before taking the load: disarm
+                self._set("phase", float(ReleasePhase.APPROACH))
+                return
+            if valid:
+                w = self._get("weight")
+                relieved = load <= 0.0 or (
+                    math.isfinite(w) and load <= (1.0 - self.transfer_fraction) * w
+                )
+                if relieved:
+                    if math.isnan(self._get("relieved_since")):
+                        self._set("relieved_since", t)
+                else:
+                    self._set("relieved_since", math.nan)
+                since = self._get("relieved_since")
+                if (
+                    phase == ReleasePhase.JOINT_GRASP
+                    and relieved
+                    and t - since >= self.debounce_time - 1e-9
+                ):
+                    phase = ReleasePhase.LOAD_TRANSFER
+                    self._set("phase", float(phase))
+                    self._event("load_transfer", since)
+                if load <= 0.0:
+                    if math.isnan(self._get("zero_since")):
+                        self._set("zero_since", t)
+                else:
+                    self._set("zero_since", math.nan)
+                if load <= -self.release_threshold:
+                    if math.isnan(self._get("below_since")):
+                        self._set("below_since", t)
+                    if t - self._get("below_since") >= self.debounce_time - 1e-9:
+                        self._event("zero_crossing", self._get("zero_since"))
+                        self._stop(ReleasePhase.RELEASED, "release", t)
+                        return
+                else:
+                    self._set("below_since", math.nan)
+            if t - self._get("armed_at") >= self.transfer_timeout - 1e-9:
+                self._stop(ReleasePhase.TIMED_OUT, "timeout", t)
+            return
+
+        stopped_at = self._get("t_release") if phase == ReleasePhase.RELEASED else math.nan
+        if phase == ReleasePhase.TIMED_OUT:
+            stopped_at = self._get("t_timeout")
+        if math.isfinite(stopped_at) and t - stopped_at >= self.deceleration_time - 1e-9:
+            self._event("retract", t)
+            if phase == ReleasePhase.RELEASED:
+                self._set("phase", float(ReleasePhase.RETRACT))
+
+    def outputs(self, t: float) -> ReleaseOutputs:
+        """The commands at time ``t`` [s] for the current state."""
+        phase = self.phase
+        stopped_at = self._get("t_timeout" if phase == ReleasePhase.TIMED_OUT else "t_release")
+        retract_at = self._get("t_retract")
+        if math.isnan(stopped_at):
+            scale = 1.0
+        elif math.isnan(retract_at):
+            if self.deceleration_time == 0.0:
+                scale = 0.0
+            else:
+                scale = min(1.0, max(0.0, 1.0 - (t - stopped_at) / self.deceleration_time))
+        elif self.retract_ramp_time == 0.0:
+            scale = 1.0
+        else:
+            scale = min(1.0, max(0.0, (t - retract_at) / self.retract_ramp_time))
+        grip = 0.0 if phase in (ReleasePhase.RELEASED, ReleasePhase.RETRACT) else 1.0
+        retract = 1.0 if math.isfinite(retract_at) else 0.0
+        return ReleaseOutputs(grip=grip, phase=int(phase), motion_scale=scale, retract=retract)
+
+
+class ReleaseLogic(LeafSystem):
+    """Drake wrapper of :class:`ReleaseStateMachine`, updated every ``time_step``.
+
+    Input ports:
+        load (1): the giver's wrist load along gravity, N (positive = supporting),
+            e.g. :class:`~handover_drake.systems.WristLoadEstimator` ``load``.
+        joint_grasp (1): 1 when the receiver's fingers hold the object, else 0.
+        load_valid (1, optional): 0 while the load is no measurement yet (the
+            estimator's ``load_valid``); unconnected means always valid.
+
+    Output ports:
+        grip (1): 1 keep the giver's grip closed, 0 open it.
+        phase (1): 0 approach, 1 joint grasp, 2 load transfer, 3 released,
+            4 retract, 5 timed out keeping the object.
+        motion_scale (1): factor on the giver's approach twist; 1, ramping to 0
+            after release or time-out, back to 1 once retracting.
+        retract (1): 1 when the giver should go back to its initial pose.
+        event_times (6): times in s of joint_grasp, load_transfer,
+            zero_crossing, release, retract, timeout (NaN until they happen).
+
+    All outputs depend only on the state and the time (no direct feedthrough).
+    """
+
+    def __init__(self, time_step: float = 1e-3, **parameters):
+        super().__init__()
+        if not (time_step > 0.0 and math.isfinite(time_step)):
+            raise HandoverError(f"time_step must be a positive number of seconds; got {time_step}")
+        self.time_step = float(time_step)
+        self._machine = ReleaseStateMachine(**parameters)
+        self._load = self.DeclareVectorInputPort("load", 1)
+        self._joint_grasp = self.DeclareVectorInputPort("joint_grasp", 1)
+        self._load_valid = self.DeclareVectorInputPort("load_valid", 1)
+        self.DeclareDiscreteState(BasicVector(self._machine.initial_vector()))
+        self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
+        deps = {self.time_ticket(), self.xd_ticket()}
+        for name in ("grip", "phase", "motion_scale", "retract"):
+            self.DeclareVectorOutputPort(name, 1, self._output(name), prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort(
+            "event_times", len(RELEASE_EVENTS), self._calc_events, prerequisites_of_calc=deps
+        )
+
+    def _machine_at(self, context) -> ReleaseStateMachine:
+        self._machine.from_vector(context.get_discrete_state_vector().value())
+        return self._machine
+
+    def events(self, context) -> dict[str, float]:
+        """Event times (s) recorded in ``context``; NaN for events that did not happen."""
+        return self._machine_at(context).events
+
+    def phase(self, context) -> ReleasePhase:
+        return self._machine_at(context).phase
+
+    def _update(self, context, discrete_state):
+        machine = self._machine_at(context)
+        valid = True
+        if self._load_valid.HasValue(context):
+            valid = self._load_valid.Eval(context)[0] >= 0.5
+        machine.step(
+            context.get_time(),
+            float(self._load.Eval(context)[0]),
+            float(self._joint_grasp.Eval(context)[0]),
+            valid,
+        )
+        discrete_state.get_mutable_vector().SetFromVector(machine.to_vector())
+
+    def _output(self, name):
+        def calc(context, output):
+            out = self._machine_at(context).outputs(context.get_time())
+            output.SetAtIndex(0, float(getattr(out, name)))
+
+        return calc
+
+    def _calc_events(self, context, output):
+        events = self._machine_at(context).events
+        output.SetFromVector(np.array([events[name] for name in RELEASE_EVENTS]))
+
+
+def AddReleaseLogic(
+    builder,
+    load_estimator=None,
+    time_step: float = 1e-3,
+    name: str = "release_logic",
+    **parameters,
+) -> ReleaseLogic:
+    """Add a :class:`ReleaseLogic`; if ``load_estimator`` is given, wire its ``load``
+    and ``load_valid`` outputs in. ``joint_grasp`` is left for the caller to connect."""
+    system = builder.AddSystem(ReleaseLogic(time_step, **parameters))
+    system.set_name(name)
+    if load_estimator is not None:
+        builder.Connect(load_estimator.GetOutputPort("load"), system.GetInputPort("load"))
+        builder.Connect(
+            load_estimator.GetOutputPort("load_valid"), system.GetInputPort("load_valid")
+        )
+    return system

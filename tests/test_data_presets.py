@@ -1,0 +1,90 @@
+"""The default preset reproduces the shipped model; the shipped resources are valid."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from handover_drake.data import load_demonstrations
+from handover_drake.data.loaders import HAND_POSE_KEYS, read_hand_poses
+from handover_drake.data.presets import (
+    predict_with_mirroring,
+    preset_demonstrations,
+    train_preset,
+    velocity_rmse,
+)
+from handover_drake.ds import PoseDS, load_model, rollout
+from handover_drake.errors import DataError
+from handover_drake.geometry import mirror_state, mirror_twist
+from handover_drake.resources import default_model_path, resource_path
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    out = tmp_path_factory.mktemp("preset") / "model.npz"
+    model, report = train_preset("default", out=out, seed=0)
+    return model, report, out
+
+
+def test_default_preset_report(trained):
+    model, report, out = trained
+    assert report["n_demos_train"] == 25 and report["n_demos_test"] == 25
+    assert report["synthetic"] is True and report["dim"] == 6
+    assert report["n_components"] == model.n_components == 4
+    assert report["stability_margin"] < 0
+    assert 0 < report["train_rmse"] < 0.5 and 0 < report["test_rmse"] < 0.5
+    assert report["test_demos_x_positive"] > 5  # the test set covers the mirrored side
+    assert report["rollouts_converged"] == 1.0
+    assert out.stat().st_size < 1_000_000
+
+
+def test_shipped_model_is_the_default_preset(trained):
+    model, _, out = trained
+    shipped = load_model(default_model_path())
+    assert default_model_path().stat().st_size < 1_000_000
+    for name in ("priors", "means", "covariances", "gains"):
+        np.testing.assert_allclose(getattr(shipped, name), getattr(model, name), rtol=1e-6,
+                                   atol=1e-9, err_msg=name)
+    again = load_model(out)
+    np.testing.assert_array_equal(again.gains, model.gains)
+
+
+def test_default_model_rollouts_converge_and_follow_the_demonstrations():
+    model = load_model(default_model_path())
+    _, test = preset_demonstrations("default", seed=0)
+    p0 = np.array([d.p[0] for d in test])
+    Q0 = np.array([d.Q[0] for d in test])
+    r = rollout(PoseDS(model, mirroring=True), p0, Q0, (test[0].target_p, test[0].target_Q),
+                dt=0.01, duration=6.0)
+    assert np.linalg.norm(r.xi[-1], axis=-1).max() < 1e-3
+    for k, d in enumerate(test):
+        # mean distance from the DS path to the demonstrated path
+        gap = np.linalg.norm(r.p[:, k][:, None, :] - d.p[None, :, :], axis=2).min(axis=1)
+        assert gap.mean() < 0.02, d.source
+
+
+def test_mirrored_prediction_is_algorithm_1(trained):
+    model = trained[0]
+    X = np.array([[0.2, -0.1, -0.3, 0.05, 0.1, -0.2], [-0.2, -0.1, -0.3, 0.05, -0.1, 0.2]])
+    V = predict_with_mirroring(model, X)
+    np.testing.assert_allclose(V[0], mirror_twist(model.predict(mirror_state(X[:1])))[0])
+    np.testing.assert_allclose(V[1], model.predict(X[1:])[0])
+    err = velocity_rmse(model, X, V)
+    assert err["rmse"] == pytest.approx(0.0, abs=1e-12)
+    with pytest.raises(DataError, match="unknown preset"):
+        train_preset("nope")
+
+
+def test_kth_sample_hands_resource_matches_the_recording(shared_data):
+    hands = read_hand_poses(resource_path("kth_sample_hands.npz"))
+    assert set(hands) == set(HAND_POSE_KEYS)
+    assert hands["t"].shape == (801,) and hands["giver_Q"].shape == (801, 4)
+    np.testing.assert_allclose(np.diff(hands["t"]), 1 / 120, rtol=1e-9)
+    (demo,) = load_demonstrations(shared_data / "kth_handover_sample" / "sample_2023", "kth")
+    np.testing.assert_allclose(hands["giver_p"], demo.p)
+    np.testing.assert_allclose(hands["giver_Q"], demo.Q)  # scalar-first, continuous
+    np.testing.assert_allclose(hands["taker_p"], demo.meta["receiver_p"])
+    d = np.linalg.norm(hands["giver_p"] - hands["taker_p"], axis=1)
+    assert int(np.argmin(d)) == 421 and d.min() == pytest.approx(0.41, abs=0.005)
+    readme = resource_path("README.md").read_text()
+    assert "MIT" in readme and "Khanna" in readme and "KTH-RPL/handovers_dataset" in readme

@@ -1,0 +1,178 @@
+"""Model files (.npz + JSON header) and the SEDS MATLAB toolbox layout (.mat)."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+
+import numpy as np
+import pytest
+from scipy.io import loadmat, savemat
+
+from handover_drake.ds import (
+    GMRDynamicalSystem,
+    export_seds_mat,
+    fit_stable_ds,
+    fit_unconstrained_gmr,
+    import_seds_mat,
+    load_model,
+)
+from handover_drake.ds.model_io import ARRAY_SHAPES, FORMAT_VERSION
+from handover_drake.errors import HandoverError, ModelError
+
+
+@pytest.fixture(scope="module")
+def model():
+    rng = np.random.default_rng(7)
+    X = rng.uniform(-1, 1, size=(2000, 6))
+    A = -np.eye(6) + 0.5 * np.roll(np.eye(6), 1, axis=1)
+    Y = X @ A.T * (1 + 0.3 * np.cos(2 * X[:, :1]))
+    return fit_stable_ds(X, Y, n_components=3, seed=3)
+
+
+def test_save_load_predict_is_bit_identical(model, tmp_path, rng):
+    path = tmp_path / "sub" / "model.npz"
+    model.save(path)
+    loaded = load_model(path)
+    for name in ARRAY_SHAPES:
+        np.testing.assert_array_equal(getattr(loaded, name), getattr(model, name))
+    X = rng.normal(size=(1000, 6)) * 3
+    np.testing.assert_array_equal(loaded.predict(X), model.predict(X))
+    np.testing.assert_array_equal(loaded.predict_one(X[5]), model.predict_one(X[5]))
+    assert loaded.info["method"] == "sdp" and loaded.info["n_components"] == 3
+    assert loaded.stability_margin() == model.stability_margin()
+    with np.load(path) as z:
+        header = json.loads(str(z["header"][()]))
+    assert header["format_version"] == FORMAT_VERSION and header["dim"] == 6
+    assert header["certified"] and header["solver"] == "Clarabel"
+    assert header["training"]["n_samples"] == 2000
+    assert not any(p.name.startswith(".") for p in path.parent.iterdir())  # no temp left
+
+
+def test_uncertified_model_round_trips_too(tmp_path, rng):
+    X = rng.normal(size=(500, 2))
+    gmr = fit_unconstrained_gmr(X, X @ np.array([[0.3, 1], [0, 0.2]]) + 1.0, 2)
+    gmr.save(tmp_path / "gmr.npz")
+    loaded = load_model(tmp_path / "gmr.npz")
+    np.testing.assert_array_equal(loaded.predict(X), gmr.predict(X))
+    assert not loaded.is_stable
+
+
+def _rewrite(src, dst, change):
+    with np.load(src) as z:
+        content = {k: z[k] for k in z.files}
+    header = json.loads(str(content["header"][()]))
+    change(content, header)
+    content["header"] = np.array(json.dumps(header))
+    np.savez_compressed(dst, **content)
+
+
+def test_corrupt_truncated_future_or_altered_files_are_rejected(model, tmp_path):
+    good = tmp_path / "good.npz"
+    model.save(good)
+    data = good.read_bytes()
+    (tmp_path / "trunc.npz").write_bytes(data[: len(data) // 2])
+    with pytest.raises(ModelError, match="corrupt or truncated"):
+        load_model(tmp_path / "trunc.npz")
+    (tmp_path / "junk.npz").write_bytes(b"not a model at all")
+    with pytest.raises(ModelError, match="corrupt or truncated"):
+        load_model(tmp_path / "junk.npz")
+    with pytest.raises(ModelError, match="not found"):
+        load_model(tmp_path / "missing.npz")
+
+    _rewrite(good, tmp_path / "future.npz", lambda c, h: h.update(format_version=99))
+    with pytest.raises(ModelError, match="newer than this package"):
+        load_model(tmp_path / "future.npz")
+
+    def unstable(c, h):
+        c["gains"] = c["gains"] + 2.0 * np.eye(6)
+
+    _rewrite(good, tmp_path / "altered.npz", unstable)
+    with pytest.raises(ModelError, match="does not match"):
+        load_model(tmp_path / "altered.npz")
+
+    def unstable_relabelled(c, h):
+        unstable(c, h)
+        h["stability_margin"] = float(np.linalg.eigvalsh(
+            0.5 * (c["gains"] + np.swapaxes(c["gains"], 1, 2))).max())
+
+    _rewrite(good, tmp_path / "claims.npz", unstable_relabelled)
+    with pytest.raises(ModelError, match="claims a certified stable model"):
+        load_model(tmp_path / "claims.npz")
+
+    _rewrite(good, tmp_path / "shape.npz", lambda c, h: h.update(n_components=4))
+    with pytest.raises(ModelError, match="shape"):
+        load_model(tmp_path / "shape.npz")
+
+    _rewrite(good, tmp_path / "nan.npz", lambda c, h: c["means"].__setitem__((0, 0), np.nan))
+    with pytest.raises(ModelError, match="NaN"):
+        load_model(tmp_path / "nan.npz")
+
+    np.savez(tmp_path / "other.npz", X=np.zeros(3))
+    with pytest.raises(ModelError, match="no header"):
+        load_model(tmp_path / "other.npz")
+
+
+def test_failed_save_leaves_the_old_file(model, tmp_path):
+    path = tmp_path / "m.npz"
+    model.save(path)
+    before = path.read_bytes()
+    broken = GMRDynamicalSystem(model.priors, model.means, model.covariances, model.gains,
+                                info={"bad": object()})
+    with pytest.raises(TypeError):
+        broken.save(path)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.npz"]
+    with pytest.raises(HandoverError, match="folder"):
+        model.save(tmp_path)
+
+
+def test_seds_mat_round_trip_is_exact(model, tmp_path, rng):
+    path = tmp_path / "model.mat"
+    export_seds_mat(model, path)
+    content = loadmat(path)
+    K, d = model.n_components, model.dim
+    assert content["Priors"].shape == (1, K)
+    assert content["Mu"].shape == (2 * d, K)
+    assert content["Sigma"].shape == (2 * d, 2 * d, K)
+    back = import_seds_mat(path)
+    for name in ARRAY_SHAPES:
+        np.testing.assert_array_equal(getattr(back, name), getattr(model, name))
+    X = rng.normal(size=(100, 6))
+    np.testing.assert_array_equal(back.predict(X), model.predict(X))
+    # And file -> model -> file keeps Priors, Mu, Sigma exactly.
+    export_seds_mat(back, tmp_path / "again.mat")
+    again = loadmat(tmp_path / "again.mat")
+    for key in ("Priors", "Mu", "Sigma"):
+        np.testing.assert_array_equal(again[key], content[key])
+
+
+def test_toolbox_file_without_extras_gives_the_toolbox_gmr(model, tmp_path, rng):
+    """A file with only Priors/Mu/Sigma (as the MATLAB toolbox writes): GMR A = Σ_Vξ Σ_ξ⁻¹."""
+    K = model.n_components
+    Sigma = np.transpose(model.joint_covariances(), (1, 2, 0))
+    savemat(tmp_path / "toolbox.mat",
+            {"Priors": model.priors[None], "Mu": model.joint_means().T, "Sigma": Sigma})
+    imported = import_seds_mat(tmp_path / "toolbox.mat")
+    assert imported.n_components == K and imported.is_stable
+    np.testing.assert_array_equal(imported.offsets, 0.0)
+    np.testing.assert_allclose(imported.gains, model.gains, rtol=1e-10, atol=1e-12)
+    X = rng.normal(size=(100, 6))
+    np.testing.assert_allclose(imported.predict(X), model.predict(X), rtol=1e-9, atol=1e-12)
+    export_seds_mat(imported, tmp_path / "out.mat")
+    out = loadmat(tmp_path / "out.mat")
+    np.testing.assert_array_equal(out["Sigma"], Sigma)
+
+
+def test_bad_mat_files_are_rejected(tmp_path):
+    savemat(tmp_path / "a.mat", {"Priors": np.ones((1, 2)) / 2, "Mu": np.zeros((4, 2))})
+    with pytest.raises(ModelError, match="lacks the SEDS variable"):
+        import_seds_mat(tmp_path / "a.mat")
+    savemat(tmp_path / "b.mat", {"Priors": np.ones((1, 2)) / 2, "Mu": np.zeros((4, 2)),
+                                 "Sigma": np.zeros((4, 4, 3))})
+    with pytest.raises(ModelError, match="Sigma must be"):
+        import_seds_mat(tmp_path / "b.mat")
+    (tmp_path / "c.mat").write_bytes(b"garbage")
+    with pytest.raises(ModelError, match="not a readable"):
+        import_seds_mat(tmp_path / "c.mat")
+    assert not zipfile.is_zipfile(tmp_path / "c.mat")

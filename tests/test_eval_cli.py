@@ -1,0 +1,88 @@
+"""The `evaluate`, `validate-mirroring` and `report` commands end to end."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import pytest
+
+from handover_drake.cli import main
+from handover_drake.evaluation.report import PAPER_TABLE1, build_report
+
+
+def test_evaluate_table1_writes_summary_and_figures(tmp_path, capsys):
+    out = tmp_path / "ev"
+    assert main(["evaluate", "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["source"].startswith("SYNTHETIC")
+    for name in ("train", "test"):
+        row = s["table1"][name]
+        assert row["n_trajectories"] == 25
+        assert 0 <= row["M1"] < 0.05 and 0 <= row["M3"] <= 1
+    assert s["figure5"]["mirroring_on"]["M1"] < s["figure5"]["mirroring_off"]["M1"]
+    for f in s["figures"].values():
+        assert (out / f).stat().st_size > 5000
+    assert "Table 1" in capsys.readouterr().out
+
+
+def test_validate_mirroring_synthetic_obey_and_violate(tmp_path):
+    res = {}
+    for mode in ("obey", "violate"):
+        out = tmp_path / mode
+        assert main(["validate-mirroring", "--synthetic", mode, "--out", str(out)]) == 0
+        res[mode] = json.loads((out / "summary.json").read_text())
+        assert (out / "admissible_region.png").is_file()
+    assert res["obey"]["relative_inside_fraction"] > 0.8
+    assert res["violate"]["relative_inside_fraction"] < 0.4
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["evaluate", "--data", "somewhere"], "--format"),
+        (["evaluate", "--experiment", "moving-target"], "--data"),
+        (["evaluate", "--model", "/no/such/model.npz"], "model"),
+        (["validate-mirroring", "--data-p", "x"], "--data-pm"),
+        (["report", "--model", "/no/such/model.npz"], "not found"),
+    ],
+)
+def test_user_errors_are_one_line(argv, message, tmp_path, capsys):
+    assert main([*argv, "--out", str(tmp_path / "o")]) == 1
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err and err.count("\n") == 1
+
+
+def test_evaluate_moving_target_on_real_data(tmp_path, shared_data):
+    out = tmp_path / "mt"
+    assert main(["evaluate", "--experiment", "moving-target", "--data",
+                 str(shared_data / "stl_kth_handovers"), "--max-test", "10",
+                 "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert set(s["methods"]) >= {"stable DS (SEDS)", "unconstrained GMR", "linear DS (V = -xi)"}
+    assert s["info"]["n_test"] == 10
+
+
+def test_report_is_one_self_contained_page(tmp_path, shared_data):
+    s = build_report(tmp_path / "r", kth_path=shared_data / "stl_kth_handovers", max_test=10,
+                     simulation=False, argv=["handover-drake", "report"])
+    page = (tmp_path / "r" / "index.html").read_text()
+    assert s["sections"]["table1"].startswith("ok")
+    assert s["sections"]["mirroring"].startswith("ok")
+    assert s["sections"]["moving_target"].startswith("ok")
+    assert s["sections"]["simulation"].startswith("skipped")
+    assert "Skipped: --no-simulation" in page
+    # figures embedded, nothing linked
+    assert len(re.findall(r'src="data:image/png;base64,', page)) >= 7
+    assert not re.search(r'src="(?!data:)', page)
+    assert str(PAPER_TABLE1["test"]["M3"]) in page
+    assert "handover-drake validate-mirroring --synthetic violate" in page
+    assert "dtw-python" in page and "drake" in s["versions"]
+    assert json.loads((tmp_path / "r" / "summary.json").read_text())["html"].endswith(
+        "index.html")
+
+
+def test_report_says_why_the_real_data_section_is_skipped(tmp_path):
+    s = build_report(tmp_path / "r", kth_path=tmp_path / "missing", simulation=False)
+    assert "does not exist" in s["sections"]["moving_target"]
+    assert "does not exist" in (tmp_path / "r" / "index.html").read_text()

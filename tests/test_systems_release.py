@@ -1,0 +1,255 @@
+"""ReleaseLogic: the haptic release strategy of section 5, in pure Python and in Drake."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from handover_drake.errors import HandoverError
+from handover_drake.systems import (
+    RELEASE_EVENTS,
+    AddReleaseLogic,
+    ReleaseLogic,
+    ReleasePhase,
+    ReleaseStateMachine,
+)
+
+DT = 1e-3
+W = 0.3 * 9.81  # the 0.3 kg bottle
+
+
+def run(machine, t, load, grasp):
+    """Feed samples; return the outputs after each one as arrays."""
+    rows = []
+    for ti, li, gi in zip(t, load, grasp, strict=True):
+        machine.step(ti, li, gi)
+        o = machine.outputs(ti)
+        rows.append((o.grip, o.phase, o.motion_scale, o.retract))
+    return np.array(rows)
+
+
+def handover_signal(rng, t_grasp=1.0, t_pull=1.3, pull_time=0.2, final=-0.6, noise=0.05,
+                    duration=3.0):
+    """Approach with noisy weight, joint grasp, then the receiver lifts: load ramps to
+    ``final``."""
+    t = np.arange(0.0, duration, DT)
+    load = W + noise * rng.standard_normal(t.size)
+    ramp = np.clip((t - t_pull) / pull_time, 0.0, 1.0)
+    load += ramp * (final - W)
+    grasp = (t >= t_grasp).astype(float)
+    return t, load, grasp
+
+
+def test_release_after_joint_grasp_and_zero_crossing(rng):
+    m = ReleaseStateMachine(release_threshold=0.1, debounce_time=0.02, deceleration_time=0.3,
+                            retract_ramp_time=0.5)
+    t, load, grasp = handover_signal(rng)
+    out = run(m, t, load, grasp)
+    ev = m.events
+    assert ev["joint_grasp"] == pytest.approx(1.0)
+    assert ev["joint_grasp"] < ev["load_transfer"] < ev["zero_crossing"] < ev["release"]
+    # Released only once the load stayed at or below -threshold for the debounce time.
+    i_rel = int(np.argmax(out[:, 0] == 0.0))
+    assert t[i_rel] == pytest.approx(ev["release"])
+    window = (t > ev["release"] - 0.02 - 1e-9) & (t <= ev["release"])
+    assert np.all(load[window] <= -0.1)
+    assert np.all(out[:i_rel, 0] == 1.0)  # grip closed until then
+    assert load[t < ev["zero_crossing"]][-1] > 0.0  # the crossing is a real crossing
+    # Phase sequence 0 -> 1 -> 2 -> 3 -> 4, never back.
+    phases = out[:, 1]
+    assert np.all(np.diff(phases) >= 0)
+    assert set(np.unique(phases)) == {0, 1, 2, 3, 4}
+    # Decelerate: motion scale ramps to 0 over 0.3 s, then retract ramps it back up.
+    assert ev["retract"] == pytest.approx(ev["release"] + 0.3, abs=1.5 * DT)
+    s_mid = out[np.searchsorted(t, ev["release"] + 0.15), 2]
+    assert s_mid == pytest.approx(0.5, abs=0.01)
+    s_stop = out[np.searchsorted(t, ev["release"] + 0.299), 2]
+    assert s_stop < 0.01
+    assert out[-1, 2] == 1.0 and out[-1, 3] == 1.0 and out[-1, 0] == 0.0
+    assert math.isnan(ev["timeout"])
+
+
+def test_noisy_load_before_joint_grasp_never_opens(rng):
+    m = ReleaseStateMachine()
+    t = np.arange(0.0, 2.0, DT)
+    load = W + 3.0 * rng.standard_normal(t.size)  # wild swings far below zero
+    load[500:700] = -2.0  # even a long negative stretch: not armed
+    out = run(m, t, load, np.zeros_like(t))
+    assert np.all(out[:, 0] == 1.0) and np.all(out[:, 1] == 0)
+    assert all(math.isnan(v) for v in m.events.values())
+
+
+def test_finger_closing_spikes_do_not_release(rng):
+    # -5..+10 N spikes of 2 ms right at and after the joint grasp, load still carried.
+    m = ReleaseStateMachine(debounce_time=0.02)
+    t = np.arange(0.0, 2.0, DT)
+    load = W + 0.02 * rng.standard_normal(t.size)
+    for start in (0.995, 1.2, 1.5):
+        i = round(start / DT)
+        load[i : i + 2] = -5.0
+        load[i + 2 : i + 4] = 10.0
+    out = run(m, t, load, (t >= 1.0).astype(float))
+    assert np.all(out[:, 0] == 1.0)
+    assert math.isnan(m.events["release"])
+    assert m.phase == ReleasePhase.JOINT_GRASP
+
+
+def test_short_dips_shorter_than_debounce_are_ignored():
+    m = ReleaseStateMachine(debounce_time=0.02)
+    t = np.arange(0.0, 1.0, DT)
+    load = np.full(t.size, W)
+    load[300:315] = -1.0  # 15 ms below the threshold, then carried again
+    load[500:530] = -1.0  # 30 ms: released
+    run(m, t, load, np.ones_like(t))
+    assert m.events["release"] == pytest.approx(t[500] + 0.02)
+
+
+def test_receiver_that_never_pulls_times_out_keeping_the_object(rng):
+    m = ReleaseStateMachine(transfer_timeout=1.5, deceleration_time=0.2)
+    t = np.arange(0.0, 4.0, DT)
+    load = W + 0.1 * rng.standard_normal(t.size)  # the receiver closes but never lifts
+    out = run(m, t, load, (t >= 1.0).astype(float))
+    ev = m.events
+    assert math.isnan(ev["release"])
+    assert ev["timeout"] == pytest.approx(2.5, abs=DT)
+    assert np.all(out[:, 0] == 1.0)  # never opened
+    assert m.phase == ReleasePhase.TIMED_OUT
+    assert ev["retract"] == pytest.approx(2.7, abs=1.5 * DT)
+    assert out[-1, 3] == 1.0
+
+
+def test_never_opens_while_a_meaningful_load_remains():
+    # The receiver takes 70 % of the weight and stays there: no release (time-out).
+    m = ReleaseStateMachine(transfer_timeout=1.0)
+    t = np.arange(0.0, 3.0, DT)
+    load = np.where(t < 1.2, W, 0.3 * W)
+    out = run(m, t, load, (t >= 1.0).astype(float))
+    assert np.all(out[:, 0] == 1.0)
+    assert not math.isnan(m.events["load_transfer"])
+    assert math.isnan(m.events["release"]) and not math.isnan(m.events["timeout"])
+
+
+def test_lost_joint_grasp_disarms():
+    m = ReleaseStateMachine(transfer_timeout=0.5)
+    t = np.arange(0.0, 2.0, DT)
+    grasp = ((t >= 0.5) & (t < 0.8)).astype(float)  # the receiver lets go again
+    load = np.where(t < 0.9, W, -1.0)  # ... and then something pushes the object up
+    out = run(m, t, load, grasp)
+    assert np.all(out[:, 0] == 1.0)
+    assert m.phase == ReleasePhase.APPROACH
+    assert math.isnan(m.events["timeout"])  # the time-out does not run unarmed
+
+
+def test_weight_is_estimated_during_the_approach(rng):
+    m = ReleaseStateMachine(transfer_fraction=0.2)
+    t = np.arange(0.0, 1.5, DT)
+    load = W + 0.05 * rng.standard_normal(t.size)
+    load[t >= 1.2] = 0.75 * W  # 25 % taken: the transfer phase begins
+    run(m, t, load, (t >= 1.0).astype(float))
+    assert m.weight == pytest.approx(W, abs=0.03)
+    assert m.events["load_transfer"] == pytest.approx(1.2, abs=DT)
+    given = ReleaseStateMachine(object_weight=5.0)
+    run(given, t, load, (t >= 1.0).astype(float))
+    assert given.weight == 5.0
+    assert given.events["load_transfer"] == pytest.approx(1.0)  # 0.75 W < 0.8 * 5 N
+
+
+def test_invalid_samples_are_skipped():
+    m = ReleaseStateMachine()
+    m.step(0.0, 0.0, 0.0, load_valid=False)  # the sampled port's zero before the first step
+    m.step(0.001, W, 0.0)
+    m.step(0.002, float("nan"), 0.0)
+    assert m.weight == pytest.approx(W)
+
+
+def test_state_vector_round_trip(rng):
+    m = ReleaseStateMachine()
+    t, load, grasp = handover_signal(rng, duration=1.45)
+    run(m, t, load, grasp)
+    other = ReleaseStateMachine()
+    other.from_vector(m.to_vector())
+    assert other.phase == m.phase and other.events == pytest.approx(m.events, nan_ok=True)
+    with pytest.raises(HandoverError, match="entries"):
+        other.from_vector(np.zeros(3))
+
+
+@pytest.mark.parametrize(
+    "kwargs, word",
+    [
+        ({"release_threshold": -0.1}, "release_threshold"),
+        ({"debounce_time": float("nan")}, "debounce_time"),
+        ({"transfer_fraction": 1.0}, "transfer_fraction"),
+        ({"transfer_timeout": 0.0}, "transfer_timeout"),
+        ({"object_weight": -1.0}, "object_weight"),
+        ({"weight_time_constant": 0.0}, "weight_time_constant"),
+    ],
+)
+def test_bad_parameters_are_rejected(kwargs, word):
+    with pytest.raises(HandoverError, match=word):
+        ReleaseStateMachine(**kwargs)
+    with pytest.raises(HandoverError, match=word):
+        ReleaseLogic(DT, **kwargs)
+
+
+def test_release_logic_in_a_diagram(rng):
+    t, load, grasp = handover_signal(rng)
+    builder = DiagramBuilder()
+    load_src = builder.AddSystem(
+        TrajectorySource(PiecewisePolynomial.FirstOrderHold(t, load[None, :]))
+    )
+    grasp_src = builder.AddSystem(
+        TrajectorySource(PiecewisePolynomial.ZeroOrderHold(t, grasp[None, :]))
+    )
+    logic = AddReleaseLogic(builder, time_step=DT, debounce_time=0.02, deceleration_time=0.3)
+    assert logic.get_name() == "release_logic"
+    builder.Connect(load_src.get_output_port(), logic.GetInputPort("load"))
+    builder.Connect(grasp_src.get_output_port(), logic.GetInputPort("joint_grasp"))
+    logs = {
+        name: LogVectorOutput(logic.GetOutputPort(name), builder, publish_period=DT)
+        for name in ("grip", "phase", "motion_scale", "retract", "event_times")
+    }
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(2.9)
+    ctx = logic.GetMyContextFromRoot(simulator.get_context())
+    ev = logic.events(ctx)
+    reference = ReleaseStateMachine(debounce_time=0.02, deceleration_time=0.3)
+    run(reference, t[t < 2.9], load[t < 2.9], grasp[t < 2.9])
+    for name in RELEASE_EVENTS:  # the Drake system is the state machine, sample for sample
+        assert ev[name] == pytest.approx(reference.events[name], abs=1e-9, nan_ok=True)
+    grip = logs["grip"].FindLog(simulator.get_context())
+    assert grip.data()[0, grip.sample_times() < ev["release"]].min() == 1.0
+    assert grip.data()[0, -1] == 0.0
+    phase = logs["phase"].FindLog(simulator.get_context()).data()[0]
+    assert phase[-1] == ReleasePhase.RETRACT
+    events = logs["event_times"].FindLog(simulator.get_context()).data()[:, -1]
+    assert events[RELEASE_EVENTS.index("release")] == pytest.approx(ev["release"])
+    assert logic.phase(ctx) == ReleasePhase.RETRACT
+
+
+def test_release_logic_ports_and_load_valid():
+    logic = ReleaseLogic(DT)
+    assert [logic.get_input_port(i).get_name() for i in range(logic.num_input_ports())] == [
+        "load", "joint_grasp", "load_valid",
+    ]
+    names = [logic.get_output_port(i).get_name() for i in range(logic.num_output_ports())]
+    assert names == ["grip", "phase", "motion_scale", "retract", "event_times"]
+    for i in range(logic.num_output_ports()):
+        assert not logic.HasDirectFeedthrough(0, i) and not logic.HasDirectFeedthrough(1, i)
+    ctx = logic.CreateDefaultContext()
+    logic.GetInputPort("load").FixValue(ctx, [-3.0])
+    logic.GetInputPort("joint_grasp").FixValue(ctx, [1.0])
+    logic.GetInputPort("load_valid").FixValue(ctx, [0.0])  # no measurement yet
+    sim = Simulator(logic, ctx)
+    sim.AdvanceTo(0.2)
+    assert logic.GetOutputPort("grip").Eval(ctx)[0] == 1.0  # invalid loads cannot release
+    logic.GetInputPort("load_valid").FixValue(ctx, [1.0])
+    sim.AdvanceTo(0.4)
+    assert logic.GetOutputPort("grip").Eval(ctx)[0] == 0.0
+    assert logic.GetOutputPort("phase").Eval(ctx)[0] == ReleasePhase.RELEASED
