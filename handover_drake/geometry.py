@@ -122,6 +122,17 @@ def quaternion_product(Q1, Q2) -> np.ndarray:
     """Quaternion composition ``Q1 * Q2``, the rotation ``R1 R2`` (eq. 26)."""
     q1 = np.asarray(Q1, dtype=float)
     q2 = np.asarray(Q2, dtype=float)
+    if q1.ndim == 1 and q2.ndim == 1:
+        w1, x1, y1, z1 = q1.tolist()
+        w2, x2, y2, z2 = q2.tolist()
+        return np.array(
+            [
+                w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+                w1 * x2 + w2 * x1 + y1 * z2 - z1 * y2,
+                w1 * y2 + w2 * y1 + z1 * x2 - x1 * z2,
+                w1 * z2 + w2 * z1 + x1 * y2 - y1 * x2,
+            ]
+        )
     eta1, eps1 = q1[..., :1], q1[..., 1:]
     eta2, eps2 = q2[..., :1], q2[..., 1:]
     eta = eta1 * eta2 - np.sum(eps1 * eps2, axis=-1, keepdims=True)
@@ -138,6 +149,12 @@ def _hemisphere_sign(eta, eps) -> np.ndarray:
     non-zero component of ``ε`` is made positive, so ``Q`` and ``-Q`` always agree."""
     eta = np.asarray(eta, float)[..., 0]
     eps = np.asarray(eps, float)
+    if eps.ndim == 1:
+        e = float(eta)
+        if abs(e) > HALF_TURN_TOLERANCE:
+            return np.array([1.0 if e > 0.0 else -1.0])
+        first = next((c for c in eps.tolist() if abs(c) > HALF_TURN_TOLERANCE), 0.0)
+        return np.array([-1.0 if first < 0.0 else 1.0])
     nonzero = np.abs(eps) > HALF_TURN_TOLERANCE
     first = np.take_along_axis(eps, np.argmax(nonzero, axis=-1)[..., None], axis=-1)[..., 0]
     half_turn = np.abs(eta) <= HALF_TURN_TOLERANCE
@@ -186,6 +203,9 @@ def orientation_error(Q, Q_d) -> np.ndarray:
     """
     q = np.asarray(Q, dtype=float)
     qd = np.asarray(Q_d, dtype=float)
+    if q.ndim == 1 and qd.ndim == 1:
+        dq = quaternion_product(q, quaternion_inverse(qd))
+        return dq[1:] * _hemisphere_sign(dq[:1], dq[1:])
     eta, eps = q[..., :1], q[..., 1:]
     eta_d, eps_d = qd[..., :1], qd[..., 1:]
     e_o = eta_d * eps - eta * eps_d - np.cross(eps, eps_d)
@@ -213,24 +233,65 @@ def rotation_matrix_to_quaternion(R) -> np.ndarray:
 
 
 def quaternion_to_rotation_matrix(Q) -> np.ndarray:
-    """Rotation matrices ``(..., 3, 3)`` of unit quaternions (scalar-first)."""
+    """Rotation matrices ``(..., 3, 3)`` of unit quaternions (scalar-first).
+
+    ``R = (η² - εᵀε) I + 2 ε εᵀ + 2 η ε̂`` in closed form (no per-call set-up, so it
+    is cheap for one pose inside a control loop).
+    """
     q = np.asarray(Q, dtype=float)
-    shape = q.shape[:-1]
-    return Rotation.from_quat(q.reshape(-1, 4), scalar_first=True).as_matrix().reshape(*shape, 3, 3)
+    if q.ndim == 1:  # one pose: plain floats are several times faster than array ops
+        w, x, y, z = q.tolist()
+    else:
+        w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
+    if q.ndim == 1:
+        return np.array(
+            [
+                [1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy)],
+                [2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx)],
+                [2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)],
+            ]
+        )
+    return np.stack(
+        [
+            np.stack([1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy)], -1),
+            np.stack([2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx)], -1),
+            np.stack([2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)], -1),
+        ],
+        -2,
+    )
 
 
 def axis_angle_to_quaternion(rotvec) -> np.ndarray:
-    """Quaternion of a rotation vector ``k θ`` (axis times angle, eq. 21-22)."""
+    """Quaternion ``[cos(θ/2), k sin(θ/2)]`` of a rotation vector ``k θ`` (eq. 21-22)."""
     rv = np.asarray(rotvec, dtype=float)
-    shape = rv.shape[:-1]
-    return Rotation.from_rotvec(rv.reshape(-1, 3)).as_quat(scalar_first=True).reshape(*shape, 4)
+    if rv.ndim == 1:
+        theta = float(np.sqrt(rv @ rv))
+        scale = 0.5 - theta**2 / 48.0 if theta < 1e-8 else np.sin(0.5 * theta) / theta
+        return np.array([np.cos(0.5 * theta), *(rv * scale).tolist()])
+    theta = np.linalg.norm(rv, axis=-1, keepdims=True)
+    half = 0.5 * theta
+    # sin(θ/2)/θ, with its series near θ = 0.
+    small = theta < 1e-8
+    scale = np.where(small, 0.5 - theta**2 / 48.0, np.sin(half) / np.where(small, 1.0, theta))
+    return np.concatenate([np.cos(half), rv * scale], axis=-1)
 
 
 def quaternion_to_axis_angle(Q) -> np.ndarray:
     """Rotation vector ``k θ`` with ``θ ∈ [0, π]`` of unit quaternions."""
-    q = np.asarray(Q, dtype=float)
-    shape = q.shape[:-1]
-    return Rotation.from_quat(q.reshape(-1, 4), scalar_first=True).as_rotvec().reshape(*shape, 3)
+    q = canonical_hemisphere(Q)
+    if q.ndim == 1:
+        sn = float(np.sqrt(q[1:] @ q[1:]))
+        theta = 2.0 * np.arctan2(sn, q[0])
+        return q[1:] * (2.0 + theta**2 / 12.0 if sn < 1e-8 else theta / sn)
+    s = np.linalg.norm(q[..., 1:], axis=-1, keepdims=True)
+    theta = 2.0 * np.arctan2(s, q[..., :1])
+    small = s < 1e-8
+    # θ / sin(θ/2), with its series near θ = 0.
+    scale = np.where(small, 2.0 + theta**2 / 12.0, theta / np.where(small, 1.0, s))
+    return q[..., 1:] * scale
 
 
 def make_sign_continuous(Q) -> np.ndarray:
@@ -256,6 +317,10 @@ def express_in_target_frame(p, Q, p_d, Q_d):
     """
     p = np.asarray(p, float)
     q = np.asarray(Q, float)
+    qd = np.asarray(Q_d, float)
+    if p.ndim == 1 and q.ndim == 1 and qd.ndim == 1:
+        R_d = quaternion_to_rotation_matrix(qd)
+        return R_d.T @ (p - np.asarray(p_d, float)), quaternion_product(quaternion_inverse(qd), q)
     qd_inv = quaternion_inverse(np.broadcast_to(np.asarray(Q_d, float), q.shape))
     R_d = quaternion_to_rotation_matrix(np.asarray(Q_d, float))
     p_hat = np.einsum("...ji,...j->...i", R_d, p - np.asarray(p_d, float))
@@ -270,6 +335,8 @@ def pose_error(p, Q, p_d, Q_d) -> np.ndarray:
     """
     p_tilde = np.asarray(p, float) - np.asarray(p_d, float)
     e_o = orientation_error(Q, Q_d)
+    if p_tilde.ndim == 1 and e_o.ndim == 1:
+        return np.concatenate([p_tilde, e_o])
     p_tilde, e_o = np.broadcast_arrays(p_tilde, e_o)
     return np.concatenate([p_tilde, e_o], axis=-1)
 

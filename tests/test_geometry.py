@@ -113,6 +113,25 @@ def test_rotation_matrix_round_trip_is_scalar_first(rng):
     np.testing.assert_allclose(g.rotation_matrix_to_quaternion(Rz), [2**-0.5, 0, 0, 2**-0.5])
 
 
+@given(positions, unit_quaternions(), positions, unit_quaternions())
+@settings(max_examples=60)
+def test_single_pose_fast_paths_equal_batch_paths(p, Q, p_d, Q_d):
+    """The one-pose code paths (used in control loops) agree with the vectorised ones."""
+    assume(abs(g.quaternion_error(Q, Q_d)[0]) > 1e-9)
+    one = lambda a: a[None]  # noqa: E731
+    pairs = [
+        (g.quaternion_product(Q, Q_d), g.quaternion_product(one(Q), one(Q_d))),
+        (g.orientation_error(Q, Q_d), g.orientation_error(one(Q), one(Q_d))),
+        (g.target_frame_state(p, Q, p_d, Q_d), g.target_frame_state(*map(one, (p, Q, p_d, Q_d)))),
+        (g.quaternion_to_rotation_matrix(Q), g.quaternion_to_rotation_matrix(one(Q))),
+        (g.axis_angle_to_quaternion(p), g.axis_angle_to_quaternion(one(p))),
+        (g.quaternion_to_axis_angle(Q), g.quaternion_to_axis_angle(one(Q))),
+        (g.canonical_hemisphere(Q), g.canonical_hemisphere(one(Q))),
+    ]
+    for single, batch in pairs:
+        np.testing.assert_allclose(single, batch[0], atol=1e-12)
+
+
 # --- the DS state -------------------------------------------------------------------
 
 
