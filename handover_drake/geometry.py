@@ -233,35 +233,29 @@ def rotation_matrix_to_quaternion(R) -> np.ndarray:
 
 
 def quaternion_to_rotation_matrix(Q) -> np.ndarray:
-    """Rotation matrices ``(..., 3, 3)`` of unit quaternions (scalar-first).
+    """Rotation matrices ``(..., 3, 3)`` of quaternions (scalar-first).
 
-    ``R = (η² - εᵀε) I + 2 ε εᵀ + 2 η ε̂`` in closed form (no per-call set-up, so it
-    is cheap for one pose inside a control loop).
+    ``R = (η² - εᵀε) I + 2 ε εᵀ + 2 η ε̂`` for a unit quaternion, in closed form (no
+    per-call set-up, so it is cheap for one pose inside a control loop); a
+    quaternion of another non-zero norm gives the rotation of its normalised value.
     """
     q = np.asarray(Q, dtype=float)
     if q.ndim == 1:  # one pose: plain floats are several times faster than array ops
         w, x, y, z = q.tolist()
     else:
         w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz = x * y, x * z, y * z
-    wx, wy, wz = w * x, w * y, w * z
+    s = 2.0 / (w * w + x * x + y * y + z * z)
+    xx, yy, zz = s * x * x, s * y * y, s * z * z
+    xy, xz, yz = s * x * y, s * x * z, s * y * z
+    wx, wy, wz = s * w * x, s * w * y, s * w * z
+    rows = [
+        [1 - (yy + zz), xy - wz, xz + wy],
+        [xy + wz, 1 - (xx + zz), yz - wx],
+        [xz - wy, yz + wx, 1 - (xx + yy)],
+    ]
     if q.ndim == 1:
-        return np.array(
-            [
-                [1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy)],
-                [2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx)],
-                [2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)],
-            ]
-        )
-    return np.stack(
-        [
-            np.stack([1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy)], -1),
-            np.stack([2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx)], -1),
-            np.stack([2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy)], -1),
-        ],
-        -2,
-    )
+        return np.array(rows)
+    return np.stack([np.stack(r, -1) for r in rows], -2)
 
 
 def axis_angle_to_quaternion(rotvec) -> np.ndarray:
