@@ -64,10 +64,12 @@ def _add_evaluate(sub):
     p.add_argument("--data", default=None,
                    help="demonstrations (file or folder); default: SYNTHETIC handovers")
     p.add_argument("--format", default=None, help="kth, stl, robottasks, lasa or csv")
-    p.add_argument("--experiment", choices=("table1", "moving-target"), default="table1",
+    p.add_argument("--experiment", choices=("table1", "moving-target", "simulation"),
+                   default="table1",
                    help="table1: roll out the model from every demonstration (fixed targets); "
                    "moving-target: train the position DS and two baselines on part of the STL "
-                   "KTH handovers and test them against the recorded moving taker hand")
+                   "KTH handovers and test them against the recorded moving taker hand; "
+                   "simulation: simulate every scenario preset, figures side by side")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--n-train", type=int, default=None,
                    help="training demonstrations (table1; default half)")
@@ -86,7 +88,12 @@ def _run_evaluate(args):
     matplotlib.use("Agg")
     from handover_drake.evaluation import experiments as ex
 
-    if args.experiment == "moving-target":
+    if args.experiment == "simulation":
+        s = ex.run_simulation_cases(args.out, model=args.model)
+        for name, row in s["cases"].items():
+            print(f"  {name:22s} success={row['success']!s:5s} release at {row['release [s]']} s")
+        print(f"{s['n_success']} of {len(s['cases'])} handovers succeeded")
+    elif args.experiment == "moving-target":
         if args.data is None:
             raise HandoverError(
                 "--experiment moving-target needs --data: the STL KTH handovers folder "
@@ -99,6 +106,9 @@ def _run_evaluate(args):
         for name, row in s["methods"].items():
             print(f"  {name:34s} M1={row['M1']:.4f} M2={row['M2']:.4f} M3={row['M3']:.4f} "
                   f"gap={row['mean_aligned_position_gap_m'] * 100:.1f} cm")
+        for name, row in s["paired_vs_stable_ds"].items():
+            print(f"  stable DS closer than {name}: in "
+                  f"{row['fraction_reference_gap_smaller']:.0%} of the test handovers")
     else:
         from handover_drake.ds import load_model
         from handover_drake.resources import default_model_path
@@ -173,6 +183,8 @@ def _add_report(sub):
                    help="STL KTH handovers folder for the moving-target test (skipped if absent)")
     p.add_argument("--max-test", type=int, default=None,
                    help="evaluate at most this many KTH test handovers")
+    p.add_argument("--moving-splits", type=int, default=3,
+                   help="participant-pair splits for the moving-target robustness table")
     p.add_argument("--no-simulation", action="store_true", help="skip the simulation sections")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(run=_run_report)
@@ -185,7 +197,8 @@ def _run_report(args):
     from handover_drake.evaluation.report import build_report
 
     s = build_report(args.out, model_path=args.model, kth_path=args.kth, seed=args.seed,
-                     max_test=args.max_test, simulation=not args.no_simulation,
+                     max_test=args.max_test, moving_splits=args.moving_splits,
+                     simulation=not args.no_simulation,
                      argv=sys.argv)
     for name, status in s["sections"].items():
         print(f"  {name:28s} {status}")
@@ -275,12 +288,12 @@ def _run_train(args):
         stability_margin=model.stability_margin(), epsilon=info["epsilon"],
         train_rmse=info["rmse"], solve_time=info["solve_time"],
         setup_time=info["setup_time"], total_time=info["total_time"],
-        n_train=int(len(X)),
+        n_train=len(X),
     )
     if "bic" in info:
         summary["bic"] = info["bic"]
     if X_test is not None:
-        summary["n_test"] = int(len(X_test))
+        summary["n_test"] = len(X_test)
         summary["train_rmse"] = velocity_rmse(model, X, Y)
         summary["test_rmse"] = (
             velocity_rmse(model, X_test, Y_test, mirroring=args.half_space)
@@ -321,14 +334,164 @@ def _run_train_preset(args):
         "solve_time": model.info.get("solve_time"), "report": report,
     }
     write_json(out.parent / "summary.json", summary)
+    rmse = "".join(f", {k.replace('_', ' ')} {report[k]:.4g}" for k in ("train_rmse", "test_rmse")
+                   if isinstance(report, dict) and isinstance(report.get(k), float))
     print(f"trained preset {args.preset!r}: {model.dim}-D, K = {model.n_components}, "
-          f"objective {summary['objective']:.6g}, margin {summary['stability_margin']:.4g}, "
-          f"solve time {(summary['solve_time'] or 0) * 1e3:.1f} ms")
+          f"objective {summary['objective']:.6g}{rmse}, margin "
+          f"{summary['stability_margin']:.4g}, solve time "
+          f"{(summary['solve_time'] or 0) * 1e3:.1f} ms")
     print(f"wrote {out} and {out.parent / 'summary.json'}")
     return 0
 
 
 COMMANDS.append(_add_train)
+
+
+# --- simulate and diagram (sections 5-7) -----------------------------------------------
+
+
+def _add_simulate(sub):
+    p = sub.add_parser(
+        "simulate",
+        help="run one handover in Drake (default: the moving-target case, default model)",
+    )
+    p.add_argument("--scenario", default="moving",
+                   help="preset name (moving, mixed, fixed, light_cuboid, heavy_cylinder, "
+                   "replay_human, pose_changes, unreliable_receiver) or a YAML file")
+    p.add_argument("--model", default=None, help="pose DS model (.npz); default: the shipped one")
+    p.add_argument("--out", default="out/simulate", help="folder for the outputs")
+    p.add_argument("--duration", type=float, default=None, help="override the duration, s")
+    p.add_argument("--html", action=argparse.BooleanOptionalAction, default=True,
+                   help="write replay.html, a self-contained Meshcat replay (default: on)")
+    p.add_argument("--plots", action=argparse.BooleanOptionalAction, default=True,
+                   help="write paths.png, velocities.png, wrist_forces.png (default: on)")
+    p.set_defaults(run=_run_simulate)
+
+
+def _run_simulate(args):
+    from pathlib import Path
+
+    from handover_drake.fileio import write_json
+    from handover_drake.scenario.config import load_scenario
+    from handover_drake.scenario.simulate import simulate
+
+    scenario = load_scenario(args.scenario)
+    out = Path(args.out)
+    if args.html:
+        from handover_drake.scenario.replay import simulate_with_replay
+
+        result, html = simulate_with_replay(scenario, out / "replay.html", model=args.model,
+                                            duration=args.duration)
+    else:
+        result, html = simulate(scenario, model=args.model, duration=args.duration), None
+    result.save_log(out / "log.npz")
+    files = {"log": str(out / "log.npz")}
+    if html is not None:
+        files["replay"] = str(html)
+    if args.plots:
+        from handover_drake.scenario.plots import write_plots
+
+        files.update({k: str(v) for k, v in write_plots(result, out).items()})
+    summary = result.summary()
+    summary["files"] = files
+    write_json(out / "summary.json", summary)
+    ev, o = summary["events"], summary["outcome"]
+    print(f"{scenario.name}: {'SUCCESS' if result.success else 'FAILED'} "
+          f"({scenario.target_case} target, {scenario.receiver.behaviour} receiver, "
+          f"{scenario.object})")
+    print(f"  joint grasp {ev['joint_grasp']} s, load zero crossing {ev['zero_crossing']} s, "
+          f"release {ev['release']} s, retreat {ev['retract']} s")
+    print(f"  exchange at {summary['exchange_position']} m; dropped {o['dropped']}, "
+          f"in receiver's grip {o['object_in_receiver_grip']}")
+    t = summary["timing"]
+    print(f"  {t['simulated_s']} s simulated in {t['wall_s']} s (real-time factor "
+          f"{t['real_time_factor']})")
+    print(f"wrote {out / 'summary.json'}, " + ", ".join(files.values()))
+    return 0
+
+
+def _add_diagram(sub):
+    p = sub.add_parser("diagram", help="draw the scenario's Drake diagram as SVG (Graphviz)")
+    p.add_argument("--scenario", default="moving", help="preset name or YAML file")
+    p.add_argument("--model", default=None, help="pose DS model (.npz); default: the shipped one")
+    p.add_argument("--out", default="diagram.svg", help="SVG file to write")
+    p.add_argument("--depth", type=int, default=1, help="levels of subsystems to expand")
+    p.set_defaults(run=_run_diagram)
+
+
+def _run_diagram(args):
+    from pathlib import Path
+
+    from handover_drake.fileio import write_json, write_text
+    from handover_drake.scenario.builder import build_handover, diagram_svg
+    from handover_drake.scenario.config import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    out = Path(args.out)
+    if out.suffix.lower() != ".svg":
+        raise HandoverError(f"--out must name an .svg file; got {out}")
+    svg = diagram_svg(scenario, args.model, max_depth=args.depth)
+    write_text(out, svg)
+    names = sorted(s.get_name() for s in build_handover(scenario, args.model).diagram.GetSystems())
+    write_json(out.parent / "summary.json",
+               {"scenario": scenario.name, "svg": str(out), "systems": names})
+    print(f"diagram of {scenario.name}: {len(names)} systems; wrote {out}")
+    return 0
+
+
+COMMANDS += [_add_simulate, _add_diagram]
+
+
+# --- sweep (Monte-Carlo robustness runs) ------------------------------------------------
+
+
+def _add_sweep(sub):
+    p = sub.add_parser(
+        "sweep",
+        help="run many randomised (and fault-injected) handovers in parallel; resumable",
+    )
+    p.add_argument("--scenario", default="moving", help="preset name or YAML file")
+    p.add_argument("--episodes", type=int, required=True, help="number of episodes")
+    p.add_argument("--jobs", type=int, default=1, help="parallel processes (default 1)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the per-episode randomisation (default 0)")
+    p.add_argument("--out", required=True,
+                   help="output folder (episodes.csv, summary.json); re-run to resume")
+    p.add_argument("--dask-scheduler", default=None, metavar="ADDRESS",
+                   help="run on an existing Dask cluster, e.g. tcp://10.0.0.5:8786")
+    p.add_argument("--model", default=None, help="pose DS model (.npz); default: the shipped one")
+    p.add_argument("--episode", choices=("simulate", "kinematic"), default="simulate",
+                   help="simulate: the Drake contact simulation (default); kinematic: both "
+                   "hands as pure DS, no physics (fast)")
+    p.add_argument("--no-randomize", action="store_true",
+                   help="run the scenario as it is in every episode")
+    p.set_defaults(run=_run_sweep)
+
+
+def _run_sweep(args):
+    from handover_drake.scenario.sweep import run_sweep
+
+    result = run_sweep(
+        args.scenario, args.episodes, jobs=args.jobs, seed=args.seed, out=args.out,
+        dask_scheduler=args.dask_scheduler, randomize=not args.no_randomize,
+        episode=args.episode, model=args.model,
+    )
+    s = result.summary
+    rate = "n/a" if s["success_rate"] is None else f"{100 * s['success_rate']:.1f}%"
+    print(f"sweep {s['scenario']}: {s['episodes']} episodes ({s['episodes_this_run']} run now, "
+          f"{s['episodes_per_second']} episodes/s on {s['backend']})")
+    print(f"  success {s['success_count']} ({rate}), dropped {s['drop_count']} (by the giver "
+          f"{s['giver_drop_count']}), kept by the giver {s['outcomes']['kept']}, released early "
+          f"{s['released_early_count']}, errors {s['error_count']}")
+    if s["release_time_s"]:
+        r = s["release_time_s"]
+        print(f"  release time median {r['median']:.3f} s (min {r['min']:.3f}, "
+              f"max {r['max']:.3f})")
+    print(f"wrote {result.csv_path} and {result.out / 'summary.json'}")
+    return 0
+
+
+COMMANDS.append(_add_sweep)
 
 
 if __name__ == "__main__":

@@ -3,7 +3,7 @@
      Frame "palm" is welded to the arm's flange; frame "grasp" (the wrist/hand frame of the
      paper, section 3) lies between the pads: z is the approach direction (out of the palm),
      y the closing axis, x along the pads. Each finger's joint position is the distance from
-     the grasp frame's x-z plane to its pad surface (0 = closed, 0.075 = fully open).
+     the grasp frame's x-z plane to its pad surface (0 = closed, 0.1 = fully open).
      Each pad is a column of four small spheres along x (point contact), so that a gripped
      cylinder cannot pivot about the closing axis. A closed command puts the finger target 2 cm
      inside the object, so each pad presses with about 1000 N/m x 0.02 m = 20 N (below the
@@ -18,13 +18,13 @@
   </link>
   <link name="grasp"/>
   <joint name="grasp_fixed" type="fixed">
-    <parent link="palm"/><child link="grasp"/><origin xyz="0 0 0.13"/>
+    <parent link="palm"/><child link="grasp"/><origin xyz="0 0 0.16"/>
   </joint>
   <!-- Finger frames sit on the grasp frame's x-z plane and slide along +y / -y. -->
   <link name="left_finger">
     <inertial><origin xyz="0 0.008 0"/><mass value="0.1"/>
       <inertia ixx="0.00005" ixy="0" ixz="0" iyy="0.00005" iyz="0" izz="0.00002"/></inertial>
-    <visual><origin xyz="0 0.016 -0.035"/><geometry><box size="0.04 0.012 0.11"/></geometry>
+    <visual><origin xyz="0 0.016 -0.05"/><geometry><box size="0.04 0.012 0.14"/></geometry>
       <material><color rgba="0.6 0.6 0.65 1"/></material></visual>
     <collision name="left_pad_1"><origin xyz="-0.015 0.005 0"/><geometry><sphere radius="0.005"/></geometry>
       <drake:proximity_properties><drake:mu_dynamic value="1.0"/><drake:mu_static value="1.0"/>
@@ -42,7 +42,7 @@
   <link name="right_finger">
     <inertial><origin xyz="0 -0.008 0"/><mass value="0.1"/>
       <inertia ixx="0.00005" ixy="0" ixz="0" iyy="0.00005" iyz="0" izz="0.00002"/></inertial>
-    <visual><origin xyz="0 -0.016 -0.035"/><geometry><box size="0.04 0.012 0.11"/></geometry>
+    <visual><origin xyz="0 -0.016 -0.05"/><geometry><box size="0.04 0.012 0.14"/></geometry>
       <material><color rgba="0.6 0.6 0.65 1"/></material></visual>
     <collision name="right_pad_1"><origin xyz="-0.015 -0.005 0"/><geometry><sphere radius="0.005"/></geometry>
       <drake:proximity_properties><drake:mu_dynamic value="1.0"/><drake:mu_static value="1.0"/>
@@ -59,11 +59,11 @@
   </link>
   <joint name="left_finger_slider" type="prismatic">
     <parent link="grasp"/><child link="left_finger"/><axis xyz="0 1 0"/>
-    <limit lower="0" upper="0.075" velocity="0.3" effort="40"/><dynamics damping="2.0"/>
+    <limit lower="0" upper="0.1" velocity="0.3" effort="40"/><dynamics damping="2.0"/>
   </joint>
   <joint name="right_finger_slider" type="prismatic">
     <parent link="grasp"/><child link="right_finger"/><axis xyz="0 -1 0"/>
-    <limit lower="0" upper="0.075" velocity="0.3" effort="40"/><dynamics damping="2.0"/>
+    <limit lower="0" upper="0.1" velocity="0.3" effort="40"/><dynamics damping="2.0"/>
   </joint>
   <transmission name="left_finger_trans"><type>transmission_interface/SimpleTransmission</type>
     <joint name="left_finger_slider"><hardwareInterface>EffortJointInterface</hardwareInterface></joint>

@@ -59,7 +59,7 @@ def test_kth_scalar_last_comes_out_scalar_first_and_continuous(kth_folder):
 def test_kth_target_is_taker_hand_rotated_about_y(kth_folder):
     (demo,) = load_demonstrations(kth_folder, "kth", target_offset=(0.0, 0.0, 0.1))
     p_t, q_t = read_bone_pose(kth_folder / "taker_RHand_pose_saved.csv")
-    R_t = geometry.quaternion_to_rotation_matrix(q_t)
+    R_t = geometry.quaternion_to_rotation_matrix(q_t / np.linalg.norm(q_t, axis=1)[:, None])
     R_d = demo.target_rotations()
     np.testing.assert_allclose(R_d[:, :, 1], R_t[:, :, 1], atol=1e-6)  # y kept
     np.testing.assert_allclose(R_d[:, :, 0], -R_t[:, :, 0], atol=1e-6)  # x, z reversed
@@ -95,7 +95,7 @@ def test_robottasks_centimetres_become_metres(shared_data):
     assert len(demos) == 4 * 9
     assert {d.n_samples for d in demos} == {1000}
     raw = np.load(shared_data / "robottasks" / "bottle2shelf.npy")
-    first = [d for d in demos if "bottle2shelf" in d.source][0]
+    first = next(d for d in demos if "bottle2shelf" in d.source)
     np.testing.assert_allclose(first.p, raw[0, :, :3] / 100.0)
     allp = np.concatenate([d.p for d in demos])
     assert 0.1 < np.abs(allp).max() < 0.8  # metres, not centimetres
@@ -211,7 +211,7 @@ def test_bad_kth_files(tmp_path, kth_folder, damage, message):
         giver.write_text("")
     elif damage == "truncated":
         text = giver.read_text().splitlines()[:11]
-        giver.write_text("\n".join(text[:-1] + [",".join(text[-1].split(",")[:4])]))
+        giver.write_text("\n".join([*text[:-1], ",".join(text[-1].split(",")[:4])]))
     elif damage == "columns":
         _edit_line(giver, 0, "x,y,z,q0,q1,q2,w")
     elif damage == "text":

@@ -8,10 +8,10 @@ import pytest
 from handover_drake import geometry
 from handover_drake.data import (
     Demonstration,
-    load_demonstrations,
     demonstration_state,
     demonstration_twists,
     giver_target_pose,
+    load_demonstrations,
     load_training_set,
     make_training_set,
     mirror_demonstration,
@@ -150,8 +150,16 @@ def test_training_set_from_synthetic_demonstrations():
 
 def test_load_training_set_on_real_kth_sample(shared_data):
     folder = shared_data / "kth_handover_sample" / "sample_2023"
-    with pytest.raises(DataError, match="need at least 2 demonstrations"):
+    # the giver starts on the x̂ > 0 side of this taker's hand: not a training demonstration
+    with pytest.raises(DataError, match="no demonstration starts in the training half-space"):
         load_training_set(folder, "kth")
+    ts = load_training_set(folder, "kth", half_space=False)
+    assert ts.dim == 6 and ts.info["n_demos_train"] == 1 and ts.X_test.shape == (0, 6)
+    (demo,) = ts.demos_train
+    # cut where the wrists are closest (frame 421 of the recording), offset estimated
+    assert demo.t[-1] == pytest.approx(421 / 120)
+    np.testing.assert_allclose(demonstration_state(demo)[-1, :3], 0.0, atol=1e-12)
+    assert 0.35 < np.linalg.norm(ts.info["target_offset_estimated"]) < 0.45
     with pytest.raises(DataError, match="unknown preprocessing option"):
         load_training_set(folder, "kth", windo=3)
 
@@ -175,17 +183,25 @@ def test_load_training_set_on_real_stl_handovers(shared_data):
 
 
 def test_finite_difference_velocity_matches_the_recorded_velocity(shared_data):
-    """The STL files carry Kalman-filtered velocities: the twists of section 4.1 agree."""
+    """The STL files carry Kalman-filtered velocities: the twists of section 4.1 agree in
+    direction. (Their magnitude is 13-26 % larger than the derivative of the files' own
+    positions, measured on these files: the filter's velocity state is not the derivative
+    of its position state; the twists here follow the positions.)"""
     from handover_drake.data.loaders import read_numeric_csv
 
     files = sorted((shared_data / "stl_kth_handovers" / "learning_data").glob("*.csv"))[:20]
-    demos = [d for f in files for d in load_demonstrations(f, "stl")]
-    for f, d in zip(files, demos, strict=True):
+    for f in files:
+        (d,) = load_demonstrations(f, "stl")
         header, data = read_numeric_csv(f)
         v_file = data[:, [header.index(f"d{a}_giver_RHand") for a in "xyz"]]
-        v = demonstration_twists(d, filter_window=3)
-        moving = np.linalg.norm(v_file[:-1], axis=1) > 0.2
-        # forward differences sit half a sample after the recorded (instantaneous) velocity
-        v_mid = 0.5 * (v_file[:-1] + v_file[1:])
-        err = np.linalg.norm(v - v_mid, axis=1)[moving]
-        assert np.median(err) < 0.1 * np.median(np.linalg.norm(v_mid[moving], axis=1))
+        v_mid = 0.5 * (v_file[:-1] + v_file[1:])  # forward differences sit between samples
+        v = demonstration_twists(d, filter_window=1)
+        speed, speed_file = np.linalg.norm(v, axis=1), np.linalg.norm(v_mid, axis=1)
+        moving = (speed_file > 0.2) & (speed > 0.0)
+        cos = np.sum(v * v_mid, axis=1)[moving] / (speed * speed_file)[moving]
+        assert np.median(cos) > 0.97, f.name
+        ratio = np.median(speed[moving] / speed_file[moving])
+        assert 0.6 < ratio < 1.05, f.name
+        # and the positions are recovered by integrating the twists
+        p = d.p[0] + np.concatenate([[np.zeros(3)], np.cumsum(v * np.diff(d.t)[:, None], 0)])
+        np.testing.assert_allclose(p, d.p, atol=1e-9)

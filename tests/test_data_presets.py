@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from handover_drake.data import load_demonstrations
+from handover_drake.data import demonstration_state, load_demonstrations
 from handover_drake.data.loaders import HAND_POSE_KEYS, read_hand_poses
 from handover_drake.data.presets import (
     predict_with_mirroring,
@@ -15,7 +15,7 @@ from handover_drake.data.presets import (
 )
 from handover_drake.ds import PoseDS, load_model, rollout
 from handover_drake.errors import DataError
-from handover_drake.geometry import mirror_state, mirror_twist
+from handover_drake.geometry import mirror_state, mirror_twist, target_frame_state
 from handover_drake.resources import default_model_path, resource_path
 
 
@@ -61,6 +61,29 @@ def test_default_model_rollouts_converge_and_follow_the_demonstrations():
         # mean distance from the DS path to the demonstrated path
         gap = np.linalg.norm(r.p[:, k][:, None, :] - d.p[None, :, :], axis=2).min(axis=1)
         assert gap.mean() < 0.02, d.source
+
+
+def _orientation_gap(r, k, d):
+    """Mean |e_o| between the DS's and the demonstration's wrist at the nearest path point."""
+    xs = target_frame_state(r.p[:, k], r.Q[:, k], d.target_p, d.target_Q)
+    xd = demonstration_state(d)
+    nearest = np.linalg.norm(xs[:, None, :3] - xd[None, :, :3], axis=2).argmin(axis=1)
+    return np.linalg.norm(xs[:, 3:] - xd[nearest, 3:], axis=1).mean()
+
+
+def test_mirroring_reproduces_the_unseen_half_space():
+    """Fig. 5: from x̂ > 0 the model follows the demonstrations better with mirroring."""
+    model = load_model(default_model_path())
+    _, test = preset_demonstrations("default", seed=0)
+    other_side = [d for d in test if d.meta["mirrored"]]
+    p0 = np.array([d.p[0] for d in other_side])
+    Q0 = np.array([d.Q[0] for d in other_side])
+    target = (other_side[0].target_p, other_side[0].target_Q)
+    gaps = {}
+    for mirroring in (True, False):
+        r = rollout(PoseDS(model, mirroring=mirroring), p0, Q0, target, dt=0.01, duration=5.0)
+        gaps[mirroring] = np.mean([_orientation_gap(r, k, d) for k, d in enumerate(other_side)])
+    assert gaps[True] < 0.5 * gaps[False]
 
 
 def test_mirrored_prediction_is_algorithm_1(trained):

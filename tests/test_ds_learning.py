@@ -122,7 +122,8 @@ def test_seds_gradient_matches_finite_differences(rng):
     _, grad = obj.value_and_gradient(theta)
     h = 1e-6
     numeric = np.array(
-        [(obj.value(theta + h * e) - obj.value(theta - h * e)) / (2 * h) for e in np.eye(theta.size)]
+        [(obj.value(theta + h * e) - obj.value(theta - h * e)) / (2 * h)
+         for e in np.eye(theta.size)]
     )
     np.testing.assert_allclose(grad, numeric, atol=1e-7 * max(1, np.abs(grad).max()))
     # The parametrisation builds in (A + Aᵀ)/2 ⪯ -εI for ANY θ.
@@ -175,13 +176,13 @@ def test_scs_is_selectable_and_still_certified(rng, name):
 
 def test_solver_errors_are_clear(rng):
     X, Y = curved_2d_data(rng, n=300)
-    with pytest.raises(SolverError, match="CSDP cannot solve the sdp program.*Clarabel"):
+    with pytest.raises(SolverError, match=r"CSDP cannot solve the sdp program.*Clarabel"):
         fit_stable_ds(X, Y, n_components=2, solver="CSDP")
-    with pytest.raises(SolverError, match="not enabled.*licence"):
+    with pytest.raises(SolverError, match=r"not enabled.*licence"):
         make_solver("Mosek")
     with pytest.raises(SolverError, match="unknown solver 'nope'"):
         fit_stable_ds(X, Y, solver="nope")
-    with pytest.raises(SolverError, match="SNOPT.*sdp program"):
+    with pytest.raises(SolverError, match=r"SNOPT.*sdp program"):
         fit_stable_ds(X, Y, n_components=2, solver="SNOPT")
     with pytest.raises(SolverError, match="method must be"):
         fit_stable_ds(X, Y, method="fmincon")
@@ -205,3 +206,17 @@ def test_data_errors_are_clear(rng):
         fit_stable_ds(X, Y, n_components=0)
     with pytest.raises(DataError, match="'auto'"):
         fit_stable_ds(X, Y, n_components="many")
+
+
+def test_a_missed_margin_is_re_solved_or_an_error(rng):
+    """An inaccurate SCS solve (3 iterations) misses -ε: re-solve tighter, or SolverError."""
+    d = 6
+    X = rng.uniform(-1, 1, size=(2000, d))
+    Y = X @ (0.5 * np.eye(d) + 0.1 * rng.normal(size=(d, d))).T  # the constraint is active
+    h = rng.dirichlet(np.ones(3), size=len(X))
+    sloppy = {"max_iters": 3, "eps_abs": 1e-2, "eps_rel": 1e-2}
+    with pytest.raises(SolverError, match="did not certify the stability margin"):
+        solve_gains_sdp(h, X, Y, solver="SCS", solver_options=sloppy, max_resolves=0)
+    gains, report = solve_gains_sdp(h, X, Y, solver="SCS", solver_options=sloppy)
+    assert report["resolves"] >= 1
+    assert np.linalg.eigvalsh(0.5 * (gains + np.swapaxes(gains, 1, 2))).max() <= -1e-3

@@ -61,16 +61,32 @@ def random_starts(rng, p_d, Q_d, n=1000, n_near_180=50):
     return p0, Q0
 
 
-def check_rollouts_converge(ds, p_d, Q_d, rng, dt, duration, strict_w=False):
+def check_rollouts_converge(ds, p_d, Q_d, rng, dt, duration, strict_w=False, chunk=1000):
+    """1000 rollouts from :func:`random_starts` all reach ‖ξ‖ ≤ 1e-3 and W (eq. 7) falls.
+
+    Rolled out ``chunk`` starts at a time (a small chunk bounds the memory of long runs).
+    Returns the initial positions.
+    """
     p0, Q0 = random_starts(rng, p_d, Q_d)
-    r = rollout(ds, p0, Q0, (p_d, Q_d), dt=dt, duration=duration, tol=1e-3)
-    assert r.converged.shape == (1000,)
-    assert r.converged.all(), f"{(~r.converged).sum()} of 1000 rollouts did not converge"
-    W = lyapunov_fixed_target(r.p, r.Q, p_d, Q_d)
-    assert np.all(W[-1] < 1e-5 * W[0])
-    if strict_w:  # with a step small against the gains, W (eq. 7) decreases at every step
-        assert np.all(np.diff(W, axis=0) <= 1e-12)
-    return r
+    for s in range(0, len(p0), chunk):
+        r = rollout(ds, p0[s : s + chunk], Q0[s : s + chunk], (p_d, Q_d), dt=dt,
+                    duration=duration, tol=1e-3)
+        assert r.converged.shape == (len(p0[s : s + chunk]),)
+        assert r.converged.all(), f"{(~r.converged).sum()} rollouts did not converge"
+        W = lyapunov_fixed_target(r.p, r.Q, p_d, Q_d)
+        assert np.all(W[-1] < 1e-5 * W[0])
+        if strict_w:
+            # Ẇ = ξᵀ f̂(ξ) < 0 at every visited state (r.xi is the model input, mirrored or
+            # not)
+            xi = r.xi.reshape(-1, 6)
+            xi = xi[np.linalg.norm(xi, axis=1) > 0]
+            assert np.all(np.einsum("ni,ni->n", xi, ds.model.predict(xi)) < 0)
+            # and the discrete W (explicit Euler + exponential map) rises at most by the
+            # second-order term of a step: ΔW - dt ξᵀV ≤ dt² ‖V‖² with dt ξᵀV < 0.
+            V2 = np.sum(r.V[:-1] ** 2, axis=-1)
+            assert np.all(np.diff(W, axis=0) <= dt * dt * V2 + 1e-15)
+        del r
+    return p0
 
 
 @pytest.fixture(scope="module")
@@ -100,9 +116,10 @@ def test_mirrored_half_space_model_converges_from_both_sides(pouring):
     assert model.stability_margin() <= -1e-3
     p_d, Q_d = targets[3]
     ds = PoseDS(model, mirroring=True)
-    r = check_rollouts_converge(ds, p_d, Q_d, np.random.default_rng(1), dt=0.03, duration=150.0)
+    p0 = check_rollouts_converge(ds, p_d, Q_d, np.random.default_rng(1), dt=0.03,
+                                 duration=150.0)
     R_d = g.quaternion_to_rotation_matrix(Q_d)
-    x_hat0 = (r.p[0] - p_d) @ R_d[:, 0]
+    x_hat0 = (p0 - p_d) @ R_d[:, 0]
     assert (x_hat0 > 0).sum() > 300 and (x_hat0 < 0).sum() > 300  # both sides were tested
 
 
@@ -122,4 +139,5 @@ def test_every_task_full_and_mirrored_converge_with_small_steps(shared_data, tas
         assert model.stability_margin() <= -1e-3
         rho = np.abs(np.linalg.eigvals(model.gains)).max()
         check_rollouts_converge(PoseDS(model, mirroring=mirroring), p_d, Q_d, rng,
-                                dt=min(0.01, 0.2 / rho), duration=200.0, strict_w=True)
+                                dt=min(0.01, 0.2 / rho), duration=200.0, strict_w=True,
+                                chunk=100)

@@ -65,7 +65,8 @@ def test_evaluate_moving_target_on_real_data(tmp_path, shared_data):
 
 def test_report_is_one_self_contained_page(tmp_path, shared_data):
     s = build_report(tmp_path / "r", kth_path=shared_data / "stl_kth_handovers", max_test=10,
-                     simulation=False, argv=["handover-drake", "report"])
+                     max_train=150, moving_splits=2, simulation=False,
+                     argv=["handover-drake", "report"])
     page = (tmp_path / "r" / "index.html").read_text()
     assert s["sections"]["table1"].startswith("ok")
     assert s["sections"]["mirroring"].startswith("ok")
@@ -78,6 +79,10 @@ def test_report_is_one_self_contained_page(tmp_path, shared_data):
     assert str(PAPER_TABLE1["test"]["M3"]) in page
     assert "handover-drake validate-mirroring --synthetic violate" in page
     assert "dtw-python" in page and "drake" in s["versions"]
+    splits = s["moving_target"]["splits"]["splits"]
+    assert [sp["seed"] for sp in splits] == [0, 1]
+    assert splits[0]["train_pairs"] != splits[1]["train_pairs"]
+    assert "Robustness over 2 participant-pair splits" in page
     assert json.loads((tmp_path / "r" / "summary.json").read_text())["html"].endswith(
         "index.html")
 
@@ -86,3 +91,44 @@ def test_report_says_why_the_real_data_section_is_skipped(tmp_path):
     s = build_report(tmp_path / "r", kth_path=tmp_path / "missing", simulation=False)
     assert "does not exist" in s["sections"]["moving_target"]
     assert "does not exist" in (tmp_path / "r" / "index.html").read_text()
+
+
+@pytest.mark.slow
+def test_report_with_the_simulated_cases_and_diagram(tmp_path):
+    s = build_report(tmp_path / "r", kth_path=tmp_path / "missing", simulation=True,
+                     max_simulation_cases=2)
+    assert s["sections"]["simulation"].startswith("ok"), s["sections"]["simulation"]
+    assert len(s["simulation"]["cases"]) == 2
+    # the outcome itself is the simulation layer's business; the report must show it
+    assert all(isinstance(row["success"], bool) for row in s["simulation"]["cases"].values())
+    page = (tmp_path / "r" / "index.html").read_text()
+    assert "<svg" in page or "Diagram SVG skipped" in page
+    assert "paths, hand speeds and wrist loads side by side" in page
+
+
+def _write_csv_set(folder, trajectories, rate=60.0):
+    import numpy as np
+
+    folder.mkdir()
+    for k, tr in enumerate(trajectories):
+        n = len(tr.p)
+        t = np.arange(n) / rate
+        target = np.tile([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0], (n, 1))
+        rows = np.column_stack([t, tr.p, tr.Q, target])
+        header = "t,x,y,z,qw,qx,qy,qz,target_x,target_y,target_z,target_qw,target_qx," \
+                 "target_qy,target_qz"
+        np.savetxt(folder / f"rep_{k}.csv", rows, delimiter=",", header=header, comments="")
+
+
+def test_validate_mirroring_reads_recorded_repetitions(tmp_path):
+    from handover_drake.evaluation.mirroring import synthetic_mirroring_demonstrations
+
+    A, B = synthetic_mirroring_demonstrations(6, obey=False, seed=2)
+    _write_csv_set(tmp_path / "P", A)
+    _write_csv_set(tmp_path / "Pm", B)
+    out = tmp_path / "o"
+    assert main(["validate-mirroring", "--data-p", str(tmp_path / "P"), "--data-pm",
+                 str(tmp_path / "Pm"), "--format", "csv", "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["n_within_pairs"] == 15 and s["n_mirrored_pairs"] == 36
+    assert s["relative_inside_fraction"] < 0.5

@@ -132,3 +132,10 @@ def test_moving_target_on_real_kth_handovers(shared_data):
     # following the recorded (moving) taker hand matters: a frozen target is much worse
     assert moving < 0.7 * frozen
     assert moving < 0.15
+    paired = res.paired()
+    assert set(paired) == set(res.methods) - {"stable DS (SEDS)"}
+    for row in paired.values():
+        assert 0.0 <= row["fraction_reference_gap_smaller"] <= 1.0
+    frozen_row = paired["stable DS, target frozen at start"]
+    assert frozen_row["fraction_reference_gap_smaller"] > 0.6
+    assert frozen_row["mean_gap_difference_m"] > 0.0

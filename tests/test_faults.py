@@ -27,6 +27,9 @@ from handover_drake.systems.faults import (
     AddPerceptionFaults,
     LoadSensorFaults,
     PerceptionFaults,
+    ReceiverEarlyPull,
+    ReceiverGripFaults,
+    ReceiverStartDelay,
 )
 
 T = 0.01  # sample period of the fault systems in these tests, s
@@ -265,3 +268,47 @@ receiver: {never_pulls: true, pull_speed_scale: 4.0}
     bad = FaultConfig(perception=PerceptionFaultConfig(position_sigma=-0.01))
     with pytest.raises(ScenarioError, match="position_sigma"):
         check_fault_config(bad)
+
+
+def test_receiver_start_delay_gates_the_speed_scale():
+    system = ReceiverStartDelay(0.8)
+    context = system.CreateDefaultContext()
+    port = system.GetOutputPort("speed_scale")
+    for t, expected in [(0.0, 0.0), (0.79, 0.0), (0.8, 1.0), (3.0, 1.0)]:
+        context.SetTime(t)
+        assert port.Eval(context)[0] == expected
+
+
+def _grip_faults_output(system, t, grip, t_grasp):
+    context = system.CreateDefaultContext()
+    context.SetTime(t)
+    system.GetInputPort("grip").FixValue(context, [grip])
+    system.GetInputPort("event_times").FixValue(
+        context, [t_grasp - 0.2, t_grasp, np.nan, np.nan, np.nan]
+    )
+    return system.GetOutputPort("grip").Eval(context)[0]
+
+
+def test_receiver_lets_go_mid_transfer_and_grasps_again():
+    system = ReceiverGripFaults(lets_go_after=0.05, regrasp_after=0.5)
+    assert _grip_faults_output(system, 2.0, 1.0, np.nan) == 1.0  # no grasp yet
+    assert _grip_faults_output(system, 1.04, 1.0, 1.0) == 1.0  # just grasped
+    assert _grip_faults_output(system, 1.05, 1.0, 1.0) == 0.0  # lets go
+    assert _grip_faults_output(system, 1.54, 1.0, 1.0) == 0.0
+    assert _grip_faults_output(system, 1.55, 1.0, 1.0) == 1.0  # closes again
+    assert _grip_faults_output(system, 1.6, 0.0, 1.0) == 0.0  # an open command passes
+    never = ReceiverGripFaults(lets_go_after=0.05, regrasp_after=-1.0)
+    assert _grip_faults_output(never, 30.0, 1.0, 1.0) == 0.0
+
+
+def test_receiver_early_pull_adds_a_pull_only_while_closing():
+    system = ReceiverEarlyPull(pull_speed=0.2, pull_direction=[0.0, 0.0, 2.0])
+    context = system.CreateDefaultContext()
+    V = np.array([0.01, 0.02, 0.03, 0.1, 0.2, 0.3])
+    system.GetInputPort("twist").FixValue(context, V)
+    for phase, expected_vz in [(0, 0.03), (1, 0.23), (2, 0.03), (3, 0.03)]:
+        system.GetInputPort("phase").FixValue(context, [float(phase)])
+        out = system.GetOutputPort("twist").Eval(context)
+        np.testing.assert_allclose(out, [0.01, 0.02, expected_vz, 0.1, 0.2, 0.3])
+    with pytest.raises(ScenarioError, match="pull_direction"):
+        ReceiverEarlyPull(pull_speed=0.2, pull_direction=[0.0, 0.0, 0.0])

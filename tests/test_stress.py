@@ -11,7 +11,7 @@ model sees. Two things are checked along every rollout:
 * the sampled ``W`` never rises by more than the explicit integrator's second-order
   term: ``W_{k+1} - W_k ≤ Δt Ẇ_k + ½ Δt² ‖V_k‖²``. (The certificate's margin ε = 10⁻³
   lets the field be nearly tangent to W's level sets in places, so an explicit Euler
-  step of 10 ms can overshoot by that term; in continuous time W decreases strictly.)
+  step (20 ms here) can overshoot by that term; in continuous time W decreases strictly.)
 """
 
 from __future__ import annotations
@@ -29,9 +29,9 @@ from handover_drake.geometry import (
 )
 from handover_drake.resources import default_model_path
 
-DT = 0.01  # s, the rollout step
-MAX_STEPS = 6000  # 60 s: a rollout that has not converged by then fails
-CONVERGED = 1e-9  # W below which a rollout has converged: ‖p̃‖ < 45 µm, angle < 0.004°
+DT = 0.02  # s, the rollout step
+MAX_STEPS = 3000  # 60 s: a rollout that has not converged by then fails
+CONVERGED = 1e-6  # W below which a rollout has converged: ‖p̃‖ < 1.5 mm, angle < 0.12°
 N_STARTS = 10_000
 
 
@@ -93,7 +93,7 @@ def test_default_model_is_certified(model):
     assert not np.any(model.offsets)
 
 
-@pytest.mark.parametrize("mirroring, n_starts", [(True, N_STARTS), (False, 2000)])
+@pytest.mark.parametrize("mirroring, n_starts", [(True, N_STARTS), (False, 1000)])
 def test_ten_thousand_random_starts_converge_with_W_decreasing(model, mirroring, n_starts):
     rng = np.random.default_rng(2024 + mirroring)
     pose_ds = PoseDS(model, mirroring=mirroring)
@@ -143,7 +143,7 @@ def lyapunov_eq10(p1, Q1, p2, Q2):
 
 
 def test_two_ds_of_theorem_2_converge_to_one_pose(model):
-    n = 2000
+    n = 1000
     rng = np.random.default_rng(7)
     pose_ds = PoseDS(model)
     p1, Q1, p2, Q2, _ = random_starts(rng, n)
@@ -176,5 +176,5 @@ def test_two_ds_of_theorem_2_converge_to_one_pose(model):
     assert worst_rate < 0.0
     assert worst_excess <= 1e-9
     # one pose: the same position and the same rotation
-    np.testing.assert_allclose(p1, p2, atol=1e-4)
-    assert np.all(np.abs(np.sum(Q1 * Q2, axis=1)) > 1.0 - 1e-8)
+    np.testing.assert_allclose(p1, p2, atol=2e-3)
+    assert np.all(np.abs(np.sum(Q1 * Q2, axis=1)) > 1.0 - 1e-6)

@@ -18,6 +18,7 @@ from handover_drake.systems import (
     AddFramePoseSource,
     AddVelocityFilter,
     VelocityFilter,
+    checked_pose_vector,
     lag_coefficient,
     pose_from_vector,
     pose_vector,
@@ -108,7 +109,11 @@ def test_pose_from_vector_rejects_bad_vectors():
         pose_from_vector([0, 0, 0, 0.5, 0, 0, 0])
     with pytest.raises(HandoverError, match="non-finite"):
         pose_from_vector([0, 0, np.inf, 1, 0, 0, 0])
-    X = pose_from_vector([0, 0, 0, 1.0005, 0, 0, 0])  # renormalised within tolerance
+    x = checked_pose_vector([1, 2, 3, 0.0, 0.0, 1.0005, 0.0])  # renormalised within tolerance
+    assert x == pytest.approx([1, 2, 3, 0, 0, 1, 0], abs=1e-15)
+    with pytest.raises(HandoverError, match="non-finite"):
+        checked_pose_vector([np.nan, 0, 0, 1, 0, 0, 0])
+    X = pose_from_vector([0, 0, 0, 1.0005, 0, 0, 0])
     assert X.rotation().IsExactlyIdentity() or X.rotation().IsNearlyIdentity(1e-12)
 
 

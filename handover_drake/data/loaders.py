@@ -463,3 +463,30 @@ def read_hand_poses(path) -> dict:
         Demonstration(t=arrays["t"], p=arrays[f"{who}_p"], Q=arrays[f"{who}_Q"],
                       target_p=np.zeros(3), source=f"{path} ({who})")
     return arrays
+
+
+def write_csv(demo: Demonstration, path) -> Path:
+    """Write ``demo`` as a plain CSV (the ``csv`` format), atomically.
+
+    Columns ``t, x, y, z``, then ``qw, qx, qy, qz`` if it has orientations, then the
+    per-sample target pose ``target_x, ..., target_qz`` (the receiver-hand form is
+    not written: the target is already the giver's target).
+    """
+    from handover_drake.fileio import write_text
+
+    if demo.p.shape[1] != 3:
+        raise DataError(f"{demo.source}: the csv format holds 3-D positions only")
+    header = list(CSV_COLUMNS["required"])
+    cols = [demo.t[:, None], demo.p]
+    if demo.Q is not None:
+        header += CSV_COLUMNS["orientation"]
+        cols.append(demo.Q)
+    header += CSV_COLUMNS["target"]
+    cols.append(demo.target_positions())
+    if demo.target_Q is not None:
+        header += CSV_COLUMNS["target_orientation"]
+        cols.append(demo.target_quaternions())
+    rows = np.concatenate(cols, axis=1)
+    lines = [",".join(header)] + [",".join(f"{v:.10g}" for v in r) for r in rows]
+    write_text(path, "\n".join(lines) + "\n")
+    return Path(path)

@@ -55,6 +55,7 @@ def giver_target_pose(receiver_p, receiver_Q, offset=(0.0, 0.0, 0.0)):
     """
     p_r = np.asarray(receiver_p, float)
     q_r = np.asarray(receiver_Q, float)
+    q_r = q_r / np.linalg.norm(q_r, axis=-1, keepdims=True)  # recorded files are rounded
     offset = _offset(offset)
     R_r = geometry.quaternion_to_rotation_matrix(q_r)
     p_d = p_r + np.einsum("...ij,j->...i", R_r, offset)
@@ -296,13 +297,12 @@ def split_half_space(demos, n_train: int | None = None, *, half_space: bool = Tr
     starting at ``x̂ < 0`` of the target frame; every other demonstration tests,
     including all that start at ``x̂ ≥ 0`` (which the DS reaches by mirroring).
     Without it they are drawn from all. ``n_train`` defaults to half of all
-    demonstrations (at most all candidates).
+    demonstrations (at most all candidates). A single demonstration trains, with an
+    empty test list.
     """
     demos = list(demos)
-    if len(demos) < 2:
-        raise DataError(
-            f"need at least 2 demonstrations to split into train and test; got {len(demos)}"
-        )
+    if not demos:
+        raise DataError("no demonstrations to split into train and test")
     if half_space:
         candidates = [i for i, d in enumerate(demos) if start_side(d) < 0.0]
         if not candidates:
@@ -313,6 +313,8 @@ def split_half_space(demos, n_train: int | None = None, *, half_space: bool = Tr
             )
     else:
         candidates = list(range(len(demos)))
+    if len(demos) == 1:  # one recording: train on it, nothing left to test
+        return demos, []
     if n_train is None:
         n_train = min(len(candidates), max(1, len(demos) // 2))
     if not 1 <= n_train <= len(candidates) or n_train >= len(demos):
@@ -392,11 +394,12 @@ def load_training_set(
 
     ``format`` is one of :data:`handover_drake.data.loaders.FORMATS`; loader options
     (``target_offset``, ``rate``, ``giver_bone``, ``taker_bone``, ``units``) are passed
-    on. ``target_offset="final_mean"`` (the default for ``stl``, where the hands hold
-    opposite ends of the baton, about 0.35 m apart) estimates the constant offset as the
-    mean final hand position in the target frame over all demonstrations after
-    trimming (:func:`mean_final_offset`), so they end on average at ``ξ = 0``; it is
-    recorded in ``info["target_offset_estimated"]`` (target frame, metres).
+    on. ``target_offset="final_mean"`` (the default for the human-human handover sets
+    ``stl`` and ``kth``, where the hands hold opposite ends of the baton, 0.35-0.4 m
+    apart) estimates the constant offset as the mean final hand position in the
+    target frame over all demonstrations after trimming (:func:`mean_final_offset`),
+    so they end on average at ``ξ = 0``; it is recorded in
+    ``info["target_offset_estimated"]`` (target frame, metres).
     ``closest`` (default: on for the full ``kth`` recordings) ends each demonstration
     where the hands are closest. See :func:`split_half_space` for ``half_space``,
     ``n_train`` and ``seed``.
@@ -409,7 +412,7 @@ def load_training_set(
             f"unknown preprocessing option(s) {sorted(unknown)}; known: filter_window, trim, "
             f"still_fraction, closest, resample_hz, n_train, {', '.join(sorted(LOADER_OPTIONS))}"
         )
-    offset = loader_options.get("target_offset", FINAL_MEAN if format == "stl" else None)
+    offset = loader_options.get("target_offset", FINAL_MEAN if format in ("stl", "kth") else None)
     estimate = isinstance(offset, str)
     if estimate:
         if offset != FINAL_MEAN:

@@ -17,9 +17,10 @@ assumes:
 * **Start poses.** 0.3–0.6 m from the target (``distance``), in front of the
   receiver (ẑ between −0.55 and −0.15 m), below or level with it (ŷ from −0.35
   to 0.05 m), sideways up to ±0.3 m, on both sides of the mirroring plane. The
-  wrist starts rotated away from the target orientation by up to about 45°, as a
+  wrist starts rotated away from the target orientation by up to about 50°, as a
   smooth function of where the hand starts (tilted when low, turned and rolled
-  when to the side), plus per-trial scatter.
+  when to the side, rolled by a further 17° one way on one side of the mirroring
+  plane and the other way on the other), plus per-trial scatter.
 * **Mirror symmetry.** A reach from x̂ > 0 is the mirror image (eq. 12, 14) of
   one drawn for x̂ < 0, before per-trial variability and noise: the mirroring
   hypothesis of section 3 holds by construction.
@@ -75,10 +76,13 @@ def _start_rotation(p0, rng) -> np.ndarray:
 
     Pitch about x̂ follows the height ŷ (a polar component the mirror keeps); yaw
     about ŷ and roll about ẑ follow the sideways offset x̂ (pseudovector
-    components the mirror flips, as x̂ does).
+    components the mirror flips, as x̂ does). The roll has a side-dependent part
+    (−0.3 rad on this side, +0.3 rad on the mirrored one): a hand reaching from one
+    side comes pronated, from the other supinated, which no single smooth field
+    without mirroring reproduces on both sides.
     """
     x, y, _ = p0
-    rotvec = np.array([1.1 * y - 0.1, -1.2 * x, 1.8 * x])
+    rotvec = np.array([1.1 * y - 0.1, -1.2 * x, 1.8 * x - 0.3])
     return rotvec + rng.normal(0.0, 0.06, 3)
 
 

@@ -23,6 +23,11 @@ from handover_drake.errors import ModelError
 
 LOG_2PI = float(np.log(2.0 * np.pi))
 
+#: Log-responsibilities more than this far below the largest are clipped before exp():
+#: exp(-200) ≈ 1e-87 keeps every product with it a normal float (subnormal numbers make
+#: arithmetic ~100x slower) and is negligible against the largest weight, 1.
+LOG_WEIGHT_FLOOR = -200.0
+
 
 def _as_array(a, name: str, shape: tuple) -> np.ndarray:
     arr = np.array(a, dtype=float)
@@ -53,8 +58,8 @@ def gaussian_log_densities(X, means, cholesky_inverses, log_determinants) -> np.
 def log_responsibilities(log_weighted_densities) -> np.ndarray:
     """``log h^k(ξ)`` (eq. 4) from ``log π^k + log P(ξ; μ^k, Σ^k)``, by log-sum-exp."""
     a = np.asarray(log_weighted_densities, dtype=float)
-    m = a.max(axis=1, keepdims=True)
-    return a - (m + np.log(np.exp(a - m).sum(axis=1, keepdims=True)))
+    a = np.maximum(a - a.max(axis=1, keepdims=True), LOG_WEIGHT_FLOOR)
+    return a - np.log(np.exp(a).sum(axis=1, keepdims=True))
 
 
 class GMRDynamicalSystem:
@@ -151,7 +156,6 @@ class GMRDynamicalSystem:
         self._y = np.empty(K * d)
         self._y3 = self._y.reshape(K, d)
         self._logits = np.empty(K)
-        self._gains_t = np.ascontiguousarray(self.gains.transpose(2, 0, 1).reshape(d, K * d))
 
     # -- basic properties ----------------------------------------------------
 
@@ -200,12 +204,25 @@ class GMRDynamicalSystem:
     def predict(self, X) -> np.ndarray:
         """Velocities ``V = f̂(ξ)`` (eq. 4) of states ``X`` (N, d); shape (N, d)."""
         X = self._check_states(X)
-        h = self.responsibilities(X)
-        K, d = self.n_components, self.dim
-        AX = (X @ self._gains_t).reshape(X.shape[0], K, d)  # [n, k, i] = (A^k ξ_n)_i
-        V = np.einsum("nki,nk->ni", AX, h)
+        N, K, d = X.shape[0], self.n_components, self.dim
+        # One product for all components, component-major so that every reduction runs
+        # over contiguous rows: R = [L_k⁻¹ ξ_n ; A^k ξ_n], shape (2 K d, N).
+        R = self._stack @ X.T
+        y = R[: K * d]
+        y -= self._stack_shift[:, None]
+        np.multiply(y, y, out=y)
+        logits = y.reshape(K, d, N).sum(axis=1)
+        logits *= -0.5
+        logits += self._log_const[:, None]
+        logits -= logits.max(axis=0, keepdims=True)
+        np.maximum(logits, LOG_WEIGHT_FLOOR, out=logits)
+        h = np.exp(logits, out=logits)
+        h /= h.sum(axis=0, keepdims=True)
+        AX = R[K * d :].reshape(K, d, N)
+        AX *= h[:, None, :]
+        V = AX.sum(axis=0).T
         if self._has_offsets:
-            V += h @ self.offsets
+            V += h.T @ self.offsets
         return V
 
     def predict_one(self, x) -> np.ndarray:
@@ -222,6 +239,7 @@ class GMRDynamicalSystem:
         logits *= -0.5
         logits += self._log_const
         logits -= logits.max()
+        np.maximum(logits, LOG_WEIGHT_FLOOR, out=logits)
         np.exp(logits, out=logits)
         logits /= logits.sum()
         AX = buf[Kd:].reshape(-1, x.shape[0])

@@ -24,7 +24,7 @@ import warnings
 
 import numpy as np
 
-from handover_drake.ds.gmr import LOG_2PI, GMRDynamicalSystem
+from handover_drake.ds.gmr import LOG_2PI, LOG_WEIGHT_FLOOR, GMRDynamicalSystem
 from handover_drake.ds.stability import stability_margin
 from handover_drake.errors import DataError, SolverError
 
@@ -278,7 +278,7 @@ def complete_joint_gaussian(priors, means, covariances, gains, X, Y, floor: floa
     covariance of the residuals plus ``floor I`` (positive definite, so every joint
     covariance is positive definite and GMR gives back exactly ``A^k`` and ``b^k = 0``).
     """
-    K, d = means.shape
+    d = means.shape[1]
     tmp = GMRDynamicalSystem(priors, means, covariances, gains)
     h = tmp.responsibilities(X)
     r = tmp.predict(X) - Y
@@ -325,7 +325,9 @@ def solve_gains_sdp(
     ``-(A^k + A^kᵀ) - 2ε'I ⪰ 0`` per component (ε' slightly above ε). The
     returned gains are verified to have ``max λ((A^k + A^kᵀ)/2) ≤ -ε``; a solver
     that misses it gets up to ``max_resolves`` tighter re-solves, then
-    :class:`SolverError`. Returns ``(gains (K, d, d), report dict)``.
+    :class:`SolverError`. The program is always feasible (``A^k = -2εI``), so a failure
+    is numerical. Returns ``(gains (K, d, d), report dict)``; its ``setup_time``
+    includes the sufficient statistics.
     """
     from pydrake.solvers import MathematicalProgram, SolverOptions
 
@@ -345,15 +347,21 @@ def solve_gains_sdp(
     for key, value in (solver_options or {}).items():
         options.SetOption(solver_obj.solver_id(), key, value)
 
+    # CSDP takes linear costs only: then eq. 11 goes into an epigraph (one LMI per row).
+    linear_cost_only = solver_name == "CSDP"
     eps_solve = epsilon * (1.0 + 1e-4) + 1e-12
-    setup_time = solve_time = 0.0
+    statistics_time = time.perf_counter() - t0
+    setup_time, solve_time = statistics_time, 0.0
     for attempt in range(max_resolves + 1):
         t_setup = time.perf_counter()
         prog = MathematicalProgram()
         a = prog.NewContinuousVariables(d, K * d, "a")  # a[i, k d + j] = A^k[i, j]
-        prog.AddQuadraticCost(
-            np.kron(np.eye(d), H), -(C.T / N).reshape(-1), c / (2 * N), a.reshape(-1), True
-        )
+        if linear_cost_only:
+            _add_epigraph_cost(prog, a, H, C / N, c / (2 * N))
+        else:
+            prog.AddQuadraticCost(
+                np.kron(np.eye(d), H), -(C.T / N).reshape(-1), c / (2 * N), a.reshape(-1), True
+            )
         F0 = -2.0 * eps_solve * np.eye(d)
         Fs = []
         for i in range(d):
@@ -363,10 +371,11 @@ def solve_gains_sdp(
                 E[j, i] -= 1.0
                 Fs.append(E)
         for k in range(K):
-            prog.AddLinearMatrixInequalityConstraint([F0, *Fs], a[:, k * d : (k + 1) * d].reshape(-1))
+            A_k = a[:, k * d : (k + 1) * d].reshape(-1)
+            prog.AddLinearMatrixInequalityConstraint([F0, *Fs], A_k)
         if attempt == 0:
             _check_solver_fits(
-                solver_obj, prog, "sdp", "Clarabel (default) or SCS for method='sdp'"
+                solver_obj, prog, "sdp", "Clarabel (default), SCS or CSDP for method='sdp'"
             )
         t_solve = time.perf_counter()
         setup_time += t_solve - t_setup
@@ -399,9 +408,36 @@ def solve_gains_sdp(
         "setup_time": setup_time,
         "solve_time": solve_time,
         "resolves": attempt,
-        "statistics_time": t_setup - t0 if attempt == 0 else None,
+        "statistics_time": statistics_time,
     }
     return gains, report
+
+
+def _add_epigraph_cost(prog, a, H, B, c0):
+    """eq. 11 as a linear cost for solvers without quadratic costs (CSDP).
+
+    Per output row i, ``½ a_iᵀ H a_i - a_iᵀ B_i = ½ ‖Lᵀ a_i - r_i‖² - ½ ‖r_i‖²`` with
+    ``H = L Lᵀ`` and ``r_i = L⁻¹ B_i``; minimise ``½ Σ t_i`` subject to the Schur-complement
+    LMI ``[[t_i, zᵀ], [z, I]] ⪰ 0``, ``z = Lᵀ a_i - r_i`` (i.e. ``t_i ≥ ‖z‖²``).
+    """
+    d, n = a.shape
+    L = np.linalg.cholesky(H)
+    M = L.T
+    R = np.linalg.solve(L, B)  # column i is r_i
+    t = prog.NewContinuousVariables(d, "t")
+    for i in range(d):
+        F0 = np.zeros((n + 1, n + 1))
+        F0[0, 1:] = F0[1:, 0] = -R[:, i]
+        F0[1:, 1:] = np.eye(n)
+        Ft = np.zeros((n + 1, n + 1))
+        Ft[0, 0] = 1.0
+        Fa = []
+        for m in range(n):
+            F = np.zeros((n + 1, n + 1))
+            F[0, 1:] = F[1:, 0] = M[:, m]
+            Fa.append(F)
+        prog.AddLinearMatrixInequalityConstraint([F0, Ft, *Fa], np.concatenate([[t[i]], a[i]]))
+    prog.AddLinearCost(0.5 * np.ones(d), c0 - 0.5 * float(np.sum(R * R)), t)
 
 
 # ---------------------------------------------------------------------------
@@ -499,32 +535,35 @@ class SedsObjective:
         X, Y, par = self.X, self.Y, self.param
         N, d = X.shape
         K = par.K
-        priors, mu, L, S, P, A = par.unpack(theta)
+        priors, mu, L, _, P, A = par.unpack(theta)
         diag = np.diagonal(L, axis1=1, axis2=2)
         if np.any(diag <= 0.0):
             return np.inf, np.zeros(par.size)
         eye = np.eye(d)
         Linv = np.stack([np.linalg.solve(L[k], eye) for k in range(K)])
         logdet = 2.0 * np.log(diag).sum(axis=1)
-        delta = X[:, None, :] - mu[None, :, :]  # (N, K, d)
-        y = np.einsum("kij,nkj->nki", Linv, delta)
-        logits = np.log(priors) - 0.5 * (d * LOG_2PI + logdet) - 0.5 * np.sum(y * y, axis=2)
-        logits -= logits.max(axis=1, keepdims=True)
+        # Component-major layout (K, N, d): batched matrix products instead of einsum.
+        delta = X[None, :, :] - mu[:, None, :]
+        y = delta @ np.swapaxes(Linv, 1, 2)
+        logits = (np.log(priors) - 0.5 * (d * LOG_2PI + logdet))[:, None] - 0.5 * np.sum(
+            y * y, axis=2
+        )
+        logits = np.maximum(logits - logits.max(axis=0, keepdims=True), LOG_WEIGHT_FLOOR)
         h = np.exp(logits)
-        h /= h.sum(axis=1, keepdims=True)
-        AX = np.einsum("kij,nj->nki", A, X)
-        r = np.einsum("nk,nki->ni", h, AX) - Y
+        h /= h.sum(axis=0, keepdims=True)  # (K, N)
+        AX = X[None, :, :] @ np.swapaxes(A, 1, 2)  # (K, N, d): A^k ξ_n
+        r = np.sum(h[:, :, None] * AX, axis=0) - Y
         J = 0.5 * np.sum(r * r) / N
         if not gradient:
             return J, None
-        G_A = np.einsum("nk,ni,nj->kij", h, r, X) / N
-        g = np.einsum("ni,nki->nk", r, AX) / N
-        u = h * (g - np.sum(h * g, axis=1, keepdims=True))  # dJ/d logits
-        Sinv = np.einsum("kji,kjl->kil", Linv, Linv)  # Σ⁻¹ = L⁻ᵀ L⁻¹
-        U = u.sum(axis=0)
-        m1 = np.einsum("nk,nki->ki", u, delta)
-        g_mu = np.einsum("kij,kj->ki", Sinv, m1)
-        M2 = np.einsum("nk,nki,nkj->kij", u, delta, delta)
+        G_A = np.swapaxes(h[:, :, None] * r[None], 1, 2) @ X / N
+        g = np.sum(AX * r[None], axis=2) / N  # dJ/dh
+        u = h * (g - np.sum(h * g, axis=0, keepdims=True))  # dJ/d logits, (K, N)
+        Sinv = np.swapaxes(Linv, 1, 2) @ Linv  # Σ⁻¹ = L⁻ᵀ L⁻¹
+        U = u.sum(axis=1)
+        ud = u[:, :, None] * delta
+        g_mu = np.einsum("kij,kj->ki", Sinv, ud.sum(axis=1))
+        M2 = np.swapaxes(ud, 1, 2) @ delta
         G_S = 0.5 * (Sinv @ M2 @ Sinv) - 0.5 * U[:, None, None] * Sinv
         g_L = 2.0 * G_S @ L
         g_skew = G_A - np.swapaxes(G_A, 1, 2)

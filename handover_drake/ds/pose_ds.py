@@ -33,13 +33,20 @@ from handover_drake.geometry import (
     as_vectors,
     express_in_target_frame,
     integrate_pose,
-    mirror_pose,
+    mirror_quaternion,
     mirror_twist,
     pose_error,
     quaternion_to_rotation_matrix,
+    reflect_polar,
 )
 
 _ZERO3 = np.zeros(3)
+
+# Mirroring about the target's yz-plane is linear: sign patterns taken from geometry
+# (eq. 12 for p̂, eq. 14 for the quaternion's vector part, eq. 15-16 for V̂).
+_MIRROR_P = reflect_polar(np.ones(3))
+_MIRROR_Q = mirror_quaternion(np.ones(4))
+_MIRROR_V = mirror_twist(np.ones(6))
 
 
 class PoseDS:
@@ -71,10 +78,9 @@ class PoseDS:
         """
         p_hat, q_hat = express_in_target_frame(p, Q, p_d, Q_d)
         mirrored = (p_hat[..., 0] > 0.0) & self.mirroring
-        if np.any(mirrored):
-            pm, qm = mirror_pose(p_hat, q_hat)
-            p_hat = np.where(mirrored[..., None], pm, p_hat)
-            q_hat = np.where(mirrored[..., None], qm, q_hat)
+        if np.any(mirrored):  # = geometry.mirror_pose(p_hat, q_hat) where mirrored
+            p_hat = np.where(mirrored[..., None], p_hat * _MIRROR_P, p_hat)
+            q_hat = np.where(mirrored[..., None], q_hat * _MIRROR_Q, q_hat)
         if self.position_only:
             return p_hat, mirrored
         return pose_error(p_hat, q_hat, _ZERO3, IDENTITY_QUATERNION), mirrored
@@ -90,9 +96,9 @@ class PoseDS:
         else:
             V = self.model.predict(xi)
         if self.position_only:
-            V = np.concatenate([V, np.zeros(V.shape[:-1] + (3,))], axis=-1)
-        if np.any(mirrored):
-            V = np.where(np.asarray(mirrored)[..., None], mirror_twist(V), V)
+            V = np.concatenate([V, np.zeros((*V.shape[:-1], 3))], axis=-1)
+        if np.any(mirrored):  # = geometry.mirror_twist(V) where mirrored
+            V = np.where(np.asarray(mirrored)[..., None], V * _MIRROR_V, V)
         return xi, V
 
     def twist(self, p, Q, p_d, Q_d):
@@ -174,7 +180,7 @@ def rollout(
     if p.shape[:-1] != Q.shape[:-1]:
         raise HandoverError(f"p0 {p.shape} and Q0 {Q.shape} must hold the same number of poses")
     target_fn: Callable = target if callable(target) else _fixed_target(target)
-    n_steps = int(round(duration / dt))
+    n_steps = round(duration / dt)
     ts, ps, qs, vs, tps, tqs, xis = [], [], [], [], [], [], []
     converged = None
     for i in range(n_steps + 1):

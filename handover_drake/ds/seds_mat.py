@@ -24,7 +24,7 @@ _GAIN_RTOL = 1e-8
 
 
 def export_seds_mat(model: GMRDynamicalSystem, path) -> Path:
-    """Write ``model`` as a SEDS toolbox ``.mat`` file (``Priors``, ``Mu``, ``Sigma``), atomically."""
+    """Write ``model`` as a SEDS toolbox ``.mat`` (``Priors``, ``Mu``, ``Sigma``), atomically."""
     from scipy.io import savemat
 
     path = Path(path)

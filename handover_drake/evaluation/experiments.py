@@ -212,6 +212,8 @@ def evaluate_model(
         ends.append(float(np.linalg.norm(r.p[-1] - d.p[-1])))
         cases.append({
             "label": d.source,
+            "gap_m": float(gaps[-1].mean()),
+            "M1": float(c.d1.mean()),
             "start_x_hat": float(human.p[0, 0]),
             "human": (human.p, human.Q),
             "model": (learned.p, learned.Q),
@@ -335,8 +337,29 @@ class MovingTargetResult:
     methods: dict[str, ModelEvaluation]
     info: dict
 
+    def paired(self, reference: str = "stable DS (SEDS)") -> dict:
+        """Per-handover comparison of ``reference`` with every other method on the same
+        test handovers: the fraction where the reference's mean aligned position gap (and
+        its M1) is smaller, and the mean gap difference (other − reference, m)."""
+        ref = self.methods[reference].cases
+        out = {}
+        for name, ev in self.methods.items():
+            if name == reference:
+                continue
+            g_ref = np.array([c["gap_m"] for c in ref])
+            g = np.array([c["gap_m"] for c in ev.cases])
+            m_ref = np.array([c["M1"] for c in ref])
+            m = np.array([c["M1"] for c in ev.cases])
+            out[name] = {
+                "fraction_reference_gap_smaller": float(np.mean(g_ref < g)),
+                "fraction_reference_M1_smaller": float(np.mean(m_ref < m)),
+                "mean_gap_difference_m": float(np.mean(g - g_ref)),
+            }
+        return out
+
     def as_dict(self) -> dict:
-        return {"info": self.info, "methods": {k: v.as_dict() for k, v in self.methods.items()}}
+        return {"info": self.info, "methods": {k: v.as_dict() for k, v in self.methods.items()},
+                "paired_vs_stable_ds": self.paired()}
 
     def figure_cases(self, max_cases: int = 4) -> list[dict]:
         names = list(self.methods)
@@ -426,6 +449,40 @@ def moving_target_experiment(
     return MovingTargetResult(methods, info)
 
 
+def moving_target_splits(path, seeds=(0, 1, 2), *, first: MovingTargetResult | None = None,
+                         **kw) -> dict:
+    """:func:`moving_target_experiment` over several participant-pair splits (one per seed).
+
+    Returns ``{"splits": [{seed, train_pairs, n_test, gap per method, paired fractions}],
+    "mean_gap_m": {method: mean over splits}, "stable_ds_best_gap": how many splits the
+    stable DS had the smallest mean aligned gap}`` — one split's ranking can hinge on which
+    participants are tested, so the report shows this next to the main split. ``first``
+    is an already computed result for ``seeds[0]``.
+    """
+    splits = []
+    for k, seed in enumerate(seeds):
+        r = first if (k == 0 and first is not None) else moving_target_experiment(
+            path, seed=int(seed), **kw)
+        gaps = {k: v.extra["mean_aligned_position_gap_m"] for k, v in r.methods.items()}
+        splits.append({
+            "seed": int(seed),
+            "train_pairs": r.info["train_pairs"],
+            "n_test": r.info["n_test"],
+            "gap_m": gaps,
+            "M1": {k: v.metrics.M1 for k, v in r.methods.items()},
+            "paired_fraction_stable_ds_closer": {
+                k: v["fraction_reference_gap_smaller"] for k, v in r.paired().items()},
+        })
+    names = list(splits[0]["gap_m"])
+    ref = "stable DS (SEDS)"
+    return {
+        "splits": splits,
+        "mean_gap_m": {n: float(np.mean([s["gap_m"][n] for s in splits])) for n in names},
+        "stable_ds_best_gap": int(sum(
+            min(s["gap_m"], key=s["gap_m"].get) == ref for s in splits)),
+    }
+
+
 # ---------------------------------------------------------------------------
 # Runners writing figures and summary.json (used by the CLI and the report)
 # ---------------------------------------------------------------------------
@@ -488,6 +545,7 @@ def run_moving_target(path, out=None, *, figures: bool = True, **kw) -> dict:
 
     res = moving_target_experiment(path, **kw)
     summary = res.as_dict()
+    summary["_result"] = res
     figs = {}
     if figures:
         figs["moving_target_metrics"] = fg.plot_metric_bars(
@@ -495,7 +553,7 @@ def run_moving_target(path, out=None, *, figures: bool = True, **kw) -> dict:
             title="moving receiver hand (STL KTH, test pairs): position-only M1-M3")
         figs["moving_target_paths"] = fg.plot_moving_target_cases(res.figure_cases(4))
     if out is not None:
-        _write(out, summary, figs)
+        _write(out, {k: v for k, v in summary.items() if k != "_result"}, figs)
     summary["_figures"] = figs
     return summary
 
@@ -517,6 +575,64 @@ def run_mirroring_validation(from_P, from_Pm, out=None, *, source: str = "",
         _write(out, summary, figs)
     summary["_figures"] = figs
     summary["_result"] = res
+    return summary
+
+
+def simulation_cases(max_cases: int = 8) -> list:
+    """The scenarios to simulate: the simulation layer's presets, or, while it has none,
+    the three target cases of Table 2 with default settings."""
+    from handover_drake.scenario import Scenario, load_scenario, preset_names
+    from handover_drake.scenario.config import ReceiverConfig
+
+    names = list(preset_names())[:max_cases]
+    if names:
+        return [load_scenario(n) for n in names]
+    return [
+        Scenario(name=f"table2-{c}", target_case=c,
+                 receiver=ReceiverConfig(behaviour="arm_ds" if c == "moving" else "fixed_site"))
+        for c in ("moving", "mixed", "fixed")
+    ]
+
+
+def run_simulation_cases(out=None, *, model=None, max_cases: int = 8,
+                         figures: bool = True) -> dict:
+    """Simulate the scenario presets (Table 2 cases and the Fig. 12-14 variations) with the
+    pose DS ``model`` (default: the shipped one); figures side by side, three per row.
+
+    Returns the summary: one row per case (outcome, release time, timing). The
+    :class:`~handover_drake.scenario.Scenario` objects are under ``"scenarios"`` and the
+    figures under ``"_figures"`` (neither is written to JSON).
+    """
+    from handover_drake.evaluation.figures import plot_simulation_cases
+    from handover_drake.scenario import preset_names
+    from handover_drake.scenario.simulate import simulate
+
+    scenarios = simulation_cases(max_cases)
+    presets = set(preset_names())
+    results, rows = [], {}
+    for sc in scenarios:
+        r = simulate(sc, model=model)
+        results.append(r)
+        summ = r.summary()
+        rows[sc.name] = {"description": sc.description or "–",
+                         "target case": summ.get("target_case"),
+                         "receiver": summ.get("receiver"), "success": summ.get("success"),
+                         "release [s]": summ["events"].get("release"),
+                         "simulated [s]": r.timing.get("simulated_s"),
+                         "wall [s]": r.timing.get("wall_s")}
+    figs, groups = {}, {}
+    for k in range(0, len(results), 3):
+        group = results[k:k + 3]
+        name = f"simulation_{k // 3 + 1}"
+        groups[name] = [r.scenario.name for r in group]
+        if figures:
+            figs[name] = plot_simulation_cases(group)
+    summary = {"cases": rows, "presets": [s.name for s in scenarios if s.name in presets],
+               "n_success": sum(bool(r.success) for r in results), "figure_cases": groups}
+    if out is not None:
+        _write(out, summary, figs)
+    summary["_figures"] = figs
+    summary["scenarios"] = scenarios
     return summary
 
 

@@ -74,17 +74,16 @@ class PoseTrajectory:
 
 
 def pose_trajectory_from_demonstration(demo) -> PoseTrajectory:
-    """A demonstration's giver poses expressed in its target frame (Algorithm 1, step 1)."""
+    """A demonstration's giver poses expressed in its target frame (Algorithm 1, step 1).
+
+    A missing target orientation (``target_Q is None``) is the identity.
+    """
     tp = np.asarray(demo.target_p, float)
     tQ = getattr(demo, "target_Q", None)
-    if demo.Q is None:
-        if tQ is None:
-            return PoseTrajectory(np.asarray(demo.p, float) - tp, None)
-        ident = np.tile([1.0, 0, 0, 0], (len(demo.p), 1))
-        p_hat, _ = express_in_target_frame(demo.p, ident, tp, tQ)
-        return PoseTrajectory(p_hat, None)
-    p_hat, Q_hat = express_in_target_frame(demo.p, demo.Q, tp, tQ)
-    return PoseTrajectory(p_hat, Q_hat)
+    tQ = np.array([1.0, 0.0, 0.0, 0.0]) if tQ is None else np.asarray(tQ, float)
+    Q = demo.Q if demo.Q is not None else np.tile([1.0, 0, 0, 0], (len(demo.p), 1))
+    p_hat, Q_hat = express_in_target_frame(demo.p, Q, tp, tQ)
+    return PoseTrajectory(p_hat, None if demo.Q is None else Q_hat)
 
 
 def _as_pose_trajectory(x) -> PoseTrajectory:

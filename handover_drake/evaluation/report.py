@@ -68,7 +68,9 @@ def _esc(x) -> str:
 
 
 def _fmt(v) -> str:
-    if isinstance(v, bool) or v is None:
+    if v is None:
+        return "–"
+    if isinstance(v, bool):
         return _esc(v)
     if isinstance(v, float | np.floating):
         return "–" if not math.isfinite(v) else f"{v:.4f}"
@@ -183,11 +185,16 @@ def _section_mirroring(seed: int, cmds: list) -> tuple[str, dict]:
     return "\n".join(parts), out
 
 
-def _section_moving(kth_path, seed: int, max_test, cmds: list) -> tuple[str, dict]:
-    from handover_drake.evaluation.experiments import run_moving_target
+def _section_moving(kth_path, seed: int, max_test, cmds: list, n_splits: int = 3,
+                    max_train=None) -> tuple[str, dict]:
+    from handover_drake.evaluation.experiments import moving_target_splits, run_moving_target
 
-    s = run_moving_target(kth_path, seed=seed, max_test=max_test)
+    s = run_moving_target(kth_path, seed=seed, max_test=max_test, max_train=max_train)
     figs = s.pop("_figures")
+    main_result = s.pop("_result")
+    cmds.append(f"handover-drake evaluate --experiment moving-target --data {kth_path} "
+                f"--seed {seed}" + (f" --max-test {max_test}" if max_test else "")
+                + " --out out/moving-target")
     info = s["info"]
     cols = ["M1", "M2", "M3", "mean_aligned_position_gap_m", "mean_final_position_error_m",
             "n_trajectories"]
@@ -204,47 +211,68 @@ def _section_moving(kth_path, seed: int, max_test, cmds: list) -> tuple[str, dic
         "time) for the recorded duration, and compared with the recorded giver path by the "
         f"position-only M1-M3 (K = {info['n_components']} Gaussians for both GMR models).</p>",
         _table(s["methods"], cols, first="method"),
+        "<p>Paired, per test handover (same handovers for every method): how often the "
+        "stable DS is closer to the recorded giver path than each other method.</p>",
+        _table(s["paired_vs_stable_ds"], ["fraction_reference_gap_smaller",
+                                           "fraction_reference_M1_smaller",
+                                           "mean_gap_difference_m"], first="vs"),
         "<p class=note>Stability margins (max eig of (A+Aᵀ)/2; &lt; 0 certifies global "
         "stability): " + ", ".join(f"{_esc(k)}: {v:.3g}" for k, v in
                                    info["stability_margin"].items()) + ".</p>",
+    ]
+    if n_splits > 1:
+        seeds = [seed + k for k in range(n_splits)]
+        rob = moving_target_splits(kth_path, seeds=seeds, first=main_result,
+                                   max_test=max_test, max_train=max_train)
+        s["splits"] = rob
+        rows = {}
+        for sp in rob["splits"]:
+            row = {f"gap [m]: {k}": v for k, v in sp["gap_m"].items()}
+            row.update({f"closer than {k}": v for k, v in
+                        sp["paired_fraction_stable_ds_closer"].items()})
+            rows[f"seed {sp['seed']} (test: not {', '.join(sp['train_pairs'])})"] = row
+        cols_r = list(next(iter(rows.values())))
+        parts += [
+            f"<h3>Robustness over {n_splits} participant-pair splits</h3>",
+            "<p>Mean aligned position gap per method, and the fraction of test handovers "
+            "on which the stable DS is closer than each other method. The stable DS had the "
+            f"smallest mean gap in {rob['stable_ds_best_gap']} of {n_splits} splits.</p>",
+            _table(rows, cols_r, first="split"),
+        ]
+        cmds += [f"handover-drake evaluate --experiment moving-target --data {kth_path} "
+                 f"--seed {sd}" + (f" --max-test {max_test}" if max_test else "")
+                 + f" --out out/moving-target-seed{sd}" for sd in seeds[1:]]
+    parts += [
         _img(figs["moving_target_metrics"], "moving-target comparison"),
         _img(figs["moving_target_paths"], "example test handovers (world frame)"),
     ]
-    cmds.append(f"handover-drake evaluate --experiment moving-target --data {kth_path} "
-                f"--seed {seed}" + (f" --max-test {max_test}" if max_test else "")
-                + " --out out/moving-target")
     return "\n".join(parts), s
 
 
 def _section_simulation(model, max_cases: int, cmds: list) -> tuple[str, dict]:
-    from handover_drake.evaluation.figures import plot_simulation_cases
-    from handover_drake.scenario import load_scenario, preset_names
-    from handover_drake.scenario.simulate import simulate
+    from handover_drake.evaluation.experiments import run_simulation_cases
 
-    names = list(preset_names())[:max_cases]
-    if not names:
-        raise HandoverError("the simulation layer has no scenario presets yet")
-    results, rows = [], {}
-    for name in names:
-        r = simulate(load_scenario(name), model=model)
-        results.append(r)
-        summ = r.summary()
-        rows[name] = {"target case": summ.get("target_case"), "receiver": summ.get("receiver"),
-                      "success": summ.get("success"),
-                      "release [s]": summ["events"].get("release"),
-                      "simulated [s]": r.timing.get("simulated_s"),
-                      "wall [s]": r.timing.get("wall_s")}
-        cmds.append(f"handover-drake simulate --scenario {name}")
-    cols = ["target case", "receiver", "success", "release [s]", "simulated [s]", "wall [s]"]
+    s = run_simulation_cases(model=model, max_cases=max_cases)
+    figs = s.pop("_figures")
+    cmds.append("handover-drake evaluate --experiment simulation --out out/simulation")
+    cmds += [f"handover-drake simulate --scenario {n}" for n in s["presets"]]
+    cols = ["description", "target case", "receiver", "success", "release [s]",
+            "simulated [s]", "wall [s]"]
     parts = ["<h2>Simulated handovers (Table 2 cases and variations)</h2>",
-             _table(rows, cols, first="scenario"),
-             _img(plot_simulation_cases(results),
-                  "paths, giver speed and wrist loads of each case, side by side")]
-    svg = _diagram_svg(load_scenario(names[0]), model)
-    parts.append(f"<h3>Diagram of '{_esc(names[0])}'</h3>")
+             "<p>Drake MultibodyPlant with two 7-DoF arms, grippers and the object; the "
+             "giver's pose DS (the model above) drives differential IK, the wrist load "
+             "along gravity decides the release (section 5).</p>",
+             _table(s["cases"], cols, first="scenario")]
+    for name, fig in figs.items():
+        parts.append(_img(fig, "paths, hand speeds and wrist loads side by side: "
+                          + ", ".join(s["figure_cases"][name])))
+    first = next((c for c in s["scenarios"] if c.name == "moving"), s["scenarios"][0])
+    svg = _diagram_svg(first, model)
+    parts.append(f"<h3>Diagram of '{_esc(first.name)}'</h3>")
     parts.append(f"<div class=svg>{svg}</div>" if svg.startswith("<")
                  else f"<p class=skip>Diagram SVG skipped: {_esc(svg)}</p>")
-    return "\n".join(parts), {"cases": rows}
+    s.pop("scenarios")
+    return "\n".join(parts), s
 
 
 def _diagram_svg(scenario, model) -> str:
@@ -268,8 +296,8 @@ def _diagram_svg(scenario, model) -> str:
 
 
 def build_report(out, *, model_path=None, kth_path=None, seed: int = 0, max_test=None,
-                 simulation: bool = True, max_simulation_cases: int = 6,
-                 argv=None) -> dict:
+                 max_train=None, moving_splits: int = 3, simulation: bool = True,
+                 max_simulation_cases: int = 8, argv=None) -> dict:
     """Run every evaluation and write ``out/index.html`` and ``out/summary.json``.
 
     ``model_path`` defaults to the shipped model; ``kth_path`` to the STL KTH folder if
@@ -319,7 +347,8 @@ def build_report(out, *, model_path=None, kth_path=None, seed: int = 0, max_test
                     "</p>")
         sections["moving_target"] = f"skipped: {why}"
     else:
-        run("moving_target", _section_moving, kth, seed, max_test, cmds)
+        run("moving_target", _section_moving, kth, seed, max_test, cmds, moving_splits,
+            max_train)
     if simulation:
         try:
             import handover_drake.scenario

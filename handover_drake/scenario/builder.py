@@ -65,31 +65,47 @@ def grasp_offset(separation: float) -> RigidTransform:
     return RigidTransform(RotationMatrix.MakeYRotation(np.pi), [separation, 0.0, 0.0])
 
 
-class ApproachGate(LeafSystem):
-    """The giver's approach speed factor: the release logic's ``motion_scale`` times the
-    receiver's: once the receiver has reached the giver's hand and closes its fingers (seen
-    by the giver, the paper's visual cue), the giver halts and lets the receiver lead the
-    load transfer (section 5).
+class GiverCoordinator(LeafSystem):
+    """Combines the release logic's commands with what the giver sees of the receiver.
+
+    - ``speed_scale`` = the release logic's ``motion_scale`` times the receiver's: once the
+      receiver has reached the giver's hand and closes its fingers (seen by the giver, the
+      paper's visual cue), the giver halts and lets the receiver lead the load transfer
+      (section 5).
+    - ``retract`` = the release logic's ``retract``, except while the giver still grips an
+      object that the receiver holds too (a timed-out transfer): it then keeps still rather
+      than tear the object out of the receiver's hand.
 
     Input ports:
-        motion_scale (1): from the release logic, unitless.
-        receiver_motion_scale (1): the receiver's grasp logic's ``motion_scale`` (1 while
-            it approaches, 0 once it closes).
+        motion_scale (1), retract (1), grip (1): from the release logic.
+        receiver_motion_scale (1): the receiver's grasp logic (1 approaching, 0 closing).
+        joint_grasp (1): 1 while the receiver's fingers hold the object.
 
     Output ports:
-        speed_scale (1): the product, clipped to [0, 1].
+        speed_scale (1): in [0, 1], for the giver's DS.
+        retract (1): 1 = go back to the initial configuration, for the giver's IK.
     """
 
     def __init__(self):
         super().__init__()
-        self.DeclareVectorInputPort("motion_scale", 1)
-        self.DeclareVectorInputPort("receiver_motion_scale", 1)
-        self.DeclareVectorOutputPort("speed_scale", 1, self._calc)
+        for name in ("motion_scale", "retract", "grip", "receiver_motion_scale", "joint_grasp"):
+            self.DeclareVectorInputPort(name, 1)
+        self.DeclareVectorOutputPort("speed_scale", 1, self._calc_speed)
+        self.DeclareVectorOutputPort("retract", 1, self._calc_retract)
 
-    def _calc(self, context, output):
-        m = self.get_input_port(0).Eval(context)[0]
-        r = self.get_input_port(1).Eval(context)[0]
-        output.SetAtIndex(0, min(max(m * r, 0.0), 1.0))
+    def _value(self, context, name) -> float:
+        return float(self.GetInputPort(name).Eval(context)[0])
+
+    def _calc_speed(self, context, output):
+        m = self._value(context, "motion_scale") * self._value(context, "receiver_motion_scale")
+        output.SetAtIndex(0, min(max(m, 0.0), 1.0))
+
+    def _calc_retract(self, context, output):
+        both_hold = self._value(context, "grip") >= 0.5 and (
+            self._value(context, "joint_grasp") >= 0.5
+        )
+        retract = self._value(context, "retract") >= 0.5 and not both_hold
+        output.SetAtIndex(0, 1.0 if retract else 0.0)
 
 
 @dataclasses.dataclass
@@ -124,10 +140,12 @@ def load_pose_ds(model, scenario, speed_scale: float):
     return PoseDS(model, mirroring=scenario.mirroring, speed_scale=speed_scale)
 
 
-def replay_poses(path: str | Path | None, X_W_exchange: RigidTransform, giver_direction):
+def replay_poses(
+    path: str | Path | None, X_W_exchange: RigidTransform, giver_direction, start_frame: int = 0
+):
     """The recorded taker's right hand placed in the world: ``(t, p (N, 3), Q (N, 4))``.
 
-    The recording is cut at its grasp frame (:data:`KTH_GRASP_FRAME`) and placed by a yaw
+    The recording is cut to ``[start_frame, KTH_GRASP_FRAME]`` (its grasp) and placed by a yaw
     rotation (its giver-to-taker direction along ``giver_direction``'s horizontal part) and
     a translation (its grasp position at ``X_W_exchange``). The hand's orientation is the
     exchange orientation of ``X_W_exchange`` composed with the recorded rotation relative
@@ -148,7 +166,13 @@ def replay_poses(path: str | Path | None, X_W_exchange: RigidTransform, giver_di
         except KeyError as exc:
             raise ScenarioError(f"{path} lacks the array {exc}; it has {data.files}") from None
     k = min(KTH_GRASP_FRAME, t.size - 1)
-    t, p, Q, pg = t[: k + 1], p[: k + 1], Q[: k + 1], pg[: k + 1]
+    if not 0 <= start_frame < k - 1:
+        raise ScenarioError(
+            f"receiver.replay_start_frame {start_frame} must lie in [0, {k - 2}] (the recorded "
+            f"grasp is frame {k})"
+        )
+    sl = slice(start_frame, k + 1)
+    t, p, Q, pg = t[sl], p[sl], Q[sl], pg[sl]
     Q = geo.make_sign_continuous(geo.as_unit_quaternions(Q, "taker_Q", tol=1e-3, normalize=True))
     d_rec = p[0] - pg[0]
     d_world = np.asarray(giver_direction, float)
@@ -200,11 +224,15 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
     )
     builder.Connect(giver_ds.GetOutputPort("twist"), giver_filter.GetInputPort("twist_desired"))
     giver_ik = AddDifferentialIK(
-        builder, control_plant, control_grasp, dt, giver_q0, name="giver_diff_ik"
+        builder, control_plant, control_grasp, dt, giver_q0, name="giver_diff_ik",
+        max_hand_speed=s.max_hand_speed, max_hand_rotation_speed=s.max_hand_rotation_speed,
     )
-    builder.Connect(giver_filter.GetOutputPort("twist_command"), giver_ik.GetInputPort("twist_command"))
     builder.Connect(
-        giver_ik.GetOutputPort("state_desired"), plant.get_desired_state_input_port(station.giver_arm)
+        giver_filter.GetOutputPort("twist_command"), giver_ik.GetInputPort("twist_command")
+    )
+    builder.Connect(
+        giver_ik.GetOutputPort("state_desired"),
+        plant.get_desired_state_input_port(station.giver_arm),
     )
     giver_load = AddWristLoadEstimator(
         builder, plant, station.giver_weld, station.gripper_mass, s.release.load_time_constant,
@@ -223,11 +251,12 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
         transfer_timeout=s.release.timeout,
         deceleration_time=s.release.stop_time,
     )
-    gate = builder.AddSystem(ApproachGate())
-    gate.set_name("giver_approach_gate")
-    builder.Connect(release.GetOutputPort("motion_scale"), gate.GetInputPort("motion_scale"))
+    gate = builder.AddSystem(GiverCoordinator())
+    gate.set_name("giver_coordinator")
+    for name in ("motion_scale", "retract", "grip"):
+        builder.Connect(release.GetOutputPort(name), gate.GetInputPort(name))
     builder.Connect(gate.GetOutputPort("speed_scale"), giver_ds.GetInputPort("speed_scale"))
-    builder.Connect(release.GetOutputPort("retract"), giver_ik.GetInputPort("retract"))
+    builder.Connect(gate.GetOutputPort("retract"), giver_ik.GetInputPort("retract"))
     giver_gripper = AddGripperCommand(
         builder, plant, station.giver_gripper,
         station.finger_positions(False), station.finger_positions(True),
@@ -246,7 +275,16 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
         )
         builder.Connect(rsite.GetOutputPort("pose"), receiver_ds_source.GetInputPort("target_pose"))
     else:
-        builder.Connect(giver_hand.get_output_port(), receiver_ds_source.GetInputPort("target_pose"))
+        builder.Connect(
+            giver_hand.get_output_port(), receiver_ds_source.GetInputPort("target_pose")
+        )
+    # What the receiver's fingers wait for: the giver's hand (with the grasp offset) within
+    # reach; for every behaviour, also a receiver parked at a fixed site.
+    grasp_target = AddDSVelocitySource(
+        builder, receiver_pose_ds, offset, name="receiver_grasp_target"
+    )
+    builder.Connect(receiver_hand.get_output_port(), grasp_target.GetInputPort("hand_pose"))
+    builder.Connect(giver_hand.get_output_port(), grasp_target.GetInputPort("target_pose"))
     grasp_logic = AddReceiverGraspLogic(
         builder, name="receiver_grasp_logic", time_step=dt,
         position_tolerance=s.receiver.reach_tolerance,
@@ -269,45 +307,45 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
     builder.Connect(
         grasp_logic.GetOutputPort("motion_scale"), gate.GetInputPort("receiver_motion_scale")
     )
+    builder.Connect(grasp_logic.GetOutputPort("joint_grasp"), gate.GetInputPort("joint_grasp"))
 
+    builder.Connect(grasp_target.GetOutputPort("target"), grasp_logic.GetInputPort("target_pose"))
     if station.receiver_is_arm:
         receiver_q0 = np.radians(s.receiver.q0_deg)
-        builder.Connect(
-            receiver_ds_source.GetOutputPort("target"), grasp_logic.GetInputPort("target_pose")
-        )
-        builder.Connect(
-            receiver_ds_source.GetOutputPort("twist"), grasp_logic.GetInputPort("twist_approach")
-        )
+        # The approach twist is filtered (a smooth start from rest); once the receiver closes
+        # its fingers it stops at once and only its pull remains (grasp logic ``twist``).
         receiver_filter = AddVelocityFilter(
             builder, dt, s.velocity_filter_time_constant, "receiver_velocity_filter"
         )
         builder.Connect(
-            grasp_logic.GetOutputPort("twist"), receiver_filter.GetInputPort("twist_desired")
-        )
-        rplant, rgrasp = st.add_control_arm(station.X_W_receiver_base)
-        receiver_ik = AddDifferentialIK(
-            builder, rplant, rgrasp, dt, receiver_q0, name="receiver_diff_ik"
+            receiver_ds_source.GetOutputPort("twist"), receiver_filter.GetInputPort("twist_desired")
         )
         builder.Connect(
             receiver_filter.GetOutputPort("twist_command"),
-            receiver_ik.GetInputPort("twist_command"),
+            grasp_logic.GetInputPort("twist_approach"),
+        )
+        rplant, rgrasp = st.add_control_arm(station.X_W_receiver_base)
+        receiver_ik = AddDifferentialIK(
+            builder, rplant, rgrasp, dt, receiver_q0, name="receiver_diff_ik",
+            max_hand_speed=s.max_hand_speed, max_hand_rotation_speed=s.max_hand_rotation_speed,
+        )
+        builder.Connect(
+            grasp_logic.GetOutputPort("twist"), receiver_ik.GetInputPort("twist_command")
         )
         builder.Connect(
             receiver_ik.GetOutputPort("state_desired"),
             plant.get_desired_state_input_port(station.receiver_arm),
         )
         systems.update(receiver_filter=receiver_filter, receiver_ik=receiver_ik)
-        receiver_twist_port = receiver_filter.GetOutputPort("twist_command")
+        receiver_twist_port = grasp_logic.GetOutputPort("twist")
     else:
-        # A floating human hand: the giver's hand (with the offset) is what it waits for.
-        builder.Connect(
-            receiver_ds_source.GetOutputPort("target"), grasp_logic.GetInputPort("target_pose")
-        )
+        # A floating human hand (its DS source only computes the DS target for the logs).
         X_W_exchange = X_W_site @ offset
         if s.receiver.behaviour == "replay":
             t, p, Q = replay_poses(
                 s.receiver.replay_file, X_W_exchange,
                 station.X_W_receiver_base.translation() - station.X_W_giver_base.translation(),
+                s.receiver.replay_start_frame,
             )
             hand = ReplayedHandTarget(t, p, Q, time_scale=s.receiver.replay_speed,
                                       smoothing_window=9)
@@ -319,7 +357,9 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
                                   strict=True)
             ]
             source = AddHandTarget(builder, ScriptedTarget(changes, 0.4), "receiver_scripted_hand")
-        builder.Connect(grasp_logic.GetOutputPort("pull_offset"), source.GetInputPort("displacement"))
+        builder.Connect(
+            grasp_logic.GetOutputPort("pull_offset"), source.GetInputPort("displacement")
+        )
         mount = builder.AddSystem(st.HandMountReference())
         mount.set_name("receiver_hand_mount_reference")
         builder.Connect(source.GetOutputPort("pose"), mount.GetInputPort("pose"))
@@ -336,9 +376,13 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
         builder.Connect(receiver_hand.get_output_port(), giver_ds.GetInputPort("target_pose"))
 
     if meshcat is not None:
-        from pydrake.visualization import AddDefaultVisualization
+        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
 
-        AddDefaultVisualization(builder, meshcat=meshcat)
+        params = MeshcatVisualizerParams()
+        params.role = Role.kIllustration
+        params.publish_period = 1.0 / 30.0
+        vis = MeshcatVisualizer.AddToBuilder(builder, station.scene_graph, meshcat, params)
+        vis.set_name("meshcat_visualizer")
 
     loggers = {
         "giver_pose": LogVectorOutput(giver_hand.get_output_port(), builder, LOG_PERIOD),
@@ -379,6 +423,25 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
         receiver_q0=np.asarray(receiver_q0, float), systems=systems, loggers=loggers,
         initial_targets={},
     )
+
+
+def diagram_svg(scenario, model=None, max_depth: int = 1) -> str:
+    """SVG text of the scenario's diagram (Graphviz ``dot`` through pydot)."""
+    import pydot
+
+    hd = build_handover(scenario, model)
+    dot = hd.diagram.GetGraphvizString(max_depth=max_depth)
+    graphs = pydot.graph_from_dot_data(dot)
+    if not graphs:
+        raise ScenarioError("Drake produced an unreadable Graphviz description of the diagram")
+    try:
+        svg = graphs[0].create_svg()
+    except (FileNotFoundError, OSError) as exc:
+        raise ScenarioError(
+            f"Graphviz 'dot' is needed to render the diagram ({exc}); install it with "
+            "`apt-get install graphviz` (make install does this)"
+        ) from None
+    return svg.decode() if isinstance(svg, bytes) else svg
 
 
 def _first_pose(source) -> RigidTransform:

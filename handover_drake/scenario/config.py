@@ -10,8 +10,8 @@ Poses in the files are positions in metres and roll-pitch-yaw angles in degrees 
 convention, ``R = Rz(yaw) Ry(pitch) Rx(roll)``), in the world frame (z up).
 """
 
-from __future__ import annotations
-
+# No ``from __future__ import annotations`` here: Drake's YAML reader needs the dataclass
+# field types as real types, not strings.
 import dataclasses
 import math
 from importlib.resources import files
@@ -77,8 +77,10 @@ class ReceiverConfig:
     pull_speed: float = 0.15
     #: ``replay``: recording (npz with t, taker_p, taker_Q, ...); empty = the shipped sample.
     replay_file: str = ""
-    #: ``replay``: playback speed factor and where the recording's exchange lands in W.
+    #: ``replay``: playback speed factor, and the recording's first frame played (the
+    #: recording is placed so that its grasp frame lands at the exchange site).
     replay_speed: float = 1.0
+    replay_start_frame: int = 0
     #: ``scripted``: the receiver's successive target poses and the times they take effect.
     scripted_poses: list[PoseConfig] = dataclasses.field(default_factory=list)
     scripted_times: list[float] = dataclasses.field(default_factory=list)
@@ -89,9 +91,9 @@ class ReleaseConfig:
     """Section 5's haptic release (the giver) and the joint-grasp check."""
 
     #: Release when the giver's load estimate falls below ``-zero_crossing_threshold`` (N).
-    zero_crossing_threshold: float = 0.3
+    zero_crossing_threshold: float = 0.5
     #: ...for this long without interruption (s).
-    debounce_time: float = 0.01
+    debounce_time: float = 0.03
     #: Joint grasp = the receiver's fingers closed within this distance of the object (m).
     joint_grasp_distance: float = 0.03
     #: Time constant of the load estimate's low-pass filter (s).
@@ -116,13 +118,16 @@ class Scenario:
     receiver: ReceiverConfig = dataclasses.field(default_factory=ReceiverConfig)
     #: The final exchange site of cases 2 and 3 (the giver's grasp pose there).
     exchange_site: PoseConfig = dataclasses.field(
-        default_factory=lambda: PoseConfig([0.65, 0.0, 1.05], [0.0, -90.0, 0.0])
+        default_factory=lambda: PoseConfig([0.70, 0.0, 0.80], [90.0, -90.0, 90.0])
     )
     #: How far above the giver's grasp point the receiver grips the object (m).
     grasp_separation: float = 0.10
     mirroring: bool = True
     #: Time constant of the twist filter (section 7), s.
-    velocity_filter_time_constant: float = 0.1
+    velocity_filter_time_constant: float = 0.03
+    #: Hand speed limits of both arms (m/s, rad/s): commanded twists are scaled down to them.
+    max_hand_speed: float = 0.5
+    max_hand_rotation_speed: float = 2.0
     #: Plant time step (s), and the periods of the controllers (DS, twist filter,
     #: differential IK, receiver logic, grippers) and of the wrist sensing (load estimate,
     #: release logic), s.
@@ -164,7 +169,9 @@ def validate(s: Scenario) -> Scenario:
     if s.object not in OBJECTS:
         raise ScenarioError(f"object {s.object!r} unknown; use one of {sorted(OBJECTS)}")
     if s.contact_model not in CONTACT_MODELS:
-        raise ScenarioError(f"contact_model {s.contact_model!r} unknown; use one of {CONTACT_MODELS}")
+        raise ScenarioError(
+            f"contact_model {s.contact_model!r} unknown; use one of {CONTACT_MODELS}"
+        )
     if s.discrete_contact_approximation not in CONTACT_APPROXIMATIONS:
         raise ScenarioError(
             f"discrete_contact_approximation {s.discrete_contact_approximation!r} unknown; "
@@ -200,20 +207,22 @@ def validate(s: Scenario) -> Scenario:
         "release.joint_grasp_distance": s.release.joint_grasp_distance,
         "release.timeout": s.release.timeout,
         "grasp_separation": s.grasp_separation,
+        "max_hand_speed": s.max_hand_speed,
+        "max_hand_rotation_speed": s.max_hand_rotation_speed,
     }
     for name, v in positive.items():
         if not (math.isfinite(v) and v > 0):
             raise ScenarioError(f"{name} must be a positive number; got {v}")
+    if s.time_step > 5e-3:
+        raise ScenarioError(
+            f"time_step {s.time_step} s is too coarse for the grasp contact; use at most 5e-3"
+        )
     for name in ("control_period", "sensing_period"):
         period = getattr(s, name)
         if not (math.isfinite(period) and period >= s.time_step):
             raise ScenarioError(
                 f"{name} {period} s must be at least the plant time_step {s.time_step} s"
             )
-    if s.time_step > 5e-3:
-        raise ScenarioError(
-            f"time_step {s.time_step} s is too coarse for the grasp contact; use at most 5e-3"
-        )
     nonneg = {
         "velocity_filter_time_constant": s.velocity_filter_time_constant,
         "release.debounce_time": s.release.debounce_time,
@@ -291,8 +300,8 @@ def scenario_from_yaml(text: str, source: str = "<string>") -> Scenario:
         raise ScenarioError(f"scenario {source} is empty")
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)
-    except RuntimeError as exc:
-        msg = str(exc).splitlines()[0]
+    except (RuntimeError, AssertionError, TypeError, ValueError) as exc:
+        msg = (str(exc).splitlines() or [type(exc).__name__])[0]
         raise ScenarioError(
             f"scenario {source} is malformed: {msg}. Check key names and value types against "
             "handover_drake.scenario.config.Scenario"

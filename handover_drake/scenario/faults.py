@@ -104,8 +104,8 @@ class ReceiverFaultConfig:
     never_pulls: bool = False
     #: Starts pulling as soon as its fingers start closing, before they are closed.
     pulls_before_closed: bool = False
-    #: Opens its fingers again this many seconds after it started to pull (mid-transfer);
-    #: negative means never.
+    #: Opens its fingers again this many seconds after its grasp (mid-transfer, before or
+    #: while it pulls); negative means never.
     lets_go_after: float = -1.0
     #: After letting go, closes its fingers and pulls again this many seconds later;
     #: negative means it never grasps again (the giver must keep the object).
@@ -176,3 +176,106 @@ def check_fault_config(config: FaultConfig) -> FaultConfig:
             "a receiver that does not pull"
         )
     return config
+
+
+def add_faults(
+    builder,
+    scenario,
+    *,
+    giver_load,
+    release,
+    giver_ds,
+    receiver_hand,
+    grasp_logic,
+    receiver_gripper,
+    receiver_ds,
+    receiver_ik=None,
+) -> dict:
+    """Insert the fault systems of ``scenario.faults`` into a built-up handover diagram.
+
+    Call once every connection is made: each fault system replaces the wire it sits on
+    (``builder.Disconnect`` then two ``Connect``). The systems passed are the builder's
+    (``giver_wrist_load``, ``release_logic``, ``giver_ds``, ``receiver_hand_pose``,
+    ``receiver_grasp_logic``, ``receiver_gripper_command``, ``receiver_ds`` and, for an
+    arm receiver, ``receiver_diff_ik``). ``never_pulls`` and ``pull_speed_scale`` are not
+    handled here: they are parameters of the receiver's grasp logic (see
+    :func:`receiver_pull_settings`). A fault that cannot be realised in this scenario
+    raises :class:`ScenarioError` rather than being ignored. Returns the added systems
+    by name.
+    """
+    from handover_drake.systems.faults import (
+        AddLoadSensorFaults,
+        AddPerceptionFaults,
+        ReceiverEarlyPull,
+        ReceiverGripFaults,
+        ReceiverStartDelay,
+    )
+
+    f = check_fault_config(scenario.faults)
+    added: dict = {}
+    if f.load_sensor.is_active():
+        added["load_sensor_faults"] = AddLoadSensorFaults(
+            builder, giver_load.GetOutputPort("load"), release.GetInputPort("load"),
+            config=f.load_sensor, period=scenario.sensing_period, seed=f.seed,
+        )
+    if f.perception.is_active():
+        if scenario.target_case == "fixed":
+            raise ScenarioError(
+                "perception faults need a giver that watches the receiver's hand; "
+                "target_case 'fixed' targets the exchange site (use 'moving' or 'mixed')"
+            )
+        added["perception_faults"] = AddPerceptionFaults(
+            builder, receiver_hand.get_output_port(), giver_ds.GetInputPort("target_pose"),
+            config=f.perception, period=scenario.control_period, seed=f.seed,
+        )
+    r = f.receiver
+    if r.start_delay > 0.0:
+        if receiver_ik is None:
+            raise ScenarioError(
+                f"faults.receiver.start_delay needs an arm receiver; receiver.behaviour "
+                f"{scenario.receiver.behaviour!r} follows a recording or a script"
+            )
+        system = builder.AddNamedSystem("receiver_start_delay", ReceiverStartDelay(r.start_delay))
+        builder.Connect(system.get_output_port(), receiver_ds.GetInputPort("speed_scale"))
+        added["receiver_start_delay"] = system
+    if r.lets_go_after >= 0.0:
+        system = builder.AddNamedSystem(
+            "receiver_grip_faults", ReceiverGripFaults(r.lets_go_after, r.regrasp_after)
+        )
+        grip, consumer = grasp_logic.GetOutputPort("grip"), receiver_gripper.GetInputPort("grip")
+        builder.Disconnect(grip, consumer)
+        builder.Connect(grip, system.GetInputPort("grip"))
+        builder.Connect(
+            grasp_logic.GetOutputPort("event_times"), system.GetInputPort("event_times")
+        )
+        builder.Connect(system.GetOutputPort("grip"), consumer)
+        added["receiver_grip_faults"] = system
+    if r.pulls_before_closed:
+        if receiver_ik is None:
+            raise ScenarioError(
+                "faults.receiver.pulls_before_closed needs an arm receiver; receiver.behaviour "
+                f"{scenario.receiver.behaviour!r} follows a recording or a script"
+            )
+        system = builder.AddNamedSystem(
+            "receiver_early_pull",
+            ReceiverEarlyPull(receiver_pull_settings(scenario)[1], grasp_logic.pull_direction),
+        )
+        twist, consumer = grasp_logic.GetOutputPort("twist"), receiver_ik.GetInputPort(
+            "twist_command")
+        builder.Disconnect(twist, consumer)
+        builder.Connect(twist, system.GetInputPort("twist"))
+        builder.Connect(grasp_logic.GetOutputPort("phase"), system.GetInputPort("phase"))
+        builder.Connect(system.GetOutputPort("twist"), consumer)
+        added["receiver_early_pull"] = system
+    return added
+
+
+def receiver_pull_settings(scenario) -> tuple[bool, float]:
+    """``(pulls, pull_speed)`` of the receiver's grasp logic with the receiver faults applied.
+
+    ``never_pulls`` switches the pull off; ``pull_speed_scale`` multiplies the speed.
+    """
+    r = scenario.receiver
+    f = getattr(scenario, "faults", None) or FaultConfig()
+    pulls = r.pulls and r.pull_distance > 0 and r.pull_speed > 0 and not f.receiver.never_pulls
+    return pulls, max(r.pull_speed, 1e-6) * f.receiver.pull_speed_scale

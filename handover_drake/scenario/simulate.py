@@ -248,7 +248,9 @@ def _outcome(logs, events, station, receiver_phase) -> dict:
         "object_in_giver_grip": in_giver,
         "released_after_joint_grasp": bool(after_grasp),
         "released_after_zero_crossing": bool(after_crossing),
-        "giver_load_at_release": None if i_rel is None else round(float(logs["giver_load"][i_rel]), 4),
+        "giver_load_at_release": (
+            None if i_rel is None else round(float(logs["giver_load"][i_rel]), 4)
+        ),
         "min_hand_distance_m": round(float(np.min(np.linalg.norm(
             logs["giver_pose"][:, :3] - logs["receiver_pose"][:, :3], axis=1))), 4)
         if len(obj) else None,

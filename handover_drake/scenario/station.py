@@ -46,9 +46,9 @@ OBJECTS = {
 }
 
 #: Distance from the flange (gripper palm frame) to the grasp frame between the pads, m.
-FLANGE_TO_GRASP = 0.13
+FLANGE_TO_GRASP = 0.16
 #: Finger opening when open (pad distance from the grasp frame's x-z plane), m.
-FINGER_OPEN = 0.07
+FINGER_OPEN = 0.09
 #: How far inside the object's surface a closed finger is commanded, m: with the finger PD
 #: stiffness of 1000 N/m each pad presses with about 20 N.
 FINGER_SQUEEZE = 0.02
@@ -64,7 +64,8 @@ def add_package(parser: Parser) -> None:
 
 def pose_from_config(xyz, rpy_deg) -> RigidTransform:
     """Pose of a position (m) and roll-pitch-yaw angles (degrees, Drake's convention)."""
-    return RigidTransform(RollPitchYaw(np.radians(np.asarray(rpy_deg, float))), np.asarray(xyz, float))
+    rpy = RollPitchYaw(np.radians(np.asarray(rpy_deg, float)))
+    return RigidTransform(rpy, np.asarray(xyz, float))
 
 
 def object_in_grasp(grip_below_centre: float) -> RigidTransform:
@@ -151,7 +152,7 @@ def add_station(builder: DiagramBuilder, scenario) -> Station:
     X_WG = pose_from_config(scenario.giver.base_xyz, scenario.giver.base_rpy_deg)
     X_WR = pose_from_config(scenario.receiver.base_xyz, scenario.receiver.base_rpy_deg)
     giver_arm = _add_arm(plant, plant, "giver", X_WG)
-    receiver_is_arm = scenario.receiver.behaviour != "replay"
+    receiver_is_arm = scenario.receiver.behaviour in ("arm_ds", "fixed_site")
     if receiver_is_arm:
         receiver_arm = _add_arm(plant, plant, "receiver", X_WR)
     else:
@@ -211,7 +212,9 @@ def add_station(builder: DiagramBuilder, scenario) -> Station:
 
 #: Nominal orientation of a receiver's grasp frame facing the giver (which stands at the
 #: origin): approach z along -x of W, pads' x pointing down, closing axis y along -y of W.
-R_NOMINAL_RECEIVER = RotationMatrix(np.array([[0.0, 0.0, -1.0], [0.0, -1.0, 0.0], [-1.0, 0.0, 0.0]]))
+R_NOMINAL_RECEIVER = RotationMatrix(
+    np.array([[0.0, 0.0, -1.0], [0.0, -1.0, 0.0], [-1.0, 0.0, 0.0]])
+)
 
 
 def _mount_to_palm() -> RigidTransform:

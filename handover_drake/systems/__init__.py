@@ -19,6 +19,7 @@ from handover_drake.systems.load_estimator import AddWristLoadEstimator, WristLo
 from handover_drake.systems.poses import (
     AddFramePoseSource,
     FramePoseSource,
+    checked_pose_vector,
     pose_from_vector,
     pose_vector,
 )
@@ -74,6 +75,7 @@ __all__ = [
     "ScriptedTarget",
     "VelocityFilter",
     "WristLoadEstimator",
+    "checked_pose_vector",
     "figure18_pose_changes",
     "lag_coefficient",
     "pose_from_vector",

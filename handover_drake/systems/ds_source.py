@@ -8,7 +8,7 @@ from pydrake.systems.framework import LeafSystem
 
 from handover_drake.errors import HandoverError
 from handover_drake.geometry import target_frame_state
-from handover_drake.systems.poses import pose_from_vector, pose_vector
+from handover_drake.systems.poses import checked_pose_vector, pose_from_vector, pose_vector
 
 
 class DSVelocitySource(LeafSystem):
@@ -78,7 +78,7 @@ class DSVelocitySource(LeafSystem):
         return pose_vector(X_WT @ self._X_TD)
 
     def _calc_twist(self, context, output):
-        hand = pose_vector(pose_from_vector(self._hand_pose.Eval(context)))  # validated, unit
+        hand = checked_pose_vector(self._hand_pose.Eval(context))
         target = self.ds_target(context)
         scale = 1.0
         if self._speed_scale.HasValue(context):
@@ -90,7 +90,7 @@ class DSVelocitySource(LeafSystem):
         output.SetFromVector(scale * np.concatenate([np.asarray(v, float), np.asarray(w, float)]))
 
     def _calc_xi(self, context, output):
-        hand = self._hand_pose.Eval(context)
+        hand = checked_pose_vector(self._hand_pose.Eval(context))
         target = self.ds_target(context)
         output.SetFromVector(target_frame_state(hand[:3], hand[3:], target[:3], target[3:]))
 

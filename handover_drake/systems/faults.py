@@ -7,7 +7,12 @@ with a fault added:
   ``ReleaseLogic``): white noise and a slowly drifting bias;
 * :class:`PerceptionFaults` on the receiver's hand pose as the giver sees it
   (true hand pose → ``DSVelocitySource``): delay, noise, and dropouts during
-  which the last pose is held, with a jump when tracking returns.
+  which the last pose is held, with a jump when tracking returns;
+* receiver misbehaviours around its grasp logic: :class:`ReceiverStartDelay`
+  (arrives late), :class:`ReceiverGripFaults` (lets go again mid-transfer),
+  :class:`ReceiverEarlyPull` (pulls before its fingers are closed). A receiver
+  that never pulls, or jerks the object away fast, needs no extra system: its
+  grasp logic's ``pulls`` and ``pull_speed`` say so.
 
 Randomness is deterministic given the seed and does not live in hidden Python
 state: sample ``k`` of a noise stream is a pure function of ``(seed, stream,
@@ -245,6 +250,101 @@ class PerceptionFaults(LeafSystem):
             self._write(discrete_state, fifo, x[7 * n : 7 * n + 7], 0.0)
         else:
             self._write(discrete_state, fifo, self.measurement(fifo[-1], k), 1.0)
+
+
+class ReceiverStartDelay(LeafSystem):
+    """A receiver that arrives late: its DS speed scale is 0 until ``delay``, then 1.
+
+    Output ports:
+        speed_scale (1): 0 for ``t < delay``, 1 afterwards (to the receiver's
+            ``DSVelocitySource.speed_scale``).
+    """
+
+    def __init__(self, delay: float):
+        super().__init__()
+        self.delay = _check("receiver start_delay", delay)
+        self.DeclareVectorOutputPort(
+            "speed_scale", 1,
+            lambda c, o: o.SetAtIndex(0, 0.0 if c.get_time() < self.delay else 1.0),
+            prerequisites_of_calc={self.time_ticket()},
+        )
+
+
+class ReceiverGripFaults(LeafSystem):
+    """A receiver that lets go again mid-transfer: its grip command forced open for a while.
+
+    ``grip_out = 0`` for ``t ∈ [t_g + lets_go_after, t_g + lets_go_after + regrasp_after)``
+    (for ever after ``t_g + lets_go_after`` if ``regrasp_after < 0``), with ``t_g`` the
+    time of the receiver's grasp; otherwise ``grip_out = grip_in``. The receiver's own
+    logic does not know: it still reports its joint grasp, so only the giver's wrist
+    load tells the giver that the load came back.
+
+    Input ports:
+        grip (1): the receiver's grasp logic ``grip`` (1 close, 0 open).
+        event_times (5): its ``event_times`` (close, grasp, pull_start, pull_end, missed; s).
+
+    Output ports:
+        grip (1): the command for the receiver's gripper.
+    """
+
+    def __init__(self, lets_go_after: float, regrasp_after: float = 0.5):
+        super().__init__()
+        self.lets_go_after = _check("receiver lets_go_after", lets_go_after)
+        self.regrasp_after = float(regrasp_after)
+        if not math.isfinite(self.regrasp_after):
+            raise ScenarioError(f"receiver regrasp_after must be finite; got {regrasp_after}")
+        self._grip = self.DeclareVectorInputPort("grip", 1)
+        self._events = self.DeclareVectorInputPort("event_times", 5)
+        self.DeclareVectorOutputPort("grip", 1, self._calc_grip)
+
+    def letting_go(self, t: float, t_grasp: float) -> bool:
+        """Whether the fingers are forced open at time ``t`` for a grasp at ``t_grasp``."""
+        if not math.isfinite(t_grasp):
+            return False
+        start = t_grasp + self.lets_go_after
+        if t < start:
+            return False
+        return self.regrasp_after < 0.0 or t < start + self.regrasp_after
+
+    def _calc_grip(self, context, output):
+        t_grasp = float(self._events.Eval(context)[1])
+        grip = float(self._grip.Eval(context)[0])
+        output.SetAtIndex(0, 0.0 if self.letting_go(context.get_time(), t_grasp) else grip)
+
+
+class ReceiverEarlyPull(LeafSystem):
+    """A receiver that pulls before its fingers are closed.
+
+    While the receiver's grasp logic is closing its fingers (phase 1) a pull twist of
+    ``pull_speed`` along ``pull_direction`` is added to its twist command; in every
+    other phase the command passes unchanged (so the normal pull follows the grasp).
+
+    Input ports:
+        twist (6): the receiver's twist command [v; ω], world, m/s, rad/s.
+        phase (1): the receiver's grasp-logic phase (1 = closing).
+
+    Output ports:
+        twist (6): the command with the early pull added (to the receiver's IK).
+    """
+
+    CLOSING = 1
+
+    def __init__(self, pull_speed: float, pull_direction=(0.0, 0.0, 1.0)):
+        super().__init__()
+        self.pull_speed = _check("receiver pull_speed", pull_speed, positive=True)
+        d = np.asarray(pull_direction, dtype=float)
+        if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) < 1e-9:
+            raise ScenarioError(f"pull_direction must be a non-zero 3-vector; got {d}")
+        self.pull_direction = d / np.linalg.norm(d)
+        self._twist = self.DeclareVectorInputPort("twist", 6)
+        self._phase = self.DeclareVectorInputPort("phase", 1)
+        self.DeclareVectorOutputPort("twist", 6, self._calc_twist)
+
+    def _calc_twist(self, context, output):
+        V = np.array(self._twist.Eval(context), dtype=float)
+        if round(float(self._phase.Eval(context)[0])) == self.CLOSING:
+            V[:3] += self.pull_speed * self.pull_direction
+        output.SetFromVector(V)
 
 
 def _insert(builder, system, signal, consumer):

@@ -10,10 +10,13 @@ alone (the control plant):
 
 so the hand moves along the commanded twist (scaled down when a limit binds), the joint
 position and velocity limits are never exceeded, and the null space is pulled gently
-toward the initial configuration.
+toward the initial configuration. Commanded twists are first scaled down (direction kept)
+to optional hand speed limits, as for a robot working next to people.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from pydrake.multibody.inverse_kinematics import (
@@ -21,6 +24,7 @@ from pydrake.multibody.inverse_kinematics import (
     DifferentialInverseKinematicsStatus,
     DoDifferentialInverseKinematics,
 )
+from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from handover_drake.errors import HandoverError
@@ -84,7 +88,8 @@ class DifferentialIK(LeafSystem):
         state_desired (14 = 2n): [q_ref; v_ref] for the plant's desired-state input
             (rad, rad/s).
         position_desired (n): q_ref, rad.
-        status (1): 0 solution found, 1 no solution (q_ref held), 2 stuck (α ≈ 0).
+        status (1): 0 solution found; 1 no solution, 2 stuck (α ≈ 0): the step then
+            falls back to damped least squares (:meth:`damped_least_squares`).
     """
 
     def __init__(
@@ -98,6 +103,8 @@ class DifferentialIK(LeafSystem):
         retract_acceleration: float = 3.0,
         withdraw_speed: float = 0.15,
         withdraw_time: float = 0.8,
+        max_hand_speed: float = math.inf,
+        max_hand_rotation_speed: float = math.inf,
     ):
         super().__init__()
         if not time_step > 0:
@@ -122,6 +129,9 @@ class DifferentialIK(LeafSystem):
         self._retract_dv = float(retract_acceleration) * self._dt
         self._withdraw_speed = float(withdraw_speed)
         self._withdraw_time = float(withdraw_time)
+        if not (max_hand_speed > 0 and max_hand_rotation_speed > 0):
+            raise HandoverError("hand speed limits must be positive (m/s, rad/s)")
+        self._max_speed = (float(max_hand_speed), float(max_hand_rotation_speed))
         self._twist = self.DeclareVectorInputPort("twist_command", 6)
         self._retract = self.DeclareVectorInputPort("retract", 1)
         # State: q_ref after the last step, v of that step, status, time of that step,
@@ -144,18 +154,54 @@ class DifferentialIK(LeafSystem):
     def q0(self) -> np.ndarray:
         return self._q0.copy()
 
+    def limit_twist(self, V) -> np.ndarray:
+        """``V`` scaled down uniformly (direction kept) to the hand speed limits."""
+        V = np.asarray(V, dtype=float)
+        s = 1.0
+        for part, vmax in ((V[:3], self._max_speed[0]), (V[3:], self._max_speed[1])):
+            n = float(np.linalg.norm(part))
+            if n > vmax:
+                s = min(s, vmax / n)
+        return V * s
+
     def joint_velocities(self, q, v, V) -> tuple[np.ndarray, int]:
-        """Solve the QP once: joint velocities (rad/s) for twist ``V = [v; ω]`` at ``q``."""
+        """Solve the QP once: joint velocities (rad/s) for twist ``V = [v; ω]`` at ``q``
+        (first scaled to the hand speed limits)."""
+        V = self.limit_twist(V)
         self._plant.SetPositions(self._plant_context, q)
         self._plant.SetVelocities(self._plant_context, v)
         result = DoDifferentialInverseKinematics(
-            self._plant, self._plant_context, twist_to_spatial_velocity(V).get_coeffs(), self._frame_E,
-            self._params,
+            self._plant, self._plant_context, twist_to_spatial_velocity(V).get_coeffs(),
+            self._frame_E, self._params,
         )
         code = STATUS_CODES.get(result.status, 1)
-        if result.joint_velocities is None or code == 1:
-            return np.zeros(self._n), 1
-        return np.asarray(result.joint_velocities, dtype=float).reshape(-1), code
+        if result.joint_velocities is not None and code == 0:
+            return np.asarray(result.joint_velocities, dtype=float).reshape(-1), code
+        return self.damped_least_squares(V), code
+
+    def damped_least_squares(self, V, damping: float = 0.05) -> np.ndarray:
+        """Fallback where the QP is stuck (a singular or limit-bound direction): the damped
+        least-squares velocities ``Jᵀ (J Jᵀ + λ² I)⁻¹ V`` (λ = ``damping``), scaled down
+        uniformly to the velocity limits and to the position limits one step ahead.
+
+        Uses the control plant's context as set by :meth:`joint_velocities`.
+        """
+        J = self._plant.CalcJacobianSpatialVelocity(
+            self._plant_context, JacobianWrtVariable.kV, self._frame_E, np.zeros(3),
+            self._plant.world_frame(), self._plant.world_frame(),
+        )
+        V_drake = np.concatenate([np.asarray(V, float)[3:], np.asarray(V, float)[:3]])
+        v = J.T @ np.linalg.solve(J @ J.T + damping**2 * np.eye(6), V_drake)
+        q = self._plant.GetPositions(self._plant_context)
+        scale = 1.0
+        for i in range(self._n):
+            if abs(v[i]) > self._vmax[i]:
+                scale = min(scale, self._vmax[i] / abs(v[i]))
+        v *= scale
+        q_next = q + v * self._dt
+        blocked = (q_next < self._qlim[0]) | (q_next > self._qlim[1])
+        v[blocked] = 0.0
+        return v
 
     def _update(self, context, discrete_state):
         t = context.get_time()
@@ -210,8 +256,12 @@ def AddDifferentialIK(
     q0,
     parameters: DifferentialInverseKinematicsParameters | None = None,
     name: str = "differential_ik",
+    **kwargs,
 ) -> DifferentialIK:
-    """Add a :class:`DifferentialIK` to ``builder`` (ports left unconnected) and return it."""
-    system = builder.AddSystem(DifferentialIK(control_plant, frame_E, time_step, q0, parameters))
+    """Add a :class:`DifferentialIK` to ``builder`` (ports left unconnected) and return it;
+    ``kwargs`` go to its constructor."""
+    system = builder.AddSystem(
+        DifferentialIK(control_plant, frame_E, time_step, q0, parameters, **kwargs)
+    )
     system.set_name(name)
     return system

@@ -6,6 +6,8 @@ in metres and a scalar-first unit quaternion, both in the world frame W.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
@@ -27,28 +29,40 @@ def pose_vector(X: RigidTransform) -> np.ndarray:
     return np.concatenate([X.translation(), q])
 
 
-def pose_from_vector(x) -> RigidTransform:
-    """``RigidTransform`` of a 7-vector ``[x, y, z, qw, qx, qy, qz]``.
+def checked_pose_vector(x) -> np.ndarray:
+    """``x`` as a float 7-vector ``[x, y, z, qw, qx, qy, qz]`` with a renormalised quaternion.
 
     Raises :class:`HandoverError` if the vector has the wrong size, is not
     finite, or its quaternion is not unit length within
-    :data:`POSE_QUATERNION_TOLERANCE` (then it is renormalised).
+    :data:`POSE_QUATERNION_TOLERANCE`.
     """
-    a = np.asarray(x, dtype=float)
+    a = np.array(x, dtype=float)
     if a.shape != (7,):
         raise HandoverError(
             f"a pose vector must have 7 entries [x, y, z, qw, qx, qy, qz]; got shape {a.shape}"
         )
-    if not np.all(np.isfinite(a)):
+    if not math.isfinite(float(a @ a)):  # cheap test; finite squares ⇔ finite entries here
         raise HandoverError(f"the pose vector contains a non-finite value: {a.tolist()}")
     q = a[3:]
-    norm = float(np.linalg.norm(q))
+    norm = math.sqrt(float(q @ q))
     if abs(norm - 1.0) > POSE_QUATERNION_TOLERANCE:
         raise HandoverError(
             f"the pose vector's quaternion {q.tolist()} has norm {norm:.6g}, not 1; poses are "
             "[x, y, z, qw, qx, qy, qz] with a scalar-first unit quaternion"
         )
-    return RigidTransform(Quaternion(q / norm), a[:3])
+    a[3:] /= norm
+    return a
+
+
+def pose_from_vector(x) -> RigidTransform:
+    """``RigidTransform`` of a 7-vector ``[x, y, z, qw, qx, qy, qz]``.
+
+    Raises :class:`HandoverError` if the vector has the wrong size, is not
+    finite, or its quaternion is not unit length within
+    :data:`POSE_QUATERNION_TOLERANCE` (within it, it is renormalised).
+    """
+    a = checked_pose_vector(x)
+    return RigidTransform(Quaternion(a[3:]), a[:3])
 
 
 class FramePoseSource(LeafSystem):

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.trajectories import PiecewisePose
 
@@ -34,6 +35,7 @@ from handover_drake.geometry import (
     moving_average,
     quaternion_error,
 )
+from handover_drake.systems.conversions import spatial_velocity_to_twist
 from handover_drake.systems.poses import pose_from_vector, pose_vector
 
 # ---------------------------------------------------------------------------
@@ -185,8 +187,8 @@ class ReplayedHandTarget(_HandTargetSource):
         tau = self._recording_time(s)
         if tau is None:
             return np.zeros(6)
-        w_v = np.asarray(self._trajectory.GetVelocity(tau)).ravel()  # [ω; v]
-        return self.time_scale * np.concatenate([w_v[3:], w_v[:3]])
+        V_drake = SpatialVelocity(np.asarray(self._trajectory.GetVelocity(tau)).ravel())
+        return self.time_scale * spatial_velocity_to_twist(V_drake)
 
 
 class ScriptedTarget(_HandTargetSource):
@@ -248,8 +250,8 @@ class ScriptedTarget(_HandTargetSource):
     def twist_at(self, t: float) -> np.ndarray:
         if not self._inside(t):
             return np.zeros(6)
-        w_v = np.asarray(self._trajectory.GetVelocity(t)).ravel()
-        return np.concatenate([w_v[3:], w_v[:3]])
+        V_drake = SpatialVelocity(np.asarray(self._trajectory.GetVelocity(t)).ravel())
+        return spatial_velocity_to_twist(V_drake)
 
 
 def figure18_pose_changes(

@@ -1,0 +1,225 @@
+"""Learning time and evaluation speed of the stable GMR DS (issue targets in brackets).
+
+    .venv/bin/python benchmarks/bench_learning.py [--repeats 3] [--seds-repeats 1]
+        [--seds-iterations 100] [--quick] [--json out/bench_learning.json]
+
+Learning (d = 6, K ∈ {4, 8, 12}, N ∈ {2000, 10000}): the same EM mixture (scikit-learn) is
+used by three learners -- plain GMR (unconstrained, the accuracy and time reference),
+``sdp`` (gains by one SDP, Clarabel) and ``seds`` (all parameters, SNOPT, warm-started
+from sdp). Times are medians over repeats: set-up (sufficient statistics + program) and
+solve; "x GMR" columns are ratios to the unconstrained GMR of the same repeat (time:
+EM + closed form; RMSE: its training velocity RMSE). [sdp, K = 8, N = 10000: solve < 0.1 s]
+
+Evaluation (K = 8, d = 6): ``predict_one`` for one state [< 20 µs] and ``predict`` for a
+batch of 10⁵ states [> 10⁶ states/s], against a direct evaluation with
+``scipy.stats.multivariate_normal`` densities measured in the same run.
+
+Data: the real 6-D kinesthetic demonstrations of ``shared/data/robottasks`` (all four
+tasks, target-frame pairs, positions cm -> m, 100 Hz assumed) when present, otherwise a
+SYNTHETIC nonlinear 6-D field (said so in the output).
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+import timeit
+from pathlib import Path
+
+import numpy as np
+
+from handover_drake import geometry as g
+from handover_drake.ds import GMRDynamicalSystem
+from handover_drake.ds.learning import (
+    _marginal,
+    complete_joint_gaussian,
+    fit_joint_gmm,
+    solve_gains_sdp,
+    solve_seds,
+    velocity_rmse,
+)
+
+DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "robottasks"
+TASKS = ("pouring", "openbox", "bottle2shelf", "platestandingtolying")
+
+
+def robottasks_pairs():
+    X, Y = [], []
+    for task in TASKS:
+        for demo in np.load(DATA / f"{task}.npy"):
+            p = demo[:, :3] / 100.0
+            Q = g.make_sign_continuous(g.as_unit_quaternions(demo[:, 3:], tol=1e-3,
+                                                             normalize=True))
+            V = g.moving_average(g.twists_from_poses(np.arange(len(p)) / 100.0, p, Q), 5)
+            R_d = g.quaternion_to_rotation_matrix(Q[-1])
+            X.append(g.target_frame_state(p[:-1], Q[:-1], p[-1], Q[-1]))
+            Y.append(np.concatenate([V[:, :3] @ R_d, V[:, 3:] @ R_d], axis=1))
+    return np.concatenate(X), np.concatenate(Y), "real robottasks demonstrations (4 tasks)"
+
+
+def synthetic_pairs(n=40_000, seed=0):
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(-1, 1, size=(n, 6))
+    A = -np.eye(6) + 0.8 * (np.roll(np.eye(6), 1, 1) - np.roll(np.eye(6), -1, 1))
+    Y = X @ A.T * (1 + 0.5 * np.sin(2 * X[:, 1:2])) + 0.05 * rng.normal(size=X.shape)
+    return X, Y, "SYNTHETIC 6-D field"
+
+
+def gmr_from_em(gmm, d):
+    priors, mu, cov = _marginal(gmm, d)
+    cross = gmm.covariances_[:, d:, :d]
+    gains = np.linalg.solve(cov, np.swapaxes(cross, 1, 2)).transpose(0, 2, 1)
+    offsets = gmm.means_[:, d:] - np.einsum("kij,kj->ki", gains, mu)
+    return GMRDynamicalSystem(priors, mu, cov, gains, offsets)
+
+
+def med(values):
+    return statistics.median(values) if values else float("nan")
+
+
+def bench_learning(X_all, Y_all, Ks, Ns, repeats, seds_repeats, seds_iterations):
+    rows = []
+    d = X_all.shape[1]
+    for N in Ns:
+        for K in Ks:
+            rec = {m: {"setup": [], "solve": [], "total": [], "rmse": []}
+                   for m in ("gmr", "sdp", "seds")}
+            ratios = {"sdp": {"time": [], "rmse": []}, "seds": {"time": [], "rmse": []}}
+            for rep in range(max(repeats, seds_repeats)):
+                rng = np.random.default_rng(rep)
+                idx = rng.choice(len(X_all), N, replace=False)
+                X, Y = X_all[idx], Y_all[idx]
+                t0 = time.perf_counter()
+                gmm = fit_joint_gmm(X, Y, K, seed=rep)
+                em = time.perf_counter() - t0
+                t1 = time.perf_counter()
+                gmr = gmr_from_em(gmm, d)
+                gmr_time = em + time.perf_counter() - t1
+                gmr_rmse = velocity_rmse(gmr, X, Y)
+                rec["gmr"]["setup"].append(0.0)
+                rec["gmr"]["solve"].append(gmr_time - em)
+                rec["gmr"]["total"].append(gmr_time)
+                rec["gmr"]["rmse"].append(gmr_rmse)
+                priors, mu, cov = _marginal(gmm, d)
+                h = GMRDynamicalSystem(priors, mu, cov, np.zeros((K, d, d))).responsibilities(X)
+                t2 = time.perf_counter()
+                gains, rep_sdp = solve_gains_sdp(h, X, Y, epsilon=1e-3)
+                sdp_total = em + (time.perf_counter() - t2)
+                sdp = complete_joint_gaussian(priors, mu, cov, gains, X, Y)
+                if rep < repeats:
+                    rec["sdp"]["setup"].append(time.perf_counter() - t2 - rep_sdp["solve_time"])
+                    rec["sdp"]["solve"].append(rep_sdp["solve_time"])
+                    rec["sdp"]["total"].append(sdp_total)
+                    rec["sdp"]["rmse"].append(velocity_rmse(sdp, X, Y))
+                    ratios["sdp"]["time"].append(sdp_total / gmr_time)
+                    ratios["sdp"]["rmse"].append(rec["sdp"]["rmse"][-1] / gmr_rmse)
+                if rep < seds_repeats:
+                    t3 = time.perf_counter()
+                    pr, m, c, A, rep_seds = solve_seds(sdp, X, Y, epsilon=1e-3,
+                                                       max_iterations=seds_iterations)
+                    seds_total = sdp_total + (time.perf_counter() - t3)
+                    seds = complete_joint_gaussian(pr, m, c, A, X, Y)
+                    rec["seds"]["setup"].append(rep_seds["setup_time"])
+                    rec["seds"]["solve"].append(rep_seds["solve_time"])
+                    rec["seds"]["total"].append(seds_total)
+                    rec["seds"]["rmse"].append(velocity_rmse(seds, X, Y))
+                    ratios["seds"]["time"].append(seds_total / gmr_time)
+                    ratios["seds"]["rmse"].append(rec["seds"]["rmse"][-1] / gmr_rmse)
+            for method in ("gmr", "sdp", "seds"):
+                r = rec[method]
+                rows.append({
+                    "method": method, "K": K, "N": N, "n": len(r["total"]),
+                    "setup_s": med(r["setup"]), "solve_s": med(r["solve"]),
+                    "total_s": med(r["total"]), "rmse": med(r["rmse"]),
+                    "time_x_gmr": 1.0 if method == "gmr" else med(ratios[method]["time"]),
+                    "rmse_x_gmr": 1.0 if method == "gmr" else med(ratios[method]["rmse"]),
+                })
+                _print_row(rows[-1])
+    return rows
+
+
+def _print_header():
+    print(f"{'method':6s} {'K':>3s} {'N':>6s} {'n':>2s} {'set-up ms':>10s} {'solve ms':>10s} "
+          f"{'total s':>8s} {'x GMR':>7s} {'RMSE':>8s} {'RMSE x GMR':>10s}")
+
+
+def _print_row(r):
+    print(f"{r['method']:6s} {r['K']:3d} {r['N']:6d} {r['n']:2d} {r['setup_s'] * 1e3:10.1f} "
+          f"{r['solve_s'] * 1e3:10.1f} {r['total_s']:8.2f} {r['time_x_gmr']:7.2f} "
+          f"{r['rmse']:8.4f} {r['rmse_x_gmr']:10.3f}", flush=True)
+
+
+def naive_predict(model, X):
+    from scipy.stats import multivariate_normal
+
+    dens = np.stack([model.priors[k] * multivariate_normal(model.means[k], model.covariances[k])
+                     .pdf(X) for k in range(model.n_components)], axis=-1).reshape(len(X), -1)
+    h = dens / dens.sum(axis=1, keepdims=True)
+    return np.einsum("nk,kij,nj->ni", h, model.gains, X)
+
+
+def bench_evaluation(X, Y, repeats=5):
+    gmm = fit_joint_gmm(X[:10_000], Y[:10_000], 8, seed=0)
+    priors, mu, cov = _marginal(gmm, 6)
+    h = GMRDynamicalSystem(priors, mu, cov, np.zeros((8, 6, 6))).responsibilities(X[:10_000])
+    gains, _ = solve_gains_sdp(h, X[:10_000], Y[:10_000])
+    model = complete_joint_gaussian(priors, mu, cov, gains, X[:10_000], Y[:10_000])
+    x = np.ascontiguousarray(X[123])
+    n = 20_000
+    one = [t / n for t in timeit.repeat(lambda: model.predict_one(x), number=n, repeat=repeats)]
+    naive_one = [t / 200 for t in timeit.repeat(lambda: naive_predict(model, x[None]),
+                                                number=200, repeat=repeats)]
+    rng = np.random.default_rng(0)
+    B = X[rng.choice(len(X), 100_000, replace=True)] + 0.01 * rng.normal(size=(100_000, 6))
+    batch = timeit.repeat(lambda: model.predict(B), number=1, repeat=repeats)
+    naive_batch = timeit.repeat(lambda: naive_predict(model, B), number=1, repeat=repeats)
+    err = np.abs(model.predict(B[:1000]) - naive_predict(model, B[:1000])).max()
+    res = {
+        "predict_one_us": med(one) * 1e6,
+        "naive_one_us": med(naive_one) * 1e6,
+        "batch_states_per_s": 1e5 / med(batch),
+        "naive_batch_states_per_s": 1e5 / med(naive_batch),
+        "max_abs_difference_to_naive": float(err),
+    }
+    print(f"{'evaluation (K=8, d=6)':28s} {'median':>14s} {'naive scipy':>14s} {'speed-up':>9s}")
+    print(f"{'one state (predict_one)':28s} {res['predict_one_us']:11.2f} µs "
+          f"{res['naive_one_us']:11.2f} µs {res['naive_one_us'] / res['predict_one_us']:9.1f}"
+          f"   [target < 20 µs]")
+    print(f"{'batch of 1e5 (predict)':28s} {res['batch_states_per_s'] / 1e6:9.2f} M/s "
+          f"{res['naive_batch_states_per_s'] / 1e6:9.2f} M/s "
+          f"{res['batch_states_per_s'] / res['naive_batch_states_per_s']:9.1f}"
+          f"   [target > 1 M states/s]")
+    print(f"(max |difference| to the naive evaluation: {err:.2g})")
+    return res
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--seds-repeats", type=int, default=1)
+    ap.add_argument("--seds-iterations", type=int, default=100)
+    ap.add_argument("--quick", action="store_true", help="K = 8 and N = 10000 only")
+    ap.add_argument("--json", default=None, help="also write the results here")
+    args = ap.parse_args(argv)
+    X, Y, source = robottasks_pairs() if DATA.is_dir() else synthetic_pairs()
+    print(f"data: {source}, {len(X)} pairs; EM by scikit-learn, sdp by Clarabel, seds by "
+          f"SNOPT ({args.seds_iterations} major iterations max)")
+    Ks, Ns = ((8,), (10_000,)) if args.quick else ((4, 8, 12), (2_000, 10_000))
+    _print_header()
+    rows = bench_learning(X, Y, Ks, Ns, args.repeats, args.seds_repeats, args.seds_iterations)
+    target = [r for r in rows if r["method"] == "sdp" and r["K"] == 8 and r["N"] == 10_000]
+    if target:
+        print(f"sdp K=8 N=10000 solve {target[0]['solve_s'] * 1e3:.1f} ms [target < 100 ms]")
+    print()
+    ev = bench_evaluation(X, Y)
+    if args.json:
+        from handover_drake.fileio import write_json
+
+        write_json(args.json, {"data": source, "learning": rows, "evaluation": ev})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

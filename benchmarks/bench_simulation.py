@@ -1,0 +1,100 @@
+"""Benchmark: real-time factor of the default handover and the controllers' overhead.
+
+Same run, same machine:
+
+- ``handover``: the moving-target preset on the shipped default model (the full diagram:
+  DS sources, filters, differential IK, load estimators, release and receiver logic).
+- ``baseline``: the same plant and contact (both arms, grippers, the bottle held in the
+  giver's grip) with every joint reference held constant (no Python controllers at all),
+  simulated for the same time.
+
+Prints medians over ``--repeats`` runs; targets at time step 1 ms: real-time factor ≥ 1.5,
+overhead (handover wall time / baseline wall time) ≤ 1.5.
+
+    python benchmarks/bench_simulation.py [--repeats 3] [--time-step 0.001]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+
+def run_handover(scenario, model=None):
+    from handover_drake.scenario.simulate import simulate
+
+    result = simulate(scenario, model=model)
+    return result.timing["simulated_s"], result.timing["wall_s"], result.success
+
+
+def run_baseline(scenario, duration: float) -> float:
+    """Wall time (s) of the same plant with constant joint references for ``duration``."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from handover_drake.scenario import station as st
+
+    builder = DiagramBuilder()
+    station = st.add_station(builder, scenario)
+    plant = station.plant
+    qg = np.radians(scenario.giver.q0_deg)
+    qr = np.radians(scenario.receiver.q0_deg)
+    targets = [
+        (station.giver_arm, np.concatenate([qg, np.zeros(7)])),
+        (station.receiver_arm, np.concatenate([qr, np.zeros(7)])),
+        (station.giver_gripper, np.concatenate([station.finger_positions(True), np.zeros(2)])),
+        (station.receiver_gripper,
+         np.concatenate([station.finger_positions(False), np.zeros(2)])),
+    ]
+    for instance, x in targets:
+        src = builder.AddSystem(ConstantVectorSource(x))
+        builder.Connect(src.get_output_port(), plant.get_desired_state_input_port(instance))
+    simulator = Simulator(builder.Build())
+    pc = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    st.set_initial_state(station, pc, qg, qr, scenario.giver.grip_below_centre)
+    simulator.Initialize()
+    t0 = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    return time.perf_counter() - t0
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--time-step", type=float, default=1e-3)
+    parser.add_argument("--scenario", default="moving")
+    args = parser.parse_args(argv)
+
+    from handover_drake.scenario.config import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    scenario.time_step = args.time_step
+    rows = []
+    for _ in range(args.repeats):
+        sim_t, wall_h, ok = run_handover(scenario)
+        wall_b = run_baseline(scenario, sim_t)
+        rows.append((sim_t, wall_h, wall_b, ok))
+    sim_t = statistics.median(r[0] for r in rows)
+    wall_h = statistics.median(r[1] for r in rows)
+    wall_b = statistics.median(r[2] for r in rows)
+    rtf_h = statistics.median(r[0] / r[1] for r in rows)
+    rtf_b = statistics.median(r[0] / r[2] for r in rows)
+    overhead = statistics.median(r[1] / r[2] for r in rows)
+    print(f"handover simulation benchmark: scenario {scenario.name}, time step "
+          f"{args.time_step * 1e3:g} ms, {args.repeats} repeats (medians)")
+    print(f"{'run':<28}{'simulated s':>12}{'wall s':>10}{'real-time factor':>18}")
+    print(f"{'handover (full diagram)':<28}{sim_t:>12.2f}{wall_h:>10.2f}{rtf_h:>18.2f}")
+    print(f"{'baseline (constant refs)':<28}{sim_t:>12.2f}{wall_b:>10.2f}{rtf_b:>18.2f}")
+    print(f"controllers' overhead (wall ratio handover / baseline): {overhead:.2f}")
+    print(f"targets: real-time factor >= 1.5 -> {'met' if rtf_h >= 1.5 else 'NOT met'}; "
+          f"overhead <= 1.5 -> {'met' if overhead <= 1.5 else 'NOT met'}; "
+          f"handovers succeeded: {sum(r[3] for r in rows)}/{len(rows)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,12 @@
+# Table 2, case 3 (fixed target): both hands go to the known exchange site (the exchange
+# pose of a run of the moving preset).
+name: fixed
+description: "Table 2 case 3: both hands go to the final exchange site"
+target_case: fixed
+object: cylinder_300g
+receiver:
+  behaviour: fixed_site
+exchange_site:
+  xyz: [0.736, 0.085, 0.845]
+  rpy_deg: [147.14, -71.72, 17.12]
+duration: 8.0

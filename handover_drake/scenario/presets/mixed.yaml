@@ -1,0 +1,13 @@
+# Table 2, case 2 (mixed target): the giver targets the receiver's hand, the receiver goes
+# to a known exchange site irrespective of the giver. The site is the exchange pose of a
+# run of the moving preset (giver's grasp frame at the joint grasp), as in the paper.
+name: mixed
+description: "Table 2 case 2: giver -> receiver's hand, receiver -> final exchange site"
+target_case: mixed
+object: cylinder_300g
+receiver:
+  behaviour: fixed_site
+exchange_site:
+  xyz: [0.736, 0.085, 0.845]
+  rpy_deg: [147.14, -71.72, 17.12]
+duration: 8.0

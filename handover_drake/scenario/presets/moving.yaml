@@ -1,0 +1,10 @@
+# Table 2, case 1 (moving target): the giver targets the receiver's hand and the receiver
+# targets the giver's hand, both through the learned DS; the exchange site is not told to
+# either of them. Cylinder of 0.3 kg (radius 4.4 cm, height 22 cm).
+name: moving
+description: "Table 2 case 1: both hands target each other (moving target), 0.3 kg cylinder"
+target_case: moving
+object: cylinder_300g
+receiver:
+  behaviour: arm_ds
+duration: 8.0

@@ -1,0 +1,18 @@
+# Figure 18: the receiver's hand (a floating hand, as a person's) changes its position and
+# orientation three times after the robot has started its approach; the giver keeps
+# targeting the hand and hands over at the last pose.
+name: pose_changes
+description: "Fig. 18: the receiver changes its hand pose three times mid-approach"
+target_case: moving
+object: cylinder_300g
+receiver:
+  behaviour: scripted
+  # Start facing the giver (turned 10°), then: sideways and twisted, up and tilted, back
+  # toward the giver with a roll of the hand.
+  scripted_times: [0.0, 0.5, 1.0, 1.5]
+  scripted_poses:
+    - {xyz: [0.80, -0.10, 1.00], rpy_deg: [85.0, 90.0, -85.0]}
+    - {xyz: [0.85, 0.05, 1.00], rpy_deg: [-77.5, 90.0, 77.5]}
+    - {xyz: [0.85, 0.05, 1.10], rpy_deg: [0.0, 75.0, 170.0]}
+    - {xyz: [0.80, -0.03, 1.08], rpy_deg: [90.0, 75.0, -90.0]}
+duration: 8.0

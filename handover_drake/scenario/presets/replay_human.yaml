@@ -1,0 +1,18 @@
+# Section 7's setting: the receiver is a person. A floating hand replays the taker's right
+# hand of the KTH handover sample (Khanna et al., RO-MAN 2023; MIT) from frame 200 (the
+# person about to reach) up to the recorded grasp, placed so that the recorded grasp lands
+# at the exchange site; then it waits there, closes when the robot's hand arrives and
+# pulls the object up. The robot moves at 0.7 of the DS speed.
+name: replay_human
+description: "Section 7: the giver hands over to a replayed human receiver (KTH sample)"
+target_case: moving
+object: cylinder_300g
+giver:
+  speed_scale: 0.7
+receiver:
+  behaviour: replay
+  replay_start_frame: 200
+exchange_site:
+  xyz: [0.80, 0.0, 0.80]
+  rpy_deg: [90.0, -90.0, 90.0]
+duration: 8.0

@@ -1,0 +1,115 @@
+"""`handover-drake train`: ξ/V pairs (.npz, CSV) and demonstration formats."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from handover_drake.cli import main
+from handover_drake.ds import load_model
+
+
+@pytest.fixture
+def pairs(rng):
+    X = rng.uniform(-1, 1, size=(1500, 3))
+    A = np.array([[-1.0, 1.0, 0.0], [-1.0, -1.0, 0.2], [0.0, -0.2, -0.5]])
+    return X, X @ A.T * (1 + 0.3 * np.sin(2 * X[:, :1]))
+
+
+def test_train_on_npz_writes_model_and_summary(tmp_path, pairs, capsys):
+    X, Y = pairs
+    np.savez(tmp_path / "pairs.npz", X=X, Y=Y)
+    out = tmp_path / "models" / "m.npz"
+    assert main(["train", "--data", str(tmp_path / "pairs.npz"), "--out", str(out),
+                 "--components", "3"]) == 0
+    text = capsys.readouterr().out
+    assert "K = 3" in text and "objective" in text and "margin" in text and "solve time" in text
+    model = load_model(out)
+    summary = json.loads((out.parent / "summary.json").read_text())
+    assert summary["n_components"] == 3 == model.n_components
+    assert summary["stability_margin"] == model.stability_margin() <= -1e-3
+    assert summary["objective"] == pytest.approx(model.info["objective"])
+    assert summary["solver"] == "Clarabel" and summary["solve_time"] > 0
+    np.testing.assert_allclose(model.predict(X[:5]), model.predict(X[:5]))
+
+
+def test_train_on_csv_with_header_auto_k_and_half_space(tmp_path, pairs, capsys):
+    X, Y = pairs
+    path = tmp_path / "pairs.csv"
+    header = "x,y,z,vx,vy,vz"
+    np.savetxt(path, np.c_[X, Y], delimiter=",", header=header, comments="")
+    out = tmp_path / "m.npz"
+    assert main(["train", "--data", str(path), "--out", str(out), "--components", "auto",
+                 "--half-space", "--seed", "2"]) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["half_space"] and "bic" in summary
+    assert load_model(out).info["half_space"] is True
+
+
+def test_train_seds_method(tmp_path, pairs):
+    X, Y = pairs
+    np.savez(tmp_path / "pairs.npz", X=X[:600], Y=Y[:600])
+    out = tmp_path / "m.npz"
+    assert main(["train", "--data", str(tmp_path / "pairs.npz"), "--out", str(out),
+                 "--components", "2", "--method", "seds"]) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["method"] == "seds" and summary["solver"] == "SNOPT"
+
+
+def test_train_on_robottasks_demonstrations_reports_train_and_test_rmse(
+        tmp_path, shared_data, capsys):
+    out = tmp_path / "rt.npz"
+    code = main(["train", "--data", str(shared_data / "robottasks" / "pouring.npy"),
+                 "--format", "robottasks", "--out", str(out), "--components", "3"])
+    assert code == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["dim"] == 6 and summary["n_test"] > 0
+    assert np.isfinite(summary["train_rmse"]) and np.isfinite(summary["test_rmse"])
+    assert "test RMSE" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--components", "many"], "--components must be an integer or 'auto'"),
+        (["--solver", "Mosek"], "not enabled"),
+        (["--solver", "CSDP"], "cannot solve the sdp program"),
+        (["--components", "400"], "too few"),
+    ],
+)
+def test_train_errors_are_one_line(tmp_path, pairs, capsys, argv, message):
+    X, Y = pairs
+    np.savez(tmp_path / "pairs.npz", X=X, Y=Y)
+    code = main(["train", "--data", str(tmp_path / "pairs.npz"), "--out",
+                 str(tmp_path / "m.npz"), *argv])
+    err = capsys.readouterr().err
+    assert code == 1 and message in err and err.count("\n") == 1
+    assert not (tmp_path / "m.npz").exists()
+
+
+def test_train_input_errors(tmp_path, capsys):
+    assert main(["train", "--data", str(tmp_path / "none.npz"), "--out", "m.npz"]) == 1
+    assert "not found" in capsys.readouterr().err
+    np.savez(tmp_path / "bad.npz", A=np.zeros(3))
+    assert main(["train", "--data", str(tmp_path / "bad.npz"), "--out", "m.npz"]) == 1
+    assert "must hold arrays 'X'" in capsys.readouterr().err
+    (tmp_path / "d.npy").write_bytes(b"")
+    assert main(["train", "--data", str(tmp_path / "d.npy"), "--out", "m.npz"]) == 1
+    assert "pass --format" in capsys.readouterr().err
+    (tmp_path / "odd.csv").write_text("1,2,3\n4,5,6\n")
+    assert main(["train", "--data", str(tmp_path / "odd.csv"), "--out", "m.npz"]) == 1
+    assert "even number of columns" in capsys.readouterr().err
+    assert main(["train"]) == 1
+
+
+def test_train_preset_default(tmp_path, capsys):
+    out = tmp_path / "default_model.npz"
+    assert main(["train", "--preset", "default", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "K = 4" in text and "test rmse" in text and "margin" in text
+    model = load_model(out)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["preset"] == "default" and model.is_stable
+    assert summary["stability_margin"] == model.stability_margin()

@@ -1,0 +1,154 @@
+"""End to end: the real diagram with real contact physics, as a user runs it."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from handover_drake.cli import main
+from handover_drake.scenario.builder import build_handover, diagram_svg, grasp_offset
+from handover_drake.scenario.config import load_scenario
+from handover_drake.scenario.simulate import HELD_DISTANCE, simulate
+from handover_drake.systems.poses import pose_from_vector
+
+SLOW_PRESETS = ["mixed", "fixed", "light_cuboid", "heavy_cylinder", "replay_human",
+                "pose_changes"]
+
+
+@pytest.fixture(scope="module")
+def moving():
+    return simulate("moving")
+
+
+def _check_success(result):
+    o, ev = result.outcome, result.events
+    assert o["success"], result.summary()
+    assert not o["dropped"]
+    assert o["object_in_receiver_grip"]
+    # Section 5: the giver lets go only after the joint grasp and the load's zero crossing.
+    assert ev["joint_grasp"] < ev["release"]
+    assert ev["zero_crossing"] <= ev["release"]
+    assert ev["retract"] > ev["release"]
+    # The object ends up carried by the receiver's wrist; the giver's wrist reads only the
+    # inertia of its own empty gripper while it retreats.
+    tail = result.logs["t"] > result.logs["t"][-1] - 0.2
+    weight = {"cylinder_300g": 0.3, "cuboid_100g": 0.1, "cylinder_1kg": 1.0}[
+        result.scenario.object] * 9.81
+    assert np.median(result.logs["receiver_load"][tail]) == pytest.approx(weight, rel=0.25)
+    assert abs(np.median(result.logs["giver_load"][tail])) < 0.5 * weight
+
+
+def test_moving_target_handover_succeeds(moving):
+    _check_success(moving)
+
+
+def test_moving_target_exchange_site_was_told_to_neither_arm(moving):
+    """Case 1: each arm targets the other's current hand; where they meet emerges."""
+    logs, s = moving.logs, moving.scenario
+    offset = grasp_offset(s.grasp_separation)
+    giver_first_target = (pose_from_vector(logs["receiver_pose"][0]) @ offset).translation()
+    receiver_first_target = (pose_from_vector(logs["giver_pose"][0]) @ offset).translation()
+    exchange = moving.exchange_pose[:3]
+    assert np.linalg.norm(exchange - giver_first_target) > 0.1
+    assert np.linalg.norm(moving.receiver_exchange_pose[:3] - receiver_first_target) > 0.1
+    # Both hands moved toward each other (neither stood still as a fixed target).
+    for key in ("giver_pose", "receiver_pose"):
+        i = np.searchsorted(logs["t"], moving.events["joint_grasp"])
+        assert np.linalg.norm(logs[key][i, :3] - logs[key][0, :3]) > 0.15
+
+
+def test_load_crosses_zero_only_after_the_joint_grasp(moving):
+    logs, ev = moving.logs, moving.events
+    t, load = logs["t"], logs["giver_load"]
+    before = (t > 0.05) & (t < ev["joint_grasp"] - 0.05)
+    # Holding the bottle during the approach: the load is its weight, give or take the
+    # arm's accelerations, so it may dip but the detector is not armed yet.
+    weight = 0.3 * 9.81
+    assert np.mean(load[before] > 0.0) > 0.9
+    assert np.median(load[before]) == pytest.approx(weight, rel=0.15)
+    assert not (ev["release"] < ev["joint_grasp"])
+    i_rel = np.searchsorted(t, ev["release"])
+    assert load[i_rel] < 0.0  # released with the receiver pulling
+
+
+def test_motion_starts_smoothly_from_rest(moving):
+    """Section 7: the filtered twist ramps up from zero although the DS output is not zero."""
+    cmd = moving.logs["giver_twist_command"]
+    speed = np.linalg.norm(cmd[:, :3], axis=1)
+    assert speed[0] < 0.05
+    assert np.max(speed[:30]) > 0.1
+
+
+def test_receiver_that_never_pulls_keeps_the_object_in_the_givers_hand():
+    result = simulate("unreliable_receiver")
+    o, ev = result.outcome, result.events
+    assert math.isfinite(ev["joint_grasp"])  # the receiver did close on the object
+    assert not o["released"] and not math.isfinite(ev["release"])
+    assert not o["dropped"]
+    assert o["object_in_giver_grip"]
+    assert not o["success"]
+    assert math.isfinite(ev["timeout"])
+    d = np.linalg.norm(result.logs["object_pose"][:, :3] - result.logs["giver_pose"][:, :3], axis=1)
+    assert d.max() < HELD_DISTANCE
+    assert result.logs["giver_fingers"][-1] == pytest.approx([0.044 - 0.02] * 2, abs=0.025)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", SLOW_PRESETS)
+def test_every_other_preset_succeeds(name):
+    _check_success(simulate(name))
+
+
+def test_diagram_svg_renders_with_every_system_named():
+    s = load_scenario("moving")
+    svg = diagram_svg(s)
+    assert svg.lstrip().startswith("<?xml") and "</svg>" in svg
+    names = [sys_.get_name() for sys_ in build_handover(s).diagram.GetSystems()]
+    for expected in ("plant", "giver_ds", "giver_velocity_filter", "giver_diff_ik",
+                     "giver_wrist_load", "release_logic", "receiver_grasp_logic",
+                     "receiver_diff_ik"):
+        assert expected in names
+        assert expected in svg
+    assert all(n and not n.startswith("drake/") for n in names)
+
+
+def test_cli_diagram(tmp_path, capsys):
+    out = tmp_path / "d" / "diagram.svg"
+    assert main(["diagram", "--scenario", "fixed", "--out", str(out)]) == 0
+    assert out.read_text().rstrip().endswith("</svg>")
+    summary = json.loads((out.parent / "summary.json").read_text())
+    assert "giver_exchange_site" in summary["systems"]
+    assert main(["diagram", "--out", str(tmp_path / "d.png")]) == 1
+    assert "svg" in capsys.readouterr().err
+
+
+def test_cli_simulate_defaults_write_summary_log_plots_and_replay(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["simulate"]) == 0
+    out = tmp_path / "out" / "simulate"
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["scenario"] == "moving" and summary["success"] is True
+    with np.load(out / "log.npz") as log:
+        assert log["giver_pose"].shape[1] == 7 and log["t"].size == log["giver_load"].size
+        assert float(log["event_release"]) == pytest.approx(summary["events"]["release"],
+                                                            abs=1e-3)
+    for png in ("paths.png", "velocities.png", "wrist_forces.png"):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    html = (out / "replay.html").read_text()
+    assert "<html" in html.lower() and len(html) > 100_000
+    assert "SUCCESS" in capsys.readouterr().out
+
+
+def test_cli_simulate_reports_user_errors(tmp_path, capsys):
+    assert main(["simulate", "--scenario", "nope", "--out", str(tmp_path)]) == 1
+    assert "no scenario preset named 'nope'" in capsys.readouterr().err
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("duration: soon\n")
+    assert main(["simulate", "--scenario", str(bad), "--out", str(tmp_path)]) == 1
+    assert "malformed" in capsys.readouterr().err
+    assert main(["simulate", "--model", str(tmp_path / "none.npz"), "--no-html",
+                 "--out", str(tmp_path)]) == 1
+    assert "none.npz" in capsys.readouterr().err

@@ -1,0 +1,232 @@
+"""The station's models on real Drake physics: package lookup, grasp, wrist load, IK."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from handover_drake.models import models_dir, package_url
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource
+
+from handover_drake.errors import HandoverError, ScenarioError
+from handover_drake.scenario import station as st
+from handover_drake.scenario.config import Scenario
+from handover_drake.systems.ik import DifferentialIK
+from handover_drake.systems.load_estimator import AddWristLoadEstimator
+
+G = 9.81
+
+
+def test_models_resolve_through_the_package_path_offline():
+    plant = MultibodyPlant(1e-3)
+    parser = Parser(plant)
+    st.add_package(parser)
+    assert (models_dir() / "package.xml").is_file()
+    names = ["lwr4.urdf", "parallel_gripper.urdf", "floating_hand_mount.urdf",
+             "cylinder_300g.sdf", "cuboid_100g.sdf", "cylinder_1kg.sdf"]
+    for i, name in enumerate(names):
+        p = Parser(plant, f"m{i}")
+        st.add_package(p)
+        p.AddModels(url=package_url(name))
+    plant.Finalize()
+    masses = {plant.GetModelInstanceName(plant.GetBodyByName("object", m).model_instance()):
+              plant.GetBodyByName("object", m).default_mass()
+              for m in [plant.GetModelInstanceByName(f"m{i}::{n}") for i, n in
+                        ((3, "cylinder_300g"), (4, "cuboid_100g"), (5, "cylinder_1kg"))]}
+    assert sorted(masses.values()) == pytest.approx([0.1, 0.3, 1.0])
+
+
+def test_lwr4_kinematics_limits_and_pd():
+    plant = MultibodyPlant(1e-3)
+    parser = Parser(plant)
+    st.add_package(parser)
+    (arm,) = parser.AddModels(url=package_url("lwr4.urdf"))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm))
+    plant.Finalize()
+    assert plant.num_positions() == 7
+    limits = np.degrees(plant.GetPositionUpperLimits())
+    assert limits == pytest.approx([170, 120, 170, 120, 170, 120, 170], abs=1e-3)
+    assert np.degrees(plant.GetVelocityUpperLimits()) == pytest.approx(
+        [110, 110, 128, 128, 204, 184, 184], abs=1e-2)
+    ctx = plant.CreateDefaultContext()
+    # Straight up: the flange sits at 0.11 + 0.20 + 0.20 + 0.20 + 0.19 + 0.20 + 0.078 m.
+    X = plant.GetFrameByName("tool0").CalcPoseInWorld(ctx)
+    assert X.translation() == pytest.approx([0, 0, 0.31 + 0.40 + 0.39 + 0.078])
+    # Joint axes z, y, z, -y, z, y, z.
+    axes = [plant.GetJointByName(f"joint_a{i}").revolute_axis() for i in range(1, 8)]
+    expected = [[0, 0, 1], [0, 1, 0], [0, 0, 1], [0, -1, 0], [0, 0, 1], [0, 1, 0], [0, 0, 1]]
+    assert np.array(axes) == pytest.approx(np.array(expected, float))
+    actuators = [plant.get_joint_actuator(i) for i in plant.GetJointActuatorIndices()]
+    assert all(a.has_controller() for a in actuators)
+    total_mass = sum(plant.get_body(b).default_mass() for b in plant.GetBodyIndices(arm))
+    assert 10.0 < total_mass < 20.0
+
+
+class _JointSweep(LeafSystem):
+    """Giver arm references: hold for 1 s, then a 0.5 Hz sinusoid on four joints."""
+
+    def __init__(self, q0):
+        super().__init__()
+        self.q0 = np.asarray(q0)
+        self.amp = np.radians([25, 15, 0, 20, 0, 15, 0])
+        self.DeclareVectorOutputPort("x", 14, self._calc)
+
+    def _calc(self, context, output):
+        t = context.get_time()
+        w = np.pi
+        s, ds = (0.0, 0.0) if t < 1.0 else (np.sin(w * (t - 1.0)), w * np.cos(w * (t - 1.0)))
+        output.SetFromVector(np.concatenate([self.q0 + self.amp * s, self.amp * ds]))
+
+
+@pytest.fixture(scope="module")
+def held_bottle():
+    """The giver holds the 0.3 kg bottle still for 1 s, then sweeps its arm for 2 s."""
+    s = Scenario()
+    builder = DiagramBuilder()
+    station = st.add_station(builder, s)
+    plant = station.plant
+    qg, qr = np.radians(s.giver.q0_deg), np.radians(s.receiver.q0_deg)
+    sweep = builder.AddSystem(_JointSweep(qg))
+    builder.Connect(sweep.get_output_port(), plant.get_desired_state_input_port(station.giver_arm))
+    for inst, x in (
+        (station.receiver_arm, np.concatenate([qr, np.zeros(7)])),
+        (station.giver_gripper, np.concatenate([station.finger_positions(True), [0, 0]])),
+        (station.receiver_gripper, np.concatenate([station.finger_positions(False), [0, 0]])),
+    ):
+        src = builder.AddSystem(ConstantVectorSource(x))
+        builder.Connect(src.get_output_port(), plant.get_desired_state_input_port(inst))
+    load = AddWristLoadEstimator(
+        builder, plant, station.giver_weld, station.gripper_mass, 0.01,
+        gripper_body=plant.GetBodyByName("palm", station.giver_gripper),
+    )
+    sim = Simulator(builder.Build())
+    root = sim.get_mutable_context()
+    pc = plant.GetMyMutableContextFromRoot(root)
+    st.set_initial_state(station, pc, qg, qr, s.giver.grip_below_centre)
+    X_GO = st.object_in_grasp(s.giver.grip_below_centre)
+    out = {"load_still": None, "slip": [], "tilt": [], "hand_travel": 0.0}
+    start = station.giver_grasp.CalcPoseInWorld(pc).translation()
+    for t in np.arange(0.1, 3.01, 0.1):
+        sim.AdvanceTo(t)
+        X_rel = station.giver_grasp.CalcPoseInWorld(pc).inverse() @ plant.EvalBodyPoseInWorld(
+            pc, station.object_body)
+        out["slip"].append(np.linalg.norm(X_rel.translation() - X_GO.translation()))
+        angle = (X_rel.rotation() @ X_GO.rotation().inverse()).ToAngleAxis().angle()
+        out["tilt"].append(np.degrees(angle))
+        hand = station.giver_grasp.CalcPoseInWorld(pc).translation()
+        out["hand_travel"] = max(out["hand_travel"], float(np.linalg.norm(hand - start)))
+        if abs(t - 0.9) < 1e-6:
+            load_ctx = load.GetMyContextFromRoot(root)
+            out["load_still"] = float(load.GetOutputPort("load").Eval(load_ctx)[0])
+    return out
+
+
+def test_wrist_reaction_force_reads_the_object_weight_when_still(held_bottle):
+    assert held_bottle["load_still"] == pytest.approx(0.3 * G, abs=0.02)
+
+
+def test_grasp_holds_the_bottle_while_the_arm_moves(held_bottle):
+    assert held_bottle["hand_travel"] > 0.3  # the sweep really moved the hand
+    assert max(held_bottle["slip"]) < 0.005
+    assert max(held_bottle["tilt"]) < 3.0
+
+
+def test_unknown_object_is_a_scenario_error():
+    s = Scenario()
+    s.object = "teapot"
+    with pytest.raises(ScenarioError, match="unknown object"):
+        st.add_station(DiagramBuilder(), s)
+
+
+def test_mount_coordinates_round_trip():
+    X = st.pose_from_config([0.7, 0.1, 0.9], [80.0, 75.0, -100.0])
+    q = st.mount_coordinates(X)
+    R0 = st.R_NOMINAL_RECEIVER
+    from pydrake.math import RollPitchYaw
+
+    R = RollPitchYaw(q[5], q[4], q[3]).ToRotationMatrix() @ R0
+    assert R.matrix() == pytest.approx(X.rotation().matrix(), abs=1e-9)
+    assert q[:3] == pytest.approx([0.7, 0.1, 0.9])
+    # The nominal receiver orientation is far from the mount's gimbal lock.
+    assert abs(st.mount_coordinates(RigidTransform(R0, [0, 0, 1]))[4]) < 1e-9
+
+
+# --- differential IK -----------------------------------------------------------------
+
+
+def _run_ik(V, duration, q0_deg=(0, 40, 0, -80, 0, 50, 0), dt=0.01):
+    plant, grasp = st.add_control_arm(RigidTransform([0, 0, 0.6]))
+    q0 = np.radians(q0_deg)
+    builder = DiagramBuilder()
+    ik = builder.AddSystem(DifferentialIK(plant, grasp, dt, q0))
+    src = builder.AddSystem(ConstantVectorSource(np.asarray(V, float)))
+    builder.Connect(src.get_output_port(), ik.GetInputPort("twist_command"))
+    sim = Simulator(builder.Build())
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, q0)
+    start = grasp.CalcPoseInWorld(ctx)
+    qs = []
+    ik_ctx = ik.GetMyContextFromRoot(sim.get_mutable_context())
+    for t in np.arange(dt, duration + 1e-9, dt):
+        sim.AdvanceTo(t)
+        qs.append(ik.GetOutputPort("position_desired").Eval(ik_ctx).copy())
+    plant.SetPositions(ctx, qs[-1])
+    return plant, start, grasp.CalcPoseInWorld(ctx), np.array(qs), ik, ik_ctx
+
+
+def test_differential_ik_integrates_the_commanded_twist():
+    V = [0.05, -0.03, 0.04, 0.0, 0.0, 0.2]
+    _, start, end, _, ik, ctx = _run_ik(V, 1.0)
+    assert end.translation() - start.translation() == pytest.approx([0.05, -0.03, 0.04],
+                                                                    abs=2e-3)
+    turn = (end.rotation() @ start.rotation().inverse()).ToAngleAxis()
+    assert turn.angle() == pytest.approx(0.2, abs=0.01)
+    assert turn.axis() == pytest.approx([0, 0, 1], abs=0.02)
+    assert ik.GetOutputPort("status").Eval(ctx)[0] == 0
+
+
+def test_differential_ik_honours_position_and_velocity_limits():
+    # Far beyond the arm's reach and fast: the references must saturate, never exceed.
+    plant, _, end, qs, _, _ = _run_ik([1.5, 0.0, 0.0, 0.0, 2.0, 0.0], 2.0)
+    lo, hi = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
+    assert np.all(qs >= lo - 1e-9) and np.all(qs <= hi + 1e-9)
+    speeds = np.abs(np.diff(qs, axis=0)) / 0.01
+    assert np.all(speeds <= plant.GetVelocityUpperLimits() + 1e-6)
+    assert np.linalg.norm(end.translation()) < 0.6 + 1.2  # it stopped at the reach limit
+
+
+def test_differential_ik_rejects_bad_initial_configurations():
+    plant, grasp = st.add_control_arm(RigidTransform())
+    with pytest.raises(HandoverError, match="joint limits"):
+        DifferentialIK(plant, grasp, 0.01, np.radians([0, 130, 0, 0, 0, 0, 0]))
+    with pytest.raises(HandoverError, match="7 finite"):
+        DifferentialIK(plant, grasp, 0.01, [0.0] * 6)
+
+
+def test_differential_ik_retreat_returns_to_the_initial_configuration():
+    plant, grasp = st.add_control_arm(RigidTransform([0, 0, 0.6]))
+    q0 = np.radians([0, 40, 0, -80, 0, 50, 0])
+    builder = DiagramBuilder()
+    ik = builder.AddSystem(DifferentialIK(plant, grasp, 0.01, q0, withdraw_time=0.3))
+    twist = builder.AddSystem(ConstantVectorSource(np.array([0.1, 0.1, 0, 0, 0, 0])))
+    builder.Connect(twist.get_output_port(), ik.GetInputPort("twist_command"))
+
+    class _Retract(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareVectorOutputPort(
+                "r", 1, lambda c, o: o.SetAtIndex(0, 1.0 if c.get_time() > 1.0 else 0.0))
+
+    r = builder.AddSystem(_Retract())
+    builder.Connect(r.get_output_port(), ik.GetInputPort("retract"))
+    sim = Simulator(builder.Build())
+    ctx = ik.GetMyContextFromRoot(sim.get_mutable_context())
+    sim.AdvanceTo(1.0)
+    moved = ik.GetOutputPort("position_desired").Eval(ctx).copy()
+    assert np.linalg.norm(moved - q0) > 0.05
+    sim.AdvanceTo(5.0)
+    assert ik.GetOutputPort("position_desired").Eval(ctx) == pytest.approx(q0, abs=1e-3)

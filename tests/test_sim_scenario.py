@@ -1,0 +1,126 @@
+"""Scenario files: presets, typed YAML loading and the errors a user can cause."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from handover_drake.errors import ScenarioError
+from handover_drake.scenario.builder import grasp_offset, replay_poses
+from handover_drake.scenario.config import (
+    Scenario,
+    load_scenario,
+    preset_names,
+    scenario_from_yaml,
+    scenario_to_yaml,
+    validate,
+)
+from handover_drake.scenario.station import pose_from_config
+
+PRESETS = {
+    "moving", "mixed", "fixed", "light_cuboid", "heavy_cylinder", "replay_human",
+    "pose_changes", "unreliable_receiver",
+}
+
+
+def test_all_presets_ship_and_load():
+    assert PRESETS <= set(preset_names())
+    for name in PRESETS:
+        s = load_scenario(name)
+        assert s.name == name
+        assert s.description
+
+
+def test_table2_cases_and_figure12_variations():
+    cases = {n: load_scenario(n) for n in ("moving", "mixed", "fixed")}
+    assert cases["moving"].receiver.behaviour == "arm_ds"
+    assert cases["mixed"].target_case == "mixed"
+    assert cases["fixed"].target_case == "fixed"
+    # Same initial configurations in all three cases (section 6).
+    for s in cases.values():
+        assert s.giver.q0_deg == cases["moving"].giver.q0_deg
+        assert s.receiver.q0_deg == cases["moving"].receiver.q0_deg
+    # Cases 2 and 3 share one exchange site.
+    assert cases["mixed"].exchange_site == cases["fixed"].exchange_site
+    light, heavy = load_scenario("light_cuboid"), load_scenario("heavy_cylinder")
+    assert (light.object, light.giver.speed_scale, light.receiver.speed_scale) == (
+        "cuboid_100g", 1.2, 0.7)
+    assert (heavy.object, heavy.giver.speed_scale, heavy.receiver.speed_scale) == (
+        "cylinder_1kg", 1.2, 0.5)
+    assert load_scenario("unreliable_receiver").receiver.pulls is False
+    pc = load_scenario("pose_changes")
+    assert pc.receiver.behaviour == "scripted" and len(pc.receiver.scripted_times) == 4
+
+
+def test_yaml_round_trip(tmp_path):
+    s = load_scenario("heavy_cylinder")
+    path = tmp_path / "mine.yaml"
+    path.write_text(scenario_to_yaml(s))
+    back = load_scenario(path)
+    assert dataclasses.asdict(back) == dataclasses.asdict(s)
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("target_cas: moving", "unknown to the schema"),
+        ("duration: soon", "malformed"),
+        ("receiver: {pulls: maybe}", "pulls"),
+        ("target_case: sideways", "target_case 'sideways' unknown"),
+        ("receiver: {behaviour: telepathic}", "behaviour 'telepathic' unknown"),
+        ("target_case: mixed", "fixed_site"),
+        ("receiver: {behaviour: fixed_site}", "case 'mixed' or 'fixed'"),
+        ("object: teapot", "object 'teapot' unknown"),
+        ("giver: {q0_deg: [0, 0, 0]}", "giver.q0_deg must be a list of 7"),
+        ("giver: {q0_deg: [0, 130, 0, 0, 0, 0, 0]}", r"outside the LWR4\+ joint limit"),
+        ("time_step: 0.01", "too coarse"),
+        ("time_step: -0.001", "positive"),
+        ("control_period: 0.0001", "at least the plant time_step"),
+        ("contact_model: magic", "contact_model 'magic' unknown"),
+        ("receiver: {behaviour: scripted}", "scripted_poses"),
+        ("- 1", "dict"),
+        ("", "empty"),
+    ],
+)
+def test_bad_scenarios_raise_clear_errors(text, message):
+    with pytest.raises(ScenarioError, match=message):
+        scenario_from_yaml(text)
+
+
+def test_unknown_preset_and_missing_file(tmp_path):
+    with pytest.raises(ScenarioError, match="no scenario preset named 'nope'"):
+        load_scenario("nope")
+    with pytest.raises(ScenarioError, match="does not exist"):
+        load_scenario(tmp_path / "absent.yaml")
+
+
+def test_validate_catches_edits_to_a_dataclass():
+    s = Scenario()
+    s.receiver.speed_scale = 0.0
+    with pytest.raises(ScenarioError, match=r"receiver\.speed_scale"):
+        validate(s)
+
+
+def test_grasp_offset_is_symmetric_and_faces_the_hands():
+    X = grasp_offset(0.1)
+    assert (X @ X).GetAsMatrix4() == pytest.approx(np.eye(4), abs=1e-12)  # its own inverse
+    R = X.rotation().matrix()
+    assert R[:, 2] == pytest.approx([0, 0, -1])  # approach axes opposed
+    assert R[:, 1] == pytest.approx([0, 1, 0])
+
+
+def test_replayed_receiver_lands_at_the_exchange_site():
+    X = pose_from_config([0.7, 0.0, 0.9], [90.0, 90.0, -90.0])
+    t, p, Q = replay_poses(None, X, [1.5, 0.0, 0.0], start_frame=100)
+    assert t[0] == 0.0 and np.all(np.diff(t) > 0)
+    assert p[-1] == pytest.approx(X.translation())
+    assert np.abs(np.linalg.norm(Q, axis=1) - 1).max() < 1e-9
+    from handover_drake.geometry import quaternion_to_rotation_matrix
+
+    assert quaternion_to_rotation_matrix(Q[-1]) == pytest.approx(X.rotation().matrix(), abs=1e-9)
+    # The person reaches toward the giver (at the origin): the hand ends nearer to it.
+    assert np.linalg.norm(p[0, :2]) > np.linalg.norm(p[-1, :2])
+    with pytest.raises(ScenarioError, match="replay_start_frame"):
+        replay_poses(None, X, [1.5, 0.0, 0.0], start_frame=10_000)

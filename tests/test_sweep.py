@@ -1,0 +1,288 @@
+"""The sweep engine: per-episode inputs from (seed, index), CSV rows, resume, interrupt,
+summary, joblib processes and a Dask LocalCluster; one short real-simulation sweep."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from handover_drake.errors import HandoverError, ScenarioError
+from handover_drake.resources import default_model_path
+from handover_drake.scenario.config import Scenario
+from handover_drake.scenario.sweep import (
+    CSV_NAME,
+    FAULT_KINDS,
+    OUTCOME_COLUMNS,
+    Randomization,
+    apply_inputs,
+    episode_inputs,
+    fault_config,
+    kinematic_episode,
+    object_mass,
+    read_rows,
+    run_sweep,
+)
+
+REPO = Path(__file__).resolve().parents[1]
+#: Columns that depend on the machine's speed, not on the episode.
+TIMING = ("wall_s",)
+
+
+@pytest.fixture(scope="module")
+def model_path(tmp_path_factory) -> str:
+    if default_model_path().exists():
+        return str(default_model_path())
+    from handover_drake.data.preprocessing import training_pairs
+    from handover_drake.data.synthetic import synthetic_handovers
+    from handover_drake.ds import fit_stable_ds
+
+    X, Y = training_pairs(synthetic_handovers(12, seed=0))
+    path = tmp_path_factory.mktemp("model") / "model.npz"
+    fit_stable_ds(X, Y, n_components=4, seed=0).save(path)
+    return str(path)
+
+
+@pytest.fixture(scope="module")
+def scenario() -> Scenario:
+    return Scenario(name="moving", duration=4.0)
+
+
+def kinematic_sweep(scenario, out, model_path, episodes, **kw):
+    return run_sweep(scenario, episodes, out=out, episode="kinematic", model=model_path,
+                     progress=False, **kw)
+
+
+def without_timing(rows):
+    return [{k: v for k, v in r.items() if k not in TIMING} for r in rows]
+
+
+def test_episode_inputs_depend_only_on_seed_and_index():
+    r = Randomization()
+    assert episode_inputs(r, 3, 17) == episode_inputs(r, 3, 17)
+    assert episode_inputs(r, 3, 17) != episode_inputs(r, 3, 18)
+    assert episode_inputs(r, 3, 17) != episode_inputs(r, 4, 17)
+    inputs = [episode_inputs(r, 0, i) for i in range(400)]
+    assert {i["fault"] for i in inputs} == set(FAULT_KINDS)
+    assert {i["object"] for i in inputs} == set(r.objects)
+    speeds = np.array([i["receiver_speed_scale"] for i in inputs])
+    assert speeds.min() >= r.receiver_speed_scale[0] and speeds.max() <= r.receiver_speed_scale[1]
+    offsets = np.array([[float(x) for x in i["giver_q0_offset_deg"].split()] for i in inputs])
+    assert offsets.shape == (400, 7) and np.abs(offsets).max() <= r.joint_offset_deg
+    assert np.abs(offsets).max() > 0.9 * r.joint_offset_deg
+
+
+def test_apply_inputs_changes_a_copy(scenario):
+    inputs = episode_inputs(Randomization(faults=()), 5, 2)
+    s = apply_inputs(scenario, inputs)
+    assert s is not scenario and scenario.giver.speed_scale == 1.0
+    assert s.giver.speed_scale == pytest.approx(inputs["giver_speed_scale"])
+    assert s.receiver.speed_scale == pytest.approx(inputs["receiver_speed_scale"])
+    assert s.object == inputs["object"]
+    dq = np.array(s.receiver.q0_deg) - np.array(scenario.receiver.q0_deg)
+    np.testing.assert_allclose(dq, [float(x) for x in inputs["receiver_q0_offset_deg"].split()])
+    assert s.receiver.base_xyz[0] - scenario.receiver.base_xyz[0] == pytest.approx(
+        inputs["receiver_base_dx"])
+
+
+def test_fault_kinds_map_to_fault_configs():
+    assert not fault_config("none", 0.0, 1).is_active()
+    for kind in FAULT_KINDS[1:]:
+        f = fault_config(kind, 0.2, 1)
+        assert f.is_active(), kind
+    assert fault_config("perception_delay", 0.2, 1).perception.delay == 0.2
+    assert fault_config("receiver_never_pulls", 0.0, 1).receiver.never_pulls
+    with pytest.raises(ScenarioError, match="unknown fault kind"):
+        fault_config("gremlins", 0.0, 1)
+
+
+def test_object_masses_come_from_the_models():
+    assert object_mass("cylinder_300g") == pytest.approx(0.3)
+    assert object_mass("cuboid_100g") == pytest.approx(0.1)
+    assert object_mass("cylinder_1kg") == pytest.approx(1.0)
+
+
+def test_sweep_writes_one_row_per_episode_and_a_consistent_summary(scenario, model_path, tmp_path):
+    result = kinematic_sweep(scenario, tmp_path, model_path, 4)
+    rows = read_rows(tmp_path / CSV_NAME)
+    assert sorted(int(r["episode"]) for r in rows) == [0, 1, 2, 3]
+    assert set(OUTCOME_COLUMNS) <= set(rows[0])
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary == json.loads(json.dumps(result.summary))
+    successes = [r["success"] == "true" for r in rows]
+    assert summary["episodes"] == 4 and summary["complete"]
+    assert summary["success_count"] == sum(successes)
+    assert summary["success_rate"] == pytest.approx(sum(successes) / 4)
+    assert summary["drop_count"] == 0
+    release = [float(r["release_time"]) for r in rows if r["release_time"]]
+    if release:
+        assert summary["release_time_s"]["median"] == pytest.approx(np.median(release))
+        assert summary["release_time_s"]["count"] == len(release)
+    assert summary["episodes_per_second"] > 0
+    # each row's outcome is what the episode function gives for that row's inputs
+    row = min(rows, key=lambda r: int(r["episode"]))
+    again = kinematic_episode(scenario, episode_inputs(Randomization(), 0, 0), model=model_path)
+    assert row["outcome"] == again["outcome"]
+    if math.isfinite(again["release_time"]):
+        assert float(row["release_time"]) == pytest.approx(again["release_time"])
+    assert (tmp_path / "sweep.json").exists()
+
+
+def test_resume_skips_finished_episodes_and_reproduces_the_rest(scenario, model_path, tmp_path):
+    first = kinematic_sweep(scenario, tmp_path / "a", model_path, 3)
+    before = (tmp_path / "a" / CSV_NAME).read_text()
+    resumed = kinematic_sweep(scenario, tmp_path / "a", model_path, 5)
+    after = (tmp_path / "a" / CSV_NAME).read_text()
+    assert after.startswith(before)  # finished rows untouched
+    assert resumed.summary["episodes_this_run"] == 2 and resumed.summary["episodes"] == 5
+    assert first.summary["episodes"] == 3
+    fresh = kinematic_sweep(scenario, tmp_path / "b", model_path, 5)
+    assert without_timing(resumed.rows) == without_timing(fresh.rows)
+    # nothing left to do: no new rows
+    again = kinematic_sweep(scenario, tmp_path / "a", model_path, 5)
+    assert again.summary["episodes_this_run"] == 0
+    assert (tmp_path / "a" / CSV_NAME).read_text() == after
+
+
+def test_resume_cuts_a_torn_last_line(scenario, model_path, tmp_path):
+    kinematic_sweep(scenario, tmp_path, model_path, 2)
+    path = tmp_path / CSV_NAME
+    text = path.read_text()
+    last = text.splitlines()[-1]
+    episode_cut = int(last.split(",")[0])
+    path.write_text(text[: len(text) - len(last) // 2 - 1])  # a row cut mid-write
+    assert len(read_rows(path)) == 1
+    result = kinematic_sweep(scenario, tmp_path, model_path, 2)
+    assert result.summary["episodes_this_run"] == 1
+    rows = read_rows(path)
+    assert sorted(int(r["episode"]) for r in rows) == [0, 1]
+    assert episode_cut in {int(r["episode"]) for r in rows}
+    assert path.read_text().count("\n") == 3
+
+
+def test_resume_with_other_settings_is_refused(scenario, model_path, tmp_path):
+    kinematic_sweep(scenario, tmp_path, model_path, 1)
+    with pytest.raises(HandoverError, match=r"other settings .*seed"):
+        kinematic_sweep(scenario, tmp_path, model_path, 1, seed=9)
+
+
+def test_two_processes_give_the_same_rows_as_one(scenario, model_path, tmp_path):
+    serial = kinematic_sweep(scenario, tmp_path / "s", model_path, 4, jobs=1)
+    parallel = kinematic_sweep(scenario, tmp_path / "p", model_path, 4, jobs=2)
+    assert parallel.summary["backend"] == "joblib:2"
+    assert without_timing(serial.rows) == without_timing(parallel.rows)
+
+
+def test_sweep_on_a_dask_local_cluster(scenario, model_path, tmp_path):
+    from dask.distributed import LocalCluster
+
+    serial = kinematic_sweep(scenario, tmp_path / "s", model_path, 3)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      host="127.0.0.1", dashboard_address=None) as cluster:
+        result = kinematic_sweep(scenario, tmp_path / "d", model_path, 3,
+                                 dask_scheduler=cluster.scheduler_address)
+    assert result.summary["backend"].startswith("dask:tcp://127.0.0.1")
+    assert without_timing(result.rows) == without_timing(serial.rows)
+
+
+def test_unreachable_dask_scheduler_is_a_clean_error(scenario, model_path, tmp_path,
+                                                     monkeypatch):
+    monkeypatch.setattr("handover_drake.scenario.sweep.DASK_CONNECT_TIMEOUT", 1.0)
+    with pytest.raises(HandoverError, match="cannot connect to the Dask scheduler"):
+        kinematic_sweep(scenario, tmp_path, model_path, 1, dask_scheduler="tcp://127.0.0.1:9")
+
+
+def failing_episode(scenario, inputs, model=None):
+    if inputs["episode"] == 1:
+        raise ScenarioError("the simulation failed at t = 1.00 s: test")
+    return {"outcome": "handed_over", "success": True, "dropped": False, "release_time": 1.5}
+
+
+def test_a_failing_episode_becomes_an_error_row(scenario, tmp_path):
+    result = run_sweep(scenario, 3, out=tmp_path, episode=failing_episode, progress=False)
+    rows = {int(r["episode"]): r for r in result.rows}
+    assert rows[1]["outcome"] == "error" and "failed at t = 1.00 s" in rows[1]["error"]
+    assert rows[0]["outcome"] == rows[2]["outcome"] == "handed_over"
+    assert result.summary["error_count"] == 1 and result.summary["success_count"] == 2
+    assert result.summary["release_time_s"]["median"] == 1.5
+    assert result.summary["release_time_s"]["count"] == 2
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(episodes=0), "episodes must be a positive integer"),
+        (dict(episodes=2, jobs=0), "jobs must be a positive integer"),
+        (dict(episodes=2, seed=-1), "seed must be a non-negative integer"),
+        (dict(episodes=2, randomize=Randomization(faults=("gremlins",))), "unknown fault kinds"),
+        (dict(episodes=2, episode="quantum"), "unknown episode kind"),
+    ],
+)
+def test_bad_sweep_arguments(scenario, tmp_path, kwargs, message):
+    with pytest.raises(HandoverError, match=message):
+        run_sweep(scenario, out=tmp_path, progress=False, **kwargs)
+
+
+def test_interrupted_cli_sweep_keeps_finished_rows_and_resumes(model_path, tmp_path):
+    from handover_drake.scenario.config import scenario_to_yaml
+
+    out = tmp_path / "sweep"
+    scenario_file = tmp_path / "short.yaml"
+    scenario_file.write_text(scenario_to_yaml(Scenario(name="short", duration=3.0)))
+    cmd = [sys.executable, "-m", "handover_drake.cli", "sweep", "--scenario", str(scenario_file),
+           "--episodes", "12", "--out", str(out), "--episode", "kinematic",
+           "--model", model_path]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env,
+                            cwd=tmp_path)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        if len(read_rows(out / CSV_NAME)) >= 2:
+            break
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err.decode()
+    assert err.decode().strip().splitlines()[-1] == "handover-drake sweep: interrupted"
+    kept = read_rows(out / CSV_NAME)
+    assert 2 <= len(kept) < 12
+    assert len({r["episode"] for r in kept}) == len(kept)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] and not summary["complete"]
+    assert summary["episodes"] == len(kept)
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    rows = read_rows(out / CSV_NAME)
+    assert sorted(int(r["episode"]) for r in rows) == list(range(12))
+    for r in kept:  # the rows kept across the interrupt are unchanged
+        assert next(x for x in rows if x["episode"] == r["episode"]) == r
+    with open(out / CSV_NAME, newline="") as f:
+        assert all(len(line) == len(rows[0]) for line in csv.reader(f))
+
+
+def test_short_real_simulation_sweep(tmp_path):
+    """Two episodes of the Drake contact simulation, randomised, through run_sweep."""
+    scenario = Scenario(name="moving", duration=4.0)
+    randomize = Randomization(objects=("cylinder_300g",), faults=("none",))
+    result = run_sweep(scenario, 2, out=tmp_path, randomize=randomize, progress=False)
+    rows = result.rows
+    assert [int(r["episode"]) for r in rows] == [0, 1]
+    for r in rows:
+        assert r["outcome"] in ("handed_over", "kept", "incomplete"), r
+        assert r["dropped"] == "false" and r["outcome"] != "released_early"
+        assert float(r["peak_giver_load"]) > 0.5 * 0.3 * 9.81
+    handed = [r for r in rows if r["outcome"] == "handed_over"]
+    assert handed, rows
+    for r in handed:
+        assert float(r["release_time"]) > float(r["joint_grasp_time"])
+        assert r["exchange_x"] != ""
+    assert result.summary["drop_count"] == 0
