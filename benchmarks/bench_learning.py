@@ -8,7 +8,9 @@ used by three learners -- plain GMR (unconstrained, the accuracy and time refere
 ``sdp`` (gains by one SDP, Clarabel) and ``seds`` (all parameters, SNOPT, warm-started
 from sdp). Times are medians over repeats: set-up (sufficient statistics + program) and
 solve; "x GMR" columns are ratios to the unconstrained GMR of the same repeat (time:
-EM + closed form; RMSE: its training velocity RMSE). [sdp, K = 8, N = 10000: solve < 0.1 s]
+EM + closed form; RMSE: its training velocity RMSE). seds runs on the first
+``--seds-repeats`` repeats only, so its medians may cover other subsamples than sdp's.
+[sdp, K = 8, N = 10000: solve < 0.1 s]
 
 Evaluation (K = 8, d = 6): ``predict_one`` for one state [< 20 µs] and ``predict`` for a
 batch of 10⁵ states [> 10⁶ states/s], against a direct evaluation with
@@ -174,14 +176,20 @@ def bench_evaluation(X, Y, repeats=5):
     rng = np.random.default_rng(0)
     B = X[rng.choice(len(X), 100_000, replace=True)] + 0.01 * rng.normal(size=(100_000, 6))
     batch = timeit.repeat(lambda: model.predict(B), number=1, repeat=repeats)
-    naive_batch = timeit.repeat(lambda: naive_predict(model, B), number=1, repeat=repeats)
-    err = np.abs(model.predict(B[:1000]) - naive_predict(model, B[:1000])).max()
+    with np.errstate(all="ignore"):
+        naive_batch = timeit.repeat(lambda: naive_predict(model, B), number=1, repeat=repeats)
+    with np.errstate(all="ignore"):
+        naive = naive_predict(model, B[:10_000])
+    ok = np.all(np.isfinite(naive), axis=1)
+    err = np.abs(model.predict(B[:10_000])[ok] - naive[ok]).max()
+    n_nan = int((~ok).sum())
     res = {
         "predict_one_us": med(one) * 1e6,
         "naive_one_us": med(naive_one) * 1e6,
         "batch_states_per_s": 1e5 / med(batch),
         "naive_batch_states_per_s": 1e5 / med(naive_batch),
         "max_abs_difference_to_naive": float(err),
+        "naive_nan_states_of_10000": n_nan,
     }
     print(f"{'evaluation (K=8, d=6)':28s} {'median':>14s} {'naive scipy':>14s} {'speed-up':>9s}")
     print(f"{'one state (predict_one)':28s} {res['predict_one_us']:11.2f} µs "
@@ -191,7 +199,8 @@ def bench_evaluation(X, Y, repeats=5):
           f"{res['naive_batch_states_per_s'] / 1e6:9.2f} M/s "
           f"{res['batch_states_per_s'] / res['naive_batch_states_per_s']:9.1f}"
           f"   [target > 1 M states/s]")
-    print(f"(max |difference| to the naive evaluation: {err:.2g})")
+    print(f"(max |difference| to the naive evaluation: {err:.2g}; the naive one gives NaN for "
+          f"{n_nan} of 10000 states, where every density underflows - log space does not)")
     return res
 
 

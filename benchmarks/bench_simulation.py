@@ -7,6 +7,9 @@ Same run, same machine:
 - ``baseline``: the same plant and contact (both arms, grippers, the bottle held in the
   giver's grip) with every joint reference held constant (no Python controllers at all),
   simulated for the same time.
+- ``replayed``: for insight, the same plant driven open loop by the handover's logged joint
+  and finger references (C++ trajectory sources, no Python systems): the cost of the
+  moving arms and changing contacts alone, without the controllers.
 
 Prints medians over ``--repeats`` runs; targets at time step 1 ms: real-time factor ≥ 1.5,
 overhead (handover wall time / baseline wall time) ≤ 1.5.
@@ -27,7 +30,7 @@ def run_handover(scenario, model=None):
     from handover_drake.scenario.simulate import simulate
 
     result = simulate(scenario, model=model)
-    return result.timing["simulated_s"], result.timing["wall_s"], result.success
+    return result.timing["simulated_s"], result.timing["wall_s"], result.success, result.logs
 
 
 def run_baseline(scenario, duration: float) -> float:
@@ -62,6 +65,41 @@ def run_baseline(scenario, duration: float) -> float:
     return time.perf_counter() - t0
 
 
+def run_replayed(scenario, logs) -> float:
+    """Wall time (s) of the plant driven by the logged references (first-order hold)."""
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from handover_drake.scenario import station as st
+
+    builder = DiagramBuilder()
+    station = st.add_station(builder, scenario)
+    plant = station.plant
+    t = logs["t"]
+    for instance, key in (
+        (station.giver_arm, "giver_reference"),
+        (station.receiver_arm, "receiver_reference"),
+        (station.giver_gripper, "giver_gripper_reference"),
+        (station.receiver_gripper, "receiver_gripper_reference"),
+    ):
+        x = logs[key]
+        n = x.shape[1] // 2
+        traj = PiecewisePolynomial.FirstOrderHold(t, x[:, :n].T)
+        src = builder.AddSystem(TrajectorySource(traj, output_derivative_order=1))
+        builder.Connect(src.get_output_port(), plant.get_desired_state_input_port(instance))
+    simulator = Simulator(builder.Build())
+    pc = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    st.set_initial_state(station, pc, logs["giver_reference"][0, :7],
+                         logs["receiver_reference"][0, : plant.num_positions(
+                             station.receiver_arm)], scenario.giver.grip_below_centre)
+    simulator.Initialize()
+    t0 = time.perf_counter()
+    simulator.AdvanceTo(float(t[-1]))
+    return time.perf_counter() - t0
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
@@ -74,10 +112,12 @@ def main(argv=None) -> int:
     scenario = load_scenario(args.scenario)
     scenario.time_step = args.time_step
     rows = []
+    replayed = []
     for _ in range(args.repeats):
-        sim_t, wall_h, ok = run_handover(scenario)
+        sim_t, wall_h, ok, logs = run_handover(scenario)
         wall_b = run_baseline(scenario, sim_t)
         rows.append((sim_t, wall_h, wall_b, ok))
+        replayed.append((float(logs["t"][-1]), run_replayed(scenario, logs)))
     sim_t = statistics.median(r[0] for r in rows)
     wall_h = statistics.median(r[1] for r in rows)
     wall_b = statistics.median(r[2] for r in rows)
@@ -89,7 +129,11 @@ def main(argv=None) -> int:
     print(f"{'run':<28}{'simulated s':>12}{'wall s':>10}{'real-time factor':>18}")
     print(f"{'handover (full diagram)':<28}{sim_t:>12.2f}{wall_h:>10.2f}{rtf_h:>18.2f}")
     print(f"{'baseline (constant refs)':<28}{sim_t:>12.2f}{wall_b:>10.2f}{rtf_b:>18.2f}")
-    print(f"controllers' overhead (wall ratio handover / baseline): {overhead:.2f}")
+    sim_r = statistics.median(r[0] for r in replayed)
+    wall_r = statistics.median(r[1] for r in replayed)
+    print(f"{'replayed refs (no Python)':<28}{sim_r:>12.2f}{wall_r:>10.2f}{sim_r / wall_r:>18.2f}")
+    print(f"controllers' overhead (wall ratio handover / baseline): {overhead:.2f}; "
+          f"handover / replayed refs: {wall_h / wall_r * sim_r / sim_t:.2f}")
     print(f"targets: real-time factor >= 1.5 -> {'met' if rtf_h >= 1.5 else 'NOT met'}; "
           f"overhead <= 1.5 -> {'met' if overhead <= 1.5 else 'NOT met'}; "
           f"handovers succeeded: {sum(r[3] for r in rows)}/{len(rows)}")

@@ -5,9 +5,9 @@
      y the closing axis, x along the pads. Each finger's joint position is the distance from
      the grasp frame's x-z plane to its pad surface (0 = closed, 0.1 = fully open).
      Each pad is a column of four small spheres along x (point contact), so that a gripped
-     cylinder cannot pivot about the closing axis. A closed command puts the finger target 2 cm
-     inside the object, so each pad presses with about 1000 N/m x 0.02 m = 20 N (below the
-     40 N effort limit, so the fingers stay centred on the object). -->
+     cylinder cannot pivot about the closing axis. A closed command puts the finger target
+     3.5 cm inside the object, so each pad presses with about 1000 N/m x 0.035 m = 35 N
+     (below the 40 N effort limit, so the fingers stay centred on the object). -->
 <robot name="parallel_gripper" xmlns:drake="http://drake.mit.edu">
   <link name="palm">
     <inertial><origin xyz="0 0 0.03"/><mass value="0.5"/>

@@ -188,3 +188,16 @@ def test_a_real_process_prints_no_traceback(files):
         "handover_drake.scenario.config.Scenario"
     ]
     assert not (files / "p").exists()
+
+
+def test_resuming_a_sweep_with_other_settings_is_refused(files, capsys):
+    out = files / "resume"
+    base = f"sweep --episodes 1 --out {out} --episode kinematic --model {files}/model6.npz"
+    assert main(base.split()) == 0
+    before = (out / "episodes.csv").read_text()
+    capsys.readouterr()
+    assert main((base + " --seed 5").split()) == 1
+    err = capsys.readouterr().err.strip()
+    assert err == (f"handover-drake sweep: error: {out} holds a sweep with other settings "
+                   "(seed); resume it with the same settings or use a new --out folder")
+    assert (out / "episodes.csv").read_text() == before

@@ -75,7 +75,7 @@ def test_train_on_robottasks_demonstrations_reports_train_and_test_rmse(
     [
         (["--components", "many"], "--components must be an integer or 'auto'"),
         (["--solver", "Mosek"], "not enabled"),
-        (["--solver", "CSDP"], "cannot solve the sdp program"),
+        (["--solver", "SNOPT"], "cannot solve the sdp program"),
         (["--components", "400"], "too few"),
     ],
 )

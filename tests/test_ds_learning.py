@@ -176,8 +176,9 @@ def test_scs_is_selectable_and_still_certified(rng, name):
 
 def test_solver_errors_are_clear(rng):
     X, Y = curved_2d_data(rng, n=300)
-    with pytest.raises(SolverError, match=r"CSDP cannot solve the sdp program.*Clarabel"):
-        fit_stable_ds(X, Y, n_components=2, solver="CSDP")
+    X6 = rng.normal(size=(600, 6))
+    with pytest.raises(SolverError, match=r"CSDP accepts only linear costs.*Clarabel"):
+        fit_stable_ds(X6, -X6, n_components=4, solver="CSDP")
     with pytest.raises(SolverError, match=r"not enabled.*licence"):
         make_solver("Mosek")
     with pytest.raises(SolverError, match="unknown solver 'nope'"):
@@ -220,3 +221,17 @@ def test_a_missed_margin_is_re_solved_or_an_error(rng):
     gains, report = solve_gains_sdp(h, X, Y, solver="SCS", solver_options=sloppy)
     assert report["resolves"] >= 1
     assert np.linalg.eigvalsh(0.5 * (gains + np.swapaxes(gains, 1, 2))).max() <= -1e-3
+
+
+def test_csdp_solves_small_programs_through_an_epigraph(rng):
+    X, Y = curved_2d_data(rng, n=800)
+    h = rng.dirichlet(np.ones(3), size=len(X))
+    A_clarabel, _ = solve_gains_sdp(h, X, Y, solver="Clarabel")
+    A_csdp, report = solve_gains_sdp(h, X, Y, solver="CSDP")
+    assert report["solver"] == "CSDP"
+
+    def J(A):
+        return 0.5 * np.mean(np.sum((np.einsum("nk,kij,nj->ni", h, A, X) - Y) ** 2, 1))
+
+    assert J(A_csdp) == pytest.approx(J(A_clarabel), rel=1e-6)
+    assert np.linalg.eigvalsh(0.5 * (A_csdp + np.swapaxes(A_csdp, 1, 2))).max() <= -1e-3

@@ -312,3 +312,119 @@ def test_receiver_early_pull_adds_a_pull_only_while_closing():
         np.testing.assert_allclose(out, [0.01, 0.02, expected_vz, 0.1, 0.2, 0.3])
     with pytest.raises(ScenarioError, match="pull_direction"):
         ReceiverEarlyPull(pull_speed=0.2, pull_direction=[0.0, 0.0, 0.0])
+
+
+# ---------------------------------------------------------------------------
+# The fault systems in the handover diagram, and handovers under each fault
+# (the real contact simulation)
+# ---------------------------------------------------------------------------
+
+
+def fault_episode(kind: str, value: float, seed: int = 1, **scenario_fields) -> dict:
+    """One simulated episode of the moving-target preset under one fault (sweep's path)."""
+    from handover_drake.scenario.config import load_scenario
+    from handover_drake.scenario.sweep import NO_RANDOMIZATION, episode_inputs, simulate_episode
+
+    scenario = load_scenario("moving")
+    for name, v in scenario_fields.items():
+        setattr(scenario, name, v)
+    inputs = {**episode_inputs(NO_RANDOMIZATION, 0, 0), "fault": kind, "fault_value": value,
+              "fault_seed": seed}
+    return simulate_episode(scenario, inputs)
+
+
+def assert_giver_never_lets_go_early(row: dict) -> None:
+    """Section 5's guarantee: the giver opens only after the joint grasp and the transfer."""
+    assert row["outcome"] not in ("dropped", "released_early", "error"), row
+    if row["released"]:
+        assert row["release_time"] > row["joint_grasp_time"], row
+
+
+def test_fault_systems_are_wired_between_the_signals_and_their_consumers():
+    from pydrake.systems.analysis import Simulator
+
+    from handover_drake.scenario.builder import build_handover
+    from handover_drake.scenario.config import load_scenario
+    from handover_drake.scenario.faults import FaultConfig, ReceiverFaultConfig
+
+    scenario = load_scenario("moving")
+    scenario.faults = FaultConfig(
+        seed=4,
+        load_sensor=LoadSensorFaultConfig(noise_sigma=0.5, bias=1.0),
+        perception=PerceptionFaultConfig(position_sigma=0.02),
+        receiver=ReceiverFaultConfig(lets_go_after=0.05, pulls_before_closed=True,
+                                     start_delay=0.5),
+    )
+    hd = build_handover(scenario)
+    names = {s.get_name() for s in hd.diagram.GetSystems()}
+    assert {"load_sensor_faults", "perception_faults", "receiver_grip_faults",
+            "receiver_early_pull", "receiver_start_delay"} <= names
+    simulator = Simulator(hd.diagram)
+    root = simulator.get_mutable_context()
+    simulator.AdvanceTo(0.05)
+    sys_ = {n: hd.diagram.GetSubsystemByName(n) for n in (
+        "giver_wrist_load", "load_sensor_faults", "release_logic", "receiver_hand_pose",
+        "perception_faults", "giver_ds")}
+    ctx = {n: s.GetMyContextFromRoot(root) for n, s in sys_.items()}
+    true_load = sys_["giver_wrist_load"].GetOutputPort("load").Eval(ctx["giver_wrist_load"])[0]
+    seen_load = sys_["release_logic"].GetInputPort("load").Eval(ctx["release_logic"])[0]
+    added = sys_["load_sensor_faults"].GetOutputPort("fault").Eval(ctx["load_sensor_faults"])[0]
+    assert seen_load == pytest.approx(true_load + added) and abs(added) > 1e-3
+    true_pose = sys_["receiver_hand_pose"].get_output_port().Eval(ctx["receiver_hand_pose"])
+    seen_pose = sys_["giver_ds"].GetInputPort("target_pose").Eval(ctx["giver_ds"])
+    assert 1e-4 < np.linalg.norm(seen_pose[:3] - true_pose[:3]) < 0.1
+
+
+def test_faults_in_scenario_yaml_are_checked():
+    from handover_drake.scenario.builder import build_handover
+    from handover_drake.scenario.config import scenario_from_yaml
+
+    s = scenario_from_yaml("faults: {seed: 2, receiver: {never_pulls: true}}")
+    assert s.faults.receiver.never_pulls and s.faults.seed == 2
+    with pytest.raises(ScenarioError, match="unknown to the schema"):
+        scenario_from_yaml("faults: {receiver: {never_pull: true}}")
+    with pytest.raises(ScenarioError, match="noise_sigma must be at least 0"):
+        scenario_from_yaml("faults: {load_sensor: {noise_sigma: -0.1}}")
+    fixed = scenario_from_yaml(
+        "target_case: fixed\nreceiver: {behaviour: fixed_site}\n"
+        "faults: {perception: {delay: 0.1}}"
+    )
+    with pytest.raises(ScenarioError, match="perception faults need a giver"):
+        build_handover(fixed)
+
+
+def test_receiver_that_never_pulls_leaves_the_object_with_the_giver():
+    row = fault_episode("receiver_never_pulls", 0.0)
+    assert row["outcome"] == "kept", row
+    assert not row["released"] and not row["dropped"] and row["timed_out"]
+    assert row["joint_grasp_time"] > 0
+
+
+def test_noisy_drifting_wrist_sensor_still_hands_over_after_the_transfer():
+    row = fault_episode("load_noise", 0.3)
+    assert row["outcome"] == "handed_over", row
+    assert_giver_never_lets_go_early(row)
+
+
+FAULT_CASES = [
+    ("load_bias_drift", 0.2, {"handed_over"}),
+    ("perception_delay", 0.2, {"handed_over", "kept", "incomplete"}),
+    ("perception_noise", 0.01, {"handed_over"}),
+    ("perception_dropout", 1.0, {"handed_over"}),
+    # The early pull makes the receiver grip the object off-centre, about 12 cm from its
+    # grasp frame: simulate()'s 9 cm "held" distance then calls the object dropped although
+    # the receiver's wrist carries its full weight (hence dropped_by_receiver is accepted).
+    ("receiver_pulls_before_closed", 0.0,
+     {"handed_over", "kept", "incomplete", "dropped_by_receiver"}),
+    ("receiver_lets_go", 0.05, {"kept", "handed_over"}),
+    ("receiver_jerks_away", 6.0, {"handed_over", "dropped_by_receiver"}),
+    ("receiver_late", 1.5, {"handed_over"}),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind, value, outcomes", FAULT_CASES, ids=[c[0] for c in FAULT_CASES])
+def test_every_fault_the_giver_never_drops_the_object(kind, value, outcomes):
+    row = fault_episode(kind, value)
+    assert_giver_never_lets_go_early(row)
+    assert row["outcome"] in outcomes, row

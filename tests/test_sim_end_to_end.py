@@ -14,8 +14,9 @@ from handover_drake.scenario.config import load_scenario
 from handover_drake.scenario.simulate import HELD_DISTANCE, simulate
 from handover_drake.systems.poses import pose_from_vector
 
-SLOW_PRESETS = ["mixed", "fixed", "light_cuboid", "heavy_cylinder", "replay_human",
-                "pose_changes"]
+#: The other shipped presets (each about 5-10 s of wall time, so they run by default).
+OTHER_PRESETS = ["mixed", "fixed", "light_cuboid", "heavy_cylinder", "pose_changes",
+                 "replay_human"]
 
 
 @pytest.fixture(scope="module")
@@ -32,13 +33,14 @@ def _check_success(result):
     assert ev["joint_grasp"] < ev["release"]
     assert ev["zero_crossing"] <= ev["release"]
     assert ev["retract"] > ev["release"]
-    # The object ends up carried by the receiver's wrist; the giver's wrist reads only the
-    # inertia of its own empty gripper while it retreats.
+    # The object ends up carried by the receiver's wrist, clear of the giver's open hand.
     tail = result.logs["t"] > result.logs["t"][-1] - 0.2
     weight = {"cylinder_300g": 0.3, "cuboid_100g": 0.1, "cylinder_1kg": 1.0}[
         result.scenario.object] * 9.81
     assert np.median(result.logs["receiver_load"][tail]) == pytest.approx(weight, rel=0.25)
-    assert abs(np.median(result.logs["giver_load"][tail])) < 0.5 * weight
+    assert np.all(result.logs["giver_fingers"][-1] > 0.08)  # open
+    logs = result.logs
+    assert np.linalg.norm(logs["object_pose"][-1, :3] - logs["giver_pose"][-1, :3]) > 0.1
 
 
 def test_moving_target_handover_succeeds(moving):
@@ -82,7 +84,7 @@ def test_motion_starts_smoothly_from_rest(moving):
     assert np.max(speed[:30]) > 0.1
 
 
-def test_receiver_that_never_pulls_keeps_the_object_in_the_givers_hand():
+def test_receiver_that_never_pulls_keeps_the_object_in_the_givers_hand(tmp_path):
     result = simulate("unreliable_receiver")
     o, ev = result.outcome, result.events
     assert math.isfinite(ev["joint_grasp"])  # the receiver did close on the object
@@ -93,11 +95,16 @@ def test_receiver_that_never_pulls_keeps_the_object_in_the_givers_hand():
     assert math.isfinite(ev["timeout"])
     d = np.linalg.norm(result.logs["object_pose"][:, :3] - result.logs["giver_pose"][:, :3], axis=1)
     assert d.max() < HELD_DISTANCE
-    assert result.logs["giver_fingers"][-1] == pytest.approx([0.044 - 0.02] * 2, abs=0.025)
+    # The giver's fingers are still closed on the bottle (radius 4.4 cm).
+    assert result.logs["giver_fingers"][-1] == pytest.approx([0.044, 0.044], abs=0.004)
+    # The figures are drawn for a handover without a release too.
+    from handover_drake.scenario.plots import write_plots
+
+    files = write_plots(result, tmp_path)
+    assert all(p.read_bytes()[:4] == b"\x89PNG" for p in files.values())
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("name", SLOW_PRESETS)
+@pytest.mark.parametrize("name", OTHER_PRESETS)
 def test_every_other_preset_succeeds(name):
     _check_success(simulate(name))
 

@@ -80,6 +80,8 @@ def test_yaml_round_trip(tmp_path):
         ("control_period: 0.0001", "at least the plant time_step"),
         ("contact_model: magic", "contact_model 'magic' unknown"),
         ("receiver: {behaviour: scripted}", "scripted_poses"),
+        ("receiver: {replay_rotation_scale: 2.0}", "replay_rotation_scale"),
+        ("max_hand_speed: 0", "max_hand_speed"),
         ("- 1", "dict"),
         ("", "empty"),
     ],

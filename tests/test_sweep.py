@@ -124,9 +124,12 @@ def test_sweep_writes_one_row_per_episode_and_a_consistent_summary(scenario, mod
     assert summary["success_rate"] == pytest.approx(sum(successes) / 4)
     assert summary["drop_count"] == 0
     release = [float(r["release_time"]) for r in rows if r["release_time"]]
-    if release:
-        assert summary["release_time_s"]["median"] == pytest.approx(np.median(release))
-        assert summary["release_time_s"]["count"] == len(release)
+    assert release, "no kinematic episode met within the scenario's duration"
+    assert summary["release_time_s"]["median"] == pytest.approx(np.median(release))
+    assert summary["release_time_s"]["count"] == len(release)
+    for r in rows:  # the hands meet between their start positions (x 0.55 and 0.93 m)
+        if r["outcome"] == "handed_over":
+            assert 0.55 < float(r["exchange_x"]) < 0.98
     assert summary["episodes_per_second"] > 0
     # each row's outcome is what the episode function gives for that row's inputs
     row = min(rows, key=lambda r: int(r["episode"]))
@@ -239,7 +242,7 @@ def test_interrupted_cli_sweep_keeps_finished_rows_and_resumes(model_path, tmp_p
     scenario_file = tmp_path / "short.yaml"
     scenario_file.write_text(scenario_to_yaml(Scenario(name="short", duration=3.0)))
     cmd = [sys.executable, "-m", "handover_drake.cli", "sweep", "--scenario", str(scenario_file),
-           "--episodes", "12", "--out", str(out), "--episode", "kinematic",
+           "--episodes", "40", "--out", str(out), "--episode", "kinematic",
            "--model", model_path]
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env,
@@ -254,7 +257,7 @@ def test_interrupted_cli_sweep_keeps_finished_rows_and_resumes(model_path, tmp_p
     assert proc.returncode == 130, err.decode()
     assert err.decode().strip().splitlines()[-1] == "handover-drake sweep: interrupted"
     kept = read_rows(out / CSV_NAME)
-    assert 2 <= len(kept) < 12
+    assert 2 <= len(kept) < 40
     assert len({r["episode"] for r in kept}) == len(kept)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["interrupted"] and not summary["complete"]
@@ -262,7 +265,7 @@ def test_interrupted_cli_sweep_keeps_finished_rows_and_resumes(model_path, tmp_p
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     rows = read_rows(out / CSV_NAME)
-    assert sorted(int(r["episode"]) for r in rows) == list(range(12))
+    assert sorted(int(r["episode"]) for r in rows) == list(range(40))
     for r in kept:  # the rows kept across the interrupt are unchanged
         assert next(x for x in rows if x["episode"] == r["episode"]) == r
     with open(out / CSV_NAME, newline="") as f:
@@ -286,3 +289,16 @@ def test_short_real_simulation_sweep(tmp_path):
         assert float(r["release_time"]) > float(r["joint_grasp_time"])
         assert r["exchange_x"] != ""
     assert result.summary["drop_count"] == 0
+
+
+def test_supported_fault_kinds_follow_the_scenario():
+    from handover_drake.scenario.config import load_scenario
+    from handover_drake.scenario.sweep import supported_fault_kinds
+
+    assert supported_fault_kinds(load_scenario("moving")) == FAULT_KINDS
+    fixed = supported_fault_kinds(load_scenario("fixed"))
+    assert "perception_delay" not in fixed and "receiver_never_pulls" in fixed
+    replay = supported_fault_kinds(load_scenario("replay_human"))
+    assert "receiver_late" not in replay and "perception_dropout" in replay
+    inputs = [episode_inputs(Randomization(faults=fixed), 0, i) for i in range(100)]
+    assert {i["fault"] for i in inputs} == set(fixed)

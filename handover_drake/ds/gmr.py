@@ -229,7 +229,9 @@ class GMRDynamicalSystem:
         """``f̂(ξ)`` (eq. 4) of one state ``x`` (d,) - the fast path for control loops.
 
         Same value as ``predict(x[None])[0]`` up to rounding. Skips input validation
-        (pass a finite float array of shape (d,)).
+        (pass a finite float array of shape (d,)). Uses scratch buffers of the model, so
+        one model must not be evaluated from several threads at once; the returned
+        array is new.
         """
         buf = np.dot(self._stack, x, out=self._buf)
         Kd = self._Kd

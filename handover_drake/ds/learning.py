@@ -31,6 +31,9 @@ from handover_drake.errors import DataError, SolverError
 #: Candidate numbers of components for ``n_components="auto"`` (BIC).
 AUTO_COMPONENTS = (1, 2, 3, 4, 5, 6, 8)
 
+#: Largest number of gain entries K·d² sent to CSDP (epigraph form; d = 6, K = 2 takes 5 s).
+CSDP_MAX_UNKNOWNS = 40
+
 #: Relative slack by which the solved margin may miss -ε before a re-solve.
 _MARGIN_RTOL = 1e-9
 
@@ -347,8 +350,15 @@ def solve_gains_sdp(
     for key, value in (solver_options or {}).items():
         options.SetOption(solver_obj.solver_id(), key, value)
 
-    # CSDP takes linear costs only: then eq. 11 goes into an epigraph (one LMI per row).
+    # CSDP takes linear costs only: then eq. 11 goes into an epigraph (one LMI per row),
+    # which CSDP solves slowly: only small programs are sent to it.
     linear_cost_only = solver_name == "CSDP"
+    if linear_cost_only and K * d * d > CSDP_MAX_UNKNOWNS:
+        raise SolverError(
+            f"CSDP accepts only linear costs; the epigraph form of eq. 11 it needs is too slow "
+            f"for K·d² = {K * d * d} unknown gain entries (at most {CSDP_MAX_UNKNOWNS}, e.g. "
+            "d = 2 with K ≤ 10); use solver='Clarabel' (default) or 'SCS'"
+        )
     eps_solve = epsilon * (1.0 + 1e-4) + 1e-12
     statistics_time = time.perf_counter() - t0
     setup_time, solve_time = statistics_time, 0.0
@@ -693,7 +703,8 @@ def fit_stable_ds(
         :data:`AUTO_COMPONENTS`).
     method : ``"sdp"`` (gains by one SDP on the EM ξ-marginal) or ``"seds"`` (all parameters
         by a nonlinear program, warm-started from ``sdp``).
-    solver : Drake solver name. ``sdp``: ``"Clarabel"`` (default) or ``"SCS"``; ``seds``:
+    solver : Drake solver name. ``sdp``: ``"Clarabel"`` (default), ``"SCS"`` or, for small
+        programs only (linear costs: an epigraph form), ``"CSDP"``; ``seds``:
         ``"SNOPT"`` (default) or ``"IPOPT"``; the sdp stage of ``seds`` uses ``sdp_solver``.
     seed : seed of the EM initialisation.
     epsilon : required margin: every ``(A^k + A^kᵀ)/2 ⪯ -εI`` (so ``A + Aᵀ ⪯ -2εI``).

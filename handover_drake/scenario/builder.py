@@ -2,17 +2,21 @@
 
 Giver (the robot)::
 
-    giver_hand_pose ─┐
-    receiver_hand_pose (or the exchange site) ─> giver_ds ─> giver_velocity_filter
-        ─> giver_diff_ik ─> plant (giver arm desired state)
-    plant reaction forces ─> giver_wrist_load ─> release_logic ─> giver_gripper_command
-    release_logic.motion_scale ─> giver_ds.speed_scale; release_logic.retract ─> giver_diff_ik
+    giver_hand_pose, receiver_hand_pose (or giver_exchange_site) -> giver_ds
+        -> giver_velocity_filter -> giver_diff_ik -> plant (giver arm desired state)
+    plant reaction forces -> giver_wrist_load -> release_logic -> giver_gripper_command
+    release_logic + receiver_grasp_logic -> giver_coordinator
+        -> giver_ds.speed_scale (halt at the joint grasp), giver_diff_ik.retract (retreat)
 
 Receiver, ``arm_ds`` / ``fixed_site``: a second arm driven by the same DS toward the giver's
-hand (or the exchange site) through ``receiver_grasp_logic`` (closes at the target, then
-pulls up) and its own filter and IK. ``replay`` / ``scripted``: a floating hand whose mount
-follows a recorded human hand (``receiver_replayed_hand``) or a hand that jumps three times
-(``receiver_scripted_hand``), plus the grasp logic's pull.
+hand (or ``receiver_exchange_site``): receiver_ds -> receiver_velocity_filter ->
+receiver_grasp_logic (closes once the giver's hand is within reach, then pulls up) ->
+receiver_diff_ik -> plant. ``replay`` / ``scripted``: a floating hand whose mount follows a
+recorded human hand (``receiver_replayed_hand``) or a hand that changes its pose three
+times (``receiver_scripted_hand``), plus the grasp logic's pull. ``receiver_finger_sensor``
+-> receiver_grasp_logic -> receiver_gripper_command; receiver_grasp_logic.joint_grasp ->
+release_logic. Faults of ``scenario.faults`` are spliced in by
+:func:`handover_drake.scenario.faults.add_faults`.
 
 Every system is named; :func:`build_handover` returns the diagram and the handles that
 :func:`~handover_drake.scenario.simulate.simulate` logs.
@@ -30,6 +34,7 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from handover_drake.errors import ModelError, ScenarioError
 from handover_drake.scenario import station as st
+from handover_drake.scenario.faults import add_faults, receiver_pull_settings
 from handover_drake.systems import (
     AddDSVelocitySource,
     AddFingerSensor,
@@ -45,7 +50,6 @@ from handover_drake.systems import (
     ScriptedTarget,
 )
 from handover_drake.systems.ik import AddDifferentialIK
-from handover_drake.systems.poses import pose_vector
 
 #: Sample period of the logs, s.
 LOG_PERIOD = 0.01
@@ -119,7 +123,6 @@ class HandoverDiagram:
     receiver_q0: np.ndarray
     systems: dict
     loggers: dict
-    initial_targets: dict
 
 
 def load_pose_ds(model, scenario, speed_scale: float):
@@ -141,7 +144,11 @@ def load_pose_ds(model, scenario, speed_scale: float):
 
 
 def replay_poses(
-    path: str | Path | None, X_W_exchange: RigidTransform, giver_direction, start_frame: int = 0
+    path: str | Path | None,
+    X_W_exchange: RigidTransform,
+    giver_direction,
+    start_frame: int = 0,
+    rotation_scale: float = 1.0,
 ):
     """The recorded taker's right hand placed in the world: ``(t, p (N, 3), Q (N, 4))``.
 
@@ -149,7 +156,8 @@ def replay_poses(
     rotation (its giver-to-taker direction along ``giver_direction``'s horizontal part) and
     a translation (its grasp position at ``X_W_exchange``). The hand's orientation is the
     exchange orientation of ``X_W_exchange`` composed with the recorded rotation relative
-    to the grasp frame, so the person's wrist turns are replayed on a robot-hand convention.
+    to the grasp frame (scaled by ``rotation_scale`` in angle), so the person's wrist turns
+    are replayed on a robot-hand convention.
     """
     from handover_drake import geometry as geo
     from handover_drake.resources import resource_path
@@ -181,6 +189,11 @@ def replay_poses(
     p_w = (p - p[-1]) @ R_yaw.T + X_W_exchange.translation()
     R_rec = geo.quaternion_to_rotation_matrix(Q)
     R_rel = np.einsum("ji,njk->nik", R_rec[-1], R_rec)  # R_rec(t_ex)ᵀ R_rec(t)
+    if rotation_scale != 1.0:
+        rotvec = geo.quaternion_to_axis_angle(geo.rotation_matrix_to_quaternion(R_rel))
+        R_rel = geo.quaternion_to_rotation_matrix(
+            geo.axis_angle_to_quaternion(rotation_scale * rotvec)
+        )
     R_w = np.einsum("ij,njk->nik", X_W_exchange.rotation().matrix(), R_rel)
     return t - t[0], p_w, geo.rotation_matrix_to_quaternion(R_w)
 
@@ -285,13 +298,14 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
     )
     builder.Connect(receiver_hand.get_output_port(), grasp_target.GetInputPort("hand_pose"))
     builder.Connect(giver_hand.get_output_port(), grasp_target.GetInputPort("target_pose"))
+    pulls, pull_speed = receiver_pull_settings(s)
     grasp_logic = AddReceiverGraspLogic(
         builder, name="receiver_grasp_logic", time_step=dt,
         position_tolerance=s.receiver.reach_tolerance,
         grasp_force_threshold=s.receiver.grip_force_threshold,
-        pull_speed=max(s.receiver.pull_speed, 1e-6),
+        pull_speed=pull_speed,
         pull_distance=max(s.receiver.pull_distance, 1e-6),
-        pulls=s.receiver.pulls and s.receiver.pull_distance > 0 and s.receiver.pull_speed > 0,
+        pulls=pulls,
     )
     builder.Connect(receiver_hand.get_output_port(), grasp_logic.GetInputPort("hand_pose"))
     fingers = AddFingerSensor(builder, plant, station.receiver_gripper, "receiver_finger_sensor")
@@ -338,6 +352,7 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
         )
         systems.update(receiver_filter=receiver_filter, receiver_ik=receiver_ik)
         receiver_twist_port = grasp_logic.GetOutputPort("twist")
+        receiver_reference_port = receiver_ik.GetOutputPort("state_desired")
     else:
         # A floating human hand (its DS source only computes the DS target for the logs).
         X_W_exchange = X_W_site @ offset
@@ -345,7 +360,7 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
             t, p, Q = replay_poses(
                 s.receiver.replay_file, X_W_exchange,
                 station.X_W_receiver_base.translation() - station.X_W_giver_base.translation(),
-                s.receiver.replay_start_frame,
+                s.receiver.replay_start_frame, s.receiver.replay_rotation_scale,
             )
             hand = ReplayedHandTarget(t, p, Q, time_scale=s.receiver.replay_speed,
                                       smoothing_window=9)
@@ -371,9 +386,18 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
         systems.update(receiver_hand_source=source, receiver_mount=mount)
         receiver_q0 = st.mount_coordinates(_first_pose(source))
         receiver_twist_port = source.GetOutputPort("twist")
+        receiver_reference_port = mount.GetOutputPort("state_desired")
 
     if s.target_case != "fixed":
         builder.Connect(receiver_hand.get_output_port(), giver_ds.GetInputPort("target_pose"))
+
+    if s.faults.is_active():
+        systems.update(add_faults(
+            builder, s, giver_load=giver_load, release=release, giver_ds=giver_ds,
+            receiver_hand=receiver_hand, grasp_logic=grasp_logic,
+            receiver_gripper=receiver_gripper, receiver_ds=receiver_ds_source,
+            receiver_ik=systems.get("receiver_ik"),
+        ))
 
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
@@ -406,6 +430,17 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
         "receiver_phase": LogVectorOutput(
             grasp_logic.GetOutputPort("phase"), builder, LOG_PERIOD
         ),
+        # The joint-level commands (desired states of the arms and grippers).
+        "giver_reference": LogVectorOutput(
+            giver_ik.GetOutputPort("state_desired"), builder, LOG_PERIOD
+        ),
+        "receiver_reference": LogVectorOutput(receiver_reference_port, builder, LOG_PERIOD),
+        "giver_gripper_reference": LogVectorOutput(
+            giver_gripper.GetOutputPort("desired_state"), builder, LOG_PERIOD
+        ),
+        "receiver_gripper_reference": LogVectorOutput(
+            receiver_gripper.GetOutputPort("desired_state"), builder, LOG_PERIOD
+        ),
     }
     for name, logger in loggers.items():
         logger.set_name(f"log_{name}")
@@ -421,7 +456,6 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
     return HandoverDiagram(
         diagram=diagram, station=station, scenario=s, giver_q0=giver_q0,
         receiver_q0=np.asarray(receiver_q0, float), systems=systems, loggers=loggers,
-        initial_targets={},
     )
 
 
@@ -450,4 +484,7 @@ def _first_pose(source) -> RigidTransform:
     return pose_from_vector(source.pose_at(0.0))
 
 
-__all__ = ["HandoverDiagram", "build_handover", "grasp_offset", "pose_vector", "replay_poses"]
+__all__ = [
+    "GiverCoordinator", "HandoverDiagram", "build_handover", "diagram_svg", "grasp_offset",
+    "load_pose_ds", "replay_poses",
+]

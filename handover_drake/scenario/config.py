@@ -18,6 +18,7 @@ from importlib.resources import files
 from pathlib import Path
 
 from handover_drake.errors import ScenarioError
+from handover_drake.scenario.faults import FaultConfig, check_fault_config
 
 TARGET_CASES = ("moving", "mixed", "fixed")
 RECEIVER_BEHAVIOURS = ("arm_ds", "fixed_site", "replay", "scripted")
@@ -81,6 +82,9 @@ class ReceiverConfig:
     #: recording is placed so that its grasp frame lands at the exchange site).
     replay_speed: float = 1.0
     replay_start_frame: int = 0
+    #: ``replay``: fraction of the recorded wrist rotation replayed (1 = all of it, 0 = the
+    #: hand keeps its exchange orientation and only its path is replayed).
+    replay_rotation_scale: float = 1.0
     #: ``scripted``: the receiver's successive target poses and the times they take effect.
     scripted_poses: list[PoseConfig] = dataclasses.field(default_factory=list)
     scripted_times: list[float] = dataclasses.field(default_factory=list)
@@ -133,10 +137,12 @@ class Scenario:
     #: release logic), s.
     time_step: float = 1e-3
     control_period: float = 0.01
-    sensing_period: float = 0.002
+    sensing_period: float = 0.005
     contact_model: str = "point"
     discrete_contact_approximation: str = "sap"
     release: ReleaseConfig = dataclasses.field(default_factory=ReleaseConfig)
+    #: Injected faults (wrist sensor, perception, receiver); the defaults mean none.
+    faults: FaultConfig = dataclasses.field(default_factory=FaultConfig)
     duration: float = 8.0
 
 
@@ -253,6 +259,11 @@ def validate(s: Scenario) -> Scenario:
         for i, p in enumerate(s.receiver.scripted_poses):
             _check_vector(p.xyz, 3, f"receiver.scripted_poses[{i}].xyz")
             _check_vector(p.rpy_deg, 3, f"receiver.scripted_poses[{i}].rpy_deg")
+    check_fault_config(s.faults)
+    if not 0.0 <= s.receiver.replay_rotation_scale <= 1.0:
+        raise ScenarioError(
+            f"receiver.replay_rotation_scale {s.receiver.replay_rotation_scale} must lie in [0, 1]"
+        )
     if b == "replay" and s.receiver.replay_file and not Path(s.receiver.replay_file).is_file():
         raise ScenarioError(f"receiver.replay_file {s.receiver.replay_file!r} does not exist")
     return s

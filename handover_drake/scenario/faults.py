@@ -15,8 +15,12 @@ All defaults mean "no fault", so ``FaultConfig()`` is a healthy handover.
   :mod:`handover_drake.systems.faults` (``LoadSensorFaults`` between the giver's
   ``WristLoadEstimator`` and its ``ReleaseLogic``; ``PerceptionFaults`` between the
   receiver's true hand pose and the giver's ``DSVelocitySource``).
-* The receiver faults are realised by the receiver's own grasp logic; the fields
-  below only say what the receiver does.
+* The receiver faults: ``never_pulls`` and ``pull_speed_scale`` are parameters of
+  the receiver's grasp logic (:func:`receiver_pull_settings`); ``start_delay``,
+  ``lets_go_after`` and ``pulls_before_closed`` are small systems around it
+  (``ReceiverStartDelay``, ``ReceiverGripFaults``, ``ReceiverEarlyPull``).
+
+:func:`add_faults` inserts all of them into a handover diagram.
 
 :func:`check_fault_config` rejects settings that cannot be simulated (negative
 σ, a dropout of negative length, ...) with a :class:`ScenarioError`.

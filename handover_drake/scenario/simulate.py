@@ -39,7 +39,10 @@ class HandoverResult:
     ``giver_twist_command``, ``receiver_twist_command`` ``(T, 6)``; ``giver_load``,
     ``receiver_load`` ``(T,)`` (N along gravity, gripper weight subtracted);
     ``giver_fingers``, ``receiver_fingers`` ``(T, 2)`` (finger positions, m);
-    ``release_phase``, ``receiver_phase`` ``(T,)``.
+    ``release_phase``, ``receiver_phase`` ``(T,)``; ``giver_reference``,
+    ``receiver_reference``, ``giver_gripper_reference``, ``receiver_gripper_reference``: the
+    desired states sent to the plant's joint controllers ``[q_d; v_d]`` (the receiver's is
+    its arm's, or its floating mount's ``[x, y, z, yaw, pitch, roll]`` and rates).
 
     ``events``: times (s, NaN if it did not happen) of ``receiver_close``,
     ``joint_grasp``, ``load_transfer``, ``zero_crossing``, ``release``, ``retract``,

@@ -1,9 +1,10 @@
 """The handover station: one ``MultibodyPlant`` with the giver's and the receiver's arms.
 
 Layout (world frame W, metres, z up): the giver's KUKA LWR4+ stands at the origin on a
-pedestal, the receiver's arm (or, for a recorded human receiver, a floating hand mount)
-faces it along x. Each arm carries a parallel gripper welded to its flange; the welds are
-the wrist "force/torque sensors" (their reaction forces give the load along gravity).
+pedestal, the receiver's arm (or, for a recorded or scripted human receiver, a floating
+hand mount) faces it along x. Each arm carries a parallel gripper welded to its flange; the
+welds are the wrist "force/torque sensors" (their reaction forces give the load along
+gravity).
 
 Modelling choices (see the models' comments for the numbers):
 
@@ -50,8 +51,8 @@ FLANGE_TO_GRASP = 0.16
 #: Finger opening when open (pad distance from the grasp frame's x-z plane), m.
 FINGER_OPEN = 0.09
 #: How far inside the object's surface a closed finger is commanded, m: with the finger PD
-#: stiffness of 1000 N/m each pad presses with about 20 N.
-FINGER_SQUEEZE = 0.02
+#: stiffness of 1000 N/m each pad presses with about 35 N (below the 40 N effort limit).
+FINGER_SQUEEZE = 0.035
 ARM_JOINTS = 7
 
 

@@ -81,6 +81,8 @@ OUTCOME_COLUMNS = (
     "peak_giver_load",
     "peak_receiver_load",
     "giver_load_at_release",
+    "final_receiver_load",
+    "final_object_height",
     "simulated_s",
     "wall_s",
     "error",
@@ -107,7 +109,8 @@ class Randomization:
     """How episodes vary. Ranges are ``[low, high]`` (uniform); offsets are ``±`` bounds.
 
     ``faults`` lists the fault kinds drawn from (uniformly, one per episode; include
-    ``"none"`` for fault-free episodes); an empty list means no faults.
+    ``"none"`` for fault-free episodes); an empty list means no faults. Kinds the
+    scenario cannot realise (:func:`supported_fault_kinds`) are left out.
     """
 
     #: Each joint of each arm's initial configuration, ± degrees.
@@ -138,6 +141,18 @@ def object_mass(name: str) -> float:
         raise ScenarioError(f"object {name!r} has no model file {path.name}")
     masses = [float(m.text) for m in ET.parse(path).iter("mass")]
     return float(sum(masses))
+
+
+def supported_fault_kinds(scenario) -> tuple[str, ...]:
+    """The fault kinds that can be injected into ``scenario`` (see ``add_faults``)."""
+    if not hasattr(scenario, "faults"):
+        return ("none",)
+    kinds = list(FAULT_KINDS)
+    if scenario.target_case == "fixed":  # the giver does not watch the receiver's hand
+        kinds = [k for k in kinds if not k.startswith("perception_")]
+    if scenario.receiver.behaviour in ("replay", "scripted"):  # no receiver arm to delay
+        kinds = [k for k in kinds if k not in ("receiver_late", "receiver_pulls_before_closed")]
+    return tuple(kinds)
 
 
 def _check_randomization(r: Randomization) -> Randomization:
@@ -289,10 +304,18 @@ def classify_outcome(success, dropped, released, in_giver, released_early) -> st
 
 def simulate_episode(scenario, inputs: dict, model=None) -> dict:
     """One episode on the real contact simulation (:func:`handover_drake.scenario.simulate`)."""
+    import logging
+
     from handover_drake.scenario.simulate import simulate
 
     s = apply_inputs(scenario, inputs)
-    result = simulate(s, model=model)
+    drake_log = logging.getLogger("drake")  # keep per-plant warnings off the progress bar
+    level = drake_log.level
+    drake_log.setLevel(logging.ERROR)
+    try:
+        result = simulate(s, model=model)
+    finally:
+        drake_log.setLevel(level)
     o, ev, logs = result.outcome, result.events, result.logs
     released = bool(o["released"])
     early = released and not (o["released_after_joint_grasp"]
@@ -310,6 +333,8 @@ def simulate_episode(scenario, inputs: dict, model=None) -> dict:
         "peak_receiver_load": float(np.max(np.abs(logs["receiver_load"])))
         if len(logs["t"]) else None,
         "giver_load_at_release": o.get("giver_load_at_release"),
+        "final_receiver_load": float(logs["receiver_load"][-1]) if len(logs["t"]) else None,
+        "final_object_height": o.get("final_object_height_m"),
         "simulated_s": result.timing["simulated_s"],
         "wall_s": result.timing["wall_s"],
     }
@@ -321,8 +346,13 @@ def simulate_episode(scenario, inputs: dict, model=None) -> dict:
 MEET_DISTANCE, MEET_ANGLE = 0.01, 0.05
 
 #: Nominal start poses of the two hands for :func:`kinematic_episode` (world, m / quaternion).
-KINEMATIC_GIVER_START = (np.array([0.55, 0.05, 0.66]), np.array([0.7071, 0.0, 0.7071, 0.0]))
-KINEMATIC_RECEIVER_START = (np.array([0.93, -0.05, 1.15]), np.array([0.0, 0.7071, 0.0, 0.7071]))
+#: (The receiver's hand is turned 40° about the vertical from the giver's: with targets
+#: that are each other's poses, Theorem 2, the two hands meet in one pose.)
+KINEMATIC_GIVER_START = (np.array([0.55, 0.05, 0.66]), np.array([0.7071068, 0.0, 0.7071068, 0.0]))
+KINEMATIC_RECEIVER_START = (
+    np.array([0.93, -0.05, 1.15]),
+    np.array([0.6644630, -0.2418448, 0.6644630, 0.2418448]),
+)
 
 
 def kinematic_episode(scenario, inputs: dict, model=None) -> dict:
@@ -578,7 +608,7 @@ def summarize(rows: list[dict], requested: int, new_episodes: int, wall_s: float
     }
 
 
-def _settings(scenario, seed, randomize, episode_name) -> dict:
+def _settings(scenario, seed, randomize, episode_name, model) -> dict:
     from handover_drake.scenario.config import scenario_to_yaml
 
     try:
@@ -591,6 +621,7 @@ def _settings(scenario, seed, randomize, episode_name) -> dict:
         "seed": int(seed),
         "randomize": json.loads(json.dumps(dataclasses.asdict(randomize))),
         "episode_function": episode_name,
+        "model": model or "default",
     }
 
 
@@ -633,8 +664,11 @@ def run_sweep(
     elif randomize in (False, None):
         randomize = NO_RANDOMIZATION
     randomize = _check_randomization(randomize)
-    if not hasattr(scenario, "faults") and any(f != "none" for f in randomize.faults):
-        randomize = dataclasses.replace(randomize, faults=())
+    supported = supported_fault_kinds(scenario)
+    if any(f not in supported for f in randomize.faults):
+        randomize = dataclasses.replace(
+            randomize, faults=tuple(f for f in randomize.faults if f in supported)
+        )
     if isinstance(episode, str):
         if episode not in EPISODE_FUNCTIONS:
             raise HandoverError(
@@ -656,7 +690,7 @@ def run_sweep(
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise HandoverError(f"--out {out} is a file; give a folder")
-    settings = _settings(scenario, seed, randomize, episode_name)
+    settings = _settings(scenario, seed, randomize, episode_name, model)
     settings_path = out / SETTINGS_NAME
     if settings_path.exists():
         try:

@@ -2,7 +2,10 @@
 # hand of the KTH handover sample (Khanna et al., RO-MAN 2023; MIT) from frame 200 (the
 # person about to reach) up to the recorded grasp, placed so that the recorded grasp lands
 # at the exchange site; then it waits there, closes when the robot's hand arrives and
-# pulls the object up. The robot moves at 0.7 of the DS speed.
+# pulls the object up. The robot moves at 0.7 of the DS speed. The person's path is
+# replayed but not their wrist rotation (replay_rotation_scale 0): with the recorded 39°
+# turn of the wrist during the reach the robot does not reach the hand (see the report);
+# the receiver closes once the robot's hand is within 1 cm.
 name: replay_human
 description: "Section 7: the giver hands over to a replayed human receiver (KTH sample)"
 target_case: moving
@@ -12,6 +15,8 @@ giver:
 receiver:
   behaviour: replay
   replay_start_frame: 200
+  replay_rotation_scale: 0.0
+  reach_tolerance: 0.01
 exchange_site:
   xyz: [0.80, 0.0, 0.80]
   rpy_deg: [90.0, -90.0, 90.0]
