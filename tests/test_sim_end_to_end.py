@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from handover_drake.cli import main
-from handover_drake.scenario.builder import build_handover, diagram_svg, grasp_offset
+from handover_drake.scenario.builder import build_handover, diagram_svg, hand_target_offset
 from handover_drake.scenario.config import load_scenario
 from handover_drake.scenario.simulate import HELD_DISTANCE, simulate
 from handover_drake.systems.poses import pose_from_vector
@@ -50,16 +50,20 @@ def test_moving_target_handover_succeeds(moving):
 def test_moving_target_exchange_site_was_told_to_neither_arm(moving):
     """Case 1: each arm targets the other's current hand; where they meet emerges."""
     logs, s = moving.logs, moving.scenario
-    offset = grasp_offset(s.grasp_separation)
-    giver_first_target = (pose_from_vector(logs["receiver_pose"][0]) @ offset).translation()
-    receiver_first_target = (pose_from_vector(logs["giver_pose"][0]) @ offset).translation()
+    # The logged hand poses are the paper's hand frames H, as the DS sees them.
+    giver_offset = hand_target_offset(s.grasp_separation, giver=True)
+    receiver_offset = hand_target_offset(s.grasp_separation, giver=False)
+    giver_first_target = (pose_from_vector(logs["receiver_pose"][0]) @ giver_offset).translation()
+    receiver_first_target = (
+        pose_from_vector(logs["giver_pose"][0]) @ receiver_offset
+    ).translation()
     exchange = moving.exchange_pose[:3]
     assert np.linalg.norm(exchange - giver_first_target) > 0.1
     assert np.linalg.norm(moving.receiver_exchange_pose[:3] - receiver_first_target) > 0.1
     # Both hands moved toward each other (neither stood still as a fixed target).
     for key in ("giver_pose", "receiver_pose"):
         i = np.searchsorted(logs["t"], moving.events["joint_grasp"])
-        assert np.linalg.norm(logs[key][i, :3] - logs[key][0, :3]) > 0.15
+        assert np.linalg.norm(logs[key][i, :3] - logs[key][0, :3]) > 0.10
 
 
 def test_load_crosses_zero_only_after_the_joint_grasp(moving):

@@ -113,6 +113,34 @@ def test_grasp_offset_is_symmetric_and_faces_the_hands():
     assert R[:, 1] == pytest.approx([0, 1, 0])
 
 
+def test_hand_frames_follow_the_paper_and_match_the_grasp_offset():
+    """The DS sees hands in the paper's frame H (section 3, Fig. 1): z out of the palm,
+    y up; the targets in H are the grasp-frame offset seen from the hand frames."""
+    from handover_drake.scenario import station as st
+    from handover_drake.scenario.builder import hand_target_offset
+
+    # Grasp frames (columns x, y, z) of a giver approaching along world +x with its grasp x
+    # up, and of a receiver approaching along world -x with its grasp x down.
+    giver_R_WG = np.array([[0, 0, 1], [0, -1, 0], [1, 0, 0]], float)
+    receiver_R_WG = np.array([[0, 0, -1], [0, -1, 0], [-1, 0, 0]], float)
+    pairs = ((giver_R_WG, st.GIVER_HAND_IN_GRASP), (receiver_R_WG, st.RECEIVER_HAND_IN_GRASP))
+    for R_WG, C in pairs:
+        R_WH = R_WG @ C.rotation().matrix()
+        assert R_WH[:, 1] == pytest.approx([0, 0, 1])  # y up
+        assert R_WH[:, 2] == pytest.approx(R_WG[:, 2])  # z = approach, out of the palm
+    for giver, C_T, C_D in (
+        (True, st.RECEIVER_HAND_IN_GRASP, st.GIVER_HAND_IN_GRASP),
+        (False, st.GIVER_HAND_IN_GRASP, st.RECEIVER_HAND_IN_GRASP),
+    ):
+        X = C_T.inverse() @ grasp_offset(0.1) @ C_D
+        assert X.GetAsMatrix4() == pytest.approx(
+            hand_target_offset(0.1, giver).GetAsMatrix4(), abs=1e-12
+        )
+    # The giver's target lies below the receiver's hand, the receiver's above the giver's.
+    assert hand_target_offset(0.1, True).translation()[1] == pytest.approx(-0.1)
+    assert hand_target_offset(0.1, False).translation()[1] == pytest.approx(0.1)
+
+
 def test_replayed_receiver_lands_at_the_exchange_site():
     X = pose_from_config([0.7, 0.0, 0.9], [90.0, 90.0, -90.0])
     t, p, Q = replay_poses(None, X, [1.5, 0.0, 0.0], start_frame=100)

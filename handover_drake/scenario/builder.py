@@ -59,14 +59,27 @@ KTH_GRASP_FRAME = 374
 
 
 def grasp_offset(separation: float) -> RigidTransform:
-    """X_TD: the DS target D in the other hand's grasp frame T (section 3).
+    """X_GrGg: the giver's grasp frame in the receiver's grasp frame at the exchange.
 
-    The other hand's frame rotated 180° about its y axis (the hands face each other) and
-    shifted by ``separation`` along its x (toward the object's free part: the giver grips
-    the lower part, the receiver the upper one; the giver's x points up, the receiver's
-    down, so the same offset serves both hands).
+    The receiver's grasp frame rotated 180° about its y axis (the hands face each other)
+    and shifted by ``separation`` along its x (the giver grips the lower part, the
+    receiver the upper one; the giver's grasp x points up, the receiver's down, so the
+    same transform also gives the receiver's grasp frame in the giver's).
     """
     return RigidTransform(RotationMatrix.MakeYRotation(np.pi), [separation, 0.0, 0.0])
+
+
+def hand_target_offset(separation: float, giver: bool) -> RigidTransform:
+    """X_TD: a DS target D in the other hand's frame T, both in the paper's hand frame H.
+
+    Section 3: the giver's target is the receiver's hand frame rotated 180° about its y
+    axis, with a constant offset toward the object's free part: ``separation`` below the
+    receiver's hand (the giver grips the lower part). The receiver's target in the
+    giver's hand frame is the same rotation, ``separation`` above it. This is
+    :func:`grasp_offset` expressed in the hand frames H of ``station``.
+    """
+    dy = -separation if giver else separation
+    return RigidTransform(RotationMatrix.MakeYRotation(np.pi), [0.0, dy, 0.0])
 
 
 class GiverCoordinator(LeafSystem):
@@ -207,14 +220,18 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
     plant = station.plant
     giver_pose_ds = load_pose_ds(model, s, s.giver.speed_scale)
     receiver_pose_ds = load_pose_ds(giver_pose_ds.model, s, s.receiver.speed_scale)
-    offset = grasp_offset(s.grasp_separation)
-    X_W_site = st.pose_from_config(s.exchange_site.xyz, s.exchange_site.rpy_deg)
+    giver_offset = hand_target_offset(s.grasp_separation, giver=True)
+    receiver_offset = hand_target_offset(s.grasp_separation, giver=False)
+    # The exchange site is the giver's hand pose (frame H) there.
+    X_W_site_hand = st.pose_from_config(s.exchange_site.xyz, s.exchange_site.rpy_deg)
     systems: dict = {}
 
-    # Hands and the object as poses.
-    giver_hand = AddFramePoseSource(builder, plant, station.giver_grasp, "giver_hand_pose")
+    # Hands (in the paper's hand frame H, section 3) and the object as poses.
+    giver_hand = AddFramePoseSource(
+        builder, plant, station.giver_grasp, "giver_hand_pose", st.GIVER_HAND_IN_GRASP
+    )
     receiver_hand = AddFramePoseSource(
-        builder, plant, station.receiver_grasp, "receiver_hand_pose"
+        builder, plant, station.receiver_grasp, "receiver_hand_pose", st.RECEIVER_HAND_IN_GRASP
     )
     object_pose = AddFramePoseSource(
         builder, plant, station.object_body.body_frame(), "object_pose"
@@ -226,11 +243,12 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
     # Moving and mixed cases: the DS target is the receiver's hand composed with the grasp
     # offset; fixed case: the exchange site itself (the giver's grasp pose there).
     giver_ds = AddDSVelocitySource(
-        builder, giver_pose_ds, None if s.target_case == "fixed" else offset, name="giver_ds"
+        builder, giver_pose_ds, None if s.target_case == "fixed" else giver_offset,
+        name="giver_ds",
     )
     builder.Connect(giver_hand.get_output_port(), giver_ds.GetInputPort("hand_pose"))
     if s.target_case == "fixed":
-        site = AddHandTarget(builder, FixedSiteTarget(X_W_site), "giver_exchange_site")
+        site = AddHandTarget(builder, FixedSiteTarget(X_W_site_hand), "giver_exchange_site")
         builder.Connect(site.GetOutputPort("pose"), giver_ds.GetInputPort("target_pose"))
     giver_filter = AddVelocityFilter(
         builder, dt, s.velocity_filter_time_constant, "giver_velocity_filter"
@@ -279,12 +297,12 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
 
     # Receiver.
     receiver_ds_source = AddDSVelocitySource(
-        builder, receiver_pose_ds, offset, name="receiver_ds"
+        builder, receiver_pose_ds, receiver_offset, name="receiver_ds"
     )
     builder.Connect(receiver_hand.get_output_port(), receiver_ds_source.GetInputPort("hand_pose"))
     if s.receiver.behaviour == "fixed_site":
         rsite = AddHandTarget(
-            builder, FixedSiteTarget(X_W_site), "receiver_exchange_site"
+            builder, FixedSiteTarget(X_W_site_hand), "receiver_exchange_site"
         )
         builder.Connect(rsite.GetOutputPort("pose"), receiver_ds_source.GetInputPort("target_pose"))
     else:
@@ -294,7 +312,7 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
     # What the receiver's fingers wait for: the giver's hand (with the grasp offset) within
     # reach; for every behaviour, also a receiver parked at a fixed site.
     grasp_target = AddDSVelocitySource(
-        builder, receiver_pose_ds, offset, name="receiver_grasp_target"
+        builder, receiver_pose_ds, receiver_offset, name="receiver_grasp_target"
     )
     builder.Connect(receiver_hand.get_output_port(), grasp_target.GetInputPort("hand_pose"))
     builder.Connect(giver_hand.get_output_port(), grasp_target.GetInputPort("target_pose"))
@@ -355,7 +373,9 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
         receiver_reference_port = receiver_ik.GetOutputPort("state_desired")
     else:
         # A floating human hand (its DS source only computes the DS target for the logs).
-        X_W_exchange = X_W_site @ offset
+        X_W_exchange = (  # the receiver's grasp frame at the exchange
+            X_W_site_hand @ st.GIVER_HAND_IN_GRASP.inverse() @ grasp_offset(s.grasp_separation)
+        )
         if s.receiver.behaviour == "replay":
             t, p, Q = replay_poses(
                 s.receiver.replay_file, X_W_exchange,
@@ -366,8 +386,9 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
                                       smoothing_window=9)
             source = AddHandTarget(builder, hand, "receiver_replayed_hand")
         else:
+            to_grasp = st.RECEIVER_HAND_IN_GRASP.inverse()  # the mount carries the grasp frame
             changes = [
-                (float(ti), st.pose_from_config(pc.xyz, pc.rpy_deg))
+                (float(ti), st.pose_from_config(pc.xyz, pc.rpy_deg) @ to_grasp)
                 for ti, pc in zip(s.receiver.scripted_times, s.receiver.scripted_poses,
                                   strict=True)
             ]
@@ -486,5 +507,6 @@ def _first_pose(source) -> RigidTransform:
 
 __all__ = [
     "GiverCoordinator", "HandoverDiagram", "build_handover", "diagram_svg", "grasp_offset",
+    "hand_target_offset",
     "load_pose_ds", "replay_poses",
 ]

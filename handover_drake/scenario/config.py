@@ -85,7 +85,8 @@ class ReceiverConfig:
     #: ``replay``: fraction of the recorded wrist rotation replayed (1 = all of it, 0 = the
     #: hand keeps its exchange orientation and only its path is replayed).
     replay_rotation_scale: float = 1.0
-    #: ``scripted``: the receiver's successive target poses and the times they take effect.
+    #: ``scripted``: the receiver's successive hand poses (the paper's hand frame: z out of
+    #: the palm, y up) and the times they take effect.
     scripted_poses: list[PoseConfig] = dataclasses.field(default_factory=list)
     scripted_times: list[float] = dataclasses.field(default_factory=list)
 
@@ -120,9 +121,11 @@ class Scenario:
     object: str = "cylinder_300g"
     giver: GiverConfig = dataclasses.field(default_factory=GiverConfig)
     receiver: ReceiverConfig = dataclasses.field(default_factory=ReceiverConfig)
-    #: The final exchange site of cases 2 and 3 (the giver's grasp pose there).
+    #: The final exchange site of cases 2 and 3: the giver's hand pose there, in the
+    #: paper's hand frame (z out of the palm, y up; the frame of ``exchange_pose`` in a
+    #: simulation's summary, so a site can be copied from a run).
     exchange_site: PoseConfig = dataclasses.field(
-        default_factory=lambda: PoseConfig([0.70, 0.0, 0.80], [90.0, -90.0, 90.0])
+        default_factory=lambda: PoseConfig([0.70, 0.0, 0.80], [90.0, 0.0, 90.0])
     )
     #: How far above the giver's grasp point the receiver grips the object (m).
     grasp_separation: float = 0.10

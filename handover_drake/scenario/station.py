@@ -55,6 +55,13 @@ FINGER_OPEN = 0.09
 FINGER_SQUEEZE = 0.035
 ARM_JOINTS = 7
 
+#: The hand frame H of the paper (section 3, Fig. 1) in each gripper's grasp frame G.
+#: H's z is out of the palm (G's approach axis z), its y points up and x completes the
+#: right-handed frame; the pose DS sees hands (and learns from demonstrations) in H.
+#: The giver grips with G's x up, the receiver with G's x down, so H = G·Rz(∓90°).
+GIVER_HAND_IN_GRASP = RigidTransform(RotationMatrix.MakeZRotation(-np.pi / 2))
+RECEIVER_HAND_IN_GRASP = RigidTransform(RotationMatrix.MakeZRotation(np.pi / 2))
+
 
 def add_package(parser: Parser) -> None:
     """Register ``package://handover_drake_models`` with the parser (no network)."""

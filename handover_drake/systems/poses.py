@@ -66,20 +66,24 @@ def pose_from_vector(x) -> RigidTransform:
 
 
 class FramePoseSource(LeafSystem):
-    """The world pose of one frame of a plant as a 7-vector.
+    """The world pose of one frame of a plant (or of a frame P fixed to it) as a 7-vector.
+
+    ``X_FP`` (default identity) is a constant pose of the reported frame P in ``frame``.
 
     Input ports:
         body_poses: the plant's ``get_body_poses_output_port()`` (list of X_WB).
 
     Output ports:
-        pose (7): X_WF of the frame, ``[x, y, z, qw, qx, qy, qz]`` in the world
-            frame (m, unit quaternion).
+        pose (7): X_WP, ``[x, y, z, qw, qx, qy, qz]`` in the world frame (m, unit
+            quaternion).
     """
 
-    def __init__(self, plant, frame):
+    def __init__(self, plant, frame, X_FP: RigidTransform | None = None):
         super().__init__()
         self._body_index = int(frame.body().index())
         self._X_BF = frame.GetFixedPoseInBodyFrame()
+        if X_FP is not None:
+            self._X_BF = self._X_BF @ X_FP
         self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
         self.DeclareVectorOutputPort("pose", 7, self._calc_pose)
 
@@ -88,9 +92,11 @@ class FramePoseSource(LeafSystem):
         output.SetFromVector(pose_vector(X_WB @ self._X_BF))
 
 
-def AddFramePoseSource(builder, plant, frame, name: str | None = None) -> FramePoseSource:
+def AddFramePoseSource(
+    builder, plant, frame, name: str | None = None, X_FP: RigidTransform | None = None
+) -> FramePoseSource:
     """Add a :class:`FramePoseSource` for ``frame`` and connect the plant's body poses to it."""
-    system = builder.AddSystem(FramePoseSource(plant, frame))
+    system = builder.AddSystem(FramePoseSource(plant, frame, X_FP))
     system.set_name(name or f"{frame.name()}_pose")
     builder.Connect(plant.get_body_poses_output_port(), system.get_input_port(0))
     return system

@@ -7,6 +7,6 @@ object: cylinder_300g
 receiver:
   behaviour: fixed_site
 exchange_site:
-  xyz: [0.736, 0.085, 0.845]
-  rpy_deg: [147.14, -71.72, 17.12]
+  xyz: [0.638, 0.001, 0.774]
+  rpy_deg: [89.83, 7.07, 73.88]
 duration: 8.0

@@ -1,6 +1,6 @@
 # Table 2, case 2 (mixed target): the giver targets the receiver's hand, the receiver goes
 # to a known exchange site irrespective of the giver. The site is the exchange pose of a
-# run of the moving preset (giver's grasp frame at the joint grasp), as in the paper.
+# run of the moving preset (the giver's hand frame at the joint grasp), as in the paper.
 name: mixed
 description: "Table 2 case 2: giver -> receiver's hand, receiver -> final exchange site"
 target_case: mixed
@@ -8,6 +8,6 @@ object: cylinder_300g
 receiver:
   behaviour: fixed_site
 exchange_site:
-  xyz: [0.736, 0.085, 0.845]
-  rpy_deg: [147.14, -71.72, 17.12]
+  xyz: [0.638, 0.001, 0.774]
+  rpy_deg: [89.83, 7.07, 73.88]
 duration: 8.0

@@ -19,5 +19,5 @@ receiver:
   reach_tolerance: 0.01
 exchange_site:
   xyz: [0.80, 0.0, 0.80]
-  rpy_deg: [90.0, -90.0, 90.0]
+  rpy_deg: [90.0, 0.0, 90.0]
 duration: 8.0
