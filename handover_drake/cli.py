@@ -225,8 +225,8 @@ def _add_train(sub):
     p.add_argument("--method", choices=("sdp", "seds"), default="sdp",
                    help="sdp: gains by one SDP (default); seds: full SEDS with SNOPT/IPOPT")
     p.add_argument("--solver", default=None,
-                   help="Drake solver: Clarabel (default for sdp), SCS; SNOPT (default for "
-                   "seds), IPOPT")
+                   help="Drake solver: Clarabel (default for sdp), SCS, CSDP (small "
+                   "programs only); SNOPT (default for seds), IPOPT")
     p.add_argument("--half-space", action="store_true",
                    help="train on the half-space x̂ < 0 (the model is used with mirroring)")
     p.add_argument("--format", default=None,
@@ -492,6 +492,12 @@ def _run_sweep(args):
 
 
 COMMANDS.append(_add_sweep)
+
+# --help lists the commands in the order of the work: learn, simulate, evaluate, scale out.
+_HELP_ORDER = ("train", "simulate", "diagram", "evaluate", "validate-mirroring", "sweep", "report")
+COMMANDS.sort(
+    key=lambda add: _HELP_ORDER.index(add.__name__.removeprefix("_add_").replace("_", "-"))
+)
 
 
 if __name__ == "__main__":
