@@ -162,6 +162,16 @@ def naive_predict(model, X):
     return np.einsum("nk,kij,nj->ni", h, model.gains, X)
 
 
+def log_space_reference(model, X):
+    from scipy.special import logsumexp
+    from scipy.stats import multivariate_normal
+
+    lp = np.stack([np.log(model.priors[k]) + multivariate_normal(
+        model.means[k], model.covariances[k]).logpdf(X) for k in range(model.n_components)], 1)
+    h = np.exp(lp - logsumexp(lp, axis=1, keepdims=True))
+    return np.einsum("nk,kij,nj->ni", h, model.gains, X)
+
+
 def bench_evaluation(X, Y, repeats=5):
     gmm = fit_joint_gmm(X[:10_000], Y[:10_000], 8, seed=0)
     priors, mu, cov = _marginal(gmm, 6)
@@ -180,15 +190,14 @@ def bench_evaluation(X, Y, repeats=5):
         naive_batch = timeit.repeat(lambda: naive_predict(model, B), number=1, repeat=repeats)
     with np.errstate(all="ignore"):
         naive = naive_predict(model, B[:10_000])
-    ok = np.all(np.isfinite(naive), axis=1)
-    err = np.abs(model.predict(B[:10_000])[ok] - naive[ok]).max()
-    n_nan = int((~ok).sum())
+    n_nan = int((~np.all(np.isfinite(naive), axis=1)).sum())
+    err = np.abs(model.predict(B[:10_000]) - log_space_reference(model, B[:10_000])).max()
     res = {
         "predict_one_us": med(one) * 1e6,
         "naive_one_us": med(naive_one) * 1e6,
         "batch_states_per_s": 1e5 / med(batch),
         "naive_batch_states_per_s": 1e5 / med(naive_batch),
-        "max_abs_difference_to_naive": float(err),
+        "max_abs_difference_to_log_space_reference": float(err),
         "naive_nan_states_of_10000": n_nan,
     }
     print(f"{'evaluation (K=8, d=6)':28s} {'median':>14s} {'naive scipy':>14s} {'speed-up':>9s}")
@@ -199,8 +208,8 @@ def bench_evaluation(X, Y, repeats=5):
           f"{res['naive_batch_states_per_s'] / 1e6:9.2f} M/s "
           f"{res['batch_states_per_s'] / res['naive_batch_states_per_s']:9.1f}"
           f"   [target > 1 M states/s]")
-    print(f"(max |difference| to the naive evaluation: {err:.2g}; the naive one gives NaN for "
-          f"{n_nan} of 10000 states, where every density underflows - log space does not)")
+    print(f"(max |difference| to a scipy logpdf + logsumexp reference: {err:.2g}; the naive "
+          f"densities give NaN for {n_nan} of 10000 states, where all of them underflow)")
     return res
 
 

@@ -37,7 +37,8 @@ def main() -> None:
     parser.add_argument("--throughput-episodes", type=int, default=6,
                         help="episodes per throughput run (default 6)")
     parser.add_argument("--repeats", type=int, default=3, help="throughput runs per job count")
-    parser.add_argument("--fault-episodes", type=int, default=200)
+    parser.add_argument("--fault-episodes", type=int, default=200,
+                        help="episodes of the fault sweep (0 = skip it)")
     parser.add_argument("--fault-jobs", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--episode", choices=("simulate", "kinematic"), default="simulate")
@@ -61,6 +62,8 @@ def main() -> None:
         print(f"{jobs:>6} {statistics.median(rates[jobs]):>20.3f} {runs:>28}")
     print(f"{'2 / 1':>6} {statistics.median(ratios):>20.2f}   (same-run ratio, median)")
 
+    if args.fault_episodes < 1:
+        return
     out = Path(args.out) if args.out else root / "fault_sweep"
     result = run_sweep(scenario, args.fault_episodes, jobs=args.fault_jobs, seed=args.seed,
                        out=out, episode=args.episode,

@@ -42,9 +42,13 @@ def test_shipped_model_is_the_default_preset(trained):
     model, _, out = trained
     shipped = load_model(default_model_path())
     assert default_model_path().stat().st_size < 1_000_000
-    for name in ("priors", "means", "covariances", "gains"):
-        np.testing.assert_allclose(getattr(shipped, name), getattr(model, name), rtol=1e-6,
-                                   atol=1e-9, err_msg=name)
+    # The EM fit is deterministic; the interior-point SDP solve agrees to its own
+    # accuracy only (BLAS summation order differs between machines and thread counts:
+    # measured relative differences of the gains ~3e-6), so the gains get that slack.
+    for name in ("priors", "means", "covariances"):
+        np.testing.assert_allclose(getattr(shipped, name), getattr(model, name), rtol=1e-9,
+                                   atol=1e-12, err_msg=name)
+    np.testing.assert_allclose(shipped.gains, model.gains, rtol=1e-4, atol=1e-6)
     again = load_model(out)
     np.testing.assert_array_equal(again.gains, model.gains)
 

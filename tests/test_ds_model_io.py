@@ -176,3 +176,13 @@ def test_bad_mat_files_are_rejected(tmp_path):
     with pytest.raises(ModelError, match="not a readable"):
         import_seds_mat(tmp_path / "c.mat")
     assert not zipfile.is_zipfile(tmp_path / "c.mat")
+
+
+def test_seds_mat_round_trip_of_a_gmr_with_offsets(tmp_path, rng):
+    X = rng.normal(size=(600, 2))
+    gmr = fit_unconstrained_gmr(X, np.sin(X) + 0.5, 3)
+    export_seds_mat(gmr, tmp_path / "gmr.mat")
+    back = import_seds_mat(tmp_path / "gmr.mat")
+    assert np.abs(back.offsets).max() > 0.1 and not back.is_stable
+    for name in ARRAY_SHAPES:
+        np.testing.assert_array_equal(getattr(back, name), getattr(gmr, name))

@@ -12,6 +12,7 @@ from handover_drake.ds import (
     GMRDynamicalSystem,
     PoseDS,
     fit_stable_ds,
+    integrate_state,
     lyapunov_fixed_target,
     lyapunov_moving_targets,
     rollout,
@@ -183,3 +184,16 @@ def test_errors(rng):
         rollout(ds, np.zeros(3), Q_ID, 3.0)
     with pytest.raises(HandoverError, match="dt must be"):
         rollout(ds, np.zeros(3), Q_ID, (np.ones(3), Q_ID), dt=0.0)
+
+
+def test_integrate_state_of_a_2d_model(rng):
+    X = rng.uniform(-1, 1, size=(1500, 2))
+    Y = X @ np.array([[-1.0, -2.0], [2.0, -1.0]]).T
+    model = fit_stable_ds(X, Y, n_components=2)
+    t, traj = integrate_state(model, np.array([0.8, -0.4]), dt=0.01, duration=20, tol=1e-4)
+    assert traj.shape == (len(t), 2) and np.linalg.norm(traj[-1]) <= 1e-4
+    assert np.all(np.diff(np.sum(traj**2, axis=1)) < 0)
+    t, batch = integrate_state(model, rng.uniform(-5, 5, size=(50, 2)), duration=30)
+    assert batch.shape == (len(t), 50, 2) and np.abs(batch[-1]).max() < 1e-6
+    with pytest.raises(ModelError, match="2 entries"):
+        integrate_state(model, np.zeros(3))

@@ -74,6 +74,8 @@ def test_episode_inputs_depend_only_on_seed_and_index():
     inputs = [episode_inputs(r, 0, i) for i in range(400)]
     assert {i["fault"] for i in inputs} == set(FAULT_KINDS)
     assert {i["object"] for i in inputs} == set(r.objects)
+    assert {(i["object"], i["object_mass_kg"]) for i in inputs} == {
+        ("cylinder_300g", 0.3), ("cuboid_100g", 0.1), ("cylinder_1kg", 1.0)}
     speeds = np.array([i["receiver_speed_scale"] for i in inputs])
     assert speeds.min() >= r.receiver_speed_scale[0] and speeds.max() <= r.receiver_speed_scale[1]
     offsets = np.array([[float(x) for x in i["giver_q0_offset_deg"].split()] for i in inputs])
@@ -302,3 +304,28 @@ def test_supported_fault_kinds_follow_the_scenario():
     assert "receiver_late" not in replay and "perception_dropout" in replay
     inputs = [episode_inputs(Randomization(faults=fixed), 0, i) for i in range(100)]
     assert {i["fault"] for i in inputs} == set(fixed)
+
+
+@pytest.mark.parametrize(
+    "facts, outcome",
+    [
+        (dict(success=True, dropped=False, released=True, in_giver=False,
+              released_early=False), "handed_over"),
+        (dict(success=False, dropped=False, released=False, in_giver=True,
+              released_early=False, timed_out=True), "kept"),
+        (dict(success=False, dropped=False, released=False, in_giver=True,
+              released_early=False, timed_out=False), "incomplete"),
+        (dict(success=False, dropped=True, released=False, in_giver=False,
+              released_early=False), "dropped"),
+        (dict(success=False, dropped=True, released=True, in_giver=False,
+              released_early=True), "dropped"),
+        (dict(success=False, dropped=True, released=True, in_giver=False,
+              released_early=False), "dropped_by_receiver"),
+        (dict(success=False, dropped=False, released=True, in_giver=False,
+              released_early=True), "released_early"),
+    ],
+)
+def test_outcome_classification(facts, outcome):
+    from handover_drake.scenario.sweep import classify_outcome
+
+    assert classify_outcome(**facts) == outcome

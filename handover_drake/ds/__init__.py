@@ -20,7 +20,7 @@ from handover_drake.ds.learning import (
     select_n_components,
 )
 from handover_drake.ds.model_io import load_model, save_model
-from handover_drake.ds.pose_ds import PoseDS, Rollout, rollout
+from handover_drake.ds.pose_ds import PoseDS, Rollout, integrate_state, rollout
 from handover_drake.ds.seds_mat import export_seds_mat, import_seds_mat
 from handover_drake.ds.stability import (
     check_lyapunov_decrease,
@@ -41,6 +41,7 @@ __all__ = [
     "fit_stable_ds",
     "fit_unconstrained_gmr",
     "import_seds_mat",
+    "integrate_state",
     "load_model",
     "lyapunov_derivative",
     "lyapunov_fixed_target",

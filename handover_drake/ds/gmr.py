@@ -28,6 +28,21 @@ LOG_2PI = float(np.log(2.0 * np.pi))
 #: arithmetic ~100x slower) and is negligible against the largest weight, 1.
 LOG_WEIGHT_FLOOR = -200.0
 
+#: States per block of the batch path (its work arrays then stay in the CPU cache).
+_BLOCK = 2048
+
+
+_BLAS_CONTROLLER = []
+
+
+def _one_blas_thread():
+    """Context limiting BLAS to one thread (threadpoolctl, a dependency of scikit-learn)."""
+    if not _BLAS_CONTROLLER:
+        from threadpoolctl import ThreadpoolController
+
+        _BLAS_CONTROLLER.append(ThreadpoolController())
+    return _BLAS_CONTROLLER[0].limit(limits=1, user_api="blas")
+
 
 def _as_array(a, name: str, shape: tuple) -> np.ndarray:
     arr = np.array(a, dtype=float)
@@ -145,14 +160,18 @@ class GMRDynamicalSystem:
         self._log_det = 2.0 * np.log(np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
         # log π^k - ½ (d log 2π + log det Σ^k): the state-independent part of log(π^k P^k)
         self._log_const = np.log(self.priors) - 0.5 * (d * LOG_2PI + self._log_det)
-        # One matrix for the single-state path: rows [L_1⁻¹; …; L_K⁻¹; A^1; …; A^K].
+        # One matrix for both paths: rows [L_1⁻¹/√2; …; L_K⁻¹/√2; A^1; …; A^K], so that
+        # ‖rows_k ξ - shift_k‖² = ½ (ξ - μ^k)ᵀ Σ^k⁻¹ (ξ - μ^k).
+        half = np.sqrt(0.5) * self._chol_inv
         self._stack = np.ascontiguousarray(
-            np.concatenate([self._chol_inv.reshape(K * d, d), self.gains.reshape(K * d, d)])
+            np.concatenate([half.reshape(K * d, d), self.gains.reshape(K * d, d)])
         )
-        self._stack_shift = np.einsum("kij,kj->ki", self._chol_inv, self.means).reshape(K * d)
+        self._stack_shift = np.einsum("kij,kj->ki", half, self.means).reshape(K * d)
         self._has_offsets = bool(np.any(self.offsets != 0.0))
-        self._Kd = K * d
+        # Scratch buffers and views of the single-state path.
         self._buf = np.empty(2 * K * d)
+        self._buf_y = self._buf[: K * d]
+        self._buf_ax = self._buf[K * d :].reshape(K, d)
         self._y = np.empty(K * d)
         self._y3 = self._y.reshape(K, d)
         self._logits = np.empty(K)
@@ -204,6 +223,15 @@ class GMRDynamicalSystem:
     def predict(self, X) -> np.ndarray:
         """Velocities ``V = f̂(ξ)`` (eq. 4) of states ``X`` (N, d); shape (N, d)."""
         X = self._check_states(X)
+        if X.shape[0] <= _BLOCK:
+            return self._predict_block(X)
+        V = np.empty_like(X)
+        with _one_blas_thread():  # small products: threads only cost time, more so if busy
+            for s in range(0, X.shape[0], _BLOCK):  # blocks that stay in the cache
+                V[s : s + _BLOCK] = self._predict_block(X[s : s + _BLOCK])
+        return V
+
+    def _predict_block(self, X) -> np.ndarray:
         N, K, d = X.shape[0], self.n_components, self.dim
         # One product for all components, component-major so that every reduction runs
         # over contiguous rows: R = [L_k⁻¹ ξ_n ; A^k ξ_n], shape (2 K d, N).
@@ -211,9 +239,7 @@ class GMRDynamicalSystem:
         y = R[: K * d]
         y -= self._stack_shift[:, None]
         np.multiply(y, y, out=y)
-        logits = y.reshape(K, d, N).sum(axis=1)
-        logits *= -0.5
-        logits += self._log_const[:, None]
+        logits = np.subtract(self._log_const[:, None], y.reshape(K, d, N).sum(axis=1))
         logits -= logits.max(axis=0, keepdims=True)
         np.maximum(logits, LOG_WEIGHT_FLOOR, out=logits)
         h = np.exp(logits, out=logits)
@@ -233,21 +259,17 @@ class GMRDynamicalSystem:
         one model must not be evaluated from several threads at once; the returned
         array is new.
         """
-        buf = np.dot(self._stack, x, out=self._buf)
-        Kd = self._Kd
-        y = np.subtract(buf[:Kd], self._stack_shift, out=self._y)
+        np.dot(self._stack, x, out=self._buf)
+        y = np.subtract(self._buf_y, self._stack_shift, out=self._y)
         np.multiply(y, y, out=y)
-        logits = np.add.reduce(self._y3, axis=1, out=self._logits)
-        logits *= -0.5
-        logits += self._log_const
-        logits -= logits.max()
-        np.maximum(logits, LOG_WEIGHT_FLOOR, out=logits)
-        np.exp(logits, out=logits)
-        logits /= logits.sum()
-        AX = buf[Kd:].reshape(-1, x.shape[0])
-        v = logits @ AX
+        w = np.add.reduce(self._y3, axis=1, out=self._logits)
+        np.subtract(self._log_const, w, out=w)  # log π^k P^k(ξ)
+        w -= w.max()
+        np.exp(w, out=w)  # (8 weights: a subnormal one costs nothing here)
+        v = np.dot(w, self._buf_ax)
         if self._has_offsets:
-            v += logits @ self.offsets
+            v += np.dot(w, self.offsets)
+        v /= w.sum()
         return v
 
     __call__ = predict

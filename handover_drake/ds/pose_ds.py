@@ -227,3 +227,31 @@ def _fixed_target(target):
     p_d = as_vectors(p_d, "target position")
     Q_d = as_unit_quaternions(Q_d, "target quaternion", tol=1e-6)
     return lambda t: (p_d, Q_d)
+
+
+def integrate_state(model, x0, dt: float = 0.01, duration: float = 10.0, tol: float | None = None):
+    """Integrate ``ξ̇ = f̂(ξ)`` (eq. 4) in the model's own state space by explicit Euler.
+
+    For models that are not poses (e.g. 2-D LASA-style shapes). ``x0`` is ``(d,)`` or
+    ``(M, d)``. Returns ``(t (T,), X (T, d) or (T, M, d))``; with ``tol`` it stops once
+    ``‖ξ‖ ≤ tol`` for every start.
+    """
+    if not (np.isfinite(dt) and dt > 0 and np.isfinite(duration) and duration >= 0):
+        raise HandoverError(f"dt must be > 0 and duration ≥ 0; got dt={dt}, duration={duration}")
+    x = np.array(x0, dtype=float)
+    single = x.ndim == 1
+    x = np.atleast_2d(x)
+    if x.shape[1] != model.dim or not np.all(np.isfinite(x)):
+        raise ModelError(
+            f"x0 must be finite with {model.dim} entries per state; got shape {np.shape(x0)}"
+        )
+    n_steps = round(duration / dt)
+    out = [x]
+    for _ in range(n_steps):
+        if tol is not None and np.all(np.linalg.norm(x, axis=1) <= tol):
+            break
+        x = x + dt * model.predict(x)
+        out.append(x)
+    X = np.stack(out)
+    t = dt * np.arange(len(X))
+    return t, (X[:, 0] if single else X)

@@ -291,7 +291,8 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
     giver_gripper = AddGripperCommand(
         builder, plant, station.giver_gripper,
         station.finger_positions(False), station.finger_positions(True),
-        name="giver_gripper_command", closing_speed=0.2, time_step=dt, initially_closed=True,
+        name="giver_gripper_command", closing_speed=0.2, opening_speed=1.0, time_step=dt,
+        initially_closed=True,
     )
     builder.Connect(release.GetOutputPort("grip"), giver_gripper.GetInputPort("grip"))
 

@@ -72,10 +72,12 @@ class ReceiverConfig:
     reach_tolerance: float = 0.02
     #: Contact force on the pads that ends the closing (N).
     grip_force_threshold: float = 5.0
-    #: Upward pull after the grasp (m and m/s); ``pulls: false`` never pulls.
+    #: Upward pull after the grasp (m and m/s); ``pulls: false`` never pulls. A gentle
+    #: lift, as people take a load: faster pulls make the stiff arms fight (with 0.15 m/s
+    #: the giver's wrist read -29 N before its fingers were open, with 0.05 m/s -5 N).
     pulls: bool = True
     pull_distance: float = 0.08
-    pull_speed: float = 0.15
+    pull_speed: float = 0.05
     #: ``replay``: recording (npz with t, taker_p, taker_Q, ...); empty = the shipped sample.
     replay_file: str = ""
     #: ``replay``: playback speed factor, and the recording's first frame played (the

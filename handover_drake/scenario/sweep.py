@@ -51,13 +51,15 @@ SUMMARY_NAME = "summary.json"
 
 #: Outcomes an episode can have (the ``outcome`` column).
 #: ``handed_over``: the receiver holds the object, the giver let go after the transfer;
-#: ``kept``: the giver still holds the object (the receiver never took the load; the
-#: giver timed out, stopped and retracted); ``dropped``: the object fell from the giver
-#: (it let go before the transfer, or the object slipped out of its grip);
+#: ``kept``: the giver still holds the object after its time-out (the receiver grasped
+#: but never took the load; the giver stopped and retracted); ``dropped``: the object
+#: fell from the giver (it let go before the transfer, or the object was knocked or
+#: slipped out of its grip);
 #: ``dropped_by_receiver``: the giver let go after the load had passed to the receiver,
 #: and the object then fell from the receiver; ``released_early``: the giver opened
 #: before the transfer but the object did not fall (must never happen either);
-#: ``incomplete``: none of these by the end of the simulated time; ``error``: the
+#: ``incomplete``: none of these by the end of the simulated time (typically the giver
+#: still holds the object and the receiver never closed on it); ``error``: the
 #: episode raised (the ``error`` column says what).
 OUTCOMES = ("handed_over", "kept", "dropped", "dropped_by_receiver", "released_early",
             "incomplete", "error")
@@ -179,7 +181,7 @@ def episode_inputs(randomize: Randomization, seed: int, index: int) -> dict:
     ``seed``, ``giver_q0_offset_deg`` and ``receiver_q0_offset_deg`` (7 numbers each,
     space separated), ``receiver_base_dx``, ``receiver_base_dy`` (m),
     ``giver_speed_scale``, ``receiver_speed_scale``, ``object`` (empty = the
-    scenario's), ``fault``, ``fault_value`` (the fault's magnitude, see
+    scenario's) and its ``object_mass_kg``, ``fault``, ``fault_value`` (the fault's magnitude, see
     :func:`fault_config`), ``fault_seed``.
     """
     rng = np.random.default_rng([int(seed), int(index)])
@@ -203,6 +205,7 @@ def episode_inputs(randomize: Randomization, seed: int, index: int) -> dict:
         "giver_speed_scale": round(float(gs), 5),
         "receiver_speed_scale": round(float(rs), 5),
         "object": obj,
+        "object_mass_kg": object_mass(obj) if obj else "",
         "fault": fault,
         "fault_value": round(_fault_value(fault, u), 5),
         "fault_seed": fault_seed,
@@ -289,7 +292,8 @@ def apply_inputs(scenario, inputs: dict):
 # ---------------------------------------------------------------------------
 
 
-def classify_outcome(success, dropped, released, in_giver, released_early) -> str:
+def classify_outcome(success, dropped, released, in_giver, released_early,
+                     timed_out=True) -> str:
     """One of :data:`OUTCOMES` from an episode's facts."""
     if dropped:
         return "dropped_by_receiver" if released and not released_early else "dropped"
@@ -297,7 +301,7 @@ def classify_outcome(success, dropped, released, in_giver, released_early) -> st
         return "released_early"
     if success:
         return "handed_over"
-    if in_giver and not released:
+    if in_giver and not released and timed_out:
         return "kept"
     return "incomplete"
 
@@ -320,13 +324,14 @@ def simulate_episode(scenario, inputs: dict, model=None) -> dict:
     released = bool(o["released"])
     early = released and not (o["released_after_joint_grasp"]
                               and o["released_after_zero_crossing"])
+    timed_out = math.isfinite(ev.get("timeout", math.nan))
     row = {
         "outcome": classify_outcome(o["success"], o["dropped"], released,
-                                    o["object_in_giver_grip"], early),
+                                    o["object_in_giver_grip"], early, timed_out),
         "success": bool(o["success"]),
         "dropped": bool(o["dropped"]),
         "released": released,
-        "timed_out": math.isfinite(ev.get("timeout", math.nan)),
+        "timed_out": timed_out,
         "joint_grasp_time": ev["joint_grasp"],
         "release_time": ev["release"],
         "peak_giver_load": float(np.max(np.abs(logs["giver_load"]))) if len(logs["t"]) else None,
