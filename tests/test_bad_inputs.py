@@ -48,6 +48,10 @@ def files(tmp_path_factory):
     (d / "empty.yaml").write_text("")
     (d / "unknown_object.yaml").write_text("object: anvil_50kg\n")
     (d / "joint_limit.yaml").write_text("giver: {q0_deg: [0, 150, 0, 0, 0, 0, 0]}\n")
+    (d / "negative_mass.yaml").write_text("object_mass: -0.3\n")
+    (d / "out_of_reach.yaml").write_text(
+        "target_case: fixed\nreceiver: {behaviour: fixed_site}\n"
+        "exchange_site: {xyz: [0.7, 0.0, 2.5], rpy_deg: [90, 0, 90]}\n")
     (d / "a_file").write_text("x")
     return d
 
@@ -116,6 +120,13 @@ CASES = [
     ("simulate: initial configuration outside the joint limits",
      "simulate --scenario {d}/joint_limit.yaml --out {d}/s",
      "giver.q0_deg[1] = 150.0 is outside the LWR4+ joint limit ±120°", "s"),
+    ("simulate: negative object mass",
+     "simulate --scenario {d}/negative_mass.yaml --out {d}/s",
+     "object_mass must be a mass in kg, 0 < m <= 7.0 (the LWR4+ payload), or 0 for the "
+     "object model's own; got -0.3", "s"),
+    ("simulate: exchange site out of the arms' reach",
+     "simulate --scenario {d}/out_of_reach.yaml --out {d}/s",
+     "beyond the LWR4+ reach of 1.03 m", "s"),
     ("diagram: output not an SVG", "diagram --out {d}/d.png", "--out must name an .svg file",
      "d.png"),
     ("sweep: zero episodes", "sweep --episodes 0 --out {d}/w --episode kinematic "

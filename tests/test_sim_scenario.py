@@ -82,6 +82,13 @@ def test_yaml_round_trip(tmp_path):
         ("receiver: {behaviour: scripted}", "scripted_poses"),
         ("receiver: {replay_rotation_scale: 2.0}", "replay_rotation_scale"),
         ("max_hand_speed: 0", "max_hand_speed"),
+        ("object_mass: -0.3", r"object_mass must be a mass in kg.*got -0.3"),
+        ("object_mass: 50", r"7.0 \(the LWR4\+ payload\)"),
+        ("target_case: fixed\nreceiver: {behaviour: fixed_site}\n"
+         "exchange_site: {xyz: [0.75, 2.0, 0.8]}",
+         r"is 2.\d\d m from the giver's shoulder, beyond the LWR4\+ reach of 1.03 m"),
+        ("target_case: mixed\nreceiver: {behaviour: fixed_site, base_xyz: [3.0, 0, 0.6]}",
+         r"from the receiver's shoulder, beyond the LWR4\+ reach"),
         ("- 1", "dict"),
         ("", "empty"),
     ],
@@ -154,3 +161,17 @@ def test_replayed_receiver_lands_at_the_exchange_site():
     assert np.linalg.norm(p[0, :2]) > np.linalg.norm(p[-1, :2])
     with pytest.raises(ScenarioError, match="replay_start_frame"):
         replay_poses(None, X, [1.5, 0.0, 0.0], start_frame=10_000)
+
+
+def test_object_mass_override_changes_the_wrist_load():
+    """The giver's wrist reads the object's weight: 0.3 kg from the model, 0.6 kg overridden."""
+    from handover_drake.scenario.simulate import simulate
+
+    loads = {}
+    for mass in (0.0, 0.6):
+        s = load_scenario("moving")
+        s.object_mass = mass
+        logs = simulate(s, duration=0.4).logs
+        loads[mass] = float(np.median(logs["giver_load"][logs["t"] > 0.2]))
+    assert loads[0.0] == pytest.approx(0.3 * 9.81, rel=0.05)
+    assert loads[0.6] == pytest.approx(0.6 * 9.81, rel=0.05)

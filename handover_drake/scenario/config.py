@@ -17,6 +17,8 @@ import math
 from importlib.resources import files
 from pathlib import Path
 
+import numpy as np
+
 from handover_drake.errors import ScenarioError
 from handover_drake.scenario.faults import FaultConfig, check_fault_config
 
@@ -121,6 +123,9 @@ class Scenario:
     #: hand, receiver -> exchange site), ``fixed`` (both -> exchange site).
     target_case: str = "moving"
     object: str = "cylinder_300g"
+    #: The object's mass (kg), overriding its model's (0.3, 0.1 or 1.0 kg); 0 keeps the
+    #: model's. The inertia scales with it.
+    object_mass: float = 0.0
     giver: GiverConfig = dataclasses.field(default_factory=GiverConfig)
     receiver: ReceiverConfig = dataclasses.field(default_factory=ReceiverConfig)
     #: The final exchange site of cases 2 and 3: the giver's hand pose there, in the
@@ -154,6 +159,33 @@ class Scenario:
 def _check_vector(value, n, name):
     if len(value) != n or not all(math.isfinite(v) for v in value):
         raise ScenarioError(f"{name} must be a list of {n} finite numbers; got {value}")
+
+
+#: LWR4+ geometry (models/lwr4.urdf): the shoulder (joint a2) above the base, and the
+#: farthest a grasp frame can be from it (upper arm 0.40 + forearm 0.39 + wrist 0.078 +
+#: gripper 0.16 m, all stretched).
+SHOULDER_HEIGHT = 0.31
+ARM_REACH = 0.40 + 0.39 + 0.078 + 0.16
+#: The KUKA LWR4+'s rated payload (kg).
+MAX_PAYLOAD = 7.0
+
+
+def _check_reach(s: Scenario) -> None:
+    """Both arms can reach the exchange site of cases 2 and 3 (giver's hand there, the
+    receiver's ``grasp_separation`` above it)."""
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    site = np.asarray(s.exchange_site.xyz, float)
+    for who, arm, lift in (("giver", s.giver, 0.0), ("receiver", s.receiver, s.grasp_separation)):
+        X_WB = RigidTransform(RollPitchYaw(np.radians(arm.base_rpy_deg)), arm.base_xyz)
+        shoulder = X_WB.multiply(np.array([0.0, 0.0, SHOULDER_HEIGHT]))
+        dist = float(np.linalg.norm(site + np.array([0.0, 0.0, lift]) - shoulder))
+        if dist > ARM_REACH:
+            raise ScenarioError(
+                f"exchange_site.xyz {list(site)} is {dist:.2f} m from the {who}'s shoulder, "
+                f"beyond the LWR4+ reach of {ARM_REACH:.2f} m; move the site or "
+                f"{who}.base_xyz closer"
+            )
 
 
 def validate(s: Scenario) -> Scenario:
@@ -264,6 +296,13 @@ def validate(s: Scenario) -> Scenario:
         for i, p in enumerate(s.receiver.scripted_poses):
             _check_vector(p.xyz, 3, f"receiver.scripted_poses[{i}].xyz")
             _check_vector(p.rpy_deg, 3, f"receiver.scripted_poses[{i}].rpy_deg")
+    if not (math.isfinite(s.object_mass) and 0.0 <= s.object_mass <= MAX_PAYLOAD):
+        raise ScenarioError(
+            f"object_mass must be a mass in kg, 0 < m <= {MAX_PAYLOAD} (the LWR4+ payload), or 0 "
+            f"for the object model's own; got {s.object_mass}"
+        )
+    if s.target_case in ("mixed", "fixed"):
+        _check_reach(s)
     check_fault_config(s.faults)
     if not 0.0 <= s.receiver.replay_rotation_scale <= 1.0:
         raise ScenarioError(

@@ -125,7 +125,7 @@ def simulate(scenario="moving", model=None, meshcat=None, duration=None) -> Hand
     root = simulator.get_mutable_context()
     set_initial_state(
         station, plant.GetMyMutableContextFromRoot(root), hd.giver_q0, hd.receiver_q0,
-        s.giver.grip_below_centre,
+        s.giver.grip_below_centre, s.object_mass,
     )
     release = hd.systems["release"]
     grasp_logic = hd.systems["grasp_logic"]

@@ -248,14 +248,18 @@ def mount_coordinates(X_WGrasp: RigidTransform) -> np.ndarray:
 
 
 def set_initial_state(
-    station: Station, plant_context, giver_q0, receiver_q0, grip_below_centre: float
+    station: Station, plant_context, giver_q0, receiver_q0, grip_below_centre: float,
+    object_mass: float = 0.0,
 ):
     """Arms at their initial joint angles (rad), the object in the giver's closed grip
     (``grip_below_centre`` m below its centre), the receiver's fingers open, all at rest.
 
     ``receiver_q0`` is the receiver arm's joints, or the floating mount's coordinates.
+    ``object_mass`` > 0 (kg) replaces the object model's mass (its inertia scales with it).
     """
     plant = station.plant
+    if object_mass > 0.0:
+        station.object_body.SetMass(plant_context, float(object_mass))
     plant.SetPositions(plant_context, station.giver_arm, np.asarray(giver_q0, float))
     plant.SetPositions(plant_context, station.receiver_arm, np.asarray(receiver_q0, float))
     w = station.object_half_width
