@@ -433,9 +433,9 @@ def _run_diagram(args):
     svg = diagram_svg(scenario, args.model, max_depth=args.depth)
     write_text(out, svg)
     names = sorted(s.get_name() for s in build_handover(scenario, args.model).diagram.GetSystems())
-    write_json(out.parent / "summary.json",
-               {"scenario": scenario.name, "svg": str(out), "systems": names})
-    print(f"diagram of {scenario.name}: {len(names)} systems; wrote {out}")
+    listing = out.with_suffix(".json")  # beside the SVG, never a shared summary.json
+    write_json(listing, {"scenario": scenario.name, "svg": str(out), "systems": names})
+    print(f"diagram of {scenario.name}: {len(names)} systems; wrote {out} and {listing}")
     return 0
 
 

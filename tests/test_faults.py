@@ -412,8 +412,8 @@ FAULT_CASES = [
     ("perception_noise", 0.01, {"handed_over"}),
     ("perception_dropout", 1.0, {"handed_over"}),
     # The early pull makes the receiver grip the object off-centre, about 12 cm from its
-    # grasp frame: simulate()'s 9 cm "held" distance then calls the object dropped although
-    # the receiver's wrist carries its full weight (hence dropped_by_receiver is accepted).
+    # grasp frame; it still counts as held while the receiver's wrist carries the weight,
+    # but a grip that far off-centre can lose the object once the giver lets go.
     ("receiver_pulls_before_closed", 0.0,
      {"handed_over", "kept", "incomplete", "dropped_by_receiver"}),
     ("receiver_lets_go", 0.05, {"kept", "handed_over"}),

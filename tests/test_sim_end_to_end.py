@@ -130,8 +130,8 @@ def test_cli_diagram(tmp_path, capsys):
     out = tmp_path / "d" / "diagram.svg"
     assert main(["diagram", "--scenario", "fixed", "--out", str(out)]) == 0
     assert out.read_text().rstrip().endswith("</svg>")
-    summary = json.loads((out.parent / "summary.json").read_text())
-    assert "giver_exchange_site" in summary["systems"]
+    listing = json.loads((out.parent / "diagram.json").read_text())
+    assert "giver_exchange_site" in listing["systems"] and not (out.parent / "summary.json").exists()
     assert main(["diagram", "--out", str(tmp_path / "d.png")]) == 1
     assert "svg" in capsys.readouterr().err
 

@@ -21,8 +21,11 @@ from handover_drake.fileio import atomic_path
 from handover_drake.scenario.config import Scenario, load_scenario, validate
 
 #: The object counts as held by a hand while its centre is within this distance of the
-#: hand's grasp frame (it is gripped 5 cm from its centre), m.
+#: hand's grasp frame (it is gripped 5 cm from its centre), m, or while that hand's wrist
+#: carries at least HELD_LOAD_FRACTION of its weight (a grip that slid along the object,
+#: e.g. after a receiver let go and grasped again, still holds it).
 HELD_DISTANCE = 0.09
+HELD_LOAD_FRACTION = 0.5
 #: Simulated time after the retreat begins (or after a time-out) before stopping early, s.
 AFTER_RETREAT = 1.0
 #: Chunk of simulated time between checks for an early stop, s.
@@ -172,7 +175,10 @@ def simulate(scenario="moving", model=None, meshcat=None, duration=None) -> Hand
     }
     exchange = _sample_at(logs, "giver_pose", events["joint_grasp"])
     receiver_exchange = _sample_at(logs, "receiver_pose", events["joint_grasp"])
-    outcome = _outcome(logs, events, station, grasp_logic.phase(grasp_ctx))
+    weight = station.object_body.get_mass(plant.GetMyContextFromRoot(root)) * float(
+        np.linalg.norm(plant.gravity_field().gravity_vector())
+    )
+    outcome = _outcome(logs, events, grasp_logic.phase(grasp_ctx), weight)
     timing = {
         "simulated_s": round(sim_time, 4),
         "wall_s": round(wall, 3),
@@ -217,21 +223,24 @@ def _sample_at(logs, key, t_event):
     return logs[key][i].copy()
 
 
-def _outcome(logs, events, station, receiver_phase) -> dict:
+def _outcome(logs, events, receiver_phase, weight: float) -> dict:
     from handover_drake.systems.receiver import ReceiverPhase
 
     obj = logs["object_pose"][:, :3]
     d_giver = np.linalg.norm(obj - logs["giver_pose"][:, :3], axis=1)
     d_receiver = np.linalg.norm(obj - logs["receiver_pose"][:, :3], axis=1)
-    held = np.minimum(d_giver, d_receiver) <= HELD_DISTANCE
+    carries = HELD_LOAD_FRACTION * weight
+    held_by_giver = (d_giver <= HELD_DISTANCE) | (logs["giver_load"] >= carries)
+    held_by_receiver = (d_receiver <= HELD_DISTANCE) | (logs["receiver_load"] >= carries)
+    held = held_by_giver | held_by_receiver
     dropped = bool(len(held) and not np.all(held))
     t_drop = float(logs["t"][np.argmin(held)]) if dropped else None
     released = math.isfinite(events["release"])
     receiver_closed = receiver_phase in (
         ReceiverPhase.GRASPED, ReceiverPhase.PULLING, ReceiverPhase.HOLDING
     )
-    in_receiver = bool(len(d_receiver) and d_receiver[-1] <= HELD_DISTANCE and receiver_closed)
-    in_giver = bool(len(d_giver) and d_giver[-1] <= HELD_DISTANCE and not released)
+    in_receiver = bool(len(held) and held_by_receiver[-1] and receiver_closed)
+    in_giver = bool(len(held) and held_by_giver[-1] and not released)
     after_grasp = released and math.isfinite(events["joint_grasp"]) and (
         events["release"] > events["joint_grasp"]
     )
