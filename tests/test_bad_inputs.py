@@ -126,7 +126,8 @@ CASES = [
      "object model's own; got -0.3", "s"),
     ("simulate: exchange site out of the arms' reach",
      "simulate --scenario {d}/out_of_reach.yaml --out {d}/s",
-     "beyond the LWR4+ reach of 1.03 m", "s"),
+     "exchange_site.xyz [0.7, 0.0, 2.5] is 1.74 m from the giver's shoulder, beyond the LWR4+ "
+     "reach of 1.03 m; move the site or giver.base_xyz closer", "s"),
     ("diagram: output not an SVG", "diagram --out {d}/d.png", "--out must name an .svg file",
      "d.png"),
     ("sweep: zero episodes", "sweep --episodes 0 --out {d}/w --episode kinematic "

@@ -131,7 +131,8 @@ def test_cli_diagram(tmp_path, capsys):
     assert main(["diagram", "--scenario", "fixed", "--out", str(out)]) == 0
     assert out.read_text().rstrip().endswith("</svg>")
     listing = json.loads((out.parent / "diagram.json").read_text())
-    assert "giver_exchange_site" in listing["systems"] and not (out.parent / "summary.json").exists()
+    assert "giver_exchange_site" in listing["systems"]
+    assert not (out.parent / "summary.json").exists()
     assert main(["diagram", "--out", str(tmp_path / "d.png")]) == 1
     assert "svg" in capsys.readouterr().err
 

@@ -182,9 +182,9 @@ def _check_reach(s: Scenario) -> None:
         dist = float(np.linalg.norm(site + np.array([0.0, 0.0, lift]) - shoulder))
         if dist > ARM_REACH:
             raise ScenarioError(
-                f"exchange_site.xyz {list(site)} is {dist:.2f} m from the {who}'s shoulder, "
-                f"beyond the LWR4+ reach of {ARM_REACH:.2f} m; move the site or "
-                f"{who}.base_xyz closer"
+                f"exchange_site.xyz {[round(float(x), 3) for x in site]} is {dist:.2f} m from "
+                f"the {who}'s shoulder, beyond the LWR4+ reach of {ARM_REACH:.2f} m; move the "
+                f"site or {who}.base_xyz closer"
             )
 
 
