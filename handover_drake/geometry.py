@@ -440,6 +440,23 @@ def check_time_stamps(t, name: str = "time stamps") -> np.ndarray:
     return t
 
 
+def as_pose_sequence(t, p, Q, what: str = "a pose sequence", error=HandoverError):
+    """Checked ``(t (N,), p (N, 3), Q (N, 4))`` of a sampled pose sequence.
+
+    Time stamps strictly increasing, positions finite, quaternions unit length within
+    10⁻³ (renormalised), all of one length N; otherwise ``error`` naming ``what``.
+    """
+    t = check_time_stamps(t, f"{what}: time stamps")
+    p = as_vectors(p, f"{what}: positions")
+    Q = as_unit_quaternions(Q, f"{what}: quaternions", tol=1e-3, normalize=True)
+    if p.shape != (t.size, 3) or Q.shape != (t.size, 4):
+        raise error(
+            f"{what} needs t (N,), p (N, 3), Q (N, 4) of one length N; got "
+            f"{t.shape}, {p.shape}, {Q.shape}"
+        )
+    return t, p, Q
+
+
 def twists_from_poses(t, p, Q) -> np.ndarray:
     """Twists ``V = [v; ω]`` of a sampled pose sequence by forward differences (section 4.1).
 
@@ -448,14 +465,7 @@ def twists_from_poses(t, p, Q) -> np.ndarray:
     poses). ``t`` is ``(N,)``, ``p`` ``(N, 3)``, ``Q`` ``(N, 4)``; returns
     ``(N - 1, 6)``, one twist per sample but the last.
     """
-    t = check_time_stamps(t)
-    p = as_vectors(p, "positions")
-    Q = as_unit_quaternions(Q, "quaternions", tol=1e-3, normalize=True)
-    if p.shape != (t.size, 3) or Q.shape != (t.size, 4):
-        raise HandoverError(
-            f"twists_from_poses needs t (N,), p (N, 3), Q (N, 4) with one N; got "
-            f"{t.shape}, {p.shape}, {Q.shape}"
-        )
+    t, p, Q = as_pose_sequence(t, p, Q, "twists_from_poses")
     dt = np.diff(t)[:, None]
     v = np.diff(p, axis=0) / dt
     dq = quaternion_product(Q[1:], quaternion_inverse(Q[:-1]))  # R(t2) R(t1)^T

@@ -283,7 +283,7 @@ def test_non_finite_values_are_rejected():
 def test_wrong_shapes_are_rejected():
     with pytest.raises(HandoverError, match=r"shape \(\.\.\., 4\)"):
         g.as_unit_quaternions([1, 0, 0])
-    with pytest.raises(HandoverError, match="one N"):
+    with pytest.raises(HandoverError, match=r"twists_from_poses needs t \(N,\), p \(N, 3\), Q"):
         g.twists_from_poses([0, 1, 2], np.zeros((2, 3)), np.tile([1.0, 0, 0, 0], (3, 1)))
     with pytest.raises(HandoverError, match="proper rotation"):
         g.as_rotation_matrices(np.diag([-1.0, 1.0, 1.0]))

@@ -18,7 +18,7 @@ import numpy as np
 
 from handover_drake.ds.gmr import GMRDynamicalSystem
 from handover_drake.errors import HandoverError, ModelError
-from handover_drake.fileio import atomic_path
+from handover_drake.fileio import atomic_path, json_default
 
 FORMAT_NAME = "handover_drake.gmr_ds"
 FORMAT_VERSION = 1
@@ -36,16 +36,6 @@ ARRAY_SHAPES = {
 
 #: Allowed difference between the recorded and the recomputed margin.
 _MARGIN_ATOL = 1e-9
-
-
-def _to_json(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"cannot write {type(o).__name__} into a model header")
 
 
 def model_header(model: GMRDynamicalSystem) -> dict:
@@ -73,7 +63,7 @@ def model_header(model: GMRDynamicalSystem) -> dict:
 def save_model(model: GMRDynamicalSystem, path) -> Path:
     """Write ``model`` to ``path`` (``.npz``) atomically; returns the path."""
     path = Path(path)
-    header = json.dumps(model_header(model), default=_to_json, allow_nan=True)
+    header = json.dumps(model_header(model), default=json_default, allow_nan=True)
     arrays = {name: getattr(model, name) for name in ARRAY_SHAPES}
     with atomic_path(path, suffix=".npz") as tmp, open(tmp, "wb") as f:
         np.savez_compressed(f, header=np.array(header), **arrays)

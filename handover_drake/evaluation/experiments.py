@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from handover_drake.ds.pose_ds import Rollout
 from handover_drake.errors import DataError, HandoverError
 from handover_drake.evaluation.metrics import (
     REST_SPEED,
@@ -84,23 +85,14 @@ def _target_function(demo, moving_target: bool) -> Callable:
     return lambda tau: (p0, q0)
 
 
-@dataclass
-class DemoRollout:
-    """One rollout sampled at its demonstration's time stamps (relative to the start)."""
-
-    t: np.ndarray
-    p: np.ndarray
-    Q: np.ndarray
-    V: np.ndarray
-    target_p: np.ndarray
-    target_Q: np.ndarray
-
-
 def rollout_demonstrations(
     pose_ds, demos: Sequence, *, duration_factor: float = 1.0, max_step: float = MAX_STEP,
     moving_target: bool = True, stop_at_human_end: bool = False,
-) -> list[DemoRollout]:
+) -> list[Rollout]:
     """Roll ``pose_ds`` out from each demonstration's initial pose toward its target.
+
+    Returns one :class:`~handover_drake.ds.Rollout` per demonstration, sampled at the
+    demonstration's time stamps (relative to its start).
 
     A fixed target is used as it is; a per-sample target (a moving receiver hand) is
     interpolated in time (:func:`interpolated_target`), or, with ``moving_target=False``,
@@ -120,7 +112,7 @@ def rollout_demonstrations(
     groups: dict[float, list[int]] = {}
     for i, h in enumerate(periods):
         groups.setdefault(round(h, 9), []).append(i)
-    out: list[DemoRollout | None] = [None] * len(demos)
+    out: list[Rollout | None] = [None] * len(demos)
     for h, idx in groups.items():
         m = max(1, int(np.ceil(h / max_step - 1e-9)))
         dt = h / m
@@ -148,14 +140,14 @@ def rollout_demonstrations(
                 if hit.size:
                     stop = max(int(hit[0]), 1) * m + 1
             sl = slice(0, stop, m)
-            out[i] = DemoRollout(
+            out[i] = Rollout(
                 t=r.t[sl], p=r.p[sl, j], Q=r.Q[sl, j], V=r.V[sl, j],
-                target_p=r.target_p[sl, j], target_Q=r.target_Q[sl, j],
+                target_p=r.target_p[sl, j], target_Q=r.target_Q[sl, j], xi=r.xi[sl, j],
             )
     return out  # type: ignore[return-value]
 
 
-def rollout_trajectory(r: DemoRollout, position_only: bool) -> Trajectory:
+def rollout_trajectory(r: Rollout, position_only: bool) -> Trajectory:
     """The :class:`Trajectory` of a rollout (target-frame poses, world-frame twists)."""
     if position_only:
         return trajectory_in_target_frame(r.t, r.p, None, r.V[:, :3], r.target_p, None)

@@ -211,6 +211,17 @@ def replay_poses(
     return t - t[0], p_w, geo.rotation_matrix_to_quaternion(R_w)
 
 
+def _add_arm_ik(builder, s, plant, arm, control_plant, control_grasp, q0, twist_port, who):
+    """Differential IK of one arm: ``twist_port`` in, the arm's desired state to the plant."""
+    ik = AddDifferentialIK(
+        builder, control_plant, control_grasp, s.control_period, q0, name=f"{who}_diff_ik",
+        max_hand_speed=s.max_hand_speed, max_hand_rotation_speed=s.max_hand_rotation_speed,
+    )
+    builder.Connect(twist_port, ik.GetInputPort("twist_command"))
+    builder.Connect(ik.GetOutputPort("state_desired"), plant.get_desired_state_input_port(arm))
+    return ik
+
+
 def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
     """Build the diagram of ``scenario`` with the pose DS ``model`` (path, model or None)."""
     s = scenario
@@ -254,17 +265,8 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
         builder, dt, s.velocity_filter_time_constant, "giver_velocity_filter"
     )
     builder.Connect(giver_ds.GetOutputPort("twist"), giver_filter.GetInputPort("twist_desired"))
-    giver_ik = AddDifferentialIK(
-        builder, control_plant, control_grasp, dt, giver_q0, name="giver_diff_ik",
-        max_hand_speed=s.max_hand_speed, max_hand_rotation_speed=s.max_hand_rotation_speed,
-    )
-    builder.Connect(
-        giver_filter.GetOutputPort("twist_command"), giver_ik.GetInputPort("twist_command")
-    )
-    builder.Connect(
-        giver_ik.GetOutputPort("state_desired"),
-        plant.get_desired_state_input_port(station.giver_arm),
-    )
+    giver_ik = _add_arm_ik(builder, s, plant, station.giver_arm, control_plant, control_grasp,
+                           giver_q0, giver_filter.GetOutputPort("twist_command"), "giver")
     giver_load = AddWristLoadEstimator(
         builder, plant, station.giver_weld, station.gripper_mass, s.release.load_time_constant,
         ts, plant.GetBodyByName("palm", station.giver_gripper), name="giver_wrist_load",
@@ -358,17 +360,8 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
             grasp_logic.GetInputPort("twist_approach"),
         )
         rplant, rgrasp = st.add_control_arm(station.X_W_receiver_base)
-        receiver_ik = AddDifferentialIK(
-            builder, rplant, rgrasp, dt, receiver_q0, name="receiver_diff_ik",
-            max_hand_speed=s.max_hand_speed, max_hand_rotation_speed=s.max_hand_rotation_speed,
-        )
-        builder.Connect(
-            grasp_logic.GetOutputPort("twist"), receiver_ik.GetInputPort("twist_command")
-        )
-        builder.Connect(
-            receiver_ik.GetOutputPort("state_desired"),
-            plant.get_desired_state_input_port(station.receiver_arm),
-        )
+        receiver_ik = _add_arm_ik(builder, s, plant, station.receiver_arm, rplant, rgrasp,
+                                  receiver_q0, grasp_logic.GetOutputPort("twist"), "receiver")
         systems.update(receiver_filter=receiver_filter, receiver_ik=receiver_ik)
         receiver_twist_port = grasp_logic.GetOutputPort("twist")
         receiver_reference_port = receiver_ik.GetOutputPort("state_desired")

@@ -233,32 +233,31 @@ def fault_config(kind: str, value: float, seed: int):
     """The :class:`~handover_drake.scenario.faults.FaultConfig` of a fault kind and magnitude."""
     from handover_drake.scenario.faults import FaultConfig
 
-    f = FaultConfig(seed=int(seed))
-    if kind == "load_noise":
-        f.load_sensor.noise_sigma = value
-    elif kind == "load_bias_drift":
-        f.load_sensor.bias_drift = value
-    elif kind == "perception_delay":
-        f.perception.delay = value
-    elif kind == "perception_noise":
-        f.perception.position_sigma = value
-        f.perception.orientation_sigma = 2.0 * value
-    elif kind == "perception_dropout":
-        f.perception.dropout_start = 1.0
-        f.perception.dropout_duration = value
-    elif kind == "receiver_never_pulls":
-        f.receiver.never_pulls = True
-    elif kind == "receiver_pulls_before_closed":
-        f.receiver.pulls_before_closed = True
-    elif kind == "receiver_lets_go":
-        f.receiver.lets_go_after = value
-    elif kind == "receiver_jerks_away":
-        f.receiver.pull_speed_scale = value
-    elif kind == "receiver_late":
-        f.receiver.start_delay = value
-    elif kind != "none":
+    if kind not in _FAULT_SETTINGS:
         raise ScenarioError(f"unknown fault kind {kind!r}; use one of {list(FAULT_KINDS)}")
+    f = FaultConfig(seed=int(seed))
+    for path, setting in _FAULT_SETTINGS[kind](value).items():
+        part, name = path.split(".")
+        setattr(getattr(f, part), name, setting)
     return f
+
+
+#: What each fault kind sets in a FaultConfig, as a function of its magnitude.
+_FAULT_SETTINGS = {
+    "none": lambda v: {},
+    "load_noise": lambda v: {"load_sensor.noise_sigma": v},
+    "load_bias_drift": lambda v: {"load_sensor.bias_drift": v},
+    "perception_delay": lambda v: {"perception.delay": v},
+    "perception_noise": lambda v: {"perception.position_sigma": v,
+                                   "perception.orientation_sigma": 2.0 * v},
+    "perception_dropout": lambda v: {"perception.dropout_start": 1.0,
+                                     "perception.dropout_duration": v},
+    "receiver_never_pulls": lambda v: {"receiver.never_pulls": True},
+    "receiver_pulls_before_closed": lambda v: {"receiver.pulls_before_closed": True},
+    "receiver_lets_go": lambda v: {"receiver.lets_go_after": v},
+    "receiver_jerks_away": lambda v: {"receiver.pull_speed_scale": v},
+    "receiver_late": lambda v: {"receiver.start_delay": v},
+}
 
 
 def apply_inputs(scenario, inputs: dict):

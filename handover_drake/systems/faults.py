@@ -26,6 +26,7 @@ The settings come from :mod:`handover_drake.scenario.faults`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -357,6 +358,16 @@ def _insert(builder, system, signal, consumer):
     return system
 
 
+def _add_configured(builder, cls, config, period, seed, name, port, consumer):
+    """Add ``cls`` built from the fields of its ``config`` dataclass on ``port → consumer``;
+    the config's ``period`` (if non-zero) overrides ``period``."""
+    fields = {k: v for k, v in dataclasses.asdict(config).items() if k != "period"}
+    system = builder.AddNamedSystem(
+        name, cls(period=config.period or period, seed=seed, **fields)
+    )
+    return _insert(builder, system, port, consumer)
+
+
 def AddLoadSensorFaults(
     builder, load_port, consumer=None, *, config, period: float, seed: int = 0,
     name: str = "load_sensor_faults",
@@ -368,41 +379,16 @@ def AddLoadSensorFaults(
     connected to ``load_port`` the connection is replaced by one through the
     fault system. Returns the system.
     """
-    system = builder.AddNamedSystem(
-        name,
-        LoadSensorFaults(
-            period=config.period or period,
-            noise_sigma=config.noise_sigma,
-            bias=config.bias,
-            bias_drift=config.bias_drift,
-            bias_random_walk=config.bias_random_walk,
-            seed=seed,
-        ),
-    )
-    return _insert(builder, system, load_port, consumer)
+    return _add_configured(builder, LoadSensorFaults, config, period, seed, name, load_port,
+                           consumer)
 
 
 def AddPerceptionFaults(
     builder, pose_port, consumer=None, *, config, period: float, seed: int = 0,
     name: str = "perception_faults",
 ) -> PerceptionFaults:
-    """Add a :class:`PerceptionFaults` on the wire ``pose_port → consumer``.
-
-    ``config`` is a :class:`~handover_drake.scenario.faults.PerceptionFaultConfig`;
-    its ``period`` (if non-zero) overrides ``period``. If ``consumer`` is already
-    connected to ``pose_port`` the connection is replaced by one through the
-    fault system. Returns the system.
-    """
-    system = builder.AddNamedSystem(
-        name,
-        PerceptionFaults(
-            period=config.period or period,
-            delay=config.delay,
-            position_sigma=config.position_sigma,
-            orientation_sigma=config.orientation_sigma,
-            dropout_start=config.dropout_start,
-            dropout_duration=config.dropout_duration,
-            seed=seed,
-        ),
-    )
-    return _insert(builder, system, pose_port, consumer)
+    """Add a :class:`PerceptionFaults` on the wire ``pose_port → consumer`` (as
+    :func:`AddLoadSensorFaults`, with a
+    :class:`~handover_drake.scenario.faults.PerceptionFaultConfig`)."""
+    return _add_configured(builder, PerceptionFaults, config, period, seed, name, pose_port,
+                           consumer)

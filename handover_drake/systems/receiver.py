@@ -28,9 +28,8 @@ from pydrake.trajectories import PiecewisePose
 
 from handover_drake.errors import DataError, HandoverError
 from handover_drake.geometry import (
-    as_unit_quaternions,
+    as_pose_sequence,
     as_vectors,
-    check_time_stamps,
     make_sign_continuous,
     moving_average,
     quaternion_error,
@@ -125,14 +124,7 @@ class ReplayedHandTarget(_HandTargetSource):
         smoothing_window: int = 1,
     ):
         super().__init__()
-        t = check_time_stamps(t, "recorded time stamps")
-        p = as_vectors(p, "recorded positions")
-        Q = as_unit_quaternions(Q, "recorded quaternions", tol=1e-3, normalize=True)
-        if p.shape != (t.size, 3) or Q.shape != (t.size, 4):
-            raise DataError(
-                f"a recorded hand needs t (N,), p (N, 3), Q (N, 4) of one length N; got "
-                f"{t.shape}, {p.shape}, {Q.shape}"
-            )
+        t, p, Q = as_pose_sequence(t, p, Q, "a recorded hand", error=DataError)
         if not (math.isfinite(time_scale) and time_scale > 0.0):
             raise HandoverError(f"time_scale must be a positive factor; got {time_scale}")
         Q = make_sign_continuous(Q)
