@@ -69,7 +69,10 @@ def plot_paths(result, path, n_frames: int = 8, frame_length: float = 0.04) -> P
         ("receiver_pose", RECEIVER_COLOUR, "receiver"),
     ):
         pose = result.logs[key][:k]
-        ax.plot(pose[:, 0], pose[:, 1], pose[:, 2], color=colour, label=label, lw=2)
+        ax.plot(pose[:, 0], pose[:, 1], pose[:, 2], color=colour, label=label, lw=2.5,
+                zorder=3)
+        ax.scatter([pose[0, 0]], [pose[0, 1]], [pose[0, 2]], s=40, color=colour, marker="o",
+                   depthshade=False)  # where the hand starts
         idx = np.linspace(0, len(pose) - 1, n_frames).astype(int)
         R = geo.quaternion_to_rotation_matrix(pose[idx, 3:])
         for axis, c in enumerate(("r", "g", "b")):

@@ -24,7 +24,7 @@ import dataclasses
 
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
-from pydrake.geometry import HalfSpace
+from pydrake.geometry import Box
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
@@ -54,6 +54,9 @@ FINGER_OPEN = 0.09
 #: stiffness of 1000 N/m each pad presses with about 35 N (below the 40 N effort limit).
 FINGER_SQUEEZE = 0.035
 ARM_JOINTS = 7
+#: The floor slab (m): wide enough for both arms and anything they drop.
+FLOOR_SIZE = 6.0
+FLOOR_THICKNESS = 0.5
 
 #: The hand frame H of the paper (section 3, Fig. 1) in each gripper's grasp frame G.
 #: H's z is out of the palm (G's approach axis z), its y points up and x completes the
@@ -186,8 +189,11 @@ def add_station(builder: DiagramBuilder, scenario) -> Station:
     add_package(parser)
     (obj,) = parser.AddModels(url=package_url(file))
 
+    # The floor catches a dropped object: a thick slab with its top at z = 0 (a HalfSpace
+    # would make Drake warn on every build that it does not support deformable contact).
     plant.RegisterCollisionGeometry(
-        plant.world_body(), RigidTransform(), HalfSpace(), "floor", CoulombFriction(0.8, 0.6)
+        plant.world_body(), RigidTransform([0.0, 0.0, -FLOOR_THICKNESS / 2]),
+        Box(FLOOR_SIZE, FLOOR_SIZE, FLOOR_THICKNESS), "floor", CoulombFriction(0.8, 0.6),
     )
     plant.set_gravity_enabled(giver_arm, False)
     plant.set_gravity_enabled(receiver_arm, False)
