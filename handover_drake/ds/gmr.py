@@ -17,6 +17,8 @@ SEDS MATLAB toolbox (:mod:`handover_drake.ds.seds_mat`). For a learned model
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from handover_drake.errors import ModelError
@@ -32,16 +34,17 @@ LOG_WEIGHT_FLOOR = -200.0
 _BLOCK = 2048
 
 
-_BLAS_CONTROLLER = []
+@functools.cache
+def _blas_controller():
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
 
 
-def _one_blas_thread():
-    """Context limiting BLAS to one thread (threadpoolctl, a dependency of scikit-learn)."""
-    if not _BLAS_CONTROLLER:
-        from threadpoolctl import ThreadpoolController
-
-        _BLAS_CONTROLLER.append(ThreadpoolController())
-    return _BLAS_CONTROLLER[0].limit(limits=1, user_api="blas")
+def one_blas_thread():
+    """Context limiting BLAS to one thread (threadpoolctl): for many small products,
+    where threads only cost time (more so on a busy machine)."""
+    return _blas_controller().limit(limits=1, user_api="blas")
 
 
 def _as_array(a, name: str, shape: tuple) -> np.ndarray:
@@ -226,7 +229,7 @@ class GMRDynamicalSystem:
         if X.shape[0] <= _BLOCK:
             return self._predict_block(X)
         V = np.empty_like(X)
-        with _one_blas_thread():  # small products: threads only cost time, more so if busy
+        with one_blas_thread():  # small products: threads only cost time, more so if busy
             for s in range(0, X.shape[0], _BLOCK):  # blocks that stay in the cache
                 V[s : s + _BLOCK] = self._predict_block(X[s : s + _BLOCK])
         return V

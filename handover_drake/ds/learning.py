@@ -28,7 +28,7 @@ from handover_drake.ds.gmr import (
     LOG_2PI,
     LOG_WEIGHT_FLOOR,
     GMRDynamicalSystem,
-    _one_blas_thread,
+    one_blas_thread,
 )
 from handover_drake.ds.stability import stability_margin
 from handover_drake.errors import DataError, SolverError
@@ -342,7 +342,7 @@ def solve_gains_sdp(
     t0 = time.perf_counter()
     N, d = X.shape
     K = h.shape[1]
-    with _one_blas_thread():  # small products: BLAS threads only cost time here
+    with one_blas_thread():  # small products: BLAS threads only cost time here
         G, C, c = sufficient_statistics(h, X, Y)
     scale = max(np.trace(G) / (K * d), 1e-300)
     H = G / N + (ridge * scale / N) * np.eye(K * d)
@@ -654,7 +654,7 @@ def solve_seds(
     for key, value in (solver_options or {}).items():
         options.SetOption(sid, key, value)
     t_solve = time.perf_counter()
-    with _one_blas_thread():  # the objective's small batched products
+    with one_blas_thread():  # the objective's small batched products
         result = solver_obj.Solve(prog, theta0, options)
     solve_time = time.perf_counter() - t_solve
     status = str(result.get_solution_result())

@@ -181,8 +181,9 @@ def episode_inputs(randomize: Randomization, seed: int, index: int) -> dict:
     ``seed``, ``giver_q0_offset_deg`` and ``receiver_q0_offset_deg`` (7 numbers each,
     space separated), ``receiver_base_dx``, ``receiver_base_dy`` (m),
     ``giver_speed_scale``, ``receiver_speed_scale``, ``object`` (empty = the
-    scenario's) and its ``object_mass_kg``, ``fault``, ``fault_value`` (the fault's magnitude, see
-    :func:`fault_config`), ``fault_seed``.
+    scenario's) and its ``object_mass_kg`` (its model's mass; empty with the scenario's
+    object), ``fault``, ``fault_value`` (the fault's magnitude, see :func:`fault_config`),
+    ``fault_seed``.
     """
     rng = np.random.default_rng([int(seed), int(index)])
     r = randomize
@@ -275,6 +276,7 @@ def apply_inputs(scenario, inputs: dict):
     ]
     if inputs["object"]:
         s.object = str(inputs["object"])
+        s.object_mass = 0.0  # the drawn model's own mass, as the object_mass_kg column says
     if inputs["fault"] != "none":
         if not hasattr(s, "faults"):
             raise ScenarioError(
