@@ -476,10 +476,14 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
 
 def diagram_svg(scenario, model=None, max_depth: int = 1) -> str:
     """SVG text of the scenario's diagram (Graphviz ``dot`` through pydot)."""
+    return diagram_to_svg(build_handover(scenario, model).diagram, max_depth)
+
+
+def diagram_to_svg(diagram, max_depth: int = 1) -> str:
+    """SVG text of a built Drake ``diagram`` (Graphviz ``dot`` through pydot)."""
     import pydot
 
-    hd = build_handover(scenario, model)
-    dot = hd.diagram.GetGraphvizString(max_depth=max_depth)
+    dot = diagram.GetGraphvizString(max_depth=max_depth)
     graphs = pydot.graph_from_dot_data(dot)
     if not graphs:
         raise ScenarioError("Drake produced an unreadable Graphviz description of the diagram")
@@ -500,7 +504,8 @@ def _first_pose(source) -> RigidTransform:
 
 
 __all__ = [
-    "GiverCoordinator", "HandoverDiagram", "build_handover", "diagram_svg", "grasp_offset",
+    "GiverCoordinator", "HandoverDiagram", "build_handover", "diagram_svg", "diagram_to_svg",
+    "grasp_offset",
     "hand_target_offset",
     "load_pose_ds", "replay_poses",
 ]
