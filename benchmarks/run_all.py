@@ -1,6 +1,6 @@
 """Run every benchmark in turn and print their tables (``make bench``).
 
-    .venv/bin/python benchmarks/run_all.py            # the full set (about 20-30 min)
+    .venv/bin/python benchmarks/run_all.py            # the full set (about 5 min on 2 cores)
     .venv/bin/python benchmarks/run_all.py --quick    # smaller repeats, a 40-episode fault sweep
 
 Each benchmark runs in its own process, one after the other, so that none of them
