@@ -4,6 +4,7 @@ summary, joblib processes and a Dask LocalCluster; one short real-simulation swe
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 import os
@@ -22,6 +23,7 @@ from handover_drake.scenario.config import Scenario
 from handover_drake.scenario.sweep import (
     CSV_NAME,
     FAULT_KINDS,
+    NO_RANDOMIZATION,
     OUTCOME_COLUMNS,
     Randomization,
     apply_inputs,
@@ -94,6 +96,16 @@ def test_apply_inputs_changes_a_copy(scenario):
     np.testing.assert_allclose(dq, [float(x) for x in inputs["receiver_q0_offset_deg"].split()])
     assert s.receiver.base_xyz[0] - scenario.receiver.base_xyz[0] == pytest.approx(
         inputs["receiver_base_dx"])
+
+
+def test_a_drawn_object_is_simulated_with_its_own_mass(scenario):
+    """The object_mass_kg column is the drawn model's mass, so a scenario's override goes."""
+    heavy = dataclasses.replace(scenario, object_mass=0.5)
+    inputs = episode_inputs(Randomization(faults=()), 5, 2)
+    assert inputs["object"] and inputs["object_mass_kg"] > 0
+    assert apply_inputs(heavy, inputs).object_mass == 0.0
+    kept = apply_inputs(heavy, episode_inputs(NO_RANDOMIZATION, 0, 0))  # no object drawn
+    assert kept.object_mass == 0.5
 
 
 def test_fault_kinds_map_to_fault_configs():
