@@ -131,7 +131,7 @@ def test_ports_helper_and_errors(model):
     assert [system.GetOutputPort(n).size() for n in outputs] == [6, 6, 7]
     builder.Build()
     with pytest.raises(HandoverError, match="PoseDS"):
-        DSVelocitySource(model)  # a bare model has no twist(p, Q, p_d, Q_d)
+        DSVelocitySource(model)  # a bare model has no twist_unchecked(p, Q, p_d, Q_d)
     bad = DSVelocitySource(PoseDS(model))
     ctx = bad.CreateDefaultContext()
     bad.GetInputPort("hand_pose").FixValue(ctx, [0, 0, 0, 2.0, 0, 0, 0])

@@ -110,6 +110,11 @@ class PoseDS:
         Q = as_unit_quaternions(Q, "hand quaternion", tol=1e-6)
         p_d = as_vectors(p_d, "target position")
         Q_d = as_unit_quaternions(Q_d, "target quaternion", tol=1e-6)
+        return self.twist_unchecked(p, Q, p_d, Q_d)
+
+    def twist_unchecked(self, p, Q, p_d, Q_d):
+        """:meth:`twist` without its input checks, for a control loop whose poses are
+        already validated (finite float arrays, unit quaternions)."""
         return self._world_twist(p, Q, p_d, Q_d)[1:]
 
     def _world_twist(self, p, Q, p_d, Q_d):

@@ -105,13 +105,15 @@ class GiverCoordinator(LeafSystem):
 
     def __init__(self):
         super().__init__()
-        for name in ("motion_scale", "retract", "grip", "receiver_motion_scale", "joint_grasp"):
-            self.DeclareVectorInputPort(name, 1)
+        self._inputs = {
+            name: self.DeclareVectorInputPort(name, 1)
+            for name in ("motion_scale", "retract", "grip", "receiver_motion_scale", "joint_grasp")
+        }
         self.DeclareVectorOutputPort("speed_scale", 1, self._calc_speed)
         self.DeclareVectorOutputPort("retract", 1, self._calc_retract)
 
     def _value(self, context, name) -> float:
-        return float(self.GetInputPort(name).Eval(context)[0])
+        return float(self._inputs[name].Eval(context)[0])
 
     def _calc_speed(self, context, output):
         m = self._value(context, "motion_scale") * self._value(context, "receiver_motion_scale")

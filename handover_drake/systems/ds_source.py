@@ -18,7 +18,7 @@ class DSVelocitySource(LeafSystem):
     ``target_pose`` input) composed with the constant ``target_offset`` ``X_TD``
     (section 3: the receiver's hand frame rotated 180° about its y axis and
     shifted toward the object's free part). The twist is
-    ``speed_scale · pose_ds.twist(p, Q, p_d, Q_d)`` (``pose_ds`` applies its own
+    ``speed_scale · pose_ds.twist_unchecked(p, Q, p_d, Q_d)`` (``pose_ds`` applies its own
     speed scale and the mirroring, if on).
 
     With ``retract_pose`` given, an extra input ``retract`` switches the target
@@ -43,10 +43,10 @@ class DSVelocitySource(LeafSystem):
 
     def __init__(self, pose_ds, target_offset=None, retract_pose=None):
         super().__init__()
-        if not callable(getattr(pose_ds, "twist", None)):
+        if not callable(getattr(pose_ds, "twist_unchecked", None)):
             raise HandoverError(
-                "DSVelocitySource needs a PoseDS (an object with a twist(p, Q, p_d, Q_d) "
-                f"method); got {type(pose_ds).__name__}"
+                "DSVelocitySource needs a PoseDS (an object with a twist_unchecked(p, Q, p_d, "
+                f"Q_d) method); got {type(pose_ds).__name__}"
             )
         self.pose_ds = pose_ds
         self._X_TD = RigidTransform() if target_offset is None else RigidTransform(target_offset)
@@ -86,7 +86,8 @@ class DSVelocitySource(LeafSystem):
         if scale == 0.0:
             output.SetFromVector(np.zeros(6))
             return
-        v, w = self.pose_ds.twist(hand[:3], hand[3:], target[:3], target[3:])
+        # Both poses are checked already (the hand here, the target by ds_target).
+        v, w = self.pose_ds.twist_unchecked(hand[:3], hand[3:], target[:3], target[3:])
         output.SetFromVector(scale * np.concatenate([np.asarray(v, float), np.asarray(w, float)]))
 
     def _calc_xi(self, context, output):
