@@ -10,6 +10,12 @@ Same run, same machine:
 - ``replayed``: for insight, the same plant driven open loop by the handover's logged joint
   and finger references (C++ trajectory sources, no Python systems): the cost of the
   moving arms and changing contacts alone, without the controllers.
+- ``IK QPs``: for insight, Drake's differential-IK QP (``DoDifferentialInverseKinematics``,
+  C++) solved alone for both arms once per logged control step, at the logged references
+  and twists: the solver work any implementation of these controllers has to do.
+  ``replayed + IK QPs`` over ``baseline`` is a lower bound of the overhead; what the
+  target leaves below 1.5 is the budget for everything else (DS, filters, estimators,
+  release and grasp logic), printed per controller update.
 
 Prints medians over ``--repeats`` runs; targets at time step 1 ms: real-time factor ≥ 1.5,
 overhead (handover wall time / baseline wall time) ≤ 1.5.
@@ -100,6 +106,50 @@ def run_replayed(scenario, logs) -> float:
     return time.perf_counter() - t0
 
 
+def run_ik_qps(scenario, logs) -> tuple[float, int]:
+    """Wall time (s) and count of the two arms' differential-IK QPs at the logged steps."""
+    from pydrake.multibody.inverse_kinematics import DoDifferentialInverseKinematics
+    from pydrake.systems.framework import DiagramBuilder
+
+    from handover_drake.scenario import station as st
+    from handover_drake.systems.conversions import twist_to_spatial_velocity
+    from handover_drake.systems.ik import differential_ik_parameters
+
+    station = st.add_station(DiagramBuilder(), scenario)
+    work = []
+    for X_WB, who in ((station.X_W_giver_base, "giver"), (station.X_W_receiver_base, "receiver")):
+        plant, grasp = st.add_control_arm(X_WB)
+        q = logs[f"{who}_reference"][:, :7]
+        V = logs[f"{who}_twist_command"]
+        params = differential_ik_parameters(plant, scenario.control_period, q[0])
+        work.append((plant, plant.CreateDefaultContext(), grasp, params, q, V))
+    t0 = time.perf_counter()
+    count = 0
+    for plant, ctx, grasp, params, q, V in work:
+        for qk, Vk in zip(q, V, strict=True):
+            plant.SetPositions(ctx, qk)
+            DoDifferentialInverseKinematics(
+                plant, ctx, twist_to_spatial_velocity(Vk).get_coeffs(), grasp, params
+            )
+            count += 1
+    return time.perf_counter() - t0, count
+
+
+def count_controller_updates(scenario, duration: float) -> int:
+    """Periodic updates of the Python systems other than the IK in ``duration`` seconds."""
+    from handover_drake.scenario.builder import build_handover
+    from handover_drake.systems.ik import DifferentialIK
+
+    count = 0
+    for system in build_handover(scenario).diagram.GetSystems():
+        timing = system.GetUniquePeriodicDiscreteUpdateAttribute()
+        if timing is None or isinstance(system, DifferentialIK):
+            continue
+        if type(system).__module__.startswith("handover_drake"):
+            count += int(duration / timing.period_sec() + 1e-9) + 1
+    return count
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
@@ -111,13 +161,17 @@ def main(argv=None) -> int:
 
     scenario = load_scenario(args.scenario)
     scenario.time_step = args.time_step
+    if not scenario.receiver.behaviour == "arm_ds":
+        parser.error("the benchmark needs a scenario whose receiver is an arm (arm_ds)")
     rows = []
     replayed = []
+    qps = []
     for _ in range(args.repeats):
         sim_t, wall_h, ok, logs = run_handover(scenario)
         wall_b = run_baseline(scenario, sim_t)
         rows.append((sim_t, wall_h, wall_b, ok))
         replayed.append((float(logs["t"][-1]), run_replayed(scenario, logs)))
+        qps.append(run_ik_qps(scenario, logs))
     sim_t = statistics.median(r[0] for r in rows)
     wall_h = statistics.median(r[1] for r in rows)
     wall_b = statistics.median(r[2] for r in rows)
@@ -132,8 +186,20 @@ def main(argv=None) -> int:
     sim_r = statistics.median(r[0] for r in replayed)
     wall_r = statistics.median(r[1] for r in replayed)
     print(f"{'replayed refs (no Python)':<28}{sim_r:>12.2f}{wall_r:>10.2f}{sim_r / wall_r:>18.2f}")
+    wall_qp = statistics.median(q[0] for q in qps)
+    n_qp = qps[0][1]
+    print(f"{'IK QPs alone (' + str(n_qp) + ' solves)':<28}{'':>12}{wall_qp:>10.3f}"
+          f"{'':>18}")
     print(f"controllers' overhead (wall ratio handover / baseline): {overhead:.2f}; "
           f"handover / replayed refs: {wall_h / wall_r * sim_r / sim_t:.2f}")
+    floor = (wall_r * sim_t / sim_r + wall_qp) / wall_b
+    budget = (1.5 - floor) * wall_b
+    updates = count_controller_updates(scenario, sim_t)
+    print(f"lower bound of the overhead (replayed + IK QPs) / baseline: {floor:.2f}; the 1.5 "
+          f"target leaves {budget * 1e3:.0f} ms for all other controller work, "
+          f"{budget / updates * 1e6:.1f} µs for each of the other {updates} Python updates "
+          "(filters, load estimators, release, grasp and gripper logic, with the DS "
+          "evaluations and poses they read)")
     print(f"targets: real-time factor >= 1.5 -> {'met' if rtf_h >= 1.5 else 'NOT met'}; "
           f"overhead <= 1.5 -> {'met' if overhead <= 1.5 else 'NOT met'}; "
           f"handovers succeeded: {sum(r[3] for r in rows)}/{len(rows)}")
