@@ -200,6 +200,8 @@ def main(argv=None) -> int:
           f"{budget / updates * 1e6:.1f} µs for each of the other {updates} Python updates "
           "(filters, load estimators, release, grasp and gripper logic, with the DS "
           "evaluations and poses they read)")
+    spent = wall_h - wall_r * sim_t / sim_r - wall_qp
+    print(f"those updates take {spent * 1e3:.0f} ms here: {spent / updates * 1e6:.0f} µs each")
     print(f"targets: real-time factor >= 1.5 -> {'met' if rtf_h >= 1.5 else 'NOT met'}; "
           f"overhead <= 1.5 -> {'met' if overhead <= 1.5 else 'NOT met'}; "
           f"handovers succeeded: {sum(r[3] for r in rows)}/{len(rows)}")
