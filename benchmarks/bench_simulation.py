@@ -161,8 +161,9 @@ def main(argv=None) -> int:
 
     scenario = load_scenario(args.scenario)
     scenario.time_step = args.time_step
-    if not scenario.receiver.behaviour == "arm_ds":
-        parser.error("the benchmark needs a scenario whose receiver is an arm (arm_ds)")
+    if scenario.receiver.behaviour not in ("arm_ds", "fixed_site"):
+        parser.error("the benchmark needs a scenario whose receiver is an arm "
+                     f"(arm_ds or fixed_site); {args.scenario} has {scenario.receiver.behaviour}")
     rows = []
     replayed = []
     qps = []
