@@ -109,16 +109,14 @@ def run_replayed(scenario, logs) -> float:
 def run_ik_qps(scenario, logs) -> tuple[float, int]:
     """Wall time (s) and count of the two arms' differential-IK QPs at the logged steps."""
     from pydrake.multibody.inverse_kinematics import DoDifferentialInverseKinematics
-    from pydrake.systems.framework import DiagramBuilder
 
     from handover_drake.scenario import station as st
     from handover_drake.systems.conversions import twist_to_spatial_velocity
     from handover_drake.systems.ik import differential_ik_parameters
 
-    station = st.add_station(DiagramBuilder(), scenario)
     work = []
-    for X_WB, who in ((station.X_W_giver_base, "giver"), (station.X_W_receiver_base, "receiver")):
-        plant, grasp = st.add_control_arm(X_WB)
+    for arm, who in ((scenario.giver, "giver"), (scenario.receiver, "receiver")):
+        plant, grasp = st.add_control_arm(st.pose_from_config(arm.base_xyz, arm.base_rpy_deg))
         q = logs[f"{who}_reference"][:, :7]
         V = logs[f"{who}_twist_command"]
         params = differential_ik_parameters(plant, scenario.control_period, q[0])
@@ -191,9 +189,10 @@ def main(argv=None) -> int:
     n_qp = qps[0][1]
     print(f"{'IK QPs alone (' + str(n_qp) + ' solves)':<28}{'':>12}{wall_qp:>10.3f}"
           f"{'':>18}")
+    wall_r_at_sim_t = wall_r * sim_t / sim_r  # the replayed run's wall time for sim_t
     print(f"controllers' overhead (wall ratio handover / baseline): {overhead:.2f}; "
-          f"handover / replayed refs: {wall_h / wall_r * sim_r / sim_t:.2f}")
-    floor = (wall_r * sim_t / sim_r + wall_qp) / wall_b
+          f"handover / replayed refs: {wall_h / wall_r_at_sim_t:.2f}")
+    floor = (wall_r_at_sim_t + wall_qp) / wall_b
     budget = (1.5 - floor) * wall_b
     updates = count_controller_updates(scenario, sim_t)
     print(f"lower bound of the overhead (replayed + IK QPs) / baseline: {floor:.2f}; the 1.5 "
@@ -201,7 +200,7 @@ def main(argv=None) -> int:
           f"{budget / updates * 1e6:.1f} µs for each of the other {updates} Python updates "
           "(filters, load estimators, release, grasp and gripper logic, with the DS "
           "evaluations and poses they read)")
-    spent = wall_h - wall_r * sim_t / sim_r - wall_qp
+    spent = wall_h - wall_r_at_sim_t - wall_qp
     print(f"those updates take {spent * 1e3:.0f} ms here: {spent / updates * 1e6:.0f} µs each")
     print(f"targets: real-time factor >= 1.5 -> {'met' if rtf_h >= 1.5 else 'NOT met'}; "
           f"overhead <= 1.5 -> {'met' if overhead <= 1.5 else 'NOT met'}; "

@@ -173,11 +173,11 @@ MAX_PAYLOAD = 7.0
 def _check_reach(s: Scenario) -> None:
     """Both arms can reach the exchange site of cases 2 and 3 (giver's hand there, the
     receiver's ``grasp_separation`` above it)."""
-    from pydrake.math import RigidTransform, RollPitchYaw
+    from handover_drake.scenario.station import pose_from_config
 
     site = np.asarray(s.exchange_site.xyz, float)
     for who, arm, lift in (("giver", s.giver, 0.0), ("receiver", s.receiver, s.grasp_separation)):
-        X_WB = RigidTransform(RollPitchYaw(np.radians(arm.base_rpy_deg)), arm.base_xyz)
+        X_WB = pose_from_config(arm.base_xyz, arm.base_rpy_deg)
         shoulder = X_WB.multiply(np.array([0.0, 0.0, SHOULDER_HEIGHT]))
         dist = float(np.linalg.norm(site + np.array([0.0, 0.0, lift]) - shoulder))
         if dist > ARM_REACH:
