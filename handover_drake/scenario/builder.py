@@ -458,6 +458,13 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
         "receiver_gripper_reference": LogVectorOutput(
             receiver_gripper.GetOutputPort("desired_state"), builder, LOG_PERIOD
         ),
+        # The measured joint states of the arms (the receiver's: its arm's or its mount's).
+        "giver_joints": LogVectorOutput(
+            plant.get_state_output_port(station.giver_arm), builder, LOG_PERIOD
+        ),
+        "receiver_joints": LogVectorOutput(
+            plant.get_state_output_port(station.receiver_arm), builder, LOG_PERIOD
+        ),
     }
     for name, logger in loggers.items():
         logger.set_name(f"log_{name}")
