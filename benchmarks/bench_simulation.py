@@ -48,7 +48,7 @@ def run_baseline(scenario, duration: float) -> float:
     from handover_drake.scenario import station as st
 
     builder = DiagramBuilder()
-    station = st.add_station(builder, scenario)
+    station = st.add_plant(builder, scenario)
     plant = station.plant
     qg = np.radians(scenario.giver.q0_deg)
     qr = np.radians(scenario.receiver.q0_deg)
@@ -81,7 +81,7 @@ def run_replayed(scenario, logs) -> float:
     from handover_drake.scenario import station as st
 
     builder = DiagramBuilder()
-    station = st.add_station(builder, scenario)
+    station = st.add_plant(builder, scenario)
     plant = station.plant
     t = logs["t"]
     for instance, key in (
@@ -158,7 +158,7 @@ def main(argv=None) -> int:
     from handover_drake.scenario.config import load_scenario
 
     scenario = load_scenario(args.scenario)
-    scenario.time_step = args.time_step
+    scenario.plant.time_step = args.time_step
     if scenario.receiver.behaviour not in ("arm_ds", "fixed_site"):
         parser.error("the benchmark needs a scenario whose receiver is an arm "
                      f"(arm_ds or fixed_site); {args.scenario} has {scenario.receiver.behaviour}")

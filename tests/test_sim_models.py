@@ -87,7 +87,7 @@ def held_bottle():
     """The giver holds the 0.3 kg bottle still for 1 s, then sweeps its arm for 2 s."""
     s = Scenario()
     builder = DiagramBuilder()
-    station = st.add_station(builder, s)
+    station = st.add_plant(builder, s)
     plant = station.plant
     qg, qr = np.radians(s.giver.q0_deg), np.radians(s.receiver.q0_deg)
     sweep = builder.AddSystem(_JointSweep(qg))
@@ -139,7 +139,7 @@ def test_unknown_object_is_a_scenario_error():
     s = Scenario()
     s.object = "teapot"
     with pytest.raises(ScenarioError, match="unknown object"):
-        st.add_station(DiagramBuilder(), s)
+        st.add_plant(DiagramBuilder(), s)
 
 
 def test_mount_coordinates_round_trip():

@@ -18,6 +18,7 @@ from importlib.resources import files
 from pathlib import Path
 
 import numpy as np
+from pydrake.multibody.plant import MultibodyPlantConfig
 
 from handover_drake.errors import ScenarioError
 from handover_drake.scenario.faults import FaultConfig, check_fault_config
@@ -52,6 +53,9 @@ class GiverConfig:
     #: How far below the object's centre the giver grips it, m (the receiver takes the
     #: free upper part).
     grip_below_centre: float = 0.05
+    #: Finger speeds of the giver's gripper, m/s per finger (it opens fast at the release).
+    finger_closing_speed: float = 0.2
+    finger_opening_speed: float = 1.0
 
 
 @dataclasses.dataclass
@@ -80,6 +84,25 @@ class ReceiverConfig:
     pulls: bool = True
     pull_distance: float = 0.08
     pull_speed: float = 0.05
+    #: Direction of the pull, world frame (normalised).
+    pull_direction: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 1.0])
+    #: The pull waits this long after the grasp (s) and ends after ``pull_timeout`` s at
+    #: the latest (0: three times ``pull_distance / pull_speed``).
+    pull_delay: float = 0.1
+    pull_timeout: float = 0.0
+    #: Fingers close only when also within this angle of the target orientation (rad), for
+    #: ``dwell_time`` s.
+    orientation_tolerance: float = 0.3
+    dwell_time: float = 0.0
+    #: The grasp is joint once the finger force has stayed above ``grip_force_threshold``
+    #: for ``grasp_confirm_time`` s; it is missed if the fingers close to ``closed_width``
+    #: (m, nothing between them) or ``close_timeout`` s pass without it.
+    grasp_confirm_time: float = 0.01
+    closed_width: float = 0.005
+    close_timeout: float = 2.0
+    #: Finger speeds of the receiver's gripper, m/s per finger.
+    finger_closing_speed: float = 0.1
+    finger_opening_speed: float = 0.1
     #: ``replay``: recording (npz with t, taker_p, taker_Q, ...); empty = the shipped sample.
     replay_file: str = ""
     #: ``replay``: playback speed factor, and the recording's first frame played (the
@@ -94,6 +117,26 @@ class ReceiverConfig:
     scripted_poses: list[PoseConfig] = dataclasses.field(default_factory=list)
     scripted_times: list[float] = dataclasses.field(default_factory=list)
 
+    def grasp_parameters(self, pulls: bool | None = None, pull_speed: float | None = None
+                         ) -> dict:
+        """Parameters of :class:`~handover_drake.systems.ReceiverGraspStateMachine`
+        (``pulls`` and ``pull_speed`` replaced when given, e.g. with faults applied)."""
+        return {
+            "position_tolerance": self.reach_tolerance,
+            "orientation_tolerance": self.orientation_tolerance,
+            "dwell_time": self.dwell_time,
+            "grasp_force_threshold": self.grip_force_threshold,
+            "grasp_confirm_time": self.grasp_confirm_time,
+            "closed_width": self.closed_width,
+            "close_timeout": self.close_timeout,
+            "pull_delay": self.pull_delay,
+            "pull_direction": tuple(self.pull_direction),
+            "pull_speed": self.pull_speed if pull_speed is None else pull_speed,
+            "pull_distance": max(self.pull_distance, 1e-6),
+            "pull_timeout": self.pull_timeout if self.pull_timeout > 0 else None,
+            "pulls": self.pulls if pulls is None else pulls,
+        }
+
 
 @dataclasses.dataclass
 class ReleaseConfig:
@@ -103,14 +146,33 @@ class ReleaseConfig:
     zero_crossing_threshold: float = 0.5
     #: ...for this long without interruption (s).
     debounce_time: float = 0.03
-    #: Joint grasp = the receiver's fingers closed within this distance of the object (m).
-    joint_grasp_distance: float = 0.03
+    #: The load-transfer phase begins once the load has fallen by this fraction of the
+    #: object's weight after the joint grasp.
+    transfer_fraction: float = 0.2
     #: Time constant of the load estimate's low-pass filter (s).
     load_time_constant: float = 0.01
     #: Give up (keep the object) this long after the joint grasp without a release (s).
     timeout: float = 3.0
-    #: Deceleration time after release (s).
+    #: Deceleration time after release (s), then the retraction's speed ramp (s).
     stop_time: float = 0.3
+    retract_ramp_time: float = 0.5
+    #: The object's weight if known (N); 0 = estimated from the wrist load during the
+    #: approach, as a running mean of time constant ``weight_time_constant`` (s).
+    object_weight: float = 0.0
+    weight_time_constant: float = 0.2
+
+    def machine_parameters(self) -> dict:
+        """Parameters of :class:`~handover_drake.systems.ReleaseStateMachine`."""
+        return {
+            "release_threshold": self.zero_crossing_threshold,
+            "debounce_time": self.debounce_time,
+            "transfer_fraction": self.transfer_fraction,
+            "transfer_timeout": self.timeout,
+            "deceleration_time": self.stop_time,
+            "retract_ramp_time": self.retract_ramp_time,
+            "object_weight": self.object_weight if self.object_weight > 0 else None,
+            "weight_time_constant": self.weight_time_constant,
+        }
 
 
 @dataclasses.dataclass
@@ -142,14 +204,14 @@ class Scenario:
     #: Hand speed limits of both arms (m/s, rad/s): commanded twists are scaled down to them.
     max_hand_speed: float = 0.5
     max_hand_rotation_speed: float = 2.0
-    #: Plant time step (s), and the periods of the controllers (DS, twist filter,
-    #: differential IK, receiver logic, grippers) and of the wrist sensing (load estimate,
-    #: release logic), s.
-    time_step: float = 1e-3
+    #: The plant (Drake's own settings): time step 1 ms, point contact, SAP.
+    plant: MultibodyPlantConfig = dataclasses.field(default_factory=lambda: MultibodyPlantConfig(
+        time_step=1e-3, contact_model="point", discrete_contact_approximation="sap"
+    ))
+    #: Periods of the controllers (DS, twist filter, differential IK, receiver logic,
+    #: grippers) and of the wrist sensing (load estimate, release logic), s.
     control_period: float = 0.01
     sensing_period: float = 0.005
-    contact_model: str = "point"
-    discrete_contact_approximation: str = "sap"
     release: ReleaseConfig = dataclasses.field(default_factory=ReleaseConfig)
     #: Injected faults (wrist sensor, perception, receiver); the defaults mean none.
     faults: FaultConfig = dataclasses.field(default_factory=FaultConfig)
@@ -211,13 +273,14 @@ def validate(s: Scenario) -> Scenario:
         )
     if s.object not in OBJECTS:
         raise ScenarioError(f"object {s.object!r} unknown; use one of {sorted(OBJECTS)}")
-    if s.contact_model not in CONTACT_MODELS:
+    if s.plant.contact_model not in CONTACT_MODELS:
         raise ScenarioError(
-            f"contact_model {s.contact_model!r} unknown; use one of {CONTACT_MODELS}"
+            f"plant.contact_model {s.plant.contact_model!r} unknown; use one of {CONTACT_MODELS}"
         )
-    if s.discrete_contact_approximation not in CONTACT_APPROXIMATIONS:
+    if s.plant.discrete_contact_approximation not in CONTACT_APPROXIMATIONS:
         raise ScenarioError(
-            f"discrete_contact_approximation {s.discrete_contact_approximation!r} unknown; "
+            "plant.discrete_contact_approximation "
+            f"{s.plant.discrete_contact_approximation!r} unknown; "
             f"use one of {CONTACT_APPROXIMATIONS}"
         )
     for name, v, n in (
@@ -239,7 +302,7 @@ def validate(s: Scenario) -> Scenario:
                     f"{who}.q0_deg[{i}] = {qi} is outside the LWR4+ joint limit ±{lim}°"
                 )
     positive = {
-        "time_step": s.time_step,
+        "plant.time_step": s.plant.time_step,
         "duration": s.duration,
         "giver.speed_scale": s.giver.speed_scale,
         "receiver.speed_scale": s.receiver.speed_scale,
@@ -247,7 +310,13 @@ def validate(s: Scenario) -> Scenario:
         "receiver.grip_force_threshold": s.receiver.grip_force_threshold,
         "receiver.reach_tolerance": s.receiver.reach_tolerance,
         "release.zero_crossing_threshold": s.release.zero_crossing_threshold,
-        "release.joint_grasp_distance": s.release.joint_grasp_distance,
+        "receiver.orientation_tolerance": s.receiver.orientation_tolerance,
+        "receiver.close_timeout": s.receiver.close_timeout,
+        "receiver.finger_closing_speed": s.receiver.finger_closing_speed,
+        "receiver.finger_opening_speed": s.receiver.finger_opening_speed,
+        "giver.finger_closing_speed": s.giver.finger_closing_speed,
+        "giver.finger_opening_speed": s.giver.finger_opening_speed,
+        "release.weight_time_constant": s.release.weight_time_constant,
         "release.timeout": s.release.timeout,
         "grasp_separation": s.grasp_separation,
         "max_hand_speed": s.max_hand_speed,
@@ -256,15 +325,16 @@ def validate(s: Scenario) -> Scenario:
     for name, v in positive.items():
         if not (math.isfinite(v) and v > 0):
             raise ScenarioError(f"{name} must be a positive number; got {v}")
-    if s.time_step > 5e-3:
+    if s.plant.time_step > 5e-3:
         raise ScenarioError(
-            f"time_step {s.time_step} s is too coarse for the grasp contact; use at most 5e-3"
+            f"plant.time_step {s.plant.time_step} s is too coarse for the grasp contact; use "
+            "at most 5e-3"
         )
     for name in ("control_period", "sensing_period"):
         period = getattr(s, name)
-        if not (math.isfinite(period) and period >= s.time_step):
+        if not (math.isfinite(period) and period >= s.plant.time_step):
             raise ScenarioError(
-                f"{name} {period} s must be at least the plant time_step {s.time_step} s"
+                f"{name} {period} s must be at least the plant time_step {s.plant.time_step} s"
             )
     nonneg = {
         "velocity_filter_time_constant": s.velocity_filter_time_constant,
@@ -273,6 +343,13 @@ def validate(s: Scenario) -> Scenario:
         "release.stop_time": s.release.stop_time,
         "receiver.pull_distance": s.receiver.pull_distance,
         "receiver.pull_speed": s.receiver.pull_speed,
+        "receiver.pull_delay": s.receiver.pull_delay,
+        "receiver.pull_timeout": s.receiver.pull_timeout,
+        "receiver.dwell_time": s.receiver.dwell_time,
+        "receiver.grasp_confirm_time": s.receiver.grasp_confirm_time,
+        "receiver.closed_width": s.receiver.closed_width,
+        "release.retract_ramp_time": s.release.retract_ramp_time,
+        "release.object_weight": s.release.object_weight,
     }
     for name, v in nonneg.items():
         if not (math.isfinite(v) and v >= 0):
@@ -282,6 +359,13 @@ def validate(s: Scenario) -> Scenario:
             f"giver.grip_below_centre {s.giver.grip_below_centre} m must lie in [0, 0.07] "
             "to grip the object"
         )
+    if not 0.0 < s.release.transfer_fraction < 1.0:
+        raise ScenarioError(
+            f"release.transfer_fraction {s.release.transfer_fraction} must lie in (0, 1)"
+        )
+    _check_vector(s.receiver.pull_direction, 3, "receiver.pull_direction")
+    if float(np.linalg.norm(s.receiver.pull_direction)) < 1e-9:
+        raise ScenarioError("receiver.pull_direction must be a non-zero vector (world frame)")
     if b == "scripted":
         if len(s.receiver.scripted_poses) != len(s.receiver.scripted_times) or not (
             s.receiver.scripted_poses
@@ -347,12 +431,39 @@ def load_scenario(name_or_file: str | Path = "moving") -> Scenario:
     return scenario
 
 
+#: Fields that moved into the embedded ``MultibodyPlantConfig`` (old spelling -> new).
+MOVED_FIELDS = {
+    "time_step": "plant: {time_step: ...}",
+    "contact_model": "plant: {contact_model: ...}",
+    "discrete_contact_approximation": "plant: {discrete_contact_approximation: ...}",
+}
+
+
+def _reject_moved_fields(text: str, source: str) -> None:
+    from pydrake.common.yaml import yaml_load
+
+    try:
+        data = yaml_load(data=text)
+    except RuntimeError:
+        return  # yaml_load_typed reports the malformed file
+    if not isinstance(data, dict):
+        return
+    moved = [k for k in MOVED_FIELDS if k in data]
+    if moved:
+        raise ScenarioError(
+            f"scenario {source}: {', '.join(moved)} moved into the plant's settings (Drake's "
+            "MultibodyPlantConfig); write "
+            + "; ".join(MOVED_FIELDS[k] for k in moved)
+        )
+
+
 def scenario_from_yaml(text: str, source: str = "<string>") -> Scenario:
     """Parse and validate a scenario from YAML text (unknown keys are errors)."""
     from pydrake.common.yaml import yaml_load_typed
 
     if not text.strip():
         raise ScenarioError(f"scenario {source} is empty")
+    _reject_moved_fields(text, source)
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)
     except (RuntimeError, AssertionError, TypeError, ValueError) as exc:

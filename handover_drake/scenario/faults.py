@@ -20,13 +20,15 @@ All defaults mean "no fault", so ``FaultConfig()`` is a healthy handover.
   ``lets_go_after`` and ``pulls_before_closed`` are small systems around it
   (``ReceiverStartDelay``, ``ReceiverGripFaults``, ``ReceiverEarlyPull``).
 
-:func:`add_faults` inserts all of them into a handover diagram.
+:func:`add_giver_faults` and :func:`add_receiver_faults` insert them into the giver's and
+the receiver's controllers.
 
 :func:`check_fault_config` rejects settings that cannot be simulated (negative
 σ, a dropout of negative length, ...) with a :class:`ScenarioError`.
 """
 
 
+import dataclasses
 import math
 from dataclasses import dataclass, field, fields
 
@@ -182,38 +184,17 @@ def check_fault_config(config: FaultConfig) -> FaultConfig:
     return config
 
 
-def add_faults(
-    builder,
-    scenario,
-    *,
-    giver_load,
-    release,
-    giver_ds,
-    receiver_hand,
-    grasp_logic,
-    receiver_gripper,
-    receiver_ds,
-    receiver_ik=None,
-) -> dict:
-    """Insert the fault systems of ``scenario.faults`` into a built-up handover diagram.
+def add_giver_faults(builder, scenario, *, giver_load, release, giver_ds) -> dict:
+    """Insert the giver-side fault systems of ``scenario.faults`` into the giver's controller.
 
-    Call once every connection is made: each fault system replaces the wire it sits on
-    (``builder.Disconnect`` then two ``Connect``). The systems passed are the builder's
-    (``giver_wrist_load``, ``release_logic``, ``giver_ds``, ``receiver_hand_pose``,
-    ``receiver_grasp_logic``, ``receiver_gripper_command``, ``receiver_ds`` and, for an
-    arm receiver, ``receiver_diff_ik``). ``never_pulls`` and ``pull_speed_scale`` are not
-    handled here: they are parameters of the receiver's grasp logic (see
-    :func:`receiver_pull_settings`). A fault that cannot be realised in this scenario
-    raises :class:`ScenarioError` rather than being ignored. Returns the added systems
-    by name.
+    Call once its connections are made. ``load_sensor`` faults replace the wire
+    ``giver_wrist_load.load -> release_logic.load``. ``perception`` faults sit between the
+    perceived receiver's hand pose and ``giver_ds.target_pose``: the system is returned
+    unconnected on its input (the controller exports that input as its
+    ``receiver_hand_pose`` port). A fault that cannot be realised in this scenario raises
+    :class:`ScenarioError`. Returns the added systems by name.
     """
-    from handover_drake.systems.faults import (
-        AddLoadSensorFaults,
-        AddPerceptionFaults,
-        ReceiverEarlyPull,
-        ReceiverGripFaults,
-        ReceiverStartDelay,
-    )
+    from handover_drake.systems.faults import AddLoadSensorFaults, PerceptionFaults
 
     f = check_fault_config(scenario.faults)
     added: dict = {}
@@ -228,10 +209,36 @@ def add_faults(
                 "perception faults need a giver that watches the receiver's hand; "
                 "target_case 'fixed' targets the exchange site (use 'moving' or 'mixed')"
             )
-        added["perception_faults"] = AddPerceptionFaults(
-            builder, receiver_hand.get_output_port(), giver_ds.GetInputPort("target_pose"),
-            config=f.perception, period=scenario.control_period, seed=f.seed,
-        )
+        fields = {k: v for k, v in dataclasses.asdict(f.perception).items() if k != "period"}
+        system = builder.AddNamedSystem("perception_faults", PerceptionFaults(
+            period=f.perception.period or scenario.control_period, seed=f.seed, **fields
+        ))
+        builder.Connect(system.get_output_port(0), giver_ds.GetInputPort("target_pose"))
+        added["perception_faults"] = system
+    return added
+
+
+def add_receiver_faults(
+    builder, scenario, *, grasp_logic, receiver_gripper, receiver_ds, receiver_ik=None
+) -> dict:
+    """Insert the receiver-side fault systems of ``scenario.faults`` into its controller.
+
+    Call once its connections are made: each fault system replaces the wire it sits on
+    (``builder.Disconnect`` then two ``Connect``). ``receiver_ik`` is the arm receiver's
+    ``receiver_diff_ik`` (None for a floating hand). ``never_pulls`` and
+    ``pull_speed_scale`` are not handled here: they are parameters of the receiver's grasp
+    logic (see :func:`receiver_pull_settings`). A fault that cannot be realised in this
+    scenario raises :class:`ScenarioError` rather than being ignored. Returns the added
+    systems by name.
+    """
+    from handover_drake.systems.faults import (
+        ReceiverEarlyPull,
+        ReceiverGripFaults,
+        ReceiverStartDelay,
+    )
+
+    f = check_fault_config(scenario.faults)
+    added: dict = {}
     r = f.receiver
     if r.start_delay > 0.0:
         if receiver_ik is None:

@@ -184,7 +184,7 @@ def simulate(scenario="moving", model=None, meshcat=None, duration=None) -> Hand
         "wall_s": round(wall, 3),
         "build_s": round(t_start - t_build, 3),
         "real_time_factor": round(sim_time / wall, 3) if wall > 0 else None,
-        "time_step": s.time_step,
+        "time_step": s.plant.time_step,
     }
     return HandoverResult(s, logs, events, exchange, receiver_exchange, outcome, timing)
 

@@ -23,7 +23,6 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pydrake.common.eigen_geometry import Quaternion
 from pydrake.geometry import Box
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.parsing import Parser
@@ -31,12 +30,19 @@ from pydrake.multibody.plant import (
     AddMultibodyPlant,
     CoulombFriction,
     MultibodyPlant,
-    MultibodyPlantConfig,
 )
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder
 
 from handover_drake.errors import ScenarioError
 from handover_drake.models import models_dir, package_url
+from handover_drake.systems.gripper import AddFingerSensor
+from handover_drake.systems.hand_mount import (  # noqa: F401  (re-exported)
+    R_NOMINAL_RECEIVER,
+    HandMountReference,
+    mount_coordinates,
+)
+from handover_drake.systems.load_estimator import AddWristWrenchSensor
+from handover_drake.systems.poses import AddFramePoseSource
 
 #: Models of the paper's objects: (file, half width across the closing axis in m,
 #: half length along the object's axis in m).
@@ -87,7 +93,12 @@ def object_in_grasp(grip_below_centre: float) -> RigidTransform:
 
 @dataclasses.dataclass
 class Station:
-    """The plant and the handles the diagram builder needs."""
+    """The plant, its handles, and (from :func:`MakeStation`) the station subdiagram.
+
+    Controllers never read the plant: they use the station diagram's ports and the
+    constants here (base poses, gripper mass, gravity, finger positions), which a
+    hardware station gives alike.
+    """
 
     plant: MultibodyPlant
     scene_graph: object
@@ -107,6 +118,13 @@ class Station:
     gripper_mass: float
     X_W_giver_base: RigidTransform
     X_W_receiver_base: RigidTransform
+    #: The station subdiagram (:func:`MakeStation`); None for a bare :func:`add_plant`.
+    diagram: object = None
+
+    @property
+    def gravity(self) -> np.ndarray:
+        """The gravity vector of the world (m/s², world frame)."""
+        return np.asarray(self.plant.gravity_field().gravity_vector(), float).copy()
 
     def finger_positions(self, closed: bool) -> np.ndarray:
         """Finger joint targets (m) for an open or a force-limited closed grip."""
@@ -142,19 +160,15 @@ def _fixed_frame(name, parent, xyz):
     return FixedOffsetFrame(name, parent, RigidTransform(np.asarray(xyz, float)))
 
 
-def add_station(builder: DiagramBuilder, scenario) -> Station:
-    """Add the plant and scene graph of ``scenario`` to ``builder`` and finalise the plant."""
+def add_plant(builder: DiagramBuilder, scenario) -> Station:
+    """Add the plant and scene graph of ``scenario`` to ``builder`` and finalise the plant
+    (the multibody part of :func:`MakeStation`, for tests that wire the plant directly)."""
     if scenario.object not in OBJECTS:
         raise ScenarioError(
             f"unknown object {scenario.object!r}; choose one of {sorted(OBJECTS)}"
         )
-    config = MultibodyPlantConfig(
-        time_step=scenario.time_step,
-        contact_model=scenario.contact_model,
-        discrete_contact_approximation=scenario.discrete_contact_approximation,
-    )
     try:
-        plant, scene_graph = AddMultibodyPlant(config, builder)
+        plant, scene_graph = AddMultibodyPlant(scenario.plant, builder)
     except RuntimeError as exc:
         raise ScenarioError(f"invalid plant settings: {exc}") from None
     plant.set_name("plant")
@@ -224,33 +238,12 @@ def add_station(builder: DiagramBuilder, scenario) -> Station:
     )
 
 
-#: Nominal orientation of a receiver's grasp frame facing the giver (which stands at the
-#: origin): approach z along -x of W, pads' x pointing down, closing axis y along -y of W.
-R_NOMINAL_RECEIVER = RotationMatrix(
-    np.array([[0.0, 0.0, -1.0], [0.0, -1.0, 0.0], [-1.0, 0.0, 0.0]])
-)
-
-
 def _mount_to_palm() -> RigidTransform:
     """Palm pose on the floating mount's last link M: the grasp frame lands on M's origin,
     rotated by the nominal receiver orientation (so the mount's angles are near zero and far
     from the gimbal lock of its z-y-x rotations)."""
     R0 = R_NOMINAL_RECEIVER
     return RigidTransform(R0, -(R0.matrix() @ np.array([0.0, 0.0, FLANGE_TO_GRASP])))
-
-
-def mount_coordinates(X_WGrasp: RigidTransform) -> np.ndarray:
-    """Joint positions ``[x, y, z, yaw, pitch, roll]`` of the floating mount for a grasp pose.
-
-    The mount's joints are x, y, z slides then rotations about z, y, x, so its last link's
-    orientation is ``R_WM = Rz(yaw) Ry(pitch) Rx(roll)`` (Drake's roll-pitch-yaw) with
-    ``R_WM = R_WGrasp R0ᵀ``.
-    """
-    R_WM = X_WGrasp.rotation() @ R_NOMINAL_RECEIVER.inverse()
-    rpy = RollPitchYaw(R_WM)
-    return np.concatenate(
-        [X_WGrasp.translation(), [rpy.yaw_angle(), rpy.pitch_angle(), rpy.roll_angle()]]
-    )
 
 
 def set_initial_state(
@@ -277,31 +270,81 @@ def set_initial_state(
     plant.SetVelocities(plant_context, np.zeros(plant.num_velocities()))
 
 
-class HandMountReference(LeafSystem):
-    """Desired state of the floating hand mount from a hand pose and twist.
+def _export_arm(builder, station: Station, prefix: str, arm, gripper, weld, grasp, X_GH,
+                is_arm: bool) -> None:
+    plant = station.plant
+    builder.ExportInput(plant.get_desired_state_input_port(arm), f"{prefix}.desired_state")
+    if is_arm:
+        builder.ExportInput(plant.get_actuation_input_port(arm), f"{prefix}.feedforward_torque")
+    builder.ExportOutput(plant.get_state_output_port(arm), f"{prefix}.state_estimated")
+    wrench = AddWristWrenchSensor(
+        builder, plant, weld, plant.GetBodyByName("palm", gripper), name=f"{prefix}_wrist_sensor"
+    )
+    builder.ExportOutput(wrench.get_output_port(), f"{prefix}.wrist_wrench")
+    builder.ExportInput(
+        plant.get_desired_state_input_port(gripper), f"{prefix}.gripper.desired_state"
+    )
+    builder.ExportOutput(plant.get_state_output_port(gripper), f"{prefix}.gripper.state")
+    fingers = AddFingerSensor(builder, plant, gripper, f"{prefix}_finger_sensor")
+    builder.ExportOutput(fingers.GetOutputPort("finger_force"), f"{prefix}.gripper.force")
+    builder.ExportOutput(fingers.GetOutputPort("finger_width"), f"{prefix}.gripper.width")
+    hand = AddFramePoseSource(builder, plant, grasp, f"{prefix}_hand_pose", X_GH)
+    builder.ExportOutput(hand.get_output_port(), f"{prefix}.hand_pose")
 
-    Input ports:
-        pose (7): X_WG of the receiver's grasp frame, ``[x, y, z, qw, qx, qy, qz]``, world, m.
-        twist (6, optional): its rate [v; ω], world, m/s and rad/s (unconnected: 0).
 
-    Output ports:
-        state_desired (12): the mount's ``[x, y, z, yaw, pitch, roll]`` and their rates.
+def MakeStation(scenario) -> Station:
+    """The simulated station of ``scenario`` as one diagram named ``station``.
+
+    Plant (both arms or the receiver's floating hand mount, both grippers, the object, the
+    floor), scene graph and sensors, exporting (ARM in ``giver``, ``receiver``):
+
+    ===============================  =====  ====================================================
+    port                             size   meaning (units, frame)
+    ===============================  =====  ====================================================
+    in  ``ARM.desired_state``        14/12  joint PD target ``[q_d; v_d]`` (rad, rad/s); the
+                                            floating mount's ``[x y z yaw pitch roll]`` + rates
+    in  ``ARM.feedforward_torque``   7      added to the joint PD's torque (N·m); arms only,
+                                            unconnected = 0
+    in  ``ARM.gripper.desired_state`` 4     finger targets and rates ``[q; v]`` (m, m/s)
+    out ``ARM.state_estimated``      14/12  measured ``[q; v]`` of the arm (or mount)
+    out ``ARM.wrist_wrench``         6      ``[torque; force]`` on the gripper at the wrist
+                                            flange, world frame (N·m, N)
+    out ``ARM.gripper.state``        4      finger positions and velocities (m, m/s)
+    out ``ARM.gripper.force``        1      squeeze force of the fingers (N)
+    out ``ARM.gripper.width``        1      finger opening (m)
+    out ``ARM.hand_pose``            7      the hand frame H (paper, section 3) in the world,
+                                            ``[x y z qw qx qy qz]`` (what motion capture gives)
+    out ``object_pose``              7      the object's frame in the world (simulation only)
+    out ``contact_results``,         -      the plant's and scene graph's (simulation only)
+        ``body_poses``,
+        ``query_object``
+    ===============================  =====  ====================================================
+
+    A hardware station (LCM) exports the same ports, so the controllers of
+    :mod:`handover_drake.scenario.controllers` connect to either.
     """
+    builder = DiagramBuilder()
+    station = add_plant(builder, scenario)
+    plant = station.plant
+    _export_arm(builder, station, "giver", station.giver_arm, station.giver_gripper,
+                station.giver_weld, station.giver_grasp, GIVER_HAND_IN_GRASP, True)
+    _export_arm(builder, station, "receiver", station.receiver_arm, station.receiver_gripper,
+                station.receiver_weld, station.receiver_grasp, RECEIVER_HAND_IN_GRASP,
+                station.receiver_is_arm)
+    object_pose = AddFramePoseSource(builder, plant, station.object_body.body_frame(),
+                                     "object_pose")
+    builder.ExportOutput(object_pose.get_output_port(), "object_pose")
+    builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
+    builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
+    builder.ExportOutput(station.scene_graph.get_query_output_port(), "query_object")
+    diagram = builder.Build()
+    diagram.set_name("station")
+    station.diagram = diagram
+    return station
 
-    def __init__(self):
-        super().__init__()
-        self._pose = self.DeclareVectorInputPort("pose", 7)
-        self._twist = self.DeclareVectorInputPort("twist", 6)
-        self.DeclareVectorOutputPort("state_desired", 12, self._calc)
 
-    def _calc(self, context, output):
-        x = self._pose.Eval(context)
-        X = RigidTransform(Quaternion(x[3:] / np.linalg.norm(x[3:])), x[:3])
-        q = mount_coordinates(X)
-        qd = np.zeros(6)
-        if self._twist.HasValue(context):
-            V = self._twist.Eval(context)
-            rpy = RollPitchYaw(roll=q[5], pitch=q[4], yaw=q[3])
-            rpy_dt = rpy.CalcRpyDtFromAngularVelocityInParent(V[3:])
-            qd = np.concatenate([V[:3], [rpy_dt[2], rpy_dt[1], rpy_dt[0]]])
-        output.SetFromVector(np.concatenate([q, qd]))
+def AddStation(builder: DiagramBuilder, scenario) -> Station:
+    """Add :func:`MakeStation`'s diagram to ``builder`` and return the station."""
+    station = MakeStation(scenario)
+    builder.AddSystem(station.diagram)
+    return station

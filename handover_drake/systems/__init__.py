@@ -8,6 +8,7 @@ from handover_drake.systems.conversions import (
     spatial_velocity_to_twist,
     twist_to_spatial_velocity,
 )
+from handover_drake.systems.coordinator import AddGiverCoordinator, GiverCoordinator
 from handover_drake.systems.ds_source import AddDSVelocitySource, DSVelocitySource
 from handover_drake.systems.gripper import (
     AddFingerSensor,
@@ -15,7 +16,17 @@ from handover_drake.systems.gripper import (
     FingerSensor,
     GripperCommand,
 )
-from handover_drake.systems.load_estimator import AddWristLoadEstimator, WristLoadEstimator
+from handover_drake.systems.hand_mount import (
+    AddHandMountReference,
+    HandMountReference,
+    mount_coordinates,
+)
+from handover_drake.systems.load_estimator import (
+    AddWristLoadEstimator,
+    AddWristWrenchSensor,
+    WristLoadEstimator,
+    WristWrenchSensor,
+)
 from handover_drake.systems.poses import (
     AddFramePoseSource,
     FramePoseSource,
@@ -29,6 +40,7 @@ from handover_drake.systems.receiver import (
     AddReceiverGraspLogic,
     FixedSiteTarget,
     ReceiverGraspLogic,
+    ReceiverGraspStateMachine,
     ReceiverPhase,
     ReplayedHandTarget,
     ScriptedTarget,
@@ -54,18 +66,24 @@ __all__ = [
     "AddDSVelocitySource",
     "AddFingerSensor",
     "AddFramePoseSource",
+    "AddGiverCoordinator",
     "AddGripperCommand",
+    "AddHandMountReference",
     "AddHandTarget",
     "AddReceiverGraspLogic",
     "AddReleaseLogic",
     "AddVelocityFilter",
     "AddWristLoadEstimator",
+    "AddWristWrenchSensor",
     "DSVelocitySource",
     "FingerSensor",
     "FixedSiteTarget",
     "FramePoseSource",
+    "GiverCoordinator",
     "GripperCommand",
+    "HandMountReference",
     "ReceiverGraspLogic",
+    "ReceiverGraspStateMachine",
     "ReceiverPhase",
     "ReleaseLogic",
     "ReleaseOutputs",
@@ -75,9 +93,11 @@ __all__ = [
     "ScriptedTarget",
     "VelocityFilter",
     "WristLoadEstimator",
+    "WristWrenchSensor",
     "checked_pose_vector",
     "figure18_pose_changes",
     "lag_coefficient",
+    "mount_coordinates",
     "pose_from_vector",
     "pose_vector",
     "spatial_velocity_to_twist",

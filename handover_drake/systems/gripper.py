@@ -37,10 +37,11 @@ class GripperCommand(LeafSystem):
         self,
         open_positions,
         closed_positions,
-        closing_speed: float = 0.1,
-        opening_speed: float | None = None,
-        time_step: float = 1e-3,
-        initially_closed: bool = False,
+        *,
+        closing_speed: float,
+        opening_speed: float,
+        time_step: float,
+        initially_closed: bool,
     ):
         super().__init__()
         q_open = np.asarray(open_positions, dtype=float).ravel()
@@ -50,7 +51,6 @@ class GripperCommand(LeafSystem):
                 f"open and closed finger positions must have one equal size; got "
                 f"{q_open.shape} and {q_closed.shape}"
             )
-        opening_speed = closing_speed if opening_speed is None else opening_speed
         for name, value in (
             ("closing_speed", closing_speed),
             ("opening_speed", opening_speed),

@@ -1,11 +1,16 @@
-"""The load along gravity carried by the giver's wrist (section 5's haptic cue).
+"""The load along gravity carried by a wrist (section 5's haptic cue).
 
-The wrist "sensor" is the plant's reaction force at the weld joint between the
-arm's last link and the gripper: the force the arm applies to the gripper,
-rotated to the world frame and projected on the upward vertical (against
-gravity). Subtracting the gripper's own weight leaves the load of whatever the
-gripper holds: ``m·g`` of the object when holding it still, ``0`` once a
-receiver carries it, negative when the receiver pulls it upward.
+Two systems, on either side of the station's ``ARM.wrist_wrench`` port:
+
+* :class:`WristWrenchSensor` (inside the simulated station) is the wrist's
+  force/torque sensor: the plant's reaction force at the weld joint between the arm's
+  last link and the gripper, i.e. the wrench the arm applies to the gripper, expressed
+  in the world frame. A real robot gives the same from an F/T sensor or its joint
+  torques.
+* :class:`WristLoadEstimator` (in the giver's controller) projects that force on the
+  upward vertical (against gravity) and subtracts the gripper's own weight, leaving the
+  load of whatever the gripper holds: ``m·g`` of the object when holding it still, ``0``
+  once a receiver carries it, negative when the receiver pulls it upward.
 """
 
 from __future__ import annotations
@@ -24,59 +29,26 @@ from handover_drake.systems.velocity_filter import lag_coefficient
 _FILTERED, _RAW, _VALID = 0, 1, 2
 
 
-class WristLoadEstimator(LeafSystem):
-    """Load carried by a wrist along gravity, from a weld joint's reaction force.
+class WristWrenchSensor(LeafSystem):
+    """The wrench on the gripper at a wrist weld, world frame, from the plant's reaction forces.
 
-    ``load = s · (R_WJc f_Jc) · u - m_gripper |g|``, with ``f_Jc`` the translational
-    part of the reaction force on the joint's child body at the child frame Jc
-    (expressed in Jc), ``u = -g/|g|`` the upward unit vector, and ``s = +1`` if
-    the gripper is the joint's child body (``-1`` if it is the parent). The result
-    is low-pass filtered with a first-order lag of time constant τ.
-
-    Sampled-port pitfall: a discrete plant's reaction-force port reads exactly
-    zero before the plant has taken its first step. Such an all-zero sample is
-    not a measurement: it is skipped, ``load_valid`` stays 0 and ``load`` stays
-    0 until the first real sample, which initialises the filter (no ramp from
-    zero, so there is never a spurious ``-m_gripper g`` reading).
+    ``wrist_wrench = s · [R_WJc τ_Jc; R_WJc f_Jc]`` with ``F_Jc = [τ_Jc; f_Jc]`` the reaction
+    force on the joint's child body at the child frame Jc (expressed in Jc) and ``s = +1``
+    if the gripper is the joint's child body (``-1`` if it is the parent). Before the
+    discrete plant's first step the reaction forces read exactly zero; so then does this
+    port (an all-zero wrench is no measurement).
 
     Input ports:
-        reaction_forces: the plant's ``get_reaction_forces_output_port()``
-            (list of F_CJc_Jc indexed by JointIndex, N and N·m).
-        body_poses: the plant's ``get_body_poses_output_port()`` (list of X_WB).
+        reaction_forces: the plant's ``get_reaction_forces_output_port()``.
+        body_poses: the plant's ``get_body_poses_output_port()``.
 
     Output ports:
-        load (1): filtered load along gravity, N; positive when the wrist
-            supports weight.
-        load_raw (1): the unfiltered load of the last sample, N.
-        load_valid (1): 1 once a real sample has been read, else 0.
+        wrist_wrench (6): ``[torque; force]`` on the gripper at the wrist (Jc's origin),
+            world frame, N·m and N.
     """
 
-    def __init__(
-        self,
-        plant,
-        weld_joint,
-        gripper_mass: float,
-        time_constant: float = 0.01,
-        time_step: float | None = None,
-        gripper_body=None,
-    ):
+    def __init__(self, plant, weld_joint, gripper_body=None):
         super().__init__()
-        if not (gripper_mass >= 0.0 and math.isfinite(gripper_mass)):
-            raise HandoverError(
-                f"gripper_mass must be a non-negative mass in kg; got {gripper_mass}"
-            )
-        if time_step is None:
-            time_step = plant.time_step() if plant.time_step() > 0.0 else 1e-3
-        self._alpha = lag_coefficient(time_step, time_constant)
-        g = np.asarray(plant.gravity_field().gravity_vector(), dtype=float)
-        g_norm = float(np.linalg.norm(g))
-        if g_norm == 0.0:
-            raise HandoverError(
-                "the plant has no gravity, so there is no load along gravity; "
-                "set a non-zero gravity field"
-            )
-        self._up = -g / g_norm
-        self._gripper_weight = float(gripper_mass) * g_norm
         self._joint_index = int(weld_joint.index())
         self._child_index = int(weld_joint.child_body().index())
         self._R_CJc = weld_joint.frame_on_child().GetFixedPoseInBodyFrame().rotation().matrix()
@@ -89,14 +61,85 @@ class WristLoadEstimator(LeafSystem):
                 f"gripper body {gripper_body.name()!r} is neither side of joint "
                 f"{weld_joint.name()!r}; pass the body welded to the arm by that joint"
             )
-        self.time_step = float(time_step)
-        self.time_constant = float(time_constant)
         self._reaction_forces = self.DeclareAbstractInputPort(
             "reaction_forces", AbstractValue.Make([SpatialForce()])
         )
         self._body_poses = self.DeclareAbstractInputPort(
             "body_poses", AbstractValue.Make([RigidTransform()])
         )
+        self.DeclareVectorOutputPort("wrist_wrench", 6, self._calc)
+
+    def _calc(self, context, output):
+        F = self._reaction_forces.Eval(context)[self._joint_index]
+        f_Jc, tau_Jc = F.translational(), F.rotational()
+        if not np.any(f_Jc) and not np.any(tau_Jc):
+            output.SetFromVector(np.zeros(6))
+            return
+        R_WC = self._body_poses.Eval(context)[self._child_index].rotation().matrix()
+        f_W = self._sign * (R_WC @ (self._R_CJc @ f_Jc))
+        tau_W = self._sign * (R_WC @ (self._R_CJc @ tau_Jc))
+        output.SetFromVector(np.concatenate([tau_W, f_W]))
+
+
+def AddWristWrenchSensor(builder, plant, weld_joint, gripper_body=None, name=None):
+    """Add a :class:`WristWrenchSensor` wired to the plant's reaction forces and body poses."""
+    system = builder.AddSystem(WristWrenchSensor(plant, weld_joint, gripper_body))
+    system.set_name(name or f"{weld_joint.name()}_wrench")
+    builder.Connect(plant.get_reaction_forces_output_port(), system.GetInputPort("reaction_forces"))
+    builder.Connect(plant.get_body_poses_output_port(), system.GetInputPort("body_poses"))
+    return system
+
+
+class WristLoadEstimator(LeafSystem):
+    """Load carried by a wrist along gravity, from the wrist's measured wrench.
+
+    ``load = f_W · u - m_gripper |g|``, with ``f_W`` the force part of ``wrist_wrench``
+    (on the gripper, world frame), ``u = -g/|g|`` the upward unit vector. The result is
+    low-pass filtered with a first-order lag of time constant τ, sampled every
+    ``time_step``.
+
+    Sampled-port pitfall: a discrete plant's reaction forces read exactly zero before the
+    plant has taken its first step. Such an all-zero sample is not a measurement: it is
+    skipped, ``load_valid`` stays 0 and ``load`` stays 0 until the first real sample,
+    which initialises the filter (no ramp from zero, so there is never a spurious
+    ``-m_gripper g`` reading).
+
+    Parameters (all required): ``gripper_mass`` (kg), ``gravity`` (3, world, m/s²),
+    ``time_constant`` (s), ``time_step`` (s).
+
+    Input ports:
+        wrist_wrench (6): ``[torque; force]`` on the gripper at the wrist, world, N·m, N
+            (the station's ``ARM.wrist_wrench``).
+
+    Output ports:
+        load (1): filtered load along gravity, N; positive when the wrist
+            supports weight.
+        load_raw (1): the unfiltered load of the last sample, N.
+        load_valid (1): 1 once a real sample has been read, else 0.
+    """
+
+    def __init__(self, *, gripper_mass: float, gravity, time_constant: float,
+                 time_step: float):
+        super().__init__()
+        if not (gripper_mass >= 0.0 and math.isfinite(gripper_mass)):
+            raise HandoverError(
+                f"gripper_mass must be a non-negative mass in kg; got {gripper_mass}"
+            )
+        if not (math.isfinite(time_step) and time_step > 0.0):
+            raise HandoverError(f"time_step must be a positive number of s; got {time_step}")
+        self._alpha = lag_coefficient(time_step, time_constant)
+        g = np.asarray(gravity, dtype=float).ravel()
+        g_norm = float(np.linalg.norm(g)) if g.shape == (3,) else 0.0
+        if not (math.isfinite(g_norm) and g_norm > 0.0):
+            raise HandoverError(
+                f"gravity must be a non-zero 3-vector (m/s²); got {np.asarray(gravity).tolist()}:"
+                " without gravity there is no load along gravity"
+            )
+        self._up = -g / g_norm
+        self._gripper_weight = float(gripper_mass) * g_norm
+        self.time_step = float(time_step)
+        self.time_constant = float(time_constant)
+        self._wrench = self.DeclareVectorInputPort("wrist_wrench", 6)
         self._state = self.DeclareDiscreteState(BasicVector(np.zeros(3)))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
         self.DeclareVectorOutputPort(
@@ -109,15 +152,16 @@ class WristLoadEstimator(LeafSystem):
             "load_valid", 1, self._output(_VALID), prerequisites_of_calc={self.xd_ticket()}
         )
 
-    def measure(self, context) -> float | None:
-        """The unfiltered load of the inputs now, N, or ``None`` for an all-zero sample."""
-        F = self._reaction_forces.Eval(context)[self._joint_index]
-        f_Jc = F.translational()
-        if not np.any(f_Jc) and not np.any(F.rotational()):
+    def load_of(self, wrench) -> float | None:
+        """The unfiltered load of a wrist wrench (6), N, or ``None`` for an all-zero one."""
+        w = np.asarray(wrench, dtype=float)
+        if not np.any(w):
             return None
-        R_WC = self._body_poses.Eval(context)[self._child_index].rotation().matrix()
-        f_W = R_WC @ (self._R_CJc @ f_Jc)
-        return self._sign * float(f_W @ self._up) - self._gripper_weight
+        return float(w[3:] @ self._up) - self._gripper_weight
+
+    def measure(self, context) -> float | None:
+        """The unfiltered load of the input now, N, or ``None`` for an all-zero sample."""
+        return self.load_of(self._wrench.Eval(context))
 
     def _update(self, context, discrete_state):
         x = context.get_discrete_state_vector().value().copy()
@@ -139,20 +183,15 @@ class WristLoadEstimator(LeafSystem):
 
 
 def AddWristLoadEstimator(
-    builder,
-    plant,
-    weld_joint,
-    gripper_mass: float,
-    time_constant: float = 0.01,
-    time_step: float | None = None,
-    gripper_body=None,
-    name: str | None = None,
+    builder, wrist_wrench_port=None, *, gripper_mass: float, gravity, time_constant: float,
+    time_step: float, name: str = "wrist_load",
 ) -> WristLoadEstimator:
-    """Add a :class:`WristLoadEstimator` and connect the plant's reaction forces and poses."""
-    system = builder.AddSystem(
-        WristLoadEstimator(plant, weld_joint, gripper_mass, time_constant, time_step, gripper_body)
-    )
-    system.set_name(name or f"{weld_joint.name()}_load")
-    builder.Connect(plant.get_reaction_forces_output_port(), system.GetInputPort("reaction_forces"))
-    builder.Connect(plant.get_body_poses_output_port(), system.GetInputPort("body_poses"))
+    """Add a :class:`WristLoadEstimator`; connect ``wrist_wrench_port`` to it if given."""
+    system = builder.AddSystem(WristLoadEstimator(
+        gripper_mass=gripper_mass, gravity=gravity, time_constant=time_constant,
+        time_step=time_step,
+    ))
+    system.set_name(name)
+    if wrist_wrench_port is not None:
+        builder.Connect(wrist_wrench_port, system.GetInputPort("wrist_wrench"))
     return system

@@ -8,7 +8,8 @@ hand, its pose) as a 7-vector ``[x, y, z, qw, qx, qy, qz]`` in the world frame:
   scaled (section 7's experiments);
 * :class:`ScriptedTarget` — a hand that changes its pose at given times (figure 18).
 
-:class:`ReceiverGraspLogic` is the receiver's behaviour at the target (section 6):
+:class:`ReceiverGraspStateMachine` (pure Python, wrapped by the LeafSystem
+:class:`ReceiverGraspLogic`) is the receiver's behaviour at the target (section 6):
 once its hand is within a tolerance of its target (or when told), it closes its
 fingers until the finger force exceeds a threshold, and then pulls the object
 upward (or along any direction) for a set distance.
@@ -283,10 +284,11 @@ def AddHandTarget(builder, source, name: str) -> _HandTargetSource:
 # ---------------------------------------------------------------------------
 # Grasp logic
 # ---------------------------------------------------------------------------
+# ---------------------------------------------------------------------------
 
 
 class ReceiverPhase(IntEnum):
-    """Phases of :class:`ReceiverGraspLogic` (values of its ``phase`` port)."""
+    """Phases of :class:`ReceiverGraspStateMachine` (values of the ``phase`` port)."""
 
     APPROACH = 0
     CLOSING = 1
@@ -308,21 +310,210 @@ _R = {name: i for i, name in enumerate(_R_FIELDS)}
 #: The pull counts as done once the hand has moved this close to the pull distance, m.
 PULL_DISTANCE_TOLERANCE = 1e-3
 
+_CLOSED_PHASES = (
+    ReceiverPhase.CLOSING, ReceiverPhase.GRASPED, ReceiverPhase.PULLING, ReceiverPhase.HOLDING
+)
+_GRASPED_PHASES = (ReceiverPhase.GRASPED, ReceiverPhase.PULLING, ReceiverPhase.HOLDING)
+
+
+def _value(x):
+    """``x``, or what it returns when it is a zero-argument callable (a lazy input)."""
+    return x() if callable(x) else x
+
+
+class ReceiverGraspStateMachine:
+    """Pure-Python grasp logic of the receiver (section 6); feed it samples with :meth:`step`.
+
+    Approach: when the hand has been within ``position_tolerance`` (m) and
+    ``orientation_tolerance`` (rad) of its target for ``dwell_time`` (s) — or it is told to
+    ``close`` — it stops and closes. Once the finger force stays at or above
+    ``grasp_force_threshold`` (N) for ``grasp_confirm_time`` (s) the grasp is joint. If
+    instead the fingers close to ``closed_width`` (m) or ``close_timeout`` (s) passes, the
+    grasp is missed. ``pull_delay`` (s) after the grasp the hand pulls along
+    ``pull_direction`` (world) at ``pull_speed`` (m/s) until it has moved ``pull_distance``
+    (m) or ``pull_timeout`` (s; ``None``: three times the pull's nominal duration) passes,
+    then holds. With ``pulls`` false it closes but never pulls.
+
+    The state is a flat float vector (:meth:`to_vector` / :meth:`from_vector`) so that a
+    Drake system can keep it in its discrete state.
+    """
+
+    def __init__(
+        self, *, position_tolerance: float, orientation_tolerance: float, dwell_time: float,
+        grasp_force_threshold: float, grasp_confirm_time: float, closed_width: float,
+        close_timeout: float, pull_delay: float, pull_direction, pull_speed: float,
+        pull_distance: float, pull_timeout: float | None, pulls: bool,
+    ):
+        positive = {
+            "position_tolerance": position_tolerance,
+            "orientation_tolerance": orientation_tolerance,
+            "grasp_force_threshold": grasp_force_threshold,
+            "close_timeout": close_timeout,
+            "pull_speed": pull_speed,
+            "pull_distance": pull_distance,
+        }
+        for name, value in positive.items():
+            if not (math.isfinite(value) and value > 0.0):
+                raise HandoverError(f"{name} must be a positive number; got {value}")
+        for name, value in (
+            ("dwell_time", dwell_time),
+            ("grasp_confirm_time", grasp_confirm_time),
+            ("closed_width", closed_width),
+            ("pull_delay", pull_delay),
+        ):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise HandoverError(f"{name} must be ≥ 0; got {value}")
+        if pull_timeout is not None and not (math.isfinite(pull_timeout) and pull_timeout > 0):
+            raise HandoverError(f"pull_timeout must be a positive number of s; got {pull_timeout}")
+        d = as_vectors(pull_direction, "pull_direction")
+        if np.linalg.norm(d) < 1e-9:
+            raise HandoverError("pull_direction must be a non-zero vector (world frame)")
+        self.position_tolerance = float(position_tolerance)
+        self.orientation_tolerance = float(orientation_tolerance)
+        self.dwell_time = float(dwell_time)
+        self.grasp_force_threshold = float(grasp_force_threshold)
+        self.grasp_confirm_time = float(grasp_confirm_time)
+        self.closed_width = float(closed_width)
+        self.close_timeout = float(close_timeout)
+        self.pull_delay = float(pull_delay)
+        self.pull_direction = d / np.linalg.norm(d)
+        self.pull_speed = float(pull_speed)
+        self.pull_distance = float(pull_distance)
+        self.pull_timeout = (
+            3.0 * pull_distance / pull_speed if pull_timeout is None else float(pull_timeout)
+        )
+        self.pulls = bool(pulls)
+        self._x = self.initial_vector()
+
+    # -- state ----------------------------------------------------------------
+
+    @staticmethod
+    def initial_vector() -> np.ndarray:
+        x0 = np.full(len(_R_FIELDS), np.nan)
+        x0[_R["phase"]] = float(ReceiverPhase.APPROACH)
+        return x0
+
+    def to_vector(self) -> np.ndarray:
+        return self._x.copy()
+
+    def from_vector(self, x) -> None:
+        x = np.asarray(x, dtype=float)
+        if x.shape != (len(_R_FIELDS),):
+            raise HandoverError(f"receiver grasp state must have {len(_R_FIELDS)} entries")
+        self._x = x.copy()
+
+    @property
+    def phase(self) -> ReceiverPhase:
+        return ReceiverPhase(int(self._x[_R["phase"]]))
+
+    @property
+    def events(self) -> dict[str, float]:
+        """Event times (s); NaN for events that did not happen."""
+        return {e: float(self._x[_R[f"t_{e}"]]) for e in RECEIVER_EVENTS}
+
+    def is_near(self, hand, target) -> bool:
+        """Whether the hand pose is within the tolerances of the target pose (7-vectors)."""
+        hand, target = np.asarray(hand, float), np.asarray(target, float)
+        if np.linalg.norm(hand[:3] - target[:3]) > self.position_tolerance:
+            return False
+        dq = quaternion_error(hand[3:], target[3:])
+        angle = 2.0 * math.atan2(float(np.linalg.norm(dq[1:])), float(abs(dq[0])))
+        return angle <= self.orientation_tolerance
+
+    # -- dynamics -------------------------------------------------------------
+
+    def step(self, t: float, *, hand_pose, target_pose, finger_force, finger_width=None,
+             close=False) -> None:
+        """Advance with the sample taken at time ``t`` (s).
+
+        ``hand_pose``, ``target_pose`` (7-vectors, world), ``finger_force`` (N),
+        ``finger_width`` (m, ``None``: no width check) and ``close`` (bool) may each be a
+        value or a zero-argument callable returning it; a callable is only called in the
+        phases that need its value.
+        """
+        x = self._x
+        phase = self.phase
+        eps = 1e-9
+        if phase == ReceiverPhase.APPROACH:
+            told = bool(_value(close))
+            near = self.is_near(_value(hand_pose), _value(target_pose))
+            if near:
+                if math.isnan(x[_R["near_since"]]):
+                    x[_R["near_since"]] = t
+            else:
+                x[_R["near_since"]] = np.nan
+            if told or (near and t - x[_R["near_since"]] >= self.dwell_time - eps):
+                phase = ReceiverPhase.CLOSING
+                x[_R["t_close"]] = t
+        elif phase == ReceiverPhase.CLOSING:
+            force = float(_value(finger_force))
+            if force >= self.grasp_force_threshold:
+                if math.isnan(x[_R["force_since"]]):
+                    x[_R["force_since"]] = t
+                if t - x[_R["force_since"]] >= self.grasp_confirm_time - eps:
+                    phase = ReceiverPhase.GRASPED
+                    x[_R["t_grasp"]] = t
+            else:
+                x[_R["force_since"]] = np.nan
+                width = _value(finger_width)
+                width_closed = width is not None and width <= self.closed_width
+                if width_closed or t - x[_R["t_close"]] >= self.close_timeout - eps:
+                    phase = ReceiverPhase.MISSED
+                    x[_R["t_missed"]] = t
+        elif phase == ReceiverPhase.GRASPED:
+            if self.pulls and t - x[_R["t_grasp"]] >= self.pull_delay - eps:
+                phase = ReceiverPhase.PULLING
+                x[_R["t_pull_start"]] = t
+                x[_R["start_x"] : _R["start_z"] + 1] = np.asarray(_value(hand_pose))[:3]
+        elif phase == ReceiverPhase.PULLING:
+            hand = np.asarray(_value(hand_pose))[:3]
+            moved = float((hand - x[_R["start_x"] : _R["start_z"] + 1]) @ self.pull_direction)
+            reached = moved >= self.pull_distance - PULL_DISTANCE_TOLERANCE
+            if reached or t - x[_R["t_pull_start"]] >= self.pull_timeout - eps:
+                phase = ReceiverPhase.HOLDING
+                x[_R["t_pull_end"]] = t
+        x[_R["phase"]] = float(phase)
+
+    # -- outputs --------------------------------------------------------------
+
+    @property
+    def grip(self) -> float:
+        """1 close the fingers, 0 open them."""
+        return 1.0 if self.phase in _CLOSED_PHASES else 0.0
+
+    @property
+    def joint_grasp(self) -> float:
+        """1 while the fingers hold the object (grasped, pulling, holding)."""
+        return 1.0 if self.phase in _GRASPED_PHASES else 0.0
+
+    @property
+    def motion_scale(self) -> float:
+        """1 during the approach, 0 after it."""
+        return 1.0 if self.phase == ReceiverPhase.APPROACH else 0.0
+
+    def pull_twist(self) -> np.ndarray:
+        """The pull's twist [v; ω], world, m/s (zero unless pulling)."""
+        V = np.zeros(6)
+        if self.phase == ReceiverPhase.PULLING:
+            V[:3] = self.pull_speed * self.pull_direction
+        return V
+
+    def pulled(self, t: float) -> float:
+        """Commanded pull distance at time ``t``, m."""
+        x = self._x
+        start = x[_R["t_pull_start"]]
+        if math.isnan(start):
+            return 0.0
+        end = x[_R["t_pull_end"]]
+        t_stop = t if math.isnan(end) else min(t, end)
+        return min(self.pull_distance, self.pull_speed * max(0.0, t_stop - start))
+
 
 class ReceiverGraspLogic(LeafSystem):
-    """The receiver closes its fingers at the target and then pulls the object away.
+    """Drake wrapper of :class:`ReceiverGraspStateMachine`, updated every ``time_step``.
 
-    Approach: the hand is driven by ``twist_approach`` (passed to ``twist``). When
-    the hand has been within ``position_tolerance`` (m) and
-    ``orientation_tolerance`` (rad) of ``target_pose`` for ``dwell_time`` — or
-    ``close`` is 1 — it stops and closes (``grip`` 1). Once ``finger_force``
-    stays at or above ``grasp_force_threshold`` for ``grasp_confirm_time`` the
-    grasp is joint (``joint_grasp`` 1). If instead the fingers close to
-    ``closed_width`` or ``close_timeout`` passes, the grasp is missed (fingers
-    reopen, ``joint_grasp`` stays 0). After ``pull_delay`` the hand pulls along
-    ``pull_direction`` at ``pull_speed`` until it has moved ``pull_distance``
-    (or ``pull_timeout`` passes), then holds. With ``pulls=False`` it closes
-    but never pulls (an unreliable receiver).
+    The receiver closes its fingers at the target and then pulls the object away; the
+    parameters (all required) are those of :class:`ReceiverGraspStateMachine`.
 
     Input ports:
         hand_pose (7): X_WH of the receiver's hand (grasp frame), world, m.
@@ -347,73 +538,19 @@ class ReceiverGraspLogic(LeafSystem):
             missed (NaN until they happen).
     """
 
-    def __init__(
-        self,
-        time_step: float = 1e-3,
-        position_tolerance: float = 0.02,
-        orientation_tolerance: float = 0.3,
-        dwell_time: float = 0.0,
-        grasp_force_threshold: float = 5.0,
-        grasp_confirm_time: float = 0.01,
-        closed_width: float = 0.005,
-        close_timeout: float = 2.0,
-        pull_delay: float = 0.1,
-        pull_direction=(0.0, 0.0, 1.0),
-        pull_speed: float = 0.1,
-        pull_distance: float = 0.05,
-        pull_timeout: float | None = None,
-        pulls: bool = True,
-    ):
+    def __init__(self, time_step: float, **parameters):
         super().__init__()
-        positive = {
-            "time_step": time_step,
-            "position_tolerance": position_tolerance,
-            "orientation_tolerance": orientation_tolerance,
-            "grasp_force_threshold": grasp_force_threshold,
-            "close_timeout": close_timeout,
-            "pull_speed": pull_speed,
-            "pull_distance": pull_distance,
-        }
-        for name, value in positive.items():
-            if not (math.isfinite(value) and value > 0.0):
-                raise HandoverError(f"{name} must be a positive number; got {value}")
-        for name, value in (
-            ("dwell_time", dwell_time),
-            ("grasp_confirm_time", grasp_confirm_time),
-            ("closed_width", closed_width),
-            ("pull_delay", pull_delay),
-        ):
-            if not (math.isfinite(value) and value >= 0.0):
-                raise HandoverError(f"{name} must be ≥ 0; got {value}")
-        d = as_vectors(pull_direction, "pull_direction")
-        if np.linalg.norm(d) < 1e-9:
-            raise HandoverError("pull_direction must be a non-zero vector (world frame)")
+        if not (math.isfinite(time_step) and time_step > 0.0):
+            raise HandoverError(f"time_step must be a positive number; got {time_step}")
         self.time_step = float(time_step)
-        self.position_tolerance = float(position_tolerance)
-        self.orientation_tolerance = float(orientation_tolerance)
-        self.dwell_time = float(dwell_time)
-        self.grasp_force_threshold = float(grasp_force_threshold)
-        self.grasp_confirm_time = float(grasp_confirm_time)
-        self.closed_width = float(closed_width)
-        self.close_timeout = float(close_timeout)
-        self.pull_delay = float(pull_delay)
-        self.pull_direction = d / np.linalg.norm(d)
-        self.pull_speed = float(pull_speed)
-        self.pull_distance = float(pull_distance)
-        self.pull_timeout = (
-            3.0 * pull_distance / pull_speed if pull_timeout is None else float(pull_timeout)
-        )
-        self.pulls = bool(pulls)
-
+        self._machine = ReceiverGraspStateMachine(**parameters)
         self._hand_pose = self.DeclareVectorInputPort("hand_pose", 7)
         self._target_pose = self.DeclareVectorInputPort("target_pose", 7)
         self._finger_force = self.DeclareVectorInputPort("finger_force", 1)
         self._finger_width = self.DeclareVectorInputPort("finger_width", 1)
         self._close = self.DeclareVectorInputPort("close", 1)
         self._twist_approach = self.DeclareVectorInputPort("twist_approach", 6)
-        x0 = np.full(len(_R_FIELDS), np.nan)
-        x0[_R["phase"]] = float(ReceiverPhase.APPROACH)
-        self.DeclareDiscreteState(BasicVector(x0))
+        self.DeclareDiscreteState(BasicVector(self._machine.initial_vector()))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
         deps = {self.time_ticket(), self.xd_ticket()}
         for name in ("grip", "joint_grasp", "phase", "motion_scale"):
@@ -438,137 +575,86 @@ class ReceiverGraspLogic(LeafSystem):
             "event_times", len(RECEIVER_EVENTS), self._calc_events, prerequisites_of_calc=deps
         )
 
+    @property
+    def machine(self) -> ReceiverGraspStateMachine:
+        """The state machine (its parameters; its state is that of the last context read)."""
+        return self._machine
+
+    @property
+    def pull_direction(self) -> np.ndarray:
+        return self._machine.pull_direction
+
+    def machine_at(self, context) -> ReceiverGraspStateMachine:
+        """The state machine in the state of ``context``."""
+        self._machine.from_vector(context.get_discrete_state_vector().value())
+        return self._machine
+
     # -- queries --------------------------------------------------------------
 
     def phase(self, context) -> ReceiverPhase:
-        return ReceiverPhase(int(context.get_discrete_state_vector()[_R["phase"]]))
+        return self.machine_at(context).phase
 
     def events(self, context) -> dict[str, float]:
         """Event times (s) recorded in ``context``; NaN for events that did not happen."""
-        x = context.get_discrete_state_vector().value()
-        return {e: float(x[_R[f"t_{e}"]]) for e in RECEIVER_EVENTS}
+        return self.machine_at(context).events
 
     def is_near(self, hand, target) -> bool:
-        """Whether the hand pose is within the tolerances of the target pose (7-vectors)."""
-        hand, target = np.asarray(hand, float), np.asarray(target, float)
-        if np.linalg.norm(hand[:3] - target[:3]) > self.position_tolerance:
-            return False
-        dq = quaternion_error(hand[3:], target[3:])
-        angle = 2.0 * math.atan2(float(np.linalg.norm(dq[1:])), float(abs(dq[0])))
-        return angle <= self.orientation_tolerance
+        return self._machine.is_near(hand, target)
 
     # -- dynamics -------------------------------------------------------------
 
-    def _pulled(self, x, t: float) -> float:
-        """Commanded pull distance so far, m."""
-        start = x[_R["t_pull_start"]]
-        if math.isnan(start):
-            return 0.0
-        end = x[_R["t_pull_end"]]
-        t_stop = t if math.isnan(end) else min(t, end)
-        return min(self.pull_distance, self.pull_speed * max(0.0, t_stop - start))
-
     def _update(self, context, discrete_state):
-        t = context.get_time()
-        x = context.get_discrete_state_vector().value().copy()
-        phase = ReceiverPhase(int(x[_R["phase"]]))
-        eps = 1e-9
+        machine = self.machine_at(context)
+        width = self._finger_width
 
-        if phase == ReceiverPhase.APPROACH:
-            told = self._close.HasValue(context) and self._close.Eval(context)[0] >= 0.5
-            near = self.is_near(self._hand_pose.Eval(context), self._target_pose.Eval(context))
-            if near:
-                if math.isnan(x[_R["near_since"]]):
-                    x[_R["near_since"]] = t
-            else:
-                x[_R["near_since"]] = np.nan
-            if told or (near and t - x[_R["near_since"]] >= self.dwell_time - eps):
-                phase = ReceiverPhase.CLOSING
-                x[_R["t_close"]] = t
-        elif phase == ReceiverPhase.CLOSING:
-            force = float(self._finger_force.Eval(context)[0])
-            if force >= self.grasp_force_threshold:
-                if math.isnan(x[_R["force_since"]]):
-                    x[_R["force_since"]] = t
-                if t - x[_R["force_since"]] >= self.grasp_confirm_time - eps:
-                    phase = ReceiverPhase.GRASPED
-                    x[_R["t_grasp"]] = t
-            else:
-                x[_R["force_since"]] = np.nan
-                width_closed = (
-                    self._finger_width.HasValue(context)
-                    and self._finger_width.Eval(context)[0] <= self.closed_width
-                )
-                if width_closed or t - x[_R["t_close"]] >= self.close_timeout - eps:
-                    phase = ReceiverPhase.MISSED
-                    x[_R["t_missed"]] = t
-        elif phase == ReceiverPhase.GRASPED:
-            if self.pulls and t - x[_R["t_grasp"]] >= self.pull_delay - eps:
-                phase = ReceiverPhase.PULLING
-                x[_R["t_pull_start"]] = t
-                x[_R["start_x"] : _R["start_z"] + 1] = self._hand_pose.Eval(context)[:3]
-        elif phase == ReceiverPhase.PULLING:
-            hand = self._hand_pose.Eval(context)[:3]
-            moved = float((hand - x[_R["start_x"] : _R["start_z"] + 1]) @ self.pull_direction)
-            reached = moved >= self.pull_distance - PULL_DISTANCE_TOLERANCE
-            if reached or t - x[_R["t_pull_start"]] >= self.pull_timeout - eps:
-                phase = ReceiverPhase.HOLDING
-                x[_R["t_pull_end"]] = t
-        x[_R["phase"]] = float(phase)
-        discrete_state.get_mutable_vector().SetFromVector(x)
+        def finger_width():
+            return width.Eval(context)[0] if width.HasValue(context) else None
+
+        machine.step(
+            context.get_time(),
+            hand_pose=lambda: self._hand_pose.Eval(context),
+            target_pose=lambda: self._target_pose.Eval(context),
+            finger_force=lambda: self._finger_force.Eval(context)[0],
+            finger_width=finger_width,
+            close=lambda: self._close.HasValue(context) and self._close.Eval(context)[0] >= 0.5,
+        )
+        discrete_state.get_mutable_vector().SetFromVector(machine.to_vector())
 
     # -- outputs --------------------------------------------------------------
 
-    def _values(self, context) -> dict:
-        x = context.get_discrete_state_vector().value()
-        phase = ReceiverPhase(int(x[_R["phase"]]))
-        closed = phase in (
-            ReceiverPhase.CLOSING,
-            ReceiverPhase.GRASPED,
-            ReceiverPhase.PULLING,
-            ReceiverPhase.HOLDING,
-        )
-        grasped = phase in (ReceiverPhase.GRASPED, ReceiverPhase.PULLING, ReceiverPhase.HOLDING)
-        return {
-            "grip": 1.0 if closed else 0.0,
-            "joint_grasp": 1.0 if grasped else 0.0,
-            "phase": float(phase),
-            "motion_scale": 1.0 if phase == ReceiverPhase.APPROACH else 0.0,
-        }
-
     def _scalar_output(self, name):
         def calc(context, output):
-            output.SetAtIndex(0, self._values(context)[name])
+            machine = self.machine_at(context)
+            value = float(machine.phase) if name == "phase" else getattr(machine, name)
+            output.SetAtIndex(0, value)
 
         return calc
 
     def pull_twist(self, context) -> np.ndarray:
-        x = context.get_discrete_state_vector().value()
-        V = np.zeros(6)
-        if int(x[_R["phase"]]) == ReceiverPhase.PULLING:
-            V[:3] = self.pull_speed * self.pull_direction
-        return V
+        return self.machine_at(context).pull_twist()
 
     def _calc_pull_twist(self, context, output):
         output.SetFromVector(self.pull_twist(context))
 
     def _calc_pull_offset(self, context, output):
-        x = context.get_discrete_state_vector().value()
-        output.SetFromVector(self._pulled(x, context.get_time()) * self.pull_direction)
+        machine = self.machine_at(context)
+        output.SetFromVector(machine.pulled(context.get_time()) * machine.pull_direction)
 
     def _calc_twist(self, context, output):
-        V = self.pull_twist(context)
-        if self._values(context)["motion_scale"] > 0.0 and self._twist_approach.HasValue(context):
+        machine = self.machine_at(context)
+        V = machine.pull_twist()
+        if machine.motion_scale > 0.0 and self._twist_approach.HasValue(context):
             V = V + self._twist_approach.Eval(context)
         output.SetFromVector(V)
 
     def _calc_events(self, context, output):
-        events = self.events(context)
+        events = self.machine_at(context).events
         output.SetFromVector(np.array([events[e] for e in RECEIVER_EVENTS]))
 
 
-def AddReceiverGraspLogic(builder, name: str = "receiver_grasp_logic", **parameters):
+def AddReceiverGraspLogic(builder, time_step: float, name: str = "receiver_grasp_logic",
+                          **parameters):
     """Add a :class:`ReceiverGraspLogic` and return it (ports left to the caller)."""
-    system = builder.AddSystem(ReceiverGraspLogic(**parameters))
+    system = builder.AddSystem(ReceiverGraspLogic(time_step, **parameters))
     system.set_name(name)
     return system

@@ -76,24 +76,27 @@ class ReleaseStateMachine:
             linearly from 1 to 0 over this time; then retraction begins.
         retract_ramp_time: during retraction ``motion_scale`` ramps back from 0
             to 1 over this time.
-        object_weight: the object's weight if known; otherwise it is estimated
+        object_weight: the object's weight if known (``None``: unknown); then it is estimated
             as the running mean of the load during the approach, with time
             constant ``weight_time_constant``.
 
-    The state is a flat float vector (:meth:`to_vector` / :meth:`from_vector`) so
-    that a Drake system can keep it in its discrete state.
+    Every parameter is required: the scenario's ``ReleaseConfig`` holds their values
+    (``ReleaseConfig.machine_parameters()``). The state is a flat float vector
+    (:meth:`to_vector` / :meth:`from_vector`) so that a Drake system can keep it in its
+    discrete state.
     """
 
     def __init__(
         self,
-        release_threshold: float = 0.1,
-        debounce_time: float = 0.02,
-        transfer_fraction: float = 0.2,
-        transfer_timeout: float = 3.0,
-        deceleration_time: float = 0.3,
-        retract_ramp_time: float = 0.5,
-        object_weight: float | None = None,
-        weight_time_constant: float = 0.2,
+        *,
+        release_threshold: float,
+        debounce_time: float,
+        transfer_fraction: float,
+        transfer_timeout: float,
+        deceleration_time: float,
+        retract_ramp_time: float,
+        object_weight: float | None,
+        weight_time_constant: float,
     ):
         for name, value in (
             ("release_threshold", release_threshold),
@@ -279,7 +282,8 @@ class ReleaseStateMachine:
 
 
 class ReleaseLogic(LeafSystem):
-    """Drake wrapper of :class:`ReleaseStateMachine`, updated every ``time_step``.
+    """Drake wrapper of :class:`ReleaseStateMachine`, updated every ``time_step``
+    (``parameters``: those of the state machine, all required).
 
     Input ports:
         load (1): the giver's wrist load along gravity, N (positive = supporting),
@@ -301,7 +305,7 @@ class ReleaseLogic(LeafSystem):
     All outputs depend only on the state and the time (no direct feedthrough).
     """
 
-    def __init__(self, time_step: float = 1e-3, **parameters):
+    def __init__(self, time_step: float, **parameters):
         super().__init__()
         if not (time_step > 0.0 and math.isfinite(time_step)):
             raise HandoverError(f"time_step must be a positive number of seconds; got {time_step}")
@@ -357,12 +361,12 @@ class ReleaseLogic(LeafSystem):
 
 def AddReleaseLogic(
     builder,
-    load_estimator=None,
-    time_step: float = 1e-3,
+    load_estimator,
+    time_step: float,
     name: str = "release_logic",
     **parameters,
 ) -> ReleaseLogic:
-    """Add a :class:`ReleaseLogic`; if ``load_estimator`` is given, wire its ``load``
+    """Add a :class:`ReleaseLogic`; if ``load_estimator`` is not None, wire its ``load``
     and ``load_valid`` outputs in. ``joint_grasp`` is left for the caller to connect."""
     system = builder.AddSystem(ReleaseLogic(time_step, **parameters))
     system.set_name(name)
