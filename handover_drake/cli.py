@@ -423,7 +423,7 @@ def _run_diagram(args):
     from pathlib import Path
 
     from handover_drake.fileio import write_json, write_text
-    from handover_drake.scenario.builder import build_handover, diagram_to_svg
+    from handover_drake.scenario.builder import all_systems, build_handover, diagram_to_svg
     from handover_drake.scenario.config import load_scenario
 
     scenario = load_scenario(args.scenario)
@@ -432,7 +432,7 @@ def _run_diagram(args):
         raise HandoverError(f"--out must name an .svg file; got {out}")
     diagram = build_handover(scenario, args.model).diagram
     write_text(out, diagram_to_svg(diagram, max_depth=args.depth))
-    names = sorted(s.get_name() for s in diagram.GetSystems())
+    names = sorted(s.get_name() for s in all_systems(diagram))
     listing = out.with_suffix(".json")  # beside the SVG, never a shared summary.json
     write_json(listing, {"scenario": scenario.name, "svg": str(out), "systems": names})
     print(f"diagram of {scenario.name}: {len(names)} systems; wrote {out} and {listing}")

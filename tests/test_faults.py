@@ -343,7 +343,7 @@ def assert_giver_never_lets_go_early(row: dict) -> None:
 def test_fault_systems_are_wired_between_the_signals_and_their_consumers():
     from pydrake.systems.analysis import Simulator
 
-    from handover_drake.scenario.builder import build_handover
+    from handover_drake.scenario.builder import all_systems, build_handover
     from handover_drake.scenario.config import load_scenario
     from handover_drake.scenario.faults import FaultConfig, ReceiverFaultConfig
 
@@ -356,15 +356,17 @@ def test_fault_systems_are_wired_between_the_signals_and_their_consumers():
                                      start_delay=0.5),
     )
     hd = build_handover(scenario)
-    names = {s.get_name() for s in hd.diagram.GetSystems()}
+    names = {s.get_name() for s in all_systems(hd.diagram)}
     assert {"load_sensor_faults", "perception_faults", "receiver_grip_faults",
             "receiver_early_pull", "receiver_start_delay"} <= names
     simulator = Simulator(hd.diagram)
     root = simulator.get_mutable_context()
     simulator.AdvanceTo(0.05)
-    sys_ = {n: hd.diagram.GetSubsystemByName(n) for n in (
-        "giver_wrist_load", "load_sensor_faults", "release_logic", "receiver_hand_pose",
-        "perception_faults", "giver_ds")}
+    giver = hd.systems["giver_controller"]
+    sys_ = {n: giver.GetSubsystemByName(n) for n in (
+        "giver_wrist_load", "load_sensor_faults", "release_logic", "perception_faults",
+        "giver_ds")}
+    sys_["receiver_hand_pose"] = hd.systems["station"].GetSubsystemByName("receiver_hand_pose")
     ctx = {n: s.GetMyContextFromRoot(root) for n, s in sys_.items()}
     true_load = sys_["giver_wrist_load"].GetOutputPort("load").Eval(ctx["giver_wrist_load"])[0]
     seen_load = sys_["release_logic"].GetInputPort("load").Eval(ctx["release_logic"])[0]

@@ -9,7 +9,12 @@ import numpy as np
 import pytest
 
 from handover_drake.cli import main
-from handover_drake.scenario.builder import build_handover, diagram_svg, hand_target_offset
+from handover_drake.scenario.builder import (
+    all_systems,
+    build_handover,
+    diagram_svg,
+    hand_target_offset,
+)
 from handover_drake.scenario.config import load_scenario
 from handover_drake.scenario.simulate import HELD_DISTANCE, simulate
 from handover_drake.systems.poses import pose_from_vector
@@ -115,9 +120,9 @@ def test_every_other_preset_succeeds(name):
 
 def test_diagram_svg_renders_with_every_system_named():
     s = load_scenario("moving")
-    svg = diagram_svg(s)
+    svg = diagram_svg(s, max_depth=2)
     assert svg.lstrip().startswith("<?xml") and "</svg>" in svg
-    names = [sys_.get_name() for sys_ in build_handover(s).diagram.GetSystems()]
+    names = [sys_.get_name() for sys_ in all_systems(build_handover(s).diagram)]
     for expected in ("plant", "giver_ds", "giver_velocity_filter", "giver_diff_ik",
                      "giver_wrist_load", "release_logic", "receiver_grasp_logic",
                      "receiver_diff_ik"):

@@ -16,7 +16,7 @@ from handover_drake.errors import HandoverError, ScenarioError
 from handover_drake.scenario import station as st
 from handover_drake.scenario.config import Scenario
 from handover_drake.systems.ik import DifferentialIK
-from handover_drake.systems.load_estimator import AddWristLoadEstimator
+from handover_drake.systems.load_estimator import AddWristLoadEstimator, AddWristWrenchSensor
 
 G = 9.81
 
@@ -99,9 +99,12 @@ def held_bottle():
     ):
         src = builder.AddSystem(ConstantVectorSource(x))
         builder.Connect(src.get_output_port(), plant.get_desired_state_input_port(inst))
+    wrench = AddWristWrenchSensor(
+        builder, plant, station.giver_weld, plant.GetBodyByName("palm", station.giver_gripper)
+    )
     load = AddWristLoadEstimator(
-        builder, plant, station.giver_weld, station.gripper_mass, 0.01,
-        gripper_body=plant.GetBodyByName("palm", station.giver_gripper),
+        builder, wrench.get_output_port(), gripper_mass=station.gripper_mass,
+        gravity=station.gravity, time_constant=0.01, time_step=1e-3,
     )
     sim = Simulator(builder.Build())
     root = sim.get_mutable_context()

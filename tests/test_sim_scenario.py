@@ -58,8 +58,13 @@ def test_yaml_round_trip(tmp_path):
     s = load_scenario("heavy_cylinder")
     path = tmp_path / "mine.yaml"
     path.write_text(scenario_to_yaml(s))
+    s.plant.time_step = 2e-3  # the embedded MultibodyPlantConfig round-trips too
+    s.release.transfer_fraction = 0.3
+    path.write_text(scenario_to_yaml(s))
     back = load_scenario(path)
-    assert dataclasses.asdict(back) == dataclasses.asdict(s)
+    plain = {k: v for k, v in dataclasses.asdict(back).items() if k != "plant"}
+    assert plain == {k: v for k, v in dataclasses.asdict(s).items() if k != "plant"}
+    assert repr(back.plant) == repr(s.plant) and back.plant.time_step == 2e-3
 
 
 @pytest.mark.parametrize(
@@ -75,10 +80,14 @@ def test_yaml_round_trip(tmp_path):
         ("object: teapot", "object 'teapot' unknown"),
         ("giver: {q0_deg: [0, 0, 0]}", "giver.q0_deg must be a list of 7"),
         ("giver: {q0_deg: [0, 130, 0, 0, 0, 0, 0]}", r"outside the LWR4\+ joint limit"),
-        ("time_step: 0.01", "too coarse"),
-        ("time_step: -0.001", "positive"),
+        ("plant: {time_step: 0.01}", "too coarse"),
+        ("plant: {time_step: -0.001}", "positive"),
+        ("time_step: 0.002", r"moved into the plant's settings.*plant: \{time_step"),
         ("control_period: 0.0001", "at least the plant time_step"),
-        ("contact_model: magic", "contact_model 'magic' unknown"),
+        ("plant: {contact_model: magic}", "contact_model 'magic' unknown"),
+        ("contact_model: point", "plant: {contact_model"),
+        ("release: {transfer_fraction: 1.5}", "transfer_fraction"),
+        ("receiver: {pull_direction: [0, 0, 0]}", "pull_direction"),
         ("receiver: {behaviour: scripted}", "scripted_poses"),
         ("receiver: {replay_rotation_scale: 2.0}", "replay_rotation_scale"),
         ("max_hand_speed: 0", "max_hand_speed"),

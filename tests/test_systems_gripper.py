@@ -18,6 +18,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from handover_drake.errors import HandoverError
+from handover_drake.scenario.config import ReceiverConfig
 from handover_drake.systems import (
     AddFingerSensor,
     AddGripperCommand,
@@ -67,10 +68,13 @@ def build(with_object=True, closing_speed=0.2):
     if with_object:
         plant.SetDefaultFloatingBaseBodyPose(obj, RigidTransform([0.0, 0.0, 0.1 + 1e-4]))
     command = AddGripperCommand(builder, plant, gripper, [OPEN, OPEN], [CLOSED, CLOSED],
-                                closing_speed=closing_speed)
+                                closing_speed=closing_speed, opening_speed=closing_speed,
+                                time_step=1e-3, initially_closed=False)
     sensor = AddFingerSensor(builder, plant, gripper)
-    logic = builder.AddSystem(ReceiverGraspLogic(grasp_force_threshold=5.0, pulls=False,
-                                                 closed_width=0.005))
+    logic = builder.AddSystem(ReceiverGraspLogic(1e-3, **{
+        **ReceiverConfig().grasp_parameters(), "grasp_force_threshold": 5.0, "pulls": False,
+        "closed_width": 0.005,
+    }))
     builder.Connect(logic.GetOutputPort("grip"), command.GetInputPort("grip"))
     builder.Connect(sensor.GetOutputPort("finger_force"), logic.GetInputPort("finger_force"))
     builder.Connect(sensor.GetOutputPort("finger_width"), logic.GetInputPort("finger_width"))
@@ -114,7 +118,9 @@ def test_closing_on_nothing_is_missed_by_width():
 
 
 def test_gripper_command_ramps_at_the_finger_speed():
-    cmd = GripperCommand([0.07, 0.07], [0.0, 0.0], closing_speed=0.1, opening_speed=0.5)
+    speeds = {"time_step": 1e-3, "initially_closed": False}
+    cmd = GripperCommand([0.07, 0.07], [0.0, 0.0], closing_speed=0.1, opening_speed=0.5,
+                         **speeds)
     ctx = cmd.CreateDefaultContext()
     sim = Simulator(cmd, ctx)
     port = cmd.GetInputPort("grip")
@@ -130,9 +136,10 @@ def test_gripper_command_ramps_at_the_finger_speed():
     sim.AdvanceTo(1.1)
     x = cmd.GetOutputPort("desired_state").Eval(ctx)
     assert x[:2] == pytest.approx([0.05, 0.05], abs=1e-9)
-    closed = GripperCommand([0.07], [0.0], initially_closed=True)
+    speeds = {**speeds, "closing_speed": 0.1, "opening_speed": 0.1}
+    closed = GripperCommand([0.07], [0.0], **{**speeds, "initially_closed": True})
     assert closed.GetOutputPort("desired_state").Eval(closed.CreateDefaultContext())[0] == 0.0
     with pytest.raises(HandoverError, match="equal size"):
-        GripperCommand([0.07, 0.07], [0.0])
+        GripperCommand([0.07, 0.07], [0.0], **speeds)
     with pytest.raises(HandoverError, match="closing_speed"):
-        GripperCommand([0.07], [0.0], closing_speed=0.0)
+        GripperCommand([0.07], [0.0], **{**speeds, "closing_speed": 0.0})

@@ -23,12 +23,14 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, MatrixGain
 
+from handover_drake.scenario.config import ReceiverConfig, ReleaseConfig
 from handover_drake.systems import (
     AddFingerSensor,
     AddFramePoseSource,
     AddGripperCommand,
     AddReleaseLogic,
     AddWristLoadEstimator,
+    AddWristWrenchSensor,
     ReceiverGraspLogic,
     ReceiverPhase,
     ReleasePhase,
@@ -99,20 +101,24 @@ def build(pulls=True, transfer_timeout=1.0):
     # Giver: holds still, grip closed until the release logic opens it.
     hold = builder.AddSystem(ConstantVectorSource([0.0, 0.0]))
     builder.Connect(hold.get_output_port(), plant.get_desired_state_input_port(g_arm))
-    load = AddWristLoadEstimator(builder, plant, g_weld, gripper_mass, time_constant=0.005,
-                                 gripper_body=g_palm)
-    release = AddReleaseLogic(builder, load, time_step=1e-3, release_threshold=0.1,
-                              debounce_time=0.01, transfer_timeout=transfer_timeout,
-                              deceleration_time=0.2)
+    wrench = AddWristWrenchSensor(builder, plant, g_weld, g_palm)
+    load = AddWristLoadEstimator(builder, wrench.get_output_port(), gripper_mass=gripper_mass,
+                                 gravity=plant.gravity_field().gravity_vector(),
+                                 time_constant=0.005, time_step=1e-3)
+    release = AddReleaseLogic(builder, load, 1e-3, **{
+        **ReleaseConfig().machine_parameters(), "release_threshold": 0.1,
+        "debounce_time": 0.01, "transfer_timeout": transfer_timeout, "deceleration_time": 0.2,
+    })
     giver_cmd = AddGripperCommand(builder, plant, g_grip, [0.06, 0.06], [0.0, 0.0],
-                                  closing_speed=0.2, initially_closed=True)
+                                  closing_speed=0.2, opening_speed=0.2, time_step=1e-3,
+                                  initially_closed=True)
     builder.Connect(release.GetOutputPort("grip"), giver_cmd.GetInputPort("grip"))
 
     # Receiver: at its target from the start; closes after a dwell, then lifts 3 cm.
-    logic = builder.AddSystem(ReceiverGraspLogic(
-        dwell_time=0.2, grasp_force_threshold=5.0, pull_delay=0.05, pull_speed=0.1,
-        pull_distance=0.03, pulls=pulls,
-    ))
+    logic = builder.AddSystem(ReceiverGraspLogic(1e-3, **{
+        **ReceiverConfig().grasp_parameters(), "dwell_time": 0.2, "grasp_force_threshold": 5.0,
+        "pull_delay": 0.05, "pull_speed": 0.1, "pull_distance": 0.03, "pulls": pulls,
+    }))
     hand = AddFramePoseSource(builder, plant, r_palm.body_frame())
     builder.Connect(hand.get_output_port(), logic.GetInputPort("hand_pose"))
     builder.Connect(hand.get_output_port(), logic.GetInputPort("target_pose"))
@@ -120,7 +126,8 @@ def build(pulls=True, transfer_timeout=1.0):
     builder.Connect(fingers.GetOutputPort("finger_force"), logic.GetInputPort("finger_force"))
     builder.Connect(fingers.GetOutputPort("finger_width"), logic.GetInputPort("finger_width"))
     receiver_cmd = AddGripperCommand(builder, plant, r_grip, [0.06, 0.06], [0.0, 0.0],
-                                     closing_speed=0.2)
+                                     closing_speed=0.2, opening_speed=0.2, time_step=1e-3,
+                                     initially_closed=False)
     builder.Connect(logic.GetOutputPort("grip"), receiver_cmd.GetInputPort("grip"))
     builder.Connect(logic.GetOutputPort("joint_grasp"), release.GetInputPort("joint_grasp"))
     # The pull moves the receiver's slider: desired state [z, ż] from the pull offset.

@@ -6,7 +6,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
-from pydrake.multibody.math import SpatialForce
 from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.multibody.tree import (
     FixedOffsetFrame,
@@ -19,7 +18,12 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from handover_drake.errors import HandoverError
-from handover_drake.systems import AddWristLoadEstimator, WristLoadEstimator
+from handover_drake.systems import (
+    AddWristLoadEstimator,
+    AddWristWrenchSensor,
+    WristLoadEstimator,
+    WristWrenchSensor,
+)
 
 G = 9.81
 FLANGE_MASS, GRIPPER_MASS, PAYLOAD_MASS = 1.5, 0.8, 0.3
@@ -54,8 +58,10 @@ def build(gripper_is_child=True, acceleration=0.0, tau=0.01):
     weld = plant.WeldFrames(F, M) if gripper_is_child else plant.WeldFrames(M, F)
     plant.WeldFrames(gripper.body_frame(), payload.body_frame(), RigidTransform([0.05, 0.0, 0.0]))
     plant.Finalize()
+    sensor = AddWristWrenchSensor(builder, plant, weld, gripper)
     estimator = AddWristLoadEstimator(
-        builder, plant, weld, GRIPPER_MASS, time_constant=tau, gripper_body=gripper
+        builder, sensor.get_output_port(), gripper_mass=GRIPPER_MASS, gravity=[0.0, 0.0, -G],
+        time_constant=tau, time_step=1e-3,
     )
     total_mass = FLANGE_MASS + GRIPPER_MASS + PAYLOAD_MASS
     motor = builder.AddSystem(ConstantVectorSource([total_mass * (G + acceleration)]))
@@ -122,21 +128,15 @@ def test_accelerating_upward_reads_the_inertial_load():
 
 
 def _fixed_input_estimator(tau):
-    """The estimator alone, its plant inputs fixed by hand (identity body poses)."""
-    _, plant, estimator, weld, _ = build(tau=tau)
+    """The estimator alone, its wrist wrench fixed by hand (world frame)."""
+    estimator = WristLoadEstimator(gripper_mass=GRIPPER_MASS, gravity=[0.0, 0.0, -G],
+                                   time_constant=tau, time_step=1e-3)
     context = estimator.CreateDefaultContext()
-    poses = [RigidTransform() for _ in range(plant.num_bodies())]
-    estimator.GetInputPort("body_poses").FixValue(context, poses)
-    R_CJc = weld.frame_on_child().GetFixedPoseInBodyFrame().rotation()
 
     def set_force(f_world_z):
-        forces = [SpatialForce() for _ in range(plant.num_joints())]
-        for f in forces:
-            f.SetZero()
-        # A force in Jc whose world z is f_world_z (the child body is at the identity).
-        f_Jc = R_CJc.inverse() @ np.array([0.0, 0.0, f_world_z])
-        forces[int(weld.index())] = SpatialForce(np.zeros(3), f_Jc)
-        estimator.GetInputPort("reaction_forces").FixValue(context, forces)
+        estimator.GetInputPort("wrist_wrench").FixValue(
+            context, [0.1, -0.2, 0.05, 0.3, -0.4, f_world_z]
+        )
 
     return estimator, context, set_force
 
@@ -159,9 +159,13 @@ def test_filter_time_constant_on_a_load_step():
 
 def test_rejects_bad_settings():
     _, plant, _, weld, _ = build()
+    good = {"gripper_mass": 0.5, "gravity": [0.0, 0.0, -G], "time_constant": 0.01,
+            "time_step": 1e-3}
     with pytest.raises(HandoverError, match="gripper_mass"):
-        WristLoadEstimator(plant, weld, -1.0)
+        WristLoadEstimator(**{**good, "gripper_mass": -1.0})
     with pytest.raises(HandoverError, match="time_constant"):
-        WristLoadEstimator(plant, weld, 0.5, time_constant=-0.1)
+        WristLoadEstimator(**{**good, "time_constant": -0.1})
+    with pytest.raises(HandoverError, match="gravity"):
+        WristLoadEstimator(**{**good, "gravity": [0.0, 0.0, 0.0]})
     with pytest.raises(HandoverError, match="neither side"):
-        WristLoadEstimator(plant, weld, 0.5, gripper_body=plant.world_body())
+        WristWrenchSensor(plant, weld, gripper_body=plant.world_body())

@@ -13,10 +13,12 @@ from pydrake.systems.analysis import Simulator
 from handover_drake.errors import DataError, HandoverError
 from handover_drake.geometry import quaternion_error
 from handover_drake.resources import resource_path
+from handover_drake.scenario.config import ReceiverConfig
 from handover_drake.systems import (
     RECEIVER_EVENTS,
     FixedSiteTarget,
     ReceiverGraspLogic,
+    ReceiverGraspStateMachine,
     ReceiverPhase,
     ReplayedHandTarget,
     ScriptedTarget,
@@ -26,6 +28,11 @@ from handover_drake.systems import (
 )
 
 DT = 1e-3
+
+
+def grasp(**overrides) -> dict:
+    """The scenario's grasp-logic parameters (ReceiverConfig defaults) with ``overrides``."""
+    return {**ReceiverConfig().grasp_parameters(), **overrides}
 
 
 def pose_at(source, t, displacement=None):
@@ -148,7 +155,7 @@ class Receiver:
     """ReceiverGraspLogic alone in a Simulator, its inputs set by hand."""
 
     def __init__(self, **kwargs):
-        self.logic = ReceiverGraspLogic(time_step=DT, **kwargs)
+        self.logic = ReceiverGraspLogic(DT, **grasp(**kwargs))
         self.ctx = self.logic.CreateDefaultContext()
         self.sim = Simulator(self.logic, self.ctx)
         self.set(hand=RigidTransform([0.3, 0.0, 1.0]), force=0.0)
@@ -275,7 +282,7 @@ def test_pull_stops_at_the_time_out_when_held_back():
 
 
 def test_grasp_logic_ports_and_errors():
-    logic = ReceiverGraspLogic()
+    logic = ReceiverGraspLogic(DT, **grasp())
     inputs = [logic.get_input_port(i).get_name() for i in range(logic.num_input_ports())]
     assert inputs == ["hand_pose", "target_pose", "finger_force", "finger_width", "close",
                       "twist_approach"]
@@ -286,8 +293,74 @@ def test_grasp_logic_ports_and_errors():
     assert outputs == {"grip": 1, "joint_grasp": 1, "phase": 1, "motion_scale": 1,
                        "pull_twist": 6, "pull_offset": 3, "twist": 6, "event_times": 5}
     with pytest.raises(HandoverError, match="pull_direction"):
-        ReceiverGraspLogic(pull_direction=(0.0, 0.0, 0.0))
+        ReceiverGraspLogic(DT, **grasp(pull_direction=(0.0, 0.0, 0.0)))
     with pytest.raises(HandoverError, match="grasp_force_threshold"):
-        ReceiverGraspLogic(grasp_force_threshold=0.0)
+        ReceiverGraspLogic(DT, **grasp(grasp_force_threshold=0.0))
     with pytest.raises(HandoverError, match="pull_delay"):
-        ReceiverGraspLogic(pull_delay=-1.0)
+        ReceiverGraspLogic(DT, **grasp(pull_delay=-1.0))
+
+
+# -- the grasp state machine without Drake ---------------------------------------------
+
+
+def test_state_machine_closes_grasps_pulls_and_holds_without_drake():
+    m = ReceiverGraspStateMachine(**grasp(pull_speed=0.1, pull_distance=0.05))
+    target = pose_vector(TARGET)
+    far = pose_vector(RigidTransform(TARGET.rotation(), [0.3, 0.0, 1.0]))
+
+    def untouched():
+        raise AssertionError("an input the phase does not need was read")
+
+    m.step(0.0, hand_pose=far, target_pose=target, finger_force=untouched)
+    assert m.phase == ReceiverPhase.APPROACH and m.motion_scale == 1.0 and m.grip == 0.0
+    m.step(0.001, hand_pose=target, target_pose=target, finger_force=untouched)
+    assert m.phase == ReceiverPhase.CLOSING and m.events["close"] == 0.001 and m.grip == 1.0
+    for t in np.arange(0.002, 0.03, 0.001):  # the squeeze held for 10 ms
+        m.step(t, hand_pose=untouched, target_pose=untouched, finger_force=8.0)
+        if m.phase == ReceiverPhase.GRASPED:
+            break
+    assert m.phase == ReceiverPhase.GRASPED and m.joint_grasp == 1.0
+    assert m.events["grasp"] == pytest.approx(0.002 + ReceiverConfig().grasp_confirm_time)
+    t_grasp = m.events["grasp"]
+    m.step(t_grasp + 0.05, hand_pose=untouched, target_pose=untouched, finger_force=8.0)
+    assert m.phase == ReceiverPhase.GRASPED  # the pull waits pull_delay (0.1 s)
+    m.step(t_grasp + 0.1, hand_pose=target, target_pose=untouched, finger_force=8.0)
+    assert m.phase == ReceiverPhase.PULLING
+    assert m.pull_twist() == pytest.approx([0.0, 0.0, 0.1, 0.0, 0.0, 0.0])
+    assert m.pulled(t_grasp + 0.3) == pytest.approx(0.02)
+    lifted = target.copy()
+    lifted[2] += 0.05
+    m.step(t_grasp + 0.6, hand_pose=lifted, target_pose=untouched, finger_force=8.0)
+    assert m.phase == ReceiverPhase.HOLDING and m.joint_grasp == 1.0
+    assert m.pulled(t_grasp + 5.0) == pytest.approx(0.05)  # frozen at the pull's end
+    other = ReceiverGraspStateMachine(**grasp())
+    other.from_vector(m.to_vector())
+    assert other.phase == m.phase and other.events == pytest.approx(m.events, nan_ok=True)
+
+
+def test_state_machine_misses_when_the_fingers_close_on_nothing():
+    m = ReceiverGraspStateMachine(**grasp())
+    far = pose_vector(RigidTransform([0.3, 0.0, 1.0]))
+    m.step(0.0, hand_pose=far, target_pose=pose_vector(TARGET), finger_force=0.0, close=True)
+    m.step(0.01, hand_pose=None, target_pose=None, finger_force=0.0, finger_width=0.05)
+    assert m.phase == ReceiverPhase.CLOSING
+    m.step(0.02, hand_pose=None, target_pose=None, finger_force=0.0, finger_width=0.001)
+    assert m.phase == ReceiverPhase.MISSED and m.grip == 0.0 and m.events["missed"] == 0.02
+
+
+def test_drake_grasp_logic_is_the_state_machine_sample_for_sample():
+    r = Receiver(pull_speed=0.1, pull_distance=0.05)
+    m = ReceiverGraspStateMachine(**grasp(pull_speed=0.1, pull_distance=0.05))
+    near = RigidTransform(TARGET.rotation(), TARGET.translation() + np.array([0.005, 0, 0]))
+    # (end time, hand, finger force): far, then near (closing), then squeezing.
+    script = [(0.05, RigidTransform([0.3, 0.0, 1.0]), 0.0), (0.15, near, 0.0), (0.45, near, 9.0)]
+    k = 0
+    for end, hand, force in script:
+        r.set(hand=hand, force=force)
+        r.advance(end - r.ctx.get_time())
+        while k * DT < end - 1e-9:  # the samples the Drake system took with these inputs
+            m.step(k * DT, hand_pose=pose_vector(hand), target_pose=pose_vector(TARGET),
+                   finger_force=force)
+            k += 1
+    assert r.phase == m.phase == ReceiverPhase.PULLING
+    assert r.logic.events(r.ctx) == pytest.approx(m.events, nan_ok=True, abs=1e-12)

@@ -12,6 +12,7 @@ from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from handover_drake.errors import HandoverError
+from handover_drake.scenario.config import ReleaseConfig
 from handover_drake.systems import (
     RELEASE_EVENTS,
     AddReleaseLogic,
@@ -22,6 +23,15 @@ from handover_drake.systems import (
 
 DT = 1e-3
 W = 0.3 * 9.81  # the 0.3 kg bottle
+
+
+def params(**overrides) -> dict:
+    """The scenario's release parameters (ReleaseConfig defaults) with ``overrides``."""
+    return {**ReleaseConfig().machine_parameters(), **overrides}
+
+
+def machine(**overrides) -> ReleaseStateMachine:
+    return ReleaseStateMachine(**params(**overrides))
 
 
 def run(machine, t, load, grasp):
@@ -47,7 +57,7 @@ def handover_signal(rng, t_grasp=1.0, t_pull=1.3, pull_time=0.2, final=-0.6, noi
 
 
 def test_release_after_joint_grasp_and_zero_crossing(rng):
-    m = ReleaseStateMachine(release_threshold=0.1, debounce_time=0.02, deceleration_time=0.3,
+    m = machine(release_threshold=0.1, debounce_time=0.02, deceleration_time=0.3,
                             retract_ramp_time=0.5)
     t, load, grasp = handover_signal(rng)
     out = run(m, t, load, grasp)
@@ -76,7 +86,7 @@ def test_release_after_joint_grasp_and_zero_crossing(rng):
 
 
 def test_noisy_load_before_joint_grasp_never_opens(rng):
-    m = ReleaseStateMachine()
+    m = machine()
     t = np.arange(0.0, 2.0, DT)
     load = W + 3.0 * rng.standard_normal(t.size)  # wild swings far below zero
     load[500:700] = -2.0  # even a long negative stretch: not armed
@@ -87,7 +97,7 @@ def test_noisy_load_before_joint_grasp_never_opens(rng):
 
 def test_finger_closing_spikes_do_not_release(rng):
     # -5..+10 N spikes of 2 ms right at and after the joint grasp, load still carried.
-    m = ReleaseStateMachine(debounce_time=0.02)
+    m = machine(debounce_time=0.02)
     t = np.arange(0.0, 2.0, DT)
     load = W + 0.02 * rng.standard_normal(t.size)
     for start in (0.995, 1.2, 1.5):
@@ -101,7 +111,7 @@ def test_finger_closing_spikes_do_not_release(rng):
 
 
 def test_short_dips_shorter_than_debounce_are_ignored():
-    m = ReleaseStateMachine(debounce_time=0.02)
+    m = machine(debounce_time=0.02)
     t = np.arange(0.0, 1.0, DT)
     load = np.full(t.size, W)
     load[300:315] = -1.0  # 15 ms below the threshold, then carried again
@@ -111,7 +121,7 @@ def test_short_dips_shorter_than_debounce_are_ignored():
 
 
 def test_receiver_that_never_pulls_times_out_keeping_the_object(rng):
-    m = ReleaseStateMachine(transfer_timeout=1.5, deceleration_time=0.2)
+    m = machine(transfer_timeout=1.5, deceleration_time=0.2)
     t = np.arange(0.0, 4.0, DT)
     load = W + 0.1 * rng.standard_normal(t.size)  # the receiver closes but never lifts
     out = run(m, t, load, (t >= 1.0).astype(float))
@@ -126,7 +136,7 @@ def test_receiver_that_never_pulls_times_out_keeping_the_object(rng):
 
 def test_never_opens_while_a_meaningful_load_remains():
     # The receiver takes 70 % of the weight and stays there: no release (time-out).
-    m = ReleaseStateMachine(transfer_timeout=1.0)
+    m = machine(transfer_timeout=1.0)
     t = np.arange(0.0, 3.0, DT)
     load = np.where(t < 1.2, W, 0.3 * W)
     out = run(m, t, load, (t >= 1.0).astype(float))
@@ -136,7 +146,7 @@ def test_never_opens_while_a_meaningful_load_remains():
 
 
 def test_lost_joint_grasp_disarms():
-    m = ReleaseStateMachine(transfer_timeout=0.5)
+    m = machine(transfer_timeout=0.5)
     t = np.arange(0.0, 2.0, DT)
     grasp = ((t >= 0.5) & (t < 0.8)).astype(float)  # the receiver lets go again
     load = np.where(t < 0.9, W, -1.0)  # ... and then something pushes the object up
@@ -147,21 +157,21 @@ def test_lost_joint_grasp_disarms():
 
 
 def test_weight_is_estimated_during_the_approach(rng):
-    m = ReleaseStateMachine(transfer_fraction=0.2)
+    m = machine(transfer_fraction=0.2)
     t = np.arange(0.0, 1.5, DT)
     load = W + 0.05 * rng.standard_normal(t.size)
     load[t >= 1.2] = 0.75 * W  # 25 % taken: the transfer phase begins
     run(m, t, load, (t >= 1.0).astype(float))
     assert m.weight == pytest.approx(W, abs=0.03)
     assert m.events["load_transfer"] == pytest.approx(1.2, abs=DT)
-    given = ReleaseStateMachine(object_weight=5.0)
+    given = machine(object_weight=5.0)
     run(given, t, load, (t >= 1.0).astype(float))
     assert given.weight == 5.0
     assert given.events["load_transfer"] == pytest.approx(1.0)  # 0.75 W < 0.8 * 5 N
 
 
 def test_invalid_samples_are_skipped():
-    m = ReleaseStateMachine()
+    m = machine()
     m.step(0.0, 0.0, 0.0, load_valid=False)  # the sampled port's zero before the first step
     m.step(0.001, W, 0.0)
     m.step(0.002, float("nan"), 0.0)
@@ -169,10 +179,10 @@ def test_invalid_samples_are_skipped():
 
 
 def test_state_vector_round_trip(rng):
-    m = ReleaseStateMachine()
+    m = machine()
     t, load, grasp = handover_signal(rng, duration=1.45)
     run(m, t, load, grasp)
-    other = ReleaseStateMachine()
+    other = machine()
     other.from_vector(m.to_vector())
     assert other.phase == m.phase and other.events == pytest.approx(m.events, nan_ok=True)
     with pytest.raises(HandoverError, match="entries"):
@@ -192,9 +202,9 @@ def test_state_vector_round_trip(rng):
 )
 def test_bad_parameters_are_rejected(kwargs, word):
     with pytest.raises(HandoverError, match=word):
-        ReleaseStateMachine(**kwargs)
+        machine(**kwargs)
     with pytest.raises(HandoverError, match=word):
-        ReleaseLogic(DT, **kwargs)
+        ReleaseLogic(DT, **params(**kwargs))
 
 
 def test_release_logic_in_a_diagram(rng):
@@ -206,7 +216,8 @@ def test_release_logic_in_a_diagram(rng):
     grasp_src = builder.AddSystem(
         TrajectorySource(PiecewisePolynomial.ZeroOrderHold(t, grasp[None, :]))
     )
-    logic = AddReleaseLogic(builder, time_step=DT, debounce_time=0.02, deceleration_time=0.3)
+    logic = AddReleaseLogic(builder, None, DT,
+                            **params(debounce_time=0.02, deceleration_time=0.3))
     assert logic.get_name() == "release_logic"
     builder.Connect(load_src.get_output_port(), logic.GetInputPort("load"))
     builder.Connect(grasp_src.get_output_port(), logic.GetInputPort("joint_grasp"))
@@ -219,7 +230,7 @@ def test_release_logic_in_a_diagram(rng):
     simulator.AdvanceTo(2.9)
     ctx = logic.GetMyContextFromRoot(simulator.get_context())
     ev = logic.events(ctx)
-    reference = ReleaseStateMachine(debounce_time=0.02, deceleration_time=0.3)
+    reference = machine(debounce_time=0.02, deceleration_time=0.3)
     run(reference, t[t < 2.9], load[t < 2.9], grasp[t < 2.9])
     for name in RELEASE_EVENTS:  # the Drake system is the state machine, sample for sample
         assert ev[name] == pytest.approx(reference.events[name], abs=1e-9, nan_ok=True)
@@ -234,7 +245,7 @@ def test_release_logic_in_a_diagram(rng):
 
 
 def test_release_logic_ports_and_load_valid():
-    logic = ReleaseLogic(DT)
+    logic = ReleaseLogic(DT, **params())
     assert [logic.get_input_port(i).get_name() for i in range(logic.num_input_ports())] == [
         "load", "joint_grasp", "load_valid",
     ]

@@ -139,6 +139,18 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
     )
 
 
+def all_systems(diagram) -> list:
+    """Every system of ``diagram``, subdiagrams and their insides included (depth first)."""
+    from pydrake.systems.framework import Diagram
+
+    out = []
+    for system in diagram.GetSystems():
+        out.append(system)
+        if isinstance(system, Diagram):
+            out.extend(all_systems(system))
+    return out
+
+
 def diagram_svg(scenario, model=None, max_depth: int = 1) -> str:
     """SVG text of the scenario's diagram (Graphviz ``dot`` through pydot)."""
     return diagram_to_svg(build_handover(scenario, model).diagram, max_depth)
@@ -163,6 +175,6 @@ def diagram_to_svg(diagram, max_depth: int = 1) -> str:
 
 
 __all__ = [
-    "GiverCoordinator", "HandoverDiagram", "build_handover", "diagram_svg", "diagram_to_svg",
-    "grasp_offset", "hand_target_offset", "load_pose_ds", "replay_poses",
+    "GiverCoordinator", "HandoverDiagram", "all_systems", "build_handover", "diagram_svg",
+    "diagram_to_svg", "grasp_offset", "hand_target_offset", "load_pose_ds", "replay_poses",
 ]

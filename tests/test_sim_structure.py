@@ -1,0 +1,109 @@
+"""The diagram as Drake users build it: a station with named ports, one controller per arm.
+
+The controllers see only the station's ports (a hardware station exports the same), the
+depth-1 drawing shows the three subdiagrams and the depth-2 drawing their insides, and
+every tunable of the release, grasp and receiver logic comes from the scenario.
+"""
+
+import numpy as np
+import pytest
+from pydrake.geometry import SceneGraph
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.analysis import Simulator
+
+from handover_drake.scenario import station as st
+from handover_drake.scenario.builder import all_systems, build_handover
+from handover_drake.scenario.config import load_scenario, scenario_from_yaml
+from handover_drake.scenario.controllers import ArmConstants, MakeGiverController, load_pose_ds
+from handover_drake.systems import pose_vector
+
+LEAVES = ("plant", "scene_graph", "giver_ds", "release_logic", "giver_diff_ik",
+          "receiver_grasp_logic", "giver_wrist_load", "giver_coordinator")
+ARM_PORTS = {
+    "inputs": ["desired_state", "feedforward_torque", "gripper.desired_state"],
+    "outputs": ["state_estimated", "wrist_wrench", "gripper.state", "gripper.force",
+                "gripper.width", "hand_pose"],
+}
+
+
+@pytest.fixture(scope="module")
+def moving():
+    return build_handover(load_scenario("moving"))
+
+
+def _names(system, kind):
+    n = system.num_input_ports() if kind == "inputs" else system.num_output_ports()
+    port = system.get_input_port if kind == "inputs" else system.get_output_port
+    return [port(i).get_name() for i in range(n)]
+
+
+def test_station_exports_the_documented_ports(moving):
+    station = moving.systems["station"]
+    for kind in ("inputs", "outputs"):
+        expected = [f"{arm}.{p}" for arm in ("giver", "receiver") for p in ARM_PORTS[kind]]
+        if kind == "outputs":
+            expected += ["object_pose", "contact_results", "body_poses", "query_object"]
+        assert _names(station, kind) == expected
+    sizes = {n: station.GetOutputPort(n).size() for n in ("giver.state_estimated",
+             "giver.wrist_wrench", "giver.hand_pose", "receiver.gripper.state")}
+    assert sizes == {"giver.state_estimated": 14, "giver.wrist_wrench": 6,
+                     "giver.hand_pose": 7, "receiver.gripper.state": 4}
+
+
+def test_depth_one_shows_station_and_controllers_depth_two_their_insides(moving):
+    top = {s.get_name() for s in moving.diagram.GetSystems()}
+    assert {"station", "giver_controller", "receiver_controller"} <= top
+    shallow = moving.diagram.GetGraphvizString(max_depth=1)
+    deep = moving.diagram.GetGraphvizString(max_depth=2)
+    for name in ("station", "giver_controller", "receiver_controller"):
+        assert name in shallow and name in deep
+    for leaf in LEAVES:
+        assert leaf not in shallow, leaf
+        assert leaf in deep, leaf
+
+
+def test_controllers_hold_no_plant_and_run_without_a_station():
+    s = load_scenario("moving")
+    hd = build_handover(s)
+    for name in ("giver_controller", "receiver_controller"):
+        inside = all_systems(hd.systems[name])
+        assert not [x for x in inside if isinstance(x, MultibodyPlant | SceneGraph)]
+    # The giver's controller alone, its inputs fixed as a hardware station would give them.
+    station = st.MakeStation(s)
+    giver = MakeGiverController(s, load_pose_ds(None, s, 1.0), ArmConstants.of(station, "giver"))
+    ctx = giver.diagram.CreateDefaultContext()
+    hand = np.array([0.55, 0.05, 0.66, 1.0, 0.0, 0.0, 0.0])
+    fixed = {"hand_pose": hand, "receiver_hand_pose": pose_vector(st.pose_from_config(
+        [0.9, 0.0, 1.0], [0, 0, 0])), "wrist_wrench": [0, 0, 0, 0, 0, 9.0],
+             "joint_grasp": [0.0], "receiver_motion_scale": [1.0]}
+    for port, value in fixed.items():
+        giver.diagram.GetInputPort(port).FixValue(ctx, value)
+    Simulator(giver.diagram, ctx).AdvanceTo(0.1)
+    q = giver.diagram.GetOutputPort("desired_state").Eval(ctx)
+    assert q.shape == (14,) and np.abs(q[:7] - giver.q0).max() > 1e-4  # the arm is driven
+    assert giver.diagram.GetOutputPort("load").Eval(ctx)[0] == pytest.approx(
+        9.0 - station.gripper_mass * 9.81, abs=1e-6)
+
+
+def test_every_logic_tunable_comes_from_the_scenario():
+    s = scenario_from_yaml(
+        "release: {transfer_fraction: 0.35, retract_ramp_time: 0.7, object_weight: 2.5,"
+        " weight_time_constant: 0.4}\n"
+        "receiver: {orientation_tolerance: 0.2, close_timeout: 1.5, dwell_time: 0.05,"
+        " grasp_confirm_time: 0.02, closed_width: 0.004, pull_delay: 0.2, pull_timeout: 2.0,"
+        " pull_direction: [0, 0, 2], finger_closing_speed: 0.15}\n"
+        "giver: {finger_opening_speed: 0.8}\n"
+    )
+    hd = build_handover(s)
+    release = hd.systems["release"]._machine
+    assert (release.transfer_fraction, release.retract_ramp_time, release.object_weight,
+            release.weight_time_constant) == (0.35, 0.7, 2.5, 0.4)
+    assert (release.release_threshold, release.debounce_time) == (0.5, 0.03)  # config's
+    grasp = hd.systems["grasp_logic"].machine
+    assert (grasp.orientation_tolerance, grasp.close_timeout, grasp.dwell_time,
+            grasp.grasp_confirm_time, grasp.closed_width, grasp.pull_delay,
+            grasp.pull_timeout) == (0.2, 1.5, 0.05, 0.02, 0.004, 0.2, 2.0)
+    assert grasp.pull_direction == pytest.approx([0, 0, 1])
+    assert (grasp.pull_speed, grasp.pull_distance) == (0.05, 0.08)  # config's
+    assert hd.systems["receiver_gripper"]._speeds == (0.1, 0.15)
+    assert hd.systems["giver_gripper"]._speeds == (0.8, 0.2)
