@@ -135,11 +135,11 @@ def run_ik_qps(scenario, logs) -> tuple[float, int]:
 
 def count_controller_updates(scenario, duration: float) -> int:
     """Periodic updates of the Python systems other than the IK in ``duration`` seconds."""
-    from handover_drake.scenario.builder import build_handover
+    from handover_drake.scenario.builder import all_systems, build_handover
     from handover_drake.systems.ik import DifferentialIK
 
     count = 0
-    for system in build_handover(scenario).diagram.GetSystems():
+    for system in all_systems(build_handover(scenario).diagram):
         timing = system.GetUniquePeriodicDiscreteUpdateAttribute()
         if timing is None or isinstance(system, DifferentialIK):
             continue

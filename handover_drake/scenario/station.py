@@ -15,7 +15,22 @@ Modelling choices (see the models' comments for the numbers):
   their weight, so the wrist welds carry the gripper's and the held object's weight and the
   joint PD carries them.
 - Discrete plant (default 1 ms) with the SAP contact solver and point contact; each finger
-  pad is a column of four spheres so that a held cylinder cannot pivot.
+  pad is a column of four spheres so that a held cylinder cannot pivot. The plant's
+  settings are the scenario's ``plant`` (Drake's ``MultibodyPlantConfig``).
+
+:func:`MakeStation` wraps plant, scene graph and sensors into one diagram named
+``station`` exporting, per arm ARM in ``giver``, ``receiver`` (sizes, units, frames in its
+docstring):
+
+- inputs ``ARM.desired_state``, ``ARM.feedforward_torque`` (arms only),
+  ``ARM.gripper.desired_state``;
+- outputs ``ARM.state_estimated``, ``ARM.wrist_wrench``, ``ARM.gripper.state``,
+  ``ARM.gripper.force``, ``ARM.gripper.width``, ``ARM.hand_pose``;
+- simulation only: ``object_pose``, ``contact_results``, ``body_poses``, ``query_object``.
+
+A hardware station exports the same names, so the controllers of
+:mod:`handover_drake.scenario.controllers` connect to either. :func:`add_plant` adds the
+plant and scene graph alone to a builder (for tests that wire the plant directly).
 """
 
 from __future__ import annotations
