@@ -218,3 +218,12 @@ def test_held_means_near_the_grasp_frame_or_carrying_the_weight():
     logs["receiver_load"][3:] = 0.0  # the weight leaves the receiver's wrist too
     o = _outcome(logs, events, ReceiverPhase.HOLDING, weight=2.94)
     assert o["dropped"] and o["drop_time"] == pytest.approx(0.3) and not o["success"]
+
+
+def test_scenario_with_its_plant_config_pickles_for_sweep_workers():
+    import pickle
+
+    s = load_scenario("fixed")
+    s.plant.time_step = 2e-3
+    back = pickle.loads(pickle.dumps(s))
+    assert repr(back.plant) == repr(s.plant) and back.plant.time_step == 2e-3

@@ -12,6 +12,7 @@ convention, ``R = Rz(yaw) Ry(pitch) Rx(roll)``), in the world frame (z up).
 
 # No ``from __future__ import annotations`` here: Drake's YAML reader needs the dataclass
 # field types as real types, not strings.
+import copyreg
 import dataclasses
 import math
 from importlib.resources import files
@@ -22,6 +23,18 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 
 from handover_drake.errors import ScenarioError
 from handover_drake.scenario.faults import FaultConfig, check_fault_config
+
+
+def _plant_config(fields: dict) -> MultibodyPlantConfig:
+    return MultibodyPlantConfig(**fields)
+
+
+def _reduce_plant_config(config: MultibodyPlantConfig):
+    """Pickle support for Drake's MultibodyPlantConfig (scenarios go to sweep workers)."""
+    return _plant_config, ({f.name: getattr(config, f.name) for f in config.__fields__},)
+
+
+copyreg.pickle(MultibodyPlantConfig, _reduce_plant_config)
 
 TARGET_CASES = ("moving", "mixed", "fixed")
 RECEIVER_BEHAVIOURS = ("arm_ds", "fixed_site", "replay", "scripted")
