@@ -107,3 +107,13 @@ def test_every_logic_tunable_comes_from_the_scenario():
     assert (grasp.pull_speed, grasp.pull_distance) == (0.05, 0.08)  # config's
     assert hd.systems["receiver_gripper"]._speeds == (0.1, 0.15)
     assert hd.systems["giver_gripper"]._speeds == (0.8, 0.2)
+
+
+def test_a_human_receiver_has_its_own_controller_subdiagram():
+    hd = build_handover(load_scenario("replay_human"))
+    top = {s.get_name() for s in hd.diagram.GetSystems()}
+    assert {"station", "giver_controller", "receiver_hand_controller"} <= top
+    inside = {s.get_name() for s in hd.systems["receiver_controller"].GetSystems()}
+    assert {"receiver_replayed_hand", "receiver_hand_mount_reference",
+            "receiver_grasp_logic"} <= inside and "receiver_diff_ik" not in inside
+    assert hd.systems["station"].GetInputPort("receiver.desired_state").size() == 12

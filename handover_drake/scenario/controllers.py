@@ -26,7 +26,7 @@ gripper mass, gravity, finger positions) are numbers. Each controller is a ``Dia
     gripper.force, gripper.width -> receiver_grasp_logic -> receiver_gripper_command
     receiver_grasp_logic.twist -> receiver_diff_ik -> desired_state
 
-``receiver_controller`` (a floating human hand, ``replay`` / ``scripted``): the recorded
+``receiver_hand_controller`` (a floating human hand, ``replay`` / ``scripted``): the recorded
 (``receiver_replayed_hand``) or scripted (``receiver_scripted_hand``) hand plus the grasp
 logic's pull -> ``receiver_hand_mount_reference`` -> desired_state (12), with the same
 grasp logic and gripper command.
@@ -303,9 +303,34 @@ def MakeGiverController(scenario, pose_ds, arm: ArmConstants) -> Controller:
 
 
 def MakeReceiverController(scenario, pose_ds, arm: ArmConstants) -> Controller:
-    """The receiver's controller diagram ``receiver_controller`` (ports: module docstring):
-    an arm (``arm_ds``, ``fixed_site``) or a floating human hand (``replay``, ``scripted``)."""
+    """The receiver's controller of ``scenario``: :func:`MakeArmReceiverController` for an
+    arm (``arm_ds``, ``fixed_site``), :func:`MakeHandReceiverController` for a floating
+    human hand (``replay``, ``scripted``); both have the same ports."""
+    if scenario.receiver.behaviour in ("arm_ds", "fixed_site"):
+        return MakeArmReceiverController(scenario, pose_ds, arm)
+    return MakeHandReceiverController(scenario, pose_ds, arm)
+
+
+def MakeArmReceiverController(scenario, pose_ds, arm: ArmConstants) -> Controller:
+    """An arm receiver's controller diagram ``receiver_controller`` (ports: module
+    docstring): the DS, its filter and the grasp logic's twist drive the arm's IK."""
+    return _make_receiver_controller(scenario, pose_ds, arm, is_arm=True)
+
+
+def MakeHandReceiverController(scenario, pose_ds, arm: ArmConstants) -> Controller:
+    """A floating human hand's controller diagram ``receiver_hand_controller`` (ports:
+    module docstring): a recorded or scripted hand plus the grasp logic's pull drive the
+    hand mount; the grasp logic and gripper command are an arm receiver's."""
+    return _make_receiver_controller(scenario, pose_ds, arm, is_arm=False)
+
+
+def _make_receiver_controller(scenario, pose_ds, arm: ArmConstants, is_arm: bool):
     s = scenario
+    if is_arm != (s.receiver.behaviour in ("arm_ds", "fixed_site")):
+        raise ScenarioError(
+            f"receiver.behaviour {s.receiver.behaviour!r} needs the "
+            f"{'hand' if is_arm else 'arm'} receiver's controller"
+        )
     dt = s.control_period
     builder = DiagramBuilder()
     receiver_offset = hand_target_offset(s.grasp_separation, giver=False)
@@ -347,7 +372,7 @@ def MakeReceiverController(scenario, pose_ds, arm: ArmConstants) -> Controller:
     )
     builder.ExportInput(receiver_load.GetInputPort("wrist_wrench"), "wrist_wrench")
     receiver_ik = None
-    if s.receiver.behaviour in ("arm_ds", "fixed_site"):
+    if is_arm:
         q0 = np.radians(s.receiver.q0_deg)
         # The approach twist is filtered (a smooth start from rest); once the receiver closes
         # its fingers it stops at once and only its pull remains (grasp logic ``twist``).
@@ -385,7 +410,7 @@ def MakeReceiverController(scenario, pose_ds, arm: ArmConstants) -> Controller:
         builder.ExportOutput(grasp_logic.GetOutputPort(name), name)
     builder.ExportOutput(receiver_load.GetOutputPort("load"), "load")
     diagram = builder.Build()
-    diagram.set_name("receiver_controller")
+    diagram.set_name("receiver_controller" if is_arm else "receiver_hand_controller")
     systems.update(faults)
     systems.update(
         receiver_ds=receiver_ds, receiver_grasp_target=grasp_target, grasp_logic=grasp_logic,
