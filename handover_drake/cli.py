@@ -12,7 +12,12 @@ arguments and ``_run_<name>(args)`` runs it; ``COMMANDS`` lists the pairs.
 from __future__ import annotations
 
 import argparse
+import logging
+import math
+import re
+import signal
 import sys
+import threading
 
 from handover_drake import __version__
 from handover_drake.errors import HandoverError
@@ -21,8 +26,15 @@ from handover_drake.errors import HandoverError
 COMMANDS: list = []
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with usage errors in one line (``handover-drake CMD: error: ...``)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="handover-drake",
         description="Human-like robot-to-human object handovers on Drake "
         "(stable pose DS learned with SEDS, mirroring, moving targets, haptic release).",
@@ -31,7 +43,24 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for add in COMMANDS:
         add(sub)
+    parser.command_parsers = sub.choices
     return parser
+
+
+class _Interrupt:
+    """SIGINT seen during a command: the exception it raised may come back wrapped (a
+    solver or a Drake system rethrows it as a RuntimeError), so the flag decides."""
+
+    seen = False
+
+    @classmethod
+    def handler(cls, signum, frame):
+        cls.seen = True
+        raise KeyboardInterrupt
+
+
+def _one_line(text: str) -> str:
+    return re.sub(r"\s*\n\s*", " ", str(text)).strip()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -40,14 +69,107 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "run", None):
         parser.print_help()
         return 2
+    args.argv = list(sys.argv[1:] if argv is None else argv)
+    args.defaults = {a.dest: a.default for a in parser.command_parsers[args.command]._actions}
+    prefix = f"handover-drake {args.command}"
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, _Interrupt.handler) if in_main_thread else None
+    _Interrupt.seen = False
+    # Drake's INFO lines (e.g. "Meshcat listening ...") are not the command's output (a
+    # filter, since importing pydrake later resets the logger's level).
+    drake_log = logging.getLogger("drake")
+    drake_log.addFilter(_drop_info)
     try:
         return int(args.run(args) or 0)
-    except HandoverError as exc:
-        print(f"handover-drake {args.command}: error: {exc}", file=sys.stderr)
-        return 1
     except KeyboardInterrupt:
-        print(f"handover-drake {args.command}: interrupted", file=sys.stderr)
+        print(f"{prefix}: interrupted", file=sys.stderr)
         return 130
+    except HandoverError as exc:
+        if _Interrupt.seen:
+            print(f"{prefix}: interrupted", file=sys.stderr)
+            return 130
+        print(f"{prefix}: error: {_one_line(exc)}", file=sys.stderr)
+        return 1
+    except OSError as exc:
+        if _Interrupt.seen:
+            print(f"{prefix}: interrupted", file=sys.stderr)
+            return 130
+        from handover_drake.fileio import os_error_message
+
+        print(f"{prefix}: error: {_one_line(os_error_message(exc))}", file=sys.stderr)
+        return 1
+    except Exception:
+        if _Interrupt.seen:
+            print(f"{prefix}: interrupted", file=sys.stderr)
+            return 130
+        raise
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+        drake_log.removeFilter(_drop_info)
+
+
+def _drop_info(record: logging.LogRecord) -> bool:
+    return record.levelno >= logging.WARNING
+
+
+# --- checks shared by the commands --------------------------------------------------------
+
+
+def _command_line(args) -> str:
+    return " ".join(["handover-drake", *args.argv])
+
+
+def _check_number(flag: str, value, *, minimum=None, maximum=None, integer=False,
+                  strict_minimum=False, unit: str = ""):
+    """Range-check a numeric flag like its YAML twin (finite, within bounds)."""
+    if value is None:
+        return value
+    what = "an integer" if integer else "a number"
+    bounds = []
+    if minimum is not None:
+        bounds.append(f"{'>' if strict_minimum else '>='} {minimum:g}")
+    if maximum is not None:
+        bounds.append(f"<= {maximum:g}")
+    rule = f"{flag} must be {what}" + (f" of {unit}" if unit else "")
+    if bounds:
+        rule += " " + " and ".join(bounds)
+    if not math.isfinite(value):
+        raise HandoverError(f"{rule}; got {value}")
+    if minimum is not None and (value <= minimum if strict_minimum else value < minimum):
+        raise HandoverError(f"{rule}; got {value:g}")
+    if maximum is not None and value > maximum:
+        raise HandoverError(f"{rule}; got {value:g}")
+    return value
+
+
+def _given(args, parser_defaults: dict, *names) -> list[str]:
+    """The flags among ``names`` (dest names) set to something other than their default."""
+    return ["--" + n.replace("_", "-") for n in names
+            if getattr(args, n, None) != parser_defaults.get(n)]
+
+
+def _refuse_together(flag: str, others: list[str], why: str) -> None:
+    if others:
+        raise HandoverError(f"{flag} cannot be combined with {', '.join(others)}: {why}")
+
+
+def _check_path_argument(flag: str, value):
+    """An empty path (``--data ""``) would read the current folder: refuse it."""
+    if value is not None and not str(value).strip():
+        raise HandoverError(f"{flag} is empty; give a file or folder path")
+    return value
+
+
+def _check_model_argument(flag: str, value):
+    """A ``--model`` path: exists, is a file, and is a model (checked by loading it)."""
+    if value is None:
+        return None
+    _check_path_argument(flag, value)
+    from handover_drake.ds import load_model
+
+    load_model(value)
+    return value
 
 
 # --- evaluation (section 3.2, 4.2-4.3) --------------------------------------------------
@@ -78,56 +200,114 @@ def _add_evaluate(sub):
     p.add_argument("--n-components", type=int, default=4, help="moving-target: Gaussians")
     p.add_argument("--max-test", type=int, default=None,
                    help="moving-target: evaluate at most this many test handovers")
+    p.add_argument("--split", choices=("auto", "half-space", "random"), default="auto",
+                   help="table1 with --data: train on the demonstrations starting in x̂ < 0 "
+                   "and test on the rest (half-space), a seeded split of all (random), or "
+                   "half-space when any demonstration starts in x̂ < 0, else random (auto, "
+                   "the default; the summary says which)")
     p.add_argument("--out", default="out/evaluate", help="output folder")
     p.set_defaults(run=_run_evaluate)
 
 
 def _run_evaluate(args):
+    from pathlib import Path
+
     import matplotlib
 
     matplotlib.use("Agg")
     from handover_drake.evaluation import experiments as ex
+    from handover_drake.fileio import output_folder
 
+    d = args.defaults
+    _check_path_argument("--data", args.data)
+    _check_model_argument("--model", args.model)
+    _check_number("--n-train", args.n_train, minimum=1, integer=True)
+    _check_number("--train-fraction", args.train_fraction, minimum=0, maximum=1,
+                  strict_minimum=True)
+    _check_number("--n-components", args.n_components, minimum=1, integer=True)
+    _check_number("--max-test", args.max_test, minimum=1, integer=True)
+    moving_only = _given(args, d, "train_fraction", "n_components", "max_test")
+    if args.experiment != "moving-target":
+        _refuse_together(f"--experiment {args.experiment}", moving_only,
+                         "those flags set the moving-target experiment")
     if args.experiment == "simulation":
-        s = ex.run_simulation_cases(args.out, model=args.model)
-        for name, row in s["cases"].items():
-            print(f"  {name:22s} success={row['success']!s:5s} release at {row['release [s]']} s")
-        print(f"{s['n_success']} of {len(s['cases'])} handovers succeeded")
-    elif args.experiment == "moving-target":
-        if args.data is None:
-            raise HandoverError(
-                "--experiment moving-target needs --data: the STL KTH handovers folder "
-                "(stl_kth_handovers/ or its learning_data/)")
-        s = ex.run_moving_target(args.data, args.out, train_fraction=args.train_fraction,
-                                 n_components=args.n_components, seed=args.seed,
-                                 max_test=args.max_test)
-        print(f"moving-target test on {s['info']['n_test']} handovers "
-              f"(trained on {s['info']['n_train']}):")
-        for name, row in s["methods"].items():
-            print(f"  {name:34s} M1={row['M1']:.4f} M2={row['M2']:.4f} M3={row['M3']:.4f} "
-                  f"gap={row['mean_aligned_position_gap_m'] * 100:.1f} cm")
-        for name, row in s["paired_vs_stable_ds"].items():
-            print(f"  stable DS closer than {name}: in "
-                  f"{row['fraction_reference_gap_smaller']:.0%} of the test handovers")
-    else:
-        from handover_drake.ds import load_model
-        from handover_drake.resources import default_model_path
+        _refuse_together("--experiment simulation",
+                         _given(args, d, "data", "format", "n_train", "split", "seed"),
+                         "the simulation cases use the scenario presets, not demonstrations")
+        from handover_drake.scenario.simulate import check_pose_model
 
-        path = args.model or default_model_path()
-        model = load_model(path)
-        train, test, source = ex.evaluation_demonstrations(
-            args.data, args.format, seed=args.seed, n_train=args.n_train)
-        s = ex.run_evaluation(model, train, test, args.out, source=f"{source}; model {path}")
-        print(f"Table 1 on {source} with model {path}:")
-        for name, row in s["table1"].items():
-            print(f"  {name:5s} ({row['n_trajectories']:3d}) M1={row['M1']:.4f} "
-                  f"M2={row['M2']:.4f} M3={row['M3']:.4f}")
-        if s["figure5"]:
-            for name, row in s["figure5"].items():
-                print(f"  x̂>0, {name:13s} M1={row['M1']:.4f} M2={row['M2']:.4f} "
-                      f"M3={row['M3']:.4f}")
-    print(f"wrote {args.out}/summary.json")
+        check_pose_model(args.model)
+    if args.experiment == "moving-target":
+        _refuse_together("--experiment moving-target",
+                         _given(args, d, "model", "format", "n_train", "split"),
+                         "it trains its own models on the STL KTH handovers given by --data")
+    if args.experiment == "table1" and args.data is None:
+        _refuse_together("evaluate without --data", _given(args, d, "format", "n_train",
+                                                           "split"),
+                         "they choose how --data is read and split; the synthetic "
+                         "demonstrations have a fixed split")
+    out = Path(args.out)
+    with output_folder(out, _command_line(args)) as stage:
+        if args.experiment == "simulation":
+            s = ex.run_simulation_cases(stage, model=args.model)
+            for name, row in s["cases"].items():
+                print(f"  {name:22s} success={row['success']!s:5s} release at "
+                      f"{row['release [s]']} s")
+            print(f"{s['n_success']} of {len(s['cases'])} handovers succeeded")
+        elif args.experiment == "moving-target":
+            if args.data is None:
+                raise HandoverError(
+                    "--experiment moving-target needs --data: the STL KTH handovers folder "
+                    "(stl_kth_handovers/ or its learning_data/)")
+            s = ex.run_moving_target(args.data, stage, train_fraction=args.train_fraction,
+                                     n_components=args.n_components, seed=args.seed,
+                                     max_test=args.max_test)
+            print(f"moving-target test on {s['info']['n_test']} handovers "
+                  f"(trained on {s['info']['n_train']}):")
+            for name, row in s["methods"].items():
+                print(f"  {name:34s} M1={row['M1']:.4f} M2={row['M2']:.4f} "
+                      f"M3={row['M3']:.4f} gap={row['mean_aligned_position_gap_m'] * 100:.1f} cm")
+            for name, row in s["paired_vs_stable_ds"].items():
+                print(f"  stable DS closer than {name}: in "
+                      f"{row['fraction_reference_gap_smaller']:.0%} of the test handovers")
+        else:
+            from handover_drake.ds import load_model
+            from handover_drake.resources import default_model_path
+
+            path = args.model or default_model_path()
+            model = load_model(path)
+            train, test, source, split = ex.evaluation_demonstrations(
+                args.data, args.format, seed=args.seed, n_train=args.n_train,
+                split=args.split, with_info=True)
+            _check_same_dimension(model, path, train)
+            s = ex.run_evaluation(
+                model, train, test, stage, source=f"{source}; model {path}",
+                figure5_skipped=None if split == "half-space" else
+                "the split is random: no side of x̂ = 0 was left untrained")
+            print(f"Table 1 on {source} with model {path}:")
+            for name, row in s["table1"].items():
+                print(f"  {name:5s} ({row['n_trajectories']:3d}) M1={row['M1']:.4f} "
+                      f"M2={row['M2']:.4f} M3={row['M3']:.4f}")
+            if s["figure5"]:
+                for name, row in s["figure5"].items():
+                    print(f"  x̂>0, {name:13s} M1={row['M1']:.4f} M2={row['M2']:.4f} "
+                          f"M3={row['M3']:.4f}")
+            else:
+                print(f"  Figure 5 (the untrained side x̂ > 0) skipped: {s['figure5_skipped']}")
+    print(f"wrote {out}/summary.json")
     return 0
+
+
+def _check_same_dimension(model, path, demos) -> None:
+    from handover_drake.data import demonstration_state
+
+    if demos:
+        d = demonstration_state(demos[0]).shape[1]
+        if d != model.dim:
+            raise HandoverError(
+                f"the model {path} is {model.dim}-D but the demonstrations are {d}-D; give a "
+                f"model trained on data of this kind (handover-drake train --data ... "
+                f"--format ...)")
 
 
 def _add_validate_mirroring(sub):
@@ -138,8 +318,9 @@ def _add_validate_mirroring(sub):
     p.add_argument("--data-p", default=None, help="repetitions from P (file or folder)")
     p.add_argument("--data-pm", default=None, help="repetitions from the mirrored pose P_m")
     p.add_argument("--format", default=None, help="format of --data-p/--data-pm")
-    p.add_argument("--synthetic", choices=("obey", "violate"), default="obey",
-                   help="without data: SYNTHETIC repetitions that obey or violate mirroring")
+    p.add_argument("--synthetic", choices=("obey", "violate"), default=None,
+                   help="without data: SYNTHETIC repetitions that obey (the default) or "
+                   "violate mirroring")
     p.add_argument("--repetitions", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default="out/validate-mirroring", help="output folder")
@@ -147,31 +328,48 @@ def _add_validate_mirroring(sub):
 
 
 def _run_validate_mirroring(args):
+    from pathlib import Path
+
     import matplotlib
 
     matplotlib.use("Agg")
     from handover_drake.evaluation import experiments as ex
     from handover_drake.evaluation.mirroring import synthetic_mirroring_demonstrations
+    from handover_drake.fileio import output_folder
 
     if (args.data_p is None) != (args.data_pm is None):
         raise HandoverError("give both --data-p and --data-pm, or neither (synthetic data)")
+    _check_path_argument("--data-p", args.data_p)
+    _check_path_argument("--data-pm", args.data_pm)
     if args.data_p is not None:
+        _refuse_together("--data-p/--data-pm", _given(args, args.defaults, "synthetic",
+                                                      "repetitions", "seed"),
+                         "those flags make synthetic repetitions; the recordings are used as "
+                         "they are")
         if args.format is None:
             raise HandoverError("--data-p/--data-pm need --format (kth, stl, robottasks, csv)")
-        from handover_drake.data import load_demonstrations
-
-        A = load_demonstrations(args.data_p, args.format)
-        B = load_demonstrations(args.data_pm, args.format)
-        source = f"{args.data_p} vs {args.data_pm}"
     else:
-        A, B = synthetic_mirroring_demonstrations(
-            args.repetitions, obey=args.synthetic == "obey", seed=args.seed)
-        source = f"SYNTHETIC ({args.synthetic}s mirroring, seed {args.seed})"
-    s = ex.run_mirroring_validation(A, B, args.out, source=source)
+        _refuse_together("synthetic repetitions", _given(args, args.defaults, "format"),
+                         "--format reads --data-p/--data-pm")
+        _check_number("--repetitions", args.repetitions, minimum=2, integer=True)
+    out = Path(args.out)
+    with output_folder(out, _command_line(args)) as stage:
+        if args.data_p is not None:
+            from handover_drake.data import load_demonstrations
+
+            A = load_demonstrations(args.data_p, args.format)
+            B = load_demonstrations(args.data_pm, args.format)
+            source = f"{args.data_p} vs {args.data_pm}"
+        else:
+            kind = args.synthetic or "obey"
+            A, B = synthetic_mirroring_demonstrations(
+                args.repetitions, obey=kind == "obey", seed=args.seed)
+            source = f"SYNTHETIC ({kind}s mirroring, seed {args.seed})"
+        s = ex.run_mirroring_validation(A, B, stage, source=source)
     print(f"mirroring test, {source}: {s['inside_fraction']:.1%} of the mirrored distance "
           f"samples inside the admissible region (the repetitions from P themselves: "
           f"{s['within_inside_fraction']:.1%}; ratio {s['relative_inside_fraction']:.2f})")
-    print(f"wrote {args.out}/summary.json")
+    print(f"wrote {out}/summary.json")
     return 0
 
 
@@ -191,18 +389,31 @@ def _add_report(sub):
 
 
 def _run_report(args):
+    from pathlib import Path
+
     import matplotlib
 
     matplotlib.use("Agg")
     from handover_drake.evaluation.report import build_report
+    from handover_drake.fileio import output_folder
 
-    s = build_report(args.out, model_path=args.model, kth_path=args.kth, seed=args.seed,
-                     max_test=args.max_test, moving_splits=args.moving_splits,
-                     simulation=not args.no_simulation,
-                     argv=sys.argv)
+    _check_model_argument("--model", args.model)
+    _check_path_argument("--kth", args.kth)
+    if args.kth is not None and not Path(args.kth).is_dir():
+        raise HandoverError(f"--kth {args.kth} is not a folder; give the STL KTH handovers "
+                            "folder (stl_kth_handovers/ or its learning_data/), or leave "
+                            "--kth out to skip that section")
+    _check_number("--max-test", args.max_test, minimum=1, integer=True)
+    _check_number("--moving-splits", args.moving_splits, minimum=1, integer=True)
+    out = Path(args.out)
+    with output_folder(out, _command_line(args)) as stage:
+        s = build_report(stage, model_path=args.model, kth_path=args.kth, seed=args.seed,
+                         max_test=args.max_test, moving_splits=args.moving_splits,
+                         simulation=not args.no_simulation,
+                         argv=["handover-drake", *args.argv])
     for name, status in s["sections"].items():
         print(f"  {name:28s} {status}")
-    print(f"wrote {s['html']}")
+    print(f"wrote {out / 'index.html'}")
     return 0
 
 
@@ -244,13 +455,23 @@ def _run_train(args):
     from pathlib import Path
 
     from handover_drake.ds.learning import fit_stable_ds, mirror_into_half_space, velocity_rmse
-    from handover_drake.ds.model_io import load_training_pairs
-    from handover_drake.fileio import write_json
+    from handover_drake.ds.model_io import load_training_pairs, save_any_model
+    from handover_drake.fileio import staged_files, write_json
 
+    defaults = args.defaults
     if args.preset is not None:
+        _refuse_together("--preset", _given(args, defaults, "data", "format", "components",
+                                            "method", "solver", "half_space", "epsilon"),
+                         "a preset fixes its data and settings; drop them or drop --preset")
         return _run_train_preset(args)
     if args.data is None or args.out is None:
         raise HandoverError("train needs --data FILE and --out MODEL (or --preset NAME)")
+    _check_path_argument("--data", args.data)
+    _check_number("--epsilon", args.epsilon, minimum=0, strict_minimum=True)
+    out = Path(args.out)
+    if out.suffix.lower() not in (".npz", ".mat"):
+        raise HandoverError(f"--out must name a model file (.npz, or .mat for the SEDS "
+                            f"toolbox layout); got {out}")
     components = args.components
     if components != "auto":
         try:
@@ -275,32 +496,38 @@ def _run_train(args):
     else:
         from handover_drake.data import load_training_set
 
-        ts = load_training_set(data, fmt, half_space=args.half_space, seed=args.seed)
+        # --half-space: train in x̂ < 0; a set with no demonstration there is mirrored into it.
+        ts = load_training_set(data, fmt, half_space="mirror" if args.half_space else False,
+                               seed=args.seed)
         X, Y, X_test, Y_test = ts.X_train, ts.Y_train, ts.X_test, ts.Y_test
         summary["data_info"] = ts.info
-    model = fit_stable_ds(X, Y, n_components=components, method=args.method,
-                          solver=args.solver, seed=args.seed, epsilon=args.epsilon)
-    model.info.update(source=str(data), half_space=bool(args.half_space), format=fmt)
-    info = model.info
-    summary.update(
-        model=str(args.out), dim=model.dim, n_components=model.n_components,
-        method=info["method"], solver=info["solver"], objective=info["objective"],
-        stability_margin=model.stability_margin(), epsilon=info["epsilon"],
-        train_rmse=info["rmse"], solve_time=info["solve_time"],
-        setup_time=info["setup_time"], total_time=info["total_time"],
-        n_train=len(X),
-    )
-    if "bic" in info:
-        summary["bic"] = info["bic"]
-    if X_test is not None:
-        summary["n_test"] = len(X_test)
-        summary["train_rmse"] = velocity_rmse(model, X, Y)
-        summary["test_rmse"] = (
-            velocity_rmse(model, X_test, Y_test, mirroring=args.half_space)
-            if len(X_test) else None)
-    model.save(args.out)
-    out = Path(args.out)
-    write_json(out.parent / "summary.json", summary)
+        if ts.info.get("split_note"):
+            print(f"note: {ts.info['split_note']}")
+    _check_epsilon(args.epsilon, X, Y)
+    summary_path = out.with_suffix(".json")  # beside the model, under its name
+    with staged_files(out, summary_path) as (model_tmp, summary_tmp):
+        model = fit_stable_ds(X, Y, n_components=components, method=args.method,
+                              solver=args.solver, seed=args.seed, epsilon=args.epsilon)
+        model.info.update(source=str(data), half_space=bool(args.half_space), format=fmt)
+        info = model.info
+        summary.update(
+            model=str(args.out), dim=model.dim, n_components=model.n_components,
+            method=info["method"], solver=info["solver"], objective=info["objective"],
+            stability_margin=model.stability_margin(), epsilon=info["epsilon"],
+            train_rmse=info["rmse"], solve_time=info["solve_time"],
+            setup_time=info["setup_time"], total_time=info["total_time"],
+            n_train=len(X), command=_command_line(args),
+        )
+        if "bic" in info:
+            summary["bic"] = info["bic"]
+        if X_test is not None:
+            summary["n_test"] = len(X_test)
+            summary["train_rmse"] = velocity_rmse(model, X, Y)
+            summary["test_rmse"] = (
+                velocity_rmse(model, X_test, Y_test, mirroring=args.half_space)
+                if len(X_test) else None)
+        save_any_model(model, model_tmp, like=out)
+        write_json(summary_tmp, summary)
     print(f"trained {model.dim}-D model, K = {model.n_components}, method {info['method']} "
           f"({info['solver']}), {len(X)} samples")
     print(f"  objective (eq. 11) {info['objective']:.6g}, train velocity RMSE "
@@ -309,7 +536,7 @@ def _run_train(args):
     print(f"  stability margin max λ((A+Aᵀ)/2) = {model.stability_margin():.4g} (≤ -ε = "
           f"{-info['epsilon']:.3g}); solve time {info['solve_time'] * 1e3:.1f} ms "
           f"(set-up {info['setup_time'] * 1e3:.1f} ms, total {info['total_time']:.2f} s)")
-    print(f"wrote {out} and {out.parent / 'summary.json'}")
+    print(f"wrote {out} and {summary_path}")
     return 0
 
 
@@ -317,31 +544,59 @@ def _run_train_preset(args):
     from pathlib import Path
 
     from handover_drake.data.presets import train_preset
-    from handover_drake.fileio import write_json
+    from handover_drake.fileio import staged_files, write_json
 
     if args.out is None:
         raise HandoverError("--preset needs --out MODEL (e.g. handover_drake/resources/"
                             "default_model.npz)")
-    model, report = train_preset(args.preset, out=args.out, seed=args.seed)
     out = Path(args.out)
-    if not out.exists():
-        model.save(out)
-    summary = {
-        "preset": args.preset, "model": str(out), "dim": model.dim,
-        "n_components": model.n_components, "method": model.info.get("method"),
-        "solver": model.info.get("solver"), "objective": model.info.get("objective"),
-        "stability_margin": model.stability_margin(),
-        "solve_time": model.info.get("solve_time"), "report": report,
-    }
-    write_json(out.parent / "summary.json", summary)
+    summary_path = out.with_suffix(".json")  # beside the model, under its name
+    with staged_files(out, summary_path) as (model_tmp, summary_tmp):
+        model, report = train_preset(args.preset, out=None, seed=args.seed)
+        model.save(model_tmp)
+        summary = _preset_summary(args, out, model, report)
+        write_json(summary_tmp, summary)
     rmse = "".join(f", {k.replace('_', ' ')} {report[k]:.4g}" for k in ("train_rmse", "test_rmse")
                    if isinstance(report, dict) and isinstance(report.get(k), float))
     print(f"trained preset {args.preset!r}: {model.dim}-D, K = {model.n_components}, "
           f"objective {summary['objective']:.6g}{rmse}, margin "
           f"{summary['stability_margin']:.4g}, solve time "
           f"{(summary['solve_time'] or 0) * 1e3:.1f} ms")
-    print(f"wrote {out} and {out.parent / 'summary.json'}")
+    print(f"wrote {out} and {summary_path}")
     return 0
+
+
+def _preset_summary(args, out, model, report) -> dict:
+    return {
+        "preset": args.preset, "model": str(out), "dim": model.dim,
+        "n_components": model.n_components, "method": model.info.get("method"),
+        "solver": model.info.get("solver"), "objective": model.info.get("objective"),
+        "stability_margin": model.stability_margin(),
+        "solve_time": model.info.get("solve_time"), "report": report,
+        "command": _command_line(args),
+    }
+
+
+def _check_epsilon(epsilon: float, X, Y) -> None:
+    """Refuse a stability margin ε (1/s) faster than the data ever converge.
+
+    ``(A + Aᵀ)/2 ⪯ -εI`` forces every state to shrink at a rate of at least ε; the data's
+    own rate scale is ``|V| / |ξ|``. If ε exceeds its 95th percentile the learned DS must
+    move faster than (almost) every demonstration and cannot fit them.
+    """
+    import numpy as np
+
+    X, Y = np.asarray(X, float), np.asarray(Y, float)
+    nx = np.linalg.norm(X, axis=1)
+    ok = nx > 1e-6 * max(1.0, float(nx.max(initial=0.0)))
+    if not ok.any():
+        return
+    rate = float(np.percentile(np.linalg.norm(Y[ok], axis=1) / nx[ok], 95))
+    if epsilon > rate:
+        raise HandoverError(
+            f"--epsilon {epsilon:g} forces convergence at {epsilon:g}/s or faster, but the "
+            f"data's rate scale |V|/|ξ| is at most {rate:.3g}/s (95th percentile); the "
+            f"model could not fit them. Use an --epsilon well below {rate:.3g} (default 1e-3)")
 
 
 COMMANDS.append(_add_train)
@@ -371,42 +626,50 @@ def _add_simulate(sub):
 def _run_simulate(args):
     from pathlib import Path
 
-    from handover_drake.fileio import write_json
+    from handover_drake.fileio import output_folder, write_json
     from handover_drake.scenario.config import load_scenario
-    from handover_drake.scenario.simulate import simulate
+    from handover_drake.scenario.simulate import check_pose_model, simulate
 
     scenario = load_scenario(args.scenario)
+    _check_number("--duration", args.duration, minimum=0, strict_minimum=True, unit="seconds")
+    model = check_pose_model(_check_model_argument("--model", args.model))
     out = Path(args.out)
-    if args.html:
-        from handover_drake.scenario.replay import simulate_with_replay
+    with output_folder(out, _command_line(args)) as stage:
+        if args.html:
+            from handover_drake.scenario.replay import simulate_with_replay
 
-        result, html = simulate_with_replay(scenario, out / "replay.html", model=args.model,
-                                            duration=args.duration)
-    else:
-        result, html = simulate(scenario, model=args.model, duration=args.duration), None
-    result.save_log(out / "log.npz")
-    files = {"log": str(out / "log.npz")}
-    if html is not None:
-        files["replay"] = str(html)
-    if args.plots:
-        from handover_drake.scenario.plots import write_plots
+            print("recording the replay through a local Meshcat server (it stops when the "
+                  "command ends; replay.html plays without it)")
+            result, _ = simulate_with_replay(scenario, stage / "replay.html", model=model,
+                                             duration=args.duration)
+        else:
+            result = simulate(scenario, model=model, duration=args.duration)
+        result.save_log(stage / "log.npz")
+        names = {"log": "log.npz"}
+        if args.html:
+            names["replay"] = "replay.html"
+        if args.plots:
+            from handover_drake.scenario.plots import write_plots
 
-        files.update({k: str(v) for k, v in write_plots(result, out).items()})
-    summary = result.summary()
-    summary["files"] = files
-    write_json(out / "summary.json", summary)
-    ev, o = summary["events"], summary["outcome"]
-    print(f"{scenario.name}: {'SUCCESS' if result.success else 'FAILED'} "
-          f"({scenario.target_case} target, {scenario.receiver.behaviour} receiver, "
-          f"{scenario.object})")
+            names.update({k: Path(v).name for k, v in write_plots(result, stage).items()})
+        summary = result.summary()
+        summary["files"] = {k: str(out / v) for k, v in names.items()}
+        summary["command"] = _command_line(args)
+        write_json(stage / "summary.json", summary)
+    ev, o, v = summary["events"], summary["outcome"], summary["verdict"]
+    word = {"success": "SUCCESS", "expected": "AS EXPECTED", "failed": "FAILED"}[v["status"]]
+    print(f"{scenario.name}: {word}: {v['reason']} ({scenario.target_case} target, "
+          f"{scenario.receiver.behaviour} receiver, {scenario.object})")
     print(f"  joint grasp {ev['joint_grasp']} s, load zero crossing {ev['zero_crossing']} s, "
           f"release {ev['release']} s, retreat {ev['retract']} s")
-    print(f"  exchange at {summary['exchange_position']} m; dropped {o['dropped']}, "
-          f"in receiver's grip {o['object_in_receiver_grip']}")
+    where = (f"exchange at {summary['exchange_position']} m" if summary["exchange_position"]
+             else f"no exchange (closest hand distance {o['min_hand_distance_m']} m)")
+    print(f"  {where}; dropped {o['dropped']}, in receiver's grip "
+          f"{o['object_in_receiver_grip']}, in giver's grip {o['object_in_giver_grip']}")
     t = summary["timing"]
     print(f"  {t['simulated_s']} s simulated in {t['wall_s']} s (real-time factor "
           f"{t['real_time_factor']})")
-    print(f"wrote {out / 'summary.json'}, " + ", ".join(files.values()))
+    print(f"wrote {out / 'summary.json'}, " + ", ".join(summary["files"].values()))
     return 0
 
 
@@ -422,7 +685,7 @@ def _add_diagram(sub):
 def _run_diagram(args):
     from pathlib import Path
 
-    from handover_drake.fileio import write_json, write_text
+    from handover_drake.fileio import staged_files, write_json, write_text
     from handover_drake.scenario.builder import build_handover, diagram_to_svg
     from handover_drake.scenario.config import load_scenario
 
@@ -430,11 +693,14 @@ def _run_diagram(args):
     out = Path(args.out)
     if out.suffix.lower() != ".svg":
         raise HandoverError(f"--out must name an .svg file; got {out}")
-    diagram = build_handover(scenario, args.model).diagram
-    write_text(out, diagram_to_svg(diagram, max_depth=args.depth))
-    names = sorted(s.get_name() for s in diagram.GetSystems())
+    _check_number("--depth", args.depth, minimum=0, integer=True)
+    _check_model_argument("--model", args.model)
     listing = out.with_suffix(".json")  # beside the SVG, never a shared summary.json
-    write_json(listing, {"scenario": scenario.name, "svg": str(out), "systems": names})
+    with staged_files(out, listing) as (svg_tmp, json_tmp):
+        diagram = build_handover(scenario, args.model).diagram
+        write_text(svg_tmp, diagram_to_svg(diagram, max_depth=args.depth))
+        names = sorted(s.get_name() for s in diagram.GetSystems())
+        write_json(json_tmp, {"scenario": scenario.name, "svg": str(out), "systems": names})
     print(f"diagram of {scenario.name}: {len(names)} systems; wrote {out} and {listing}")
     return 0
 
@@ -471,6 +737,11 @@ def _add_sweep(sub):
 def _run_sweep(args):
     from handover_drake.scenario.sweep import run_sweep
 
+    _check_path_argument("--out", args.out)
+    _check_model_argument("--model", args.model)
+    if args.dask_scheduler is not None:
+        _refuse_together("--dask-scheduler", _given(args, args.defaults, "jobs"),
+                         "the Dask cluster sets the parallelism")
     result = run_sweep(
         args.scenario, args.episodes, jobs=args.jobs, seed=args.seed, out=args.out,
         dask_scheduler=args.dask_scheduler, randomize=not args.no_randomize,
@@ -487,6 +758,9 @@ def _run_sweep(args):
         r = s["release_time_s"]
         print(f"  release time median {r['median']:.3f} s (min {r['min']:.3f}, "
               f"max {r['max']:.3f})")
+    if s["episodes"] > args.episodes:
+        print(f"  note: {result.csv_path} holds {s['episodes']} episodes from an earlier run, "
+              f"more than the {args.episodes} asked for; the summary covers all of them")
     print(f"wrote {result.csv_path} and {result.out / 'summary.json'}")
     return 0
 

@@ -1,9 +1,9 @@
 """The package's one exception type for errors a user can cause.
 
 Every error a user can provoke (a bad file, NaN, a non-unit quaternion, too few
-samples, a solver failure, an unknown option) raises :class:`HandoverError` (or
-a subclass) with a message that says what is wrong and what to do.  The CLI
-prints it in one line and exits non-zero.
+samples, a solver failure, an unknown option, an output that cannot be written)
+raises :class:`HandoverError` (or a subclass) with a message that says what is
+wrong and what to do.  The CLI prints it in one line and exits non-zero.
 """
 
 
@@ -25,3 +25,8 @@ class SolverError(HandoverError):
 
 class ScenarioError(HandoverError):
     """A scenario is unknown, malformed or physically impossible."""
+
+
+class OutputError(HandoverError):
+    """An output file or folder cannot be written (permission, read-only, disk full, a file
+    in the way)."""

@@ -308,8 +308,8 @@ def split_half_space(demos, n_train: int | None = None, *, half_space: bool = Tr
         if not candidates:
             raise DataError(
                 "no demonstration starts in the training half-space x̂ < 0 of the target "
-                "frame; check the target frame (receiver hand rotated 180° about y) or pass "
-                "half_space=False."
+                "frame; check the target frame (receiver hand rotated 180° about y) or split "
+                "without it (evaluate --split random; half_space=False in Python)"
             )
     else:
         candidates = list(range(len(demos)))
@@ -327,6 +327,37 @@ def split_half_space(demos, n_train: int | None = None, *, half_space: bool = Tr
     train = [d for i, d in enumerate(demos) if i in chosen]
     test = [d for i, d in enumerate(demos) if i not in chosen]
     return train, test
+
+
+def choose_split(demos, half_space: bool | str = True):
+    """``(demos, use_half_space, note)`` for :func:`split_half_space` (see
+    :func:`load_training_set` for ``"auto"`` and ``"mirror"``). ``note`` says, in one
+    sentence, when the data set has no demonstration on one side of ``x̂ = 0``."""
+    if half_space not in (True, False, "auto", "mirror"):
+        raise DataError(f"half_space must be True, False, 'auto' or 'mirror'; got {half_space!r}")
+    demos = list(demos)
+    sides = np.array([start_side(d) for d in demos]) if demos else np.empty(0)
+    n_in, n_out = int(np.sum(sides < 0.0)), int(np.sum(sides >= 0.0))
+    if half_space is False:
+        return demos, False, None
+    if n_in == 0 and n_out and half_space == "auto":
+        return demos, False, (
+            f"{_none_of(n_out)} in the half-space x̂ < 0, so there is no untrained "
+            "side: train and test are a seeded split of all")
+    if n_in == 0 and n_out and half_space == "mirror":
+        return [mirror_demonstration(d) for d in demos], True, (
+            f"{_none_of(n_out)} in the half-space x̂ < 0: mirrored into it "
+            "(eq. 12-16) to train there")
+    if n_out == 0 and n_in and half_space in ("auto", "mirror") and len(demos) > 1:
+        return demos, True, (
+            f"all {n_in} demonstrations start in the half-space x̂ < 0: there is no untrained "
+            "side to test mirroring on")
+    return demos, True, None
+
+
+def _none_of(n: int) -> str:
+    return ("the only demonstration does not start" if n == 1
+            else f"none of the {n} demonstrations starts")
 
 
 @dataclass
@@ -380,7 +411,7 @@ def load_training_set(
     path,
     format: str,
     *,
-    half_space: bool = True,
+    half_space: bool | str = True,
     seed: int = 0,
     n_train: int | None = None,
     filter_window: int = DEFAULT_FILTER_WINDOW,
@@ -402,7 +433,11 @@ def load_training_set(
     ``info["target_offset_estimated"]`` (target frame, metres).
     ``closest`` (default: on for the full ``kth`` recordings) ends each demonstration
     where the hands are closest. See :func:`split_half_space` for ``half_space``,
-    ``n_train`` and ``seed``.
+    ``n_train`` and ``seed``; ``half_space`` may also be ``"auto"`` (the half-space split
+    when a demonstration starts in ``x̂ < 0``, else a seeded split of all) or ``"mirror"``
+    (the half-space split; a set with no demonstration in ``x̂ < 0`` is first mirrored into
+    it, eq. 12-16). ``info["split"]`` says which split was made and ``info["split_note"]``
+    why, when it is not the one asked for or leaves no untrained side.
     """
     from handover_drake.data.loaders import load_demonstrations
 
@@ -431,11 +466,14 @@ def load_training_set(
         delta = mean_final_offset(demos)
         demos = shift_targets(demos, delta)
         extra = {"target_offset": FINAL_MEAN, "target_offset_estimated": delta.tolist()}
-    train, test = split_half_space(demos, n_train, half_space=half_space, seed=seed)
+    demos, use_half_space, note = choose_split(demos, half_space)
+    train, test = split_half_space(demos, n_train, half_space=use_half_space, seed=seed)
     info = {
         "path": str(path),
         "format": format,
-        "half_space": bool(half_space),
+        "half_space": bool(use_half_space),
+        "split": "half-space" if use_half_space else "random",
+        "split_note": note,
         "seed": int(seed),
         "n_demos": len(demos),
         "trim": bool(trim),

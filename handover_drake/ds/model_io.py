@@ -70,14 +70,60 @@ def save_model(model: GMRDynamicalSystem, path) -> Path:
     return path
 
 
-def load_model(path) -> GMRDynamicalSystem:
-    """Read a model written by :func:`save_model`; raise :class:`ModelError` if it is not valid."""
+def save_any_model(model: GMRDynamicalSystem, path, like=None) -> Path:
+    """Write ``model`` to ``path`` in the format its suffix (or that of ``like``) names:
+    ``.mat`` the SEDS toolbox layout (:func:`~handover_drake.ds.seds_mat.export_seds_mat`),
+    anything else this package's ``.npz``."""
+    suffix = Path(like if like is not None else path).suffix.lower()
+    if suffix == ".mat":
+        from handover_drake.ds.seds_mat import export_seds_mat
+
+        return export_seds_mat(model, path)
+    return save_model(model, path)
+
+
+#: The first bytes of a NumPy ``.npy`` array file and of a zip archive (``.npz``).
+_NPY_MAGIC = b"\x93NUMPY"
+_ZIP_MAGIC = b"PK"
+_MAT_MAGIC = b"MATLAB"
+
+
+def check_model_file(path) -> Path:
+    """Raise :class:`ModelError` unless ``path`` is an existing file that can be a model
+    (an ``.npz`` archive or a SEDS toolbox ``.mat``): a folder, a ``.npy`` array, a
+    MATLAB file named ``.npz`` are named as what they are."""
     path = Path(path)
+    if path.is_dir():
+        raise ModelError(f"{path} is a folder; give a model file (.npz written by "
+                         "`handover-drake train`, or a SEDS toolbox .mat)")
     if not path.is_file():
         raise ModelError(
             f"model file {path} not found; train one with `handover-drake train` or pass the "
             "path of an existing .npz model"
         )
+    try:
+        with open(path, "rb") as f:
+            head = f.read(8)
+    except OSError as exc:
+        raise ModelError(f"cannot read model file {path}: {exc.strerror}") from None
+    if head.startswith(_NPY_MAGIC):
+        raise ModelError(
+            f"{path} is a NumPy .npy array (a data set?), not a model; a model is the .npz "
+            "written by `handover-drake train` (or a SEDS toolbox .mat)")
+    if head.startswith(_MAT_MAGIC) and path.suffix.lower() != ".mat":
+        raise ModelError(f"{path} is a MATLAB file; name it .mat to read it as a SEDS model")
+    return path
+
+
+def load_model(path) -> GMRDynamicalSystem:
+    """Read a model written by :func:`save_model` (``.npz``) or a SEDS toolbox ``.mat``
+    (:func:`~handover_drake.ds.seds_mat.import_seds_mat`); raise :class:`ModelError` if it
+    is not a valid model."""
+    path = check_model_file(path)
+    if path.suffix.lower() == ".mat":
+        from handover_drake.ds.seds_mat import import_seds_mat
+
+        return import_seds_mat(path)
     try:
         with np.load(path, allow_pickle=False) as z:
             names = set(z.files)
@@ -162,6 +208,11 @@ def load_training_pairs(path) -> tuple[np.ndarray, np.ndarray]:
     if suffix == ".npz":
         try:
             with np.load(path, allow_pickle=False) as z:
+                if "header" in z.files and "X" not in z.files:
+                    raise DataError(
+                        f"{path} is a handover_drake model, not training data; give an .npz "
+                        "with arrays X (ξ) and Y (V), or demonstrations with --format"
+                    )
                 if "X" not in z.files or "Y" not in z.files:
                     raise DataError(
                         f"{path} must hold arrays 'X' (states ξ, N×d) and 'Y' (velocities V, "

@@ -485,13 +485,15 @@ def _row(ev: ModelEvaluation) -> dict:
 
 
 def run_evaluation(model, demos_train: Sequence, demos_test: Sequence, out=None, *,
-                   source: str = "", figures: bool = True) -> dict:
+                   source: str = "", figures: bool = True,
+                   figure5_skipped: str | None = None) -> dict:
     """Table 1 and Figure 5 for ``model``; with ``out``, write figures and ``summary.json``.
 
     Returns the summary: ``table1`` (train/test M1-M3 and path gaps), ``figure5``
     (mirroring off/on on the test demonstrations that start at ``x̂ > 0``; absent if
-    there are none), and the inputs. The figure objects are returned under ``"_figures"``
-    (not written to JSON).
+    there are none, or when ``figure5_skipped`` gives a reason, e.g. a random split that
+    left no side untrained), and the inputs. The figure objects are returned under
+    ``"_figures"`` (not written to JSON).
     """
     from handover_drake.evaluation import figures as fg
 
@@ -506,13 +508,13 @@ def run_evaluation(model, demos_train: Sequence, demos_test: Sequence, out=None,
         "table1": {k: _row(v) for k, v in t1.items()},
     }
     figs = {}
-    unseen = untrained_side(demos_test)
+    unseen = untrained_side(demos_test) if figure5_skipped is None else []
     f5 = figure5(model, demos_test) if unseen else None
     if f5 is not None:
         summary["figure5"] = {k: _row(v) for k, v in f5.items()}
     else:
         summary["figure5"] = None
-        summary["figure5_skipped"] = "no test demonstration starts at x̂ > 0"
+        summary["figure5_skipped"] = figure5_skipped or "no test demonstration starts at x̂ > 0"
     if figures:
         figs["table1"] = fg.plot_metric_bars({k: v.as_dict() for k, v in t1.items()},
                                              title="Table 1: M1-M3 on the train and test sets")
@@ -643,11 +645,15 @@ def _write(out, summary: dict, figs: dict) -> None:
 
 
 def evaluation_demonstrations(data=None, format: str | None = None, *, seed: int = 0,
-                              n_train: int | None = None, preset: str = "default"):
+                              n_train: int | None = None, preset: str = "default",
+                              split: str = "auto", with_info: bool = False):
     """Train/test demonstrations for :func:`run_evaluation` and a description of them.
 
     With ``data`` (a path) and ``format``: :func:`handover_drake.data.load_training_set`
-    (preprocessed, split into the half-space ``x̂ < 0`` for training and the rest).
+    (preprocessed, split into the half-space ``x̂ < 0`` for training and the rest;
+    ``split``: ``"auto"`` (that split if a demonstration starts in ``x̂ < 0``, else a seeded
+    split of all), ``"half-space"`` or ``"random"``; the description says which).
+    ``with_info`` adds a fourth item: the split made (``"half-space"`` or ``"random"``).
     Without: the SYNTHETIC train/test demonstrations of the training preset the shipped
     default model was trained on (:func:`handover_drake.data.presets.preset_demonstrations`:
     25 from ``x̂ < 0`` and 25 from anywhere, as section 4.1).
@@ -658,8 +664,17 @@ def evaluation_demonstrations(data=None, format: str | None = None, *, seed: int
         from handover_drake.data.presets import preset_demonstrations
 
         train, test = preset_demonstrations(preset, seed=seed)
-        return train, test, f"SYNTHETIC: preset_demonstrations({preset!r}, seed={seed})"
+        source = f"SYNTHETIC: preset_demonstrations({preset!r}, seed={seed})"
+        return (train, test, source, "half-space") if with_info else (train, test, source)
     if format is None:
         raise DataError("--data needs --format (kth, stl, robottasks, lasa or csv)")
-    ts = load_training_set(data, format, seed=seed, n_train=n_train)
-    return ts.demos_train, ts.demos_test, f"{data} ({format})"
+    choice = {"auto": "auto", "half-space": True, "random": False}
+    if split not in choice:
+        raise DataError(f"split must be one of {sorted(choice)}; got {split!r}")
+    ts = load_training_set(data, format, seed=seed, n_train=n_train, half_space=choice[split])
+    source = f"{data} ({format}; {ts.info['split']} split)"
+    if ts.info.get("split_note"):
+        source += f"; {ts.info['split_note']}"
+    if with_info:
+        return ts.demos_train, ts.demos_test, source, ts.info["split"]
+    return ts.demos_train, ts.demos_test, source

@@ -188,6 +188,79 @@ def _check_reach(s: Scenario) -> None:
             )
 
 
+#: The exchange site (the giver's grasp frame) must be this high above the floor (z = 0),
+#: m: the tallest object (0.2 m, gripped 5 cm below its centre) then clears the floor.
+MIN_SITE_HEIGHT = 0.2
+#: Two arm bases closer than this (m, horizontally) stand in each other: the LWR4+ base
+#: is 0.16 m across (models/lwr4.urdf), so two need 0.32 m, plus room for the links.
+MIN_BASE_SEPARATION = 0.4
+
+
+def _check_floor_and_bases(s: Scenario) -> None:
+    """Poses the world allows: exchange site and scripted hand poses above the floor,
+    bases above it and at least :data:`MIN_BASE_SEPARATION` apart."""
+    sites = [("exchange_site.xyz", s.exchange_site.xyz)] if s.target_case != "moving" else []
+    if s.receiver.behaviour == "scripted":
+        sites += [(f"receiver.scripted_poses[{i}].xyz", p.xyz)
+                  for i, p in enumerate(s.receiver.scripted_poses)]
+    for name, xyz in sites:
+        if xyz[2] < MIN_SITE_HEIGHT:
+            raise ScenarioError(
+                f"{name} {list(xyz)} is {xyz[2]:.2f} m above the floor (z = 0); the object "
+                f"must clear it: put the site at z >= {MIN_SITE_HEIGHT} m"
+            )
+    for who in ("giver", "receiver"):
+        z = getattr(s, who).base_xyz[2]
+        if z < 0.0:
+            raise ScenarioError(f"{who}.base_xyz {getattr(s, who).base_xyz} is below the "
+                                "floor (z < 0); give z >= 0")
+    gap = float(np.linalg.norm(np.subtract(s.giver.base_xyz, s.receiver.base_xyz)[:2]))
+    if gap < MIN_BASE_SEPARATION:
+        raise ScenarioError(
+            f"the arm bases at giver.base_xyz {s.giver.base_xyz} and receiver.base_xyz "
+            f"{s.receiver.base_xyz} are {gap:.2f} m apart; the arms would stand in each "
+            f"other: place them at least {MIN_BASE_SEPARATION} m apart"
+        )
+
+
+#: Arrays a recorded receiver (``receiver.replay_file``) must hold.
+REPLAY_ARRAYS = ("t", "taker_p", "taker_Q", "giver_p")
+
+
+def _check_replay_file(s: Scenario) -> None:
+    """A ``replay`` receiver's file exists and is a recording (an ``.npz`` with
+    :data:`REPLAY_ARRAYS`), not a model or another archive."""
+    import zipfile
+
+    path = s.receiver.replay_file
+    if s.receiver.behaviour != "replay" or not path:
+        return
+    if not Path(path).is_file():
+        raise ScenarioError(f"receiver.replay_file {path!r} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            names = set(getattr(z, "files", ()))
+            is_archive = hasattr(z, "files")
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile):
+        is_archive, names = False, set()
+    if not is_archive:
+        raise ScenarioError(
+            f"receiver.replay_file {path!r} is not an .npz recording; give an npz with arrays "
+            f"{list(REPLAY_ARRAYS)} (handover_drake.data.loaders writes one)"
+        )
+    if "header" in names and "priors" in names:
+        raise ScenarioError(
+            f"receiver.replay_file {path!r} is a handover_drake model, not a recorded "
+            f"receiver; give an npz with arrays {list(REPLAY_ARRAYS)}"
+        )
+    missing = [k for k in REPLAY_ARRAYS if k not in names]
+    if missing:
+        raise ScenarioError(
+            f"receiver.replay_file {path!r} lacks the array(s) {missing} of a recorded "
+            f"receiver (it has {sorted(names)}); give an npz with {list(REPLAY_ARRAYS)}"
+        )
+
+
 def validate(s: Scenario) -> Scenario:
     """Raise :class:`ScenarioError` if ``s`` is inconsistent or physically impossible."""
     from handover_drake.scenario.station import OBJECTS
@@ -301,6 +374,7 @@ def validate(s: Scenario) -> Scenario:
             f"object_mass must be a mass in kg, 0 < m <= {MAX_PAYLOAD} (the LWR4+ payload), or 0 "
             f"for the object model's own; got {s.object_mass}"
         )
+    _check_floor_and_bases(s)
     if s.target_case in ("mixed", "fixed"):
         _check_reach(s)
     check_fault_config(s.faults)
@@ -308,8 +382,7 @@ def validate(s: Scenario) -> Scenario:
         raise ScenarioError(
             f"receiver.replay_rotation_scale {s.receiver.replay_rotation_scale} must lie in [0, 1]"
         )
-    if b == "replay" and s.receiver.replay_file and not Path(s.receiver.replay_file).is_file():
-        raise ScenarioError(f"receiver.replay_file {s.receiver.replay_file!r} does not exist")
+    _check_replay_file(s)
     return s
 
 
@@ -337,11 +410,9 @@ def load_scenario(name_or_file: str | Path = "moving") -> Scenario:
         path = preset_path(str(name_or_file))
     if not path.is_file():
         raise ScenarioError(f"scenario file {str(path)!r} does not exist")
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ScenarioError(f"cannot read scenario file {path}: {exc.strerror}") from None
-    scenario = scenario_from_yaml(text, source=str(path))
+    from handover_drake.scenario.yaml_text import read_yaml_text
+
+    scenario = scenario_from_yaml(read_yaml_text(path), source=str(path))
     if scenario.name == "custom" and path.parent != preset_path("moving").parent:
         scenario.name = path.stem
     return scenario
@@ -351,8 +422,11 @@ def scenario_from_yaml(text: str, source: str = "<string>") -> Scenario:
     """Parse and validate a scenario from YAML text (unknown keys are errors)."""
     from pydrake.common.yaml import yaml_load_typed
 
+    from handover_drake.scenario.yaml_text import check_yaml
+
     if not text.strip():
         raise ScenarioError(f"scenario {source} is empty")
+    check_yaml(text, source)
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)
     except (RuntimeError, AssertionError, TypeError, ValueError) as exc:

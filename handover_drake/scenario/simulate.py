@@ -82,6 +82,7 @@ class HandoverResult:
             "exchange_quaternion": None if self.exchange_pose is None
             else [round(float(x), 4) for x in self.exchange_pose[3:]],
             "timing": self.timing,
+            "verdict": verdict(self.scenario, self.outcome, self.events),
         }
 
     def save_log(self, path) -> Path:
@@ -92,6 +93,94 @@ class HandoverResult:
         with atomic_path(path, suffix=".npz") as tmp:
             np.savez_compressed(tmp, **arrays)
         return path
+
+
+def expected_outcome(s: Scenario) -> str:
+    """What a correct giver does in ``s``: ``"handed_over"``, or ``"kept"`` when the
+    receiver never takes the load (``receiver.pulls: false`` or the ``never_pulls`` fault),
+    so the giver must keep the object and retract with it after its time-out."""
+    if not s.receiver.pulls or s.faults.receiver.never_pulls:
+        return "kept"
+    return "handed_over"
+
+
+def verdict(s: Scenario, outcome: dict, events: dict) -> dict:
+    """What happened, in words: ``status`` (``success``, ``expected`` or ``failed``), the
+    ``expected`` outcome of the scenario and a one-line ``reason``."""
+
+    def t(name):
+        v = events.get(name)
+        return v if v is not None and math.isfinite(v) else None
+
+    expected = expected_outcome(s)
+    o = outcome
+    if o["dropped"]:
+        who = "after the giver released it" if o["released"] else "from the giver's grip"
+        reason = f"the object fell at t = {o['drop_time']:.2f} s, {who}"
+    elif o["released"] and not o["released_after_joint_grasp"]:
+        reason = "the giver let go before the receiver's joint grasp"
+    elif o["released"] and not o["released_after_zero_crossing"]:
+        reason = "the giver let go before its wrist load crossed zero"
+    elif o["released"] and not o["object_in_receiver_grip"]:
+        reason = "the giver let go but the object did not end in the receiver's grip"
+    elif o["success"]:
+        reason = f"handed over: the giver released at t = {t('release'):.2f} s"
+    elif t("missed") is not None:
+        reason = f"the receiver closed its fingers beside the object (t = {t('missed'):.2f} s)"
+    elif t("joint_grasp") is None:
+        gap = o.get("min_hand_distance_m")
+        reason = ("no joint grasp: the hands came no closer than "
+                  f"{gap:.3f} m" if gap is not None else "no joint grasp")
+        if t("receiver_close") is None:
+            reason += " and the receiver never closed its fingers"
+    elif t("timeout") is not None:
+        reason = (f"the receiver never took the load: the giver timed out at "
+                  f"t = {t('timeout'):.2f} s and kept the object")
+    else:
+        reason = "no release before the end of the run (give a longer duration)"
+    if o["success"]:
+        status = "success"
+    elif (expected == "kept" and o["object_in_giver_grip"] and not o["released"]
+          and not o["dropped"]):
+        status, reason = "expected", "kept the object, as expected (the receiver never pulled)"
+    else:
+        status = "failed"
+    return {"status": status, "expected": expected, "reason": reason}
+
+
+def check_duration(duration) -> float:
+    """``duration`` as a float, or :class:`ScenarioError` unless it is positive and finite."""
+    try:
+        d = float(duration)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"duration must be a positive number of seconds; got {duration!r}") \
+            from None
+    if not (math.isfinite(d) and d > 0):
+        raise ScenarioError(f"duration must be a positive number of seconds; got {d}")
+    return d
+
+
+def check_pose_model(model):
+    """The pose DS model the simulation needs: a 6-D (pose) model; a path is loaded.
+
+    Raises :class:`~handover_drake.errors.ModelError` for a model of another dimension, so
+    a run never starts with a DS that cannot drive a hand's position and orientation.
+    """
+    from handover_drake.ds import load_model
+    from handover_drake.errors import ModelError
+
+    if model is None:
+        return None
+    m = load_model(model) if isinstance(model, str | Path) else model
+    if getattr(m, "dim", 6) != 6:
+        where = f"{model} is" if isinstance(model, str | Path) else "the model is"
+        raise ModelError(
+            f"the simulation drives the hands' position and orientation and needs a 6-D pose "
+            f"model (ξ = [p̂; e_o]); {where} {m.dim}-D"
+            + (" (positions only)" if m.dim == 3 else "")
+            + ": train one on 6-D demonstrations (e.g. --format robottasks or csv with "
+            "quaternions)")
+    return m
 
 
 def _as_scenario(scenario) -> Scenario:
@@ -120,7 +209,8 @@ def simulate(scenario="moving", model=None, meshcat=None, duration=None) -> Hand
     from handover_drake.systems.release import ReleasePhase
 
     s = _as_scenario(scenario)
-    duration = s.duration if duration is None else float(duration)
+    duration = s.duration if duration is None else check_duration(duration)
+    model = check_pose_model(model)
     t_build = time.perf_counter()
     hd = build_handover(s, model, meshcat)
     station, plant = hd.station, hd.station.plant

@@ -498,10 +498,28 @@ def read_rows(path) -> list[dict]:
     path = Path(path)
     if not path.exists():
         return []
-    text = path.read_text()
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError:
+        raise HandoverError(
+            f"{path} is not a sweep's episode table (not UTF-8 text); move it away to start "
+            "the sweep over, or use a new --out folder"
+        ) from None
     if text and not text.endswith("\n"):
         text = text[: text.rfind("\n") + 1]
-    return list(csv.DictReader(io.StringIO(text)))
+    try:
+        rows = list(csv.DictReader(io.StringIO(text)))
+    except csv.Error as exc:
+        raise HandoverError(
+            f"{path} is not a sweep's episode table ({exc}); move it away to start the sweep "
+            "over, or use a new --out folder"
+        ) from None
+    if rows and "episode" not in rows[0]:
+        raise HandoverError(
+            f"{path} has no 'episode' column, so it is not a sweep's episode table; move it "
+            "away to start the sweep over, or use a new --out folder"
+        )
+    return [r for r in rows if str(r.get("episode") or "").isdigit()]
 
 
 def _open_csv(path: Path, columns: list[str]):
@@ -597,7 +615,7 @@ def summarize(rows: list[dict], requested: int, new_episodes: int, wall_s: float
     return {
         "episodes": n,
         "episodes_requested": int(requested),
-        "complete": n >= requested,
+        "complete": set(range(int(requested))) <= {int(r["episode"]) for r in rows},
         "success_count": int(successes),
         "success_rate": successes / n if n else None,
         "drop_count": int(drops),
@@ -692,6 +710,10 @@ def run_sweep(
         from handover_drake.resources import default_model_path
 
         PoseDS(load_model(model or default_model_path()))
+        if episode_name == "simulate":
+            from handover_drake.scenario.simulate import check_pose_model
+
+            check_pose_model(model)
 
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -700,9 +722,18 @@ def run_sweep(
     settings_path = out / SETTINGS_NAME
     if settings_path.exists():
         try:
-            previous = json.loads(settings_path.read_text())
-        except (OSError, ValueError):
-            previous = None
+            previous = json.loads(settings_path.read_bytes().decode("utf-8"))
+        except (OSError, ValueError) as exc:
+            raise HandoverError(
+                f"{settings_path} is corrupt ({type(exc).__name__}), so the sweep in {out} "
+                "cannot be resumed; delete it to start the sweep over, or use a new --out "
+                "folder"
+            ) from None
+        if not isinstance(previous, dict):
+            raise HandoverError(
+                f"{settings_path} does not hold a sweep's settings; delete it to start the "
+                "sweep over, or use a new --out folder"
+            )
         if previous != settings:
             changed = sorted(k for k in settings if (previous or {}).get(k) != settings[k])
             raise HandoverError(
@@ -751,8 +782,9 @@ def run_sweep(
         if hasattr(results, "close"):
             results.close()
         wall = time.perf_counter() - t0
+        # The summary describes every row of the CSV beside it, also when a resume asked
+        # for fewer episodes than an earlier run wrote.
         rows = sorted(read_rows(csv_path), key=lambda r: int(r["episode"]))
-        rows = [r for r in rows if int(r["episode"]) < episodes]
         summary = summarize(rows, episodes, n_new, wall, scenario=settings["scenario"],
                             seed=int(seed), backend=backend, jobs=int(jobs),
                             episode_function=episode_name, interrupted=interrupted,
