@@ -316,8 +316,14 @@ def output_folder(out, command: str = "") -> Iterator[Path]:
         write_json(staging / MANIFEST_NAME, {"command": command, "files": _run_files(staging)})
         with _deferred_interrupts():
             _swap_into_place(staging, out)
+    except HandoverError as exc:  # name the files as the user will see them
+        message = str(exc).replace(str(staging), str(out))
+        if message == str(exc):
+            raise
+        raise type(exc)(message) from None
     except OSError as exc:
-        raise _output_error(exc, out) from None
+        target = str(exc.filename).replace(str(staging), str(out)) if exc.filename else out
+        raise _output_error(exc, target) from None
     finally:
         shutil.rmtree(staging, ignore_errors=True)
 

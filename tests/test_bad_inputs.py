@@ -1,215 +1,179 @@
-"""The bad-input catalogue: every bad input a user can give the CLI gives one clear line on
-stderr, exit status 1, no traceback, and leaves no half-written output."""
+"""The bad-input catalogue (tests/bad_input_cases.py), one test per case: every input a
+user can get wrong gives one clear line on stderr with the stated exit status and no
+traceback, leaves no output (and no temporary) behind and never touches an earlier run.
+
+The cases that need it run as real processes: without write permission (as root, with the
+capabilities that bypass file permissions dropped), with a file-size limit (what a full
+disk does to a write), and interrupted by SIGINT in the middle of their work.
+"""
 
 from __future__ import annotations
 
+import ctypes
+import hashlib
+import json
+import os
+import resource
+import shlex
+import signal
 import subprocess
 import sys
+import time
+from pathlib import Path
 
-import numpy as np
 import pytest
+from bad_input_cases import (
+    CASES,
+    FILE_SIZE_LIMIT,
+    PREVIOUS_RUN,
+    make_inputs,
+    readme_section,
+    readme_table,
+)
 
 from handover_drake.cli import main
 
+REPO = Path(__file__).resolve().parents[1]
+
+#: Linux capabilities that let root ignore file permissions (capability.h).
+_CAP_DAC_OVERRIDE, _CAP_DAC_READ_SEARCH = 1, 2
+_PR_CAPBSET_DROP = 24
+
 
 @pytest.fixture(scope="module")
-def files(tmp_path_factory):
-    """Good and bad inputs, written once."""
-    from handover_drake.data.preprocessing import training_pairs
-    from handover_drake.data.synthetic import synthetic_handovers
-    from handover_drake.ds import fit_stable_ds
-
+def inputs(tmp_path_factory):
     d = tmp_path_factory.mktemp("bad_inputs")
-    X, Y = training_pairs(synthetic_handovers(6, seed=0))
-    np.savez(d / "good.npz", X=X, Y=Y)
-    fit_stable_ds(X, Y, n_components=2, seed=0).save(d / "model6.npz")
-    fit_stable_ds(X[:, :2], Y[:, :2], n_components=2, seed=0).save(d / "model2.npz")
-    (d / "empty.npz").write_bytes(b"")
-    raw = (d / "good.npz").read_bytes()
-    (d / "truncated.npz").write_bytes(raw[: len(raw) // 2])
-    raw = (d / "model6.npz").read_bytes()
-    (d / "truncated_model.npz").write_bytes(raw[: len(raw) // 2])
-    (d / "text.npz").write_text("hello, world\n")
-    Xn = X.copy()
-    Xn[3, 2] = np.nan
-    np.savez(d / "nan.npz", X=Xn, Y=Y)
-    Xi = X.copy()
-    Xi[5, 0] = np.inf
-    np.savez(d / "inf.npz", X=Xi, Y=Y)
-    np.savez(d / "few.npz", X=X[:5], Y=Y[:5])
-    np.savez(d / "shapes.npz", X=X, Y=Y[:, :3])
-    np.savez(d / "no_keys.npz", A=X)
-    t = np.linspace(0.0, 1.0, 50)
-    rows = ["t,x,y,z,qw,qx,qy,qz"] + [f"{ti},{-0.5 + 0.5 * ti},0.1,0.0,2.0,0,0,0" for ti in t]
-    (d / "non_unit.csv").write_text("\n".join(rows) + "\n")
-    (d / "wrong_type.yaml").write_text("duration: fast\n")
-    (d / "unknown_key.yaml").write_text("durration: 3.0\n")
-    (d / "negative_duration.yaml").write_text("duration: -1.0\n")
-    (d / "empty.yaml").write_text("")
-    (d / "unknown_object.yaml").write_text("object: anvil_50kg\n")
-    (d / "joint_limit.yaml").write_text("giver: {q0_deg: [0, 150, 0, 0, 0, 0, 0]}\n")
-    (d / "negative_mass.yaml").write_text("object_mass: -0.3\n")
-    (d / "out_of_reach.yaml").write_text(
-        "target_case: fixed\nreceiver: {behaviour: fixed_site}\n"
-        "exchange_site: {xyz: [0.7, 0.0, 2.5], rpy_deg: [90, 0, 90]}\n")
-    (d / "a_file").write_text("x")
-    return d
+    make_inputs(d)
+    yield d
+    (d / "ro").chmod(0o755)  # so that the folder can be cleaned up
 
 
-# (id, argv with {d} for the folder, expected part of the message, output that must not exist)
-CASES = [
-    ("train: missing data file", "train --data {d}/missing.npz --out {d}/o.npz",
-     "training data file {d}/missing.npz not found", "o.npz"),
-    ("train: empty data file", "train --data {d}/empty.npz --out {d}/o.npz",
-     "empty.npz is not a readable .npz file", "o.npz"),
-    ("train: truncated data file", "train --data {d}/truncated.npz --out {d}/o.npz",
-     "truncated.npz is not a readable .npz file", "o.npz"),
-    ("train: wrong-format data file", "train --data {d}/text.npz --out {d}/o.npz",
-     "text.npz is not a readable .npz file", "o.npz"),
-    ("train: npz without X and Y", "train --data {d}/no_keys.npz --out {d}/o.npz",
-     "must hold arrays 'X'", "o.npz"),
-    ("train: NaN in the data", "train --data {d}/nan.npz --out {d}/o.npz",
-     "contains NaN or inf at sample 3, column 2", "o.npz"),
-    ("train: inf in the data", "train --data {d}/inf.npz --out {d}/o.npz",
-     "contains NaN or inf at sample 5, column 0", "o.npz"),
-    ("train: too few samples for K", "train --data {d}/few.npz --out {d}/o.npz --components 4",
-     "5 samples are too few for 4 Gaussian components", "o.npz"),
-    ("train: X and Y of different widths", "train --data {d}/shapes.npz --out {d}/o.npz",
-     "must both have shape (N, d)", "o.npz"),
-    ("train: non-unit quaternions",
-     "train --data {d}/non_unit.csv --format csv --out {d}/o.npz",
-     "quaternion is not unit length", "o.npz"),
-    ("train: K not a number", "train --data {d}/good.npz --out {d}/o.npz --components many",
-     "--components must be an integer or 'auto'", "o.npz"),
-    ("train: output is a folder", "train --data {d}/good.npz --out {d} --components 2",
-     "is a folder; give a file name", None),
-    ("simulate: missing model file",
-     "simulate --model {d}/missing.npz --out {d}/s --no-html --no-plots",
-     "model file {d}/missing.npz not found", "s"),
-    ("simulate: empty model file",
-     "simulate --model {d}/empty.npz --out {d}/s --no-html --no-plots",
-     "empty.npz is corrupt or truncated", "s"),
-    ("simulate: truncated model file",
-     "simulate --model {d}/truncated_model.npz --out {d}/s --no-html --no-plots",
-     "truncated_model.npz is corrupt or truncated", "s"),
-    ("simulate: wrong-format model file",
-     "simulate --model {d}/text.npz --out {d}/s --no-html --no-plots",
-     "text.npz is corrupt or truncated", "s"),
-    ("simulate: training data given as a model",
-     "simulate --model {d}/good.npz --out {d}/s --no-html --no-plots",
-     "is not a handover_drake model", "s"),
-    ("simulate: model of the wrong dimension",
-     "simulate --model {d}/model2.npz --out {d}/s --no-html --no-plots",
-     "PoseDS needs a 6-D (pose) or 3-D (position) model; got dimension 2", "s"),
-    ("evaluate: model of the wrong dimension", "evaluate --model {d}/model2.npz --out {d}/e",
-     "got dimension 2", "e"),
-    ("simulate: unknown scenario name", "simulate --scenario nosuch --out {d}/s",
-     "no scenario preset named 'nosuch'", "s"),
-    ("simulate: YAML field of the wrong type",
-     "simulate --scenario {d}/wrong_type.yaml --out {d}/s",
-     "could not convert string to float: 'fast'", "s"),
-    ("simulate: unknown YAML key", "simulate --scenario {d}/unknown_key.yaml --out {d}/s",
-     "The fields ['durration'] were unknown to the schema", "s"),
-    ("simulate: empty scenario file", "simulate --scenario {d}/empty.yaml --out {d}/s",
-     "empty.yaml is empty", "s"),
-    ("simulate: negative duration",
-     "simulate --scenario {d}/negative_duration.yaml --out {d}/s",
-     "duration must be a positive number; got -1.0", "s"),
-    ("simulate: unknown object", "simulate --scenario {d}/unknown_object.yaml --out {d}/s",
-     "object 'anvil_50kg' unknown", "s"),
-    ("simulate: initial configuration outside the joint limits",
-     "simulate --scenario {d}/joint_limit.yaml --out {d}/s",
-     "giver.q0_deg[1] = 150.0 is outside the LWR4+ joint limit ±120°", "s"),
-    ("simulate: negative object mass",
-     "simulate --scenario {d}/negative_mass.yaml --out {d}/s",
-     "object_mass must be a mass in kg, 0 < m <= 7.0 (the LWR4+ payload), or 0 for the "
-     "object model's own; got -0.3", "s"),
-    ("simulate: exchange site out of the arms' reach",
-     "simulate --scenario {d}/out_of_reach.yaml --out {d}/s",
-     "exchange_site.xyz [0.7, 0.0, 2.5] is 1.74 m from the giver's shoulder, beyond the LWR4+ "
-     "reach of 1.03 m; move the site or giver.base_xyz closer", "s"),
-    ("diagram: output not an SVG", "diagram --out {d}/d.png", "--out must name an .svg file",
-     "d.png"),
-    ("sweep: zero episodes", "sweep --episodes 0 --out {d}/w --episode kinematic "
-     "--model {d}/model6.npz", "episodes must be a positive integer; got 0", "w"),
-    ("sweep: zero jobs", "sweep --episodes 1 --jobs 0 --out {d}/w --episode kinematic "
-     "--model {d}/model6.npz", "jobs must be a positive integer; got 0", "w"),
-    ("sweep: output is a file", "sweep --episodes 1 --out {d}/a_file --episode kinematic "
-     "--model {d}/model6.npz", "is a file; give a folder", None),
-    ("sweep: model of the wrong dimension", "sweep --episodes 1 --out {d}/w "
-     "--episode kinematic --model {d}/model2.npz", None, "w"),
-    ("sweep: missing model file", "sweep --episodes 1 --out {d}/w --model {d}/missing.npz",
-     "model file {d}/missing.npz not found", "w"),
-    ("sweep: unreachable Dask scheduler", "sweep --episodes 1 --out {d}/w --episode kinematic "
-     "--model {d}/model6.npz --dask-scheduler tcp://127.0.0.1:9",
-     "cannot connect to the Dask scheduler at 'tcp://127.0.0.1:9'", "w"),
-]
+def _snapshot(folder: Path) -> dict:
+    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
-@pytest.mark.parametrize("argv, message, artefact", [c[1:] for c in CASES],
-                         ids=[c[0] for c in CASES])
-def test_bad_input_gives_one_clean_line(files, capsys, monkeypatch, argv, message, artefact):
-    monkeypatch.setattr("handover_drake.scenario.sweep.DASK_CONNECT_TIMEOUT", 1.0)
-    args = argv.format(d=files).split()
-    rc = main(args)
-    err = capsys.readouterr().err.strip()
-    assert rc == 1
-    lines = err.splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith(f"handover-drake {args[0]}: error: "), err
-    if message is not None:
-        assert message.format(d=files) in lines[0]
-    assert "Traceback" not in err
-    if artefact is not None:
-        assert not (files / artefact).exists(), f"{artefact} was written"
+def _temporaries(d: Path) -> list[str]:
+    return sorted(str(p.relative_to(d)) for p in d.rglob(".*")
+                  if ".partial-" in p.name or ".tmp." in p.name or ".old-" in p.name)
 
 
-def test_sweep_with_a_model_of_the_wrong_dimension_names_the_dimension(files, capsys):
-    rc = main(f"sweep --episodes 1 --out {files}/w2 --episode kinematic "
-              f"--model {files}/model2.npz".split())
-    assert rc == 1 and "got dimension 2" in capsys.readouterr().err
+def _drop_file_permission_override():
+    """In the child, before exec: root loses the right to ignore file permissions."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    for cap in (_CAP_DAC_OVERRIDE, _CAP_DAC_READ_SEARCH):
+        if libc.prctl(_PR_CAPBSET_DROP, cap, 0, 0, 0) != 0:
+            raise OSError(ctypes.get_errno(), "prctl(PR_CAPBSET_DROP)")
 
 
-def test_sign_flipped_quaternions_are_accepted(files, tmp_path):
-    """q and -q are the same rotation: a recording that flips sign trains normally."""
-    t = np.linspace(0.0, 1.0, 60)
-    rows = ["t,x,y,z,qw,qx,qy,qz"]
-    for i, ti in enumerate(t):
-        s = -1.0 if i % 2 else 1.0
-        angle = 0.5 * (1.0 - ti)
-        rows.append(f"{ti},{-0.5 + 0.5 * ti},0.1,{0.05 * ti},{s * np.cos(angle / 2)},0,0,"
-                    f"{s * np.sin(angle / 2)}")
-    (tmp_path / "flip.csv").write_text("\n".join(rows) + "\n")
-    rc = main(f"train --data {tmp_path}/flip.csv --format csv --out {tmp_path}/m.npz "
-              "--components 1".split())
-    assert rc == 0 and (tmp_path / "m.npz").exists()
+def _limit_file_size():
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails (EFBIG)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (FILE_SIZE_LIMIT, FILE_SIZE_LIMIT))
 
 
-def test_a_real_process_prints_no_traceback(files):
-    """The same through a separate interpreter: stderr is the one error line."""
-    proc = subprocess.run(
-        [sys.executable, "-m", "handover_drake.cli", "simulate", "--scenario",
-         str(files / "unknown_key.yaml"), "--out", str(files / "p")],
-        capture_output=True, text=True, timeout=120,
-    )
-    assert proc.returncode == 1
-    assert proc.stderr.strip().splitlines() == [
-        "handover-drake simulate: error: scenario "
-        f"{files / 'unknown_key.yaml'} is malformed: The fields ['durration'] were unknown "
-        "to the schema. Check key names and value types against "
-        "handover_drake.scenario.config.Scenario"
-    ]
-    assert not (files / "p").exists()
+def _cpu_seconds(pid: int) -> float:
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
-def test_resuming_a_sweep_with_other_settings_is_refused(files, capsys):
-    out = files / "resume"
-    base = f"sweep --episodes 1 --out {out} --episode kinematic --model {files}/model6.npz"
-    assert main(base.split()) == 0
-    before = (out / "episodes.csv").read_text()
+def run_process(argv: list[str], how: str, d: Path, timeout: float = 300.0):
+    """Run ``handover-drake argv`` as a real process the way ``how`` says; return
+    ``(status, stdout, stderr)``."""
+    cmd = [sys.executable, "-m", "handover_drake.cli", *argv]
+    preexec = None
+    if how == "read-only" and os.geteuid() == 0:
+        preexec = _drop_file_permission_override
+    elif how == "file-size":
+        preexec = _limit_file_size
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=preexec)
+    if how.startswith("sigint:"):
+        when = how.split(":", 1)[1]
+        t0 = time.monotonic()
+        while proc.poll() is None and time.monotonic() - t0 < timeout:
+            if (when.replace(".", "", 1).isdigit() and _cpu_seconds(proc.pid) >= float(when)) or (
+                    not when.replace(".", "", 1).isdigit() and any(d.glob(when))):
+                proc.send_signal(signal.SIGINT)
+                break
+            time.sleep(0.01)
+        else:
+            out, err = proc.communicate(timeout=timeout)
+            pytest.fail(f"the command ended before it could be interrupted: {err[-2000:]}")
+    out, err = proc.communicate(timeout=timeout)
+    return proc.returncode, out, err
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.input for c in CASES])
+def test_bad_input(case, inputs, capsys, monkeypatch):
+    d = inputs
+    before = _snapshot(d / PREVIOUS_RUN)
+    argv = shlex.split(case.argv.format(d=d))
+    if case.how == "main":
+        monkeypatch.setattr("handover_drake.scenario.sweep.DASK_CONNECT_TIMEOUT", 1.0)
+        try:
+            status = main(argv)
+        except SystemExit as exc:  # argparse's usage errors
+            status = exc.code
+        out, err = capsys.readouterr()
+    else:
+        status, out, err = run_process(argv, case.how, d)
+    message = case.message.format(d=d)
+    assert "Traceback" not in err, err
+    assert status == case.status, (out, err)
+    lines = err.strip().splitlines()
+    if case.status == 0:
+        assert message in out, out
+    elif case.status == 130:
+        assert lines == [f"handover-drake {argv[0]}: interrupted"], err
+    else:
+        assert len(lines) == 1, err
+        assert lines[0].startswith(f"handover-drake {argv[0]}: error: "), err
+        assert message in lines[0], lines[0]
+    if case.absent is not None:
+        assert not (d / case.absent).exists(), f"{case.absent} was left behind"
+    assert _snapshot(d / PREVIOUS_RUN) == before, "the earlier run was changed"
+    assert _temporaries(d) == [], "temporary files were left behind"
+
+
+def test_readme_table_is_generated_from_the_cases():
+    """README.md shows exactly the cases above (regenerate: make bad-input-table)."""
+    section = readme_section((REPO / "README.md").read_text())
+    assert section is not None, "README.md lacks the bad-input table markers"
+    assert section == readme_table(), "README.md's table is stale: run make bad-input-table"
+
+
+def test_cases_are_unique_and_run_every_command():
+    names = [c.input for c in CASES]
+    assert len(set(names)) == len(names)
+    commands = {c.argv.split()[0] for c in CASES}
+    assert commands >= {"train", "simulate", "diagram", "evaluate", "validate-mirroring",
+                        "sweep", "report"}
+
+
+def test_a_resumed_sweep_summarises_every_row_of_its_table(inputs, capsys):
+    """Asked for fewer episodes than an earlier run wrote, the summary still counts every
+    row of episodes.csv beside it (one run's record, not a mix)."""
+    out = inputs / "sweep_fewer"
+    kin = ["--episode", "kinematic", "--model", str(inputs / "model6.npz")]
+    assert main(["sweep", "--episodes", "3", "--out", str(out), *kin]) == 0
+    assert main(["sweep", "--episodes", "1", "--out", str(out), *kin]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    rows = (out / "episodes.csv").read_text().strip().splitlines()[1:]
+    assert summary["episodes"] == len(rows) == 3
+    assert summary["episodes_requested"] == 1 and summary["complete"]
     capsys.readouterr()
-    assert main((base + " --seed 5").split()) == 1
-    err = capsys.readouterr().err.strip()
-    assert err == (f"handover-drake sweep: error: {out} holds a sweep with other settings "
-                   "(seed); resume it with the same settings or use a new --out folder")
-    assert (out / "episodes.csv").read_text() == before
+
+
+def test_an_interrupted_simulation_keeps_the_earlier_run_whole(inputs):
+    """SIGINT once the new log is written: the folder still holds the earlier run, all of
+    it, with its own log (not the new one) beside its own summary."""
+    d = inputs
+    before = _snapshot(d / PREVIOUS_RUN)
+    summary = json.loads((d / PREVIOUS_RUN / "summary.json").read_text())
+    status, _, err = run_process(
+        ["simulate", "--scenario", "moving", "--duration", "0.5", "--no-html",
+         "--out", str(d / PREVIOUS_RUN)], f"sigint:.{PREVIOUS_RUN}.partial-*/log.npz", d)
+    assert status == 130 and err.strip() == "handover-drake simulate: interrupted"
+    assert _snapshot(d / PREVIOUS_RUN) == before
+    assert summary["scenario"] == "fixed"
+    assert _temporaries(d) == []
