@@ -31,7 +31,7 @@ def test_train_from_plain_csv_demonstrations(tmp_path):
     res = run_cli("train", "--data", str(folder), "--format", "csv", "--out", str(out),
                   "--half-space", "--components", "2")
     assert res.returncode == 0, res.stderr
-    summary = json.loads((out.parent / "summary.json").read_text())
+    summary = json.loads(out.with_suffix(".json").read_text())
     assert summary["data_info"]["n_demos"] == 8 and summary["data_info"]["dim"] == 6
     assert summary["stability_margin"] < 0 and summary["test_rmse"] > 0
     assert load_model(out).dim == 6

@@ -27,7 +27,7 @@ def test_train_on_npz_writes_model_and_summary(tmp_path, pairs, capsys):
     text = capsys.readouterr().out
     assert "K = 3" in text and "objective" in text and "margin" in text and "solve time" in text
     model = load_model(out)
-    summary = json.loads((out.parent / "summary.json").read_text())
+    summary = json.loads(out.with_suffix(".json").read_text())
     assert summary["n_components"] == 3 == model.n_components
     assert summary["stability_margin"] == model.stability_margin() <= -1e-3
     assert summary["objective"] == pytest.approx(model.info["objective"])
@@ -43,7 +43,7 @@ def test_train_on_csv_with_header_auto_k_and_half_space(tmp_path, pairs, capsys)
     out = tmp_path / "m.npz"
     assert main(["train", "--data", str(path), "--out", str(out), "--components", "auto",
                  "--half-space", "--seed", "2"]) == 0
-    summary = json.loads((tmp_path / "summary.json").read_text())
+    summary = json.loads(out.with_suffix(".json").read_text())
     assert summary["half_space"] and "bic" in summary
     assert load_model(out).info["half_space"] is True
 
@@ -54,7 +54,7 @@ def test_train_seds_method(tmp_path, pairs):
     out = tmp_path / "m.npz"
     assert main(["train", "--data", str(tmp_path / "pairs.npz"), "--out", str(out),
                  "--components", "2", "--method", "seds"]) == 0
-    summary = json.loads((tmp_path / "summary.json").read_text())
+    summary = json.loads(out.with_suffix(".json").read_text())
     assert summary["method"] == "seds" and summary["solver"] == "SNOPT"
 
 
@@ -64,7 +64,7 @@ def test_train_on_robottasks_demonstrations_reports_train_and_test_rmse(
     code = main(["train", "--data", str(shared_data / "robottasks" / "pouring.npy"),
                  "--format", "robottasks", "--out", str(out), "--components", "3"])
     assert code == 0
-    summary = json.loads((tmp_path / "summary.json").read_text())
+    summary = json.loads(out.with_suffix(".json").read_text())
     assert summary["dim"] == 6 and summary["n_test"] > 0
     assert np.isfinite(summary["train_rmse"]) and np.isfinite(summary["test_rmse"])
     assert "test RMSE" in capsys.readouterr().out
@@ -110,6 +110,6 @@ def test_train_preset_default(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "K = 4" in text and "test rmse" in text and "margin" in text
     model = load_model(out)
-    summary = json.loads((tmp_path / "summary.json").read_text())
+    summary = json.loads(out.with_suffix(".json").read_text())
     assert summary["preset"] == "default" and model.is_stable
     assert summary["stability_margin"] == model.stability_margin()
