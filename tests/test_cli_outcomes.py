@@ -1,0 +1,56 @@
+"""What `simulate` says happened: an expected outcome is not a failure, a failure names its
+reason, and the Meshcat server is mentioned only when a replay is recorded."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from handover_drake.cli import main
+
+
+def test_a_receiver_that_never_pulls_is_kept_as_expected(tmp_path, capsys):
+    out = tmp_path / "u"
+    assert main(["simulate", "--scenario", "unreliable_receiver", "--no-html", "--no-plots",
+                 "--out", str(out)]) == 0
+    std = capsys.readouterr()
+    first = std.out.splitlines()[0]
+    assert first.startswith("unreliable_receiver: AS EXPECTED: kept the object, as expected")
+    assert "FAILED" not in std.out and std.err == ""
+    s = json.loads((out / "summary.json").read_text())
+    assert s["verdict"] == {"status": "expected", "expected": "kept",
+                            "reason": "kept the object, as expected (the receiver never pulled)"}
+    # ...and it is what the plant shows: the giver holds the object, nothing fell.
+    assert s["outcome"]["object_in_giver_grip"] and not s["outcome"]["released"]
+    assert not s["outcome"]["dropped"] and not s["success"]
+
+
+def test_a_failed_run_names_its_reason_and_no_server_is_announced(tmp_path, capsys):
+    out = tmp_path / "short"
+    assert main(["simulate", "--scenario", "fixed", "--duration", "0.3", "--no-html",
+                 "--no-plots", "--out", str(out)]) == 0
+    std = capsys.readouterr()
+    s = json.loads((out / "summary.json").read_text())
+    gap = s["outcome"]["min_hand_distance_m"]
+    assert gap > 0.1 and s["events"]["joint_grasp"] is None
+    reason = f"no joint grasp: the hands came no closer than {gap:.3f} m"
+    assert s["verdict"]["status"] == "failed" and s["verdict"]["reason"].startswith(reason)
+    assert std.out.startswith(f"fixed: FAILED: {reason}")
+    assert "Meshcat" not in std.out + std.err
+
+
+def test_the_replay_server_is_said_as_what_it_is(tmp_path):
+    """A real process (Drake's log lines go to the process's stderr, not to pytest's)."""
+    out = tmp_path / "html"
+    proc = subprocess.run(
+        [sys.executable, "-m", "handover_drake.cli", "simulate", "--scenario", "fixed",
+         "--duration", "0.2", "--no-plots", "--out", str(out)],
+        capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines()[0] == (
+        "recording the replay through a local Meshcat server (it stops when the command "
+        "ends; replay.html plays without it)")
+    assert proc.stderr == ""
+    assert "listening" not in proc.stdout and "http://" not in proc.stdout
+    assert (out / "replay.html").stat().st_size > 100_000
