@@ -599,7 +599,61 @@ def _check_epsilon(epsilon: float, X, Y) -> None:
             f"model could not fit them. Use an --epsilon well below {rate:.3g} (default 1e-3)")
 
 
-COMMANDS.append(_add_train)
+def _add_convert(sub):
+    p = sub.add_parser(
+        "convert",
+        help="convert a model between this package's .npz and the SEDS MATLAB toolbox .mat",
+    )
+    p.add_argument("input", metavar="IN", help="model to read (.npz or SEDS toolbox .mat)")
+    p.add_argument("output", metavar="OUT", help="model to write (.npz or .mat)")
+    p.add_argument("--frame", choices=("target", "world"), default="target",
+                   help="a .mat with att (the target): keep the state ξ = x - att (target, "
+                   "the default, as this package's models) or move the model into x "
+                   "(world: predict(x) equals the toolbox's GMR(x - att))")
+    p.set_defaults(run=_run_convert)
+
+
+def _run_convert(args):
+    from pathlib import Path
+
+    from handover_drake.ds import load_model
+    from handover_drake.ds.model_io import check_model_file, save_any_model
+    from handover_drake.ds.seds_mat import import_seds_mat
+    from handover_drake.fileio import staged_files, write_json
+
+    src, dst = Path(args.input), Path(args.output)
+    for flag, path in (("IN", src), ("OUT", dst)):
+        if path.suffix.lower() not in (".npz", ".mat"):
+            raise HandoverError(f"{flag} {path} must be a .npz or a .mat model file")
+    if dst.exists() and dst.resolve() == src.resolve():
+        raise HandoverError(f"IN and OUT are the same file {src}; give another OUT")
+    check_model_file(src)
+    if src.suffix.lower() == ".mat":
+        model = import_seds_mat(src, frame=args.frame)
+    else:
+        _refuse_together("an .npz IN", _given(args, args.defaults, "frame"),
+                         "--frame applies to a toolbox .mat with att")
+        model = load_model(src)
+    summary_path = dst.with_suffix(".json")
+    summary = {
+        "input": str(src), "output": str(dst), "dim": model.dim,
+        "n_components": model.n_components, "stability_margin": model.stability_margin(),
+        "target": model.info.get("target"), "frame": args.frame,
+        "dropped_components": model.info.get("dropped_components", []),
+        "notes": model.info.get("notes", []), "command": _command_line(args),
+    }
+    with staged_files(dst, summary_path) as (model_tmp, summary_tmp):
+        save_any_model(model, model_tmp, like=dst)
+        write_json(summary_tmp, summary)
+    for note in summary["notes"]:
+        print(f"note: {note}")
+    print(f"converted {src} to {dst}: {model.dim}-D, K = {model.n_components}, stability "
+          f"margin {summary['stability_margin']:.4g}")
+    print(f"wrote {dst} and {summary_path}")
+    return 0
+
+
+COMMANDS += [_add_train, _add_convert]
 
 
 # --- simulate and diagram (sections 5-7) -----------------------------------------------
@@ -768,7 +822,8 @@ def _run_sweep(args):
 COMMANDS.append(_add_sweep)
 
 # --help lists the commands in the order of the work: learn, simulate, evaluate, scale out.
-_HELP_ORDER = ("train", "simulate", "diagram", "evaluate", "validate-mirroring", "sweep", "report")
+_HELP_ORDER = ("train", "convert", "simulate", "diagram", "evaluate", "validate-mirroring",
+               "sweep", "report")
 COMMANDS.sort(
     key=lambda add: _HELP_ORDER.index(add.__name__.removeprefix("_add_").replace("_", "-"))
 )

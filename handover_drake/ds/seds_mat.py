@@ -4,8 +4,9 @@ The toolbox stores a Gaussian mixture over the joint data ``[ξ; V]`` as ``Prior
 (1×K), ``Mu`` (2d×K) and ``Sigma`` (2d×2d×K); its GMR gives ``A^k = Σ_Vξ^k (Σ_ξ^k)⁻¹``
 and ``b^k = μ_V^k - A^k μ_ξ^k``. :func:`export_seds_mat` writes exactly those three
 variables (plus ``A``, the gains as d×d×K, and ``handover_drake_header``, a JSON
-string, which the toolbox ignores) so a round trip through the file is exact;
-:func:`import_seds_mat` reads a toolbox file with or without the extras.
+string, which the toolbox ignores, and ``att``, the target, when the model has one) so a
+round trip through the file is exact; :func:`import_seds_mat` reads a toolbox file with or
+without the extras, wrapped in a struct or not, and drops components of zero prior.
 """
 
 from __future__ import annotations
@@ -42,35 +43,80 @@ def export_seds_mat(model: GMRDynamicalSystem, path) -> Path:
         "A": np.transpose(model.gains, (1, 2, 0)),
         "handover_drake_header": json.dumps(header),
     }
+    target = model.info.get("target")
+    if target is not None and len(target) == model.dim:
+        content["att"] = np.asarray(target, float)[:, None]
     with atomic_path(path, suffix=".mat") as tmp, open(tmp, "wb") as f:
         savemat(f, content, do_compression=True, oned_as="row")
     return path
 
 
-def import_seds_mat(path) -> GMRDynamicalSystem:
-    """Read a SEDS toolbox ``.mat`` model (``Priors`` 1×K, ``Mu`` 2d×K, ``Sigma`` 2d×2d×K).
+#: A component whose prior is at most this (relative to the largest) carries no weight: a
+#: SEDS solve can drive a prior to exactly 0 (or 1e-21); it is dropped on import.
+ZERO_PRIOR = 1e-12
+
+
+def _variables(content: dict) -> dict:
+    """The model's variables: top-level ``Priors``/``Mu``/``Sigma`` (and ``att``, ``A``), or
+    the fields of a MATLAB struct holding them (e.g. ``structGMM``, ``model``)."""
+    top = {k: v for k, v in content.items() if not k.startswith("__")}
+    if all(k in top for k in ("Priors", "Mu", "Sigma")):
+        return top
+    for name, value in top.items():
+        names = getattr(getattr(value, "dtype", None), "names", None)
+        if names and {"Priors", "Mu", "Sigma"} <= set(names) and value.size >= 1:
+            inner = value.reshape(-1)[0]
+            found = {k: inner[k] for k in names}
+            for k in ("att", "A"):  # beside the struct
+                if k not in found and k in top:
+                    found[k] = top[k]
+            found["_struct"] = name
+            return found
+    return top
+
+
+def import_seds_mat(path, frame: str = "target") -> GMRDynamicalSystem:
+    """Read a SEDS toolbox ``.mat`` model (``Priors`` 1×K or K×1, ``Mu`` 2d×K, ``Sigma``
+    2d×2d×K), also when wrapped in a MATLAB struct (``structGMM``).
 
     Gains are ``Σ_Vξ Σ_ξ⁻¹`` (or the file's ``A`` when it agrees with that); offsets
     ``b = μ_V - A μ_ξ`` are kept unless they vanish to rounding (a SEDS model: ``b = 0``).
+    Components of zero prior (at most :data:`ZERO_PRIOR` of the largest; SEDS solves
+    produce them) are dropped and the others renormalised; ``info["dropped_components"]``
+    lists them and ``info["notes"]`` says so.
+
+    ``att`` (the attractor, as ds-opt saves it) is the target: the toolbox evaluates
+    ``GMR(x - att)``, so the model's state is ``ξ = x - att``, as in this package, and
+    ``info["target"]`` records ``att``. With ``frame="world"`` the model is returned in the
+    coordinates of ``x`` instead (means moved by ``att``, offsets ``b = -A att``), so that
+    ``predict(x)`` is the toolbox's ``ds_seds(x)``.
     """
     from scipy.io import loadmat
 
+    if frame not in ("target", "world"):
+        raise ModelError(f"frame must be 'target' or 'world'; got {frame!r}")
     path = Path(path)
+    if path.is_dir():
+        raise ModelError(f"{path} is a folder; give a SEDS .mat model file")
     if not path.is_file():
         raise ModelError(f"SEDS .mat file {path} not found")
     try:
         content = loadmat(path)
     except Exception as exc:  # scipy raises a variety of errors for bad files
         raise ModelError(f"{path} is not a readable .mat file ({exc}); re-export it") from None
-    missing = [k for k in ("Priors", "Mu", "Sigma") if k not in content]
+    var = _variables(content)
+    missing = [k for k in ("Priors", "Mu", "Sigma") if k not in var]
     if missing:
         raise ModelError(
             f"{path} lacks the SEDS variable(s) {missing}; a SEDS toolbox model has Priors "
-            "(1×K), Mu (2d×K) and Sigma (2d×2d×K)"
+            "(1×K), Mu (2d×K) and Sigma (2d×2d×K), at the top level or in one struct"
         )
-    priors = np.asarray(content["Priors"], dtype=float).reshape(-1)
-    Mu = np.asarray(content["Mu"], dtype=float)
-    Sigma = np.asarray(content["Sigma"], dtype=float)
+    try:
+        priors = np.asarray(var["Priors"], dtype=float).reshape(-1)
+        Mu = np.asarray(var["Mu"], dtype=float)
+        Sigma = np.asarray(var["Sigma"], dtype=float)
+    except (TypeError, ValueError):
+        raise ModelError(f"{path}: Priors, Mu and Sigma must be numeric arrays") from None
     K = priors.size
     if Sigma.ndim == 2 and K == 1:
         Sigma = Sigma[:, :, None]
@@ -84,8 +130,26 @@ def import_seds_mat(path) -> GMRDynamicalSystem:
         raise ModelError(f"{path}: Sigma must be {D}×{D}×{K}; got {Sigma.shape}")
     if not (np.all(np.isfinite(priors)) and np.all(np.isfinite(Mu)) and np.all(np.isfinite(Sigma))):
         raise ModelError(f"{path} contains NaN or inf; the model is corrupt")
+    if np.any(priors < 0) or priors.max(initial=0.0) <= 0:
+        raise ModelError(f"{path}: Priors must be non-negative with one positive; got {priors}")
     if abs(priors.sum() - 1.0) > 1e-6:
         raise ModelError(f"{path}: Priors sum to {priors.sum():.6g}, not 1")
+    keep = priors > ZERO_PRIOR * priors.max()
+    dropped = [int(k) for k in np.flatnonzero(~keep)]
+    notes = []
+    if dropped:
+        notes.append(
+            f"dropped {len(dropped)} of {K} components of zero prior (indices {dropped}, "
+            f"priors {[float(priors[k]) for k in dropped]}); the others were renormalised")
+    A_file = None
+    if "A" in var:
+        A_file = np.asarray(var["A"], dtype=float)
+        if A_file.ndim == 2 and K == 1:
+            A_file = A_file[:, :, None]
+        A_file = np.transpose(A_file, (2, 0, 1)) if A_file.shape == (d, d, K) else None
+    priors, Mu, Sigma = priors[keep] / priors[keep].sum(), Mu[:, keep], Sigma[:, :, keep]
+    if A_file is not None:
+        A_file = A_file[keep]
     sig = np.transpose(Sigma, (2, 0, 1))
     mu = Mu.T
     cov, cross, cov_v = sig[:, :d, :d], sig[:, d:, :d], sig[:, d:, d:]
@@ -93,21 +157,36 @@ def import_seds_mat(path) -> GMRDynamicalSystem:
         gains = np.linalg.solve(cov, np.swapaxes(cross, 1, 2)).transpose(0, 2, 1)
     except np.linalg.LinAlgError:
         raise ModelError(f"{path}: a Σ_ξ block is singular; the model is corrupt") from None
-    if "A" in content:
-        A = np.asarray(content["A"], dtype=float)
-        if A.ndim == 2 and K == 1:
-            A = A[:, :, None]
-        if A.shape == (d, d, K):
-            A = np.transpose(A, (2, 0, 1))
-            scale = max(1.0, float(np.abs(gains).max()))
-            if np.abs(A - gains).max() <= _GAIN_RTOL * scale:
-                gains = A
+    if A_file is not None:
+        scale = max(1.0, float(np.abs(gains).max()))
+        if np.abs(A_file - gains).max() <= _GAIN_RTOL * scale:
+            gains = A_file
     mu_x, mu_v = mu[:, :d], mu[:, d:]
     offsets = mu_v - np.einsum("kij,kj->ki", gains, mu_x)
     tol = 1e-9 * max(1.0, float(np.abs(mu_v).max()), float(np.abs(mu_x).max()))
     if np.abs(offsets).max() <= tol:
         offsets = np.zeros_like(offsets)
     info = {"method": "seds_mat", "source": str(path)}
+    if "_struct" in var:
+        info["struct"] = var["_struct"]
+        notes.append(f"read from the struct {var['_struct']!r}")
+    if "att" in var:
+        att = np.asarray(var["att"], dtype=float).reshape(-1)
+        if att.shape != (d,) or not np.all(np.isfinite(att)):
+            raise ModelError(f"{path}: att must be {d} finite numbers (the target); got "
+                             f"shape {np.shape(var['att'])}")
+        info["target"] = att.tolist()
+        if frame == "world":
+            offsets = offsets - np.einsum("kij,j->ki", gains, att)
+            mu_x = mu_x + att
+            notes.append("in world coordinates: predict(x) = the toolbox's GMR(x - att)")
+        else:
+            notes.append(f"target att = {[round(float(v), 6) for v in att]}: the state is "
+                         "ξ = x - att")
+    if dropped:
+        info["dropped_components"] = dropped
+    if notes:
+        info["notes"] = notes
     if "handover_drake_header" in content:
         try:
             header = json.loads(str(np.asarray(content["handover_drake_header"]).reshape(-1)[0]))
