@@ -257,6 +257,14 @@ CASES: list[Case] = [
     Case("a one-sided data set in `evaluate` (no untrained side)",
          "evaluate --data {d}/one_sided.npy --format robottasks --out {d}/e1",
          "Figure 5 (the untrained side x̂ > 0) skipped: the split is random", status=0),
+    Case("the KTH sample in `evaluate` (one recording, no untrained side)",
+         "evaluate --data {d}/kth --format kth --out {d}/e2",
+         "(kth; random split); the only demonstration does not start in the half-space x̂ < 0, "
+         "so there is no untrained side", status=0),
+    Case("a receiver that never pulls (`unreliable_receiver`)",
+         f"simulate --scenario unreliable_receiver --out {{d}}/u {_SIM}",
+         "unreliable_receiver: AS EXPECTED: kept the object, as expected (the receiver never "
+         "pulled)", status=0),
     Case("`report --kth` a missing folder", "report --kth {d}/typo --out {d}/r",
          "--kth {d}/typo is not a folder", absent="r"),
     # --- sweeps ----------------------------------------------------------------------------

@@ -54,3 +54,24 @@ def test_the_replay_server_is_said_as_what_it_is(tmp_path):
     assert proc.stderr == ""
     assert "listening" not in proc.stdout and "http://" not in proc.stdout
     assert (out / "replay.html").stat().st_size > 100_000
+
+
+def test_each_training_run_keeps_its_own_summary(tmp_path, capsys):
+    """Two models trained into one folder: each summary sits beside its model, under its
+    name, and neither overwrites the other."""
+    import numpy as np
+
+    from handover_drake.data.preprocessing import training_pairs
+    from handover_drake.data.synthetic import synthetic_handovers
+
+    X, Y = training_pairs(synthetic_handovers(4, seed=0))
+    np.savez(tmp_path / "pairs.npz", X=X, Y=Y)
+    for name, k in (("a", "1"), ("b", "2")):
+        assert main(["train", "--data", str(tmp_path / "pairs.npz"), "--components", k,
+                     "--out", str(tmp_path / f"{name}.npz")]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "a.json", "a.npz", "b.json", "b.npz", "pairs.npz"]
+    a, b = (json.loads((tmp_path / f"{n}.json").read_text()) for n in "ab")
+    assert (a["n_components"], a["model"]) == (1, str(tmp_path / "a.npz"))
+    assert (b["n_components"], b["model"]) == (2, str(tmp_path / "b.npz"))
+    capsys.readouterr()
