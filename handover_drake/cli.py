@@ -80,6 +80,8 @@ def main(argv: list[str] | None = None) -> int:
     drake_log = logging.getLogger("drake")
     drake_log.addFilter(_drop_info)
     try:
+        if getattr(args, "seed", None) is not None:  # every command's --seed alike
+            _check_number("--seed", args.seed, minimum=0, integer=True)
         return int(args.run(args) or 0)
     except KeyboardInterrupt:
         print(f"{prefix}: interrupted", file=sys.stderr)

@@ -245,6 +245,8 @@ CASES: list[Case] = [
     Case("a flag of the wrong type", "simulate --duration soon",
          "argument --duration: invalid float value: 'soon' (see handover-drake simulate "
          "--help)", status=2),
+    Case("`--seed -1`", "validate-mirroring --seed -1 --out {d}/v",
+         "--seed must be an integer >= 0; got -1", absent="v"),
     Case("`--synthetic` with `--data-p`", "validate-mirroring --data-p {d}/flip.csv "
          "--data-pm {d}/flip.csv --format csv --synthetic violate --out {d}/v",
          "--data-p/--data-pm cannot be combined with --synthetic", absent="v"),
