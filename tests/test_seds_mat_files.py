@@ -131,3 +131,28 @@ def test_convert_a_zero_prior_file_notes_it(tmp_path, rng, capsys):
     summary = json.loads((tmp_path / "z.json").read_text())
     assert summary["dropped_components"] == [2] and summary["target"] == [0.0, 0.0, 0.0]
     assert load_model(tmp_path / "z.npz").n_components == 2
+
+
+def test_an_lpv_ds_file_of_ds_opt_reads_as_its_lpv_ds(tmp_path, rng):
+    """ds-opt's LPV-DS layout: ds_gmm (a struct over x), A_k, b_k = -A_k att, att; its DS is
+    f(x) = Σ γ_k(x) (A_k x + b_k) (lpv_ds.m). Priors need not sum to 1 there."""
+    d, K = 3, 3
+    att = np.array([0.5, -0.1, 0.8])
+    Mu = att[:, None] + rng.normal(size=(d, K)) * 0.3
+    Sigma = np.stack([0.05 * np.eye(d) + 0.01 * np.diag(rng.random(d)) for _ in range(K)], -1)
+    A = np.stack([-(np.eye(d) * (1 + k)) for k in range(K)], -1)
+    b = -np.einsum("ijk,j->ik", A, att)
+    priors = np.array([0.1, 0.15, 0.08])  # as ds-opt saves them: unnormalised
+    savemat(tmp_path / "lpv.mat", {"ds_gmm": {"Mu": Mu, "Sigma": Sigma, "Priors": priors},
+                                   "A_k": A, "b_k": b, "att": att[:, None]})
+    x = att + rng.normal(size=(40, d)) * 0.4
+    w = np.array([priors[k] * multivariate_normal(Mu[:, k], Sigma[:, :, k]).pdf(x)
+                  for k in range(K)]).T
+    h = w / w.sum(axis=1, keepdims=True)
+    want = sum(h[:, [k]] * (x @ A[:, :, k].T + b[:, k]) for k in range(K))
+    model = import_seds_mat(tmp_path / "lpv.mat")
+    assert model.info["target"] == pytest.approx(att.tolist())
+    assert not np.any(model.offsets)  # in ξ = x - att the attractor is the origin
+    np.testing.assert_allclose(model.predict(x - att), want, rtol=1e-10, atol=1e-12)
+    world = import_seds_mat(tmp_path / "lpv.mat", frame="world")
+    np.testing.assert_allclose(world.predict(x), want, rtol=1e-10, atol=1e-12)

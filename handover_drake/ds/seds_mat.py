@@ -67,7 +67,7 @@ def _variables(content: dict) -> dict:
         if names and {"Priors", "Mu", "Sigma"} <= set(names) and value.size >= 1:
             inner = value.reshape(-1)[0]
             found = {k: inner[k] for k in names}
-            for k in ("att", "A"):  # beside the struct
+            for k in ("att", "A", "A_k", "b_k"):  # beside the struct
                 if k not in found and k in top:
                     found[k] = top[k]
             found["_struct"] = name
@@ -105,6 +105,8 @@ def import_seds_mat(path, frame: str = "target") -> GMRDynamicalSystem:
     except Exception as exc:  # scipy raises a variety of errors for bad files
         raise ModelError(f"{path} is not a readable .mat file ({exc}); re-export it") from None
     var = _variables(content)
+    if "A_k" in var and "b_k" in var:
+        return _import_lpv_ds(path, var, frame)
     missing = [k for k in ("Priors", "Mu", "Sigma") if k not in var]
     if missing:
         raise ModelError(
@@ -204,3 +206,67 @@ def import_seds_mat(path, frame: str = "target") -> GMRDynamicalSystem:
         velocity_covariances=cov_v,
         info=info,
     )
+
+
+def _import_lpv_ds(path: Path, var: dict, frame: str) -> GMRDynamicalSystem:
+    """An LPV-DS file of ds-opt: a GMM over the state (``ds_gmm``: ``Priors``, ``Mu`` d×K,
+    ``Sigma`` d×d×K), ``A_k`` (d×d×K), ``b_k`` (d×K) and ``att``; its DS is
+    ``f(x) = Σ_k γ_k(x) (A_k x + b_k)`` (``lpv_ds.m``), the same form as eq. 4. In the
+    target frame ``ξ = x - att`` the means move by ``-att`` and ``b_k`` becomes
+    ``b_k + A_k att`` (0 for a DS with its attractor at ``att``)."""
+    try:
+        priors = np.asarray(var["Priors"], dtype=float).reshape(-1)
+        Mu = np.asarray(var["Mu"], dtype=float)
+        Sigma = np.asarray(var["Sigma"], dtype=float)
+        A = np.asarray(var["A_k"], dtype=float)
+        b = np.asarray(var["b_k"], dtype=float)
+    except (KeyError, TypeError, ValueError):
+        raise ModelError(f"{path}: an LPV-DS file needs ds_gmm (Priors, Mu, Sigma), A_k and "
+                         "b_k as numeric arrays") from None
+    K = priors.size
+    if Mu.ndim == 1:
+        Mu = Mu[:, None]
+    d = Mu.shape[0]
+    if Sigma.ndim == 2:
+        Sigma = Sigma[:, :, None]
+    if A.ndim == 2:
+        A = A[:, :, None]
+    if b.ndim == 1:
+        b = b[:, None]
+    want = {"Mu": (d, K), "Sigma": (d, d, K), "A_k": (d, d, K), "b_k": (d, K)}
+    for name, arr in (("Mu", Mu), ("Sigma", Sigma), ("A_k", A), ("b_k", b)):
+        if arr.shape != want[name]:
+            raise ModelError(f"{path}: {name} must be {'×'.join(map(str, want[name]))}; got "
+                             f"{'×'.join(map(str, arr.shape))}")
+    if not np.all(np.isfinite(priors)) or np.any(priors < 0) or priors.max(initial=0) <= 0:
+        raise ModelError(f"{path}: Priors must be non-negative with one positive; got {priors}")
+    keep = priors > ZERO_PRIOR * priors.max()
+    notes = [f"an LPV-DS model (ds_gmm, A_k, b_k) of ds-opt, K = {int(keep.sum())}"]
+    if abs(priors.sum() - 1.0) > 1e-6:  # γ_k(x) is normalised: the scale does not matter
+        notes.append(f"Priors summed to {priors.sum():.6g}; normalised (the LPV-DS "
+                     "weights γ_k(x) do not depend on their scale)")
+    dropped = [int(k) for k in np.flatnonzero(~keep)]
+    if dropped:
+        notes.append(f"dropped {len(dropped)} of {K} components of zero prior (indices "
+                     f"{dropped}); the others were renormalised")
+    priors = priors[keep] / priors[keep].sum()
+    means, covs = Mu.T[keep], np.transpose(Sigma, (2, 0, 1))[keep]
+    gains, offsets = np.transpose(A, (2, 0, 1))[keep], b.T[keep]
+    info = {"method": "lpv_ds_mat", "source": str(path)}
+    if "att" in var:
+        att = np.asarray(var["att"], dtype=float).reshape(-1)
+        if att.shape != (d,) or not np.all(np.isfinite(att)):
+            raise ModelError(f"{path}: att must be {d} finite numbers (the target)")
+        info["target"] = att.tolist()
+        if frame == "target":
+            means = means - att
+            offsets = offsets + np.einsum("kij,j->ki", gains, att)
+            notes.append(f"target att = {[round(float(v), 6) for v in att]}: the state is "
+                         "ξ = x - att")
+    tol = 1e-9 * max(1.0, float(np.abs(b).max(initial=0.0)))
+    if np.abs(offsets).max() <= tol:
+        offsets = np.zeros_like(offsets)
+    if dropped:
+        info["dropped_components"] = dropped
+    info["notes"] = notes
+    return GMRDynamicalSystem(priors, means, covs, gains, offsets, info=info)
