@@ -215,15 +215,18 @@ COMMANDS += [_add_evaluate, _add_validate_mirroring, _add_report]
 def _add_train(sub):
     p = sub.add_parser(
         "train",
-        help="learn a globally stable DS (SEDS, eq. 11) from ξ/V pairs or demonstrations",
+        help="learn a globally stable DS (eq. 11) from ξ/V pairs or demonstrations",
     )
     p.add_argument("--data", default=None,
                    help=".npz with arrays X (ξ) and Y (V), a CSV of ξ then V columns, or "
                    "demonstrations with --format")
     p.add_argument("--out", default=None, help="model file to write (.npz)")
-    p.add_argument("--components", default="4", help="number of Gaussians K, or 'auto' (BIC)")
+    p.add_argument("--components", default="auto",
+                   help="number of Gaussians K, or 'auto' (default: validation on held-out "
+                   "demonstrations)")
     p.add_argument("--method", choices=("sdp", "seds"), default="sdp",
-                   help="sdp: gains by one SDP (default); seds: full SEDS with SNOPT/IPOPT")
+                   help="sdp: stable GMR (EM + SDP gains, default); seds: SEDS (all "
+                   "parameters, SNOPT/IPOPT)")
     p.add_argument("--solver", default=None,
                    help="Drake solver: Clarabel (default for sdp), SCS, CSDP (small "
                    "programs only); SNOPT (default for seds), IPOPT")
@@ -233,8 +236,14 @@ def _add_train(sub):
                    choices=("xy", "kth", "stl", "robottasks", "lasa", "csv"),
                    help="xy (default for .npz and .csv): ξ/V pairs; otherwise a "
                    "demonstration format")
-    p.add_argument("--epsilon", type=float, default=1e-3,
-                   help="stability margin: (A + Aᵀ)/2 ⪯ -εI")
+    p.add_argument("--epsilon", default="auto",
+                   help="stability margin in 1/s: AᵀP + PA ⪯ -2εP, or 'auto' (default: "
+                   "validation)")
+    p.add_argument("--metric", choices=("auto", "identity", "learned"), default="auto",
+                   help="Lyapunov metric P: identity, learned from the data, or auto")
+    p.add_argument("--gating", choices=("auto", "joint", "state", "direction"), default="auto",
+                   help="responsibilities from EM on [ξ; V] (joint), on ξ (state), on ξ with "
+                   "motion directions (direction), or auto")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--preset", default=None, help="a named recipe, e.g. 'default'")
     p.set_defaults(run=_run_train)
@@ -278,14 +287,24 @@ def _run_train(args):
         ts = load_training_set(data, fmt, half_space=args.half_space, seed=args.seed)
         X, Y, X_test, Y_test = ts.X_train, ts.Y_train, ts.X_test, ts.Y_test
         summary["data_info"] = ts.info
+    epsilon = args.epsilon
+    if epsilon != "auto":
+        try:
+            epsilon = float(epsilon)
+        except ValueError:
+            raise HandoverError(
+                f"--epsilon must be a positive number or 'auto'; got {args.epsilon!r}") from None
     model = fit_stable_ds(X, Y, n_components=components, method=args.method,
-                          solver=args.solver, seed=args.seed, epsilon=args.epsilon)
+                          solver=args.solver, seed=args.seed, epsilon=epsilon,
+                          metric=args.metric, gating=args.gating)
     model.info.update(source=str(data), half_space=bool(args.half_space), format=fmt)
     info = model.info
     summary.update(
         model=str(args.out), dim=model.dim, n_components=model.n_components,
-        method=info["method"], solver=info["solver"], objective=info["objective"],
-        stability_margin=model.stability_margin(), epsilon=info["epsilon"],
+        method=info["method"], method_name=info["method_name"], solver=info["solver"],
+        objective=info["objective"], stability_margin=model.stability_margin(),
+        epsilon=info["epsilon"], metric=info["metric"], gating=info["gating"],
+        selection=info["selection"],
         train_rmse=info["rmse"], solve_time=info["solve_time"],
         setup_time=info["setup_time"], total_time=info["total_time"],
         n_train=len(X),
@@ -301,12 +320,13 @@ def _run_train(args):
     model.save(args.out)
     out = Path(args.out)
     write_json(out.parent / "summary.json", summary)
-    print(f"trained {model.dim}-D model, K = {model.n_components}, method {info['method']} "
-          f"({info['solver']}), {len(X)} samples")
+    print(f"trained {model.dim}-D model, K = {model.n_components}, {info['method_name']} "
+          f"({info['solver']}), {info['metric']} metric, {info['gating']} gating, "
+          f"{len(X)} samples")
     print(f"  objective (eq. 11) {info['objective']:.6g}, train velocity RMSE "
           f"{summary['train_rmse']:.4g}"
           + (f", test RMSE {summary['test_rmse']:.4g}" if summary.get("test_rmse") else ""))
-    print(f"  stability margin max λ((A+Aᵀ)/2) = {model.stability_margin():.4g} (≤ -ε = "
+    print(f"  stability margin (in the metric P) {model.stability_margin():.4g} (≤ -ε = "
           f"{-info['epsilon']:.3g}); solve time {info['solve_time'] * 1e3:.1f} ms "
           f"(set-up {info['setup_time'] * 1e3:.1f} ms, total {info['total_time']:.2f} s)")
     print(f"wrote {out} and {out.parent / 'summary.json'}")

@@ -44,7 +44,8 @@ def test_train_on_csv_with_header_auto_k_and_half_space(tmp_path, pairs, capsys)
     assert main(["train", "--data", str(path), "--out", str(out), "--components", "auto",
                  "--half-space", "--seed", "2"]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["half_space"] and "bic" in summary
+    assert summary["half_space"] and summary["selection"]["searched"] == [
+        "n_components", "epsilon", "metric", "gating"]
     assert load_model(out).info["half_space"] is True
 
 

@@ -161,8 +161,11 @@ def test_auto_components_by_bic(rng):
     X = np.concatenate([p[0] for p in parts])
     Y = np.concatenate([p[1] for p in parts])
     model = fit_stable_ds(X, Y, n_components="auto", components_range=(1, 2, 3, 4))
-    assert set(model.info["bic"]) == {"1", "2", "3", "4"}
-    assert model.n_components == int(min(model.info["bic"], key=model.info["bic"].get))
+    # Scattered samples, no trajectories to hold out: K falls back to the BIC.
+    assert "fallback" in model.info["selection"]
+    bic = model.info["selection"]["bic"]
+    assert set(bic) == {"1", "2", "3", "4"}
+    assert model.n_components == int(min(bic, key=bic.get))
     assert model.n_components >= 3
 
 

@@ -2,7 +2,9 @@
 
 A Gaussian mixture over the state ``ξ`` (priors ``π^k``, means ``μ_ξ^k``,
 covariances ``Σ_ξ^k``) weights one linear field ``A^k ξ + b^k`` per component.
-A stable model (Theorem 1) has ``b^k = 0`` and ``A^k + A^kᵀ ≺ 0``.
+A stable model (Theorem 1) has ``b^k = 0`` and ``A^k + A^kᵀ ≺ 0``; with a learned
+Lyapunov metric ``P`` (:attr:`GMRDynamicalSystem.metric`, ``W = ½ ξᵀ P ξ``) the
+condition is ``A^kᵀ P + P A^k ≺ 0`` (see :mod:`handover_drake.ds.stability`).
 
 The responsibilities ``h^k(ξ)`` are computed in log space (log-sum-exp), so a
 state far from every Gaussian (``‖ξ‖ = 10⁴``) gets finite, correct weights:
@@ -93,6 +95,8 @@ class GMRDynamicalSystem:
     velocity_means, cross_covariances, velocity_covariances : optional velocity part of the
         joint Gaussian, ``μ_V^k`` (K, d), ``Σ_Vξ^k`` (K, d, d), ``Σ_V^k`` (K, d, d). Defaults:
         ``A^k μ_ξ^k + b^k``, ``A^k Σ_ξ^k`` and ``A^k Σ_ξ^k A^kᵀ + 10⁻⁶ I``.
+    metric : (d, d) symmetric positive definite ``P`` of the Lyapunov function
+        ``W = ½ ξᵀ P ξ`` the gains are certified in (default the identity, Theorem 1's ``W``).
     info : dict of metadata (method, solver, objective, training summary, ...).
 
     Units and frames are those of the training data; the pose DS is trained in the
@@ -111,6 +115,7 @@ class GMRDynamicalSystem:
         velocity_means=None,
         cross_covariances=None,
         velocity_covariances=None,
+        metric=None,
         info: dict | None = None,
     ):
         means = np.array(means, dtype=float)
@@ -151,6 +156,14 @@ class GMRDynamicalSystem:
         self.velocity_covariances = _as_array(
             velocity_covariances, "velocity_covariances", (K, d, d)
         )
+        self.metric = np.eye(d) if metric is None else _as_array(metric, "metric", (d, d))
+        tol = 1e-12 * max(1.0, float(np.abs(self.metric).max()))
+        if not np.allclose(self.metric, self.metric.T, atol=tol):
+            raise ModelError("the Lyapunov metric P must be symmetric; the model is corrupt")
+        self.metric = 0.5 * (self.metric + self.metric.T)
+        if np.linalg.eigvalsh(self.metric).min() <= 0.0:
+            raise ModelError(
+                "the Lyapunov metric P must be positive definite; the model is corrupt")
         self.info = dict(info or {})
         self._precompute(chol)
 
@@ -280,12 +293,16 @@ class GMRDynamicalSystem:
     # -- stability ----------------------------------------------------------
 
     def stability_margin(self) -> float:
-        """``max_k λ_max((A^k + A^kᵀ)/2)``: negative means conditions (5)-(6) hold for the gains.
+        """The least ``λ`` with ``A^kᵀP + PA^k ⪯ 2λP`` for all k (``P`` = :attr:`metric`).
 
-        (Condition (5), ``b^k = 0``, is checked separately by :attr:`is_stable`.)
+        ``max_k λ_max(sym(P^½ A^k P^-½))``; with ``P = I`` it is ``max_k λ_max((A^k + A^kᵀ)/2)``
+        of conditions (5)-(6). Negative means every component decreases ``W = ½ ξᵀ P ξ``:
+        ``Ẇ ≤ margin · ξᵀ P ξ``. (Condition (5), ``b^k = 0``, is checked separately by
+        :attr:`is_stable`.)
         """
-        sym = 0.5 * (self.gains + np.swapaxes(self.gains, 1, 2))
-        return float(np.linalg.eigvalsh(sym).max())
+        from handover_drake.ds.stability import stability_margin
+
+        return stability_margin(self.gains, self.metric)
 
     @property
     def is_stable(self) -> bool:

@@ -1,11 +1,13 @@
 """Model files: a compressed ``.npz`` of the model arrays plus a JSON header.
 
 The header (array ``header``, a JSON string) holds the format name and version, d,
-K, the learning method and solver, the stability margin, whether the model is
-certified stable, and the training summary (``model.info``). Loading checks the
-header, every array's shape and values, and recomputes the margin: a corrupt,
-truncated, mislabelled or future-version file raises :class:`ModelError`. Files
-are written atomically (temporary name, then rename).
+K, the learning method and solver, the stability margin (in the model's Lyapunov
+metric, array ``metric``; format 1 files have none and read as ``P = I``), whether
+the model is certified stable, how K, ε, the metric and the gating were chosen
+(``selection``, with the validation scores), and the training summary
+(``model.info``). Loading checks the header, every array's shape and values, and
+recomputes the margin: a corrupt, truncated, mislabelled or future-version file
+raises :class:`ModelError`. Files are written atomically (temporary name, then rename).
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from handover_drake.errors import HandoverError, ModelError
 from handover_drake.fileio import atomic_path, json_default
 
 FORMAT_NAME = "handover_drake.gmr_ds"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 
 ARRAY_SHAPES = {
     "priors": ("K",),
@@ -32,7 +34,12 @@ ARRAY_SHAPES = {
     "velocity_means": ("K", "d"),
     "cross_covariances": ("K", "d", "d"),
     "velocity_covariances": ("K", "d", "d"),
+    "metric": ("d", "d"),
 }
+
+#: Arrays a file of an older format version may lack, with the value they then take:
+#: version 1 had no learned Lyapunov metric (``P = I``).
+OPTIONAL_ARRAYS = {"metric": lambda K, d: np.eye(d)}
 
 #: Allowed difference between the recorded and the recomputed margin.
 _MARGIN_ATOL = 1e-9
@@ -51,6 +58,9 @@ def model_header(model: GMRDynamicalSystem) -> dict:
         "stability_margin": model.stability_margin(),
         "certified": bool(model.is_stable),
         "epsilon": info.get("epsilon"),
+        "metric": info.get("metric", "identity"),
+        "gating": info.get("gating"),
+        "selection": info.get("selection"),
         "training": {
             k: info[k]
             for k in ("n_samples", "objective", "rmse", "seed", "source", "half_space")
@@ -109,13 +119,16 @@ def load_model(path) -> GMRDynamicalSystem:
             f"{path} was written in model format {version}, newer than this package reads "
             f"({FORMAT_VERSION}); update handover_drake"
         )
-    missing = [n for n in ARRAY_SHAPES if n not in arrays]
-    if missing:
-        raise ModelError(f"{path} lacks the array(s) {missing}; the file is corrupt")
     try:
         d, K = int(header["dim"]), int(header["n_components"])
     except (KeyError, TypeError, ValueError):
         raise ModelError(f"{path} header lacks valid 'dim' and 'n_components'") from None
+    for name, default in OPTIONAL_ARRAYS.items():
+        if name not in arrays and version < FORMAT_VERSION:
+            arrays[name] = default(K, d)
+    missing = [n for n in ARRAY_SHAPES if n not in arrays]
+    if missing:
+        raise ModelError(f"{path} lacks the array(s) {missing}; the file is corrupt")
     sizes = {"K": K, "d": d}
     for name, dims in ARRAY_SHAPES.items():
         want = tuple(sizes[s] for s in dims)

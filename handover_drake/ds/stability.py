@@ -1,4 +1,16 @@
-"""The stability certificate of Theorems 1 and 2: margin, Lyapunov functions, Ẇ checks."""
+"""The stability certificate of Theorems 1 and 2: margin, Lyapunov functions, Ẇ checks.
+
+A learned metric ``P`` (symmetric positive definite) generalises Theorem 1's ``W``:
+for a d-dimensional state ``W = ½ ξᵀ P ξ``, so along ``ξ̇ = f̂(ξ) = Σ_k h^k A^k ξ``
+(``h^k ≥ 0``, ``Σ h^k = 1``, ``b^k = 0``)
+
+    Ẇ = ξᵀ P f̂(ξ) = Σ_k h^k ξᵀ P A^k ξ = Σ_k h^k ½ ξᵀ (A^kᵀ P + P A^k) ξ ≤ λ ξᵀ P ξ = 2 λ W
+
+with ``λ = max_k λ_max(P^-½ (A^kᵀP + PA^k)/2 P^-½)`` (the margin). ``λ ≤ -ε < 0`` gives
+``W(t) ≤ W(0) e^{-2εt}``: ε is a contraction rate in 1/s. For ``P = I`` this is eq. 7's
+position part and conditions (5)-(6). :func:`check_certificate` verifies it by a
+second, independent eigenvalue test.
+"""
 
 from __future__ import annotations
 
@@ -14,14 +26,54 @@ def symmetric_parts(gains) -> np.ndarray:
     return 0.5 * (A + np.swapaxes(A, -1, -2))
 
 
-def stability_margin(gains) -> float:
-    """``max_k λ_max((A^k + A^kᵀ)/2)`` (conditions 6 and 9); negative means stable gains."""
-    return float(np.linalg.eigvalsh(symmetric_parts(gains)).max())
+def stability_margin(gains, metric=None) -> float:
+    """``max_k λ_max(sym(P^½ A^k P^-½))`` (conditions 6 and 9 in the metric ``P``, default
+    ``I``: ``max_k λ_max((A^k + A^kᵀ)/2)``); negative means stable gains."""
+    return float(component_margins(gains, metric).max())
 
 
-def component_margins(gains) -> np.ndarray:
-    """``λ_max((A^k + A^kᵀ)/2)`` of every component, shape (K,)."""
-    return np.linalg.eigvalsh(symmetric_parts(gains)).max(axis=-1)
+def _metric_root(metric, d):
+    if metric is None:
+        return np.eye(d), np.eye(d)
+    P = np.asarray(metric, dtype=float)
+    lam, U = np.linalg.eigh(0.5 * (P + P.T))
+    if lam.min() <= 0.0:
+        raise ModelError(f"the metric P must be positive definite; its smallest eigenvalue is "
+                         f"{lam.min():.3g}")
+    return (U * np.sqrt(lam)) @ U.T, (U / np.sqrt(lam)) @ U.T
+
+
+def component_margins(gains, metric=None) -> np.ndarray:
+    """``λ_max(sym(P^½ A^k P^-½))`` of every component in the metric ``P``, shape (K,)."""
+    A = np.asarray(gains, dtype=float)
+    R, R_inv = _metric_root(metric, A.shape[-1])
+    return np.linalg.eigvalsh(symmetric_parts(R @ A @ R_inv)).max(axis=-1)
+
+
+def check_certificate(gains, metric=None, epsilon: float = 0.0, offsets=None) -> dict:
+    """Independent check of ``A^kᵀ P + P A^k ⪯ -2εP`` and ``P ≻ 0`` (and ``b^k = 0``).
+
+    Unlike :func:`stability_margin` (a symmetric eigenproblem of ``P^½ A P^-½``), this
+    solves the generalised symmetric eigenproblem ``(A^kᵀP + PA^k)/2 v = λ P v`` with
+    ``scipy.linalg.eigh`` and checks the eigenvalues of ``P`` itself. Returns ``passed``,
+    the largest generalised eigenvalue ``margin`` and the smallest eigenvalue of ``P``.
+    """
+    from scipy.linalg import eigh
+
+    A = np.asarray(gains, dtype=float)
+    d = A.shape[-1]
+    P = np.eye(d) if metric is None else 0.5 * (np.asarray(metric, float) + np.asarray(metric).T)
+    p_min = float(np.linalg.eigvalsh(P).min())
+    if p_min <= 0.0:
+        return {"passed": False, "margin": float("nan"), "metric_min_eigenvalue": p_min}
+    lam = [eigh(0.5 * (Ak.T @ P + P @ Ak), P, eigvals_only=True).max() for Ak in A]
+    margin = float(max(lam))
+    no_offsets = offsets is None or not np.any(np.asarray(offsets) != 0.0)
+    return {
+        "passed": bool(margin <= -epsilon * (1.0 - 1e-7) and margin < 0.0 and no_offsets),
+        "margin": margin,
+        "metric_min_eigenvalue": p_min,
+    }
 
 
 def _hemisphere_aligned(Q, Q_d):
@@ -68,17 +120,20 @@ def lyapunov_moving_targets(p1, Q1, p2, Q2) -> np.ndarray:
 
 
 def lyapunov_derivative(model, X) -> np.ndarray:
-    """``Ẇ = ξᵀ f̂(ξ)`` along the model's solutions (proof of Theorem 1), shape (N,)."""
+    """``Ẇ = ξᵀ P f̂(ξ)`` along the model's solutions (proof of Theorem 1; ``P`` the model's
+    metric, the identity unless learned), shape (N,)."""
     X = np.asarray(X, dtype=float)
-    return np.einsum("ni,ni->n", X, model.predict(X))
+    P = getattr(model, "metric", None)
+    PX = X if P is None else X @ np.asarray(P).T
+    return np.einsum("ni,ni->n", PX, model.predict(X))
 
 
 def check_lyapunov_decrease(model, n_samples: int = 10_000, radius: float = 2.0, seed=0) -> dict:
-    """Sample states and check ``Ẇ = ξᵀ f̂(ξ) < 0`` and the bound ``Ẇ ≤ margin ‖ξ‖²``.
+    """Sample states and check ``Ẇ = ξᵀ P f̂(ξ) < 0`` and the bound ``Ẇ ≤ margin ξᵀPξ``.
 
     States are drawn with random directions and radii log-uniform in
     ``[10⁻³ radius, 10⁴ radius]`` (near the attractor up to very far away).
-    Returns a dict with ``passed``, ``max_ratio`` (the largest ``Ẇ / ‖ξ‖²``),
+    Returns a dict with ``passed``, ``max_ratio`` (the largest ``Ẇ / ξᵀPξ``),
     ``margin`` and ``n_samples``.
     """
     if n_samples < 1:
@@ -89,7 +144,9 @@ def check_lyapunov_decrease(model, n_samples: int = 10_000, radius: float = 2.0,
     u /= np.linalg.norm(u, axis=1, keepdims=True)
     r = radius * 10.0 ** rng.uniform(-3.0, 4.0, size=(n_samples, 1))
     X = u * r
-    ratio = lyapunov_derivative(model, X) / np.sum(X * X, axis=1)
+    P = getattr(model, "metric", None)
+    PX = X if P is None else X @ np.asarray(P).T
+    ratio = lyapunov_derivative(model, X) / np.sum(X * PX, axis=1)
     margin = model.stability_margin()
     has_offsets = bool(np.any(model.offsets != 0.0))
     max_ratio = float(ratio.max())
