@@ -34,6 +34,7 @@ fixed ones such as ``K8-eps0.3-learned-state``.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -193,10 +194,12 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
     shapes = [s for s in args.shapes.split(",") if s]
+    if args.lasa is None and os.environ.get("LASA_DATA"):
+        args.lasa = Path(os.environ["LASA_DATA"])
     if args.lasa is None:
         print("bench_lasa: skipped - no LASA data given. The LASA handwriting set is not "
               "redistributed with this package; pass --lasa PATH (a folder of Angle.mat, "
-              "CShape.mat, ...).")
+              "CShape.mat, ...) or set LASA_DATA.")
         return 0
     present = [s for s in shapes if (args.lasa / f"{s}.mat").is_file()]
     if not present:

@@ -101,3 +101,31 @@ def run_moving(path, seeds=(0, 1, 2), train_fraction: float = 0.5, filter_window
               f"linear), final {r['final_cm']:.2f} cm ({100 * r['final_below_linear']:.0f}% below)"
               " [goal: 30% / 40% below]")
     return out
+
+
+def main(argv=None) -> int:
+    import argparse
+    import sys
+    from pathlib import Path
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", type=Path,
+                    default=Path(__file__).resolve().parents[1] / "data" / "stl_kth_handovers",
+                    help="the STL KTH handovers folder (default: the repository's data/)")
+    ap.add_argument("--seeds", default="0,1,2")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args(argv)
+    if not args.data.is_dir():
+        print(f"bench_moving: skipped - no STL KTH handovers at {args.data}; pass --data DIR")
+        return 0
+    res = run_moving(args.data, seeds=tuple(int(s) for s in args.seeds.split(",")))
+    if args.json:
+        from handover_drake.fileio import write_json
+
+        write_json(args.json, res)
+    sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -21,6 +21,8 @@ HERE = Path(__file__).resolve().parent
 #: (script, full arguments, quick arguments)
 BENCHMARKS = (
     ("bench_learning.py", [], ["--quick", "--repeats", "3"]),
+    ("bench_moving.py", [], ["--seeds", "0"]),
+    ("bench_lasa.py", [], ["--configs", "default"]),
     ("bench_simulation.py", ["--repeats", "3"], ["--repeats", "2"]),
     ("bench_sweep.py", [], ["--repeats", "1", "--throughput-episodes", "4",
                             "--fault-episodes", "40"]),
