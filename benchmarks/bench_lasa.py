@@ -10,8 +10,9 @@ of the shapes, the benchmark says so and exits 0.
 
 Per shape (the 7 demonstrations train; positions in mm), per learner configuration:
 
-* train s - wall time of ``fit_stable_ds`` (including the validation search of the
-  ``auto`` settings) [≤ 3 s];
+* train s, CPU s - wall and process CPU time of ``fit_stable_ds`` (including the
+  validation search of the ``auto`` settings; single-threaded, so on an idle machine the
+  two agree, on a loaded one the CPU time is the figure to compare) [≤ 3 s];
 * vel RMSE - ``sqrt(mean ‖f̂(ξ) - V‖²)`` on the training pairs (mm/s);
 * DTW - from each demonstration's start, ``ξ̇ = f̂(ξ)`` integrated (explicit Euler, the
   demonstration's own step) for its duration T; the mean Euclidean distance along the
@@ -157,26 +158,30 @@ def run(path: Path, shapes, configs, seed: int = 0) -> dict:
         rows = {}
         print(f"\n{cname}: fit_stable_ds(X, Y, {', '.join(f'{k}={v}' for k, v in cfg.items())})")
         print(f"{'shape':<15}{'K':>3} {'eps 1/s':>8} {'metric':>8} {'gating':>6} {'train s':>8}"
+              f" {'CPU s':>6}"
               f" {'vel RMSE':>9} {'DTW mm':>7} {'area mm2':>9} {'fin T':>6} {'fin 5T':>7}"
               f" {'probes':>6}")
         for shape in shapes:
             demos, X, Y = shape_data(path, shape)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             model = fit_stable_ds(X, Y, seed=seed, **cfg)
-            t_train = time.perf_counter() - t0
+            t_train, c_train = time.perf_counter() - t0, time.process_time() - c0
             m = shape_metrics(model, demos, X, Y, seed=seed)
-            m.update(train_s=t_train, K=model.n_components, epsilon=model.info["epsilon"],
+            m.update(train_s=t_train, train_cpu_s=c_train, K=model.n_components,
+                     epsilon=model.info["epsilon"],
                      metric=model.info["metric"], gating=model.info["gating"],
                      margin=model.stability_margin())
             rows[shape] = m
             print(f"{shape:<15}{m['K']:>3} {m['epsilon']:>8.3g} {m['metric']:>8} "
-                  f"{m['gating']:>6} {t_train:>8.2f} {m['vel_rmse']:>9.2f} {m['dtw']:>7.2f} "
+                  f"{m['gating']:>6} {t_train:>8.2f} {c_train:>6.2f} {m['vel_rmse']:>9.2f} "
+                  f"{m['dtw']:>7.2f} "
                   f"{m['area']:>9.1f} {m['final_T']:>6.2f} {m['final_5T']:>7.3f} "
                   f"{m['probes_unconverged']:>6}", flush=True)
-        keys = ("train_s", "vel_rmse", "dtw", "area", "final_T", "final_5T")
+        keys = ("train_s", "train_cpu_s", "vel_rmse", "dtw", "area", "final_T", "final_5T")
         mean = {k: float(np.mean([r[k] for r in rows.values()])) for k in keys}
         mean["probes_unconverged"] = int(sum(r["probes_unconverged"] for r in rows.values()))
         print(f"{'mean':<15}{'':>3} {'':>8} {'':>8} {'':>6} {mean['train_s']:>8.2f} "
+              f"{mean['train_cpu_s']:>6.2f} "
               f"{mean['vel_rmse']:>9.2f} {mean['dtw']:>7.2f} {mean['area']:>9.1f} "
               f"{mean['final_T']:>6.2f} {mean['final_5T']:>7.3f} "
               f"{mean['probes_unconverged']:>6} of {N_PROBES * len(rows)}")

@@ -43,8 +43,66 @@ from handover_drake.ds.learning import (
     velocity_rmse,
 )
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "robottasks"
+REPO = Path(__file__).resolve().parents[1]
+#: The repository's data/ folder (the recorded data sets), else the sibling shared/ folder.
+DATA_ROOT = REPO / "data" if (REPO / "data" / "robottasks").is_dir() else (
+    REPO.parent / "shared" / "data")
+DATA = DATA_ROOT / "robottasks"
 TASKS = ("pouring", "openbox", "bottle2shelf", "platestandingtolying")
+
+
+def task_pairs(task, data=None):
+    """Target-frame pairs (ξ, V̂) of one RoboTasks task, with its demonstration labels and
+    the target poses (each demonstration's final pose)."""
+    X, Y, ids, targets = [], [], [], []
+    for i, demo in enumerate(np.load((data or DATA) / f"{task}.npy")):
+        p = demo[:, :3] / 100.0
+        Q = g.make_sign_continuous(g.as_unit_quaternions(demo[:, 3:], tol=1e-3,
+                                                         normalize=True))
+        V = g.moving_average(g.twists_from_poses(np.arange(len(p)) / 100.0, p, Q), 5)
+        R_d = g.quaternion_to_rotation_matrix(Q[-1])
+        X.append(g.target_frame_state(p[:-1], Q[:-1], p[-1], Q[-1]))
+        Y.append(np.concatenate([V[:, :3] @ R_d, V[:, 3:] @ R_d], axis=1))
+        ids.append(np.full(len(p) - 1, i))
+        targets.append((p[-1], Q[-1]))
+    return np.concatenate(X), np.concatenate(Y), np.concatenate(ids), targets
+
+
+def bench_robottasks(data=None, n_starts=1000, seed=0):
+    """Every RoboTasks task with the learner's defaults: certified in its metric (and by the
+    independent eigenvalue check), 1,000 random starts (±2 m, any orientation) reach
+    ‖ξ‖ ≤ 10⁻³ (rolled out with dt = 0.03 s for up to 150 s)."""
+    from handover_drake.ds import PoseDS, fit_stable_ds, rollout
+    from handover_drake.ds.stability import check_certificate
+
+    rows = []
+    print(f"{'task':<22} {'K':>3} {'eps 1/s':>8} {'metric':>8} {'gating':>6} {'train s':>7} "
+          f"{'CPU s':>6} {'margin':>9} {'indep.':>6} {'vel RMSE':>8} {'converged':>10}")
+    for task in TASKS:
+        X, Y, ids, targets = task_pairs(task, data)
+        t0, c0 = time.perf_counter(), time.process_time()
+        model = fit_stable_ds(X, Y, seed=seed, demo_ids=ids)
+        t_fit, c_fit = time.perf_counter() - t0, time.process_time() - c0
+        cert = check_certificate(model.gains, model.metric, model.info["epsilon"],
+                                 model.offsets)
+        rng = np.random.default_rng(seed)
+        p_d, Q_d = targets[0]
+        p0 = p_d + rng.uniform(-2.0, 2.0, size=(n_starts, 3))
+        Q0 = rng.normal(size=(n_starts, 4))
+        Q0 /= np.linalg.norm(Q0, axis=1, keepdims=True)
+        r = rollout(PoseDS(model, mirroring=False), p0, Q0, (p_d, Q_d), dt=0.03,
+                    duration=150.0, tol=1e-3)
+        row = {"task": task, "K": model.n_components, "epsilon": model.info["epsilon"],
+               "metric": model.info["metric"], "gating": model.info["gating"],
+               "train_s": t_fit, "cpu_s": c_fit, "margin": model.stability_margin(),
+               "independent_check": bool(cert["passed"]), "rmse": model.info["rmse"],
+               "converged": int(np.sum(r.converged)), "n_starts": n_starts}
+        rows.append(row)
+        print(f"{task:<22} {row['K']:>3} {row['epsilon']:>8.3g} {row['metric']:>8} "
+              f"{row['gating']:>6} {t_fit:>7.2f} {c_fit:>6.2f} {row['margin']:>9.3g} "
+              f"{'yes' if cert['passed'] else 'NO':>6} {row['rmse']:>8.4f} "
+              f"{row['converged']:>5}/{n_starts}", flush=True)
+    return rows
 
 
 def robottasks_pairs():
@@ -220,6 +278,8 @@ def main(argv=None):
     ap.add_argument("--seds-iterations", type=int, default=100)
     ap.add_argument("--quick", action="store_true", help="K = 8 and N = 10000 only")
     ap.add_argument("--json", default=None, help="also write the results here")
+    ap.add_argument("--no-robottasks", action="store_true",
+                    help="skip the RoboTasks certification and 1,000-start check")
     args = ap.parse_args(argv)
     X, Y, source = robottasks_pairs() if DATA.is_dir() else synthetic_pairs()
     print(f"data: {source}, {len(X)} pairs; EM by scikit-learn, sdp by Clarabel, seds by "
@@ -232,10 +292,16 @@ def main(argv=None):
         print(f"sdp K=8 N=10000 solve {target[0]['solve_s'] * 1e3:.1f} ms [target < 100 ms]")
     print()
     ev = bench_evaluation(X, Y)
+    tasks = None
+    if DATA.is_dir() and not args.no_robottasks:
+        print(f"\nRoboTasks 6-D with the learner's defaults (fit_stable_ds(X, Y, demo_ids=...)), "
+              f"data {DATA} [every task certified, 1000/1000 converged]")
+        tasks = bench_robottasks()
     if args.json:
         from handover_drake.fileio import write_json
 
-        write_json(args.json, {"data": source, "learning": rows, "evaluation": ev})
+        write_json(args.json, {"data": source, "learning": rows, "evaluation": ev,
+                               "robottasks": tasks})
     return 0
 
 

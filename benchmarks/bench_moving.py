@@ -10,26 +10,6 @@ import time
 import numpy as np
 
 
-def moving_target_inputs(demos, filter_window: int):
-    """Training pairs of moving-target demonstrations with what the validation needs:
-    ``(X, Y, demo_ids, groups, target_velocity)``; groups are the participant pairs and
-    ``target_velocity`` the receiver hand's filtered velocity (so ``ξ̇ = V - u``)."""
-    from handover_drake import geometry
-    from handover_drake.data import training_pairs
-    from handover_drake.evaluation.experiments import participant_pair
-
-    X, Y = training_pairs(demos, filter_window)
-    ids, groups, U = [], [], []
-    for i, d in enumerate(demos):
-        n = d.n_samples - 1
-        ids.append(np.full(n, i))
-        groups.append(np.full(n, participant_pair(d), dtype=object))
-        tp = d.target_positions()
-        u = np.diff(tp, axis=0) / np.diff(d.t)[:, None]
-        U.append(geometry.moving_average(u, max(min(filter_window, n), 1)))
-    return X, Y, np.concatenate(ids), np.concatenate(groups), np.concatenate(U)
-
-
 def run_moving(path, seeds=(0, 1, 2), train_fraction: float = 0.5, filter_window: int = 5,
                legacy: bool = True) -> dict:
     """For each seed: split the STL KTH handovers by participant pair, fit the stable GMR
@@ -44,6 +24,7 @@ def run_moving(path, seeds=(0, 1, 2), train_fraction: float = 0.5, filter_window
         _with_target_offset,
         evaluate_model,
         linear_ds,
+        moving_target_inputs,
         split_by_pair,
     )
 

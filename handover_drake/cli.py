@@ -75,7 +75,8 @@ def _add_evaluate(sub):
                    help="training demonstrations (table1; default half)")
     p.add_argument("--train-fraction", type=float, default=0.5,
                    help="moving-target: fraction of participant pairs used for training")
-    p.add_argument("--n-components", type=int, default=4, help="moving-target: Gaussians")
+    p.add_argument("--n-components", type=_components, default="auto",
+                   help="moving-target: Gaussians K, or 'auto' (default: validation)")
     p.add_argument("--max-test", type=int, default=None,
                    help="moving-target: evaluate at most this many test handovers")
     p.add_argument("--out", default="out/evaluate", help="output folder")
@@ -212,6 +213,16 @@ COMMANDS += [_add_evaluate, _add_validate_mirroring, _add_report]
 # --- train (section 2.2) ---------------------------------------------------------------
 
 
+def _components(text: str):
+    """``K`` as an int, or ``"auto"``."""
+    if text == "auto":
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer or 'auto'; got {text!r}") from None
+
+
 def _add_train(sub):
     p = sub.add_parser(
         "train",
@@ -296,7 +307,8 @@ def _run_train(args):
                 f"--epsilon must be a positive number or 'auto'; got {args.epsilon!r}") from None
     model = fit_stable_ds(X, Y, n_components=components, method=args.method,
                           solver=args.solver, seed=args.seed, epsilon=epsilon,
-                          metric=args.metric, gating=args.gating)
+                          metric=args.metric, gating=args.gating,
+                          mirror_symmetric=bool(args.half_space) or X.shape[1] == 6)
     model.info.update(source=str(data), half_space=bool(args.half_space), format=fmt)
     info = model.info
     summary.update(

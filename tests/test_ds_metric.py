@@ -145,3 +145,32 @@ def test_metric_file_checks(tmp_path):
     np.savez(tmp_path / "bad.npz", **arrays)
     with pytest.raises(ModelError, match="positive definite"):
         load_model(tmp_path / "bad.npz")
+
+
+def test_pose_lyapunov_derivative_in_the_learned_metric_matches_the_derivation():
+    """Ẇ of W = ½ p̂ᵀP_p p̂ + (Q - Q_d)ᵀ(Q - Q_d) along the pose DS is ξᵀ D V (D =
+    blockdiag(P_p, I)), by a finite difference of the simulated pose."""
+    from handover_drake import geometry as g
+    from handover_drake.ds import PoseDS, rollout
+    from handover_drake.ds.stability import lyapunov_fixed_target
+
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(600, 6)) * np.r_[0.3, 0.3, 0.3, 0.2, 0.2, 0.2]
+    A = -np.eye(6) + 0.6 * np.diag(np.ones(5), 1)
+    model = fit_stable_ds(X, X @ A.T, n_components=2, epsilon=0.05, metric="learned",
+                          gating="joint")
+    D = model.metric
+    assert not np.allclose(D[:3, :3], np.eye(3)) and np.allclose(D[3:, 3:], np.eye(3))
+    p_d = np.array([0.4, -0.1, 0.9])
+    Q_d = g.axis_angle_to_quaternion(np.array([0.3, -0.5, 0.2]))
+    p0 = p_d + rng.normal(size=(20, 3)) * 0.3
+    Q0 = g.quaternion_product(g.axis_angle_to_quaternion(rng.normal(size=(20, 3)) * 0.6), Q_d)
+    ds = PoseDS(model, mirroring=False)
+    dt = 1e-6
+    r = rollout(ds, p0, Q0, (p_d, Q_d), dt=dt, duration=dt)
+    W = lyapunov_fixed_target(r.p, r.Q, p_d, Q_d, metric=D)
+    xi = r.xi[0]
+    V_hat = model.predict(xi)
+    predicted = np.einsum("ni,ij,nj->n", xi, D, V_hat)
+    np.testing.assert_allclose((W[1] - W[0]) / dt, predicted, rtol=1e-3, atol=1e-6)
+    assert np.all(predicted < 0)

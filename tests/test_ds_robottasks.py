@@ -73,18 +73,19 @@ def check_rollouts_converge(ds, p_d, Q_d, rng, dt, duration, strict_w=False, chu
                     duration=duration, tol=1e-3)
         assert r.converged.shape == (len(p0[s : s + chunk]),)
         assert r.converged.all(), f"{(~r.converged).sum()} rollouts did not converge"
-        W = lyapunov_fixed_target(r.p, r.Q, p_d, Q_d)
+        W = lyapunov_fixed_target(r.p, r.Q, p_d, Q_d, metric=ds.model.metric)
         assert np.all(W[-1] < 1e-5 * W[0])
         if strict_w:
-            # Ẇ = ξᵀ f̂(ξ) < 0 at every visited state (r.xi is the model input, mirrored or
-            # not)
+            # Ẇ = ξᵀ P f̂(ξ) < 0 at every visited state (r.xi is the model input, mirrored or
+            # not; P the model's Lyapunov metric)
             xi = r.xi.reshape(-1, 6)
             xi = xi[np.linalg.norm(xi, axis=1) > 0]
-            assert np.all(np.einsum("ni,ni->n", xi, ds.model.predict(xi)) < 0)
+            assert np.all(np.einsum("ni,ni->n", xi @ ds.model.metric, ds.model.predict(xi)) < 0)
             # and the discrete W (explicit Euler + exponential map) rises at most by the
-            # second-order term of a step: ΔW - dt ξᵀV ≤ dt² ‖V‖² with dt ξᵀV < 0.
+            # second-order term of a step: ΔW - dt ξᵀDV ≤ dt² λ_max(D) ‖V‖² with dt ξᵀDV < 0.
             V2 = np.sum(r.V[:-1] ** 2, axis=-1)
-            assert np.all(np.diff(W, axis=0) <= dt * dt * V2 + 1e-15)
+            lam = max(1.0, float(np.linalg.eigvalsh(ds.model.metric).max()))
+            assert np.all(np.diff(W, axis=0) <= lam * dt * dt * V2 + 1e-15)
         del r
     return p0
 

@@ -59,7 +59,8 @@ def test_evaluate_moving_target_on_real_data(tmp_path, shared_data):
                  str(shared_data / "stl_kth_handovers"), "--max-test", "10",
                  "--out", str(out)]) == 0
     s = json.loads((out / "summary.json").read_text())
-    assert set(s["methods"]) >= {"stable DS (SEDS)", "unconstrained GMR", "linear DS (V = -xi)"}
+    assert set(s["methods"]) >= {"stable GMR (EM + SDP gains)", "unconstrained GMR",
+                                 "linear DS (V = -xi)"}
     assert s["info"]["n_test"] == 10
 
 

@@ -121,19 +121,19 @@ def test_moving_target_on_real_kth_handovers(shared_data):
                                              for c in res.methods["linear DS (V = -xi)"].cases]}
     # the giver holds the baton about 35 cm from the taker's wrist
     assert 0.25 < np.linalg.norm(info["target_offset_m"]) < 0.45
-    assert info["stability_margin"]["stable DS (SEDS)"] < 0
+    assert info["stability_margin"]["stable GMR (EM + SDP gains)"] < 0
     for row in res.methods.values():
         m = row.metrics
         assert m.position_only and m.n_trajectories == 25
         assert 0 <= m.M1 <= 1 and 0 <= m.M2 <= 2 and 0 <= m.M3 <= 1
-    moving = res.methods["stable DS (SEDS)"].extra["mean_aligned_position_gap_m"]
+    moving = res.methods["stable GMR (EM + SDP gains)"].extra["mean_aligned_position_gap_m"]
     frozen = res.methods["stable DS, target frozen at start"].extra[
         "mean_aligned_position_gap_m"]
     # following the recorded (moving) taker hand matters: a frozen target is much worse
     assert moving < 0.7 * frozen
     assert moving < 0.15
     paired = res.paired()
-    assert set(paired) == set(res.methods) - {"stable DS (SEDS)"}
+    assert set(paired) == set(res.methods) - {"stable GMR (EM + SDP gains)"}
     for row in paired.values():
         assert 0.0 <= row["fraction_reference_gap_smaller"] <= 1.0
     frozen_row = paired["stable DS, target frozen at start"]

@@ -82,12 +82,15 @@ def _hemisphere_aligned(Q, Q_d):
     return np.where(dot < 0.0, -Q, Q)
 
 
-def lyapunov_fixed_target(p, Q, p_d, Q_d) -> np.ndarray:
+def lyapunov_fixed_target(p, Q, p_d, Q_d, metric=None) -> np.ndarray:
     """``W = ½ p̃ᵀp̃ + (Q - Q_d)ᵀ(Q - Q_d)`` (eq. 7) of Theorem 1.
 
     ``Q`` is taken on the hemisphere of ``Q_d`` (``Q·Q_d ≥ 0``), the sign for which
     the orientation error of eq. 31 is ``e_o = J_Qᵀ (Q - Q_d)`` (eq. 33), so that
-    ``Ẇ = ξᵀ f̂(ξ)`` holds. Shape ``(...)``.
+    ``Ẇ = ξᵀ f̂(ξ)`` holds. With a learned ``metric`` (a model's ``metric``, 6×6, or its
+    3×3 position block ``P_p``) the position term is ``½ p̂ᵀ P_p p̂`` with ``p̂ = R_dᵀ p̃``
+    the error in the target frame, and ``Ẇ = ξᵀ D f̂(ξ)`` (see
+    :func:`handover_drake.ds.learning.metric_for_state`). Shape ``(...)``.
     """
     p = as_vectors(p, "position")
     p_d = as_vectors(p_d, "target position")
@@ -96,7 +99,13 @@ def lyapunov_fixed_target(p, Q, p_d, Q_d) -> np.ndarray:
     Q = _hemisphere_aligned(Q, Q_d)
     dp = p - p_d
     dq = Q - Q_d
-    return 0.5 * np.sum(dp * dp, axis=-1) + np.sum(dq * dq, axis=-1)
+    if metric is None:
+        return 0.5 * np.sum(dp * dp, axis=-1) + np.sum(dq * dq, axis=-1)
+    from handover_drake.geometry import quaternion_to_rotation_matrix
+
+    P = np.asarray(metric, float)[:3, :3]
+    p_hat = np.einsum("...ji,...j->...i", quaternion_to_rotation_matrix(Q_d), dp)
+    return 0.5 * np.einsum("...i,ij,...j->...", p_hat, P, p_hat) + np.sum(dq * dq, axis=-1)
 
 
 def lyapunov_moving_targets(p1, Q1, p2, Q2) -> np.ndarray:

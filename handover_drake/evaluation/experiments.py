@@ -293,6 +293,9 @@ def linear_ds(dim: int = 3):
 
 _PAIR = re.compile(r"P(\d+)_S\d+_handover")
 
+#: Row name of this package's stable learner (``method="sdp"``) in the moving-target results.
+STABLE_LABEL = "stable GMR (EM + SDP gains)"
+
 
 def participant_pair(demo) -> str:
     """The participant-pair id ``P<n>`` of an STL KTH handover file (its source name)."""
@@ -315,6 +318,26 @@ def split_by_pair(demos: Sequence, train_fraction: float = 0.5, seed: int = 0):
     return train, test, sorted(train_pairs)
 
 
+def moving_target_inputs(demos, filter_window: int = FILTER_WINDOW):
+    """Training pairs of moving-target demonstrations with what the validation of
+    :func:`~handover_drake.ds.fit_stable_ds` needs: ``(X, Y, demo_ids, groups,
+    target_velocity)``. Groups are the participant pairs (the validation holds whole pairs
+    out) and ``target_velocity`` the receiver hand's velocity, filtered as the giver's
+    (so that ``ξ̇ = V − u``)."""
+    from handover_drake import geometry
+    from handover_drake.data import training_pairs
+
+    X, Y = training_pairs(demos, filter_window)
+    ids, groups, U = [], [], []
+    for i, d in enumerate(demos):
+        n = d.n_samples - 1
+        ids.append(np.full(n, i))
+        groups.append(np.full(n, participant_pair(d), dtype=object))
+        u = np.diff(d.target_positions(), axis=0) / np.diff(d.t)[:, None]
+        U.append(geometry.moving_average(u, max(min(filter_window, n), 1)))
+    return X, Y, np.concatenate(ids), np.concatenate(groups), np.concatenate(U)
+
+
 def _with_target_offset(demo, offset):
     from handover_drake.data import Demonstration
 
@@ -329,10 +352,11 @@ class MovingTargetResult:
     methods: dict[str, ModelEvaluation]
     info: dict
 
-    def paired(self, reference: str = "stable DS (SEDS)") -> dict:
+    def paired(self, reference: str | None = None) -> dict:
         """Per-handover comparison of ``reference`` with every other method on the same
         test handovers: the fraction where the reference's mean aligned position gap (and
         its M1) is smaller, and the mean gap difference (other − reference, m)."""
+        reference = reference or self.info.get("stable_label", STABLE_LABEL)
         ref = self.methods[reference].cases
         out = {}
         for name, ev in self.methods.items():
@@ -372,7 +396,7 @@ def moving_target_experiment(
     path,
     *,
     train_fraction: float = 0.5,
-    n_components: int = 4,
+    n_components="auto",
     seed: int = 0,
     max_train: int | None = None,
     max_test: int | None = None,
@@ -396,7 +420,7 @@ def moving_target_experiment(
        ``frozen_target_row`` the stable DS is also scored with the target frozen at the
        taker's initial hand position, to show what following the moving hand buys.
     """
-    from handover_drake.data import load_demonstrations, prepare, training_pairs
+    from handover_drake.data import load_demonstrations, prepare
     from handover_drake.ds import PoseDS, fit_stable_ds, fit_unconstrained_gmr
 
     demos = [prepare(d) for d in load_demonstrations(path, "stl")]
@@ -409,11 +433,15 @@ def moving_target_experiment(
     offset = np.mean([d.p[-1] - np.asarray(d.target_p)[-1] for d in train], axis=0)
     train = [_with_target_offset(d, offset) for d in train]
     test = [_with_target_offset(d, offset) for d in test]
-    X, Y = training_pairs(train, filter_window)
+    X, Y, ids, groups, U = moving_target_inputs(train, filter_window)
+    from handover_drake.ds.learning import METHOD_NAMES
+
+    label = METHOD_NAMES[method] if method != "sdp" else STABLE_LABEL
+    stable = fit_stable_ds(X, Y, n_components=n_components, method=method, seed=seed,
+                           demo_ids=ids, groups=groups, target_velocity=U)
     models = {
-        "stable DS (SEDS)": fit_stable_ds(X, Y, n_components=n_components, method=method,
-                                          seed=seed),
-        "unconstrained GMR": fit_unconstrained_gmr(X, Y, n_components, seed=seed),
+        label: stable,
+        "unconstrained GMR": fit_unconstrained_gmr(X, Y, stable.n_components, seed=seed),
         "linear DS (V = -xi)": linear_ds(3),
     }
     methods = {
@@ -423,7 +451,7 @@ def moving_target_experiment(
     }
     if frozen_target_row:
         methods["stable DS, target frozen at start"] = evaluate_model(
-            PoseDS(models["stable DS (SEDS)"], mirroring=False), test,
+            PoseDS(models[label], mirroring=False), test,
             filter_window=filter_window, position_only=True, moving_target=False)
     info = {
         "path": str(path),
@@ -433,7 +461,12 @@ def moving_target_experiment(
         "train_pairs": train_pairs,
         "n_training_pairs": int(X.shape[0]),
         "target_offset_m": offset,
-        "n_components": n_components,
+        "n_components": stable.n_components,
+        "n_components_requested": n_components,
+        "stable_label": label,
+        "epsilon": stable.info["epsilon"],
+        "metric": stable.info["metric"],
+        "gating": stable.info["gating"],
         "method": method,
         "seed": seed,
         "stability_margin": {k: float(m.stability_margin()) for k, m in models.items()},
@@ -466,7 +499,7 @@ def moving_target_splits(path, seeds=(0, 1, 2), *, first: MovingTargetResult | N
                 k: v["fraction_reference_gap_smaller"] for k, v in r.paired().items()},
         })
     names = list(splits[0]["gap_m"])
-    ref = "stable DS (SEDS)"
+    ref = r.info.get("stable_label", STABLE_LABEL)
     return {
         "splits": splits,
         "mean_gap_m": {n: float(np.mean([s["gap_m"][n] for s in splits])) for n in names},
