@@ -47,6 +47,9 @@ MAX_AUTO_COMPONENTS = 40
 #: ``epsilon="auto"`` candidates as fractions of the data's own rate ‖V‖/‖ξ‖ (1/s).
 AUTO_EPSILON_FRACTIONS = (0.01, 0.03, 0.1, 0.3, 0.6)
 
+#: The extension of the ε range stops at this multiple of the data's rate.
+MAX_EPSILON_RATE = 4.0
+
 #: Responsibility models (``gating``) and Lyapunov metrics (``metric``).
 GATINGS = ("joint", "state", "direction")
 
@@ -1169,7 +1172,9 @@ def select_hyperparameters(
        candidate the range is extended (×1.5 steps) until it is not, or the samples run
        out;
     2. metric × ε (``ε = data_rate(X, Y) ×`` :data:`AUTO_EPSILON_FRACTIONS`, a contraction
-       rate in 1/s relative to the data's own speeds and distances) at that gating and K.
+       rate in 1/s relative to the data's own speeds and distances) at that gating and K;
+       when the best ε is the largest it is doubled while that validates better (up to
+       :data:`MAX_EPSILON_RATE` times the rate).
 
     ``fixed`` holds the settings not to search (e.g. ``{"n_components": 6}``). Returns
     ``{"n_components", "epsilon", "metric", "gating", "scores": [...], "rate", ...}``.
@@ -1278,6 +1283,14 @@ def select_hyperparameters(
             sc = evaluate(gating, K, e, m)
             if sc < best2[0]:
                 best2 = (sc, m, e)
+    # the best ε at the top of its range: extend it (doubling) while that validates better
+    top = max(eps_list)
+    while "epsilon" not in fixed and best2[2] == top and top * 2.0 <= MAX_EPSILON_RATE * rate:
+        top *= 2.0
+        eps_list.append(top)
+        sc = evaluate(gating, K, top, best2[1])
+        if sc < best2[0]:
+            best2 = (sc, best2[1], top)
     _, metric, eps = best2
     return {
         "n_components": int(K), "epsilon": float(eps), "metric": metric, "gating": gating,
