@@ -18,6 +18,7 @@ from handover_drake.ds import (
     load_model,
 )
 from handover_drake.ds.model_io import ARRAY_SHAPES, FORMAT_VERSION
+from handover_drake.ds.stability import stability_margin
 from handover_drake.errors import HandoverError, ModelError
 
 
@@ -27,7 +28,7 @@ def model():
     X = rng.uniform(-1, 1, size=(2000, 6))
     A = -np.eye(6) + 0.5 * np.roll(np.eye(6), 1, axis=1)
     Y = X @ A.T * (1 + 0.3 * np.cos(2 * X[:, :1]))
-    return fit_stable_ds(X, Y, n_components=3, seed=3)
+    return fit_stable_ds(X, Y, n_components=3, seed=3, metric="learned")
 
 
 def test_save_load_predict_is_bit_identical(model, tmp_path, rng):
@@ -93,8 +94,7 @@ def test_corrupt_truncated_future_or_altered_files_are_rejected(model, tmp_path)
 
     def unstable_relabelled(c, h):
         unstable(c, h)
-        h["stability_margin"] = float(np.linalg.eigvalsh(
-            0.5 * (c["gains"] + np.swapaxes(c["gains"], 1, 2))).max())
+        h["stability_margin"] = stability_margin(c["gains"], c["metric"])  # in its metric P
 
     _rewrite(good, tmp_path / "claims.npz", unstable_relabelled)
     with pytest.raises(ModelError, match="claims a certified stable model"):
@@ -186,3 +186,19 @@ def test_seds_mat_round_trip_of_a_gmr_with_offsets(tmp_path, rng):
     assert np.abs(back.offsets).max() > 0.1 and not back.is_stable
     for name in ARRAY_SHAPES:
         np.testing.assert_array_equal(getattr(back, name), getattr(gmr, name))
+
+
+def test_format_1_file_without_a_metric_reads_as_identity(model, tmp_path):
+    def as_version_1(c, h):
+        del c["metric"]
+        h["format_version"] = 1
+        h["stability_margin"] = stability_margin(c["gains"])
+
+    model.save(tmp_path / "m.npz")
+    _rewrite(tmp_path / "m.npz", tmp_path / "v1.npz", as_version_1)
+    back = load_model(tmp_path / "v1.npz")
+    np.testing.assert_array_equal(back.metric, np.eye(6))
+    # a current-format file must carry its metric
+    _rewrite(tmp_path / "m.npz", tmp_path / "v2.npz", lambda c, h: c.pop("metric"))
+    with pytest.raises(ModelError, match="lacks the array"):
+        load_model(tmp_path / "v2.npz")

@@ -40,6 +40,7 @@ def export_seds_mat(model: GMRDynamicalSystem, path) -> Path:
         "Mu": model.joint_means().T,
         "Sigma": np.transpose(model.joint_covariances(), (1, 2, 0)),
         "A": np.transpose(model.gains, (1, 2, 0)),
+        "P": model.metric,  # the Lyapunov metric the gains are certified in (I by default)
         "handover_drake_header": json.dumps(header),
     }
     with atomic_path(path, suffix=".mat") as tmp, open(tmp, "wb") as f:
@@ -114,6 +115,12 @@ def import_seds_mat(path) -> GMRDynamicalSystem:
             info["method"] = header.get("method") or "seds_mat"
         except (ValueError, IndexError):
             pass
+    metric = None
+    if "P" in content:
+        metric = np.asarray(content["P"], dtype=float)
+        if metric.shape != (d, d):
+            raise ModelError(f"{path}: P must be {d}×{d} (the Lyapunov metric); got "
+                             f"{metric.shape}")
     return GMRDynamicalSystem(
         priors,
         mu_x,
@@ -123,5 +130,6 @@ def import_seds_mat(path) -> GMRDynamicalSystem:
         velocity_means=mu_v,
         cross_covariances=cross,
         velocity_covariances=cov_v,
+        metric=metric,
         info=info,
     )
