@@ -57,8 +57,10 @@ GATINGS = ("joint", "state", "direction")
 AUTO_GATINGS = ("joint", "state")
 METRICS = ("identity", "learned")
 
-#: The final EM of ``fit_stable_ds`` runs on at most this many pairs (evenly spaced);
-#: the gains are fitted on all of them.
+#: The final EM of ``fit_stable_ds`` with state or direction gating runs on at most this
+#: many pairs (evenly spaced); the gains are fitted on all of them. Joint gating keeps
+#: scikit-learn's EM on all pairs, so that fixed settings (``metric="identity",
+#: gating="joint"``) give the models of the former learner exactly.
 MAX_EM_SAMPLES = 3000
 
 #: Largest condition number of a learned metric P.
@@ -993,7 +995,7 @@ def infer_demonstrations(X, jump: float = 10.0) -> np.ndarray:
     return np.concatenate([[0], np.cumsum(cut)]).astype(int)
 
 
-def is_trajectory_ordered(X, ratio: float = 0.2) -> bool:
+def is_trajectory_ordered(X, ratio: float = 0.1) -> bool:
     """Whether stacked pairs look like sampled trajectories: the median step between
     consecutive states is below ``ratio`` times the states' RMS spread (scattered
     samples step across the whole spread)."""
@@ -1462,8 +1464,12 @@ def fit_stable_ds(
     X, Y = check_training_data(X, Y, K)
 
     t_em = time.perf_counter()
-    em_idx = _evenly(len(X), max_em_samples)
-    priors, mu, cov = fit_gating(X[em_idx], Y[em_idx], K, gating, seed=seed, reg_covar=reg_covar)
+    if gating == "joint":  # scikit-learn's EM on all pairs, as before the validation search
+        priors, mu, cov = _marginal(fit_joint_gmm(X, Y, K, seed=seed, reg_covar=reg_covar), d)
+    else:
+        em_idx = _evenly(len(X), max_em_samples)
+        priors, mu, cov = fit_gating(X[em_idx], Y[em_idx], K, gating, seed=seed,
+                                     reg_covar=reg_covar)
     em_time = time.perf_counter() - t_em
     P, metric_report = None, None
     if metric == "learned":
