@@ -1,7 +1,7 @@
 """handover_drake: human-like robot-to-human object handovers on Drake.
 
 A globally stable pose dynamical system (a Gaussian-mixture regression learned
-with SEDS) drives the giver's hand toward the receiver's current hand; a wrist
+by stable GMR: EM + SDP gains, or by SEDS) drives the giver's hand toward the receiver's current hand; a wrist
 load estimate along gravity decides when to let go.
 """
 

@@ -25,7 +25,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="handover-drake",
         description="Human-like robot-to-human object handovers on Drake "
-        "(stable pose DS learned with SEDS, mirroring, moving targets, haptic release).",
+        "(stable pose DS learned by stable GMR or SEDS, mirroring, moving targets, haptic "
+        "release).",
     )
     parser.add_argument("--version", action="version", version=f"handover-drake {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

@@ -4,17 +4,23 @@ Three learners, scikit-learn style (``X``, ``Y`` of shape ``(n_samples, d)``):
 
 * :func:`fit_unconstrained_gmr` - plain GMR of an EM mixture over ``[ξ; V]``, with offsets
   ``b^k``: the accuracy reference, *not* certified stable.
-* :func:`fit_stable_ds` with ``method="sdp"`` (default) - keep the ξ-marginal of the EM
-  mixture, learn all gains ``A^k`` on the SEDS objective (eq. 11) under
-  ``A^k + A^kᵀ ⪯ -2εI`` as ONE convex ``MathematicalProgram`` (a quadratic cost built
-  from sufficient statistics, one positive-semidefinite constraint per component).
-* :func:`fit_stable_ds` with ``method="seds"`` - the paper's full SEDS: priors, means,
-  covariances and gains optimised together on eq. 11 with a nonlinear solver (SNOPT or
-  IPOPT), started from the ``sdp`` solution and never returning a worse objective.
+* :func:`fit_stable_ds` with ``method="sdp"`` (default), **stable GMR (EM + SDP gains)** -
+  keep the ξ-mixture of EM (on ``[ξ; V]``, ``gating="joint"``, or on ``ξ``,
+  ``gating="state"``), learn all gains ``A^k`` on the objective of eq. 11 under
+  ``A^kᵀP + PA^k ⪯ -2εP`` as ONE convex ``MathematicalProgram`` (a quadratic cost built
+  from sufficient statistics, one positive-semidefinite constraint per component), with
+  ``P = I`` or a Lyapunov metric learned first (:func:`estimate_lyapunov_metric`).
+* :func:`fit_stable_ds` with ``method="seds"``, **SEDS** - the paper's full SEDS: priors,
+  means, covariances and gains optimised together on eq. 11 with a nonlinear solver
+  (SNOPT or IPOPT), started from the ``sdp`` solution and never returning a worse
+  objective (``P = I``).
 
-Every returned model is verified after solving: ``b^k = 0`` and
-``max_k λ_max((A^k + A^kᵀ)/2) ≤ -ε`` (the model's ``stability_margin()``); a
-model that fails this is never returned.
+By default K, ε (a contraction rate in 1/s), the metric and the gating are chosen by
+validation on held-out demonstrations (:func:`select_hyperparameters`). Every returned
+model is verified after solving: ``b^k = 0`` and ``stability_margin() ≤ -ε`` in its
+metric, checked again by an independent eigenvalue test
+(:func:`~handover_drake.ds.stability.check_certificate`); a model that fails this is
+never returned.
 """
 
 from __future__ import annotations

@@ -216,8 +216,12 @@ def _section_moving(kth_path, seed: int, max_test, cmds: list, n_splits: int = 3
         _table(s["paired_vs_stable_ds"], ["fraction_reference_gap_smaller",
                                            "fraction_reference_M1_smaller",
                                            "mean_gap_difference_m"], first="vs"),
-        "<p class=note>Stability margins (max eig of (A+Aᵀ)/2; &lt; 0 certifies global "
-        "stability): " + ", ".join(f"{_esc(k)}: {v:.3g}" for k, v in
+        f"<p class=note>The stable learner is {_esc(info.get('stable_label', 'stable GMR'))} "
+        f"(K, ε, metric and gating chosen by validation on held-out participant pairs: "
+        f"ε = {info.get('epsilon', float('nan')):.3g} 1/s, {_esc(info.get('metric', '-'))} "
+        f"metric, {_esc(info.get('gating', '-'))} gating). Stability margins (the largest "
+        "rate λ with AᵀP + PA ⪯ 2λP over the components, P the model's Lyapunov metric; "
+        "&lt; 0 certifies global stability): " + ", ".join(f"{_esc(k)}: {v:.3g}" for k, v in
                                    info["stability_margin"].items()) + ".</p>",
     ]
     if n_splits > 1:
