@@ -63,10 +63,9 @@ GATINGS = ("joint", "state", "direction")
 AUTO_GATINGS = ("joint", "state")
 METRICS = ("identity", "learned")
 
-#: The final EM of ``fit_stable_ds`` with state or direction gating runs on at most this
-#: many pairs (evenly spaced); the gains are fitted on all of them. Joint gating keeps
-#: scikit-learn's EM on all pairs, so that fixed settings (``metric="identity",
-#: gating="joint"``) give the models of the former learner exactly.
+#: The final EM of ``fit_stable_ds`` runs on at most this many pairs (evenly spaced; the
+#: gains are fitted on all of them), with the same batched EM as the validation, so that
+#: the validated settings apply to the mixture they were validated with.
 MAX_EM_SAMPLES = 3000
 
 #: Largest condition number of a learned metric P.
@@ -1470,12 +1469,8 @@ def fit_stable_ds(
     X, Y = check_training_data(X, Y, K)
 
     t_em = time.perf_counter()
-    if gating == "joint":  # scikit-learn's EM on all pairs, as before the validation search
-        priors, mu, cov = _marginal(fit_joint_gmm(X, Y, K, seed=seed, reg_covar=reg_covar), d)
-    else:
-        em_idx = _evenly(len(X), max_em_samples)
-        priors, mu, cov = fit_gating(X[em_idx], Y[em_idx], K, gating, seed=seed,
-                                     reg_covar=reg_covar)
+    em_idx = _evenly(len(X), max_em_samples)
+    priors, mu, cov = fit_gating(X[em_idx], Y[em_idx], K, gating, seed=seed, reg_covar=reg_covar)
     em_time = time.perf_counter() - t_em
     P, metric_report = None, None
     if metric == "learned":
