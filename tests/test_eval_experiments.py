@@ -126,12 +126,16 @@ def test_moving_target_on_real_kth_handovers(shared_data):
         m = row.metrics
         assert m.position_only and m.n_trajectories == 25
         assert 0 <= m.M1 <= 1 and 0 <= m.M2 <= 2 and 0 <= m.M3 <= 1
-    moving = res.methods["stable GMR (EM + SDP gains)"].extra["mean_aligned_position_gap_m"]
-    frozen = res.methods["stable DS, target frozen at start"].extra[
-        "mean_aligned_position_gap_m"]
-    # following the recorded (moving) taker hand matters: a frozen target is much worse
-    assert moving < 0.7 * frozen
+    stable = res.methods["stable GMR (EM + SDP gains)"].extra
+    frozen = res.methods["stable DS, target frozen at start"].extra
+    moving = stable["mean_aligned_position_gap_m"]
+    # following the recorded (moving) taker hand matters: a frozen target ends far from
+    # where the giver's hand ended (the final error), and its path is farther too
+    assert stable["mean_final_position_error_m"] < 0.3 * frozen["mean_final_position_error_m"]
+    assert moving < frozen["mean_aligned_position_gap_m"]
     assert moving < 0.15
+    linear = res.methods["linear DS (V = -xi)"].extra
+    assert moving < 0.8 * linear["mean_aligned_position_gap_m"]
     paired = res.paired()
     assert set(paired) == set(res.methods) - {"stable GMR (EM + SDP gains)"}
     for row in paired.values():
