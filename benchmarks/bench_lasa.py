@@ -26,10 +26,12 @@ Per shape (the 7 demonstrations train; positions in mm), per learner configurati
   seeded), how many are NOT within 1 mm of the attractor after 5·T (T the mean
   demonstration duration) [0 of 1,100 over the 11 shapes].
 
-Means over the shapes close each configuration's table. Configurations: ``default``
-(no flags: K, ε, metric and gating chosen by validation), ``legacy`` (the former
-defaults: K = 4 ... by BIC ``auto``, ε = 10⁻³, identity metric, joint gating), and
-fixed ones such as ``K8-eps0.3-learned-state``.
+Means over the shapes close each configuration's table. Configurations (``--configs``,
+default all of the first five): ``default`` (no flags: K, ε, metric and gating chosen by
+validation), ``identity`` (P = I, the rest by validation), ``learned-joint`` and
+``learned-state`` (metric and gating fixed, K and ε by validation), ``legacy`` (the
+former defaults: K = 4, ε = 10⁻³, identity metric, joint gating), and any dash-separated
+combination such as ``K8-eps0.3-learned-state``.
 """
 
 from __future__ import annotations
@@ -194,7 +196,8 @@ def main(argv=None) -> int:
     ap.add_argument("--lasa", type=Path, default=None,
                     help="folder of the LASA .mat files (not shipped with this package)")
     ap.add_argument("--shapes", default=",".join(SHAPES))
-    ap.add_argument("--configs", default="default,legacy")
+    ap.add_argument("--configs", default="default,identity,learned-joint,learned-state,legacy",
+                    help="comma-separated learner configurations (see the module docstring)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
