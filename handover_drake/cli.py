@@ -37,7 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="handover-drake",
         description="Human-like robot-to-human object handovers on Drake "
-        "(stable pose DS learned with SEDS, mirroring, moving targets, haptic release).",
+        "(stable pose DS learned by stable GMR or SEDS, mirroring, moving targets, haptic "
+        "release).",
     )
     parser.add_argument("--version", action="version", version=f"handover-drake {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -122,6 +123,16 @@ def _command_line(args) -> str:
     return " ".join(["handover-drake", *args.argv])
 
 
+def _auto_or_float(text: str):
+    """An argparse type: the word ``auto`` or a number."""
+    if text == "auto":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number or 'auto', got {text!r}") from None
+
+
 def _check_number(flag: str, value, *, minimum=None, maximum=None, integer=False,
                   strict_minimum=False, unit: str = ""):
     """Range-check a numeric flag like its YAML twin (finite, within bounds)."""
@@ -199,7 +210,8 @@ def _add_evaluate(sub):
                    help="training demonstrations (table1; default half)")
     p.add_argument("--train-fraction", type=float, default=0.5,
                    help="moving-target: fraction of participant pairs used for training")
-    p.add_argument("--n-components", type=int, default=4, help="moving-target: Gaussians")
+    p.add_argument("--n-components", type=_components, default="auto",
+                   help="moving-target: Gaussians K, or 'auto' (default: validation)")
     p.add_argument("--max-test", type=int, default=None,
                    help="moving-target: evaluate at most this many test handovers")
     p.add_argument("--split", choices=("auto", "half-space", "random"), default="auto",
@@ -425,18 +437,31 @@ COMMANDS += [_add_evaluate, _add_validate_mirroring, _add_report]
 # --- train (section 2.2) ---------------------------------------------------------------
 
 
+def _components(text: str):
+    """``K`` as an int, or ``"auto"``."""
+    if text == "auto":
+        return text
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer or 'auto'; got {text!r}") from None
+
+
 def _add_train(sub):
     p = sub.add_parser(
         "train",
-        help="learn a globally stable DS (SEDS, eq. 11) from ξ/V pairs or demonstrations",
+        help="learn a globally stable DS (eq. 11) from ξ/V pairs or demonstrations",
     )
     p.add_argument("--data", default=None,
                    help=".npz with arrays X (ξ) and Y (V), a CSV of ξ then V columns, or "
                    "demonstrations with --format")
     p.add_argument("--out", default=None, help="model file to write (.npz)")
-    p.add_argument("--components", default="4", help="number of Gaussians K, or 'auto' (BIC)")
+    p.add_argument("--components", default="auto",
+                   help="number of Gaussians K, or 'auto' (default: validation on held-out "
+                   "demonstrations)")
     p.add_argument("--method", choices=("sdp", "seds"), default="sdp",
-                   help="sdp: gains by one SDP (default); seds: full SEDS with SNOPT/IPOPT")
+                   help="sdp: stable GMR (EM + SDP gains, default); seds: SEDS (all "
+                   "parameters, SNOPT/IPOPT)")
     p.add_argument("--solver", default=None,
                    help="Drake solver: Clarabel (default for sdp), SCS, CSDP (small "
                    "programs only); SNOPT (default for seds), IPOPT")
@@ -446,8 +471,14 @@ def _add_train(sub):
                    choices=("xy", "kth", "stl", "robottasks", "lasa", "csv"),
                    help="xy (default for .npz and .csv): ξ/V pairs; otherwise a "
                    "demonstration format")
-    p.add_argument("--epsilon", type=float, default=1e-3,
-                   help="stability margin: (A + Aᵀ)/2 ⪯ -εI")
+    p.add_argument("--epsilon", type=_auto_or_float, default="auto",
+                   help="stability margin in 1/s: AᵀP + PA ⪯ -2εP, or 'auto' (default: "
+                   "validation)")
+    p.add_argument("--metric", choices=("auto", "identity", "learned"), default="auto",
+                   help="Lyapunov metric P: identity, learned from the data, or auto")
+    p.add_argument("--gating", choices=("auto", "joint", "state", "direction"), default="auto",
+                   help="responsibilities from EM on [ξ; V] (joint), on ξ (state), on ξ with "
+                   "motion directions (direction), or auto")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--preset", default=None, help="a named recipe, e.g. 'default'")
     p.set_defaults(run=_run_train)
@@ -463,13 +494,15 @@ def _run_train(args):
     defaults = args.defaults
     if args.preset is not None:
         _refuse_together("--preset", _given(args, defaults, "data", "format", "components",
-                                            "method", "solver", "half_space", "epsilon"),
+                                            "method", "solver", "half_space", "epsilon",
+                                            "metric", "gating"),
                          "a preset fixes its data and settings; drop them or drop --preset")
         return _run_train_preset(args)
     if args.data is None or args.out is None:
         raise HandoverError("train needs --data FILE and --out MODEL (or --preset NAME)")
     _check_path_argument("--data", args.data)
-    _check_number("--epsilon", args.epsilon, minimum=0, strict_minimum=True)
+    if args.epsilon != "auto":
+        _check_number("--epsilon", args.epsilon, minimum=0, strict_minimum=True)
     out = Path(args.out)
     if out.suffix.lower() not in (".npz", ".mat"):
         raise HandoverError(f"--out must name a model file (.npz, or .mat for the SEDS "
@@ -505,17 +538,23 @@ def _run_train(args):
         summary["data_info"] = ts.info
         if ts.info.get("split_note"):
             print(f"note: {ts.info['split_note']}")
-    _check_epsilon(args.epsilon, X, Y)
+    epsilon = args.epsilon
+    if epsilon != "auto":
+        _check_epsilon(epsilon, X, Y)
     summary_path = out.with_suffix(".json")  # beside the model, under its name
     with staged_files(out, summary_path) as (model_tmp, summary_tmp):
         model = fit_stable_ds(X, Y, n_components=components, method=args.method,
-                              solver=args.solver, seed=args.seed, epsilon=args.epsilon)
+                              solver=args.solver, seed=args.seed, epsilon=epsilon,
+                              metric=args.metric, gating=args.gating,
+                              mirror_symmetric=bool(args.half_space) or X.shape[1] == 6)
         model.info.update(source=str(data), half_space=bool(args.half_space), format=fmt)
         info = model.info
         summary.update(
             model=str(args.out), dim=model.dim, n_components=model.n_components,
-            method=info["method"], solver=info["solver"], objective=info["objective"],
-            stability_margin=model.stability_margin(), epsilon=info["epsilon"],
+            method=info["method"], method_name=info["method_name"], solver=info["solver"],
+            objective=info["objective"], stability_margin=model.stability_margin(),
+            epsilon=info["epsilon"], metric=info["metric"], gating=info["gating"],
+            selection=info["selection"],
             train_rmse=info["rmse"], solve_time=info["solve_time"],
             setup_time=info["setup_time"], total_time=info["total_time"],
             n_train=len(X), command=_command_line(args),
@@ -530,12 +569,13 @@ def _run_train(args):
                 if len(X_test) else None)
         save_any_model(model, model_tmp, like=out)
         write_json(summary_tmp, summary)
-    print(f"trained {model.dim}-D model, K = {model.n_components}, method {info['method']} "
-          f"({info['solver']}), {len(X)} samples")
+    print(f"trained {model.dim}-D model, K = {model.n_components}, {info['method_name']} "
+          f"({info['solver']}), {info['metric']} metric, {info['gating']} gating, "
+          f"{len(X)} samples")
     print(f"  objective (eq. 11) {info['objective']:.6g}, train velocity RMSE "
           f"{summary['train_rmse']:.4g}"
           + (f", test RMSE {summary['test_rmse']:.4g}" if summary.get("test_rmse") else ""))
-    print(f"  stability margin max λ((A+Aᵀ)/2) = {model.stability_margin():.4g} (≤ -ε = "
+    print(f"  stability margin (in the metric P) {model.stability_margin():.4g} (≤ -ε = "
           f"{-info['epsilon']:.3g}); solve time {info['solve_time'] * 1e3:.1f} ms "
           f"(set-up {info['setup_time'] * 1e3:.1f} ms, total {info['total_time']:.2f} s)")
     print(f"wrote {out} and {summary_path}")
@@ -598,7 +638,8 @@ def _check_epsilon(epsilon: float, X, Y) -> None:
         raise HandoverError(
             f"--epsilon {epsilon:g} forces convergence at {epsilon:g}/s or faster, but the "
             f"data's rate scale |V|/|ξ| is at most {rate:.3g}/s (95th percentile); the "
-            f"model could not fit them. Use an --epsilon well below {rate:.3g} (default 1e-3)")
+            f"model could not fit them. Use an --epsilon well below {rate:.3g}, or 'auto' "
+            f"(the default)")
 
 
 def _add_convert(sub):
