@@ -238,7 +238,8 @@ def _run_evaluate(args):
     _check_number("--n-train", args.n_train, minimum=1, integer=True)
     _check_number("--train-fraction", args.train_fraction, minimum=0, maximum=1,
                   strict_minimum=True)
-    _check_number("--n-components", args.n_components, minimum=1, integer=True)
+    if args.n_components != "auto":
+        _check_number("--n-components", args.n_components, minimum=1, integer=True)
     _check_number("--max-test", args.max_test, minimum=1, integer=True)
     moving_only = _given(args, d, "train_fraction", "n_components", "max_test")
     if args.experiment != "moving-target":
