@@ -55,22 +55,26 @@ quat = st.floats(-1.0, 1.0, allow_nan=False)
 @given(st.lists(coord, min_size=3, max_size=3), st.lists(quat, min_size=4, max_size=4))
 def test_mirrored_prediction_at_a_mirrored_state_is_the_mirror_of_the_prediction(pv, qv):
     q = np.array(qv)
-    if np.linalg.norm(q) < 1e-3 or abs(pv[0]) < 1e-6:
+    # At a half turn (Δη = 0) the error quaternion's sign is a tie broken by convention
+    # (geometry.canonical_hemisphere), not by the mirror: the field is not defined there.
+    if np.linalg.norm(q) < 1e-3 or abs(pv[0]) < 1e-6 or abs(q[0]) < 1e-6 * np.linalg.norm(q):
         return
     p, Q = np.array(pv), q / np.linalg.norm(q)
-    ds = PoseDS(MODEL, mirroring=True)
-    # Target at the origin with identity rotation: target frame = world frame.
-    V = ds(p, Q, np.zeros(3), Q_ID)
-    pm, Qm = g.mirror_pose(p, Q)
-    Vm = ds(pm, Qm, np.zeros(3), Q_ID)
-    np.testing.assert_allclose(Vm, g.mirror_twist(V), atol=1e-10)
-    # On the trained side (x̂ < 0) mirroring changes nothing.
-    if p[0] < 0:
-        np.testing.assert_allclose(V, PoseDS(MODEL, mirroring=False)(p, Q, np.zeros(3), Q_ID))
+    for mode, band in (("hard", 0.0), ("smooth", 0.05), (True, 0.05)):
+        ds = PoseDS(MODEL, mirroring=mode)
+        # Target at the origin with identity rotation: target frame = world frame.
+        V = ds(p, Q, np.zeros(3), Q_ID)
+        pm, Qm = g.mirror_pose(p, Q)
+        Vm = ds(pm, Qm, np.zeros(3), Q_ID)
+        np.testing.assert_allclose(Vm, g.mirror_twist(V), atol=1e-10)
+        # On the trained side, outside the blending band, mirroring changes nothing.
+        if p[0] < -band:
+            np.testing.assert_allclose(
+                V, PoseDS(MODEL, mirroring=False)(p, Q, np.zeros(3), Q_ID))
 
 
 def test_algorithm_1_step_by_step(rng):
-    ds = PoseDS(MODEL, mirroring=True)
+    ds = PoseDS(MODEL, mirroring="hard")
     for _ in range(50):
         p_d, Q_d = rng.normal(size=3), random_quaternions(rng, 1)[0]
         p, Q = p_d + rng.normal(size=3), random_quaternions(rng, 1)[0]
@@ -138,9 +142,9 @@ def test_rollout_to_a_fixed_target_decreases_W_and_converges(rng):
     np.testing.assert_allclose(np.linalg.norm(r.Q, axis=1), 1.0, atol=1e-12)
     W = lyapunov_fixed_target(r.p, r.Q, p_d, Q_d)
     assert np.all(np.diff(W) < 0)
-    # Ẇ = ξᵀ f̂(ξ) (proof of Theorem 1; r.xi is the model input, mirrored or not, and
-    # ξᵀ M f̂(M ξ) = (M ξ)ᵀ f̂(M ξ)): compare with the finite difference of W.
-    Wdot = np.einsum("ti,ti->t", r.xi, MODEL.predict(r.xi))
+    # Ẇ = ξᵀ V̂(ξ) (proof of Theorem 1; r.xi is the unmirrored state, V̂ the mirrored field,
+    # see ds.mirroring): compare with the finite difference of W.
+    Wdot = np.einsum("ti,ti->t", r.xi, ds.field(r.xi))
     np.testing.assert_allclose(np.diff(W)[:200] / 0.005, Wdot[:200], rtol=0.02,
                                atol=1e-3 * abs(Wdot[0]))
 

@@ -76,11 +76,11 @@ def check_rollouts_converge(ds, p_d, Q_d, rng, dt, duration, strict_w=False, chu
         W = lyapunov_fixed_target(r.p, r.Q, p_d, Q_d)
         assert np.all(W[-1] < 1e-5 * W[0])
         if strict_w:
-            # Ẇ = ξᵀ f̂(ξ) < 0 at every visited state (r.xi is the model input, mirrored or
-            # not)
+            # Ẇ = ξᵀ V̂(ξ) < 0 at every visited state (r.xi is the state before mirroring,
+            # V̂ the field with the DS's mirroring)
             xi = r.xi.reshape(-1, 6)
             xi = xi[np.linalg.norm(xi, axis=1) > 0]
-            assert np.all(np.einsum("ni,ni->n", xi, ds.model.predict(xi)) < 0)
+            assert np.all(np.einsum("ni,ni->n", xi, ds.field(xi)) < 0)
             # and the discrete W (explicit Euler + exponential map) rises at most by the
             # second-order term of a step: ΔW - dt ξᵀV ≤ dt² ‖V‖² with dt ξᵀV < 0.
             V2 = np.sum(r.V[:-1] ** 2, axis=-1)

@@ -19,9 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from handover_drake import geometry
 from handover_drake.data.preprocessing import make_training_set, trim_still
 from handover_drake.data.synthetic import synthetic_handovers
+from handover_drake.ds.mirroring import mirrored_field
 from handover_drake.errors import DataError
 
 #: Recipes: how many demonstrations of which side, and the learner's settings.
@@ -49,19 +49,11 @@ def preset_demonstrations(name: str = "default", seed: int = 0):
     return [trim_still(d, trim) for d in train], [trim_still(d, trim) for d in test]
 
 
-def predict_with_mirroring(model, X) -> np.ndarray:
-    """The model's ``V̂`` with Algorithm 1's mirroring: states with ``x̂ > 0`` are mirrored
-    (eq. 12, 14) before the model and its output mirrored back (eq. 15, 16)."""
-    X = np.asarray(X, float)
-    mirrored = X[:, 0] > 0.0
-    if X.shape[1] == 2:
-        M = np.array([-1.0, 1.0])
-        V = model.predict(np.where(mirrored[:, None], X * M, X))
-        return np.where(mirrored[:, None], V * M, V)
-    mirror = geometry.mirror_state if X.shape[1] == 6 else geometry.reflect_polar
-    back = geometry.mirror_twist if X.shape[1] == 6 else geometry.reflect_polar
-    V = model.predict(np.where(mirrored[:, None], mirror(X), X))
-    return np.where(mirrored[:, None], back(V), V)
+def predict_with_mirroring(model, X, mode: str = "smooth") -> np.ndarray:
+    """The model's ``V̂`` with mirroring (:func:`handover_drake.ds.mirroring.mirrored_field`):
+    ``hard`` is Algorithm 1 (states with ``x̂ > 0`` mirrored, eq. 12, 14, before the
+    model and its output mirrored back, eq. 15, 16), ``smooth`` its continuous blend."""
+    return mirrored_field(model.predict, np.asarray(X, float), mode)[0]
 
 
 def velocity_rmse(model, X, Y, mirroring: bool = True) -> dict:

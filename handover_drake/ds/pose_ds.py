@@ -1,4 +1,4 @@
-"""The pose DS with mirroring (Algorithm 1) and a kinematic rollout.
+"""The pose DS with mirroring (Algorithm 1, or its continuous blend) and a kinematic rollout.
 
 A model is trained in the TARGET frame on the half-space ``x̂ < 0``: its state is
 ``ξ = [p̂; e_o]`` (eq. 3) of the current pose expressed in the target frame and its
@@ -6,17 +6,21 @@ output ``V̂ = [v̂; ω̂]`` the twist in that frame. :class:`PoseDS` turns worl
 poses into a world-frame twist:
 
 1. express the current pose in the target frame (``p̂ = R_dᵀ (p - p_d)``, ``R̂ = R_dᵀ R``);
-2. if ``x̂ > 0`` (and mirroring is on) mirror the pose about the target's yz-plane
-   (eq. 12 for the position, eq. 14 / 12 for the columns of ``R̂``);
-3-4. ``ξ = [p̂; e_o(Q̂, [1, 0, 0, 0])]``;
-5. ``V̂ = f̂(ξ)`` (eq. 4);
-6. if mirrored, mirror ``V̂`` back (eq. 15, 16);
+2-4. ``ξ = [p̂; e_o(Q̂, [1, 0, 0, 0])]``;
+5-6. ``V̂`` from the model with mirroring about the target's yz-plane, by
+   :func:`handover_drake.ds.mirroring.mirrored_field`: ``hard`` is Algorithm 1 exactly
+   (``V̂ = M f̂(M ξ)`` where ``x̂ > 0``), ``smooth`` (the default) blends ``f̂(ξ)`` and
+   ``M f̂(M ξ)`` across ``|x̂| < δ``, ``off`` uses ``f̂(ξ)`` everywhere;
 
 then rotate to the world (``v = R_d v̂``, ``ω = R_d ω̂``) and scale by the positive
 ``speed_scale`` (section 4.1: the path and the stability do not change).
 
-Mirroring keeps the certificate: with ``M`` the (involutive) mirror map of the
-state, ``ξᵀ M f̂(M ξ) = (M ξ)ᵀ f̂(M ξ) < 0``, so ``W`` (eq. 7) decreases on both sides.
+Mirroring keeps the certificate (the argument, for both modes, is in
+:mod:`handover_drake.ds.mirroring`): ``W`` (eq. 7) decreases on both sides and in the band.
+
+:func:`state_log_density` and :func:`domain_threshold` give the model's domain: a state
+whose GMM log-density lies below the 1st percentile of the training states' is outside
+what the demonstrations covered, where the GMR extrapolates.
 """
 
 from __future__ import annotations
@@ -26,6 +30,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from handover_drake.ds.mirroring import (
+    DEFAULT_BAND,
+    blend_weight,
+    folded_state,
+    hard_weight,
+    mirror_signs,
+    mirrored_field,
+    mirroring_mode,
+)
 from handover_drake.errors import HandoverError, ModelError
 from handover_drake.geometry import (
     IDENTITY_QUATERNION,
@@ -33,20 +46,11 @@ from handover_drake.geometry import (
     as_vectors,
     express_in_target_frame,
     integrate_pose,
-    mirror_quaternion,
-    mirror_twist,
     pose_error,
     quaternion_to_rotation_matrix,
-    reflect_polar,
 )
 
 _ZERO3 = np.zeros(3)
-
-# Mirroring about the target's yz-plane is linear: sign patterns taken from geometry
-# (eq. 12 for p̂, eq. 14 for the quaternion's vector part, eq. 15-16 for V̂).
-_MIRROR_P = reflect_polar(np.ones(3))
-_MIRROR_Q = mirror_quaternion(np.ones(4))
-_MIRROR_V = mirror_twist(np.ones(6))
 
 
 class PoseDS:
@@ -54,51 +58,93 @@ class PoseDS:
 
     ``model`` is a :class:`~handover_drake.ds.gmr.GMRDynamicalSystem` of dimension 6
     (pose: ``ξ = [p̂; e_o]``) or 3 (position only: ``ξ = p̂``, ``ω = 0``).
+    ``mirroring``: ``"smooth"`` (default; ``True`` means it), ``"hard"`` (Algorithm 1) or
+    ``"off"`` (``False``); ``mirroring_band``: the blend's half-width δ (m).
     """
 
-    def __init__(self, model, mirroring: bool = True, speed_scale: float = 1.0):
+    def __init__(self, model, mirroring="smooth", speed_scale: float = 1.0,
+                 mirroring_band: float = DEFAULT_BAND):
         if getattr(model, "dim", None) not in (3, 6):
             raise ModelError(
                 f"PoseDS needs a 6-D (pose) or 3-D (position) model; got dimension "
                 f"{getattr(model, 'dim', None)}. Train on ξ = [p̂; e_o] or on p̂."
             )
         self.model = model
-        self.mirroring = bool(mirroring)
+        self.mirroring_mode = mirroring_mode(mirroring)
+        blend_weight(0.0, mirroring_band)  # checks δ
+        self.mirroring_band = float(mirroring_band)
         self.speed_scale = _check_speed_scale(speed_scale)
+        self._M = mirror_signs(6)
+        self._M_model = mirror_signs(model.dim)
+
+    @property
+    def mirroring(self) -> bool:
+        """Whether the model is mirrored at all (``hard`` or ``smooth``)."""
+        return self.mirroring_mode != "off"
 
     @property
     def position_only(self) -> bool:
         return self.model.dim == 3
 
+    def raw_state(self, p, Q, p_d, Q_d) -> np.ndarray:
+        """``ξ`` of Algorithm 1 steps 1-4 before any mirroring (``p̂`` for a 3-D model)."""
+        p_hat, q_hat = express_in_target_frame(p, Q, p_d, Q_d)
+        if self.position_only:
+            return p_hat
+        return pose_error(p_hat, q_hat, _ZERO3, IDENTITY_QUATERNION)
+
     def state(self, p, Q, p_d, Q_d):
-        """``(ξ, mirrored)``: the model input of Algorithm 1 steps 1-4 and whether it mirrored.
+        """``(ξ, mirrored)``: the model input of Algorithm 1 steps 1-4 with the state
+        mirrored where ``x̂ > 0`` (unless mirroring is off), and whether it was.
 
         Accepts one pose (``p`` (3,), ``Q`` (4,)) or a batch (``(M, 3)``, ``(M, 4)``); the
         target may be one pose or one per sample.
         """
-        p_hat, q_hat = express_in_target_frame(p, Q, p_d, Q_d)
-        mirrored = (p_hat[..., 0] > 0.0) & self.mirroring
-        if np.any(mirrored):  # = geometry.mirror_pose(p_hat, q_hat) where mirrored
-            p_hat = np.where(mirrored[..., None], p_hat * _MIRROR_P, p_hat)
-            q_hat = np.where(mirrored[..., None], q_hat * _MIRROR_Q, q_hat)
-        if self.position_only:
-            return p_hat, mirrored
-        return pose_error(p_hat, q_hat, _ZERO3, IDENTITY_QUATERNION), mirrored
+        xi = self.raw_state(p, Q, p_d, Q_d)
+        mirrored = (xi[..., 0] > 0.0) & self.mirroring
+        return folded_state(xi, self.mirroring_mode), mirrored
+
+    def mirror_weight(self, p, Q, p_d, Q_d) -> np.ndarray:
+        """Weight ``w`` of the reflected field (0: ``f̂(ξ)``, 1: ``M f̂(M ξ)``)."""
+        x = self.raw_state(p, Q, p_d, Q_d)[..., 0]
+        if self.mirroring_mode == "off":
+            return np.zeros_like(x)
+        if self.mirroring_mode == "hard":
+            return hard_weight(x)
+        return blend_weight(x, self.mirroring_band)
 
     def target_frame_twist(self, p, Q, p_d, Q_d) -> np.ndarray:
         """``V̂`` in the target frame after step 6 (un-mirrored), before ``speed_scale``."""
         return self._evaluate(p, Q, p_d, Q_d)[1]
 
-    def _evaluate(self, p, Q, p_d, Q_d):
-        xi, mirrored = self.state(p, Q, p_d, Q_d)
+    def field(self, xi) -> np.ndarray:
+        """``V̂`` of target-frame states ``xi`` ((d,) or (N, d)) with this DS's mirroring."""
+        xi = np.asarray(xi, float)
         if xi.ndim == 1:
-            V = self.model.predict_one(xi)
-        else:
-            V = self.model.predict(xi)
+            return self._field_one(xi)
+        return mirrored_field(self.model.predict, xi, self.mirroring_mode,
+                              self.mirroring_band)[0]
+
+    def _field_one(self, xi) -> np.ndarray:
+        # The control loop's path: one state, the model's fast single-state evaluation.
+        mode = self.mirroring_mode
+        if mode == "off":
+            return self.model.predict_one(xi)
+        x = xi[0]
+        w = float(x > 0.0) if mode == "hard" else float(blend_weight(x, self.mirroring_band))
+        if w <= 0.0:
+            return self.model.predict_one(xi)
+        M = self._M_model
+        V_m = self.model.predict_one(xi * M) * M
+        if w >= 1.0:
+            return V_m
+        return (1.0 - w) * self.model.predict_one(xi) + w * V_m
+
+    def _evaluate(self, p, Q, p_d, Q_d):
+        xi = self.raw_state(p, Q, p_d, Q_d)
+        V = self.field(xi)
         if self.position_only:
             V = np.concatenate([V, np.zeros((*V.shape[:-1], 3))], axis=-1)
-        if np.any(mirrored):  # = geometry.mirror_twist(V) where mirrored
-            V = np.where(np.asarray(mirrored)[..., None], V * _MIRROR_V, V)
         return xi, V
 
     def twist(self, p, Q, p_d, Q_d):
@@ -130,6 +176,53 @@ class PoseDS:
         return np.concatenate([v, w], axis=-1)
 
 
+def state_log_density(model, X) -> np.ndarray:
+    """``log Σ_k π^k P(ξ; μ^k, Σ^k)``: the GMM log-density of states ``X`` (N, d) (eq. 4's
+    mixture over the state), the measure of how well the demonstrations covered ``ξ``."""
+    from scipy.special import logsumexp
+
+    from handover_drake.ds.gmr import gaussian_log_densities
+
+    X = model._check_states(X)
+    logp = gaussian_log_densities(X, model.means, model._chol_inv, model._log_det)
+    return logsumexp(logp + np.log(model.priors), axis=1)
+
+
+#: Where a model file records its domain threshold (``model.info``).
+DOMAIN_INFO_KEY = "domain_log_density_p1"
+
+
+def domain_threshold(model, X_train=None, percentile: float = 1.0, n_samples: int = 20000,
+                     seed: int = 0) -> float:
+    """The log-density below which a state is outside the model's domain.
+
+    The ``percentile``-th percentile of the training states' GMM log-density: from
+    ``X_train`` when given, else the value the model file records
+    (``model.info["domain_log_density_p1"]``, written by the training preset), else
+    estimated from ``n_samples`` states drawn from the mixture itself (which EM fitted
+    to the training states).
+    """
+    if X_train is not None:
+        return float(np.percentile(state_log_density(model, X_train), percentile))
+    if percentile == 1.0 and DOMAIN_INFO_KEY in getattr(model, "info", {}):
+        return float(model.info[DOMAIN_INFO_KEY])
+    rng = np.random.default_rng(seed)
+    counts = rng.multinomial(int(n_samples), model.priors)
+    samples = [rng.multivariate_normal(model.means[k], model.covariances[k], size=c)
+               for k, c in enumerate(counts) if c]
+    return float(np.percentile(state_log_density(model, np.vstack(samples)), percentile))
+
+
+def outside_domain(pose_ds: PoseDS, xi, threshold: float | None = None) -> np.ndarray:
+    """Per state ``xi`` (N, d, unmirrored target-frame states): True where the state the
+    half-space model evaluates (mirrored where ``x̂ > 0``) has a GMM log-density below the
+    domain threshold."""
+    xi = np.atleast_2d(np.asarray(xi, float))
+    if threshold is None:
+        threshold = domain_threshold(pose_ds.model)
+    return state_log_density(pose_ds.model, folded_state(xi, pose_ds.mirroring_mode)) < threshold
+
+
 def _check_speed_scale(s) -> float:
     s = float(s)
     if not (np.isfinite(s) and s > 0.0):
@@ -143,7 +236,7 @@ class Rollout:
 
     ``t (T,)``, ``p (T, 3)``, ``Q (T, 4)``, ``V (T, 6)`` (world frame, the twist applied
     from each sample to the next; the last one is the twist at the final pose),
-    ``target_p (T, 3)``, ``target_Q (T, 4)``, ``xi (T, d)`` (the model state).
+    ``target_p (T, 3)``, ``target_Q (T, 4)``, ``xi (T, d)`` (the state ξ before mirroring).
     For a batch of M starts every array has an extra axis after T: ``p (T, M, 3)``.
     ``converged`` is whether ``‖ξ‖ ≤ tol`` was reached (per start for a batch; None
     without ``tol``).

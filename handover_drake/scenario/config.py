@@ -136,7 +136,10 @@ class Scenario:
     )
     #: How far above the giver's grasp point the receiver grips the object (m).
     grasp_separation: float = 0.10
-    mirroring: bool = True
+    #: Mirroring of the half-space model (handover_drake.ds.mirroring): ``smooth`` (the
+    #: field blended with its reflection across |x̂| < 5 cm), ``hard`` (Algorithm 1
+    #: exactly) or ``off``.
+    mirroring: str = "smooth"
     #: Time constant of the twist filter (section 7), s.
     velocity_filter_time_constant: float = 0.03
     #: Hand speed limits of both arms (m/s, rad/s): commanded twists are scaled down to them.
@@ -209,6 +212,10 @@ def validate(s: Scenario) -> Scenario:
             f"target_case {s.target_case!r} has the receiver going to the exchange site; "
             "set receiver.behaviour: fixed_site"
         )
+    from handover_drake.ds.mirroring import MIRRORING_MODES
+
+    if s.mirroring not in MIRRORING_MODES:
+        raise ScenarioError(f"mirroring {s.mirroring!r} unknown; use one of {MIRRORING_MODES}")
     if s.object not in OBJECTS:
         raise ScenarioError(f"object {s.object!r} unknown; use one of {sorted(OBJECTS)}")
     if s.contact_model not in CONTACT_MODELS:
