@@ -18,6 +18,7 @@ import numpy as np
 from handover_drake import geometry as geo
 from handover_drake.errors import ScenarioError
 from handover_drake.fileio import atomic_path
+from handover_drake.scenario.approach import approach_summary, rounded
 from handover_drake.scenario.config import Scenario, load_scenario, validate
 
 #: The object counts as held by a hand while its centre is within this distance of the
@@ -60,6 +61,8 @@ class HandoverResult:
     receiver_exchange_pose: np.ndarray | None
     outcome: dict
     timing: dict
+    #: The approach figures (handover_drake.scenario.approach), from the plant's poses.
+    approach: dict = dataclasses.field(default_factory=dict)
 
     @property
     def success(self) -> bool:
@@ -82,6 +85,7 @@ class HandoverResult:
             "exchange_quaternion": None if self.exchange_pose is None
             else [round(float(x), 4) for x in self.exchange_pose[3:]],
             "timing": self.timing,
+            "approach": self.approach,
         }
 
     def save_log(self, path) -> Path:
@@ -186,7 +190,10 @@ def simulate(scenario="moving", model=None, meshcat=None, duration=None) -> Hand
         "real_time_factor": round(sim_time / wall, 3) if wall > 0 else None,
         "time_step": s.time_step,
     }
-    return HandoverResult(s, logs, events, exchange, receiver_exchange, outcome, timing)
+    approach = approach_summary(s, logs, events, hd.systems["giver_ds"].pose_ds,
+                                hd.systems["receiver_ds"].pose_ds)
+    return HandoverResult(s, logs, events, exchange, receiver_exchange, outcome, timing,
+                          rounded(approach))
 
 
 def _collect_logs(hd, root) -> dict:
