@@ -2,10 +2,25 @@
 
 The default model is learned from SYNTHETIC demonstrations
 (:func:`handover_drake.data.synthetic.synthetic_handovers`) laid out as the
-paper's data set (section 4.1): 50 handovers toward a fixed receiver hand, 25
-starting in the half-space ``x̂ < 0`` of the target frame used for training, 25
+paper's data set (section 4.1): handovers toward a fixed receiver hand, those
+starting in the half-space ``x̂ < 0`` of the target frame used for training, others
 starting anywhere used for testing. Everything is seeded, so
 ``train_preset("default", seed=0)`` gives the same model arrays every time.
+
+What is real and what is synthetic in it: the paths, wrist rotations and noise are
+synthetic; the speed law comes from the 888 real STL KTH giver reaches
+(``data/stl_kth_handovers``): their duration is ``0.79 s + 1.02 s/m`` × the hand's path
+(:data:`handover_drake.data.synthetic.KTH_DURATION_LAW`). The DS's state is the gap to the
+other hand, which both hands close in the moving case, so a demonstration over a gap
+``d`` lasts as long as a real hand takes for ``d/2``, twice over:
+``2 (0.79 + 1.02 d/2) = 1.58 s + 1.02 s/m · d`` (:data:`~handover_drake.data.synthetic.
+KTH_MOVING_DURATION_LAW`); each hand then moves at a real giver's speed when both move,
+and at about half of it toward a fixed site.
+The start region covers every state the shipped scenario presets pass through (both
+arms' DS states, the giver below and the receiver above its target, up to 0.9 m away),
+so the GMR does not extrapolate in them (``approach.outside_domain`` of a simulation).
+Every learner setting is pinned here, so the model does not depend on the learner's
+defaults.
 
 The test error is that of the pose DS with mirroring (Algorithm 1): a test state
 with ``x̂ > 0`` is mirrored into the trained half-space, and the model's twist is
@@ -20,31 +35,50 @@ from pathlib import Path
 import numpy as np
 
 from handover_drake.data.preprocessing import make_training_set, trim_still
-from handover_drake.data.synthetic import synthetic_handovers
+from handover_drake.data.synthetic import KTH_MOVING_DURATION_LAW, synthetic_handovers
 from handover_drake.ds.mirroring import mirrored_field
 from handover_drake.errors import DataError
 
 #: Recipes: how many demonstrations of which side, and the learner's settings.
 PRESETS = {
     "default": {
-        "description": "synthetic handovers toward a fixed receiver hand, as section 4.1: "
-        "25 from x̂ < 0 train, 25 from anywhere test",
-        "n_train": 25,
-        "n_test": 25,
+        "description": "synthetic handovers toward a fixed receiver hand, as section 4.1, "
+        "at the speeds of the real KTH reaches, starting anywhere the simulated station's "
+        "hands start: 80 from x̂ < 0 train, 30 from anywhere test",
+        "n_train": 80,
+        "n_test": 30,
+        # the demonstrations (synthetic_handovers keyword arguments)
+        "distance": (0.2, 1.0),
+        "start_box": ((-0.55, 0.0), (-0.5, 0.5), (-0.95, -0.1)),
+        "rotation_scatter": 0.12,
+        "rotation_coupling": 0.3,
+        "duration_law": KTH_MOVING_DURATION_LAW,
+        # the learner (fit_stable_ds), every setting explicit; a covariance floor of
+        # 1e-2 (σ ≥ 10 cm, 0.1 in e_o) blends the components smoothly, so the speed
+        # along a rollout has a single peak (with 1e-6 a rollout's speed rose again by
+        # up to 60 % where the responsibilities switch)
         "n_components": 4,
         "method": "sdp",
+        "solver": "Clarabel",
         "epsilon": 1e-3,
+        "reg_covar": 1e-2,
+        "ridge": 1e-9,
         "filter_window": 5,
         "still_fraction": 0.1,
     },
 }
 
+#: The demonstrator's settings a preset pins.
+_DEMO_KEYS = ("distance", "start_box", "rotation_scatter", "rotation_coupling",
+              "duration_law")
+
 
 def preset_demonstrations(name: str = "default", seed: int = 0):
     """The (trimmed) training and test demonstrations of a preset: ``(train, test)``."""
     cfg = _preset(name)
-    train = synthetic_handovers(cfg["n_train"], seed=2 * seed, sides="negative")
-    test = synthetic_handovers(cfg["n_test"], seed=2 * seed + 1, sides="both")
+    kw = {k: cfg[k] for k in _DEMO_KEYS if k in cfg}
+    train = synthetic_handovers(cfg["n_train"], seed=2 * seed, sides="negative", **kw)
+    test = synthetic_handovers(cfg["n_test"], seed=2 * seed + 1, sides="both", **kw)
     trim = cfg["still_fraction"]
     return [trim_still(d, trim) for d in train], [trim_still(d, trim) for d in test]
 
@@ -98,6 +132,7 @@ def train_preset(name: str = "default", out=None, seed: int = 0):
     shipped model.
     """
     from handover_drake.ds import fit_stable_ds
+    from handover_drake.ds.pose_ds import DOMAIN_INFO_KEY, domain_threshold
 
     cfg = _preset(name)
     t0 = time.perf_counter()
@@ -106,8 +141,12 @@ def train_preset(name: str = "default", out=None, seed: int = 0):
                            info={"preset": name, "synthetic": True, "seed": int(seed)})
     t_fit = time.perf_counter()
     model = fit_stable_ds(ts.X_train, ts.Y_train, n_components=cfg["n_components"],
-                          method=cfg["method"], seed=seed, epsilon=cfg["epsilon"])
+                          method=cfg["method"], solver=cfg["solver"], seed=seed,
+                          epsilon=cfg["epsilon"], reg_covar=cfg["reg_covar"],
+                          ridge=cfg["ridge"])
     fit_time = time.perf_counter() - t_fit
+    # The model's domain: the 1st percentile of the training states' GMM log-density.
+    model.info[DOMAIN_INFO_KEY] = domain_threshold(model, ts.X_train)
     tr = velocity_rmse(model, ts.X_train, ts.Y_train)
     te = velocity_rmse(model, ts.X_test, ts.Y_test)
     report = {
@@ -125,10 +164,12 @@ def train_preset(name: str = "default", out=None, seed: int = 0):
                                    "n_pairs_test", "filter_window")},
         "test_demos_x_positive": int(sum(d.meta.get("mirrored", False) for d in test)),
         "fit_time": fit_time,
+        "domain_log_density_p1": model.info[DOMAIN_INFO_KEY],
     }
     report.update(rollout_check(model, test))
     report["total_time"] = time.perf_counter() - t0
-    model.info.update(source=f"train_preset({name!r}, seed={seed}) on synthetic_handovers",
+    model.info.update(source=f"train_preset({name!r}, seed={seed}) on synthetic_handovers "
+                      "(speed law fitted to the real STL KTH reaches)",
                       half_space="x̂ < 0 of the target frame", preset=name,
                       train_rmse=tr["rmse"], test_rmse=te["rmse"])
     if out is not None:

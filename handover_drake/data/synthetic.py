@@ -16,7 +16,9 @@ assumes:
   reaches from the giver's left and right.
 * **Start poses.** 0.3–0.6 m from the target (``distance``), in front of the
   receiver (ẑ between −0.55 and −0.15 m), below or level with it (ŷ from −0.35
-  to 0.05 m), sideways up to ±0.3 m, on both sides of the mirroring plane. The
+  to 0.05 m), sideways up to ±0.3 m, on both sides of the mirroring plane
+  (``start_box``; the default model's preset widens all of these to cover the
+  simulated station, see :mod:`handover_drake.data.presets`). The
   wrist starts rotated away from the target orientation by up to about 50°, as a
   smooth function of where the hand starts (tilted when low, turned and rolled
   when to the side, rolled by a further 17° one way on one side of the mirroring
@@ -26,11 +28,13 @@ assumes:
   hypothesis of section 3 holds by construction.
 * **Motion.** Bell-shaped speed from the minimum-jerk profile
   ``s(τ) = 10τ³ − 15τ⁴ + 6τ⁵`` over a duration that grows with distance
-  (0.8 s + 1.3 s/m, ±10 %); a gently curved path, ``p(s) = (1 − s) p₀ +
-  4 s (1 − s) c`` with ``c`` lifting the hand 3–8 cm and bowing it outward; the
-  wrist rotation is coupled to the travel, following the geodesic from the start
-  orientation to the target with the same phase slightly advanced; a short still
-  period before and after (0.1–0.3 s), which the preprocessing trims.
+  (0.8 s + 1.3 s/m, ±10 %; ``duration_law``, the default model's preset uses
+  0.79 s + 1.02 s/m, the fit to the 888 real STL KTH giver reaches); a gently
+  curved path, ``p(s) = (1 − s) p₀ + 4 s (1 − s) c`` with ``c`` lifting the hand
+  3–8 cm and bowing it outward; the wrist rotation is coupled to the travel,
+  following the geodesic from the start orientation to the target with the same
+  phase slightly advanced; a short still period before and after (0.1–0.3 s),
+  which the preprocessing trims.
 * **Noise.** Gaussian sensor noise on every sample: 0.5 mm on positions and
   0.1° about a random axis on orientations, at ``rate`` Hz (100).
 
@@ -60,18 +64,29 @@ def minimum_jerk(tau) -> np.ndarray:
     return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
 
 
-def _start_in_negative_half(rng, distance):
+#: The start box of the reaches in the target frame (x̂, ŷ, ẑ ranges, m) by default.
+START_BOX = ((-0.30, -0.02), (-0.35, 0.05), (-0.55, -0.15))
+#: Reach duration ``T = a + b·d`` (s, s/m) by default, and that of real human reaches:
+#: the least-squares fit of the 888 STL KTH giver reaches (duration to 10 % of the peak
+#: speed against the path length; median path 0.34 m, peak speed 0.59 m/s).
+DURATION_LAW = (0.8, 1.3)
+KTH_DURATION_LAW = (0.79, 1.02)
+#: The same law for a reach over a GAP ``d`` that two hands close together (the moving
+#: target): twice the time a real hand takes for half the gap, ``2 (a + b d/2)``.
+KTH_MOVING_DURATION_LAW = (2 * KTH_DURATION_LAW[0], KTH_DURATION_LAW[1])
+
+
+def _start_in_negative_half(rng, distance, box=START_BOX):
     """A start position with x̂ < 0 in the target frame, at a distance in ``distance``."""
     lo, hi = distance
     for _ in range(1000):
-        p = np.array([rng.uniform(-0.30, -0.02), rng.uniform(-0.35, 0.05),
-                      rng.uniform(-0.55, -0.15)])
+        p = np.array([rng.uniform(*box[0]), rng.uniform(*box[1]), rng.uniform(*box[2])])
         if lo <= np.linalg.norm(p) <= hi:
             return p
     raise DataError(f"no start position found at a distance in {distance} m; widen the range")
 
 
-def _start_rotation(p0, rng) -> np.ndarray:
+def _start_rotation(p0, rng, scatter: float = 0.06, coupling: float = 1.0) -> np.ndarray:
     """Start orientation (rotation vector, target frame) as a mirror-consistent function of p̂₀.
 
     Pitch about x̂ follows the height ŷ (a polar component the mirror keeps); yaw
@@ -82,8 +97,8 @@ def _start_rotation(p0, rng) -> np.ndarray:
     without mirroring reproduces on both sides.
     """
     x, y, _ = p0
-    rotvec = np.array([1.1 * y - 0.1, -1.2 * x, 1.8 * x - 0.3])
-    return rotvec + rng.normal(0.0, 0.06, 3)
+    rotvec = coupling * np.array([1.1 * y - 0.1, -1.2 * x, 1.8 * x - 0.3])
+    return rotvec + rng.normal(0.0, scatter, 3)
 
 
 def synthetic_handovers(
@@ -99,6 +114,10 @@ def synthetic_handovers(
     noise_position: float = 5e-4,
     noise_angle: float = np.deg2rad(0.1),
     still=(0.1, 0.3),
+    start_box=START_BOX,
+    rotation_scatter: float = 0.06,
+    rotation_coupling: float = 1.0,
+    duration_law=DURATION_LAW,
 ) -> list[Demonstration]:
     """``n`` SYNTHETIC handover reaches toward a fixed receiver hand (see the module docstring).
 
@@ -106,6 +125,11 @@ def synthetic_handovers(
     start at x̂ < 0 of the target frame, the training half-space) or
     ``"positive"``. Returns demonstrations in the world frame with a fixed target
     (``target_p (3,)``, ``target_Q (4,)``), each with ``meta["synthetic"] = True``.
+
+    ``start_box``: the ranges of x̂, ŷ, ẑ of the starts (x̂ on the negative side; the
+    mirrored reaches take the other), ``rotation_scatter``: the per-trial scatter of the
+    start rotation (rad, per axis), ``rotation_coupling``: the factor on its smooth
+    dependence on the start position, ``duration_law``: ``(a, b)`` of ``T = a + b·d`` (s, s/m).
     """
     if int(n) != n or n < 1:
         raise DataError(f"number of demonstrations must be a positive integer; got {n}")
@@ -121,13 +145,13 @@ def synthetic_handovers(
 
     demos = []
     for k in range(int(n)):
-        p0 = _start_in_negative_half(rng, distance)
-        rv0 = _start_rotation(p0, rng)
+        p0 = _start_in_negative_half(rng, distance, start_box)
+        rv0 = _start_rotation(p0, rng, rotation_scatter, rotation_coupling)
         mirrored = {"both": rng.random() < 0.5, "negative": False, "positive": True}[sides]
         # path shape: lift and outward bow, per-trial variability
         d0 = np.linalg.norm(p0)
         bow = np.array([rng.uniform(0.10, 0.25) * p0[0], rng.uniform(0.03, 0.08), 0.0])
-        T = (0.8 + 1.3 * d0) * rng.uniform(0.9, 1.1)
+        T = (duration_law[0] + duration_law[1] * d0) * rng.uniform(0.9, 1.1)
         lead = rng.uniform(1.05, 1.2)  # the wrist rotation runs slightly ahead
         t_pre, t_post = rng.uniform(*still), rng.uniform(*still)
         t = np.arange(0.0, t_pre + T + t_post, 1.0 / rate)

@@ -16,7 +16,7 @@ Per hand (:func:`hand_approach`):
   :data:`PEAK_PROMINENCE` of the peak (1 = a single bell);
 - ``final_monotone_fraction``: over the last 30 % of the path (by arc length), the fraction
   of sample-to-sample steps whose speed does not rise by more than
-  :data:`MONOTONE_TOLERANCE` (1 = the hand slows down all the way);
+  :data:`MONOTONE_TOLERANCE` of the peak (1 = the hand slows down all the way);
 - ``time_at_cap``: the fraction of the approach's samples with the smoothed linear speed
   at or above :data:`CAP_FRACTION` of the hand speed limit (or the angular speed at that
   fraction of its limit);
@@ -46,8 +46,10 @@ SMOOTHING_TIME = 0.05
 PEAK_PROMINENCE = 0.1
 #: The final part of the path over which the speed should fall, as a fraction of the path.
 FINAL_PART = 0.3
-#: A step of the smoothed speed counts as not rising if it rises by at most this, m/s.
-MONOTONE_TOLERANCE = 0.002
+#: A step of the smoothed speed counts as not rising if it rises by at most this fraction
+#: of the peak speed (per 10 ms sample: the hands' jitter while the fingers close is
+#: under 0.6 %, a DS whose speed rises again 2-6 % per sample).
+MONOTONE_TOLERANCE = 0.01
 #: A hand sits at a speed cap while its smoothed speed is at least this fraction of it.
 CAP_FRACTION = 0.97
 
@@ -121,7 +123,7 @@ def path_bend(p) -> float:
 def final_monotone_fraction(p, speed, final_part: float = FINAL_PART,
                             tolerance: float = MONOTONE_TOLERANCE) -> float:
     """Fraction of the steps over the last ``final_part`` of the path (by arc length)
-    where ``speed`` rises by at most ``tolerance``."""
+    where ``speed`` rises by at most ``tolerance`` × its maximum."""
     p = np.asarray(p, float)
     speed = np.asarray(speed, float)
     if len(p) < 3:
@@ -132,7 +134,7 @@ def final_monotone_fraction(p, speed, final_part: float = FINAL_PART,
     start = int(np.searchsorted(s, (1.0 - final_part) * s[-1]))
     start = min(start, len(p) - 2)
     steps = np.diff(speed[start:])
-    return float(np.mean(steps <= tolerance)) if len(steps) else 1.0
+    return float(np.mean(steps <= tolerance * speed.max())) if len(steps) else 1.0
 
 
 def hand_approach(t, pose, max_speed: float = math.inf,

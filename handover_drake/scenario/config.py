@@ -42,10 +42,11 @@ class GiverConfig:
 
     base_xyz: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.6])
     base_rpy_deg: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
-    #: Holds the object upright low in front, hand at (0.55, 0.05, 0.66) m turned 15°
-    #: about the vertical.
+    #: Holds the object upright low in front and to the side, hand at (0.52, 0.25,
+    #: 0.68) m turned 15° about the vertical (0.75 m from the receiver's start: each hand
+    #: travels about 0.37 m in the moving case).
     q0_deg: list[float] = dataclasses.field(
-        default_factory=lambda: [43.77, 76.01, -27.41, -111.99, -133.06, 73.75, 22.14]
+        default_factory=lambda: [58.32, 68.27, -12.77, -104.49, -110.36, 76.2, -2.97]
     )
     #: Scales the DS output (figures 12-14 use 1.2).
     speed_scale: float = 1.0
@@ -64,10 +65,10 @@ class ReceiverConfig:
     behaviour: str = "arm_ds"
     base_xyz: list[float] = dataclasses.field(default_factory=lambda: [1.5, 0.0, 0.6])
     base_rpy_deg: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 180.0])
-    #: Hand raised at (0.93, -0.05, 1.15) m, turned 15° and rolled 17° away from facing
+    #: Hand raised at (0.98, -0.25, 1.00) m, turned 15° and rolled 17° away from facing
     #: the giver.
     q0_deg: list[float] = dataclasses.field(
-        default_factory=lambda: [10.35, 3.95, 5.59, -110.15, 55.50, -38.58, -31.93]
+        default_factory=lambda: [34.38, 23.18, 15.05, -113.19, 66.53, -75.51, -25.73]
     )
     speed_scale: float = 1.0
     #: Fingers close once the giver's hand is this close to the receiver's target (m).
@@ -143,7 +144,8 @@ class Scenario:
     #: Time constant of the twist filter (section 7), s.
     velocity_filter_time_constant: float = 0.03
     #: Hand speed limits of both arms (m/s, rad/s): commanded twists are scaled down to them.
-    max_hand_speed: float = 0.5
+    #: 1 m/s: real human reaches peak at 0.38-1.01 m/s (5-95 %, the 888 STL KTH reaches).
+    max_hand_speed: float = 1.0
     max_hand_rotation_speed: float = 2.0
     #: Plant time step (s), and the periods of the controllers (DS, twist filter,
     #: differential IK, receiver logic, grippers) and of the wrist sensing (load estimate,

@@ -7,6 +7,6 @@ object: cylinder_300g
 receiver:
   behaviour: fixed_site
 exchange_site:
-  xyz: [0.638, 0.001, 0.774]
-  rpy_deg: [89.83, 7.07, 73.88]
+  xyz: [0.746, 0.016, 0.816]
+  rpy_deg: [90.92, 8.18, 76.32]
 duration: 8.0
