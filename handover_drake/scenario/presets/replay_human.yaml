@@ -11,6 +11,10 @@ description: "Section 7: the giver hands over to a replayed human receiver (KTH 
 target_case: moving
 object: cylinder_300g
 giver:
+  # The giver starts low in front (the hand at (0.58, 0.04, 0.66) m), not beside, as the
+  # table presets do: from the side the upright object sweeps into the replayed person's
+  # open hand, which arrives on a path of its own, and is knocked out of the grip.
+  q0_deg: [43.77, 76.01, -27.41, -111.99, -133.06, 73.75, 22.14]
   speed_scale: 0.7
 receiver:
   behaviour: replay
