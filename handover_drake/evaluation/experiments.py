@@ -18,6 +18,7 @@ the demonstration's own rate, for the demonstration's duration times
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -619,13 +620,159 @@ def run_simulation_cases(out=None, *, model=None, max_cases: int = 8,
         groups[name] = [r.scenario.name for r in group]
         if figures:
             figs[name] = plot_simulation_cases(group)
+    by_name = {r.scenario.name: r for r in results}
+    cases = [by_name[c] for c in TABLE2_CASES if c in by_name]
+    if figures and len(cases) == len(TABLE2_CASES):
+        figs.update(three_case_figures(cases))
     summary = {"cases": rows, "presets": [s.name for s in scenarios if s.name in presets],
-               "n_success": sum(bool(r.success) for r in results), "figure_cases": groups}
+               "n_success": sum(bool(r.success) for r in results), "figure_cases": groups,
+               "table2_approach": {r.scenario.name: r.summary()["approach"] for r in cases}}
     if out is not None:
         _write(out, summary, figs)
     summary["_figures"] = figs
     summary["scenarios"] = scenarios
     return summary
+
+
+# ---------------------------------------------------------------------------
+# The three cases of Table 2 side by side (Fig. 7-10)
+# ---------------------------------------------------------------------------
+
+#: The presets of Table 2's cases 1-3, in the paper's order.
+TABLE2_CASES = ("moving", "mixed", "fixed")
+_CASE_TITLES = {"moving": "Case 1: moving target", "mixed": "Case 2: mixed target",
+                "fixed": "Case 3: fixed target"}
+GIVER_COLOUR, RECEIVER_COLOUR = "tab:blue", "tab:green"
+
+
+def _approach_slice(result) -> slice:
+    from handover_drake.scenario.approach import approach_end
+
+    return slice(0, approach_end(result.logs["t"], result.events))
+
+
+def _case_title(result) -> str:
+    return _CASE_TITLES.get(result.scenario.name, result.scenario.name)
+
+
+def _panels(n: int, rows: int = 1, projection=None, height: float = 4.2):
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(4.6 * n, height * rows))
+    axes = [[fig.add_subplot(rows, n, r * n + k + 1, projection=projection) for k in range(n)]
+            for r in range(rows)]
+    return fig, axes
+
+
+def _paths_panel(ax, result, frames: bool) -> None:
+    from handover_drake import geometry as geo
+
+    sl = _approach_slice(result)
+    logs = result.logs
+    for key, colour, label in (("giver_pose", GIVER_COLOUR, "giver hand"),
+                               ("receiver_pose", RECEIVER_COLOUR, "receiver hand")):
+        pose = np.asarray(logs[key])[sl]
+        ax.plot(*pose[:, :3].T, color=colour, lw=1.5, label=label)
+        ax.scatter(*pose[0, :3], color=colour, marker="o", s=18)
+        if frames:  # the hand frame (x red, y green, z blue) every 0.15 s
+            step = max(1, len(pose) // 10)
+            R = geo.quaternion_to_rotation_matrix(pose[::step, 3:])
+            for axis, c in zip(range(3), ("r", "g", "b"), strict=True):
+                ax.quiver(*pose[::step, :3].T, *R[:, :, axis].T, length=0.04, color=c,
+                          lw=0.7, normalize=True)
+    if result.scenario.target_case in ("mixed", "fixed"):
+        site = np.asarray(result.scenario.exchange_site.xyz, float)
+        ax.scatter(*site, color="gold", edgecolor="k", s=60, label="exchange site (giver)")
+    if result.exchange_pose is not None:
+        ax.scatter(*result.exchange_pose[:3], color="k", marker="x", s=40, label="joint grasp")
+    both = np.vstack([np.asarray(logs[k])[sl, :3] for k in ("giver_pose", "receiver_pose")])
+    centre, half = both.mean(axis=0), 0.55 * np.ptp(both, axis=0).max() + 0.02
+    for set_lim, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre, strict=True):
+        set_lim(c - half, c + half)  # equal scales: the bends are seen as they are
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m]")
+    ax.set_title(_case_title(result), fontsize=10)
+
+
+def plot_case_paths_with_frames(results):
+    """Fig. 7: 3-D paths of both hands during the approach (start to joint grasp), with the
+    hand frames along them, one panel per case (world frame, m)."""
+    fig, (axes,) = _panels(len(results), projection="3d", height=4.6)
+    for ax, r in zip(axes, results, strict=True):
+        _paths_panel(ax, r, frames=True)
+    axes[0].legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    return fig
+
+
+def plot_case_paths(results):
+    """Fig. 8: 3-D paths of both hands during the approach, without frames, one panel per
+    case, with the exchange site of cases 2-3 and the joint-grasp position (m)."""
+    fig, (axes,) = _panels(len(results), projection="3d", height=4.6)
+    for ax, r in zip(axes, results, strict=True):
+        _paths_panel(ax, r, frames=False)
+    axes[0].legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    return fig
+
+
+def plot_case_speeds(results):
+    """Fig. 9: Euclidean norms of the linear (m/s) and angular (rad/s) velocities of both
+    hands from the plant's poses (50 ms moving average), one column per case; the joint
+    grasp marked."""
+    from handover_drake.scenario.approach import hand_speeds, smoothed
+
+    fig, (top, bottom) = _panels(len(results), rows=2, height=3.2)
+    for k, r in enumerate(results):
+        t = np.asarray(r.logs["t"])
+        for key, colour, label in (("giver_pose", GIVER_COLOUR, "giver"),
+                                   ("receiver_pose", RECEIVER_COLOUR, "receiver")):
+            lin, ang = hand_speeds(t, r.logs[key])
+            top[k].plot(t, smoothed(lin, t), color=colour, label=label)
+            bottom[k].plot(t, smoothed(ang, t), color=colour, label=label)
+        for ax in (top[k], bottom[k]):
+            tj = r.events.get("joint_grasp", math.nan)
+            if math.isfinite(tj):
+                ax.axvline(tj, color="tab:orange", ls=":", lw=1, label="joint grasp")
+            ax.set_xlabel("t [s]")
+        top[k].set_title(_case_title(r), fontsize=10)
+        top[k].set_ylabel("‖v‖ [m/s]")
+        bottom[k].set_ylabel("‖ω‖ [rad/s]")
+    top[0].legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def plot_case_wrist_forces(results):
+    """Fig. 10: the force each wrist senses along gravity (N, gripper weight subtracted,
+    positive while it carries the object) during the load transfer, one panel per case,
+    with the joint grasp and the giver's release marked."""
+    fig, (axes,) = _panels(len(results), height=3.4)
+    for ax, r in zip(axes, results, strict=True):
+        t = np.asarray(r.logs["t"])
+        ax.plot(t, r.logs["giver_load"], color=GIVER_COLOUR, label="giver wrist")
+        ax.plot(t, r.logs["receiver_load"], color=RECEIVER_COLOUR, label="receiver wrist")
+        for name, style, colour in (("joint_grasp", ":", "tab:orange"),
+                                    ("release", "--", "tab:red")):
+            te = r.events.get(name, math.nan)
+            if math.isfinite(te):
+                ax.axvline(te, color=colour, ls=style, lw=1, label=name.replace("_", " "))
+        ax.axhline(0.0, color="k", lw=0.5)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("force along gravity [N]")
+        ax.set_title(_case_title(r), fontsize=10)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def three_case_figures(results) -> dict:
+    """The paper's Fig. 7-10 for Table 2's three cases (``results`` in case order)."""
+    return {"fig7_paths_frames": plot_case_paths_with_frames(results),
+            "fig8_paths": plot_case_paths(results),
+            "fig9_speeds": plot_case_speeds(results),
+            "fig10_wrist_forces": plot_case_wrist_forces(results)}
 
 
 def _write(out, summary: dict, figs: dict) -> None:
