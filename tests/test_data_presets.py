@@ -8,6 +8,7 @@ import pytest
 from handover_drake.data import demonstration_state, load_demonstrations
 from handover_drake.data.loaders import HAND_POSE_KEYS, read_hand_poses
 from handover_drake.data.presets import (
+    PRESETS,
     predict_with_mirroring,
     preset_demonstrations,
     train_preset,
@@ -28,9 +29,15 @@ def trained(tmp_path_factory):
 
 def test_default_preset_report(trained):
     model, report, out = trained
-    assert report["n_demos_train"] == 25 and report["n_demos_test"] == 25
+    cfg = PRESETS["default"]
+    assert report["n_demos_train"] == cfg["n_train"] and report["n_demos_test"] == cfg["n_test"]
     assert report["synthetic"] is True and report["dim"] == 6
-    assert report["n_components"] == model.n_components == 4
+    assert report["n_components"] == model.n_components == cfg["n_components"]
+    # every learner setting is pinned by the preset, none left to the learner's defaults
+    for key in ("n_components", "method", "solver", "epsilon", "reg_covar", "ridge"):
+        assert key in cfg
+    assert report["stability_margin"] <= -cfg["epsilon"] + 1e-9
+    assert model.info["domain_log_density_p1"] == report["domain_log_density_p1"]
     assert report["stability_margin"] < 0
     assert 0 < report["train_rmse"] < 0.5 and 0 < report["test_rmse"] < 0.5
     assert report["test_demos_x_positive"] > 5  # the test set covers the mirrored side
@@ -87,13 +94,17 @@ def test_mirroring_reproduces_the_unseen_half_space():
     for mirroring in (True, False):
         r = rollout(PoseDS(model, mirroring=mirroring), p0, Q0, target, dt=0.01, duration=5.0)
         gaps[mirroring] = np.mean([_orientation_gap(r, k, d) for k, d in enumerate(other_side)])
-    assert gaps[True] < 0.5 * gaps[False]
+    # The default demonstrations turn the wrist by 0.3 x the side-dependent roll of
+    # synthetic_handovers' default (rotation_coupling), so the sides differ less.
+    assert gaps[True] < 0.75 * gaps[False]
 
 
 def test_mirrored_prediction_is_algorithm_1(trained):
     model = trained[0]
     X = np.array([[0.2, -0.1, -0.3, 0.05, 0.1, -0.2], [-0.2, -0.1, -0.3, 0.05, -0.1, 0.2]])
-    V = predict_with_mirroring(model, X)
+    V = predict_with_mirroring(model, X, "hard")
+    # the smooth blend equals Algorithm 1 outside its band (|x̂| ≥ 5 cm)
+    np.testing.assert_allclose(predict_with_mirroring(model, X), V, atol=1e-15)
     np.testing.assert_allclose(V[0], mirror_twist(model.predict(mirror_state(X[:1])))[0])
     np.testing.assert_allclose(V[1], model.predict(X[1:])[0])
     err = velocity_rmse(model, X, V)

@@ -16,9 +16,12 @@ def test_evaluate_table1_writes_summary_and_figures(tmp_path, capsys):
     assert main(["evaluate", "--out", str(out)]) == 0
     s = json.loads((out / "summary.json").read_text())
     assert s["source"].startswith("SYNTHETIC")
-    for name in ("train", "test"):
+    from handover_drake.data.presets import PRESETS
+
+    for name, n in (("train", PRESETS["default"]["n_train"]),
+                    ("test", PRESETS["default"]["n_test"])):
         row = s["table1"][name]
-        assert row["n_trajectories"] == 25
+        assert row["n_trajectories"] == n
         assert 0 <= row["M1"] < 0.05 and 0 <= row["M3"] <= 1
     assert s["figure5"]["mirroring_on"]["M1"] < s["figure5"]["mirroring_off"]["M1"]
     for f in s["figures"].values():

@@ -99,8 +99,10 @@ def test_receiver_that_never_pulls_keeps_the_object_in_the_givers_hand(tmp_path)
     assert math.isfinite(ev["timeout"])
     d = np.linalg.norm(result.logs["object_pose"][:, :3] - result.logs["giver_pose"][:, :3], axis=1)
     assert d.max() < HELD_DISTANCE
-    # The giver's fingers are still closed on the bottle (radius 4.4 cm).
-    assert result.logs["giver_fingers"][-1] == pytest.approx([0.044, 0.044], abs=0.004)
+    # The giver's fingers are still closed on the bottle (radius 4.4 cm), which may sit
+    # a few mm off-centre after the receiver's grip.
+    fingers = result.logs["giver_fingers"][-1]
+    assert fingers.sum() == pytest.approx(0.088, abs=0.004) and fingers.min() > 0.035
     # The figures are drawn for a handover without a release too.
     from handover_drake.scenario.plots import write_plots
 

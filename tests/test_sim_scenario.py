@@ -171,6 +171,8 @@ def test_object_mass_override_changes_the_wrist_load():
     for mass in (0.0, 0.6):
         s = load_scenario("moving")
         s.object_mass = mass
+        # both hands nearly still: the wrist reads the weight, not the reach's inertia
+        s.giver.speed_scale = s.receiver.speed_scale = 0.05
         logs = simulate(s, duration=0.4).logs
         loads[mass] = float(np.median(logs["giver_load"][logs["t"] > 0.2]))
     assert loads[0.0] == pytest.approx(0.3 * 9.81, rel=0.05)

@@ -60,7 +60,10 @@ PRESETS = {
         "n_components": 4,
         "method": "sdp",
         "solver": "Clarabel",
-        "epsilon": 1e-3,
+        # margin ε = 0.1 (A^k + A^kᵀ ⪯ −0.2 I): every start converges at least as
+        # e^{−0.1 t}; with 10⁻³ the broad components (all at the margin) left 84 % of
+        # random starts ±2 m away unconverged after 60 s. The RMSE rises by 1 %.
+        "epsilon": 0.1,
         "reg_covar": 1e-2,
         "ridge": 1e-9,
         "filter_window": 5,

@@ -8,6 +8,6 @@ object: cylinder_300g
 receiver:
   behaviour: fixed_site
 exchange_site:
-  xyz: [0.746, 0.016, 0.816]
-  rpy_deg: [90.92, 8.18, 76.32]
+  xyz: [0.745, 0.015, 0.817]
+  rpy_deg: [90.94, 8.16, 76.29]
 duration: 8.0
