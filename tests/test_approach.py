@@ -45,8 +45,9 @@ THRESHOLDS = {
     "heavy_cylinder": {"hands": ("giver", "receiver")},
     "unreliable_receiver": {"hands": ("giver", "receiver")},
     "replay_human": {"hands": ("giver",)},
-    # Fig. 18: the receiver's hand jumps three times; the giver follows each new pose.
-    "pose_changes": {"hands": ("giver",), "max_peaks": 4},
+    # Fig. 18: the receiver's hand jumps three times; the giver follows each of its four
+    # poses, and re-accelerates once more after the last (README, 'The approach').
+    "pose_changes": {"hands": ("giver",), "max_peaks": 5},
 }
 #: The essential ones run by default (the three cases of Table 2), the rest are slow.
 DEFAULT_RUN = ("moving", "mixed", "fixed")
