@@ -55,7 +55,7 @@ DEFAULT_RUN = ("moving", "mixed", "fixed")
 MIN_HALF_SPEED_DELAY = 1.3
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _run(name: str, receiver_speed: float = 1.0):
     s = load_scenario(name)
     s.receiver.speed_scale = receiver_speed
@@ -93,7 +93,7 @@ def check_preset(name: str):
     n if n in DEFAULT_RUN else pytest.param(n, marks=pytest.mark.slow) for n in THRESHOLDS
 ])
 def test_preset_approach(name):
-    r, a = check_preset(name)
+    r, _ = check_preset(name)
     assert r.success or name == "unreliable_receiver"
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from handover_drake.data.presets import PRESETS, preset_demonstrations
 from handover_drake.data.preprocessing import make_training_set
+from handover_drake.data.presets import PRESETS, preset_demonstrations
 from handover_drake.ds import PoseDS, load_model
 from handover_drake.ds.pose_ds import (
     DOMAIN_INFO_KEY,

@@ -92,9 +92,9 @@ def test_smooth_rollouts_decrease_W_and_converge(rng):
     V2 = np.sum(r.V[:-1] ** 2, axis=-1)
     assert np.all(np.diff(W, axis=0) <= dt * dt * V2 + 1e-12)
     assert np.all(np.diff(W, axis=0) < 0)
-    # Convergence within the 20 s: for starts in front of the target (ẑ < 0, where the
-    # demonstrations are, turned by up to 45°); elsewhere the certificate's margin (ε = 10⁻³) only bounds
-    # the decrease from below, and a far component may be very slow.
+    # Convergence to 10⁻⁴ W₀ within the 20 s: for starts in front of the target (ẑ < 0,
+    # where the demonstrations are, turned by up to 45°); elsewhere only the certificate's
+    # margin bounds the rate from below (‖ξ‖ falls at least as e^(−0.1 t)).
     front = p0[:, 2] < -0.1
     assert front.sum() > 50
     assert np.all(W[-1, front] < 1e-4 * W[0, front])
@@ -143,3 +143,13 @@ def test_smooth_field_is_mirror_symmetric_and_equals_hard_outside_the_band(rng):
     ds = PoseDS(MODEL, mirroring="smooth")
     for x in xi[:50]:
         np.testing.assert_allclose(ds.field(x), ds.field(x[None])[0], atol=1e-12)
+
+
+def test_scenario_mirroring_field():
+    from handover_drake.errors import ScenarioError
+    from handover_drake.scenario.config import scenario_from_yaml
+
+    assert scenario_from_yaml("target_case: moving").mirroring == "smooth"
+    assert scenario_from_yaml("mirroring: hard").mirroring == "hard"
+    with pytest.raises(ScenarioError, match="mirroring 'soft' unknown"):
+        scenario_from_yaml("mirroring: soft")
