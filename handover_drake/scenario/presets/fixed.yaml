@@ -7,6 +7,6 @@ object: cylinder_300g
 receiver:
   behaviour: fixed_site
 exchange_site:
-  xyz: [0.638, 0.001, 0.774]
-  rpy_deg: [89.83, 7.07, 73.88]
+  xyz: [0.745, 0.015, 0.817]
+  rpy_deg: [90.94, 8.16, 76.29]
 duration: 8.0
