@@ -363,6 +363,7 @@ class MovingTargetResult:
                 "label": first[k]["label"].rsplit("/", 1)[-1],
                 "taker": w["target"] - self.info["target_offset_m"],
                 "giver": w["giver"],
+                "target": w["target"],
                 "methods": {n: self.methods[n].cases[k]["world"]["model"] for n in names},
             })
         return out
