@@ -416,6 +416,9 @@ def _add_diagram(sub):
     p.add_argument("--model", default=None, help="pose DS model (.npz); default: the shipped one")
     p.add_argument("--out", default="diagram.svg", help="SVG file to write")
     p.add_argument("--depth", type=int, default=1, help="levels of subsystems to expand")
+    p.add_argument("--with-loggers", action="store_true",
+                   help="also draw the log sinks (hidden by default: they record signals and "
+                   "take no part in the handover)")
     p.set_defaults(run=_run_diagram)
 
 
@@ -423,15 +426,17 @@ def _run_diagram(args):
     from pathlib import Path
 
     from handover_drake.fileio import write_json, write_text
-    from handover_drake.scenario.builder import build_handover, diagram_to_svg
+    from handover_drake.scenario.builder import build_handover
     from handover_drake.scenario.config import load_scenario
+    from handover_drake.scenario.graphviz import diagram_to_svg
 
     scenario = load_scenario(args.scenario)
     out = Path(args.out)
     if out.suffix.lower() != ".svg":
         raise HandoverError(f"--out must name an .svg file; got {out}")
     diagram = build_handover(scenario, args.model).diagram
-    write_text(out, diagram_to_svg(diagram, max_depth=args.depth))
+    write_text(out, diagram_to_svg(diagram, max_depth=args.depth,
+                                   with_loggers=args.with_loggers))
     names = sorted(s.get_name() for s in diagram.GetSystems())
     listing = out.with_suffix(".json")  # beside the SVG, never a shared summary.json
     write_json(listing, {"scenario": scenario.name, "svg": str(out), "systems": names})

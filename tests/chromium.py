@@ -68,7 +68,7 @@ class Browser:
         import websocket
 
         self._profile = tempfile.mkdtemp(prefix="handover-chromium-")
-        self._log = open(Path(self._profile) / "stderr.log", "wb")  # noqa: SIM115
+        self._log = open(Path(self._profile) / "stderr.log", "wb")
         self.process = subprocess.Popen(
             [executable, *CHROMIUM_FLAGS, f"--user-data-dir={self._profile}",
              "--remote-debugging-port=0", "--remote-allow-origins=*", "about:blank"],

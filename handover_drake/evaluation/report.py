@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from handover_drake.errors import HandoverError
+from handover_drake.evaluation.style import role_key_html
 from handover_drake.fileio import write_json, write_text
 
 #: The paper's Table 1, for comparison on the page.
@@ -77,20 +78,33 @@ def _fmt(v) -> str:
     return _esc(v)
 
 
+def _heading(c) -> str:
+    """A column heading that can wrap: snake_case names are shown with spaces."""
+    return _esc(str(c).replace("_", " "))
+
+
 def _table(rows: dict, columns, *, first: str = "") -> str:
-    head = "".join(f"<th>{_esc(c)}</th>" for c in [first, *columns])
+    head = "".join(f"<th>{_heading(c)}</th>" for c in [first, *columns])
     body = ""
     for name, row in rows.items():
         cells = "".join(f"<td>{_fmt(row.get(c))}</td>" for c in columns)
         body += f"<tr><th>{_esc(name)}</th>{cells}</tr>"
-    return f"<table><tr>{head}</tr>{body}</table>"
+    return f"<div class=tablebox><table><tr>{head}</tr>{body}</table></div>"
 
 
-def _img(fig, alt: str) -> str:
-    from handover_drake.evaluation.figures import figure_to_base64
+def _img(fig, alt: str, wide: bool = False) -> str:
+    """A figure as an embedded PNG (the package's figure style, 200 dpi), shown at most as
+    wide as the page; ``wide`` figures take the full width."""
+    import base64
 
-    return (f'<figure><img alt="{_esc(alt)}" src="data:image/png;base64,'
-            f'{figure_to_base64(fig)}"><figcaption>{_esc(alt)}</figcaption></figure>')
+    from handover_drake.evaluation.style import PNG_DPI, figure_to_base64
+
+    data = figure_to_base64(fig)
+    png = base64.b64decode(data[:64])  # the IHDR chunk: width and height at bytes 16-24
+    width = int.from_bytes(png[16:20], "big") * 100 // PNG_DPI  # shown at 100 px per inch
+    cls = " class=wide" if wide else ""
+    return (f'<figure{cls}><img alt="{_esc(alt)}" width={width} src="data:image/png;base64,'
+            f'{data}"><figcaption>{_esc(alt)}</figcaption></figure>')
 
 
 def _cmd(text: str) -> str:
@@ -98,14 +112,70 @@ def _cmd(text: str) -> str:
 
 
 _CSS = """
-body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
+*{box-sizing:border-box}
+body{font-family:system-ui,sans-serif;max-width:1120px;margin:2em auto;padding:0 1em;color:#222}
 h1{font-size:1.6em}h2{border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:2em}
-table{border-collapse:collapse;margin:.8em 0}td,th{border:1px solid #bbb;padding:.25em .6em;
-text-align:right}th{background:#f3f3f3}figure{display:inline-block;margin:.5em;vertical-align:top}
-img{max-width:100%}figcaption{font-size:.85em;color:#555}pre{background:#f6f6f6;padding:.6em;
-overflow-x:auto}.skip{background:#fff3cd;padding:.6em;border-left:4px solid #e0a800}
-.note{color:#555;font-size:.92em}.svg{overflow:auto;max-height:700px;border:1px solid #ddd}
+.tablebox{max-width:100%;overflow-x:auto}
+table{border-collapse:collapse;margin:.8em 0;font-size:.9em;max-width:100%}
+td,th{border:1px solid #bbb;padding:.25em .5em;text-align:right}
+th{background:#f3f3f3;overflow-wrap:anywhere;min-width:4em}
+figure{display:inline-block;margin:.5em;vertical-align:top;max-width:calc(100% - 1em)}
+figure.wide{display:block;max-width:100%}
+img{max-width:100%;height:auto}figcaption{font-size:.85em;color:#555}
+pre{background:#f6f6f6;padding:.6em;overflow-x:auto;white-space:pre-wrap}
+.skip{background:#fff3cd;padding:.6em;border-left:4px solid #e0a800}
+.note{color:#555;font-size:.92em}
+.rolekey .role{margin:0 .8em 0 .3em;white-space:nowrap}
+.rolekey .swatch{display:inline-block;width:1.6em;height:.7em;margin-right:.3em;
+vertical-align:middle;border-radius:2px}
+.zoom{border:1px solid #ccc;position:relative;background:#fff}
+.zoom svg{display:block;width:100%;height:70vh;cursor:grab;touch-action:none}
+.zoom .tools{position:absolute;top:.4em;right:.4em;display:flex;gap:.3em}
+.zoom button{font:inherit;padding:.1em .6em;background:#f3f3f3;border:1px solid #999;
+border-radius:3px;cursor:pointer}
 """
+
+#: Pan (drag) and zoom (wheel, buttons) of an inline SVG in a ``.zoom`` box, by changing
+#: its viewBox; plain JavaScript shipped in the page (no library, no network).
+_ZOOM_JS = """
+(function(){
+document.querySelectorAll('.zoom').forEach(function(box){
+  var svg=box.querySelector('svg'); if(!svg) return;
+  var b=svg.viewBox.baseVal, home=[b.x,b.y,b.width,b.height], vb=home.slice(), drag=null;
+  function apply(){svg.setAttribute('viewBox',vb.join(' '));}
+  function zoom(f,cx,cy){var w=vb[2]*f,h=vb[3]*f;vb[0]+=(vb[2]-w)*cx;vb[1]+=(vb[3]-h)*cy;
+    vb[2]=w;vb[3]=h;apply();}
+  box.addEventListener('wheel',function(e){e.preventDefault();var r=svg.getBoundingClientRect();
+    zoom(e.deltaY<0?0.8:1.25,(e.clientX-r.left)/r.width,(e.clientY-r.top)/r.height);},
+    {passive:false});
+  svg.addEventListener('pointerdown',function(e){drag=[e.clientX,e.clientY];
+    svg.setPointerCapture(e.pointerId);});
+  svg.addEventListener('pointermove',function(e){if(!drag)return;var r=svg.getBoundingClientRect();
+    var s=Math.max(vb[2]/r.width,vb[3]/r.height);vb[0]-=(e.clientX-drag[0])*s;
+    vb[1]-=(e.clientY-drag[1])*s;drag=[e.clientX,e.clientY];apply();});
+  svg.addEventListener('pointerup',function(){drag=null;});
+  box.querySelectorAll('button').forEach(function(btn){btn.addEventListener('click',function(){
+    var a=btn.dataset.zoom; if(a==='in')zoom(0.7,0.5,0.5); else if(a==='out')zoom(1/0.7,0.5,0.5);
+    else {vb=home.slice();apply();}});});
+});
+})();
+"""
+
+
+def _zoomable_svg(svg: str, caption: str) -> str:
+    """An inline SVG shown whole (fitted to the page width) that the reader can zoom with the
+    mouse wheel or the buttons and pan by dragging."""
+    import re
+
+    svg = svg[svg.index("<svg"):]
+    head_end = svg.index(">")
+    head = re.sub(r'\s(width|height)="[^"]*"', "", svg[:head_end])
+    svg = head + ' preserveAspectRatio="xMidYMid meet"' + svg[head_end:]
+    tools = ('<div class=tools><button type=button data-zoom=in title="zoom in">+</button>'
+             '<button type=button data-zoom=out title="zoom out">−</button>'
+             '<button type=button data-zoom=fit title="whole diagram">fit</button></div>')
+    return (f"<figure class=wide><div class=zoom>{tools}{svg}</div>"
+            f"<figcaption>{_esc(caption)}</figcaption></figure>")
 
 
 # ---------------------------------------------------------------------------
@@ -265,12 +335,15 @@ def _section_simulation(model, max_cases: int, cmds: list) -> tuple[str, dict]:
              _table(s["cases"], cols, first="scenario")]
     for name, fig in figs.items():
         parts.append(_img(fig, "paths, hand speeds and wrist loads side by side: "
-                          + ", ".join(s["figure_cases"][name])))
+                          + ", ".join(s["figure_cases"].get(name, [name])), wide=True))
     first = next((c for c in s["scenarios"] if c.name == "moving"), s["scenarios"][0])
     svg = _diagram_svg(first, model)
     parts.append(f"<h3>Diagram of '{_esc(first.name)}'</h3>")
-    parts.append(f"<div class=svg>{svg}</div>" if svg.startswith("<")
-                 else f"<p class=skip>Diagram SVG skipped: {_esc(svg)}</p>")
+    parts.append(_zoomable_svg(svg, "Drake diagram (depth 1, log sinks hidden; "
+                               "`handover-drake diagram --with-loggers` draws them): scroll "
+                               "to zoom, drag to pan, 'fit' for the whole diagram")
+                 if svg.startswith("<") else
+                 f"<p class=skip>Diagram SVG skipped: {_esc(svg)}</p>")
     s.pop("scenarios")
     return "\n".join(parts), s
 
@@ -278,13 +351,10 @@ def _section_simulation(model, max_cases: int, cmds: list) -> tuple[str, dict]:
 def _diagram_svg(scenario, model) -> str:
     """Inline SVG of the handover diagram, or the reason it could not be made."""
     try:
-        import pydot
-
         from handover_drake.scenario.builder import build_handover
+        from handover_drake.scenario.graphviz import diagram_to_svg
 
-        hd = build_handover(scenario, model)
-        graphs = pydot.graph_from_dot_data(hd.diagram.GetGraphvizString(max_depth=1))
-        svg = graphs[0].create_svg().decode("utf-8")
+        svg = diagram_to_svg(build_handover(scenario, model).diagram, max_depth=1)
         return svg[svg.index("<svg"):]
     except Exception as exc:  # the SVG is optional: Graphviz 'dot' may be missing
         return f"{type(exc).__name__}: {exc}"
@@ -378,11 +448,11 @@ def build_report(out, *, model_path=None, kth_path=None, seed: int = 0, max_test
         "<!DOCTYPE html><html lang=en><head><meta charset=utf-8>"
         "<title>handover_drake evaluation report</title>"
         f"<style>{_CSS}</style></head><body>"
-        "<h1>handover_drake: evaluation report</h1>"
+        "<h1>handover_drake: evaluation report</h1>" + role_key_html() +
         "<p>Measurements after sections 3.2 and 4.2-4.3 of the paper, plus a moving-target "
         "test on recorded human handovers. Sections: "
         + ", ".join(f"{_esc(k)} — {_esc(v)}" for k, v in sections.items()) + ".</p>"
-        + "\n".join(body) + "\n".join(foot) + "</body></html>"
+        + "\n".join(body) + "\n".join(foot) + f"<script>{_ZOOM_JS}</script></body></html>"
     )
     html_path = out / "index.html"
     write_text(html_path, page)

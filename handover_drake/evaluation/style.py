@@ -46,9 +46,9 @@ RECEIVER_COLOUR = ROLE_COLOURS["receiver"]
 OBJECT_COLOUR = ROLE_COLOURS["object"]
 TARGET_COLOUR = ROLE_COLOURS["target"]
 
-#: Recorded human motion (demonstrations, recorded givers): dashed in this grey-blue tone of
-#: the giver's colour, so model (solid, giver blue) and human read as one role.
-HUMAN_COLOUR = "#5f8fb8"
+#: Recorded human motion (demonstrations, recorded givers): dark grey, dashed; model output
+#: of the same role is solid in the role colour.
+HUMAN_COLOUR = "#404040"
 HUMAN_LINESTYLE = (0, (4, 2))
 
 #: Methods compared on one axis (stable DS first, in the giver's colour).
@@ -98,7 +98,8 @@ def style_axes(ax, grid: bool = True) -> None:
 def axes_3d(fig: Figure, pos=111, title: str = "", units: str = "m",
             labels: Sequence[str] = ("x", "y", "z")):
     """A 3-D axis with labelled axes (``units`` in brackets) and readable ticks."""
-    ax = fig.add_subplot(pos, projection="3d")
+    args = tuple(pos) if isinstance(pos, tuple | list) else (pos,)
+    ax = fig.add_subplot(*args, projection="3d")
     for setter, name in zip((ax.set_xlabel, ax.set_ylabel, ax.set_zlabel), labels,
                             strict=True):
         setter(f"{name} [{units}]", fontsize=FONT_SIZE, labelpad=6)

@@ -195,6 +195,7 @@ def add_station(builder: DiagramBuilder, scenario) -> Station:
         plant.world_body(), RigidTransform([0.0, 0.0, -FLOOR_THICKNESS / 2]),
         Box(FLOOR_SIZE, FLOOR_SIZE, FLOOR_THICKNESS), "floor", CoulombFriction(0.8, 0.6),
     )
+    add_pedestals_and_table(plant, X_WG, X_WR if receiver_is_arm else None)
     plant.set_gravity_enabled(giver_arm, False)
     plant.set_gravity_enabled(receiver_arm, False)
     plant.Finalize()
@@ -222,6 +223,56 @@ def add_station(builder: DiagramBuilder, scenario) -> Station:
         X_W_giver_base=X_WG,
         X_W_receiver_base=X_WR,
     )
+
+
+#: Height of the shipped pedestal (models/pedestal.sdf), m: the arms' base height in every
+#: scenario preset.
+PEDESTAL_HEIGHT = 0.60
+
+
+def add_pedestals_and_table(plant, X_W_giver_base: RigidTransform,
+                            X_W_receiver_base: RigidTransform | None) -> dict:
+    """Stand the arms on pedestals at a table (``models/pedestal.sdf``, ``models/table.sdf``),
+    all welded to the world; the arms keep their base poses.
+
+    - a pedestal under each arm base that is ``PEDESTAL_HEIGHT`` above the floor and upright
+      (its top at the base; any other base is left without one, as no column of that
+      height is shipped); a floating receiver hand (``X_W_receiver_base`` None) has none;
+    - the table on the floor midway between the giver's base and the receiver's (when the
+      receiver is an arm), its long side along the line between them; with a floating
+      receiver hand, 0.75 m in front of the giver along its base's x axis.
+
+    Both have collision geometry (a dropped object lands on the table top), below every
+    path the hands and the object take in the presets. Returns the model instances.
+    """
+    added = {}
+    for name, X_WB in (("giver", X_W_giver_base), ("receiver", X_W_receiver_base)):
+        if X_WB is None:
+            continue
+        upright = abs(X_WB.rotation().matrix()[2, 2] - 1.0) < 1e-9
+        if not (upright and abs(X_WB.translation()[2] - PEDESTAL_HEIGHT) < 1e-3):
+            continue
+        parser = Parser(plant, name)
+        add_package(parser)
+        (ped,) = parser.AddModels(url=package_url("pedestal.sdf"))
+        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("pedestal", ped),
+                         RigidTransform(X_WB.rotation(), X_WB.translation()))
+        added[f"{name}_pedestal"] = ped
+    pg = X_W_giver_base.translation()
+    if X_W_receiver_base is not None:
+        pr = X_W_receiver_base.translation()
+    else:
+        pr = pg + 1.5 * X_W_giver_base.rotation().matrix()[:, 0]
+    d = pr[:2] - pg[:2]
+    yaw = float(np.arctan2(d[1], d[0])) if np.linalg.norm(d) > 1e-9 else 0.0
+    centre = np.array([(pg[0] + pr[0]) / 2, (pg[1] + pr[1]) / 2, 0.0])
+    parser = Parser(plant)
+    add_package(parser)
+    (table,) = parser.AddModels(url=package_url("table.sdf"))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table", table),
+                     RigidTransform(RotationMatrix.MakeZRotation(yaw), centre))
+    added["table"] = table
+    return added
 
 
 #: Nominal orientation of a receiver's grasp frame facing the giver (which stands at the
