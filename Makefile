@@ -7,15 +7,25 @@ BIN     := $(VENV)/bin
 STAMP   := $(VENV)/.installed
 JOBS    ?= 2
 
-.PHONY: install demo test test-all lint bench clean
+.PHONY: install system-packages demo test test-all lint bench clean
 
-install: $(STAMP)
+install: system-packages $(STAMP)
 
-$(STAMP): pyproject.toml
+# Debian packages, each installed only when missing (so this is quick and idempotent):
+# Graphviz's `dot` renders the diagram; Chromium runs the browser tests of the HTML pages
+# (tests/test_browser_pages.py, which skip, saying why, where it cannot be installed).
+system-packages:
 	@command -v dot >/dev/null 2>&1 || { \
 	  echo "Graphviz 'dot' not found: installing it with apt-get"; \
 	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
 	  $$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq graphviz >/dev/null; }
+	@command -v chromium >/dev/null 2>&1 || { \
+	  echo "Chromium not found: installing Debian's chromium with apt-get (browser tests)"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  { $$SUDO apt-get update -qq && $$SUDO apt-get install -y -qq chromium >/dev/null; } || \
+	  echo "warning: chromium could not be installed; the browser tests will be skipped"; }
+
+$(STAMP): pyproject.toml
 	@test -x $(PY) || python3.11 -m venv $(VENV) 2>/dev/null || python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e ".[dev]"
