@@ -152,7 +152,7 @@ def test_report_figures_render(report_page, tmp_path):
         assert len(np.unique(img.reshape(-1, 3) // 16, axis=0)) > 8
 
 
-def test_report_diagram_is_whole_and_zooms(report_page):
+def test_report_diagram_is_whole_and_zooms(report_page, tmp_path):
     info = report_page.evaluate(
         "(() => {const box = document.querySelector('.zoom'); if (!box) return null;"
         " const svg = box.querySelector('svg'); const r = svg.getBoundingClientRect();"
@@ -160,6 +160,15 @@ def test_report_diagram_is_whole_and_zooms(report_page):
         " text: svg.textContent};})()")
     assert info is not None, "the report has no zoomable diagram"
     assert info["w"] <= info["box"] + 1
+    rect = report_page.evaluate(
+        "(() => {const s = document.querySelector('.zoom svg'); s.scrollIntoView();"
+        " const r = s.getBoundingClientRect();"
+        " return [r.x + window.scrollX, r.y + window.scrollY, r.width, r.height];})()")
+    x, y, w, h = rect
+    img = report_page.screenshot(clip={"x": x, "y": y, "width": w, "height": h})
+    save_png(img, tmp_path / "diagram.png")
+    ink = (img.astype(int).sum(axis=2) < 600).mean()
+    assert ink > 0.03, f"the diagram is blank ({ink:.1%} ink)"
     assert "VectorLogSink" not in info["text"] and "release_logic" in info["text"]
     home = [float(v) for v in info["vb"].split()]
     report_page.evaluate("document.querySelector('.zoom button[data-zoom=in]').click()")

@@ -105,7 +105,9 @@ def test_receiver_that_never_pulls_keeps_the_object_in_the_givers_hand(tmp_path)
     from handover_drake.scenario.plots import write_plots
 
     files = write_plots(result, tmp_path)
-    assert all(p.read_bytes()[:4] == b"\x89PNG" for p in files.values())
+    assert all(p.read_bytes()[:4] == b"\x89PNG" for p in files.values() if p.suffix == ".png")
+    assert all(b"<svg" in p.read_bytes() for p in files.values() if p.suffix == ".svg")
+    assert len(files) == 6
 
 
 @pytest.mark.parametrize("name", OTHER_PRESETS)

@@ -129,7 +129,8 @@ pre{background:#f6f6f6;padding:.6em;overflow-x:auto;white-space:pre-wrap}
 .rolekey .swatch{display:inline-block;width:1.6em;height:.7em;margin-right:.3em;
 vertical-align:middle;border-radius:2px}
 .zoom{border:1px solid #ccc;position:relative;background:#fff}
-.zoom svg{display:block;width:100%;height:70vh;cursor:grab;touch-action:none}
+.zoom svg{display:block;width:100%;height:auto;min-height:240px;max-height:85vh;cursor:grab;
+touch-action:none}
 .zoom .tools{position:absolute;top:.4em;right:.4em;display:flex;gap:.3em}
 .zoom button{font:inherit;padding:.1em .6em;background:#f3f3f3;border:1px solid #999;
 border-radius:3px;cursor:pointer}
@@ -170,7 +171,11 @@ def _zoomable_svg(svg: str, caption: str) -> str:
     svg = svg[svg.index("<svg"):]
     head_end = svg.index(">")
     head = re.sub(r'\s(width|height)="[^"]*"', "", svg[:head_end])
-    svg = head + ' preserveAspectRatio="xMidYMid meet"' + svg[head_end:]
+    box = re.search(r'viewBox="([^"]*)"', head)
+    w, h = ([float(v) for v in box.group(1).split()][2:] if box else (4.0, 3.0))
+    # the box takes the diagram's own proportions at the page's width: the whole diagram
+    svg = (head + f' preserveAspectRatio="xMidYMid meet" style="aspect-ratio:{w:.0f}/{h:.0f}"'
+           + svg[head_end:])
     tools = ('<div class=tools><button type=button data-zoom=in title="zoom in">+</button>'
              '<button type=button data-zoom=out title="zoom out">−</button>'
              '<button type=button data-zoom=fit title="whole diagram">fit</button></div>')
