@@ -188,7 +188,8 @@ def test_an_object_too_heavy_for_the_grip_slips_out_and_counts_as_dropped():
     o = result.outcome
     assert o["dropped"] and not o["released"] and not o["success"]
     assert not o["object_in_giver_grip"] and not o["object_in_receiver_grip"]
-    assert result.logs["object_pose"][-1, 2] < result.logs["object_pose"][0, 2] - 0.2
+    # it falls onto the table (top 0.45 m up, about 0.15 m below the grip) and lies there
+    assert result.logs["object_pose"][-1, 2] < result.logs["object_pose"][0, 2] - 0.1
 
 
 def test_held_means_near_the_grasp_frame_or_carrying_the_weight():
