@@ -241,6 +241,7 @@ class Page:
         import numpy as np
         from PIL import Image
 
+        self._send("Page.bringToFront")  # a tab behind another one is not painted
         params: dict = {"format": "png", "captureBeyondViewport": full_page or bool(clip)}
         if clip:
             params["clip"] = {**clip, "scale": 1}

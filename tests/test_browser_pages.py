@@ -115,11 +115,11 @@ def report_page(browser, report_html):
     return page
 
 
-def test_report_loads_offline_without_errors(report_page):
+def _loads_offline_without_errors(report_page):
     _assert_clean(report_page, "index.html")
 
 
-def test_report_fits_a_1200_px_window(report_page):
+def _fits_a_1200_px_window(report_page):
     assert report_page.evaluate("document.documentElement.scrollWidth") <= WIDTH
     tables = report_page.evaluate(
         "Array.from(document.querySelectorAll('table')).map(t => "
@@ -131,7 +131,7 @@ def test_report_fits_a_1200_px_window(report_page):
         assert width <= box_width and box_scroll <= box_width  # no table scrolls in its box
 
 
-def test_report_figures_render(report_page, tmp_path):
+def _figures_render(report_page, tmp_path):
     imgs = report_page.evaluate(
         "Array.from(document.images).map(i => [i.complete, i.naturalWidth, i.naturalHeight])")
     assert len(imgs) >= 6
@@ -152,7 +152,7 @@ def test_report_figures_render(report_page, tmp_path):
         assert len(np.unique(img.reshape(-1, 3) // 16, axis=0)) > 8
 
 
-def test_report_diagram_is_whole_and_zooms(report_page, tmp_path):
+def _diagram_is_whole_and_zooms(report_page, tmp_path):
     info = report_page.evaluate(
         "(() => {const box = document.querySelector('.zoom'); if (!box) return null;"
         " const svg = box.querySelector('svg'); const r = svg.getBoundingClientRect();"
@@ -180,3 +180,13 @@ def test_report_diagram_is_whole_and_zooms(report_page, tmp_path):
     back = report_page.evaluate("document.querySelector('.zoom svg').getAttribute('viewBox')")
     assert [float(v) for v in back.split()] == pytest.approx(home)
     _assert_clean(report_page, "index.html after zooming")
+
+
+def test_report_in_a_browser(report_page, tmp_path):
+    """One test, so that parallel test workers build the report page once: it loads from
+    its file with no console error and no request to the network; it fits a 1,200 px
+    window; every figure is drawn; the diagram is shown whole and zooms."""
+    _loads_offline_without_errors(report_page)
+    _fits_a_1200_px_window(report_page)
+    _figures_render(report_page, tmp_path)
+    _diagram_is_whole_and_zooms(report_page, tmp_path)

@@ -118,7 +118,7 @@ h1{font-size:1.6em}h2{border-bottom:1px solid #ccc;padding-bottom:.2em;margin-to
 .tablebox{max-width:100%;overflow-x:auto}
 table{border-collapse:collapse;margin:.8em 0;font-size:.9em;max-width:100%}
 td,th{border:1px solid #bbb;padding:.25em .5em;text-align:right}
-th{background:#f3f3f3;overflow-wrap:anywhere;min-width:4em}
+th{background:#f3f3f3;overflow-wrap:break-word;min-width:4em}
 figure{display:inline-block;margin:.5em;vertical-align:top;max-width:calc(100% - 1em)}
 figure.wide{display:block;max-width:100%}
 img{max-width:100%;height:auto}figcaption{font-size:.85em;color:#555}
