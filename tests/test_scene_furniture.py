@@ -86,3 +86,20 @@ def test_a_dropped_object_comes_to_rest_on_the_table_top():
     lowest = pose[2] - (c * half_length + np.sqrt(max(1.0 - c * c, 0.0)) * radius)
     assert lowest == pytest.approx(TABLE_TOP, abs=0.006)
     assert abs(result.logs["object_pose"][-1, 2] - result.logs["object_pose"][-20, 2]) < 0.01
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["moving", "mixed", "fixed", "light_cuboid",
+                                  "heavy_cylinder", "replay_human", "pose_changes",
+                                  "unreliable_receiver"])
+def test_no_preset_run_touches_the_furniture(name, monkeypatch):
+    """Every preset's run is the same, to the bit, with and without the pedestals and the
+    table: nothing in them comes near the furniture."""
+    from handover_drake.scenario.simulate import simulate
+
+    with_furniture = simulate(name)
+    monkeypatch.setattr(st, "add_pedestals_and_table", lambda *a, **k: {})
+    without = simulate(name)
+    for key in ("giver_pose", "receiver_pose", "object_pose", "giver_load", "receiver_load"):
+        np.testing.assert_array_equal(with_furniture.logs[key], without.logs[key])
+    assert with_furniture.events == pytest.approx(without.events, nan_ok=True)
