@@ -169,7 +169,8 @@ def _diagram_is_whole_and_zooms(report_page, tmp_path):
     save_png(img, tmp_path / "diagram.png")
     ink = (img.astype(int).sum(axis=2) < 600).mean()
     assert ink > 0.03, f"the diagram is blank ({ink:.1%} ink)"
-    assert "VectorLogSink" not in info["text"] and "release_logic" in info["text"]
+    assert "VectorLogSink" not in info["text"]
+    assert "giver_controller" in info["text"] and "station" in info["text"]
     home = [float(v) for v in info["vb"].split()]
     report_page.evaluate("document.querySelector('.zoom button[data-zoom=in]').click()")
     zoomed = [float(v) for v in

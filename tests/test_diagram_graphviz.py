@@ -53,7 +53,9 @@ def test_the_svg_is_smaller_without_the_loggers(handover_diagram):
     svg = gv.diagram_to_svg(handover_diagram)
     svg_all = gv.diagram_to_svg(handover_diagram, with_loggers=True)
     assert "VectorLogSink" not in svg and "VectorLogSink" in svg_all
-    assert "release_logic" in svg and "giver_ds" in svg
+    assert "giver_controller" in svg and "name=station" in svg
+    deep = gv.diagram_to_svg(handover_diagram, max_depth=2)
+    assert "release_logic" in deep and "giver_ds" in deep and "VectorLogSink" not in deep
     assert svg.count("<g id=\"node") < svg_all.count("<g id=\"node")
 
 

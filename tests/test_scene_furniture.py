@@ -19,7 +19,7 @@ TABLE_TOP = 0.45
 def _station(name):
     s = load_scenario(name)
     builder = DiagramBuilder()
-    return s, st.add_station(builder, s)
+    return s, st.add_plant(builder, s)
 
 
 def _pose(plant, frame):
