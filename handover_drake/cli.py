@@ -777,6 +777,9 @@ def _add_diagram(sub):
     p.add_argument("--model", default=None, help="pose DS model (.npz); default: the shipped one")
     p.add_argument("--out", default="diagram.svg", help="SVG file to write")
     p.add_argument("--depth", type=int, default=1, help="levels of subsystems to expand")
+    p.add_argument("--with-loggers", action="store_true",
+                   help="also draw the log sinks (hidden by default: they record signals and "
+                   "take no part in the handover)")
     p.set_defaults(run=_run_diagram)
 
 
@@ -784,8 +787,9 @@ def _run_diagram(args):
     from pathlib import Path
 
     from handover_drake.fileio import staged_files, write_json, write_text
-    from handover_drake.scenario.builder import all_systems, build_handover, diagram_to_svg
+    from handover_drake.scenario.builder import all_systems, build_handover
     from handover_drake.scenario.config import load_scenario
+    from handover_drake.scenario.graphviz import diagram_to_svg
 
     scenario = load_scenario(args.scenario)
     out = Path(args.out)
@@ -796,7 +800,8 @@ def _run_diagram(args):
     listing = out.with_suffix(".json")  # beside the SVG, never a shared summary.json
     with staged_files(out, listing) as (svg_tmp, json_tmp):
         diagram = build_handover(scenario, args.model).diagram
-        write_text(svg_tmp, diagram_to_svg(diagram, max_depth=args.depth))
+        write_text(svg_tmp, diagram_to_svg(diagram, max_depth=args.depth,
+                                           with_loggers=args.with_loggers))
         names = sorted(s.get_name() for s in all_systems(diagram))
         write_json(json_tmp, {"scenario": scenario.name, "svg": str(out), "systems": names})
     print(f"diagram of {scenario.name}: {len(names)} systems; wrote {out} and {listing}")
