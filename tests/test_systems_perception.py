@@ -1,0 +1,158 @@
+"""HandPerception, the camera: frame rate, exact latency, noise σ, dropouts, seeds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import LogVectorOutput
+
+from handover_drake.errors import ScenarioError
+from handover_drake.geometry import (
+    axis_angle_to_quaternion,
+    quaternion_inverse,
+    quaternion_product,
+    quaternion_to_axis_angle,
+)
+from handover_drake.scenario.faults import PerceptionFaultConfig
+from handover_drake.systems.perception import (
+    AddHandPerception,
+    HandPerception,
+    HandPerceptionModel,
+)
+
+DT = 0.001  # tick of the camera in these tests, s
+
+
+def true_pose(t: float) -> np.ndarray:
+    """A moving hand: a straight line and a rotation about a tilted axis."""
+    axis = np.array([1.0, 2.0, 2.0]) / 3.0
+    return np.concatenate([[0.1 * t, -0.2 * t, 0.3 + 0.05 * t], axis_angle_to_quaternion(axis * t)])
+
+
+def run_model(model: HandPerceptionModel, duration: float):
+    """Tick the pure model; return times, perceived poses, capture times, tracking."""
+    n = round(duration / model.time_step) + 1
+    x = model.initial_state(true_pose(0.0), 0.0)
+    out = []
+    for i in range(n):
+        t = i * model.time_step
+        x = model.step(x, t, true_pose(t))
+        out.append(model.outputs(x))
+    t = np.arange(n) * model.time_step
+    pose = np.array([o[0] for o in out])
+    return t, pose, np.array([o[1] for o in out]), np.array([o[2] for o in out])
+
+
+def test_the_delivered_pose_is_the_capture_taken_exactly_latency_ago_at_the_frame_rate():
+    model = HandPerceptionModel(DT, period=1 / 30, latency=0.05)
+    assert model.capture_ticks == 33 and model.latency_ticks == 50
+    t, pose, t_cap, tracking = run_model(model, 1.0)
+    assert np.all(tracking == 1.0)
+    late = t >= model.latency
+    # The newest capture taken at or before t - latency, captures every 33 ticks.
+    expected_capture = np.floor((t - model.latency) / model.period + 1e-9) * model.period
+    np.testing.assert_allclose(t_cap[late], expected_capture[late], atol=1e-12)
+    for i in np.flatnonzero(late)[::37]:
+        np.testing.assert_allclose(pose[i], true_pose(t_cap[i]), atol=1e-12)
+    # The output holds between deliveries: it changes only at capture time + latency.
+    changes = np.flatnonzero(np.any(np.diff(pose, axis=0) != 0.0, axis=1)) + 1
+    ticks = np.round((t[changes] - model.latency) / DT).astype(int)
+    assert np.all(ticks % model.capture_ticks == 0)
+    assert len(changes) == pytest.approx((1.0 - model.latency) / model.period, abs=1)
+    # Before the first delivery the hand is seen where it started.
+    np.testing.assert_allclose(pose[~late], np.tile(true_pose(0.0), (np.sum(~late), 1)))
+
+
+def test_noise_has_the_configured_sigma_on_position_and_orientation():
+    model = HandPerceptionModel(DT, period=DT, position_sigma=0.004, orientation_sigma=0.02,
+                                seed=3)
+    t, pose, t_cap, _ = run_model(model, 4.0)
+    truth = np.array([true_pose(tc) for tc in t_cap])
+    dp = pose[:, :3] - truth[:, :3]
+    np.testing.assert_allclose(dp.std(axis=0), 0.004, rtol=0.06)
+    np.testing.assert_allclose(dp.mean(axis=0), 0.0, atol=0.0004)
+    rot = np.array([quaternion_to_axis_angle(quaternion_product(q, quaternion_inverse(q0)))
+                    for q, q0 in zip(pose[:, 3:], truth[:, 3:], strict=True)])
+    np.testing.assert_allclose(rot.std(axis=0), 0.02, rtol=0.06)
+    np.testing.assert_allclose(np.linalg.norm(pose[:, 3:], axis=1), 1.0, atol=1e-12)
+
+
+def test_a_dropout_holds_the_last_seen_pose_then_jumps_to_the_current_one():
+    model = HandPerceptionModel(DT, period=0.01, latency=0.02, dropout_start=0.3,
+                                dropout_duration=0.2)
+    t, pose, t_cap, tracking = run_model(model, 1.0)
+    lost = tracking == 0.0
+    # Lost exactly for the deliveries of the captures inside the window.
+    expected = (t >= 0.3 + 0.02 - 1e-9) & (t < 0.5 + 0.02 - 1e-9)
+    np.testing.assert_array_equal(lost, expected)
+    held = pose[lost]
+    np.testing.assert_allclose(held, np.tile(true_pose(0.29), (len(held), 1)), atol=1e-12)
+    i = np.flatnonzero(lost)[-1] + 1  # the first delivery after the dropout
+    np.testing.assert_allclose(pose[i], true_pose(0.5), atol=1e-12)
+    assert np.linalg.norm(pose[i, :3] - pose[i - 1, :3]) > 0.04  # the jump
+
+
+def test_random_dropouts_lose_the_configured_fraction_and_depend_only_on_seed_and_stream():
+    def lost_fraction(seed, stream):
+        m = HandPerceptionModel(DT, period=DT, dropout_probability=0.2, seed=seed, stream=stream)
+        return np.array([m.lost(k, k * DT) for k in range(20000)])
+
+    a, b, c = lost_fraction(1, 0), lost_fraction(1, 0), lost_fraction(1, 1)
+    assert a.mean() == pytest.approx(0.2, abs=0.01)
+    np.testing.assert_array_equal(a, b)
+    assert np.mean(a != c) > 0.2  # another camera loses other frames
+    n1 = HandPerceptionModel(DT, position_sigma=0.01, seed=1).measurement(true_pose(0.0), 5)
+    n2 = HandPerceptionModel(DT, position_sigma=0.01, seed=1, stream=1).measurement(
+        true_pose(0.0), 5)
+    assert not np.allclose(n1, n2)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [dict(latency=-0.1), dict(position_sigma=float("nan")), dict(dropout_probability=1.0),
+     dict(period=-1.0), dict(dropout_start=float("inf")), dict(seed=-1)],
+)
+def test_impossible_settings_are_rejected(kwargs):
+    with pytest.raises(ScenarioError, match="perception"):
+        HandPerceptionModel(DT, **kwargs)
+
+
+class TimePose(LeafSystem):
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorOutputPort("pose", 7, lambda c, o: o.SetFromVector(true_pose(c.get_time())))
+
+
+def simulate_camera(**settings):
+    builder = DiagramBuilder()
+    source = builder.AddSystem(TimePose())
+    config = PerceptionFaultConfig(**settings)
+    camera = AddHandPerception(builder, source.get_output_port(), DT, "camera", config, seed=4)
+    logs = [LogVectorOutput(camera.GetOutputPort(p), builder, 0.01) for p in ("pose", "tracking",
+                                                                              "age")]
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    sim.AdvanceTo(0.6)
+    ctx = sim.get_context()
+    return [lg.FindLog(ctx).data().T for lg in logs], logs[0].FindLog(ctx).sample_times()
+
+
+def test_the_drake_system_delivers_what_the_model_says_and_repeats_bit_for_bit():
+    settings = dict(period=0.02, delay=0.03, position_sigma=0.01, dropout_start=0.2,
+                    dropout_duration=0.1)
+    (pose, tracking, age), t = simulate_camera(**settings)
+    (pose2, _, _), _ = simulate_camera(**settings)
+    np.testing.assert_array_equal(pose, pose2)
+    model = HandPerceptionModel(DT, period=0.02, latency=0.03, position_sigma=0.01,
+                                dropout_start=0.2, dropout_duration=0.1, seed=4)
+    tm, pm, _, trm = run_model(model, 0.6)
+    # A logger at t sees the state before the update at t (Drake publishes at the end of
+    # a step, discrete updates at t begin the next one): the model's output of tick t - DT.
+    idx = np.maximum(np.round(t / DT).astype(int) - 1, 0)
+    np.testing.assert_allclose(pose, pm[idx], atol=1e-12)
+    np.testing.assert_array_equal(tracking[:, 0], trm[idx])
+    seen = (t > 0.05) & (tracking[:, 0] == 1.0)
+    assert np.all(age[seen, 0] >= 0.03 - 1e-9) and np.all(age[seen, 0] < 0.05 + 1e-9)
+    assert isinstance(HandPerception(DT), HandPerception)
