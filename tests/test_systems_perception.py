@@ -68,7 +68,7 @@ def test_the_delivered_pose_is_the_capture_taken_exactly_latency_ago_at_the_fram
 def test_noise_has_the_configured_sigma_on_position_and_orientation():
     model = HandPerceptionModel(DT, period=DT, position_sigma=0.004, orientation_sigma=0.02,
                                 seed=3)
-    t, pose, t_cap, _ = run_model(model, 4.0)
+    _t, pose, t_cap, _ = run_model(model, 4.0)
     truth = np.array([true_pose(tc) for tc in t_cap])
     dp = pose[:, :3] - truth[:, :3]
     np.testing.assert_allclose(dp.std(axis=0), 0.004, rtol=0.06)
@@ -82,7 +82,7 @@ def test_noise_has_the_configured_sigma_on_position_and_orientation():
 def test_a_dropout_holds_the_last_seen_pose_then_jumps_to_the_current_one():
     model = HandPerceptionModel(DT, period=0.01, latency=0.02, dropout_start=0.3,
                                 dropout_duration=0.2)
-    t, pose, t_cap, tracking = run_model(model, 1.0)
+    t, pose, _t_cap, tracking = run_model(model, 1.0)
     lost = tracking == 0.0
     # Lost exactly for the deliveries of the captures inside the window.
     expected = (t >= 0.3 + 0.02 - 1e-9) & (t < 0.5 + 0.02 - 1e-9)
@@ -122,7 +122,9 @@ def test_impossible_settings_are_rejected(kwargs):
 class TimePose(LeafSystem):
     def __init__(self):
         super().__init__()
-        self.DeclareVectorOutputPort("pose", 7, lambda c, o: o.SetFromVector(true_pose(c.get_time())))
+        self.DeclareVectorOutputPort(
+            "pose", 7, lambda c, o: o.SetFromVector(true_pose(c.get_time()))
+        )
 
 
 def simulate_camera(**settings):
@@ -147,7 +149,7 @@ def test_the_drake_system_delivers_what_the_model_says_and_repeats_bit_for_bit()
     np.testing.assert_array_equal(pose, pose2)
     model = HandPerceptionModel(DT, period=0.02, latency=0.03, position_sigma=0.01,
                                 dropout_start=0.2, dropout_duration=0.1, seed=4)
-    tm, pm, _, trm = run_model(model, 0.6)
+    _tm, pm, _, trm = run_model(model, 0.6)
     # A logger at t sees the state before the update at t (Drake publishes at the end of
     # a step, discrete updates at t begin the next one): the model's output of tick t - DT.
     idx = np.maximum(np.round(t / DT).astype(int) - 1, 0)

@@ -1,0 +1,172 @@
+"""The giver's joint-grasp cue replayed on traces recorded from real simulated handovers.
+
+The traces (tests/data/trace_*.npz, made by tests/data/record_handover_traces.py) hold the
+giver's and the receiver's true hand poses, the giver's wrist wrench and the contact forces
+on the object, every 5 ms. The contact forces are the ground truth the detector never sees.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from handover_drake.errors import HandoverError
+from handover_drake.scenario.builder import hand_target_offset
+from handover_drake.systems.joint_grasp import (
+    AddJointGraspDetection,
+    JointGraspDetector,
+    JointGraspPhase,
+)
+from handover_drake.systems.perception import HandPerceptionModel
+
+DATA = Path(__file__).parent / "data"
+SETTINGS = dict(region_radius=0.04, orientation_tolerance=0.35, dwell_time=0.2,
+                exit_radius=0.08, exit_time=0.1, force_signature=True, force_threshold=1.0,
+                force_confirm_time=0.02, vision_only_after=1.5)
+
+
+def trace(name):
+    with np.load(DATA / f"trace_{name}.npz") as d:
+        return {k: d[k].astype(float) if d[k].dtype == np.float32 else d[k] for k in d.files}
+
+
+def detector(**overrides):
+    return JointGraspDetector(hand_target_offset(0.10, giver=False), **{**SETTINGS, **overrides})
+
+
+def first_finger_contact(tr, both=False):
+    """Time a receiver finger (or both) first touches the object (contact results)."""
+    groups = list(tr["groups"])
+    cf = tr["contact_forces"]
+    left = cf[:, groups.index("receiver_left_finger")] > 0
+    right = cf[:, groups.index("receiver_right_finger")] > 0
+    touch = (left & right) if both else (left | right)
+    return float(tr["t"][np.argmax(touch)]) if touch.any() else None
+
+
+def replay(det, tr, **kw):
+    X = det.run(tr["t"], tr["giver_pose"], tr["receiver_pose"], **kw)
+    return X, det.events_of(X[-1])
+
+
+def test_the_wrist_signature_confirms_the_grasp_when_the_receivers_fingers_touch():
+    tr = trace("moving")
+    t_touch = first_finger_contact(tr)
+    X, ev = replay(detector(), tr, wrist_force=tr["giver_wrench"][:, 3:])
+    assert ev["entered"] < ev["settled"] < t_touch  # the hand settles, then the fingers close
+    assert t_touch <= ev["signature"] <= t_touch + 0.03
+    assert ev["joint_grasp"] == ev["signature"]
+    # And it is held through the transfer: until the release the cue stays on.
+    t = tr["t"]
+    on = X[:, 0] == JointGraspPhase.JOINT_GRASP
+    assert np.all(on[(t >= ev["joint_grasp"]) & (t <= tr["event_release_release"])])
+
+
+def test_without_the_signature_vision_confirms_after_the_dwell_or_after_the_fallback():
+    tr = trace("moving")
+    _, ev = replay(detector(force_signature=False), tr)
+    assert ev["joint_grasp"] == pytest.approx(ev["entered"] + 0.2, abs=0.006)
+    # A wrist that feels nothing (the force held at its value before the contact), on the
+    # receiver that stays: the vision cue alone confirms after the fallback time.
+    tr = trace("unreliable_receiver")
+    f = tr["giver_wrench"][:, 3:].copy()
+    i = np.searchsorted(tr["t"], first_finger_contact(tr)) - 2
+    f[i:] = f[i]
+    _, ev = replay(detector(), tr, wrist_force=f)
+    assert np.isnan(ev["signature"])
+    assert ev["joint_grasp"] == pytest.approx(ev["settled"] + 1.5, abs=0.006)
+    _, ev = replay(detector(vision_only_after=np.inf), tr, wrist_force=f)
+    assert np.isnan(ev["joint_grasp"])
+
+
+def test_hands_that_never_meet_give_no_joint_grasp():
+    tr = trace("bases_far")  # receiver base at [1.85, 0.25]: the elbows straighten, no grasp
+    _X, ev = replay(detector(), tr, wrist_force=tr["giver_wrench"][:, 3:])
+    assert first_finger_contact(tr, both=True) is None  # an open finger brushes it, no grasp
+    assert np.all(np.isnan(list(ev.values())))
+    d = [detector().offsets(a, b)[0] for a, b in zip(tr["giver_pose"], tr["receiver_pose"],
+                                                     strict=True)]
+    assert 0.04 < min(d) < 0.2  # they came close, but not into the grasp region
+
+
+def test_a_receiver_that_holds_without_pulling_keeps_the_cue_on():
+    tr = trace("unreliable_receiver")
+    t_touch = first_finger_contact(tr)
+    _X, ev = replay(detector(), tr, wrist_force=tr["giver_wrench"][:, 3:])
+    assert t_touch <= ev["joint_grasp"] <= t_touch + 0.03
+    assert np.isnan(ev["withdrawn"])
+
+
+def test_the_cue_is_withdrawn_when_the_hand_leaves_and_frozen_while_tracking_is_lost():
+    tr = trace("moving")
+    _X, ev = replay(detector(), tr, wrist_force=tr["giver_wrench"][:, 3:])
+    # After the release both retract: the perceived hand leaves the exit radius.
+    assert ev["withdrawn"] > tr["event_release_release"]
+    t = tr["t"]
+    # Tracking lost from before the hand enters the region until after the contact: no
+    # sample counts, so the dwell starts when tracking returns.
+    lost = (t >= 1.3) & (t < 2.0)
+    _, ev2 = replay(detector(), tr, wrist_force=tr["giver_wrench"][:, 3:],
+                    tracking=(~lost).astype(float))
+    assert ev2["entered"] >= 2.0
+    assert ev2["settled"] == pytest.approx(ev2["entered"] + 0.2, abs=0.006)
+
+
+def test_perception_latency_delays_the_cue_by_the_latency():
+    tr = trace("moving")
+    cam = HandPerceptionModel(0.005, period=0.005, latency=0.1)
+    x = cam.initial_state(tr["receiver_pose"][0])
+    seen = []
+    for ti, p in zip(tr["t"], tr["receiver_pose"], strict=True):
+        x = cam.step(x, float(ti), p)
+        seen.append(cam.outputs(x)[0])
+    det = detector(force_signature=False)
+    X0 = det.run(tr["t"], tr["giver_pose"], tr["receiver_pose"])
+    X1 = det.run(tr["t"], tr["giver_pose"], np.array(seen))
+    e0, e1 = det.events_of(X0[-1]), det.events_of(X1[-1])
+    # The giver's own hand is not delayed, so the offset is not exactly the latency.
+    assert e1["joint_grasp"] > e0["joint_grasp"] + 0.02
+
+
+@pytest.mark.parametrize("bad", [dict(region_radius=0.0), dict(exit_radius=0.01),
+                                 dict(dwell_time=-1.0), dict(vision_only_after=float("nan"))])
+def test_impossible_settings_are_rejected(bad):
+    with pytest.raises(HandoverError, match="joint-grasp"):
+        detector(**bad)
+
+
+def test_the_drake_system_replays_the_trace_like_the_state_machine():
+    tr = trace("unreliable_receiver")
+    t = tr["t"]
+    keep = (t >= 1.2) & (t <= 2.4)
+    t = t[keep]
+
+    def source(data):
+        return builder.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
+            t - 1e-6, data[keep].T)))
+
+    builder = DiagramBuilder()
+    det = AddJointGraspDetection(builder, 0.005, X_HR=hand_target_offset(0.10, giver=False),
+                                 **SETTINGS)
+    for port, key in (("hand_pose", "giver_pose"), ("other_hand_pose", "receiver_pose"),
+                      ("wrist_wrench", "giver_wrench")):
+        builder.Connect(source(tr[key]).get_output_port(), det.GetInputPort(port))
+    log = LogVectorOutput(det.GetOutputPort("joint_grasp"), builder, 0.005)
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    sim.get_mutable_context().SetTime(t[0])
+    sim.AdvanceTo(t[-1])
+    ctx = det.GetMyContextFromRoot(sim.get_context())
+    ev = det.events(ctx)
+    ref = detector().events_of(detector().run(t, tr["giver_pose"][keep],
+                                              tr["receiver_pose"][keep],
+                                              wrist_force=tr["giver_wrench"][keep, 3:])[-1])
+    for k in ("entered", "settled", "joint_grasp"):
+        assert ev[k] == pytest.approx(ref[k], abs=0.0051)
+    assert log.FindLog(sim.get_context()).data()[0, -1] == 1.0
