@@ -78,7 +78,10 @@ def logs(t_open=None, receiver_from=None, receiver_until=None, floor_from=None,
     t = np.arange(n) * dt
     giver_until = t_open if giver_until is None else giver_until
     c = {k: np.zeros(n) for k in (*GIVER_GROUPS, *RECEIVER_FINGERS, FLOOR, "receiver_palm")}
-    on = (lambda a, b: (t >= a) & (t < b))
+
+    def on(a, b):
+        return (t >= a) & (t < b)
+
     for k in GIVER_GROUPS[:2]:
         c[k][on(0, giver_until if giver_until is not None else 99)] = 30.0
     if receiver_from is not None:
