@@ -1,0 +1,189 @@
+"""A compliant arm: Cartesian impedance on the hand, gravity compensated by the controller.
+
+The receiver takes the load the way a person does: its hand yields to the object instead
+of holding a position stiffly, and it pulls with a force that grows over time. The
+controller computes joint torques for the plant's actuation input::
+
+    τ = Jᵀ(q) [K (x_d − x) + D (ẋ_d − ẋ) + F_ff]  +  Nᵀ(q) [K_n (q_d − q) − D_n v]  −  τ_g(q)
+
+with x the grasp frame's pose (position; orientation error e_o of eq. 31, world frame),
+ẋ = J v its twist, x_d, ẋ_d the pose and twist of the *reference* joint state
+``[q_d; v_d]`` (e.g. a differential IK's output) through the same kinematics, F_ff a
+feed-forward wrench (the pull), N = I − J⁺J the null-space projector (a joint-space
+spring toward q_d that does not disturb the hand), τ_g(q) the generalized gravity forces
+of a model of the arm *and its gripper* (``CalcGravityGeneralizedForces``), and torques
+clipped to the effort limits.
+
+What the plant needs: the arm's gravity **on** (the controller compensates it) and the
+arm's actuators **without** ``drake:controller_gains`` — with gains in the model and the
+desired-state input unconnected, a discrete SAP plant ignores the actuation input (the
+arm falls). :func:`torque_controlled_arm_urdf` gives the shipped LWR4+ model without them.
+
+Wrenches are ``[torque; force]`` (Drake's SpatialForce order), twists ``[v; ω]`` (the
+paper's order), both in the world frame at the grasp frame's origin.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import FixedOffsetFrame, JacobianWrtVariable
+from pydrake.systems.framework import LeafSystem
+
+from handover_drake.errors import HandoverError
+from handover_drake.geometry import quaternion_error
+from handover_drake.models import models_dir
+
+_GAINS = re.compile(r"<drake:controller_gains[^>]*/>")
+
+
+def torque_controlled_arm_urdf() -> str:
+    """The shipped LWR4+ URDF text with its plant-internal PD gains removed (torque input)."""
+    text = (models_dir() / "lwr4.urdf").read_text()
+    stripped, n = _GAINS.subn("", text)
+    if n == 0:
+        raise HandoverError("lwr4.urdf holds no drake:controller_gains to remove")
+    return stripped
+
+
+def add_torque_controlled_arm(plant, X_WB: RigidTransform, name: str = "receiver"):
+    """Add the LWR4+ without plant-internal PD to ``plant`` (welded at ``X_WB``)."""
+    parser = Parser(plant, name)
+    pm = parser.package_map()
+    if not pm.Contains("handover_drake_models"):
+        pm.AddPackageXml(str(models_dir() / "package.xml"))
+    (arm,) = parser.AddModelsFromString(torque_controlled_arm_urdf(), "urdf")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm), X_WB)
+    return arm
+
+
+def control_model(X_WB: RigidTransform, flange_to_grasp: float, finger_positions=(0.09, 0.09)):
+    """``(plant, grasp_frame)``: the arm at ``X_WB`` with its gripper welded to the flange
+    (fingers at ``finger_positions``, m), for kinematics and gravity compensation. The
+    plant is continuous and finalised; its fingers are fixed by the context."""
+    plant = MultibodyPlant(0.0)
+    arm = add_torque_controlled_arm(plant, X_WB, "control")
+    parser = Parser(plant, "control_gripper")
+    parser.package_map().AddPackageXml(str(models_dir() / "package.xml"))
+    (gripper,) = parser.AddModels(str(models_dir() / "parallel_gripper.urdf"))
+    plant.WeldFrames(plant.GetFrameByName("tool0", arm), plant.GetFrameByName("palm", gripper))
+    grasp = plant.AddFrame(FixedOffsetFrame(
+        "hand_grasp", plant.GetFrameByName("tool0", arm), RigidTransform([0, 0, flange_to_grasp])
+    ))
+    plant.Finalize()
+    plant.finger_positions = np.asarray(finger_positions, float)  # for the context
+    plant.arm_instance, plant.gripper_instance = arm, gripper
+    return plant, grasp
+
+
+class CartesianImpedanceController(LeafSystem):
+    """Joint torques of a Cartesian impedance on the grasp frame (see the module docstring).
+
+    Parameters:
+        control_plant, grasp_frame: :func:`control_model` (arm + gripper, gravity on).
+        stiffness (6): K on ``[position (3, N/m); orientation (3, N·m/rad)]``.
+        damping_ratio: D = 2 ζ √(K m) per axis with the effective ``hand_mass`` (kg) and
+            ``hand_inertia`` (kg·m²).
+        nullspace_stiffness (n, N·m/rad), nullspace_damping (n, N·m·s/rad).
+
+    Input ports:
+        state (2n): the arm's measured ``[q; v]`` (rad, rad/s).
+        state_desired (2n): the reference ``[q_d; v_d]``.
+        wrench_feedforward (6, optional): F_ff ``[torque; force]``, world, at the grasp
+            frame, N·m and N (unconnected: 0).
+
+    Output ports:
+        actuation (n): joint torques for the plant's actuation input, N·m.
+        hand_pose_error (6): ``[x_d − x; e_o]`` of the hand, m and unitless.
+    """
+
+    def __init__(self, control_plant, grasp_frame, stiffness, damping_ratio: float = 1.0,
+                 hand_mass: float = 3.0, hand_inertia: float = 0.05,
+                 nullspace_stiffness=None, nullspace_damping=None):
+        super().__init__()
+        self._plant = control_plant
+        self._arm = control_plant.arm_instance
+        self._ctx = control_plant.CreateDefaultContext()
+        control_plant.SetPositions(self._ctx, control_plant.gripper_instance,
+                                   control_plant.finger_positions)
+        self._frame = grasp_frame
+        n = control_plant.num_positions(self._arm)
+        self._n = n
+        K = np.asarray(stiffness, float)
+        if K.shape != (6,) or not np.all(np.isfinite(K)) or np.any(K < 0):
+            raise HandoverError(f"stiffness must be 6 non-negative gains; got {stiffness}")
+        if not (math.isfinite(damping_ratio) and damping_ratio >= 0):
+            raise HandoverError(f"damping_ratio must be ≥ 0; got {damping_ratio}")
+        m = np.array([hand_mass] * 3 + [hand_inertia] * 3, float)
+        self.K = K
+        self.D = 2.0 * damping_ratio * np.sqrt(K * m)
+        self.Kn = np.zeros(n) if nullspace_stiffness is None else np.asarray(
+            nullspace_stiffness, float)
+        self.Dn = np.zeros(n) if nullspace_damping is None else np.asarray(
+            nullspace_damping, float)
+        joints = [control_plant.get_joint(j) for j in control_plant.GetJointIndices(self._arm)
+                  if control_plant.get_joint(j).num_velocities() == 1]
+        self.effort_limits = np.array([
+            control_plant.get_joint_actuator(a).effort_limit()
+            for a in control_plant.GetJointActuatorIndices(self._arm)
+        ]) if control_plant.num_actuators() else np.full(n, np.inf)
+        self._velocity_start = joints[0].velocity_start() if joints else 0
+        self._state = self.DeclareVectorInputPort("state", 2 * n)
+        self._desired = self.DeclareVectorInputPort("state_desired", 2 * n)
+        self._wrench = self.DeclareVectorInputPort("wrench_feedforward", 6)
+        self.DeclareVectorOutputPort("actuation", n, self._calc_actuation)
+        self.DeclareVectorOutputPort("hand_pose_error", 6, self._calc_error)
+
+    def _kinematics(self, q, v):
+        """(X_WG, J (6×n, rows [v; ω]), twist [v; ω]) of the grasp frame at (q, v)."""
+        p = self._plant
+        p.SetPositions(self._ctx, self._arm, q)
+        p.SetVelocities(self._ctx, self._arm, v)
+        X = self._frame.CalcPoseInWorld(self._ctx)
+        Jw = p.CalcJacobianSpatialVelocity(self._ctx, JacobianWrtVariable.kV, self._frame,
+                                           np.zeros(3), p.world_frame(), p.world_frame())
+        cols = slice(self._velocity_start, self._velocity_start + self._n)
+        J = np.vstack([Jw[3:, cols], Jw[:3, cols]])  # [v; ω] rows
+        return X, J, J @ v
+
+    def pose_error(self, X, X_d) -> np.ndarray:
+        """``[p_d − p; −e_o]``: the restoring direction of the hand toward X_d (world)."""
+        # ΔQ = Q ⊗ Q_d⁻¹ (eq. 27, Δη ≥ 0): the world-frame rotation from R_d to R, its
+        # vector part ≈ ½ θ·axis; the restoring rotation is its opposite.
+        e = quaternion_error(X.rotation().ToQuaternion().wxyz(),
+                             X_d.rotation().ToQuaternion().wxyz())
+        return np.concatenate([X_d.translation() - X.translation(), -2.0 * e[1:]])
+
+    def torques(self, state, desired, wrench=None) -> np.ndarray:
+        """The joint torques for measured ``state`` and reference ``desired`` (2n each)."""
+        n = self._n
+        q, v = np.asarray(state[:n], float), np.asarray(state[n:], float)
+        q_d, v_d = np.asarray(desired[:n], float), np.asarray(desired[n:], float)
+        X_d, J_d, V_d = self._kinematics(q_d, v_d)
+        X, J, V = self._kinematics(q, v)
+        F = self.K * self.pose_error(X, X_d) + self.D * (V_d - V)  # [f; τ]
+        if wrench is not None:
+            F = F + np.concatenate([wrench[3:], wrench[:3]])
+        tau = J.T @ F
+        if np.any(self.Kn) or np.any(self.Dn):
+            N = np.eye(n) - np.linalg.pinv(J) @ J
+            tau += N.T @ (self.Kn * (q_d - q) - self.Dn * v)
+        tau -= self._plant.CalcGravityGeneralizedForces(self._ctx)[
+            self._velocity_start:self._velocity_start + n]
+        return np.clip(tau, -self.effort_limits, self.effort_limits)
+
+    def _calc_actuation(self, context, output):
+        w = self._wrench.Eval(context) if self._wrench.HasValue(context) else None
+        output.SetFromVector(self.torques(self._state.Eval(context), self._desired.Eval(context),
+                                          w))
+
+    def _calc_error(self, context, output):
+        n = self._n
+        X_d, _, _ = self._kinematics(self._desired.Eval(context)[:n], np.zeros(n))
+        X, _, _ = self._kinematics(self._state.Eval(context)[:n], np.zeros(n))
+        output.SetFromVector(self.pose_error(X, X_d))
