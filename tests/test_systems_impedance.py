@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from handover_drake.models import models_dir
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialForce
@@ -18,7 +19,6 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
 from handover_drake.errors import HandoverError
-from handover_drake.models import models_dir
 from handover_drake.systems.impedance import (
     CartesianImpedanceController,
     add_torque_controlled_arm,

@@ -164,7 +164,7 @@ class CartesianImpedanceController(LeafSystem):
         n = self._n
         q, v = np.asarray(state[:n], float), np.asarray(state[n:], float)
         q_d, v_d = np.asarray(desired[:n], float), np.asarray(desired[n:], float)
-        X_d, J_d, V_d = self._kinematics(q_d, v_d)
+        X_d, _J_d, V_d = self._kinematics(q_d, v_d)
         X, J, V = self._kinematics(q, v)
         F = self.K * self.pose_error(X, X_d) + self.D * (V_d - V)  # [f; τ]
         if wrench is not None:
