@@ -3,10 +3,11 @@
 Run from the repository root: ``.venv/bin/python tests/data/record_handover_traces.py``.
 Each trace is a simulated handover of a shipped scenario (optionally modified), sampled
 every 5 ms: the giver's and the receiver's true hand poses (frame H, world), the giver's
-wrist wrench at the arm-to-gripper weld (world, [torque; force], gripper weight included),
-both wrists' load estimates along gravity, the contact force magnitudes on the object per
-group of bodies (contact results), the giver's gripper command, the receiver's grasp
-phase, and the event times. Stored as float32 in a compressed npz.
+wrist wrench at the arm-to-gripper weld (world, [torque; force], gripper weight
+included), both wrists' load estimates along gravity, both arms' joint positions, the
+contact force magnitudes on the object per group of bodies (contact results), the
+giver's gripper command, the receiver's grasp phase, and the event times. Stored as
+float32 in a compressed npz.
 """
 
 from __future__ import annotations
@@ -101,8 +102,9 @@ def record(name, scenario, duration):
         ("receiver_load", hd.systems["receiver_load"].GetOutputPort("load")),
         ("receiver_phase", hd.systems["grasp_logic"].GetOutputPort("phase")),
         ("giver_grip", hd.systems["release"].GetOutputPort("grip")),
+        ("giver_q", hd.station.plant.get_state_output_port(hd.station.giver_arm)),
+        ("receiver_q", hd.station.plant.get_state_output_port(hd.station.receiver_arm)),
     ):
-        extra["logs"][key] = hd.loggers[key] if False else None
         extra["logs"][key] = port
     sim = Simulator(hd.diagram)
     root = sim.get_mutable_context()
@@ -122,6 +124,8 @@ def record(name, scenario, duration):
             rows[k].append(np.array(src.Eval(hd.diagram.GetSubsystemContext(
                 src.get_system(), root))))
     out = {"t": np.array(times)}
+    for k in ("giver_q", "receiver_q"):
+        rows[k] = [r[:7] for r in rows[k]]
     for k, src in extra["logs"].items():
         if hasattr(src, "FindLog"):
             log = src.FindLog(root)

@@ -1,0 +1,61 @@
+"""Guards for impossible meetings: manipulability along recorded runs, the IK meeting check."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from handover_drake.errors import ScenarioError
+from handover_drake.scenario import load_scenario
+from handover_drake.scenario.guard import (
+    check_hands_can_meet,
+    dexterity,
+    dexterity_warnings,
+    manipulability,
+)
+from handover_drake.scenario.station import add_control_arm, pose_from_config
+
+DATA = Path(__file__).parent / "data"
+
+
+def test_manipulability_is_the_product_of_the_singular_values(rng):
+    J = rng.normal(size=(6, 7))
+    assert manipulability(J) == pytest.approx(np.prod(np.linalg.svd(J)[1]), rel=1e-10)
+    J[:, :2] = 0.0
+    J[5] = 0.0  # rank 5: singular
+    assert manipulability(J) == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("name, base, singular", [("moving", [1.5, 0.0, 0.6], False),
+                                                   ("bases_far", [1.85, 0.25, 0.6], True)])
+def test_the_guard_flags_the_straightened_elbows_of_a_recorded_run(name, base, singular):
+    with np.load(DATA / f"trace_{name}.npz") as d:
+        t, qg, qr = d["t"].astype(float), d["giver_q"].astype(float), d["receiver_q"].astype(float)
+    for q, X in ((qg, pose_from_config([0, 0, 0.6], [0, 0, 0])),
+                 (qr, pose_from_config(base, [0, 0, 180]))):
+        plant, frame = add_control_arm(X)
+        w, margin = dexterity(plant, frame, q[::5])
+        report = dexterity_warnings(t[::5], w, margin)
+        assert report["near_singularity"] == singular
+        assert not report["at_joint_limit"]
+        if singular:
+            i = np.argmin(w)
+            assert abs(np.degrees(q[::5][i, 3])) < 5.0  # the elbow (a4) is straight
+
+
+def test_bases_the_hands_can_reach_pass_and_bases_too_far_apart_are_rejected():
+    s = load_scenario("moving")
+    check_hands_can_meet(s)
+    s.receiver.base_xyz = [1.85, 0.25, 0.6]  # reachable with bent elbows: not rejected
+    check_hands_can_meet(s)
+    s.receiver.base_xyz = [2.1, 0.0, 0.6]  # within two straight arms, not with bent elbows
+    with pytest.raises(ScenarioError, match="elbows bent"):
+        check_hands_can_meet(s)
+    s.receiver.base_xyz = [3.0, 0.0, 0.6]
+    with pytest.raises(ScenarioError, match="can never meet"):
+        check_hands_can_meet(s)
+    s = load_scenario("replay_human")  # a recorded hand goes where it is told
+    s.receiver.base_xyz = [3.0, 0.0, 0.6]
+    check_hands_can_meet(s)
