@@ -50,7 +50,7 @@ def test_bases_the_hands_can_reach_pass_and_bases_too_far_apart_are_rejected():
     check_hands_can_meet(s)
     s.receiver.base_xyz = [1.85, 0.25, 0.6]  # reachable with bent elbows: not rejected
     check_hands_can_meet(s)
-    s.receiver.base_xyz = [2.1, 0.0, 0.6]  # within two straight arms, not with bent elbows
+    s.receiver.base_xyz = [2.08, 0.0, 0.6]  # met only with elbows bent by 7-9°
     with pytest.raises(ScenarioError, match="elbows bent"):
         check_hands_can_meet(s)
     s.receiver.base_xyz = [3.0, 0.0, 0.6]
