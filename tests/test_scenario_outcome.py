@@ -138,6 +138,13 @@ def test_transfer_time_and_overshoot_of_a_linear_ramp():
     fig = transfer_figures(t, g, w - g, w, t_start=0.1, t_open=0.5)
     assert fig["giver_overshoot_N"] == pytest.approx(max(0.0, -g[t <= 0.5].min()), abs=1e-6)
     assert transfer_figures(t, np.full_like(t, w), 0 * t, w)["transfer_time_s"] is None
+    # A dip that recovers (e.g. the fingers closing) is no transfer; only the final fall
+    # before the opening counts, and none without an opening.
+    dip = g.copy()
+    dip[(t > 0.05) & (t < 0.08)] = 0.0
+    assert transfer_figures(t, dip, w - dip, w, t_start=0.0, t_open=0.9)[
+        "transfer_time_s"] == pytest.approx(0.8 / 1.2 * 0.5, abs=2e-3)
+    assert transfer_figures(t, g, w - g, w, t_start=0.1)["transfer_time_s"] is None
 
 
 def test_bad_logs_are_rejected():

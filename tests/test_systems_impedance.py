@@ -32,7 +32,7 @@ STIFFNESS = [300.0, 300.0, 300.0, 20.0, 20.0, 20.0]
 FLANGE_TO_GRASP = 0.16
 
 
-def run(duration=1.5, external_force=None, feedforward=None, q_desired=Q0):
+def run(duration=1.5, external_force=None, feedforward=None, q_desired=Q0, free=None):
     """The arm (gravity on, no plant PD) with its gripper, under the controller."""
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3), builder)
@@ -45,7 +45,8 @@ def run(duration=1.5, external_force=None, feedforward=None, q_desired=Q0):
     cplant, grasp = control_model(X_WB, FLANGE_TO_GRASP)
     ctrl = builder.AddSystem(CartesianImpedanceController(
         cplant, grasp, STIFFNESS, damping_ratio=1.0,
-        nullspace_stiffness=np.full(7, 5.0), nullspace_damping=np.full(7, 1.0)))
+        nullspace_stiffness=np.full(7, 5.0), nullspace_damping=np.full(7, 1.0),
+        free_stiffness=[1000.0] * 3 + [50.0] * 3))
     builder.Connect(plant.get_state_output_port(arm), ctrl.GetInputPort("state"))
     desired = builder.AddSystem(ConstantVectorSource(np.concatenate([q_desired, np.zeros(7)])))
     builder.Connect(desired.get_output_port(), ctrl.GetInputPort("state_desired"))
@@ -55,6 +56,9 @@ def run(duration=1.5, external_force=None, feedforward=None, q_desired=Q0):
     if feedforward is not None:
         ff = builder.AddSystem(ConstantVectorSource(np.asarray(feedforward, float)))
         builder.Connect(ff.get_output_port(), ctrl.GetInputPort("wrench_feedforward"))
+    if free is not None:
+        u = builder.AddSystem(ConstantVectorSource(np.array([free])))
+        builder.Connect(u.get_output_port(), ctrl.GetInputPort("free_motion"))
     palm = plant.GetBodyByName("palm", gripper)
     if external_force is not None:
         f = ExternallyAppliedSpatialForce()
@@ -93,6 +97,13 @@ def test_the_hand_yields_to_a_force_by_the_cartesian_stiffness():
     p, *_ = run(external_force=f, duration=2.0)
     d = p - reference_point(Q0)
     np.testing.assert_allclose(d, f / np.array(STIFFNESS[:3]), atol=0.1 * np.linalg.norm(f) / 300)
+
+
+def test_in_free_motion_the_hand_is_stiffer():
+    f = np.array([0.0, 0.0, 9.0])
+    p, *_ = run(external_force=f, duration=2.0, free=1.0)
+    d = p - reference_point(Q0)
+    assert d[2] == pytest.approx(9.0 / 1000.0, rel=0.15)
 
 
 def test_a_feedforward_wrench_pushes_the_hand_as_an_external_force_would():

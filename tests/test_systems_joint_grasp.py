@@ -170,3 +170,82 @@ def test_the_drake_system_replays_the_trace_like_the_state_machine():
     for k in ("entered", "settled", "joint_grasp"):
         assert ev[k] == pytest.approx(ref[k], abs=0.0051)
     assert log.FindLog(sim.get_context()).data()[0, -1] == 1.0
+
+
+def test_the_carried_mass_inertia_is_not_taken_for_the_fingers_closing():
+    """A giver hand swinging sideways while the receiver's hand sits in the region: the
+    wrist force is the carried mass times the hand's acceleration, then a 3 N squeeze."""
+    t = np.arange(0.0, 2.0, 0.005)
+    m = 1.0
+    amp, w = 0.01, 2 * np.pi * 3.0  # 1 cm at 3 Hz: 3.6 m/s² peak
+    hand = np.tile(np.r_[0.6, 0.0, 0.8, 1.0, 0.0, 0.0, 0.0], (len(t), 1))
+    hand[:, 1] += amp * np.sin(w * t)
+    det = detector(inertial_mass=m)
+    other = np.array([det.region_centre(h) for h in hand])
+    force = np.zeros((len(t), 3))
+    force[:, 1] = -m * amp * w**2 * np.sin(w * t)  # m·a
+    force[:, 2] = 9.81 * m
+    squeeze = t >= 1.2
+    force[squeeze, 0] += 3.0
+    _, ev = replay(det, {"t": t, "giver_pose": hand, "receiver_pose": other},
+                   wrist_force=force)
+    assert ev["signature"] == pytest.approx(1.2 + 0.02, abs=0.011)
+    # Without the compensation the swing alone passes for a grasp.
+    _, ev0 = replay(detector(inertial_mass=0.0), {"t": t, "giver_pose": hand,
+                                                   "receiver_pose": other}, wrist_force=force)
+    assert ev0["signature"] < 1.0
+
+
+def test_the_latched_exchange_target_puts_the_ds_target_on_the_hand_at_the_grasp():
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    from handover_drake.systems.joint_grasp import latched_offset
+
+    X_TD = hand_target_offset(0.10, giver=True)
+    X_WT = RigidTransform(RollPitchYaw(0.1, -0.2, 0.3), [0.7, 0.02, 0.9])
+    X_WH = RigidTransform(RollPitchYaw(0.0, 0.1, -0.1), [0.68, 0.0, 0.78])
+    X_L = latched_offset(X_WT, X_WH, X_TD)
+    np.testing.assert_allclose((X_WT @ X_L @ X_TD).GetAsMatrix4(), X_WH.GetAsMatrix4(),
+                               atol=1e-12)
+    # Both hands moved together by one rigid motion: the target moves with the hand.
+    M = RigidTransform(RollPitchYaw(0.05, 0.0, 0.02), [0.0, 0.0, 0.05])
+    np.testing.assert_allclose((M @ X_WT @ X_L @ X_TD).GetAsMatrix4(),
+                               (M @ X_WH).GetAsMatrix4(), atol=1e-12)
+
+
+def test_the_exchange_target_settles_on_the_grasp_made_with_the_adaptation_time():
+    from pydrake.math import RigidTransform, RollPitchYaw
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from handover_drake.systems.joint_grasp import ExchangeTargetLatch
+    from handover_drake.systems.poses import pose_from_vector, pose_vector
+
+    X_TD = hand_target_offset(0.10, giver=True)
+    X_WT = RigidTransform(RollPitchYaw(0.1, -0.2, 0.3), [0.7, 0.02, 0.9])
+    X_WH = RigidTransform(RollPitchYaw(0.0, 0.1, -0.1), [0.68, 0.0, 0.78])
+
+    def target_after(duration, grasp):
+        builder = DiagramBuilder()
+        latch = builder.AddSystem(ExchangeTargetLatch(X_TD, 0.01, adaptation_time=0.1))
+        for port, value in (("other_hand_pose", pose_vector(X_WT)),
+                            ("hand_pose", pose_vector(X_WH)), ("joint_grasp", [grasp])):
+            src = builder.AddSystem(ConstantVectorSource(np.asarray(value, float)))
+            builder.Connect(src.get_output_port(), latch.GetInputPort(port))
+        diagram = builder.Build()
+        sim = Simulator(diagram)
+        sim.AdvanceTo(duration)
+        out = latch.GetOutputPort("target_pose").Eval(latch.GetMyContextFromRoot(
+            sim.get_context()))
+        return pose_from_vector(out) @ X_TD  # the DS target D
+
+    nominal = X_WT @ X_TD
+    np.testing.assert_allclose(target_after(1.0, 0.0).GetAsMatrix4(), nominal.GetAsMatrix4(),
+                               atol=1e-12)
+    np.testing.assert_allclose(target_after(1.5, 1.0).GetAsMatrix4(), X_WH.GetAsMatrix4(),
+                               atol=1e-5)
+    # After one time constant roughly 63 % of the way (discrete steps of 0.01 s; the
+    # position of the composite also turns with the blended orientation).
+    mid = target_after(0.1, 1.0).translation()
+    frac = np.linalg.norm(mid - nominal.translation()) / np.linalg.norm(
+        X_WH.translation() - nominal.translation())
+    assert 0.45 < frac < 0.75

@@ -99,11 +99,13 @@ def transfer_figures(t, giver_load, receiver_load, weight: float, t_start: float
                      t_open: float = math.nan) -> dict:
     """Section 5's load transfer measured on the wrist loads (N along gravity, ≥ 0 carrying).
 
-    ``transfer_time_s``: from the giver's load last at 90 % of ``weight`` to first at 10 %,
-    after ``t_start`` (e.g. the receiver's grasp), interpolated between samples; None if it
-    never fell to 10 %. ``giver_overshoot_N``: ``max(0, -min giver_load)`` over
-    ``[t_start, t_open]`` (to the end if the giver never opened). ``receiver_peak_load_N``:
-    the largest receiver load after ``t_start``.
+    ``transfer_time_s``: the final fall of the giver's load before it opened (``t_open``):
+    from the last time it was at 90 % of ``weight`` to the last time it fell through 10 %
+    before the opening, interpolated between samples; None if the giver never opened or
+    its load was not below 10 % then. ``giver_overshoot_N``: ``max(0, -min giver_load)``
+    over ``[t_start, t_open]`` (to the end if the giver never opened; ``t_start`` e.g. the
+    receiver's grasp). ``receiver_peak_load_N``: the largest receiver load after
+    ``t_start``.
     """
     if not (math.isfinite(weight) and weight > 0.0):
         raise HandoverError(f"the object weight must be positive; got {weight}")
@@ -113,15 +115,18 @@ def transfer_figures(t, giver_load, receiver_load, weight: float, t_start: float
     if not (t.shape == g.shape == r.shape) or t.size == 0:
         raise HandoverError("t, giver_load and receiver_load must be non-empty and of one length")
     i0 = int(np.searchsorted(t, t_start - 1e-9))
-    t10 = _crossing_down(t, g, TRANSFER_TO * weight, i0)
-    transfer = None
-    if math.isfinite(t10):
-        i10 = int(np.searchsorted(t, t10 - 1e-12))
-        t90 = _last_above(t, g, TRANSFER_FROM * weight, max(i10, 1))
-        if math.isfinite(t90):
-            transfer = round(max(t10 - t90, 0.0), 4)
     end = len(t) if not math.isfinite(t_open) else int(np.searchsorted(t, t_open + 1e-9))
-    window = g[i0:max(end, i0 + 1)]
+    end = max(end, i0 + 1)
+    transfer = None
+    low = TRANSFER_TO * weight
+    if math.isfinite(t_open) and g[end - 1] <= low:
+        above = np.flatnonzero(g[i0:end] > low)
+        i10 = i0 + (int(above[-1]) + 1 if above.size else 0)  # first sample of the final dip
+        t10 = _crossing_down(t, g, low, i10)
+        t90 = _last_above(t, g, TRANSFER_FROM * weight, max(i10, 1))
+        if math.isfinite(t10) and math.isfinite(t90):
+            transfer = round(max(t10 - t90, 0.0), 4)
+    window = g[i0:end]
     overshoot = max(0.0, -float(np.min(window))) if window.size else 0.0
     peak = float(np.max(r[i0:])) if r[i0:].size else 0.0
     return {

@@ -90,12 +90,17 @@ class CartesianImpedanceController(LeafSystem):
         damping_ratio: D = 2 ζ √(K m) per axis with the effective ``hand_mass`` (kg) and
             ``hand_inertia`` (kg·m²).
         nullspace_stiffness (n, N·m/rad), nullspace_damping (n, N·m·s/rad).
+        free_stiffness (6, optional): K while ``free_motion`` is 1 (default: ``stiffness``).
 
     Input ports:
         state (2n): the arm's measured ``[q; v]`` (rad, rad/s).
         state_desired (2n): the reference ``[q_d; v_d]``.
         wrench_feedforward (6, optional): F_ff ``[torque; force]``, world, at the grasp
             frame, N·m and N (unconnected: 0).
+        free_motion (1, optional): 1 while the hand moves freely (the approach): the gains
+            become ``free_stiffness`` (a stiffer hand tracks its reference closely, as a
+            person's reaching arm does), 0 once it takes the object: ``stiffness``
+            (unconnected: 0).
 
     Output ports:
         actuation (n): joint torques for the plant's actuation input, N·m.
@@ -104,7 +109,7 @@ class CartesianImpedanceController(LeafSystem):
 
     def __init__(self, control_plant, grasp_frame, stiffness, damping_ratio: float = 1.0,
                  hand_mass: float = 3.0, hand_inertia: float = 0.05,
-                 nullspace_stiffness=None, nullspace_damping=None):
+                 nullspace_stiffness=None, nullspace_damping=None, free_stiffness=None):
         super().__init__()
         self._plant = control_plant
         self._arm = control_plant.arm_instance
@@ -122,6 +127,11 @@ class CartesianImpedanceController(LeafSystem):
         m = np.array([hand_mass] * 3 + [hand_inertia] * 3, float)
         self.K = K
         self.D = 2.0 * damping_ratio * np.sqrt(K * m)
+        Kf = K if free_stiffness is None else np.asarray(free_stiffness, float)
+        if Kf.shape != (6,) or not np.all(np.isfinite(Kf)) or np.any(Kf < 0):
+            raise HandoverError(f"free_stiffness must be 6 non-negative gains; got {Kf}")
+        self.K_free = Kf
+        self.D_free = 2.0 * damping_ratio * np.sqrt(Kf * m)
         self.Kn = np.zeros(n) if nullspace_stiffness is None else np.asarray(
             nullspace_stiffness, float)
         self.Dn = np.zeros(n) if nullspace_damping is None else np.asarray(
@@ -136,6 +146,7 @@ class CartesianImpedanceController(LeafSystem):
         self._state = self.DeclareVectorInputPort("state", 2 * n)
         self._desired = self.DeclareVectorInputPort("state_desired", 2 * n)
         self._wrench = self.DeclareVectorInputPort("wrench_feedforward", 6)
+        self._free = self.DeclareVectorInputPort("free_motion", 1)
         self.DeclareVectorOutputPort("actuation", n, self._calc_actuation)
         self.DeclareVectorOutputPort("hand_pose_error", 6, self._calc_error)
 
@@ -159,14 +170,18 @@ class CartesianImpedanceController(LeafSystem):
                              X_d.rotation().ToQuaternion().wxyz())
         return np.concatenate([X_d.translation() - X.translation(), -2.0 * e[1:]])
 
-    def torques(self, state, desired, wrench=None) -> np.ndarray:
-        """The joint torques for measured ``state`` and reference ``desired`` (2n each)."""
+    def torques(self, state, desired, wrench=None, free: float = 0.0) -> np.ndarray:
+        """The joint torques for measured ``state`` and reference ``desired`` (2n each);
+        ``free`` in [0, 1] blends from the compliant gains (0) to the free-motion ones (1)."""
         n = self._n
         q, v = np.asarray(state[:n], float), np.asarray(state[n:], float)
         q_d, v_d = np.asarray(desired[:n], float), np.asarray(desired[n:], float)
         X_d, _J_d, V_d = self._kinematics(q_d, v_d)
         X, J, V = self._kinematics(q, v)
-        F = self.K * self.pose_error(X, X_d) + self.D * (V_d - V)  # [f; τ]
+        u = min(max(float(free), 0.0), 1.0)
+        K = self.K + u * (self.K_free - self.K)
+        D = self.D + u * (self.D_free - self.D)
+        F = K * self.pose_error(X, X_d) + D * (V_d - V)  # [f; τ]
         if wrench is not None:
             F = F + np.concatenate([wrench[3:], wrench[:3]])
         tau = J.T @ F
@@ -179,8 +194,9 @@ class CartesianImpedanceController(LeafSystem):
 
     def _calc_actuation(self, context, output):
         w = self._wrench.Eval(context) if self._wrench.HasValue(context) else None
+        free = self._free.Eval(context)[0] if self._free.HasValue(context) else 0.0
         output.SetFromVector(self.torques(self._state.Eval(context), self._desired.Eval(context),
-                                          w))
+                                          w, free))
 
     def _calc_error(self, context, output):
         n = self._n

@@ -57,7 +57,10 @@ class JointGraspPhase(IntEnum):
 JOINT_GRASP_EVENTS = ("entered", "settled", "signature", "joint_grasp", "withdrawn")
 
 _FIELDS = ("phase", "since", "out_since", "sig_since", "ref_x", "ref_y", "ref_z",
-           *(f"t_{e}" for e in JOINT_GRASP_EVENTS))
+           *(f"t_{e}" for e in JOINT_GRASP_EVENTS),
+           # the last two samples of the hand position and the last wrist force, for the
+           # inertia-compensated force: p1 (newest), p2, their times, f1
+           "p1_x", "p1_y", "p1_z", "p2_x", "p2_y", "p2_z", "t1", "t2", "f1_x", "f1_y", "f1_z")
 _I = {name: i for i, name in enumerate(_FIELDS)}
 
 
@@ -82,6 +85,8 @@ class JointGraspDetector:
         force_threshold, force_confirm_time: its size and duration.
         vision_only_after: after this long settled without a signature, confirm anyway;
             ``inf`` never.
+        inertial_mass: the mass the wrist accelerates (gripper and held object), kg; its
+            inertial force is removed from the wrist force (0: no compensation).
         gravity: the gravity vector (world), to take the horizontal force.
     """
 
@@ -97,6 +102,7 @@ class JointGraspDetector:
         force_threshold: float,
         force_confirm_time: float,
         vision_only_after: float,
+        inertial_mass: float = 0.0,
         gravity=(0.0, 0.0, -9.81),
     ):
         self.X_HR = RigidTransform(X_HR)
@@ -118,6 +124,7 @@ class JointGraspDetector:
         if math.isnan(v) or v < 0.0:
             raise HandoverError(f"joint-grasp vision_only_after must be ≥ 0 s; got {v}")
         self.vision_only_after = v
+        self.inertial_mass = _positive("inertial_mass", inertial_mass)
         g = np.asarray(gravity, float)
         if g.shape != (3,) or not np.linalg.norm(g) > 0.0:
             raise HandoverError("joint-grasp gravity must be a non-zero 3-vector")
@@ -160,6 +167,24 @@ class JointGraspDetector:
         f = np.asarray(force, float)
         return f - (f @ self._up) * self._up
 
+    def _contact_force(self, x, t, hand_pose, wrist_force):
+        """The horizontal wrist force without the carried mass's inertia, at the previous
+        sample (the acceleration is a central difference there); None until three hand
+        positions are known. Updates the position and force history in ``x``."""
+        p0 = np.asarray(hand_pose[:3], float)
+        p1, p2 = x[_I["p1_x"]:_I["p1_z"] + 1].copy(), x[_I["p2_x"]:_I["p2_z"] + 1].copy()
+        t1, t2 = x[_I["t1"]], x[_I["t2"]]
+        f1 = x[_I["f1_x"]:_I["f1_z"] + 1].copy()
+        x[_I["p2_x"]:_I["p2_z"] + 1], x[_I["t2"]] = p1, t1
+        x[_I["p1_x"]:_I["p1_z"] + 1], x[_I["t1"]] = p0, t
+        x[_I["f1_x"]:_I["f1_z"] + 1] = wrist_force
+        if self.inertial_mass == 0.0:
+            return self.horizontal(wrist_force)
+        if not (math.isfinite(t1) and math.isfinite(t2)) or t - t1 <= 0 or t1 - t2 <= 0:
+            return None
+        a = ((p0 - p1) / (t - t1) - (p1 - p2) / (t1 - t2)) / (0.5 * (t - t2))
+        return self.horizontal(f1 - self.inertial_mass * a)
+
     # -- dynamics -------------------------------------------------------------------
 
     def step(self, x, t: float, hand_pose, other_pose, tracking: float = 1.0,
@@ -171,6 +196,9 @@ class JointGraspDetector:
         if tracking < 0.5:
             return x
         eps = 1e-9
+        sensed = wrist_force is not None
+        if sensed:
+            wrist_force = self._contact_force(x, t, hand_pose, np.asarray(wrist_force, float))
         phase = self.phase_of(x)
         dist, angle = self.offsets(hand_pose, other_pose)
         inside = dist <= self.region_radius and angle <= self.orientation_tolerance
@@ -205,19 +233,21 @@ class JointGraspDetector:
             if t - x[_I["since"]] < self.dwell_time - eps:
                 return x
             event("settled")
-            use_force = self.force_signature and wrist_force is not None
+            use_force = self.force_signature and sensed
+            if use_force and wrist_force is None:
+                return x  # the first samples: no acceleration yet
             if not use_force:
                 go(JointGraspPhase.JOINT_GRASP)
                 x[_I["out_since"]] = np.nan
                 event("joint_grasp")
                 return x
             go(JointGraspPhase.CONFIRMING)
-            x[_I["ref_x"] : _I["ref_z"] + 1] = self.horizontal(wrist_force)
+            x[_I["ref_x"] : _I["ref_z"] + 1] = wrist_force
             x[_I["sig_since"]] = np.nan
             return x
         # CONFIRMING
         if wrist_force is not None:
-            change = np.linalg.norm(self.horizontal(wrist_force) - x[_I["ref_x"] : _I["ref_z"] + 1])
+            change = np.linalg.norm(wrist_force - x[_I["ref_x"] : _I["ref_z"] + 1])
             if change >= self.force_threshold:
                 if math.isnan(x[_I["sig_since"]]):
                     x[_I["sig_since"]] = t
@@ -320,3 +350,72 @@ def AddJointGraspDetection(builder, time_step: float, name: str = "giver_joint_g
                            **parameters) -> JointGraspDetection:
     """Add a :class:`JointGraspDetection` (ports left to the caller) and return it."""
     return builder.AddNamedSystem(name, JointGraspDetection(time_step, **parameters))
+
+
+def latched_offset(X_WT, X_WH, X_TD) -> RigidTransform:
+    """``X_L = X_WT⁻¹ X_WH X_TD⁻¹``: the offset that makes the DS target ``(X_WT X_L) X_TD``
+    equal the hand's pose ``X_WH`` now (ξ = 0 at the latch)."""
+    return RigidTransform(X_WT).inverse() @ RigidTransform(X_WH) @ RigidTransform(X_TD).inverse()
+
+
+def blend_pose(X_a, X_b, alpha: float) -> RigidTransform:
+    """The pose a fraction ``alpha`` of the way from ``X_a`` to ``X_b`` (position linear,
+    orientation by slerp)."""
+    from pydrake.common.eigen_geometry import Quaternion
+
+    qa = X_a.rotation().ToQuaternion()
+    qb = X_b.rotation().ToQuaternion()
+    if float(np.dot(qa.wxyz(), qb.wxyz())) < 0.0:
+        qb = Quaternion(-qb.wxyz())
+    q = qa.slerp(alpha, qb)
+    p = (1.0 - alpha) * X_a.translation() + alpha * X_b.translation()
+    return RigidTransform(Quaternion(q.wxyz() / np.linalg.norm(q.wxyz())), p)
+
+
+class ExchangeTargetLatch(LeafSystem):
+    """The giver's DS target during a joint grasp adapts to where the receiver holds.
+
+    Both hands hold one rigid object during the transfer, so their relative pose is fixed
+    by the grasp, not by the DS's nominal offset ``X_TD``. A DS still driving toward the
+    nominal offset would chase the receiver's hand (and a compliant receiver with it) at
+    a constant speed. So while the joint-grasp cue is on, the target is the perceived
+    receiver hand ``X_WT`` composed with an offset ``X_L`` that moves from identity (the
+    nominal target) toward :func:`latched_offset` of the hands' current relative pose
+    with time constant ``adaptation_time``: the giver keeps following its DS, whose
+    target settles on the grasp actually made, so its speed decays (Fig. 16) and a pull by
+    the receiver is not followed. When the cue ends, ``X_L`` is reset to identity.
+
+    Input ports:
+        other_hand_pose (7): the perceived receiver hand X_WT, world.
+        hand_pose (7): the giver's own hand X_WH, world.
+        joint_grasp (1): the giver's joint-grasp cue.
+
+    Output ports:
+        target_pose (7): ``X_WT X_L``, for the giver's DS ``target_pose``.
+    """
+
+    def __init__(self, X_TD, time_step: float, adaptation_time: float = 0.1):
+        super().__init__()
+        self._X_TD = RigidTransform(X_TD)
+        self._alpha = 1.0 - math.exp(-float(time_step) / _positive(
+            "adaptation_time", adaptation_time, allow_zero=False))
+        self._other = self.DeclareVectorInputPort("other_hand_pose", 7)
+        self._hand = self.DeclareVectorInputPort("hand_pose", 7)
+        self._jg = self.DeclareVectorInputPort("joint_grasp", 1)
+        self.DeclareDiscreteState(BasicVector(np.r_[0.0, 0, 0, 1, 0, 0, 0]))
+        self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
+        self.DeclareVectorOutputPort("target_pose", 7, self._calc)
+
+    def _update(self, context, discrete_state):
+        if self._jg.Eval(context)[0] < 0.5:
+            x = np.r_[0.0, 0, 0, 1, 0, 0, 0]
+        else:
+            goal = latched_offset(pose_from_vector(self._other.Eval(context)),
+                                  pose_from_vector(self._hand.Eval(context)), self._X_TD)
+            X_L = pose_from_vector(context.get_discrete_state_vector().value())
+            x = pose_vector(blend_pose(X_L, goal, self._alpha))
+        discrete_state.get_mutable_vector().SetFromVector(x)
+
+    def _calc(self, context, output):
+        X_L = pose_from_vector(context.get_discrete_state_vector().value())
+        output.SetFromVector(pose_vector(pose_from_vector(self._other.Eval(context)) @ X_L))
