@@ -59,3 +59,15 @@ def test_bases_the_hands_can_reach_pass_and_bases_too_far_apart_are_rejected():
     s = load_scenario("replay_human")  # a recorded hand goes where it is told
     s.receiver.base_xyz = [3.0, 0.0, 0.6]
     check_hands_can_meet(s)
+
+
+def test_scenario_validation_rejects_bases_too_far_apart_before_simulating(tmp_path):
+    from handover_drake.scenario import load_scenario as load
+
+    path = tmp_path / "far.yaml"
+    text = "target_case: moving\nreceiver: {behaviour: arm_ds, base_xyz: [%s, 0.6]}\n"
+    path.write_text(text % "2.3, 0.0")
+    with pytest.raises(ScenarioError, match="hands"):
+        load(path)
+    path.write_text(text % "1.7, 0.1")
+    assert load(path).receiver.base_xyz == [1.7, 0.1, 0.6]

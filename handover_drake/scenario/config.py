@@ -303,6 +303,10 @@ def validate(s: Scenario) -> Scenario:
         )
     if s.target_case in ("mixed", "fixed"):
         _check_reach(s)
+    if s.target_case in ("moving", "mixed"):
+        from handover_drake.scenario.guard import check_hands_can_meet
+
+        check_hands_can_meet(s)
     check_fault_config(s.faults)
     if not 0.0 <= s.receiver.replay_rotation_scale <= 1.0:
         raise ScenarioError(

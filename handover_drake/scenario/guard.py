@@ -41,6 +41,10 @@ ELBOW_MARGIN = math.radians(20.0)
 #: Tolerances of the meeting pose in the IK check (m, rad).
 MEET_POSITION_TOLERANCE = 0.01
 MEET_ANGLE_TOLERANCE = math.radians(10.0)
+#: Shoulders closer than this always admit a meeting with bent elbows (the IK finds one
+#: facing each other up to 2.06 m apart, with the receiver 0.25 m to the side at 1.87 m),
+#: so the IK is skipped, m.
+SURELY_MEET_DISTANCE = 1.6
 #: LWR4+ geometry: the shoulder height above the base and the straight-arm reach of the
 #: grasp frame from it, m (upper arm 0.40 + forearm 0.39 + wrist 0.078 + gripper 0.16).
 SHOULDER_HEIGHT = 0.31
@@ -160,6 +164,8 @@ def check_hands_can_meet(scenario) -> None:
             f"the arms' shoulders are {d:.2f} m apart, more than two outstretched LWR4+ arms "
             f"and the grasp separation ({limit:.2f} m): the hands can never meet; {hint}"
         )
+    if d <= SURELY_MEET_DISTANCE:
+        return
     X_GgGr = grasp_offset(s.grasp_separation)
     found = meeting_configuration(X_WG, X_WR, X_GgGr, np.radians(s.giver.q0_deg),
                                   np.radians(s.receiver.q0_deg))
