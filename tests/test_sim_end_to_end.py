@@ -16,8 +16,12 @@ from handover_drake.scenario.builder import (
     hand_target_offset,
 )
 from handover_drake.scenario.config import load_scenario
-from handover_drake.scenario.simulate import HELD_DISTANCE, simulate
+from handover_drake.scenario.simulate import simulate
 from handover_drake.systems.poses import pose_from_vector
+
+#: The object is gripped 5 cm from its centre: its centre stays this close to a grasp frame
+#: while a hand holds it, m.
+HELD_DISTANCE = 0.09
 
 #: The other shipped presets (each about 5-10 s of wall time, so they run by default).
 OTHER_PRESETS = ["mixed", "fixed", "light_cuboid", "heavy_cylinder", "pose_changes",

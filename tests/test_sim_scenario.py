@@ -200,26 +200,6 @@ def test_an_object_too_heavy_for_the_grip_slips_out_and_counts_as_dropped():
     assert result.logs["object_pose"][-1, 2] < result.logs["object_pose"][0, 2] - 0.2
 
 
-def test_held_means_near_the_grasp_frame_or_carrying_the_weight():
-    """The outcome's "held": a grip that slid along the object but carries its weight holds
-    it; an object far from both hands that neither wrist carries has been dropped."""
-    from handover_drake.scenario.simulate import _outcome
-    from handover_drake.systems.receiver import ReceiverPhase
-
-    n = 5
-    hand = np.tile([0.6, 0.0, 0.8, 1.0, 0.0, 0.0, 0.0], (n, 1))
-    logs = {"t": np.arange(n) * 0.1, "giver_pose": hand, "receiver_pose": hand.copy(),
-            "object_pose": hand.copy(), "giver_load": np.zeros(n),
-            "receiver_load": np.full(n, 2.9)}
-    logs["object_pose"][:, 2] += 0.12  # beyond HELD_DISTANCE from both grasp frames
-    events = {"release": 0.05, "joint_grasp": 0.01, "zero_crossing": 0.04}
-    o = _outcome(logs, events, ReceiverPhase.HOLDING, weight=2.94)
-    assert not o["dropped"] and o["object_in_receiver_grip"] and o["success"]
-    logs["receiver_load"][3:] = 0.0  # the weight leaves the receiver's wrist too
-    o = _outcome(logs, events, ReceiverPhase.HOLDING, weight=2.94)
-    assert o["dropped"] and o["drop_time"] == pytest.approx(0.3) and not o["success"]
-
-
 def test_scenario_with_its_plant_config_pickles_for_sweep_workers():
     import pickle
 

@@ -74,8 +74,10 @@ def test_controllers_hold_no_plant_and_run_without_a_station():
     ctx = giver.diagram.CreateDefaultContext()
     hand = np.array([0.55, 0.05, 0.66, 1.0, 0.0, 0.0, 0.0])
     fixed = {"hand_pose": hand, "receiver_hand_pose": pose_vector(st.pose_from_config(
-        [0.9, 0.0, 1.0], [0, 0, 0])), "wrist_wrench": [0, 0, 0, 0, 0, 9.0],
-             "joint_grasp": [0.0], "receiver_motion_scale": [1.0]}
+        [0.9, 0.0, 1.0], [0, 0, 0])), "wrist_wrench": [0, 0, 0, 0, 0, 9.0]}
+    # What a robot has, and nothing else: its hand (joints), its wrist, its camera's view.
+    assert {giver.diagram.get_input_port(i).get_name()
+            for i in range(giver.diagram.num_input_ports())} == set(fixed)
     for port, value in fixed.items():
         giver.diagram.GetInputPort(port).FixValue(ctx, value)
     Simulator(giver.diagram, ctx).AdvanceTo(0.1)
@@ -83,6 +85,21 @@ def test_controllers_hold_no_plant_and_run_without_a_station():
     assert q.shape == (14,) and np.abs(q[:7] - giver.q0).max() > 1e-4  # the arm is driven
     assert giver.diagram.GetOutputPort("load").Eval(ctx)[0] == pytest.approx(
         9.0 - station.gripper_mass * 9.81, abs=1e-6)
+
+
+@pytest.mark.parametrize("name", ["moving", "fixed", "mixed", "replay_human", "pose_changes"])
+def test_no_receiver_side_output_reaches_the_giver(name):
+    from handover_drake.scenario.wiring import connections, cross_reads
+
+    hd = build_handover(load_scenario(name))
+    assert cross_reads(hd.diagram) == []
+    # ... and the check would see one: the receiver's controller feeds the station.
+    wires = connections(hd.diagram)
+    assert any(c[0][0].startswith("receiver") and c[2] == ("station",) for c in wires)
+    # The giver's inputs all come from the station (plant sensors and the true hand pose
+    # its camera looks at).
+    giver = [c for c in wires if c[2] == ("giver_controller",)]
+    assert giver and all(c[0] == ("station",) for c in giver)
 
 
 def test_every_logic_tunable_comes_from_the_scenario():
@@ -95,6 +112,12 @@ def test_every_logic_tunable_comes_from_the_scenario():
         "giver: {finger_opening_speed: 0.8}\n"
     )
     hd = build_handover(s)
+    cue = hd.systems["giver_joint_grasp"].detector
+    assert (cue.region_radius, cue.dwell_time, cue.force_threshold, cue.vision_only_after) == (
+        s.release.joint_grasp_distance, s.release.joint_grasp_dwell_time,
+        s.release.joint_grasp_force, s.release.joint_grasp_vision_after)
+    imp = hd.systems["receiver_impedance"]
+    assert imp.K[0] == s.receiver.stiffness and imp.K_free[0] == s.receiver.free_stiffness
     release = hd.systems["release"]._machine
     assert (release.transfer_fraction, release.retract_ramp_time, release.object_weight,
             release.weight_time_constant) == (0.35, 0.7, 2.5, 0.4)

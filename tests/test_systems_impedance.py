@@ -58,7 +58,7 @@ def run(duration=1.5, external_force=None, feedforward=None, q_desired=Q0, free=
         builder.Connect(ff.get_output_port(), ctrl.GetInputPort("wrench_feedforward"))
     if free is not None:
         u = builder.AddSystem(ConstantVectorSource(np.array([free])))
-        builder.Connect(u.get_output_port(), ctrl.GetInputPort("free_motion"))
+        builder.Connect(u.get_output_port(), ctrl.GetInputPort("holding"))
     palm = plant.GetBodyByName("palm", gripper)
     if external_force is not None:
         f = ExternallyAppliedSpatialForce()
@@ -101,7 +101,7 @@ def test_the_hand_yields_to_a_force_by_the_cartesian_stiffness():
 
 def test_in_free_motion_the_hand_is_stiffer():
     f = np.array([0.0, 0.0, 9.0])
-    p, *_ = run(external_force=f, duration=2.0, free=1.0)
+    p, *_ = run(external_force=f, duration=2.0, free=0.0)  # holding = 0
     d = p - reference_point(Q0)
     assert d[2] == pytest.approx(9.0 / 1000.0, rel=0.15)
 

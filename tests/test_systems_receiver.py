@@ -187,7 +187,7 @@ class Receiver:
 
 def test_grasp_then_pull_up():
     r = Receiver(grasp_force_threshold=5.0, grasp_confirm_time=0.01, pull_delay=0.1,
-                 pull_speed=0.1, pull_distance=0.05)
+                 pull_speed=0.1, pull_distance=0.05, pull_ramp_time=0.0)
     r.advance(0.2)
     assert r.phase == ReceiverPhase.APPROACH
     assert r.out("motion_scale") == 1.0 and r.out("grip") == 0.0
@@ -304,7 +304,8 @@ def test_grasp_logic_ports_and_errors():
 
 
 def test_state_machine_closes_grasps_pulls_and_holds_without_drake():
-    m = ReceiverGraspStateMachine(**grasp(pull_speed=0.1, pull_distance=0.05))
+    m = ReceiverGraspStateMachine(**grasp(pull_speed=0.1, pull_distance=0.05,
+                                          pull_ramp_time=0.0))
     target = pose_vector(TARGET)
     far = pose_vector(RigidTransform(TARGET.rotation(), [0.3, 0.0, 1.0]))
 
@@ -326,7 +327,7 @@ def test_state_machine_closes_grasps_pulls_and_holds_without_drake():
     assert m.phase == ReceiverPhase.GRASPED  # the pull waits pull_delay (0.1 s)
     m.step(t_grasp + 0.1, hand_pose=target, target_pose=untouched, finger_force=8.0)
     assert m.phase == ReceiverPhase.PULLING
-    assert m.pull_twist() == pytest.approx([0.0, 0.0, 0.1, 0.0, 0.0, 0.0])
+    assert m.pull_twist(t_grasp + 0.3) == pytest.approx([0.0, 0.0, 0.1, 0.0, 0.0, 0.0])
     assert m.pulled(t_grasp + 0.3) == pytest.approx(0.02)
     lifted = target.copy()
     lifted[2] += 0.05
@@ -350,7 +351,8 @@ def test_state_machine_misses_when_the_fingers_close_on_nothing():
 
 def test_drake_grasp_logic_is_the_state_machine_sample_for_sample():
     r = Receiver(pull_speed=0.1, pull_distance=0.05)
-    m = ReceiverGraspStateMachine(**grasp(pull_speed=0.1, pull_distance=0.05))
+    m = ReceiverGraspStateMachine(**grasp(pull_speed=0.1, pull_distance=0.05,
+                                          pull_ramp_time=0.0))
     near = RigidTransform(TARGET.rotation(), TARGET.translation() + np.array([0.005, 0, 0]))
     # (end time, hand, finger force): far, then near (closing), then squeezing.
     script = [(0.05, RigidTransform([0.3, 0.0, 1.0]), 0.0), (0.15, near, 0.0), (0.45, near, 9.0)]

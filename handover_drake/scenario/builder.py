@@ -5,10 +5,10 @@ As Drake users build theirs (RussTedrake/manipulation's ``MakeHardwareStation``)
 scene graph, arms, grippers, object, sensors) with named ports;
 :func:`~handover_drake.scenario.controllers.MakeGiverController` and
 :func:`~handover_drake.scenario.controllers.MakeReceiverController` give one controller
-subdiagram per arm; :func:`build_handover` adds the three, connects the controllers to the
-station's ports and to each other (the giver sees the receiver's grasp and approach), and
-adds the loggers. Every system is named; ``diagram --depth 1`` draws the three boxes,
-``--depth 2`` their insides.
+subdiagram per arm; :func:`build_handover` adds the three, connects the controllers to
+the station's ports (never to each other: the giver sees the receiver through its camera
+and its wrist only), and adds the loggers. Every system is named; ``diagram --depth 1``
+draws the three boxes, ``--depth 2`` their insides.
 """
 
 from __future__ import annotations
@@ -90,8 +90,13 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
             _connect(builder, sd, station_port, controller, controller_port)
         for port in ("desired_state", "gripper.desired_state"):
             builder.Connect(controller.GetOutputPort(port), sd.GetInputPort(f"{who}.{port}"))
-    builder.Connect(rd.GetOutputPort("joint_grasp"), gd.GetInputPort("joint_grasp"))
-    builder.Connect(rd.GetOutputPort("motion_scale"), gd.GetInputPort("receiver_motion_scale"))
+    # No wire from the receiver's controller reaches the giver's: the giver sees the
+    # receiver only through the station's hand pose (its camera) and its own wrist.
+    if rd.HasInputPort("state_estimated"):  # the compliant arm receiver's torques
+        builder.Connect(sd.GetOutputPort("receiver.state_estimated"),
+                        rd.GetInputPort("state_estimated"))
+        builder.Connect(rd.GetOutputPort("feedforward_torque"),
+                        sd.GetInputPort("receiver.feedforward_torque"))
 
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
@@ -104,6 +109,7 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
         )
         vis.set_name("meshcat_visualizer")
 
+    contacts = _add_contact_forces(builder, station, sd)
     logged = {
         "giver_pose": sd.GetOutputPort("giver.hand_pose"),
         "receiver_pose": sd.GetOutputPort("receiver.hand_pose"),
@@ -124,6 +130,8 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
         # The measured joint states of the arms (the receiver's: its arm's or its mount's).
         "giver_joints": sd.GetOutputPort("giver.state_estimated"),
         "receiver_joints": sd.GetOutputPort("receiver.state_estimated"),
+        "giver_joint_grasp": gd.GetOutputPort("joint_grasp"),
+        "contact_forces": contacts.GetOutputPort("forces"),
     }
     loggers = {}
     for name, port in logged.items():
@@ -137,6 +145,28 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
         diagram=diagram, station=station, scenario=s, giver_q0=giver.q0,
         receiver_q0=receiver.q0, systems=systems, loggers=loggers,
     )
+
+
+#: Groups of bodies whose contact forces on the object are logged (the outcome's evidence).
+CONTACT_GROUPS = ("giver_left_finger", "giver_right_finger", "giver_palm",
+                  "receiver_left_finger", "receiver_right_finger", "receiver_palm", "floor")
+
+
+def _add_contact_forces(builder, station, sd):
+    from handover_drake.systems.contacts import ObjectContactForces
+
+    plant = station.plant
+    groups = {}
+    for who, gripper in (("giver", station.giver_gripper), ("receiver", station.receiver_gripper)):
+        for body in ("left_finger", "right_finger", "palm"):
+            groups[f"{who}_{body}"] = [plant.GetBodyByName(body, gripper)]
+    groups["floor"] = [plant.world_body()]
+    assert tuple(groups) == CONTACT_GROUPS
+    system = builder.AddNamedSystem(
+        "object_contact_forces", ObjectContactForces(plant, station.object_body, groups,
+                                                     LOG_PERIOD))
+    builder.Connect(sd.GetOutputPort("contact_results"), system.GetInputPort("contact_results"))
+    return system
 
 
 def all_systems(diagram) -> list:

@@ -103,6 +103,18 @@ class ReceiverConfig:
     #: the latest (0: three times ``pull_distance / pull_speed``).
     pull_delay: float = 0.1
     pull_timeout: float = 0.0
+    #: The receiver arm's Cartesian impedance (N/m, N·m/rad) once it holds the object, in
+    #: free motion (the approach), and its damping ratio; it retracts to its start
+    #: configuration ``retract_after`` s after its pull ended (negative: never).
+    stiffness: float = 200.0
+    rotation_stiffness: float = 20.0
+    free_stiffness: float = 1000.0
+    free_rotation_stiffness: float = 50.0
+    damping_ratio: float = 1.0
+    retract_after: float = 0.5
+    #: The pull's speed ramps up (and down at its end) over this time (s): with the
+    #: compliant receiver the force on the still-held object grows as stiffness x speed.
+    pull_ramp_time: float = 0.3
     #: Fingers close only when also within this angle of the target orientation (rad), for
     #: ``dwell_time`` s.
     orientation_tolerance: float = 0.3
@@ -148,6 +160,8 @@ class ReceiverConfig:
             "pull_distance": max(self.pull_distance, 1e-6),
             "pull_timeout": self.pull_timeout if self.pull_timeout > 0 else None,
             "pulls": self.pulls if pulls is None else pulls,
+            "pull_ramp_time": self.pull_ramp_time,
+            "retract_after": self.retract_after,
         }
 
 
@@ -173,6 +187,39 @@ class ReleaseConfig:
     #: approach, as a running mean of time constant ``weight_time_constant`` (s).
     object_weight: float = 0.0
     weight_time_constant: float = 0.2
+    #: The giver's own joint-grasp cue (vision, optionally the wrist): the perceived
+    #: receiver hand within ``joint_grasp_distance`` (m) and ``joint_grasp_angle`` (rad) of
+    #: where the object's free part is, for ``joint_grasp_dwell_time`` (s); then the
+    #: fingers' closing signature on the wrist (horizontal force, the carried mass's
+    #: inertia removed, changing by ``joint_grasp_force`` N for ``joint_grasp_force_time``
+    #: s) or, without one, vision alone after ``joint_grasp_vision_after`` s more. The cue
+    #: is withdrawn once the hand is ``joint_grasp_exit_distance`` m away for
+    #: ``joint_grasp_exit_time`` s. During it the giver's DS target settles on the grasp
+    #: made with time constant ``exchange_adaptation_time`` (s).
+    joint_grasp_distance: float = 0.04
+    joint_grasp_angle: float = 0.35
+    joint_grasp_dwell_time: float = 0.2
+    joint_grasp_force: float = 1.5
+    joint_grasp_force_time: float = 0.02
+    joint_grasp_vision_after: float = 0.3
+    joint_grasp_exit_distance: float = 0.08
+    joint_grasp_exit_time: float = 0.1
+    exchange_adaptation_time: float = 0.1
+
+    def joint_grasp_parameters(self) -> dict:
+        """Parameters of :class:`~handover_drake.systems.joint_grasp.JointGraspDetector`
+        (without ``X_HR`` and ``inertial_mass``)."""
+        return {
+            "region_radius": self.joint_grasp_distance,
+            "orientation_tolerance": self.joint_grasp_angle,
+            "dwell_time": self.joint_grasp_dwell_time,
+            "exit_radius": self.joint_grasp_exit_distance,
+            "exit_time": self.joint_grasp_exit_time,
+            "force_signature": self.joint_grasp_force > 0,
+            "force_threshold": max(self.joint_grasp_force, 1e-9),
+            "force_confirm_time": self.joint_grasp_force_time,
+            "vision_only_after": self.joint_grasp_vision_after,
+        }
 
     def machine_parameters(self) -> dict:
         """Parameters of :class:`~handover_drake.systems.ReleaseStateMachine`."""
@@ -357,6 +404,7 @@ def validate(s: Scenario) -> Scenario:
         "receiver.pull_distance": s.receiver.pull_distance,
         "receiver.pull_speed": s.receiver.pull_speed,
         "receiver.pull_delay": s.receiver.pull_delay,
+        "receiver.pull_ramp_time": s.receiver.pull_ramp_time,
         "receiver.pull_timeout": s.receiver.pull_timeout,
         "receiver.dwell_time": s.receiver.dwell_time,
         "receiver.grasp_confirm_time": s.receiver.grasp_confirm_time,

@@ -72,6 +72,9 @@ from handover_drake.systems import (
 from handover_drake.systems.coordinator import AddGiverCoordinator
 from handover_drake.systems.hand_mount import AddHandMountReference, mount_coordinates
 from handover_drake.systems.ik import AddDifferentialIK
+from handover_drake.systems.impedance import CartesianImpedanceController, control_model
+from handover_drake.systems.joint_grasp import AddJointGraspDetection, ExchangeTargetLatch
+from handover_drake.systems.perception import GIVER_CAMERA, RECEIVER_CAMERA, AddHandPerception
 from handover_drake.systems.poses import pose_from_vector
 
 #: Sample period of the logs, s (also that of the receiver's wrist load, which is logged).
@@ -276,19 +279,35 @@ def MakeGiverController(scenario, pose_ds, arm: ArmConstants) -> Controller:
         opening_speed=s.giver.finger_opening_speed, time_step=dt, initially_closed=True,
     )
     builder.Connect(release.GetOutputPort("grip"), giver_gripper.GetInputPort("grip"))
-    # What the giver sees of the receiver: its grasp and whether it still approaches.
-    builder.ExportInput(release.GetInputPort("joint_grasp"), "joint_grasp")
-    builder.ConnectInput("joint_grasp", gate.GetInputPort("joint_grasp"))
-    builder.ExportInput(gate.GetInputPort("receiver_motion_scale"), "receiver_motion_scale")
+    # What the giver sees of the receiver: its hand through a camera (the paper's vision),
+    # and from that and its own wrist, its joint-grasp cue.
+    f = s.faults
+    camera = AddHandPerception(builder, None, dt, "giver_camera", f.perception, seed=f.seed,
+                               stream=GIVER_CAMERA)
+    builder.ExportInput(camera.GetInputPort("pose"), "receiver_hand_pose")
+    cue = AddJointGraspDetection(
+        builder, ts, "giver_joint_grasp", X_HR=hand_target_offset(s.grasp_separation, False),
+        inertial_mass=arm.gripper_mass + st.held_mass(s), gravity=arm.gravity,
+        **s.release.joint_grasp_parameters(),
+    )
+    builder.ConnectInput("hand_pose", cue.GetInputPort("hand_pose"))
+    builder.Connect(camera.GetOutputPort("pose"), cue.GetInputPort("other_hand_pose"))
+    builder.Connect(camera.GetOutputPort("tracking"), cue.GetInputPort("tracking"))
+    builder.ConnectInput("wrist_wrench", cue.GetInputPort("wrist_wrench"))
+    builder.Connect(cue.GetOutputPort("joint_grasp"), release.GetInputPort("joint_grasp"))
+    builder.Connect(cue.GetOutputPort("joint_grasp"), gate.GetInputPort("joint_grasp"))
     faults = add_giver_faults(builder, s, giver_load=giver_load, release=release,
                               giver_ds=giver_ds)
     if not fixed:
-        perceived = faults.get("perception_faults")
-        builder.ExportInput(
-            giver_ds.GetInputPort("target_pose") if perceived is None
-            else perceived.get_input_port(0),
-            "receiver_hand_pose",
-        )
+        latch = builder.AddNamedSystem("giver_exchange_target", ExchangeTargetLatch(
+            hand_target_offset(s.grasp_separation, True), dt,
+            s.release.exchange_adaptation_time))
+        builder.Connect(camera.GetOutputPort("pose"), latch.GetInputPort("other_hand_pose"))
+        builder.ConnectInput("hand_pose", latch.GetInputPort("hand_pose"))
+        builder.Connect(cue.GetOutputPort("joint_grasp"), latch.GetInputPort("joint_grasp"))
+        builder.Connect(latch.GetOutputPort("target_pose"), giver_ds.GetInputPort("target_pose"))
+        systems["giver_exchange_target"] = latch
+    builder.ExportOutput(cue.GetOutputPort("joint_grasp"), "joint_grasp")
     builder.ExportOutput(giver_filter.GetOutputPort("twist_command"), "twist_command")
     builder.ExportOutput(giver_load.GetOutputPort("load"), "load")
     builder.ExportOutput(release.GetOutputPort("phase"), "release_phase")
@@ -298,6 +317,7 @@ def MakeGiverController(scenario, pose_ds, arm: ArmConstants) -> Controller:
     systems.update(
         giver_ds=giver_ds, giver_filter=giver_filter, giver_ik=giver_ik, giver_load=giver_load,
         release=release, giver_coordinator=gate, giver_gripper=giver_gripper,
+        giver_camera=camera, giver_joint_grasp=cue,
     )
     return Controller(diagram, systems, q0)
 
@@ -344,13 +364,19 @@ def _make_receiver_controller(scenario, pose_ds, arm: ArmConstants, is_arm: bool
         builder, pose_ds, receiver_offset, name="receiver_grasp_target"
     )
     builder.ConnectInput("hand_pose", grasp_target.GetInputPort("hand_pose"))
-    builder.ExportInput(grasp_target.GetInputPort("target_pose"), "giver_hand_pose")
+    # The receiver sees the giver's hand through its own camera.
+    f = s.faults
+    camera = AddHandPerception(builder, None, dt, "receiver_camera", f.perception, seed=f.seed,
+                               stream=RECEIVER_CAMERA)
+    builder.ExportInput(camera.GetInputPort("pose"), "giver_hand_pose")
+    builder.Connect(camera.GetOutputPort("pose"), grasp_target.GetInputPort("target_pose"))
+    systems["receiver_camera"] = camera
     if s.receiver.behaviour == "fixed_site":
         rsite = AddHandTarget(builder, FixedSiteTarget(X_W_site_hand), "receiver_exchange_site")
         builder.Connect(rsite.GetOutputPort("pose"), receiver_ds.GetInputPort("target_pose"))
         systems["receiver_exchange_site"] = rsite
     else:
-        builder.ConnectInput("giver_hand_pose", receiver_ds.GetInputPort("target_pose"))
+        builder.Connect(camera.GetOutputPort("pose"), receiver_ds.GetInputPort("target_pose"))
     pulls, pull_speed = receiver_pull_settings(s)
     grasp_logic = AddReceiverGraspLogic(
         builder, dt, name="receiver_grasp_logic",
@@ -388,7 +414,25 @@ def _make_receiver_controller(scenario, pose_ds, arm: ArmConstants, is_arm: bool
         )
         receiver_ik = _add_arm_ik(builder, s, arm.X_W_base, q0,
                                   grasp_logic.GetOutputPort("twist"), "receiver")
-        systems.update(receiver_filter=receiver_filter, receiver_ik=receiver_ik)
+        # The compliant arm: Cartesian impedance around the IK's reference, stiff in free
+        # motion, soft once it holds the object, gravity compensated here.
+        r = s.receiver
+        model, frame = control_model(arm.X_W_base, st.FLANGE_TO_GRASP, arm.finger_open)
+        impedance = builder.AddNamedSystem("receiver_impedance", CartesianImpedanceController(
+            model, frame, [r.stiffness] * 3 + [r.rotation_stiffness] * 3,
+            damping_ratio=r.damping_ratio,
+            nullspace_stiffness=np.full(7, 5.0), nullspace_damping=np.full(7, 1.0),
+            free_stiffness=[r.free_stiffness] * 3 + [r.free_rotation_stiffness] * 3,
+        ))
+        builder.ExportInput(impedance.GetInputPort("state"), "state_estimated")
+        builder.Connect(receiver_ik.GetOutputPort("state_desired"),
+                        impedance.GetInputPort("state_desired"))
+        builder.Connect(grasp_logic.GetOutputPort("joint_grasp"),
+                        impedance.GetInputPort("holding"))
+        builder.ExportOutput(impedance.GetOutputPort("actuation"), "feedforward_torque")
+        builder.Connect(grasp_logic.GetOutputPort("retract"), receiver_ik.GetInputPort("retract"))
+        systems.update(receiver_filter=receiver_filter, receiver_ik=receiver_ik,
+                       receiver_impedance=impedance)
         builder.ExportOutput(grasp_logic.GetOutputPort("twist"), "twist_command")
     else:
         source = _add_human_hand(builder, s, arm)

@@ -28,7 +28,6 @@ the receiver's controllers.
 """
 
 
-import dataclasses
 import math
 from dataclasses import dataclass, field, fields
 
@@ -188,13 +187,12 @@ def add_giver_faults(builder, scenario, *, giver_load, release, giver_ds) -> dic
     """Insert the giver-side fault systems of ``scenario.faults`` into the giver's controller.
 
     Call once its connections are made. ``load_sensor`` faults replace the wire
-    ``giver_wrist_load.load -> release_logic.load``. ``perception`` faults sit between the
-    perceived receiver's hand pose and ``giver_ds.target_pose``: the system is returned
-    unconnected on its input (the controller exports that input as its
-    ``receiver_hand_pose`` port). A fault that cannot be realised in this scenario raises
-    :class:`ScenarioError`. Returns the added systems by name.
+    ``giver_wrist_load.load -> release_logic.load``. ``perception`` faults are the settings
+    of both controllers' cameras (``HandPerception``), not systems of their own. A fault
+    that cannot be realised in this scenario raises :class:`ScenarioError`. Returns the
+    added systems by name.
     """
-    from handover_drake.systems.faults import AddLoadSensorFaults, PerceptionFaults
+    from handover_drake.systems.faults import AddLoadSensorFaults
 
     f = check_fault_config(scenario.faults)
     added: dict = {}
@@ -203,18 +201,6 @@ def add_giver_faults(builder, scenario, *, giver_load, release, giver_ds) -> dic
             builder, giver_load.GetOutputPort("load"), release.GetInputPort("load"),
             config=f.load_sensor, period=scenario.sensing_period, seed=f.seed,
         )
-    if f.perception.is_active():
-        if scenario.target_case == "fixed":
-            raise ScenarioError(
-                "perception faults need a giver that watches the receiver's hand; "
-                "target_case 'fixed' targets the exchange site (use 'moving' or 'mixed')"
-            )
-        fields = {k: v for k, v in dataclasses.asdict(f.perception).items() if k != "period"}
-        system = builder.AddNamedSystem("perception_faults", PerceptionFaults(
-            period=f.perception.period or scenario.control_period, seed=f.seed, **fields
-        ))
-        builder.Connect(system.get_output_port(0), giver_ds.GetInputPort("target_pose"))
-        added["perception_faults"] = system
     return added
 
 

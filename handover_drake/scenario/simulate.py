@@ -1,9 +1,10 @@
 """Run one handover: :func:`simulate` -> :class:`HandoverResult` (logs, events, outcome).
 
-Success (section 5's strategy, checked on the real contact simulation): the object ends in
-the receiver's grip, it was never dropped (at every logged instant it stayed within reach
-of one of the two grasp frames), and the giver let go only after the receiver's joint
-grasp and after its own wrist load had crossed zero.
+The outcome is judged from physics (:mod:`handover_drake.scenario.outcome`): success = at
+the end the object touches both of the receiver's fingers and none of the giver's bodies,
+and it never touched the floor (contact results); the release checks look at the instant
+the giver's gripper was commanded open; a failed run names its reason; the transfer
+figures and the arms' dexterity warnings go with it.
 """
 
 from __future__ import annotations
@@ -20,12 +21,6 @@ from handover_drake.errors import ScenarioError
 from handover_drake.fileio import atomic_path
 from handover_drake.scenario.config import Scenario, load_scenario, validate
 
-#: The object counts as held by a hand while its centre is within this distance of the
-#: hand's grasp frame (it is gripped 5 cm from its centre), m, or while that hand's wrist
-#: carries at least HELD_LOAD_FRACTION of its weight (a grip that slid along the object,
-#: e.g. after a receiver let go and grasped again, still holds it).
-HELD_DISTANCE = 0.09
-HELD_LOAD_FRACTION = 0.5
 #: Simulated time after the retreat begins (or after a time-out) before stopping early, s.
 AFTER_RETREAT = 1.0
 #: Chunk of simulated time between checks for an early stop, s.
@@ -147,7 +142,14 @@ def simulate(scenario="moving", model=None, meshcat=None, duration=None) -> Hand
             raise ScenarioError(f"the simulation failed at t = {t:.2f} s: {exc}") from None
         ev = release.events(release_ctx)
         phase = release.phase(release_ctx)
-        if phase == ReleasePhase.RETRACT and t - ev["retract"] >= AFTER_RETREAT:
+        rev = grasp_logic.events(grasp_ctx)
+        # An arm receiver retracts too, ``retract_after`` s after its pull ended.
+        receiver_done = not station.receiver_is_arm or s.receiver.retract_after < 0 or (
+            math.isfinite(rev["pull_end"])
+            and t - rev["pull_end"] >= s.receiver.retract_after + AFTER_RETREAT
+        )
+        if (phase == ReleasePhase.RETRACT and t - ev["retract"] >= AFTER_RETREAT
+                and receiver_done):
             break
         if phase == ReleasePhase.TIMED_OUT and t - ev["timeout"] >= AFTER_RETREAT:
             break
@@ -178,7 +180,7 @@ def simulate(scenario="moving", model=None, meshcat=None, duration=None) -> Hand
     weight = station.object_body.get_mass(plant.GetMyContextFromRoot(root)) * float(
         np.linalg.norm(plant.gravity_field().gravity_vector())
     )
-    outcome = _outcome(logs, events, grasp_logic.phase(grasp_ctx), weight)
+    outcome = _outcome(logs, events, weight, s, hd)
     timing = {
         "simulated_s": round(sim_time, 4),
         "wall_s": round(wall, 3),
@@ -223,51 +225,56 @@ def _sample_at(logs, key, t_event):
     return logs[key][i].copy()
 
 
-def _outcome(logs, events, receiver_phase, weight: float) -> dict:
-    from handover_drake.systems.receiver import ReceiverPhase
+def _outcome(logs, events, weight: float, s, hd) -> dict:
+    """The outcome from physics (:mod:`handover_drake.scenario.outcome`): contact results,
+    wrist loads, the giver's gripper command; the transfer figures; dexterity warnings."""
+    from handover_drake.scenario import outcome as oc
+    from handover_drake.scenario.builder import CONTACT_GROUPS
+    from handover_drake.scenario.guard import dexterity, dexterity_warnings
+    from handover_drake.scenario.station import add_control_arm
 
+    t = logs["t"]
+    contacts = {g: logs["contact_forces"][:, i] for i, g in enumerate(CONTACT_GROUPS)}
+    # The giver's gripper command: open when its finger targets move outward.
+    q_ref = logs["giver_gripper_reference"][:, 0]
+    grip = (q_ref <= q_ref[0] + 1e-4).astype(float) if len(t) else np.zeros(0)
+    t_open = oc.opening_time(t, grip)
+    d_hands = np.linalg.norm(logs["giver_pose"][:, :3] - logs["receiver_pose"][:, :3], axis=1)
+    arms = {"giver": (hd.station.X_W_giver_base, logs["giver_joints"][:, :7])}
+    if hd.station.receiver_is_arm:
+        arms["receiver"] = (hd.station.X_W_receiver_base, logs["receiver_joints"][:, :7])
+    flags = {}
+    for who, (X, q) in arms.items():
+        plant, frame = add_control_arm(X)
+        w, margin = dexterity(plant, frame, q[::5])
+        flags[who] = dexterity_warnings(t[::5], w, margin)
+    grasp_threshold = s.receiver.grip_force_threshold
+    out = oc.judge(t, contacts, logs["giver_load"], logs["receiver_load"], weight, t_open,
+                   grasp_threshold, float(d_hands.min()) if len(t) else None, flags)
+    t_grasp = oc.first_grasp_time(t, contacts, grasp_threshold)
+    out.update(oc.transfer_figures(t, logs["giver_load"], logs["receiver_load"], weight,
+                                   t_grasp if math.isfinite(t_grasp) else 0.0, t_open))
     obj = logs["object_pose"][:, :3]
-    d_giver = np.linalg.norm(obj - logs["giver_pose"][:, :3], axis=1)
-    d_receiver = np.linalg.norm(obj - logs["receiver_pose"][:, :3], axis=1)
-    carries = HELD_LOAD_FRACTION * weight
-    held_by_giver = (d_giver <= HELD_DISTANCE) | (logs["giver_load"] >= carries)
-    held_by_receiver = (d_receiver <= HELD_DISTANCE) | (logs["receiver_load"] >= carries)
-    held = held_by_giver | held_by_receiver
-    dropped = bool(len(held) and not np.all(held))
-    t_drop = float(logs["t"][np.argmin(held)]) if dropped else None
-    released = math.isfinite(events["release"])
-    receiver_closed = receiver_phase in (
-        ReceiverPhase.GRASPED, ReceiverPhase.PULLING, ReceiverPhase.HOLDING
-    )
-    in_receiver = bool(len(held) and held_by_receiver[-1] and receiver_closed)
-    in_giver = bool(len(held) and held_by_giver[-1] and not released)
-    after_grasp = released and math.isfinite(events["joint_grasp"]) and (
-        events["release"] > events["joint_grasp"]
-    )
-    after_crossing = released and math.isfinite(events["zero_crossing"]) and (
-        events["release"] >= events["zero_crossing"]
-    )
-    i_rel = None
-    if released:
-        i_rel = int(np.clip(np.searchsorted(logs["t"], events["release"]), 0, len(obj) - 1))
-    success = bool(released and in_receiver and not dropped and after_grasp and after_crossing)
-    return {
-        "success": success,
-        "released": released,
-        "dropped": dropped,
-        "drop_time": t_drop,
-        "object_in_receiver_grip": in_receiver,
-        "object_in_giver_grip": in_giver,
-        "released_after_joint_grasp": bool(after_grasp),
-        "released_after_zero_crossing": bool(after_crossing),
-        "giver_load_at_release": (
-            None if i_rel is None else round(float(logs["giver_load"][i_rel]), 4)
-        ),
-        "min_hand_distance_m": round(float(np.min(np.linalg.norm(
-            logs["giver_pose"][:, :3] - logs["receiver_pose"][:, :3], axis=1))), 4)
-        if len(obj) else None,
+    out.update({
+        "dropped": out["touched_floor"],
+        "drop_time": out["floor_time_s"],
+        "object_in_receiver_grip": out["object_in_receiver_fingers"],
+        "object_in_giver_grip": out["object_in_giver_hand"],
+        "released_after_zero_crossing": bool(
+            math.isfinite(t_open) and math.isfinite(events["zero_crossing"])
+            and t_open >= events["zero_crossing"] - 1e-9),
+        "giver_load_at_release": None if not math.isfinite(t_open) else round(float(
+            logs["giver_load"][min(int(np.searchsorted(t, t_open)), len(t) - 1)]), 4),
+        "min_hand_distance_m": round(float(d_hands.min()), 4) if len(t) else None,
         "final_object_height_m": round(float(obj[-1, 2]), 4) if len(obj) else None,
-    }
+        "dexterity": flags,
+        "warnings": [f"{who} arm near a singularity (manipulability "
+                     f"{f['min_manipulability']})" for who, f in flags.items()
+                     if f["near_singularity"]]
+        + [f"{who} arm joint a{f['closest_joint_to_limit']} at its limit"
+           for who, f in flags.items() if f["at_joint_limit"]],
+    })
+    return out
 
 
 def _start_recording(diagram):

@@ -8,12 +8,18 @@ gravity).
 
 Modelling choices (see the models' comments for the numbers):
 
-- Joint PD control inside the plant (``drake:controller_gains``): the desired-state input of
-  each arm takes the integrated joint references of the differential IK.
-- The arms' own link weights are compensated exactly, as the LWR's internal gravity model
-  does, by disabling gravity on the arm model instances. The grippers and the object keep
-  their weight, so the wrist welds carry the gripper's and the held object's weight and the
-  joint PD carries them.
+- The giver's arm is position controlled, stiff, as a KUKA in joint position mode: joint PD
+  inside the plant (``drake:controller_gains``) whose desired-state input takes the
+  integrated joint references of the differential IK; its own link weights are
+  compensated exactly, as the LWR's internal gravity model does, by disabling gravity on
+  its model instance.
+- The receiver's arm is torque controlled and compliant, as a person's arm taking a load:
+  the LWR4+ model without plant-internal PD (``receiver.desired_state`` is accepted and
+  ignored), gravity **on**, its torques on ``receiver.feedforward_torque`` from the
+  receiver controller's Cartesian impedance, which also compensates the arm's and
+  gripper's gravity (:mod:`handover_drake.systems.impedance`).
+- The grippers and the object keep their weight, so the wrist welds carry the gripper's
+  and the held object's weight.
 - Discrete plant (default 1 ms) with the SAP contact solver and point contact; each finger
   pad is a column of four spheres so that a held cylinder cannot pivot. The plant's
   settings are the scenario's ``plant`` (Drake's ``MultibodyPlantConfig``).
@@ -66,6 +72,16 @@ OBJECTS = {
     "cuboid_100g": ("cuboid_100g.sdf", 0.03, 0.08),
     "cylinder_1kg": ("cylinder_1kg.sdf", 0.044, 0.11),
 }
+
+#: The objects' model masses (kg, as in their SDF files): what the giver weighs before
+#: the approach (its wrist load at rest over g).
+OBJECT_MASSES = {"cylinder_300g": 0.3, "cuboid_100g": 0.1, "cylinder_1kg": 1.0}
+
+
+def held_mass(scenario) -> float:
+    """The mass of the object the giver holds, kg (the scenario's ``object_mass`` if set)."""
+    return float(scenario.object_mass or OBJECT_MASSES[scenario.object])
+
 
 #: Distance from the flange (gripper palm frame) to the grasp frame between the pads, m.
 FLANGE_TO_GRASP = 0.16
@@ -194,7 +210,9 @@ def add_plant(builder: DiagramBuilder, scenario) -> Station:
     giver_arm = _add_arm(plant, plant, "giver", X_WG)
     receiver_is_arm = scenario.receiver.behaviour in ("arm_ds", "fixed_site")
     if receiver_is_arm:
-        receiver_arm = _add_arm(plant, plant, "receiver", X_WR)
+        from handover_drake.systems.impedance import add_torque_controlled_arm
+
+        receiver_arm = add_torque_controlled_arm(plant, X_WR, "receiver")
     else:
         parser = Parser(plant, "receiver")
         add_package(parser)
@@ -225,7 +243,7 @@ def add_plant(builder: DiagramBuilder, scenario) -> Station:
         Box(FLOOR_SIZE, FLOOR_SIZE, FLOOR_THICKNESS), "floor", CoulombFriction(0.8, 0.6),
     )
     plant.set_gravity_enabled(giver_arm, False)
-    plant.set_gravity_enabled(receiver_arm, False)
+    plant.set_gravity_enabled(receiver_arm, receiver_is_arm)  # compensated by its controller
     plant.Finalize()
 
     gripper_mass = sum(

@@ -1,4 +1,4 @@
-"""The giver's coordination of its release logic with what it sees of the receiver."""
+"""The giver's coordination of its release logic with its own joint-grasp cue."""
 
 from __future__ import annotations
 
@@ -6,20 +6,18 @@ from pydrake.systems.framework import LeafSystem
 
 
 class GiverCoordinator(LeafSystem):
-    """Combines the release logic's commands with what the giver sees of the receiver.
+    """Combines the release logic's commands with the giver's own joint-grasp cue.
 
-    - ``speed_scale`` = the release logic's ``motion_scale`` times the receiver's: once the
-      receiver has reached the giver's hand and closes its fingers (seen by the giver, the
-      paper's visual cue), the giver halts and lets the receiver lead the load transfer
-      (section 5).
+    - ``speed_scale`` = the release logic's ``motion_scale``: the giver keeps following its
+      DS through the transfer and decelerates after release (Fig. 16).
     - ``retract`` = the release logic's ``retract``, except while the giver still grips an
-      object that the receiver holds too (a timed-out transfer): it then keeps still rather
-      than tear the object out of the receiver's hand.
+      object and still sees the receiver's hand on it (its joint-grasp cue, a timed-out
+      transfer): it then stays rather than tear the object out of the receiver's hand,
+      and retracts with the object once the receiver's hand has left.
 
     Input ports:
         motion_scale (1), retract (1), grip (1): from the release logic.
-        receiver_motion_scale (1): the receiver's grasp logic (1 approaching, 0 closing).
-        joint_grasp (1): 1 while the receiver's fingers hold the object.
+        joint_grasp (1): the giver's joint-grasp cue (``JointGraspDetection``).
 
     Output ports:
         speed_scale (1): in [0, 1], for the giver's DS.
@@ -30,7 +28,7 @@ class GiverCoordinator(LeafSystem):
         super().__init__()
         self._inputs = {
             name: self.DeclareVectorInputPort(name, 1)
-            for name in ("motion_scale", "retract", "grip", "receiver_motion_scale", "joint_grasp")
+            for name in ("motion_scale", "retract", "grip", "joint_grasp")
         }
         self.DeclareVectorOutputPort("speed_scale", 1, self._calc_speed)
         self.DeclareVectorOutputPort("retract", 1, self._calc_retract)
@@ -39,7 +37,7 @@ class GiverCoordinator(LeafSystem):
         return float(self._inputs[name].Eval(context)[0])
 
     def _calc_speed(self, context, output):
-        m = self._value(context, "motion_scale") * self._value(context, "receiver_motion_scale")
+        m = self._value(context, "motion_scale")
         output.SetAtIndex(0, min(max(m, 0.0), 1.0))
 
     def _calc_retract(self, context, output):

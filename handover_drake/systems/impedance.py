@@ -90,17 +90,17 @@ class CartesianImpedanceController(LeafSystem):
         damping_ratio: D = 2 ζ √(K m) per axis with the effective ``hand_mass`` (kg) and
             ``hand_inertia`` (kg·m²).
         nullspace_stiffness (n, N·m/rad), nullspace_damping (n, N·m·s/rad).
-        free_stiffness (6, optional): K while ``free_motion`` is 1 (default: ``stiffness``).
+        free_stiffness (6, optional): K while ``holding`` is 0 (default: ``stiffness``).
 
     Input ports:
         state (2n): the arm's measured ``[q; v]`` (rad, rad/s).
         state_desired (2n): the reference ``[q_d; v_d]``.
         wrench_feedforward (6, optional): F_ff ``[torque; force]``, world, at the grasp
             frame, N·m and N (unconnected: 0).
-        free_motion (1, optional): 1 while the hand moves freely (the approach): the gains
-            become ``free_stiffness`` (a stiffer hand tracks its reference closely, as a
-            person's reaching arm does), 0 once it takes the object: ``stiffness``
-            (unconnected: 0).
+        holding (1, optional): 1 once the hand holds the object: the compliant
+            ``stiffness``; 0 while it moves freely (the approach): ``free_stiffness`` (a
+            stiffer hand tracks its reference closely, as a person's reaching arm does)
+            (unconnected: 1).
 
     Output ports:
         actuation (n): joint torques for the plant's actuation input, N·m.
@@ -146,7 +146,7 @@ class CartesianImpedanceController(LeafSystem):
         self._state = self.DeclareVectorInputPort("state", 2 * n)
         self._desired = self.DeclareVectorInputPort("state_desired", 2 * n)
         self._wrench = self.DeclareVectorInputPort("wrench_feedforward", 6)
-        self._free = self.DeclareVectorInputPort("free_motion", 1)
+        self._holding = self.DeclareVectorInputPort("holding", 1)
         self.DeclareVectorOutputPort("actuation", n, self._calc_actuation)
         self.DeclareVectorOutputPort("hand_pose_error", 6, self._calc_error)
 
@@ -194,7 +194,8 @@ class CartesianImpedanceController(LeafSystem):
 
     def _calc_actuation(self, context, output):
         w = self._wrench.Eval(context) if self._wrench.HasValue(context) else None
-        free = self._free.Eval(context)[0] if self._free.HasValue(context) else 0.0
+        holding = self._holding.Eval(context)[0] if self._holding.HasValue(context) else 1.0
+        free = 1.0 - holding
         output.SetFromVector(self.torques(self._state.Eval(context), self._desired.Eval(context),
                                           w, free))
 

@@ -242,6 +242,20 @@ class HandPerception(LeafSystem):
         discrete_state.get_mutable_vector().SetFromVector(x)
 
 
+def perception_settings(config) -> dict:
+    """:class:`HandPerceptionModel` settings of a
+    :class:`~handover_drake.scenario.faults.PerceptionFaultConfig` (``delay`` is the latency;
+    a zero ``period`` means every tick); ``{}`` for None."""
+    if config is None:
+        return {}
+    return dict(
+        period=config.period, latency=config.delay, position_sigma=config.position_sigma,
+        orientation_sigma=config.orientation_sigma, dropout_start=config.dropout_start,
+        dropout_duration=config.dropout_duration,
+        dropout_probability=getattr(config, "dropout_probability", 0.0),
+    )
+
+
 def AddHandPerception(
     builder, pose_port, time_step: float, name: str, config=None, *, seed: int = 0,
     stream: int = 0, consumers=(),
@@ -252,18 +266,11 @@ def AddHandPerception(
     ``delay`` is the latency; a zero ``period`` means ``time_step``) or None for a camera
     that sees the true pose every ``time_step``. Returns the system.
     """
-    settings = {}
-    if config is not None:
-        settings = dict(
-            period=config.period, latency=config.delay, position_sigma=config.position_sigma,
-            orientation_sigma=config.orientation_sigma, dropout_start=config.dropout_start,
-            dropout_duration=config.dropout_duration,
-            dropout_probability=getattr(config, "dropout_probability", 0.0),
-        )
     system = builder.AddNamedSystem(
-        name, HandPerception(time_step, seed=seed, stream=stream, **settings)
+        name, HandPerception(time_step, seed=seed, stream=stream, **perception_settings(config))
     )
-    builder.Connect(pose_port, system.GetInputPort("pose"))
+    if pose_port is not None:
+        builder.Connect(pose_port, system.GetInputPort("pose"))
     for port in consumers:
         builder.Connect(system.GetOutputPort("pose"), port)
     return system

@@ -37,6 +37,7 @@ from handover_drake.geometry import (
 )
 from handover_drake.systems.conversions import spatial_velocity_to_twist
 from handover_drake.systems.poses import pose_from_vector, pose_vector
+from handover_drake.systems.pull import pull_duration, trapezoid_pull
 
 # ---------------------------------------------------------------------------
 # Target sources
@@ -332,7 +333,10 @@ class ReceiverGraspStateMachine:
     grasp is missed. ``pull_delay`` (s) after the grasp the hand pulls along
     ``pull_direction`` (world) at ``pull_speed`` (m/s) until it has moved ``pull_distance``
     (m) or ``pull_timeout`` (s; ``None``: three times the pull's nominal duration) passes,
-    then holds. With ``pulls`` false it closes but never pulls.
+    then holds. The pull's speed ramps up and down over ``pull_ramp_time`` (s;
+    :func:`~handover_drake.systems.pull.trapezoid_pull`), so a compliant arm's force on
+    the object still held by the giver grows smoothly. With ``pulls`` false it closes but
+    never pulls.
 
     The state is a flat float vector (:meth:`to_vector` / :meth:`from_vector`) so that a
     Drake system can keep it in its discrete state.
@@ -343,6 +347,7 @@ class ReceiverGraspStateMachine:
         grasp_force_threshold: float, grasp_confirm_time: float, closed_width: float,
         close_timeout: float, pull_delay: float, pull_direction, pull_speed: float,
         pull_distance: float, pull_timeout: float | None, pulls: bool,
+        pull_ramp_time: float, retract_after: float,
     ):
         positive = {
             "position_tolerance": position_tolerance,
@@ -360,6 +365,7 @@ class ReceiverGraspStateMachine:
             ("grasp_confirm_time", grasp_confirm_time),
             ("closed_width", closed_width),
             ("pull_delay", pull_delay),
+            ("pull_ramp_time", pull_ramp_time),
         ):
             if not (math.isfinite(value) and value >= 0.0):
                 raise HandoverError(f"{name} must be ≥ 0; got {value}")
@@ -379,8 +385,14 @@ class ReceiverGraspStateMachine:
         self.pull_direction = d / np.linalg.norm(d)
         self.pull_speed = float(pull_speed)
         self.pull_distance = float(pull_distance)
+        self.pull_ramp_time = float(pull_ramp_time)
+        if not math.isfinite(retract_after):
+            raise HandoverError(f"retract_after must be finite (negative: never); got "
+                                f"{retract_after}")
+        self.retract_after = float(retract_after)
         self.pull_timeout = (
-            3.0 * pull_distance / pull_speed if pull_timeout is None else float(pull_timeout)
+            3.0 * pull_duration(pull_distance, pull_speed, self.pull_ramp_time)
+            if pull_timeout is None else float(pull_timeout)
         )
         self.pulls = bool(pulls)
         self._x = self.initial_vector()
@@ -491,11 +503,21 @@ class ReceiverGraspStateMachine:
         """1 during the approach, 0 after it."""
         return 1.0 if self.phase == ReceiverPhase.APPROACH else 0.0
 
-    def pull_twist(self) -> np.ndarray:
-        """The pull's twist [v; ω], world, m/s (zero unless pulling)."""
+    def retract(self, t: float) -> float:
+        """1 once the pull has ended ``retract_after`` s ago (the receiver takes the object
+        back to its start configuration), else 0."""
+        end = self._x[_R["t_pull_end"]]
+        if self.retract_after < 0 or math.isnan(end) or self.phase != ReceiverPhase.HOLDING:
+            return 0.0
+        return 1.0 if t - end >= self.retract_after - 1e-9 else 0.0
+
+    def pull_twist(self, t: float) -> np.ndarray:
+        """The pull's twist [v; ω] at time ``t``, world, m/s (zero unless pulling)."""
         V = np.zeros(6)
         if self.phase == ReceiverPhase.PULLING:
-            V[:3] = self.pull_speed * self.pull_direction
+            speed = trapezoid_pull(t - self._x[_R["t_pull_start"]], self.pull_distance,
+                                   self.pull_speed, self.pull_ramp_time)[1]
+            V[:3] = float(speed) * self.pull_direction
         return V
 
     def pulled(self, t: float) -> float:
@@ -506,7 +528,8 @@ class ReceiverGraspStateMachine:
             return 0.0
         end = x[_R["t_pull_end"]]
         t_stop = t if math.isnan(end) else min(t, end)
-        return min(self.pull_distance, self.pull_speed * max(0.0, t_stop - start))
+        return float(trapezoid_pull(t_stop - start, self.pull_distance, self.pull_speed,
+                                    self.pull_ramp_time)[0])
 
 
 class ReceiverGraspLogic(LeafSystem):
@@ -536,6 +559,7 @@ class ReceiverGraspLogic(LeafSystem):
         twist (6): ``motion_scale · twist_approach + pull_twist``, world.
         event_times (5): times in s of close, grasp, pull_start, pull_end,
             missed (NaN until they happen).
+        retract (1): 1 once the pull ended ``retract_after`` s ago (for the arm's IK).
     """
 
     def __init__(self, time_step: float, **parameters):
@@ -573,6 +597,11 @@ class ReceiverGraspLogic(LeafSystem):
         )
         self.DeclareVectorOutputPort(
             "event_times", len(RECEIVER_EVENTS), self._calc_events, prerequisites_of_calc=deps
+        )
+        self.DeclareVectorOutputPort(
+            "retract", 1,
+            lambda c, o: o.SetAtIndex(0, self.machine_at(c).retract(c.get_time())),
+            prerequisites_of_calc=deps,
         )
 
     @property
@@ -631,7 +660,7 @@ class ReceiverGraspLogic(LeafSystem):
         return calc
 
     def pull_twist(self, context) -> np.ndarray:
-        return self.machine_at(context).pull_twist()
+        return self.machine_at(context).pull_twist(context.get_time())
 
     def _calc_pull_twist(self, context, output):
         output.SetFromVector(self.pull_twist(context))
@@ -642,7 +671,7 @@ class ReceiverGraspLogic(LeafSystem):
 
     def _calc_twist(self, context, output):
         machine = self.machine_at(context)
-        V = machine.pull_twist()
+        V = machine.pull_twist(context.get_time())
         if machine.motion_scale > 0.0 and self._twist_approach.HasValue(context):
             V = V + self._twist_approach.Eval(context)
         output.SetFromVector(V)

@@ -1,12 +1,17 @@
 # Table 2, case 3 (fixed target): both hands go to the known exchange site (the exchange
 # pose of a run of the moving preset).
+# The compliant receiver's pull speed and the release threshold keep the load transfer
+# within 100-400 ms and the giver's overshoot below 0.3 of the weight (README).
 name: fixed
 description: "Table 2 case 3: both hands go to the final exchange site"
 target_case: fixed
 object: cylinder_300g
 receiver:
+  pull_speed: 0.03
   behaviour: fixed_site
 exchange_site:
   xyz: [0.638, 0.001, 0.774]
   rpy_deg: [89.83, 7.07, 73.88]
 duration: 8.0
+release:
+  zero_crossing_threshold: 0.3

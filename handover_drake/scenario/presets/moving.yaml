@@ -1,6 +1,8 @@
 # Table 2, case 1 (moving target): the giver targets the receiver's hand and the receiver
 # targets the giver's hand, both through the learned DS; the exchange site is not told to
 # either of them. Cylinder of 0.3 kg (radius 4.4 cm, height 22 cm).
+# The compliant receiver's pull speed and the release threshold keep the load transfer
+# within 100-400 ms and the giver's overshoot below 0.3 of the weight (README).
 name: moving
 description: "Table 2 case 1: both hands target each other (moving target), 0.3 kg cylinder"
 target_case: moving
@@ -8,3 +10,5 @@ object: cylinder_300g
 receiver:
   behaviour: arm_ds
 duration: 8.0
+release:
+  zero_crossing_threshold: 0.3

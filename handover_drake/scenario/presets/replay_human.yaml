@@ -6,6 +6,8 @@
 # replayed but not their wrist rotation (replay_rotation_scale 0): with the recorded 39°
 # turn of the wrist during the reach the robot does not reach the hand (see the report);
 # the receiver closes once the robot's hand is within 1 cm.
+# The compliant receiver's pull speed and the release threshold keep the load transfer
+# within 100-400 ms and the giver's overshoot below 0.3 of the weight (README).
 name: replay_human
 description: "Section 7: the giver hands over to a replayed human receiver (KTH sample)"
 target_case: moving
@@ -13,6 +15,7 @@ object: cylinder_300g
 giver:
   speed_scale: 0.7
 receiver:
+  pull_speed: 0.02
   behaviour: replay
   replay_start_frame: 200
   replay_rotation_scale: 0.0
@@ -21,3 +24,5 @@ exchange_site:
   xyz: [0.80, 0.0, 0.80]
   rpy_deg: [90.0, 0.0, 90.0]
 duration: 8.0
+release:
+  zero_crossing_threshold: 0.3
