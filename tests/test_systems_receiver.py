@@ -291,7 +291,8 @@ def test_grasp_logic_ports_and_errors():
         for i in range(logic.num_output_ports())
     }
     assert outputs == {"grip": 1, "joint_grasp": 1, "phase": 1, "motion_scale": 1,
-                       "pull_twist": 6, "pull_offset": 3, "twist": 6, "event_times": 5}
+                       "pull_twist": 6, "pull_offset": 3, "twist": 6, "event_times": 5,
+                       "retract": 1}
     with pytest.raises(HandoverError, match="pull_direction"):
         ReceiverGraspLogic(DT, **grasp(pull_direction=(0.0, 0.0, 0.0)))
     with pytest.raises(HandoverError, match="grasp_force_threshold"):
@@ -366,3 +367,22 @@ def test_drake_grasp_logic_is_the_state_machine_sample_for_sample():
             k += 1
     assert r.phase == m.phase == ReceiverPhase.PULLING
     assert r.logic.events(r.ctx) == pytest.approx(m.events, nan_ok=True, abs=1e-12)
+
+
+def test_a_compliant_hand_that_sags_ends_its_pull_with_the_command_and_then_retracts():
+    m = ReceiverGraspStateMachine(**grasp(pull_speed=0.1, pull_distance=0.05,
+                                          pull_ramp_time=0.1, retract_after=0.5))
+    hand = np.r_[0.9, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0]
+    m.step(0.0, hand_pose=hand, target_pose=hand, finger_force=0.0, close=True)
+    t = 0.01
+    while t < 0.5:  # grasp confirmed, then the pull starts after its delay
+        m.step(t, hand_pose=hand, target_pose=hand, finger_force=20.0)
+        t += 0.01
+    assert m.phase == ReceiverPhase.PULLING
+    while m.phase == ReceiverPhase.PULLING and t < 3.0:  # the hand does not rise at all
+        m.step(t, hand_pose=hand, target_pose=hand, finger_force=20.0)
+        t += 0.01
+    t_end = m.events["pull_end"]
+    assert m.phase == ReceiverPhase.HOLDING and t_end - m.events["pull_start"] == pytest.approx(
+        0.05 / 0.1 + 0.1, abs=0.011)  # the commanded pull's duration, not its time-out
+    assert m.retract(t_end + 0.49) == 0.0 and m.retract(t_end + 0.5) == 1.0

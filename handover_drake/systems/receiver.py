@@ -480,7 +480,10 @@ class ReceiverGraspStateMachine:
         elif phase == ReceiverPhase.PULLING:
             hand = np.asarray(_value(hand_pose))[:3]
             moved = float((hand - x[_R["start_x"] : _R["start_z"] + 1]) @ self.pull_direction)
-            reached = moved >= self.pull_distance - PULL_DISTANCE_TOLERANCE
+            # Done when the hand has moved the distance, or (a compliant hand that sags under
+            # the load it now carries) when the commanded pull is complete.
+            reached = moved >= self.pull_distance - PULL_DISTANCE_TOLERANCE or (
+                self.pulled(t) >= self.pull_distance - 1e-9)
             if reached or t - x[_R["t_pull_start"]] >= self.pull_timeout - eps:
                 phase = ReceiverPhase.HOLDING
                 x[_R["t_pull_end"]] = t
