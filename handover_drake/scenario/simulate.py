@@ -21,8 +21,9 @@ from handover_drake.errors import ScenarioError
 from handover_drake.fileio import atomic_path
 from handover_drake.scenario.config import Scenario, load_scenario, validate
 
-#: Simulated time after the retreat begins (or after a time-out) before stopping early, s.
-AFTER_RETREAT = 1.0
+#: Simulated time after the retreat begins (or after a time-out) before stopping early, s:
+#: long enough for the arms to be back at their start configurations.
+AFTER_RETREAT = 2.5
 #: Chunk of simulated time between checks for an early stop, s.
 CHECK_PERIOD = 0.25
 

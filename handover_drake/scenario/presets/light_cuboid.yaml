@@ -8,7 +8,7 @@ object: cuboid_100g
 giver:
   speed_scale: 1.2
 receiver:
-  pull_speed: 0.02
+  pull_speed: 0.015
   behaviour: arm_ds
   speed_scale: 0.7
 duration: 8.0
