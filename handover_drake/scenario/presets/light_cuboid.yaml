@@ -9,9 +9,10 @@ giver:
   speed_scale: 1.2
 receiver:
   pull_speed: 0.015
+  pull_distance: 0.04
   behaviour: arm_ds
   speed_scale: 0.7
-duration: 8.0
+duration: 10.0
 release:
   zero_crossing_threshold: 0.1
   debounce_time: 0.02
