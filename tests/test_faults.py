@@ -357,15 +357,15 @@ def test_fault_systems_are_wired_between_the_signals_and_their_consumers():
     )
     hd = build_handover(scenario)
     names = {s.get_name() for s in all_systems(hd.diagram)}
-    assert {"load_sensor_faults", "perception_faults", "receiver_grip_faults",
+    assert {"load_sensor_faults", "giver_camera", "receiver_camera", "receiver_grip_faults",
             "receiver_early_pull", "receiver_start_delay"} <= names
     simulator = Simulator(hd.diagram)
     root = simulator.get_mutable_context()
     simulator.AdvanceTo(0.05)
     giver = hd.systems["giver_controller"]
     sys_ = {n: giver.GetSubsystemByName(n) for n in (
-        "giver_wrist_load", "load_sensor_faults", "release_logic", "perception_faults",
-        "giver_ds")}
+        "giver_wrist_load", "load_sensor_faults", "release_logic", "giver_camera",
+        "giver_joint_grasp")}
     sys_["receiver_hand_pose"] = hd.systems["station"].GetSubsystemByName("receiver_hand_pose")
     ctx = {n: s.GetMyContextFromRoot(root) for n, s in sys_.items()}
     true_load = sys_["giver_wrist_load"].GetOutputPort("load").Eval(ctx["giver_wrist_load"])[0]
@@ -373,8 +373,16 @@ def test_fault_systems_are_wired_between_the_signals_and_their_consumers():
     added = sys_["load_sensor_faults"].GetOutputPort("fault").Eval(ctx["load_sensor_faults"])[0]
     assert seen_load == pytest.approx(true_load + added) and abs(added) > 1e-3
     true_pose = sys_["receiver_hand_pose"].get_output_port().Eval(ctx["receiver_hand_pose"])
-    seen_pose = sys_["giver_ds"].GetInputPort("target_pose").Eval(ctx["giver_ds"])
+    seen_pose = sys_["giver_joint_grasp"].GetInputPort("other_hand_pose").Eval(
+        ctx["giver_joint_grasp"])
     assert 1e-4 < np.linalg.norm(seen_pose[:3] - true_pose[:3]) < 0.1
+    # Perception faults reach the receiver too: its camera sees the giver's hand noisily.
+    receiver = hd.systems["receiver_controller"]
+    cam = receiver.GetSubsystemByName("receiver_camera")
+    giver_true = hd.systems["station"].GetSubsystemByName("giver_hand_pose")
+    seen = cam.GetOutputPort("pose").Eval(cam.GetMyContextFromRoot(root))
+    true = giver_true.get_output_port().Eval(giver_true.GetMyContextFromRoot(root))
+    assert 1e-4 < np.linalg.norm(seen[:3] - true[:3]) < 0.1
 
 
 def test_faults_in_scenario_yaml_are_checked():
@@ -391,8 +399,11 @@ def test_faults_in_scenario_yaml_are_checked():
         "target_case: fixed\nreceiver: {behaviour: fixed_site}\n"
         "faults: {perception: {delay: 0.1}}"
     )
-    with pytest.raises(ScenarioError, match="perception faults need a giver"):
-        build_handover(fixed)
+    # In the fixed case too the giver's joint-grasp cue and the receiver see through the
+    # faulty cameras.
+    hd = build_handover(fixed)
+    cam = hd.systems["giver_controller"].GetSubsystemByName("giver_camera")
+    assert cam.model.latency == pytest.approx(0.1)
 
 
 def test_receiver_that_never_pulls_leaves_the_object_with_the_giver():
