@@ -66,8 +66,11 @@ def _check_success(result):
     # (2.5 s after the retreat began; the giver of pose_changes is still 5° away then)
     assert np.degrees(np.abs(logs["giver_joints"][-1, :7] - np.radians(s.giver.q0_deg))).max() < 6.0
     if s.receiver.behaviour in ("arm_ds", "fixed_site"):
-        q_end = logs["receiver_joints"][-1, :7]
-        assert np.degrees(np.abs(q_end - np.radians(s.receiver.q0_deg))).max() < 5.0
+        q0 = np.radians(s.receiver.q0_deg)
+        # Its reference is back at the start; the compliant arm sags under the object it
+        # carries (1 kg: about 9° at one joint).
+        assert np.degrees(np.abs(logs["receiver_reference"][-1, :7] - q0)).max() < 1.0
+        assert np.degrees(np.abs(logs["receiver_joints"][-1, :7] - q0)).max() < 12.0
 
 
 def test_moving_target_handover_succeeds(moving):
