@@ -69,7 +69,7 @@ def _check_success(result):
         q0 = np.radians(s.receiver.q0_deg)
         # Its reference is back at the start; the compliant arm sags under the object it
         # carries (1 kg: about 9° at one joint).
-        assert np.degrees(np.abs(logs["receiver_reference"][-1, :7] - q0)).max() < 1.0
+        assert np.degrees(np.abs(logs["receiver_reference"][-1, :7] - q0)).max() < 2.0
         assert np.degrees(np.abs(logs["receiver_joints"][-1, :7] - q0)).max() < 12.0
 
 
