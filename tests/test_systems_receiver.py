@@ -187,7 +187,7 @@ class Receiver:
 
 def test_grasp_then_pull_up():
     r = Receiver(grasp_force_threshold=5.0, grasp_confirm_time=0.01, pull_delay=0.1,
-                 pull_speed=0.1, pull_distance=0.05)
+                 pull_speed=0.1, pull_distance=0.05, pull_ramp_time=0.0)
     r.advance(0.2)
     assert r.phase == ReceiverPhase.APPROACH
     assert r.out("motion_scale") == 1.0 and r.out("grip") == 0.0
@@ -291,7 +291,8 @@ def test_grasp_logic_ports_and_errors():
         for i in range(logic.num_output_ports())
     }
     assert outputs == {"grip": 1, "joint_grasp": 1, "phase": 1, "motion_scale": 1,
-                       "pull_twist": 6, "pull_offset": 3, "twist": 6, "event_times": 5}
+                       "pull_twist": 6, "pull_offset": 3, "twist": 6, "event_times": 5,
+                       "retract": 1}
     with pytest.raises(HandoverError, match="pull_direction"):
         ReceiverGraspLogic(DT, **grasp(pull_direction=(0.0, 0.0, 0.0)))
     with pytest.raises(HandoverError, match="grasp_force_threshold"):
@@ -304,7 +305,8 @@ def test_grasp_logic_ports_and_errors():
 
 
 def test_state_machine_closes_grasps_pulls_and_holds_without_drake():
-    m = ReceiverGraspStateMachine(**grasp(pull_speed=0.1, pull_distance=0.05))
+    m = ReceiverGraspStateMachine(**grasp(pull_speed=0.1, pull_distance=0.05,
+                                          pull_ramp_time=0.0))
     target = pose_vector(TARGET)
     far = pose_vector(RigidTransform(TARGET.rotation(), [0.3, 0.0, 1.0]))
 
@@ -326,7 +328,7 @@ def test_state_machine_closes_grasps_pulls_and_holds_without_drake():
     assert m.phase == ReceiverPhase.GRASPED  # the pull waits pull_delay (0.1 s)
     m.step(t_grasp + 0.1, hand_pose=target, target_pose=untouched, finger_force=8.0)
     assert m.phase == ReceiverPhase.PULLING
-    assert m.pull_twist() == pytest.approx([0.0, 0.0, 0.1, 0.0, 0.0, 0.0])
+    assert m.pull_twist(t_grasp + 0.3) == pytest.approx([0.0, 0.0, 0.1, 0.0, 0.0, 0.0])
     assert m.pulled(t_grasp + 0.3) == pytest.approx(0.02)
     lifted = target.copy()
     lifted[2] += 0.05
@@ -350,7 +352,8 @@ def test_state_machine_misses_when_the_fingers_close_on_nothing():
 
 def test_drake_grasp_logic_is_the_state_machine_sample_for_sample():
     r = Receiver(pull_speed=0.1, pull_distance=0.05)
-    m = ReceiverGraspStateMachine(**grasp(pull_speed=0.1, pull_distance=0.05))
+    m = ReceiverGraspStateMachine(**grasp(pull_speed=0.1, pull_distance=0.05,
+                                          pull_ramp_time=0.0))
     near = RigidTransform(TARGET.rotation(), TARGET.translation() + np.array([0.005, 0, 0]))
     # (end time, hand, finger force): far, then near (closing), then squeezing.
     script = [(0.05, RigidTransform([0.3, 0.0, 1.0]), 0.0), (0.15, near, 0.0), (0.45, near, 9.0)]
@@ -364,3 +367,22 @@ def test_drake_grasp_logic_is_the_state_machine_sample_for_sample():
             k += 1
     assert r.phase == m.phase == ReceiverPhase.PULLING
     assert r.logic.events(r.ctx) == pytest.approx(m.events, nan_ok=True, abs=1e-12)
+
+
+def test_a_compliant_hand_that_sags_ends_its_pull_with_the_command_and_then_retracts():
+    m = ReceiverGraspStateMachine(**grasp(pull_speed=0.1, pull_distance=0.05,
+                                          pull_ramp_time=0.1, retract_after=0.5))
+    hand = np.r_[0.9, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0]
+    m.step(0.0, hand_pose=hand, target_pose=hand, finger_force=0.0, close=True)
+    t = 0.01
+    while t < 0.5:  # grasp confirmed, then the pull starts after its delay
+        m.step(t, hand_pose=hand, target_pose=hand, finger_force=20.0)
+        t += 0.01
+    assert m.phase == ReceiverPhase.PULLING
+    while m.phase == ReceiverPhase.PULLING and t < 3.0:  # the hand does not rise at all
+        m.step(t, hand_pose=hand, target_pose=hand, finger_force=20.0)
+        t += 0.01
+    t_end = m.events["pull_end"]
+    assert m.phase == ReceiverPhase.HOLDING and t_end - m.events["pull_start"] == pytest.approx(
+        0.05 / 0.1 + 0.1, abs=0.011)  # the commanded pull's duration, not its time-out
+    assert m.retract(t_end + 0.49) == 0.0 and m.retract(t_end + 0.5) == 1.0

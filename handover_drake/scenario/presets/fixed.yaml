@@ -1,12 +1,17 @@
 # Table 2, case 3 (fixed target): both hands go to the known exchange site (the exchange
 # pose of a run of the moving preset).
+# The compliant receiver's pull speed and the release threshold keep the load transfer
+# within 100-400 ms and the giver's overshoot below 0.3 of the weight (README).
 name: fixed
 description: "Table 2 case 3: both hands go to the final exchange site"
 target_case: fixed
 object: cylinder_300g
 receiver:
+  pull_speed: 0.03
   behaviour: fixed_site
 exchange_site:
   xyz: [0.745, 0.015, 0.817]
   rpy_deg: [90.94, 8.16, 76.29]
 duration: 8.0
+release:
+  zero_crossing_threshold: 0.3
