@@ -16,7 +16,7 @@ Evaluation (K = 8, d = 6): ``predict_one`` for one state [< 20 µs] and ``predic
 batch of 10⁵ states [> 10⁶ states/s], against a direct evaluation with
 ``scipy.stats.multivariate_normal`` densities measured in the same run.
 
-Data: the real 6-D kinesthetic demonstrations of ``shared/data/robottasks`` (all four
+Data: the real 6-D kinesthetic demonstrations of ``data/robottasks`` (all four
 tasks, target-frame pairs, positions cm -> m, 100 Hz assumed) when present, otherwise a
 SYNTHETIC nonlinear 6-D field (said so in the output).
 """
@@ -43,7 +43,7 @@ from handover_drake.ds.learning import (
     velocity_rmse,
 )
 
-DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "robottasks"
+DATA = Path(__file__).resolve().parents[1] / "data" / "robottasks"
 TASKS = ("pouring", "openbox", "bottle2shelf", "platestandingtolying")
 
 

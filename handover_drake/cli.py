@@ -180,7 +180,8 @@ def _add_report(sub):
     p.add_argument("--out", default="out/report", help="output folder (index.html)")
     p.add_argument("--model", default=None, help="model file; default: the shipped one")
     p.add_argument("--kth", default=None,
-                   help="STL KTH handovers folder for the moving-target test (skipped if absent)")
+                   help="STL KTH handovers folder for the moving-target test; default: the "
+                   "repository's data/stl_kth_handovers")
     p.add_argument("--max-test", type=int, default=None,
                    help="evaluate at most this many KTH test handovers")
     p.add_argument("--moving-splits", type=int, default=3,

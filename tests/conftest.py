@@ -1,8 +1,7 @@
-"""Shared fixtures: the real data sets in ../shared/data, seeded generators."""
+"""Shared fixtures: the real data sets shipped in the repository's data/, seeded generators."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import matplotlib
@@ -12,17 +11,37 @@ import pytest
 matplotlib.use("Agg")
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED_DATA = Path(os.environ.get("HANDOVER_SHARED_DATA", REPO.parent / "shared" / "data"))
+REPO_DATA = REPO / "data"
 
 
 @pytest.fixture(scope="session")
-def shared_data() -> Path:
-    """Folder of the real recorded data sets (read-only); see its README for licences."""
-    if not SHARED_DATA.is_dir():
-        pytest.fail(f"real data folder {SHARED_DATA} not found; set HANDOVER_SHARED_DATA")
-    return SHARED_DATA
+def repo_data() -> Path:
+    """The repository's ``data/`` folder of real recordings (read-only; see data/README.md)."""
+    if not (REPO_DATA / "README.md").is_file():
+        pytest.fail(f"the repository's data folder {REPO_DATA} is missing; it ships with the "
+                    "repository (git checkout -- data)")
+    return REPO_DATA
 
 
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+def decompress_csv(src: Path, dst_folder: Path) -> Path:
+    """Write ``src`` (a shipped ``NAME.csv.gz``) into ``dst_folder`` as the plain ``NAME.csv``
+    of the original recording; returns the new file."""
+    import gzip
+    import shutil
+
+    dst_folder.mkdir(parents=True, exist_ok=True)
+    dst = dst_folder / src.name.removesuffix(".gz")
+    with gzip.open(src, "rb") as f_in, open(dst, "wb") as f_out:
+        shutil.copyfileobj(f_in, f_out)
+    return dst
+
+
+@pytest.fixture(scope="session")
+def plain_copy():
+    """``plain_copy(src, dst_folder)``: the uncompressed original of a shipped ``.csv.gz``."""
+    return decompress_csv

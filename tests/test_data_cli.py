@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 import sys
 
@@ -45,13 +44,14 @@ def test_train_from_plain_csv_demonstrations(tmp_path):
         ("missing", "no handover recordings found"),
     ],
 )
-def test_bad_file_gives_one_line_error_and_nonzero_exit(tmp_path, shared_data, damage, expected):
-    src = shared_data / "kth_handover_sample" / "sample_2023"
+def test_bad_file_gives_one_line_error_and_nonzero_exit(tmp_path, repo_data, plain_copy, damage,
+                                                        expected):
+    src = repo_data / "kth_handover_sample" / "sample_2023"
     folder = tmp_path / "handover_1"
     folder.mkdir()
     if damage != "missing":
-        for name in ("giver_RHand_pose_saved.csv", "taker_RHand_pose_saved.csv"):
-            shutil.copy(src / name, folder / name)
+        for name in ("giver_RHand_pose_saved.csv.gz", "taker_RHand_pose_saved.csv.gz"):
+            plain_copy(src / name, folder)
         giver = folder / "giver_RHand_pose_saved.csv"
         lines = giver.read_text().splitlines()
         if damage == "nan":

@@ -1,7 +1,8 @@
-"""Loaders on the real recordings in ../shared/data, and on bad files."""
+"""Loaders on the real recordings shipped in data/ (compressed and plain), and on bad files."""
 
 from __future__ import annotations
 
+import gzip
 import shutil
 
 import numpy as np
@@ -10,7 +11,7 @@ import scipy.io
 
 from handover_drake import geometry
 from handover_drake.data import load_demonstrations
-from handover_drake.data.loaders import read_bone_pose
+from handover_drake.data.loaders import csv_files, read_bone_pose, write_csv
 from handover_drake.data.preprocessing import RECEIVER_TO_TARGET
 from handover_drake.errors import DataError
 
@@ -20,8 +21,8 @@ from handover_drake.errors import DataError
 
 
 @pytest.fixture(scope="module")
-def kth_folder(shared_data):
-    return shared_data / "kth_handover_sample" / "sample_2023"
+def kth_folder(repo_data):
+    return repo_data / "kth_handover_sample" / "sample_2023"
 
 
 def test_kth_sample_counts_rate_duration(kth_folder):
@@ -40,36 +41,35 @@ def test_kth_parent_folder_is_searched(kth_folder):
 
 def test_kth_scalar_last_comes_out_scalar_first_and_continuous(kth_folder):
     (demo,) = load_demonstrations(kth_folder, "kth")
-    raw = np.loadtxt(kth_folder / "giver_RHand_pose_saved.csv", delimiter=",", skiprows=1)
+    raw = np.loadtxt(kth_folder / "giver_RHand_pose_saved.csv.gz", delimiter=",", skiprows=1)
     # same rotation as the file's (x, y, z, w) columns, up to sign
     np.testing.assert_allclose(np.abs(np.sum(demo.Q * raw[:, [6, 3, 4, 5]], axis=1)), 1.0,
                                atol=1e-6)
     assert np.all(np.sum(demo.Q[1:] * demo.Q[:-1], axis=1) > 0.9)
     # the README's check: with scalar-last order the hand's offset in the forearm frame
     # is constant (it is a rigid bone chain); read scalar-first it would wander
-    p_f, q_f = read_bone_pose(kth_folder / "giver_RFArm_pose_saved.csv")
+    p_f, q_f = read_bone_pose(kth_folder / "giver_RFArm_pose_saved.csv.gz")
     rel = np.einsum("nji,nj->ni", geometry.quaternion_to_rotation_matrix(q_f), demo.p - p_f)
     assert rel.std(axis=0)[1:].max() < 1e-3 and rel.std(axis=0).max() < 0.02
     wrong = np.einsum("nji,nj->ni", geometry.quaternion_to_rotation_matrix(
-        np.loadtxt(kth_folder / "giver_RFArm_pose_saved.csv", delimiter=",", skiprows=1)[:, 3:]
+        np.loadtxt(kth_folder / "giver_RFArm_pose_saved.csv.gz", delimiter=",", skiprows=1)[:, 3:]
     ), demo.p - p_f)
     assert wrong.std(axis=0).max() > 0.05
 
 
 def test_kth_target_is_taker_hand_rotated_about_y(kth_folder):
     (demo,) = load_demonstrations(kth_folder, "kth", target_offset=(0.0, 0.0, 0.1))
-    p_t, q_t = read_bone_pose(kth_folder / "taker_RHand_pose_saved.csv")
+    p_t, q_t = read_bone_pose(kth_folder / "taker_RHand_pose_saved.csv.gz")
     R_t = geometry.quaternion_to_rotation_matrix(q_t / np.linalg.norm(q_t, axis=1)[:, None])
     R_d = demo.target_rotations()
     np.testing.assert_allclose(R_d[:, :, 1], R_t[:, :, 1], atol=1e-6)  # y kept
     np.testing.assert_allclose(R_d[:, :, 0], -R_t[:, :, 0], atol=1e-6)  # x, z reversed
     np.testing.assert_allclose(R_d[:, :, 2], -R_t[:, :, 2], atol=1e-6)
     np.testing.assert_allclose(demo.target_p, p_t + 0.1 * R_t[:, :, 2], atol=1e-9)
-    assert RECEIVER_TO_TARGET.tolist() == [0.0, 0.0, 1.0, 0.0]
 
 
-def test_stl_handovers_counts_and_rate(shared_data):
-    demos = load_demonstrations(shared_data / "stl_kth_handovers", "stl")
+def test_stl_handovers_counts_and_rate(repo_data):
+    demos = load_demonstrations(repo_data / "stl_kth_handovers", "stl")
     assert len(demos) == 888
     assert {d.n_samples for d in demos} == {80}  # 81 rows with the header
     rates = np.array([d.sample_rate for d in demos])
@@ -82,19 +82,20 @@ def test_stl_handovers_counts_and_rate(shared_data):
     assert np.linalg.norm(d.p[-1] - d.p[0]) > 0.1
 
 
-def test_stl_single_file_and_offset(shared_data):
-    folder = shared_data / "stl_kth_handovers" / "learning_data"
-    f = sorted(folder.glob("*.csv"))[0]
+def test_stl_single_file_and_offset(repo_data):
+    folder = repo_data / "stl_kth_handovers" / "learning_data"
+    f = csv_files(folder)[0]
+    assert f.name == "P10_S1_handover_10.csv.gz"
     (a,) = load_demonstrations(f, "stl")
     (b,) = load_demonstrations(f, "stl", target_offset=(-0.3, 0.0, 0.0))
     np.testing.assert_allclose(b.target_p - a.target_p, [[-0.3, 0.0, 0.0]] * 80)
 
 
-def test_robottasks_centimetres_become_metres(shared_data):
-    demos = load_demonstrations(shared_data / "robottasks", "robottasks")
+def test_robottasks_centimetres_become_metres(repo_data):
+    demos = load_demonstrations(repo_data / "robottasks", "robottasks")
     assert len(demos) == 4 * 9
     assert {d.n_samples for d in demos} == {1000}
-    raw = np.load(shared_data / "robottasks" / "bottle2shelf.npy")
+    raw = np.load(repo_data / "robottasks" / "bottle2shelf.npy")
     first = next(d for d in demos if "bottle2shelf" in d.source)
     np.testing.assert_allclose(first.p, raw[0, :, :3] / 100.0)
     allp = np.concatenate([d.p for d in demos])
@@ -172,17 +173,96 @@ def test_plain_csv_position_only_target_is_final_pose(tmp_path):
 
 
 # ---------------------------------------------------------------------------
+# The shipped .csv.gz files and a user's plain .csv copy read the same
+# ---------------------------------------------------------------------------
+
+
+def test_shipped_sets_are_compressed_and_complete(repo_data):
+    learning = repo_data / "stl_kth_handovers" / "learning_data"
+    assert len(list(learning.glob("*.csv.gz"))) == 888 and not list(learning.glob("*.csv"))
+    sample = repo_data / "kth_handover_sample" / "sample_2023"
+    assert len(list(sample.glob("*.csv.gz"))) == 30 and not list(sample.glob("*.csv"))
+    for folder in ("stl_kth_handovers", "kth_handover_sample", "robottasks",
+                   "human_robot_animations"):
+        assert "MIT License" in (repo_data / folder / "LICENSE").read_text()
+        assert "Cite" in (repo_data / folder / "README.md").read_text()
+
+
+def test_plain_kth_copy_loads_as_the_compressed_one(tmp_path, kth_folder, plain_copy):
+    for f in csv_files(kth_folder):
+        plain_copy(f, tmp_path / "sample_2023")
+    (plain,) = load_demonstrations(tmp_path / "sample_2023", "kth")
+    (packed,) = load_demonstrations(kth_folder, "kth")
+    assert plain.source.endswith("giver_RHand_pose_saved.csv")
+    assert packed.source.endswith("giver_RHand_pose_saved.csv.gz")
+    for key in ("t", "p", "Q", "target_p", "target_Q"):
+        np.testing.assert_array_equal(getattr(plain, key), getattr(packed, key))
+    np.testing.assert_array_equal(plain.meta["receiver_Q"], packed.meta["receiver_Q"])
+
+
+def test_plain_stl_copy_loads_as_the_compressed_one(tmp_path, repo_data, plain_copy):
+    shipped = repo_data / "stl_kth_handovers"
+    for f in csv_files(shipped / "learning_data")[:40]:
+        plain_copy(f, tmp_path / "stl_kth_handovers" / "learning_data")
+    plain = load_demonstrations(tmp_path / "stl_kth_handovers", "stl")
+    packed = load_demonstrations(shipped, "stl")[:40]
+    assert len(plain) == 40
+    for a, b in zip(plain, packed, strict=True):
+        assert a.source.endswith(".csv") and b.source == a.source.replace(
+            str(tmp_path), str(repo_data)) + ".gz"
+        np.testing.assert_array_equal(a.t, b.t)
+        np.testing.assert_array_equal(a.p, b.p)
+        np.testing.assert_array_equal(a.target_p, b.target_p)
+
+
+def test_plain_csv_format_reads_gzip_files_too(tmp_path):
+    (tmp_path / "plain").mkdir()
+    f = _write_csv(tmp_path / "plain" / "d.csv", ["t", "x", "y", "z", "qw", "qx", "qy", "qz"],
+                   _csv_rows())
+    (plain,) = load_demonstrations(tmp_path / "plain", "csv")
+    (tmp_path / "packed").mkdir()
+    with open(f, "rb") as src, gzip.open(tmp_path / "packed" / "d.csv.gz", "wb") as dst:
+        shutil.copyfileobj(src, dst)
+    (packed,) = load_demonstrations(tmp_path / "packed", "csv")
+    np.testing.assert_array_equal(plain.p, packed.p)
+    np.testing.assert_array_equal(plain.Q, packed.Q)
+    write_csv(packed, tmp_path / "again.csv")  # and round trips through the writer
+    (again,) = load_demonstrations(tmp_path / "again.csv", "csv")
+    np.testing.assert_allclose(again.p, plain.p, atol=1e-9)
+
+
+def test_one_name_plain_and_compressed_is_an_error(tmp_path, kth_folder, plain_copy):
+    folder = _kth_copy(tmp_path, kth_folder, plain_copy)
+    shutil.copy(kth_folder / "giver_RHand_pose_saved.csv.gz", folder)
+    with pytest.raises(DataError, match=r"giver_RHand_pose_saved\.csv and "
+                                        r"giver_RHand_pose_saved\.csv\.gz are the same recording"):
+        load_demonstrations(folder, "kth")
+
+
+def test_damaged_gzip_file_is_a_data_error(tmp_path, kth_folder):
+    folder = tmp_path / "stl"
+    folder.mkdir()
+    (folder / "junk.csv.gz").write_bytes(b"this is not gzip data")
+    with pytest.raises(DataError, match=r"junk\.csv\.gz: not a readable gzip-compressed CSV"):
+        load_demonstrations(folder, "stl")
+    data = (kth_folder / "giver_RHand_pose_saved.csv.gz").read_bytes()
+    (folder / "junk.csv.gz").write_bytes(data[: len(data) // 2])  # truncated download
+    with pytest.raises(DataError, match=r"junk\.csv\.gz: not a readable gzip-compressed CSV"):
+        load_demonstrations(folder, "stl")
+
+
+# ---------------------------------------------------------------------------
 # Bad files: one clear DataError naming the file and the problem
 # ---------------------------------------------------------------------------
 
 POSE_HEADER = "x,y,z,q0,q1,q2,q3\n"
 
 
-def _kth_copy(tmp_path, kth_folder):
+def _kth_copy(tmp_path, kth_folder, plain_copy):
+    """The two hands of the sample as the source's plain CSV files, to damage."""
     dst = tmp_path / "handover_1"
-    dst.mkdir()
-    for name in ("giver_RHand_pose_saved.csv", "taker_RHand_pose_saved.csv"):
-        shutil.copy(kth_folder / name, dst / name)
+    for name in ("giver_RHand_pose_saved.csv.gz", "taker_RHand_pose_saved.csv.gz"):
+        plain_copy(kth_folder / name, dst)
     return dst
 
 
@@ -204,8 +284,8 @@ def _edit_line(path, line_no, new):
         ("taker_nan", r"taker_RHand_pose_saved\.csv: sample 12: pose is NaN"),
     ],
 )
-def test_bad_kth_files(tmp_path, kth_folder, damage, message):
-    folder = _kth_copy(tmp_path, kth_folder)
+def test_bad_kth_files(tmp_path, kth_folder, plain_copy, damage, message):
+    folder = _kth_copy(tmp_path, kth_folder, plain_copy)
     giver = folder / "giver_RHand_pose_saved.csv"
     if damage == "empty":
         giver.write_text("")
@@ -227,11 +307,11 @@ def test_bad_kth_files(tmp_path, kth_folder, damage, message):
     assert "\n" not in str(info.value)
 
 
-def test_folder_without_expected_files(tmp_path, kth_folder):
+def test_folder_without_expected_files(tmp_path, kth_folder, plain_copy):
     (tmp_path / "empty_dir").mkdir()
     with pytest.raises(DataError, match=r"empty_dir: no handover recordings found.*giver_RHand"):
         load_demonstrations(tmp_path / "empty_dir", "kth")
-    folder = _kth_copy(tmp_path, kth_folder)
+    folder = _kth_copy(tmp_path, kth_folder, plain_copy)
     (folder / "taker_RHand_pose_saved.csv").unlink()
     with pytest.raises(DataError, match=r"handover_1: found giver_RHand.* no taker_RHand"):
         load_demonstrations(folder, "kth")
@@ -243,13 +323,14 @@ def test_folder_without_expected_files(tmp_path, kth_folder):
         load_demonstrations(tmp_path / "missing", "stl")
 
 
-def test_duplicated_time_stamps_in_csv_and_stl(tmp_path, shared_data):
+def test_duplicated_time_stamps_in_csv_and_stl(tmp_path, repo_data, plain_copy):
     rows = _csv_rows()
     rows[8, 0] = rows[7, 0]
     f = _write_csv(tmp_path / "dup.csv", ["t", "x", "y", "z", "qw", "qx", "qy", "qz"], rows)
     with pytest.raises(DataError, match=r"dup\.csv: sample 8: duplicated time stamp"):
         load_demonstrations(f, "csv")
-    src = sorted((shared_data / "stl_kth_handovers" / "learning_data").glob("*.csv"))[0]
+    src = plain_copy(csv_files(repo_data / "stl_kth_handovers" / "learning_data")[0],
+                         tmp_path / "plain")
     lines = src.read_text().splitlines()
     lines[4] = lines[3]
     (tmp_path / "stl").mkdir()

@@ -148,8 +148,8 @@ def test_training_set_from_synthetic_demonstrations():
     assert np.median(cos) > 0.8
 
 
-def test_load_training_set_on_real_kth_sample(shared_data):
-    folder = shared_data / "kth_handover_sample" / "sample_2023"
+def test_load_training_set_on_real_kth_sample(repo_data):
+    folder = repo_data / "kth_handover_sample" / "sample_2023"
     # the giver starts on the x̂ > 0 side of this taker's hand: not a training demonstration
     with pytest.raises(DataError, match="no demonstration starts in the training half-space"):
         load_training_set(folder, "kth")
@@ -164,8 +164,8 @@ def test_load_training_set_on_real_kth_sample(shared_data):
         load_training_set(folder, "kth", windo=3)
 
 
-def test_load_training_set_on_real_stl_handovers(shared_data):
-    ts = load_training_set(shared_data / "stl_kth_handovers", "stl", seed=0, n_train=100)
+def test_load_training_set_on_real_stl_handovers(repo_data):
+    ts = load_training_set(repo_data / "stl_kth_handovers", "stl", seed=0, n_train=100)
     assert ts.dim == 3
     assert ts.info["n_demos_train"] == 100 and ts.info["n_demos_test"] == 788
     # the estimated constant offset: the giver's wrist ends about 0.35 m from the taker's
@@ -175,21 +175,22 @@ def test_load_training_set_on_real_stl_handovers(shared_data):
     np.testing.assert_allclose(ends.mean(axis=0), 0.0, atol=1e-9)
     assert np.all(np.isfinite(ts.X_train)) and np.all(np.isfinite(ts.Y_train))
     # an explicit offset (recording frame) is used as given
-    fixed = load_training_set(shared_data / "stl_kth_handovers", "stl", seed=0, n_train=100,
+    fixed = load_training_set(repo_data / "stl_kth_handovers", "stl", seed=0, n_train=100,
                               target_offset=tuple(delta))
     np.testing.assert_allclose(fixed.X_train, ts.X_train, atol=1e-12)
     with pytest.raises(DataError, match="target_offset must be 3 numbers or 'final_mean'"):
-        load_training_set(shared_data / "stl_kth_handovers", "stl", target_offset="mean")
+        load_training_set(repo_data / "stl_kth_handovers", "stl", target_offset="mean")
 
 
-def test_finite_difference_velocity_matches_the_recorded_velocity(shared_data):
+def test_finite_difference_velocity_matches_the_recorded_velocity(repo_data):
     """The STL files carry Kalman-filtered velocities: the twists of section 4.1 agree in
     direction. (Their magnitude is 13-26 % larger than the derivative of the files' own
     positions, measured on these files: the filter's velocity state is not the derivative
     of its position state; the twists here follow the positions.)"""
-    from handover_drake.data.loaders import read_numeric_csv
+    from handover_drake.data.loaders import csv_files, read_numeric_csv
 
-    files = sorted((shared_data / "stl_kth_handovers" / "learning_data").glob("*.csv"))[:20]
+    files = csv_files(repo_data / "stl_kth_handovers" / "learning_data")[:20]
+    assert len(files) == 20
     for f in files:
         (d,) = load_demonstrations(f, "stl")
         header, data = read_numeric_csv(f)

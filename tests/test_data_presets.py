@@ -102,12 +102,12 @@ def test_mirrored_prediction_is_algorithm_1(trained):
         train_preset("nope")
 
 
-def test_kth_sample_hands_resource_matches_the_recording(shared_data):
+def test_kth_sample_hands_resource_matches_the_recording(repo_data):
     hands = read_hand_poses(resource_path("kth_sample_hands.npz"))
     assert set(hands) == set(HAND_POSE_KEYS)
     assert hands["t"].shape == (801,) and hands["giver_Q"].shape == (801, 4)
     np.testing.assert_allclose(np.diff(hands["t"]), 1 / 120, rtol=1e-9)
-    (demo,) = load_demonstrations(shared_data / "kth_handover_sample" / "sample_2023", "kth")
+    (demo,) = load_demonstrations(repo_data / "kth_handover_sample" / "sample_2023", "kth")
     np.testing.assert_allclose(hands["giver_p"], demo.p)
     np.testing.assert_allclose(hands["giver_Q"], demo.Q)  # scalar-first, continuous
     np.testing.assert_allclose(hands["taker_p"], demo.meta["receiver_p"])

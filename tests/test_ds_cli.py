@@ -59,9 +59,9 @@ def test_train_seds_method(tmp_path, pairs):
 
 
 def test_train_on_robottasks_demonstrations_reports_train_and_test_rmse(
-        tmp_path, shared_data, capsys):
+        tmp_path, repo_data, capsys):
     out = tmp_path / "rt.npz"
-    code = main(["train", "--data", str(shared_data / "robottasks" / "pouring.npy"),
+    code = main(["train", "--data", str(repo_data / "robottasks" / "pouring.npy"),
                  "--format", "robottasks", "--out", str(out), "--components", "3"])
     assert code == 0
     summary = json.loads((tmp_path / "summary.json").read_text())

@@ -1,4 +1,4 @@
-"""6-D pose DS learned from the real kinesthetic demonstrations in shared/data/robottasks.
+"""6-D pose DS learned from the real kinesthetic demonstrations in data/robottasks.
 
 9 demonstrations × 1000 samples × (px, py, pz, qw, qx, qy, qz) per task, positions in cm
 (converted to m here); the sampling rate is not stated by the source, 100 Hz is assumed
@@ -90,8 +90,8 @@ def check_rollouts_converge(ds, p_d, Q_d, rng, dt, duration, strict_w=False, chu
 
 
 @pytest.fixture(scope="module")
-def pouring(shared_data):
-    X, Y, targets = robottask_pairs(shared_data / "robottasks" / "pouring.npy")
+def pouring(repo_data):
+    X, Y, targets = robottask_pairs(repo_data / "robottasks" / "pouring.npy")
     return X, Y, targets
 
 
@@ -126,8 +126,8 @@ def test_mirrored_half_space_model_converges_from_both_sides(pouring):
 @pytest.mark.slow
 @pytest.mark.parametrize("task", TASKS)
 @pytest.mark.parametrize("method", ["sdp", "seds"])
-def test_every_task_full_and_mirrored_converge_with_small_steps(shared_data, task, method):
-    X, Y, targets = robottask_pairs(shared_data / "robottasks" / f"{task}.npy")
+def test_every_task_full_and_mirrored_converge_with_small_steps(repo_data, task, method):
+    X, Y, targets = robottask_pairs(repo_data / "robottasks" / f"{task}.npy")
     rng = np.random.default_rng(5)
     sub = rng.choice(len(X), 3000, replace=False) if method == "seds" else slice(None)
     kw = {"max_iterations": 100} if method == "seds" else {}

@@ -53,18 +53,18 @@ def test_user_errors_are_one_line(argv, message, tmp_path, capsys):
     assert message in err and "Traceback" not in err and err.count("\n") == 1
 
 
-def test_evaluate_moving_target_on_real_data(tmp_path, shared_data):
+def test_evaluate_moving_target_on_real_data(tmp_path, repo_data):
     out = tmp_path / "mt"
     assert main(["evaluate", "--experiment", "moving-target", "--data",
-                 str(shared_data / "stl_kth_handovers"), "--max-test", "10",
+                 str(repo_data / "stl_kth_handovers"), "--max-test", "10",
                  "--out", str(out)]) == 0
     s = json.loads((out / "summary.json").read_text())
     assert set(s["methods"]) >= {"stable DS (SEDS)", "unconstrained GMR", "linear DS (V = -xi)"}
     assert s["info"]["n_test"] == 10
 
 
-def test_report_is_one_self_contained_page(tmp_path, shared_data):
-    s = build_report(tmp_path / "r", kth_path=shared_data / "stl_kth_handovers", max_test=10,
+def test_report_is_one_self_contained_page(tmp_path, repo_data):
+    s = build_report(tmp_path / "r", kth_path=repo_data / "stl_kth_handovers", max_test=10,
                      max_train=150, moving_splits=2, simulation=False,
                      argv=["handover-drake", "report"])
     page = (tmp_path / "r" / "index.html").read_text()

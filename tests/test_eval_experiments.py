@@ -111,8 +111,8 @@ def test_split_by_pair_keeps_pairs_apart():
         split_by_pair(demos, 1.0)
 
 
-def test_moving_target_on_real_kth_handovers(shared_data):
-    res = moving_target_experiment(shared_data / "stl_kth_handovers", max_train=120,
+def test_moving_target_on_real_kth_handovers(repo_data):
+    res = moving_target_experiment(repo_data / "stl_kth_handovers", max_train=120,
                                    max_test=25, seed=0)
     info = res.info
     assert info["n_test"] == 25 and info["n_train"] == 120

@@ -43,6 +43,11 @@
     pose ``receiver_x, ..., receiver_qz`` (turned into the target as for ``kth``).
     Without either, the target is the demonstration's final pose.
 
+Every CSV file may also be gzip-compressed, named ``NAME.csv.gz`` (how the recordings
+in the repository's ``data/`` folder are stored): wherever a ``.csv`` file is read or
+searched for, ``.csv.gz`` is read the same way. A folder holding the same ``NAME`` both
+ways is an error (one of the two would be read twice).
+
 Every problem with a file raises :class:`~handover_drake.errors.DataError`
 naming the file, the row or sample, and what is wrong.
 """
@@ -50,7 +55,9 @@ naming the file, the row or sample, and what is wrong.
 from __future__ import annotations
 
 import csv
+import gzip
 import math
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -60,6 +67,9 @@ from handover_drake.data.preprocessing import giver_target_pose
 from handover_drake.errors import DataError
 
 FORMATS = ("kth", "stl", "robottasks", "lasa", "csv")
+
+#: File endings read as CSV: plain, and gzip-compressed.
+CSV_SUFFIXES = (".csv", ".csv.gz")
 
 #: Header of a KTH/YCB bone-pose file (the quaternion is stored scalar-last).
 KTH_POSE_COLUMNS = ("x", "y", "z", "q0", "q1", "q2", "q3")
@@ -99,12 +109,59 @@ def load_demonstrations(path, format: str, **options) -> list[Demonstration]:
 
 
 # ---------------------------------------------------------------------------
+# CSV files, plain or gzip-compressed
+# ---------------------------------------------------------------------------
+
+
+def is_csv(path) -> bool:
+    """True if ``path`` is named like a CSV file, plain (``.csv``) or gzip (``.csv.gz``)."""
+    return Path(path).name.lower().endswith(CSV_SUFFIXES)
+
+
+def csv_stem(path) -> str:
+    """The file name without ``.csv`` or ``.csv.gz``."""
+    name = Path(path).name
+    for suffix in sorted(CSV_SUFFIXES, key=len, reverse=True):
+        if name.lower().endswith(suffix):
+            return name[: -len(suffix)]
+    return Path(path).stem
+
+
+def csv_files(folder, pattern: str = "*", *, recursive: bool = False) -> list[Path]:
+    """CSV files ``pattern + .csv`` or ``pattern + .csv.gz`` in ``folder``, sorted by name.
+
+    Raises :class:`DataError` if one name is there both plain and compressed.
+    """
+    folder = Path(folder)
+    find = folder.rglob if recursive else folder.glob
+    files = sorted({f for suffix in CSV_SUFFIXES for f in find(pattern + suffix) if f.is_file()})
+    seen: dict[Path, Path] = {}
+    for f in files:
+        key = f.parent / csv_stem(f)
+        if key in seen:
+            raise DataError(
+                f"{f.parent}: {seen[key].name} and {f.name} are the same recording, plain and "
+                "compressed; keep one of them in this folder."
+            )
+        seen[key] = f
+    return files
+
+
+def open_csv_text(path):
+    """Open a CSV file for reading as text, decompressing it if it ends in ``.gz``."""
+    path = Path(path)
+    if path.name.lower().endswith(".gz"):
+        return gzip.open(path, "rt", newline="", encoding="utf-8-sig")
+    return open(path, newline="", encoding="utf-8-sig")
+
+
+# ---------------------------------------------------------------------------
 # A strict numeric CSV reader
 # ---------------------------------------------------------------------------
 
 
 def read_numeric_csv(path, required=None, allowed=None):
-    """Read a CSV file with one header row and numeric fields.
+    """Read a CSV file (``.csv`` or gzip ``.csv.gz``) with one header row and numeric fields.
 
     Returns ``(columns, data)`` with ``data`` of shape ``(rows, columns)``. Raises
     :class:`DataError` naming the file and the row for an empty file, a missing
@@ -114,10 +171,13 @@ def read_numeric_csv(path, required=None, allowed=None):
     """
     path = Path(path)
     try:
-        with open(path, newline="", encoding="utf-8-sig") as f:
+        with open_csv_text(path) as f:
             rows = list(csv.reader(f))
     except UnicodeDecodeError:
         raise DataError(f"{path}: not a text CSV file") from None
+    except (gzip.BadGzipFile, EOFError, zlib.error) as exc:
+        raise DataError(f"{path}: not a readable gzip-compressed CSV file ({exc or 'truncated'});"
+                        " decompress it with gunzip to check, or use the plain .csv") from None
     except OSError as exc:
         raise DataError(f"{path}: cannot read: {exc.strerror}") from None
     rows = [r for r in rows if any(field.strip() for field in r)]
@@ -168,7 +228,7 @@ def _columns(header, data, names):
 
 
 def _bone_file(folder: Path, who: str, bone: str) -> Path | None:
-    hits = sorted(f for f in folder.glob(f"*{who}_{bone}*.csv") if f.is_file())
+    hits = csv_files(folder, f"*{who}_{bone}*")
     exact = [f for f in hits if f.name.startswith(f"{who}_{bone}_")]
     hits = exact or hits
     if len(hits) > 1:
@@ -186,12 +246,12 @@ def kth_folders(path, giver_bone: str = "RHand") -> list[Path]:
         raise DataError(f"{path}: the kth format reads a folder of bone-pose CSV files, not a file")
     if _bone_file(path, "giver", giver_bone) is not None:
         return [path]
-    folders = sorted({f.parent for f in path.rglob(f"*giver_{giver_bone}*.csv")})
+    folders = sorted({f.parent for f in csv_files(path, f"*giver_{giver_bone}*", recursive=True)})
     if not folders:
         raise DataError(
             f"{path}: no handover recordings found: expected a folder holding "
             f"giver_{giver_bone}_pose_saved.csv and taker_{giver_bone}_pose_saved.csv "
-            "(or folders of them below it)."
+            "(or .csv.gz; or folders of them below it)."
         )
     return folders
 
@@ -275,16 +335,26 @@ def _files(path: Path, pattern: str, what: str) -> list[Path]:
     return files
 
 
+def _csv_inputs(path: Path, what: str) -> list[Path]:
+    """``path`` itself if it is a file, else its ``*.csv`` and ``*.csv.gz`` files."""
+    if path.is_file():
+        return [path]
+    files = csv_files(path)
+    if not files:
+        raise DataError(f"{path}: no {what} files (*.csv or *.csv.gz) in this folder")
+    return files
+
+
 def load_stl(path, *, target_offset=(0.0, 0.0, 0.0)):
     """Preprocessed STL KTH handover CSV files; see the module docstring."""
     path = Path(path)
-    if path.is_dir() and not any(path.glob("*.csv")) and (path / "learning_data").is_dir():
+    if path.is_dir() and not csv_files(path) and (path / "learning_data").is_dir():
         path = path / "learning_data"
     offset = np.asarray(target_offset, float)
     if offset.shape != (3,):
         raise DataError(f"target offset must be 3 numbers (metres); got {target_offset!r}")
     demos = []
-    for f in _files(path, "*.csv", "STL handover CSV"):
+    for f in _csv_inputs(path, "STL handover CSV"):
         header, data = read_numeric_csv(f, required=STL_COLUMNS)
         cols = _columns(header, data, STL_COLUMNS)
         demos.append(Demonstration(
@@ -383,7 +453,7 @@ def load_csv(path, *, target_offset=(0.0, 0.0, 0.0)):
     """Plain CSV demonstrations; see the module docstring and :data:`CSV_COLUMNS`."""
     allowed = [c for group in CSV_COLUMNS.values() for c in group]
     demos = []
-    for f in _files(Path(path), "*.csv", "CSV"):
+    for f in _csv_inputs(Path(path), "CSV"):
         header, data = read_numeric_csv(f, required=CSV_COLUMNS["required"], allowed=allowed)
         has = {g: [c in header for c in cols] for g, cols in CSV_COLUMNS.items()}
         for group, flags in has.items():

@@ -14,7 +14,6 @@ from __future__ import annotations
 import html
 import importlib.metadata
 import math
-import os
 import platform
 import time
 import traceback
@@ -29,23 +28,16 @@ from handover_drake.fileio import write_json, write_text
 PAPER_TABLE1 = {"train": {"M1": 0.0177, "M2": 0.1708, "M3": 0.1523},
                 "test": {"M1": 0.0159, "M2": 0.199, "M3": 0.206}}
 
-#: Where the development checkout keeps the real data (used only if it exists).
-_KTH_CANDIDATES = ("../shared/data/stl_kth_handovers", "shared/data/stl_kth_handovers")
-
 _PACKAGES = ("handover_drake", "drake", "numpy", "scipy", "scikit-learn", "matplotlib",
              "dtw-python", "pydot")
 
 
 def find_kth_data() -> Path | None:
-    """The STL KTH handovers folder, from ``HANDOVER_SHARED_DATA`` or the usual places."""
-    env = os.environ.get("HANDOVER_SHARED_DATA")
-    cands = [Path(env) / "stl_kth_handovers"] if env else []
-    cands += [Path(c) for c in _KTH_CANDIDATES]
-    cands.append(Path(__file__).resolve().parents[3] / "shared/data/stl_kth_handovers")
-    for c in cands:
-        if c.is_dir() and ((c / "learning_data").is_dir() or any(c.glob("*.csv"))):
-            return c.resolve()
-    return None
+    """The STL KTH handovers shipped in the repository's ``data/stl_kth_handovers``, if there."""
+    from handover_drake.resources import repository_data_path
+
+    folder = repository_data_path("stl_kth_handovers")
+    return folder if (folder / "learning_data").is_dir() else None
 
 
 def versions() -> dict:
@@ -300,8 +292,9 @@ def build_report(out, *, model_path=None, kth_path=None, seed: int = 0, max_test
                  max_simulation_cases: int = 8, argv=None) -> dict:
     """Run every evaluation and write ``out/index.html`` and ``out/summary.json``.
 
-    ``model_path`` defaults to the shipped model; ``kth_path`` to the STL KTH folder if
-    :func:`find_kth_data` finds it (the section is skipped otherwise, saying so);
+    ``model_path`` defaults to the shipped model; ``kth_path`` to the STL KTH handovers
+    shipped in the repository's ``data/`` (:func:`find_kth_data`; the section is skipped,
+    saying so, where that folder is absent, as in an installed wheel);
     ``simulation=False`` skips the simulated cases. Returns the summary (with the
     status of each section and the path of the page).
     """
@@ -341,8 +334,8 @@ def build_report(out, *, model_path=None, kth_path=None, seed: int = 0, max_test
     kth = Path(kth_path) if kth_path else find_kth_data()
     if kth is None or not kth.exists():
         why = (f"{kth_path} does not exist" if kth_path else
-               "the STL KTH handovers folder was not found (pass --kth PATH or set "
-               "HANDOVER_SHARED_DATA)")
+               "the repository's data/stl_kth_handovers folder is not beside the installed "
+               "package (pass --kth PATH)")
         body.append(f"<h2>Moving targets on real people</h2><p class=skip>Skipped: {_esc(why)}"
                     "</p>")
         sections["moving_target"] = f"skipped: {why}"
