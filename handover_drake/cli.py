@@ -477,13 +477,17 @@ def _run_sweep(args):
         dask_scheduler=args.dask_scheduler, randomize=not args.no_randomize,
         episode=args.episode, model=args.model,
     )
+    from handover_drake.evaluation.statistics import format_rate
+
     s = result.summary
-    rate = "n/a" if s["success_rate"] is None else f"{100 * s['success_rate']:.1f}%"
     print(f"sweep {s['scenario']}: {s['episodes']} episodes ({s['episodes_this_run']} run now, "
           f"{s['episodes_per_second']} episodes/s on {s['backend']})")
-    print(f"  success {s['success_count']} ({rate}), dropped {s['drop_count']} (by the giver "
-          f"{s['giver_drop_count']}), kept by the giver {s['outcomes']['kept']}, released early "
-          f"{s['released_early_count']}, errors {s['error_count']}")
+    labels = {"success": "success", "dropped": "dropped", "dropped_by_giver": "dropped by the "
+              "giver", "kept": "kept by the giver", "released_early": "released early",
+              "error": "errors"}
+    for key, label in labels.items():
+        r = s["rates"][key]
+        print(f"  {label:18s} {format_rate(r['count'], r['of'])}")
     if s["release_time_s"]:
         r = s["release_time_s"]
         print(f"  release time median {r['median']:.3f} s (min {r['min']:.3f}, "

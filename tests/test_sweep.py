@@ -154,6 +154,40 @@ def test_sweep_writes_one_row_per_episode_and_a_consistent_summary(scenario, mod
     assert (tmp_path / "sweep.json").exists()
 
 
+def test_summary_rates_carry_wilson_intervals():
+    """Every outcome's rate, overall and per fault, with its 95 % Wilson interval; the
+    giver's and the receiver's drops are told apart and add up to all drops."""
+    from handover_drake.evaluation.statistics import wilson_interval
+    from handover_drake.scenario.sweep import RATE_NAMES, summarize
+
+    def row(outcome, fault, success=False, dropped=False):
+        return {"outcome": outcome, "fault": fault, "success": str(success).lower(),
+                "dropped": str(dropped).lower(), "release_time": ""}
+
+    rows = ([row("handed_over", "none", success=True)] * 17
+            + [row("kept", "receiver_never_pulls")] * 5
+            + [row("dropped_by_receiver", "receiver_lets_go", dropped=True)] * 2
+            + [row("dropped", "receiver_lets_go", dropped=True)]
+            + [row("error", "none")])
+    s = summarize(rows, 26, 26, 1.0)
+    assert set(s["rates"]) == set(RATE_NAMES)
+    expect = {"success": 17, "handed_over": 17, "kept": 5, "dropped": 3, "dropped_by_giver": 1,
+              "dropped_by_receiver": 2, "released_early": 0, "incomplete": 0, "error": 1}
+    for name, count in expect.items():
+        r = s["rates"][name]
+        assert (r["count"], r["of"]) == (count, 26), name
+        assert r["rate"] == pytest.approx(count / 26)
+        assert r["ci95"] == pytest.approx(list(wilson_interval(count, 26)))
+        assert r["ci95"][0] <= r["rate"] <= r["ci95"][1]
+    assert s["rates"]["released_early"]["ci95"][1] > 0.1  # 0 of 26 is not "never"
+    lets_go = s["by_fault"]["receiver_lets_go"]["rates"]
+    assert lets_go["dropped"]["count"] == 3 and lets_go["dropped"]["of"] == 3
+    assert lets_go["dropped_by_giver"]["ci95"] == pytest.approx(list(wilson_interval(1, 3)))
+    assert s["by_fault"]["none"]["rates"]["error"]["count"] == 1
+    assert s["confidence"]["level"] == 0.95 and "Wilson" in s["confidence"]["method"]
+    json.dumps(s)  # plain JSON
+
+
 def test_resume_skips_finished_episodes_and_reproduces_the_rest(scenario, model_path, tmp_path):
     first = kinematic_sweep(scenario, tmp_path / "a", model_path, 3)
     before = (tmp_path / "a" / CSV_NAME).read_text()

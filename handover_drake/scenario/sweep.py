@@ -14,8 +14,10 @@ Output folder ``out``:
   finishes, so an interrupted sweep keeps every finished row. Running again with the
   same ``out`` resumes: finished episode indices are skipped.
 * ``sweep.json`` — the settings (scenario, seed, randomisation); a resume must match them.
-* ``summary.json`` — success rate, drop count, outcome counts, release-time statistics,
-  episodes per second; written atomically at the end (and when interrupted).
+* ``summary.json`` — success rate, drop count, outcome counts, every outcome's rate with
+  its 95 % Wilson confidence interval (``rates``, overall and per fault kind),
+  release-time statistics, episodes per second; written atomically at the end (and
+  when interrupted).
 
 An episode function maps ``(scenario, inputs) -> dict`` of :data:`OUTCOME_COLUMNS`;
 :func:`simulate_episode` (the real contact simulation) is the default and
@@ -40,6 +42,7 @@ from typing import Any
 import numpy as np
 
 from handover_drake.errors import HandoverError, ScenarioError
+from handover_drake.evaluation.statistics import CONFIDENCE, CONFIDENCE_METHOD, rate_with_interval
 from handover_drake.fileio import write_json
 
 #: Seconds to wait for a Dask scheduler to answer.
@@ -566,13 +569,37 @@ def _truth(v) -> bool:
     return str(v).lower() in ("true", "1")
 
 
+#: The rates of ``summary.json``'s ``rates``: each outcome of :data:`OUTCOMES` (``dropped``
+#: is there called ``dropped_by_giver``), ``success`` (the episode's ``success`` column)
+#: and ``dropped`` (the object fell, whoever held it last).
+RATE_NAMES = ("success", "handed_over", "kept", "dropped", "dropped_by_giver",
+              "dropped_by_receiver", "released_early", "incomplete", "error")
+
+
+def _outcome(row) -> str:
+    return row["outcome"] if row["outcome"] in OUTCOMES else "error"
+
+
+def outcome_rates(rows: list[dict]) -> dict:
+    """Each of :data:`RATE_NAMES` over ``rows``: count, of, rate and its 95 % Wilson
+    interval ``ci95`` (:func:`~handover_drake.evaluation.statistics.rate_with_interval`)."""
+    n = len(rows)
+    counts = {k: 0 for k in OUTCOMES}
+    for r in rows:
+        counts[_outcome(r)] += 1
+    counts["dropped_by_giver"] = counts.pop("dropped")
+    counts["success"] = sum(_truth(r["success"]) for r in rows)
+    counts["dropped"] = sum(_truth(r["dropped"]) for r in rows)
+    return {k: rate_with_interval(counts[k], n) for k in RATE_NAMES}
+
+
 def summarize(rows: list[dict], requested: int, new_episodes: int, wall_s: float,
               **extra) -> dict:
     """The ``summary.json`` of a sweep's rows."""
     n = len(rows)
     outcomes = {k: 0 for k in OUTCOMES}
     for r in rows:
-        outcomes[r["outcome"] if r["outcome"] in outcomes else "error"] += 1
+        outcomes[_outcome(r)] += 1
     release = np.array([_number(r["release_time"]) for r in rows])
     release = release[np.isfinite(release)]
     stats = None
@@ -594,6 +621,8 @@ def summarize(rows: list[dict], requested: int, new_episodes: int, wall_s: float
         d["episodes"] += 1
         d["success"] += int(_truth(r["success"]))
         d["dropped"] += int(_truth(r["dropped"]))
+    for fault, d in by_fault.items():
+        d["rates"] = outcome_rates([r for r in rows if r["fault"] == fault])
     return {
         "episodes": n,
         "episodes_requested": int(requested),
@@ -605,6 +634,8 @@ def summarize(rows: list[dict], requested: int, new_episodes: int, wall_s: float
         "released_early_count": outcomes["released_early"],
         "error_count": outcomes["error"],
         "outcomes": outcomes,
+        "rates": outcome_rates(rows),
+        "confidence": {"level": CONFIDENCE, "method": CONFIDENCE_METHOD},
         "release_time_s": stats,
         "by_fault": dict(sorted(by_fault.items())),
         "episodes_this_run": int(new_episodes),
