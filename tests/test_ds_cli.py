@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from handover_drake.cli import main
-from handover_drake.ds import load_model
+from handover_drake.ds import fit_stable_ds, load_model
+from handover_drake.ds.learning import seds_objective
 
 
 @pytest.fixture
@@ -32,7 +33,12 @@ def test_train_on_npz_writes_model_and_summary(tmp_path, pairs, capsys):
     assert summary["stability_margin"] == model.stability_margin() <= -1e-3
     assert summary["objective"] == pytest.approx(model.info["objective"])
     assert summary["solver"] == "Clarabel" and summary["solve_time"] > 0
-    np.testing.assert_allclose(model.predict(X[:5]), model.predict(X[:5]))
+    # the file holds the model the library learns from these pairs with these settings
+    ref = fit_stable_ds(X, Y, n_components=3, method="sdp", seed=0, epsilon=1e-3)
+    np.testing.assert_allclose(model.predict(X), ref.predict(X), rtol=1e-6, atol=1e-9)
+    # and it fits them: far better than predicting no motion
+    assert np.sqrt(np.mean(np.sum((model.predict(X) - Y) ** 2, axis=1))) < 0.5 * np.sqrt(
+        np.mean(np.sum(Y**2, axis=1)))
 
 
 def test_train_on_csv_with_header_auto_k_and_half_space(tmp_path, pairs, capsys):
@@ -48,14 +54,24 @@ def test_train_on_csv_with_header_auto_k_and_half_space(tmp_path, pairs, capsys)
     assert load_model(out).info["half_space"] is True
 
 
-def test_train_seds_method(tmp_path, pairs):
-    X, Y = pairs
-    np.savez(tmp_path / "pairs.npz", X=X[:600], Y=Y[:600])
-    out = tmp_path / "m.npz"
-    assert main(["train", "--data", str(tmp_path / "pairs.npz"), "--out", str(out),
-                 "--components", "2", "--method", "seds"]) == 0
-    summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["method"] == "seds" and summary["solver"] == "SNOPT"
+def test_train_seds_method_is_never_worse_than_the_sdp_it_starts_from(tmp_path, pairs):
+    X, Y = pairs[0][:600], pairs[1][:600]
+    np.savez(tmp_path / "pairs.npz", X=X, Y=Y)
+    objective = {}
+    for method in ("sdp", "seds"):
+        out = tmp_path / method / "m.npz"
+        assert main(["train", "--data", str(tmp_path / "pairs.npz"), "--out", str(out),
+                     "--components", "2", "--method", method]) == 0
+        summary = json.loads((out.parent / "summary.json").read_text())
+        assert summary["method"] == method
+        model = load_model(out)
+        objective[method] = seds_objective(model, X, Y)  # eq. 11, from the saved file
+        assert summary["objective"] == pytest.approx(objective[method], rel=1e-9)
+        assert model.stability_margin() <= -1e-3
+    assert summary["solver"] == "SNOPT"
+    assert objective["seds"] <= objective["sdp"] * (1 + 1e-9)
+    # on these pairs SNOPT does improve on the SDP's gains (the whole point of `seds`)
+    assert objective["seds"] < 0.99 * objective["sdp"]
 
 
 def test_train_on_robottasks_demonstrations_reports_train_and_test_rmse(

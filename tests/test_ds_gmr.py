@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
 
 from handover_drake.ds import GMRDynamicalSystem
@@ -51,12 +52,15 @@ def test_responsibilities_far_from_every_gaussian_are_finite_and_correct(rng, ra
     h = model.responsibilities(X)
     assert np.all(np.isfinite(h))
     np.testing.assert_allclose(h.sum(axis=1), 1.0, rtol=1e-12)
-    # Naive densities underflow to 0/0 there; log space gives the largest log-density.
+    # Naive densities underflow to 0/0 at both radii (every state here) ...
     with np.errstate(all="ignore"):
-        assert np.isnan(naive_responsibilities(model, X[:5])).any() or radius == 100.0
+        assert np.isnan(naive_responsibilities(model, X)).all()
+    # ... while the log-space responsibilities are the softmax of the log-densities.
     logp = np.stack(
         [np.log(model.priors[k]) + multivariate_normal(model.means[k], model.covariances[k])
          .logpdf(X) for k in range(5)], axis=1)
+    np.testing.assert_allclose(h, np.exp(logp - logsumexp(logp, axis=1, keepdims=True)),
+                               rtol=1e-9, atol=1e-12)
     np.testing.assert_array_equal(h.argmax(axis=1), logp.argmax(axis=1))
     V = model.predict(X)
     assert np.all(np.isfinite(V))
