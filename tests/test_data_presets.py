@@ -96,8 +96,17 @@ def test_mirrored_prediction_is_algorithm_1(trained):
     V = predict_with_mirroring(model, X)
     np.testing.assert_allclose(V[0], mirror_twist(model.predict(mirror_state(X[:1])))[0])
     np.testing.assert_allclose(V[1], model.predict(X[1:])[0])
-    err = velocity_rmse(model, X, V)
-    assert err["rmse"] == pytest.approx(0.0, abs=1e-12)
+    # The RMSE is against the velocities given: a known error e gives sqrt(mean ‖e‖²),
+    # and its linear and angular parts apart.
+    e = np.array([[0.03, 0.0, -0.04, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.1, 0.2, -0.2]])
+    err = velocity_rmse(model, X, V + e)
+    assert err["rmse"] == pytest.approx(np.sqrt((0.05**2 + 0.3**2) / 2), rel=1e-9)
+    assert err["rmse_linear"] == pytest.approx(0.05 / np.sqrt(2), rel=1e-9)
+    assert err["rmse_angular"] == pytest.approx(0.3 / np.sqrt(2), rel=1e-9)
+    # Without mirroring the x̂ > 0 state is scored on the model's own, unmirrored output.
+    raw = velocity_rmse(model, X, V, mirroring=False)
+    gap = np.linalg.norm(model.predict(X[:1])[0] - V[0])
+    assert gap > 0.01 and raw["rmse"] == pytest.approx(gap / np.sqrt(2), rel=1e-9)
     with pytest.raises(DataError, match="unknown preset"):
         train_preset("nope")
 
