@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from handover_drake import geometry as g
+from handover_drake.data import load_demonstrations, training_pairs
 from handover_drake.ds import (
     PoseDS,
     check_lyapunov_decrease,
@@ -20,15 +21,24 @@ from handover_drake.ds import (
     lyapunov_fixed_target,
     rollout,
 )
+from handover_drake.ds.learning import mirror_into_half_space
 
 TASKS = ("pouring", "openbox", "bottle2shelf", "platestandingtolying")
 ASSUMED_RATE_HZ = 100.0
 
 
-def robottask_pairs(path, window=5):
-    """Training pairs (ξ, V̂) in the target frame, and the demonstrations' target poses."""
+def robottask_pairs(path):
+    """The package's training pairs (ξ, V̂) of a RoboTasks file, and each demonstration's
+    target pose: its loader (cm -> m, scalar-first quaternions) and section 4.1's pairs."""
+    demos = load_demonstrations(path, "robottasks")
+    X, Y = training_pairs(demos, filter_window=5)
+    return X, Y, [(d.target_p, d.target_Q) for d in demos]
+
+
+def contract_pairs(path, window=5):
+    """The same pairs written out from the contract, from the raw array (a reference)."""
     demos = np.load(path)
-    X, Y, targets = [], [], []
+    X, Y = [], []
     for demo in demos:
         p = demo[:, :3] / 100.0  # cm -> m
         Q = g.make_sign_continuous(g.as_unit_quaternions(demo[:, 3:], tol=1e-3, normalize=True))
@@ -38,12 +48,11 @@ def robottask_pairs(path, window=5):
         R_d = g.quaternion_to_rotation_matrix(Q_d)
         X.append(g.target_frame_state(p[:-1], Q[:-1], p_d, Q_d))
         Y.append(np.concatenate([V[:, :3] @ R_d, V[:, 3:] @ R_d], axis=1))
-        targets.append((p_d, Q_d))
-    return np.concatenate(X), np.concatenate(Y), targets
+    return np.concatenate(X), np.concatenate(Y)
 
 
-def half_space(X, Y):
-    """Mirror the samples with x̂ > 0 into x̂ < 0 (eq. 12, 14 for ξ; eq. 15, 16 for V̂)."""
+def half_space_reference(X, Y):
+    """Samples with x̂ > 0 mirrored into x̂ < 0 (eq. 12, 14 for ξ; eq. 15, 16 for V̂)."""
     right = X[:, 0] > 0
     return (np.where(right[:, None], g.mirror_state(X), X),
             np.where(right[:, None], g.mirror_twist(Y), Y))
@@ -95,6 +104,20 @@ def pouring(repo_data):
     return X, Y, targets
 
 
+def test_package_pairs_and_mirroring_follow_the_contract(repo_data, pouring):
+    X, Y, targets = pouring
+    Xc, Yc = contract_pairs(repo_data / "robottasks" / "pouring.npy")
+    np.testing.assert_allclose(X, Xc, atol=1e-12)
+    np.testing.assert_allclose(Y, Yc, atol=1e-9)
+    raw = np.load(repo_data / "robottasks" / "pouring.npy")
+    np.testing.assert_allclose(targets[3][0], raw[3, -1, :3] / 100.0)
+    Xh, Yh = mirror_into_half_space(X, Y)
+    Xr, Yr = half_space_reference(X, Y)
+    assert 0.1 < np.mean(X[:, 0] > 0) < 0.9  # both sides occur, so mirroring matters
+    np.testing.assert_allclose(Xh, Xr, atol=1e-15)
+    np.testing.assert_allclose(Yh, Yr, atol=1e-15)
+
+
 def test_pouring_model_is_stable_and_all_1000_rollouts_converge(pouring):
     X, Y, targets = pouring
     assert X.shape == (9 * 999, 6)
@@ -110,7 +133,7 @@ def test_pouring_model_is_stable_and_all_1000_rollouts_converge(pouring):
 
 def test_mirrored_half_space_model_converges_from_both_sides(pouring):
     X, Y, targets = pouring
-    Xh, Yh = half_space(X, Y)
+    Xh, Yh = mirror_into_half_space(X, Y)
     assert np.all(Xh[:, 0] <= 0)
     model = fit_stable_ds(Xh, Yh, n_components=4, seed=0)
     assert model.stability_margin() <= -1e-3
@@ -132,7 +155,7 @@ def test_every_task_full_and_mirrored_converge_with_small_steps(repo_data, task,
     sub = rng.choice(len(X), 3000, replace=False) if method == "seds" else slice(None)
     kw = {"max_iterations": 100} if method == "seds" else {}
     full = fit_stable_ds(X[sub], Y[sub], n_components=6, method=method, **kw)
-    Xh, Yh = half_space(X, Y)
+    Xh, Yh = mirror_into_half_space(X, Y)
     half = fit_stable_ds(Xh[sub], Yh[sub], n_components=4, method=method, **kw)
     p_d, Q_d = targets[0]
     for model, mirroring in ((full, False), (half, True)):
