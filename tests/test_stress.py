@@ -37,16 +37,7 @@ N_STARTS = 10_000
 
 @pytest.fixture(scope="module")
 def model():
-    path = default_model_path()
-    if path.exists():
-        return load_model(path)
-    # Until the shipped default model exists: a stable model fitted to synthetic handovers.
-    from handover_drake.data.preprocessing import training_pairs
-    from handover_drake.data.synthetic import synthetic_handovers
-    from handover_drake.ds import fit_stable_ds
-
-    X, Y = training_pairs(synthetic_handovers(12, seed=0))
-    return fit_stable_ds(X, Y, n_components=4, seed=0)
+    return load_model(default_model_path())
 
 
 def random_quaternions(rng, n):
@@ -93,8 +84,14 @@ def test_default_model_is_certified(model):
     assert not np.any(model.offsets)
 
 
-@pytest.mark.parametrize("mirroring, n_starts", [(True, N_STARTS), (False, 1000)])
-def test_ten_thousand_random_starts_converge_with_W_decreasing(model, mirroring, n_starts):
+@pytest.mark.parametrize("mirroring, n_starts", [
+    (True, N_STARTS),
+    (False, 1000),  # the default run; all 10,000 below with `make test-all`
+    pytest.param(False, N_STARTS, marks=pytest.mark.slow),
+])
+def test_random_starts_converge_with_W_decreasing(model, mirroring, n_starts):
+    """``n_starts`` random starts (10,000 with mirroring; without, 1,000 by default and
+    10,000 in the slow run) all converge with ``Ẇ < 0``."""
     rng = np.random.default_rng(2024 + mirroring)
     pose_ds = PoseDS(model, mirroring=mirroring)
     p, Q, p_d, Q_d, near_half_turn = random_starts(rng, n_starts)

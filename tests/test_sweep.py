@@ -41,17 +41,8 @@ TIMING = ("wall_s",)
 
 
 @pytest.fixture(scope="module")
-def model_path(tmp_path_factory) -> str:
-    if default_model_path().exists():
-        return str(default_model_path())
-    from handover_drake.data.preprocessing import training_pairs
-    from handover_drake.data.synthetic import synthetic_handovers
-    from handover_drake.ds import fit_stable_ds
-
-    X, Y = training_pairs(synthetic_handovers(12, seed=0))
-    path = tmp_path_factory.mktemp("model") / "model.npz"
-    fit_stable_ds(X, Y, n_components=4, seed=0).save(path)
-    return str(path)
+def model_path() -> str:
+    return str(default_model_path())
 
 
 @pytest.fixture(scope="module")
