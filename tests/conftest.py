@@ -7,8 +7,14 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 import pytest
+from hypothesis import settings
 
 matplotlib.use("Agg")
+
+# Property tests check results, not speed (speed lives in benchmarks/): no per-example
+# deadline, which a busy machine would break.
+settings.register_profile("handover_drake", deadline=None)
+settings.load_profile("handover_drake")
 
 REPO = Path(__file__).resolve().parents[1]
 REPO_DATA = REPO / "data"
