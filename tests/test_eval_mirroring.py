@@ -43,9 +43,20 @@ def test_exact_mirror_images_give_the_within_fraction():
     A, _ = synthetic_mirroring_demonstrations(5, obey=True, seed=3)
     B = [PoseTrajectory(*mirror_pose(a.p, a.Q)) for a in A]
     r = validate_mirroring(A, B)
-    assert r.mirrored_position.shape == (25, len(A[0].p))
+    n, T = len(A), len(A[0].p)
+    assert r.mirrored_position.shape == (n * n, T)
+    # i = j pairs are zero distance; i != j pairs are the within pairs, each twice
     zero_rows = np.all(r.mirrored_position < 1e-12, axis=1)
-    assert zero_rows.sum() >= 1  # the reference against its own mirror image
+    assert zero_rows.sum() == n
+    np.testing.assert_allclose(np.sort(r.mirrored_position[~zero_rows], axis=0),
+                               np.sort(np.concatenate([r.within_position] * 2), axis=0),
+                               atol=1e-9)
+    # so the inside fraction is the within one, diluted by the n zero rows
+    zero_inside = float(np.mean(r.region.inside(np.zeros((1, T)), np.zeros((1, T)))))
+    expected = ((n - 1) * r.within_inside_fraction + zero_inside) / n
+    assert r.inside_fraction == pytest.approx(expected, abs=1e-12)
+    assert r.relative_inside_fraction == pytest.approx(expected / r.within_inside_fraction)
+    assert r.relative_inside_fraction > 0.75
 
 
 def test_region_narrows_toward_the_target():
