@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import zipfile
 
 import numpy as np
 import pytest
@@ -175,7 +174,6 @@ def test_bad_mat_files_are_rejected(tmp_path):
     (tmp_path / "c.mat").write_bytes(b"garbage")
     with pytest.raises(ModelError, match="not a readable"):
         import_seds_mat(tmp_path / "c.mat")
-    assert not zipfile.is_zipfile(tmp_path / "c.mat")
 
 
 def test_seds_mat_round_trip_of_a_gmr_with_offsets(tmp_path, rng):

@@ -76,7 +76,14 @@ def test_report_is_one_self_contained_page(tmp_path, repo_data):
     # figures embedded, nothing linked
     assert len(re.findall(r'src="data:image/png;base64,', page)) >= 7
     assert not re.search(r'src="(?!data:)', page)
-    assert str(PAPER_TABLE1["test"]["M3"]) in page
+    # Table 1 shows this run's metrics (and the paper's beside them, labelled)
+    measured = s["table1"]["table1"]
+    for name in ("train", "test"):
+        for m in ("M1", "M2", "M3"):
+            assert f"<td>{measured[name][m]:.4f}</td>" in page, (name, m)
+            assert measured[name][m] != PAPER_TABLE1[name][m]
+        assert 0 < measured[name]["M1"] < 0.05
+    assert "paper, test" in page
     assert "handover-drake validate-mirroring --synthetic violate" in page
     assert "dtw-python" in page and "drake" in s["versions"]
     splits = s["moving_target"]["splits"]["splits"]
@@ -98,11 +105,15 @@ def test_report_with_the_simulated_cases_and_diagram(tmp_path):
     s = build_report(tmp_path / "r", kth_path=tmp_path / "missing", simulation=True,
                      max_simulation_cases=2)
     assert s["sections"]["simulation"].startswith("ok"), s["sections"]["simulation"]
-    assert len(s["simulation"]["cases"]) == 2
-    # the outcome itself is the simulation layer's business; the report must show it
-    assert all(isinstance(row["success"], bool) for row in s["simulation"]["cases"].values())
+    cases = s["simulation"]["cases"]
+    assert list(cases) == ["moving", "mixed"]  # Table 2's first two cases
     page = (tmp_path / "r" / "index.html").read_text()
-    assert "<svg" in page or "Diagram SVG skipped" in page
+    for name, row in cases.items():  # both hand over (the plant's state says so) ...
+        assert row["success"] is True, (name, row)
+        assert 1.0 < row["release [s]"] < row["simulated [s]"]
+        assert f"<td>{row['release [s]']:.4f}</td>" in page  # ... and the page shows it
+    assert s["simulation"]["n_success"] == 2
+    assert "<svg" in page and "Diagram SVG skipped" not in page  # make install has Graphviz
     assert "paths, hand speeds and wrist loads side by side" in page
 
 

@@ -37,7 +37,7 @@ def test_learn_and_evaluate_notebook():
 
 def test_handover_diagram_notebook():
     out = _execute("02_handover_diagram.ipynb")
-    assert "image/svg+xml" in out or "cannot draw the diagram" in out
+    assert "image/svg+xml" in out and "cannot draw the diagram" not in out  # Graphviz is there
     assert out.count("success=") == 2  # both cases ran to an outcome
     assert re.search(r"moving +success=True", out)
     assert "image/png" in out

@@ -66,6 +66,22 @@ def test_moving_target_exchange_site_was_told_to_neither_arm(moving):
         assert np.linalg.norm(logs[key][i, :3] - logs[key][0, :3]) > 0.10
 
 
+def test_cases_2_and_3_go_to_where_case_1_met(moving):
+    """Section 6: case 2's fixed target "was set at the exchange location resulting from the
+    first simulation case"; the mixed and fixed presets hold the simulated one."""
+    from pydrake.math import RotationMatrix
+
+    from handover_drake.scenario.station import pose_from_config
+
+    met = pose_from_vector(moving.exchange_pose)
+    for name in ("mixed", "fixed"):
+        site = load_scenario(name).exchange_site
+        X = pose_from_config(site.xyz, site.rpy_deg)
+        assert np.linalg.norm(X.translation() - met.translation()) < 0.002, name
+        R = RotationMatrix(X.rotation().matrix().T @ met.rotation().matrix())
+        assert np.degrees(R.ToAngleAxis().angle()) < 0.5, name
+
+
 def test_load_crosses_zero_only_after_the_joint_grasp(moving):
     logs, ev = moving.logs, moving.events
     t, load = logs["t"], logs["giver_load"]

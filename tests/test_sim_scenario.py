@@ -33,25 +33,57 @@ def test_all_presets_ship_and_load():
         assert s.description
 
 
-def test_table2_cases_and_figure12_variations():
+def _object_in_drake(name: str):
+    """Mass (kg) and collision shape of a shipped object model, as Drake's parser loads it."""
+    from importlib.resources import files
+
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+    from pydrake.systems.framework import DiagramBuilder
+
+    plant, scene_graph = AddMultibodyPlantSceneGraph(DiagramBuilder(), 0.0)
+    (instance,) = Parser(plant).AddModels(str(files("handover_drake.models") / f"{name}.sdf"))
+    plant.Finalize()
+    (body,) = [plant.get_body(i) for i in plant.GetBodyIndices(instance)]
+    (geometry,) = plant.GetCollisionGeometriesForBody(body)
+    return body.default_mass(), scene_graph.model_inspector().GetShape(geometry)
+
+
+def test_table2_cases_start_alike_and_share_the_exchange_site():
     cases = {n: load_scenario(n) for n in ("moving", "mixed", "fixed")}
-    assert cases["moving"].receiver.behaviour == "arm_ds"
-    assert cases["mixed"].target_case == "mixed"
-    assert cases["fixed"].target_case == "fixed"
-    # Same initial configurations in all three cases (section 6).
+    # Section 6: "In all cases, the initial configurations of the giver's and receiver's
+    # arms was the same."
     for s in cases.values():
         assert s.giver.q0_deg == cases["moving"].giver.q0_deg
         assert s.receiver.q0_deg == cases["moving"].receiver.q0_deg
-    # Cases 2 and 3 share one exchange site.
+        assert s.object == cases["moving"].object
+    # Cases 2 and 3 go to one site (that it is where case 1 met is checked on the
+    # simulation, test_sim_end_to_end.py).
     assert cases["mixed"].exchange_site == cases["fixed"].exchange_site
+
+
+def test_figure12_variations_are_the_papers_objects_and_speeds():
+    """Section 6, figures 12-14: "The giver's velocity was scaled by 1.2 in all cases ...
+    a cuboid object of 0.1 kg with the receiver's velocity scaled by 0.7 ... a cylindrical
+    object of 1 kg where the receiver is much slower (its velocity is scaled by 0.5)"; the
+    Table 2 object is "a cylindrical object of mass 0.3 kg, height 22 cm and radius 4.4 cm"."""
+    from pydrake.geometry import Box, Cylinder
+
+    base = load_scenario("moving")
+    mass, shape = _object_in_drake(base.object)
+    assert mass == pytest.approx(0.3)
+    assert isinstance(shape, Cylinder)
+    assert (shape.radius(), shape.length()) == pytest.approx((0.044, 0.22))
     light, heavy = load_scenario("light_cuboid"), load_scenario("heavy_cylinder")
-    assert (light.object, light.giver.speed_scale, light.receiver.speed_scale) == (
-        "cuboid_100g", 1.2, 0.7)
-    assert (heavy.object, heavy.giver.speed_scale, heavy.receiver.speed_scale) == (
-        "cylinder_1kg", 1.2, 0.5)
-    assert load_scenario("unreliable_receiver").receiver.pulls is False
-    pc = load_scenario("pose_changes")
-    assert pc.receiver.behaviour == "scripted" and len(pc.receiver.scripted_times) == 4
+    for s, kg, receiver_scale in ((light, 0.1, 0.7), (heavy, 1.0, 0.5)):
+        assert s.target_case == base.target_case == "moving"
+        assert s.giver.speed_scale == pytest.approx(1.2 * base.giver.speed_scale)
+        assert s.receiver.speed_scale == pytest.approx(receiver_scale * base.receiver.speed_scale)
+        assert _object_in_drake(s.object)[0] == pytest.approx(kg)
+        assert s.object_mass == 0.0  # the model's own mass is simulated
+    assert isinstance(_object_in_drake(light.object)[1], Box)
+    heavy_shape = _object_in_drake(heavy.object)[1]
+    assert (heavy_shape.radius(), heavy_shape.length()) == pytest.approx((0.044, 0.22))
 
 
 def test_yaml_round_trip(tmp_path):
