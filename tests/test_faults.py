@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_load_typed
@@ -320,17 +322,29 @@ def test_receiver_early_pull_adds_a_pull_only_while_closing():
 # ---------------------------------------------------------------------------
 
 
-def fault_episode(kind: str, value: float, seed: int = 1, **scenario_fields) -> dict:
-    """One simulated episode of the moving-target preset under one fault (sweep's path)."""
+def fault_run(kind: str, value: float, *, duration: float | None = None,
+              timeout: float | None = None, seed: int = 1):
+    """One simulated moving-target episode under one fault, on the sweep's path (its
+    inputs and its row), with the result and its logs. ``duration`` cuts the episode
+    short; ``timeout`` shortens the giver's wait for a transfer."""
     from handover_drake.scenario.config import load_scenario
-    from handover_drake.scenario.sweep import NO_RANDOMIZATION, episode_inputs, simulate_episode
+    from handover_drake.scenario.simulate import simulate
+    from handover_drake.scenario.sweep import (
+        NO_RANDOMIZATION,
+        apply_inputs,
+        episode_inputs,
+        episode_row,
+    )
 
     scenario = load_scenario("moving")
-    for name, v in scenario_fields.items():
-        setattr(scenario, name, v)
+    if duration is not None:
+        scenario.duration = duration
+    if timeout is not None:
+        scenario.release.timeout = timeout
     inputs = {**episode_inputs(NO_RANDOMIZATION, 0, 0), "fault": kind, "fault_value": value,
               "fault_seed": seed}
-    return simulate_episode(scenario, inputs)
+    result = simulate(apply_inputs(scenario, inputs))
+    return episode_row(result), result
 
 
 def assert_giver_never_lets_go_early(row: dict) -> None:
@@ -338,6 +352,159 @@ def assert_giver_never_lets_go_early(row: dict) -> None:
     assert row["outcome"] not in ("dropped", "released_early", "error"), row
     if row["released"]:
         assert row["release_time"] > row["joint_grasp_time"], row
+        # the wrist force of the plant (before any sensor fault): the receiver carried the
+        # whole weight and pulled when the giver let go
+        assert row["giver_load_at_release"] < 0.0, row
+
+
+def _path_gap(a, b, key, t_end):
+    """Largest distance (m) between two runs' logged hand positions up to ``t_end``."""
+    n = min(len(a.logs["t"]), len(b.logs["t"]), int(np.searchsorted(a.logs["t"], t_end)))
+    return float(np.max(np.linalg.norm(a.logs[key][:n, :3] - b.logs[key][:n, :3], axis=1)))
+
+
+def _jitter(run, t_end):
+    """Mean size of the second difference of the giver's commanded twist before ``t_end``."""
+    c = run.logs["giver_twist_command"][run.logs["t"] < t_end]
+    return float(np.mean(np.linalg.norm(np.diff(c, 2, axis=0), axis=1)))
+
+
+def check_fault_episode(kind, row, result, base_row, base):
+    """The outcome and what the fault did, read from the simulated state (plant poses,
+    wrist forces, finger references) and compared with the fault-free run ``base``."""
+    from handover_drake.scenario.simulate import HELD_DISTANCE
+
+    assert row["outcome"] == FAULTS[kind][2], row
+    assert_giver_never_lets_go_early(row)
+    logs, t = result.logs, result.logs["t"]
+    if kind == "none":
+        assert row["success"] and row["release_time"] - row["joint_grasp_time"] > 0.1
+    elif kind == "load_noise":  # the noisy load changed when the release came
+        assert (row["release_time"], row["giver_load_at_release"]) != (
+            base_row["release_time"], base_row["giver_load_at_release"])
+        assert _path_gap(result, base, "giver_pose", row["joint_grasp_time"]) < 1e-9
+    elif kind == "load_bias_drift":  # a rising bias: the sensed load reaches -0.5 N later
+        assert row["release_time"] >= base_row["release_time"] + 0.01
+        assert row["giver_load_at_release"] < base_row["giver_load_at_release"]
+    elif kind == "perception_delay":  # the giver chases where the hand was: it meets later
+        assert row["joint_grasp_time"] >= base_row["joint_grasp_time"] + 0.01
+        assert _path_gap(result, base, "giver_pose", row["joint_grasp_time"]) > 0.005
+    elif kind == "perception_noise":  # a jittering target makes the giver's command jitter
+        # (far beyond what the fault system's sampling alone does: 10x here, 1x without noise)
+        t_end = min(row["joint_grasp_time"], base_row["joint_grasp_time"]) - 0.05
+        assert _jitter(result, t_end) > 3.0 * _jitter(base, t_end)
+    elif kind == "perception_dropout":  # blind from 1 s to 2 s: it heads for a stale pose
+        assert row["joint_grasp_time"] >= base_row["joint_grasp_time"] + 0.05
+        assert _path_gap(result, base, "giver_pose", 2.0) > 0.01
+    elif kind == "receiver_never_pulls":  # the giver keeps the object, fingers closed
+        assert row["timed_out"] and not row["released"] and row["joint_grasp_time"] > 0
+        d = np.linalg.norm(logs["object_pose"][:, :3] - logs["giver_pose"][:, :3], axis=1)
+        assert d.max() < HELD_DISTANCE
+        assert logs["giver_fingers"][-1] == pytest.approx([0.044, 0.044], abs=0.004)
+    elif kind == "receiver_pulls_before_closed":  # the load leaves at once
+        assert (row["release_time"] - row["joint_grasp_time"]
+                < 0.5 * (base_row["release_time"] - base_row["joint_grasp_time"]))
+    elif kind == "receiver_lets_go":  # opens 50 ms after its grasp, closes 0.5 s later
+        grasp = result.events["receiver_grasp"]
+        width = logs["receiver_fingers"].sum(axis=1)  # the plant's finger opening, m
+        at_grasp = width[np.searchsorted(t, grasp)]
+        apart = width[(t > grasp + 0.05) & (t < grasp + 0.55)]
+        assert apart.max() > at_grasp + 0.01  # the fingers really opened
+        assert row["release_time"] > grasp + 0.05 + 0.5  # the giver waited for the regrasp
+    elif kind == "receiver_jerks_away":  # pulled six times as fast: a hard yank
+        assert row["giver_load_at_release"] < 3.0 * base_row["giver_load_at_release"]
+    elif kind == "receiver_late":  # the receiver's hand stays put for 1.5 s
+        still = t < 1.45
+        moved = np.linalg.norm(logs["receiver_pose"][still, :3] - logs["receiver_pose"][0, :3],
+                               axis=1)
+        assert moved.max() < 0.002
+        assert _path_gap(result, base, "receiver_pose", 1.45) > 0.05  # it had moved by then
+        assert row["joint_grasp_time"] >= base_row["joint_grasp_time"] + 0.3
+    else:  # a new fault kind needs its own check here
+        raise AssertionError(f"no check for fault kind {kind!r}")
+
+
+#: Per fault kind: the magnitude (the sweep's largest, or beyond it where a smaller one
+#: changes nothing observable), the simulated seconds a short episode needs to decide
+#: its outcome, and that outcome. The giver's time-out is 1 s in the short episodes (3 s in
+#: the presets), which the receiver that lets go and grasps again 0.55 s later still meets.
+FAULTS = {
+    "none": (0.0, 2.5, "handed_over"),
+    "load_noise": (0.3, 2.5, "handed_over"),
+    "load_bias_drift": (1.0, 2.5, "handed_over"),  # N/s: +2 N, 2/3 of the weight, by 2 s
+    "perception_delay": (0.2, 2.5, "handed_over"),
+    "perception_noise": (0.01, 2.5, "handed_over"),
+    "perception_dropout": (1.0, 2.7, "handed_over"),
+    "receiver_never_pulls": (0.0, 3.1, "kept"),
+    "receiver_pulls_before_closed": (0.0, 2.5, "handed_over"),
+    "receiver_lets_go": (0.05, 3.2, "handed_over"),
+    "receiver_jerks_away": (6.0, 2.5, "handed_over"),
+    "receiver_late": (1.5, 3.2, "handed_over"),
+}
+SHORT_TIMEOUT = 1.0
+
+
+def test_every_fault_kind_of_the_sweep_has_a_case():
+    from handover_drake.scenario.sweep import FAULT_KINDS
+
+    assert tuple(FAULTS) == FAULT_KINDS
+
+
+@pytest.fixture(scope="module")
+def short_baseline():
+    value, duration, _ = FAULTS["none"]
+    return fault_run("none", value, duration=duration, timeout=SHORT_TIMEOUT)
+
+
+@pytest.fixture(scope="module")
+def full_baseline():
+    return fault_run("none", 0.0)
+
+
+@pytest.mark.parametrize("kind", list(FAULTS))
+def test_each_fault_kind_in_a_short_episode(kind, short_baseline):
+    """Every fault kind, simulated up to the moment its outcome is decided."""
+    value, duration, _ = FAULTS[kind]
+    if kind == "none":  # the baseline itself
+        row, result = short_baseline
+    else:
+        row, result = fault_run(kind, value, duration=duration, timeout=SHORT_TIMEOUT)
+    check_fault_episode(kind, row, result, *short_baseline)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", list(FAULTS))
+def test_every_fault_the_giver_never_drops_the_object(kind, full_baseline):
+    """The same checks on the whole episode (to the end of the retreat or the time-out),
+    and where the object rests at the end."""
+    value, _, outcome = FAULTS[kind]
+    row, result = full_baseline if kind == "none" else fault_run(kind, value)
+    check_fault_episode(kind, row, result, *full_baseline)
+    if outcome == "handed_over":
+        assert result.outcome["object_in_receiver_grip"] and math.isfinite(
+            result.events["retract"])
+    else:
+        assert result.outcome["object_in_giver_grip"] and math.isfinite(
+            result.events["timeout"])
+
+
+def test_noisy_drifting_wrist_sensor_still_hands_over_after_the_transfer(short_baseline):
+    """Noise and a drifting bias on the giver's wrist load together (σ 0.3 N, +1 N/s)."""
+    from handover_drake.scenario.config import load_scenario
+    from handover_drake.scenario.simulate import simulate
+    from handover_drake.scenario.sweep import episode_row
+
+    scenario = load_scenario("moving")
+    scenario.duration, scenario.release.timeout = FAULTS["none"][1], SHORT_TIMEOUT
+    scenario.faults = FaultConfig(
+        seed=1, load_sensor=LoadSensorFaultConfig(noise_sigma=0.3, bias_drift=1.0))
+    row = episode_row(simulate(scenario))
+    base_row = short_baseline[0]
+    assert row["outcome"] == "handed_over", row
+    assert_giver_never_lets_go_early(row)
+    # the drift is there: the release waited for the biased reading to fall further
+    assert row["release_time"] >= base_row["release_time"] + 0.01
+    assert row["giver_load_at_release"] < base_row["giver_load_at_release"]
 
 
 def test_fault_systems_are_wired_between_the_signals_and_their_consumers():
@@ -393,38 +560,3 @@ def test_faults_in_scenario_yaml_are_checked():
         build_handover(fixed)
 
 
-def test_receiver_that_never_pulls_leaves_the_object_with_the_giver():
-    row = fault_episode("receiver_never_pulls", 0.0)
-    assert row["outcome"] == "kept", row
-    assert not row["released"] and not row["dropped"] and row["timed_out"]
-    assert row["joint_grasp_time"] > 0
-
-
-def test_noisy_drifting_wrist_sensor_still_hands_over_after_the_transfer():
-    row = fault_episode("load_noise", 0.3)
-    assert row["outcome"] == "handed_over", row
-    assert_giver_never_lets_go_early(row)
-
-
-FAULT_CASES = [
-    ("load_bias_drift", 0.2, {"handed_over"}),
-    ("perception_delay", 0.2, {"handed_over", "kept", "incomplete"}),
-    ("perception_noise", 0.01, {"handed_over"}),
-    ("perception_dropout", 1.0, {"handed_over"}),
-    # The early pull makes the receiver grip the object off-centre, about 12 cm from its
-    # grasp frame; it still counts as held while the receiver's wrist carries the weight,
-    # but a grip that far off-centre can lose the object once the giver lets go.
-    ("receiver_pulls_before_closed", 0.0,
-     {"handed_over", "kept", "incomplete", "dropped_by_receiver"}),
-    ("receiver_lets_go", 0.05, {"kept", "handed_over"}),
-    ("receiver_jerks_away", 6.0, {"handed_over", "dropped_by_receiver"}),
-    ("receiver_late", 1.5, {"handed_over"}),
-]
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("kind, value, outcomes", FAULT_CASES, ids=[c[0] for c in FAULT_CASES])
-def test_every_fault_the_giver_never_drops_the_object(kind, value, outcomes):
-    row = fault_episode(kind, value)
-    assert_giver_never_lets_go_early(row)
-    assert row["outcome"] in outcomes, row

@@ -324,6 +324,11 @@ def simulate_episode(scenario, inputs: dict, model=None) -> dict:
         result = simulate(s, model=model)
     finally:
         drake_log.setLevel(level)
+    return episode_row(result)
+
+
+def episode_row(result) -> dict:
+    """The :data:`OUTCOME_COLUMNS` of one simulated handover (a ``HandoverResult``)."""
     o, ev, logs = result.outcome, result.events, result.logs
     released = bool(o["released"])
     early = released and not (o["released_after_joint_grasp"]
