@@ -318,15 +318,17 @@ def test_short_real_simulation_sweep(tmp_path):
     result = run_sweep(scenario, 2, out=tmp_path, randomize=randomize, progress=False)
     rows = result.rows
     assert [int(r["episode"]) for r in rows] == [0, 1]
+    # no fault, a 0.3 kg cylinder, the receiver 0.5-1.2x as fast: both hand over in 4 s
+    # (the two draws of seed 0 meet at 1.5 s and 2.6 s)
     for r in rows:
-        assert r["outcome"] in ("handed_over", "kept", "incomplete"), r
-        assert r["dropped"] == "false" and r["outcome"] != "released_early"
-        assert float(r["peak_giver_load"]) > 0.5 * 0.3 * 9.81
-    handed = [r for r in rows if r["outcome"] == "handed_over"]
-    assert handed, rows
-    for r in handed:
-        assert float(r["release_time"]) > float(r["joint_grasp_time"])
+        assert r["outcome"] == "handed_over", r
+        assert r["success"] == "true" and r["dropped"] == "false"
+        assert float(r["peak_giver_load"]) > 0.5 * 0.3 * 9.81  # it carried the object
+        assert float(r["joint_grasp_time"]) < float(r["release_time"]) < 4.0
+        assert float(r["giver_load_at_release"]) < 0.0  # the receiver held it then
         assert r["exchange_x"] != ""
+    assert rows[0]["joint_grasp_time"] != rows[1]["joint_grasp_time"]  # randomised
+    assert result.summary["rates"]["handed_over"]["count"] == 2
     assert result.summary["drop_count"] == 0
 
 
