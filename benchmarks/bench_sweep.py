@@ -20,6 +20,7 @@ import statistics
 import tempfile
 from pathlib import Path
 
+from handover_drake.evaluation.statistics import format_rate
 from handover_drake.scenario.config import load_scenario
 from handover_drake.scenario.sweep import FAULT_KINDS, Randomization, run_sweep
 
@@ -77,15 +78,21 @@ def main() -> None:
           f"{s['outcomes']['kept']}, released early {s['released_early_count']}, "
           f"incomplete {s['outcomes']['incomplete']}, errors {s['error_count']}; release "
           f"time median {rel['median'] if rel else float('nan'):.3f} s")
-    counts: dict[str, dict[str, int]] = {}
-    for row in result.rows:
-        c = counts.setdefault(row["fault"], {})
-        c[row["outcome"]] = c.get(row["outcome"], 0) + 1
-    outcomes = ("handed_over", "kept", "dropped", "dropped_by_receiver", "released_early",
-                "incomplete", "error")
-    print(f"{'fault':30s}" + "".join(f"{o[:13]:>14}" for o in outcomes))
-    for fault in sorted(counts):
-        print(f"{fault:30s}" + "".join(f"{counts[fault].get(o, 0):>14}" for o in outcomes))
+    print("  rates with 95 % Wilson intervals (summary.json 'rates'):")
+    for name in ("handed_over", "kept", "dropped", "dropped_by_giver", "dropped_by_receiver",
+                 "released_early", "error"):
+        r = s["rates"][name]
+        print(f"    {name:20s} {format_rate(r['count'], r['of'])}")
+    outcomes = ("handed_over", "kept", "dropped_by_giver", "dropped_by_receiver",
+                "released_early", "incomplete", "error")
+    print(f"{'fault':30s}" + "".join(f"{o[:16]:>28}" for o in outcomes))
+    for fault, d in s["by_fault"].items():
+        cells = []
+        for o in outcomes:
+            r = d["rates"][o]
+            lo, hi = r["ci95"]
+            cells.append(f"{r['count']:>4}/{r['of']:<4}[{100 * lo:5.1f},{100 * hi:5.1f}]%")
+        print(f"{fault:30s}" + "".join(f"{c:>28}" for c in cells))
 
 
 if __name__ == "__main__":
