@@ -106,7 +106,9 @@ def test_report_with_the_simulated_cases_and_diagram(tmp_path):
                      max_simulation_cases=2)
     assert s["sections"]["simulation"].startswith("ok"), s["sections"]["simulation"]
     cases = s["simulation"]["cases"]
-    assert list(cases) == ["moving", "mixed"]  # Table 2's first two cases
+    from handover_drake.scenario import preset_names
+
+    assert list(cases) == list(preset_names())[:2] == ["fixed", "heavy_cylinder"]
     page = (tmp_path / "r" / "index.html").read_text()
     for name, row in cases.items():  # both hand over (the plant's state says so) ...
         assert row["success"] is True, (name, row)
