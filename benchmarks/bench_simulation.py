@@ -48,7 +48,7 @@ def run_baseline(scenario, duration: float) -> float:
     from handover_drake.scenario import station as st
 
     builder = DiagramBuilder()
-    station = st.add_station(builder, scenario)
+    station = st.add_plant(builder, scenario)
     plant = station.plant
     qg = np.radians(scenario.giver.q0_deg)
     qr = np.radians(scenario.receiver.q0_deg)
@@ -81,7 +81,7 @@ def run_replayed(scenario, logs) -> float:
     from handover_drake.scenario import station as st
 
     builder = DiagramBuilder()
-    station = st.add_station(builder, scenario)
+    station = st.add_plant(builder, scenario)
     plant = station.plant
     t = logs["t"]
     for instance, key in (
@@ -135,11 +135,11 @@ def run_ik_qps(scenario, logs) -> tuple[float, int]:
 
 def count_controller_updates(scenario, duration: float) -> int:
     """Periodic updates of the Python systems other than the IK in ``duration`` seconds."""
-    from handover_drake.scenario.builder import build_handover
+    from handover_drake.scenario.builder import all_systems, build_handover
     from handover_drake.systems.ik import DifferentialIK
 
     count = 0
-    for system in build_handover(scenario).diagram.GetSystems():
+    for system in all_systems(build_handover(scenario).diagram):
         timing = system.GetUniquePeriodicDiscreteUpdateAttribute()
         if timing is None or isinstance(system, DifferentialIK):
             continue
@@ -158,7 +158,7 @@ def main(argv=None) -> int:
     from handover_drake.scenario.config import load_scenario
 
     scenario = load_scenario(args.scenario)
-    scenario.time_step = args.time_step
+    scenario.plant.time_step = args.time_step
     if scenario.receiver.behaviour not in ("arm_ds", "fixed_site"):
         parser.error("the benchmark needs a scenario whose receiver is an arm "
                      f"(arm_ds or fixed_site); {args.scenario} has {scenario.receiver.behaviour}")

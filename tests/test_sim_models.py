@@ -16,7 +16,7 @@ from handover_drake.errors import HandoverError, ScenarioError
 from handover_drake.scenario import station as st
 from handover_drake.scenario.config import Scenario
 from handover_drake.systems.ik import DifferentialIK
-from handover_drake.systems.load_estimator import AddWristLoadEstimator
+from handover_drake.systems.load_estimator import AddWristLoadEstimator, AddWristWrenchSensor
 
 G = 9.81
 
@@ -87,7 +87,7 @@ def held_bottle():
     """The giver holds the 0.3 kg bottle still for 1 s, then sweeps its arm for 2 s."""
     s = Scenario()
     builder = DiagramBuilder()
-    station = st.add_station(builder, s)
+    station = st.add_plant(builder, s)
     plant = station.plant
     qg, qr = np.radians(s.giver.q0_deg), np.radians(s.receiver.q0_deg)
     sweep = builder.AddSystem(_JointSweep(qg))
@@ -99,9 +99,12 @@ def held_bottle():
     ):
         src = builder.AddSystem(ConstantVectorSource(x))
         builder.Connect(src.get_output_port(), plant.get_desired_state_input_port(inst))
+    wrench = AddWristWrenchSensor(
+        builder, plant, station.giver_weld, plant.GetBodyByName("palm", station.giver_gripper)
+    )
     load = AddWristLoadEstimator(
-        builder, plant, station.giver_weld, station.gripper_mass, 0.01,
-        gripper_body=plant.GetBodyByName("palm", station.giver_gripper),
+        builder, wrench.get_output_port(), gripper_mass=station.gripper_mass,
+        gravity=station.gravity, time_constant=0.01, time_step=1e-3,
     )
     sim = Simulator(builder.Build())
     root = sim.get_mutable_context()
@@ -139,7 +142,7 @@ def test_unknown_object_is_a_scenario_error():
     s = Scenario()
     s.object = "teapot"
     with pytest.raises(ScenarioError, match="unknown object"):
-        st.add_station(DiagramBuilder(), s)
+        st.add_plant(DiagramBuilder(), s)
 
 
 def test_mount_coordinates_round_trip():
