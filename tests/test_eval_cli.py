@@ -94,6 +94,13 @@ def test_report_is_one_self_contained_page(tmp_path, repo_data):
         "index.html")
 
 
+def test_report_defaults_to_the_shipped_kth_handovers(repo_data):
+    from handover_drake.evaluation.report import find_kth_data
+
+    assert find_kth_data() == repo_data / "stl_kth_handovers"
+    assert len(list((find_kth_data() / "learning_data").glob("*.csv.gz"))) == 888
+
+
 def test_report_says_why_the_real_data_section_is_skipped(tmp_path):
     s = build_report(tmp_path / "r", kth_path=tmp_path / "missing", simulation=False)
     assert "does not exist" in s["sections"]["moving_target"]
