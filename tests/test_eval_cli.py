@@ -56,10 +56,10 @@ def test_user_errors_are_one_line(argv, message, tmp_path, capsys):
     assert message in err and "Traceback" not in err and err.count("\n") == 1
 
 
-def test_evaluate_moving_target_on_real_data(tmp_path, shared_data):
+def test_evaluate_moving_target_on_real_data(tmp_path, repo_data):
     out = tmp_path / "mt"
     assert main(["evaluate", "--experiment", "moving-target", "--data",
-                 str(shared_data / "stl_kth_handovers"), "--max-test", "10",
+                 str(repo_data / "stl_kth_handovers"), "--max-test", "10",
                  "--out", str(out)]) == 0
     s = json.loads((out / "summary.json").read_text())
     assert set(s["methods"]) >= {"stable GMR (EM + SDP gains)", "unconstrained GMR",
@@ -67,8 +67,8 @@ def test_evaluate_moving_target_on_real_data(tmp_path, shared_data):
     assert s["info"]["n_test"] == 10
 
 
-def test_report_is_one_self_contained_page(tmp_path, shared_data):
-    s = build_report(tmp_path / "r", kth_path=shared_data / "stl_kth_handovers", max_test=10,
+def test_report_is_one_self_contained_page(tmp_path, repo_data):
+    s = build_report(tmp_path / "r", kth_path=repo_data / "stl_kth_handovers", max_test=10,
                      max_train=150, moving_splits=2, simulation=False,
                      argv=["handover-drake", "report"])
     page = (tmp_path / "r" / "index.html").read_text()
@@ -80,7 +80,14 @@ def test_report_is_one_self_contained_page(tmp_path, shared_data):
     # figures embedded, nothing linked
     assert len(re.findall(r'src="data:image/png;base64,', page)) >= 7
     assert not re.search(r'src="(?!data:)', page)
-    assert str(PAPER_TABLE1["test"]["M3"]) in page
+    # Table 1 shows this run's metrics (and the paper's beside them, labelled)
+    measured = s["table1"]["table1"]
+    for name in ("train", "test"):
+        for m in ("M1", "M2", "M3"):
+            assert f"<td>{measured[name][m]:.4f}</td>" in page, (name, m)
+            assert measured[name][m] != PAPER_TABLE1[name][m]
+        assert 0 < measured[name]["M1"] < 0.05
+    assert "paper, test" in page
     assert "handover-drake validate-mirroring --synthetic violate" in page
     assert "dtw-python" in page and "drake" in s["versions"]
     splits = s["moving_target"]["splits"]["splits"]
@@ -89,6 +96,13 @@ def test_report_is_one_self_contained_page(tmp_path, shared_data):
     assert "Robustness over 2 participant-pair splits" in page
     assert json.loads((tmp_path / "r" / "summary.json").read_text())["html"].endswith(
         "index.html")
+
+
+def test_report_defaults_to_the_shipped_kth_handovers(repo_data):
+    from handover_drake.evaluation.report import find_kth_data
+
+    assert find_kth_data() == repo_data / "stl_kth_handovers"
+    assert len(list((find_kth_data() / "learning_data").glob("*.csv.gz"))) == 888
 
 
 def test_report_says_why_the_real_data_section_is_skipped(tmp_path):
@@ -102,11 +116,17 @@ def test_report_with_the_simulated_cases_and_diagram(tmp_path):
     s = build_report(tmp_path / "r", kth_path=tmp_path / "missing", simulation=True,
                      max_simulation_cases=2)
     assert s["sections"]["simulation"].startswith("ok"), s["sections"]["simulation"]
-    assert len(s["simulation"]["cases"]) == 2
-    # the outcome itself is the simulation layer's business; the report must show it
-    assert all(isinstance(row["success"], bool) for row in s["simulation"]["cases"].values())
+    cases = s["simulation"]["cases"]
+    from handover_drake.scenario import preset_names
+
+    assert list(cases) == list(preset_names())[:2] == ["fixed", "heavy_cylinder"]
     page = (tmp_path / "r" / "index.html").read_text()
-    assert "<svg" in page or "Diagram SVG skipped" in page
+    for name, row in cases.items():  # both hand over (the plant's state says so) ...
+        assert row["success"] is True, (name, row)
+        assert 1.0 < row["release [s]"] < row["simulated [s]"]
+        assert f"<td>{row['release [s]']:.4f}</td>" in page  # ... and the page shows it
+    assert s["simulation"]["n_success"] == 2
+    assert "<svg" in page and "Diagram SVG skipped" not in page  # make install has Graphviz
     assert "paths, hand speeds and wrist loads side by side" in page
 
 

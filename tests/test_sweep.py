@@ -41,17 +41,8 @@ TIMING = ("wall_s",)
 
 
 @pytest.fixture(scope="module")
-def model_path(tmp_path_factory) -> str:
-    if default_model_path().exists():
-        return str(default_model_path())
-    from handover_drake.data.preprocessing import training_pairs
-    from handover_drake.data.synthetic import synthetic_handovers
-    from handover_drake.ds import fit_stable_ds
-
-    X, Y = training_pairs(synthetic_handovers(12, seed=0))
-    path = tmp_path_factory.mktemp("model") / "model.npz"
-    fit_stable_ds(X, Y, n_components=4, seed=0).save(path)
-    return str(path)
+def model_path() -> str:
+    return str(default_model_path())
 
 
 @pytest.fixture(scope="module")
@@ -152,6 +143,40 @@ def test_sweep_writes_one_row_per_episode_and_a_consistent_summary(scenario, mod
     if math.isfinite(again["release_time"]):
         assert float(row["release_time"]) == pytest.approx(again["release_time"])
     assert (tmp_path / "sweep.json").exists()
+
+
+def test_summary_rates_carry_wilson_intervals():
+    """Every outcome's rate, overall and per fault, with its 95 % Wilson interval; the
+    giver's and the receiver's drops are told apart and add up to all drops."""
+    from handover_drake.evaluation.statistics import wilson_interval
+    from handover_drake.scenario.sweep import RATE_NAMES, summarize
+
+    def row(outcome, fault, success=False, dropped=False):
+        return {"outcome": outcome, "fault": fault, "success": str(success).lower(),
+                "dropped": str(dropped).lower(), "release_time": ""}
+
+    rows = ([row("handed_over", "none", success=True)] * 17
+            + [row("kept", "receiver_never_pulls")] * 5
+            + [row("dropped_by_receiver", "receiver_lets_go", dropped=True)] * 2
+            + [row("dropped", "receiver_lets_go", dropped=True)]
+            + [row("error", "none")])
+    s = summarize(rows, 26, 26, 1.0)
+    assert set(s["rates"]) == set(RATE_NAMES)
+    expect = {"success": 17, "handed_over": 17, "kept": 5, "dropped": 3, "dropped_by_giver": 1,
+              "dropped_by_receiver": 2, "released_early": 0, "incomplete": 0, "error": 1}
+    for name, count in expect.items():
+        r = s["rates"][name]
+        assert (r["count"], r["of"]) == (count, 26), name
+        assert r["rate"] == pytest.approx(count / 26)
+        assert r["ci95"] == pytest.approx(list(wilson_interval(count, 26)))
+        assert r["ci95"][0] <= r["rate"] <= r["ci95"][1]
+    assert s["rates"]["released_early"]["ci95"][1] > 0.1  # 0 of 26 is not "never"
+    lets_go = s["by_fault"]["receiver_lets_go"]["rates"]
+    assert lets_go["dropped"]["count"] == 3 and lets_go["dropped"]["of"] == 3
+    assert lets_go["dropped_by_giver"]["ci95"] == pytest.approx(list(wilson_interval(1, 3)))
+    assert s["by_fault"]["none"]["rates"]["error"]["count"] == 1
+    assert s["confidence"]["level"] == 0.95 and "Wilson" in s["confidence"]["method"]
+    json.dumps(s)  # plain JSON
 
 
 def test_resume_skips_finished_episodes_and_reproduces_the_rest(scenario, model_path, tmp_path):
@@ -293,15 +318,17 @@ def test_short_real_simulation_sweep(tmp_path):
     result = run_sweep(scenario, 2, out=tmp_path, randomize=randomize, progress=False)
     rows = result.rows
     assert [int(r["episode"]) for r in rows] == [0, 1]
+    # no fault, a 0.3 kg cylinder, the receiver 0.5-1.2x as fast: both hand over in 4 s
+    # (the two draws of seed 0 meet at 1.5 s and 2.6 s)
     for r in rows:
-        assert r["outcome"] in ("handed_over", "kept", "incomplete"), r
-        assert r["dropped"] == "false" and r["outcome"] != "released_early"
-        assert float(r["peak_giver_load"]) > 0.5 * 0.3 * 9.81
-    handed = [r for r in rows if r["outcome"] == "handed_over"]
-    assert handed, rows
-    for r in handed:
-        assert float(r["release_time"]) > float(r["joint_grasp_time"])
+        assert r["outcome"] == "handed_over", r
+        assert r["success"] == "true" and r["dropped"] == "false"
+        assert float(r["peak_giver_load"]) > 0.5 * 0.3 * 9.81  # it carried the object
+        assert float(r["joint_grasp_time"]) < float(r["release_time"]) < 4.0
+        assert float(r["giver_load_at_release"]) < 0.0  # the receiver held it then
         assert r["exchange_x"] != ""
+    assert rows[0]["joint_grasp_time"] != rows[1]["joint_grasp_time"]  # randomised
+    assert result.summary["rates"]["handed_over"]["count"] == 2
     assert result.summary["drop_count"] == 0
 
 
