@@ -1,46 +1,64 @@
-"""Benchmark: real-time factor of the default handover and the controllers' overhead.
+"""Benchmark: the controllers' overhead and the real-time factor, measured inside one process.
 
-Same run, same machine:
+Every simulator below is built once per repeat and advanced in turn, ``--slice`` seconds of
+simulated time each (default 50 ms), in a freshly shuffled order every round, until each has
+simulated the handover's duration; the CPU time (``time.process_time``) of every slice is
+summed per simulator. The machine's load then hits all of them alike, and the ratios of one
+repeat are same-run ratios. Printed: medians and interquartile ranges over ``--repeats``.
 
-- ``handover``: the moving-target preset on the shipped default model (the full diagram:
-  DS sources, filters, differential IK, load estimators, release and receiver logic).
-- ``baseline``: the same plant and contact (both arms, grippers, the bottle held in the
-  giver's grip) with every joint reference held constant (no Python controllers at all),
-  simulated for the same time.
-- ``replayed``: for insight, the same plant driven open loop by the handover's logged joint
-  and finger references (C++ trajectory sources, no Python systems): the cost of the
-  moving arms and changing contacts alone, without the controllers.
-- ``IK QPs``: for insight, Drake's differential-IK QP (``DoDifferentialInverseKinematics``,
-  C++) solved alone for both arms once per logged control step, at the logged references
-  and twists: the solver work any implementation of these controllers has to do.
-  ``replayed + IK QPs`` over ``baseline`` is a lower bound of the overhead; what the
-  target leaves below 1.5 is the budget for everything else (DS, filters, estimators,
-  release and grasp logic), printed per controller update.
+- ``handover``: the full diagram of the scenario (default: moving) at 1 ms.
+- ``baseline``: the same plant and contact (both arms, grippers, the object held in the
+  giver's grip) with every joint reference held constant, no Python systems, at 1 ms.
+- ``replayed`` (the physics floor): the same plant driven open loop by the handover's
+  logged joint and finger references (C++ trajectory sources), at 1 ms: the cost of the
+  moving arms and changing contacts without any controller.
+- ``handover_default``: the full diagram at the scenario's own plant step, when that is not
+  1 ms (otherwise ``handover`` serves).
 
-Prints medians over ``--repeats`` runs; targets at time step 1 ms: real-time factor ≥ 1.5,
-overhead (handover wall time / baseline wall time) ≤ 1.5.
+Then one more run of the handover, with every Python system's callbacks (output
+calculations and updates) timed exclusively (time in a callback minus the time of the
+callbacks it evaluates): the per-system in-simulation cost, in percent of the baseline's CPU
+time for the same simulated time.
 
-    python benchmarks/bench_simulation.py [--repeats 3] [--time-step 0.001]
+``--json FILE`` writes ``overhead_1ms`` (handover / baseline at 1 ms), ``rtf_default``
+(simulated / CPU seconds of the handover at the default step), ``floor_1ms`` (replayed /
+baseline), each with its median and IQR, the per-system costs and the run's settings.
+
+    python benchmarks/bench_simulation.py [--repeats 3] [--slice 0.05] [--json FILE]
 """
 
 from __future__ import annotations
 
 import argparse
-import statistics
+import collections
+import copy
+import functools
+import random
+import sys
 import time
 
 import numpy as np
 
 
-def run_handover(scenario, model=None):
-    from handover_drake.scenario.simulate import simulate
+def _handover_simulator(scenario, model=None):
+    """A ready simulator of the full handover diagram (as ``simulate`` sets it up)."""
+    from pydrake.systems.analysis import Simulator
 
-    result = simulate(scenario, model=model)
-    return result.timing["simulated_s"], result.timing["wall_s"], result.success, result.logs
+    from handover_drake.scenario.builder import build_handover
+    from handover_drake.scenario.station import set_initial_state
+
+    hd = build_handover(scenario, model)
+    simulator = Simulator(hd.diagram)
+    root = simulator.get_mutable_context()
+    set_initial_state(hd.station, hd.station.plant.GetMyMutableContextFromRoot(root),
+                      hd.giver_q0, hd.receiver_q0, scenario.giver.grip_below_centre,
+                      scenario.object_mass)
+    simulator.Initialize()
+    return simulator
 
 
-def run_baseline(scenario, duration: float) -> float:
-    """Wall time (s) of the same plant with constant joint references for ``duration``."""
+def _baseline_simulator(scenario):
+    """The same plant with every joint reference held constant (no Python systems)."""
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
@@ -64,15 +82,14 @@ def run_baseline(scenario, duration: float) -> float:
         builder.Connect(src.get_output_port(), plant.get_desired_state_input_port(instance))
     simulator = Simulator(builder.Build())
     pc = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
-    st.set_initial_state(station, pc, qg, qr, scenario.giver.grip_below_centre)
+    st.set_initial_state(station, pc, qg, qr, scenario.giver.grip_below_centre,
+                         scenario.object_mass)
     simulator.Initialize()
-    t0 = time.perf_counter()
-    simulator.AdvanceTo(duration)
-    return time.perf_counter() - t0
+    return simulator
 
 
-def run_replayed(scenario, logs) -> float:
-    """Wall time (s) of the plant driven by the logged references (first-order hold)."""
+def _replayed_simulator(scenario, logs):
+    """The plant driven by the logged references (first-order hold, C++ sources only)."""
     from pydrake.systems.analysis import Simulator
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import TrajectorySource
@@ -97,114 +114,195 @@ def run_replayed(scenario, logs) -> float:
         builder.Connect(src.get_output_port(), plant.get_desired_state_input_port(instance))
     simulator = Simulator(builder.Build())
     pc = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    n_r = plant.num_positions(station.receiver_arm)
     st.set_initial_state(station, pc, logs["giver_reference"][0, :7],
-                         logs["receiver_reference"][0, : plant.num_positions(
-                             station.receiver_arm)], scenario.giver.grip_below_centre)
+                         logs["receiver_reference"][0, :n_r], scenario.giver.grip_below_centre,
+                         scenario.object_mass)
     simulator.Initialize()
-    t0 = time.perf_counter()
-    simulator.AdvanceTo(float(t[-1]))
-    return time.perf_counter() - t0
+    return simulator
 
 
-def run_ik_qps(scenario, logs) -> tuple[float, int]:
-    """Wall time (s) and count of the two arms' differential-IK QPs at the logged steps."""
-    from pydrake.multibody.inverse_kinematics import DoDifferentialInverseKinematics
-
-    from handover_drake.scenario import station as st
-    from handover_drake.systems.conversions import twist_to_spatial_velocity
-    from handover_drake.systems.ik import differential_ik_parameters
-
-    work = []
-    for arm, who in ((scenario.giver, "giver"), (scenario.receiver, "receiver")):
-        plant, grasp = st.add_control_arm(st.pose_from_config(arm.base_xyz, arm.base_rpy_deg))
-        q = logs[f"{who}_reference"][:, :7]
-        V = logs[f"{who}_twist_command"]
-        params = differential_ik_parameters(plant, scenario.control_period, q[0])
-        work.append((plant, plant.CreateDefaultContext(), grasp, params, q, V))
-    t0 = time.perf_counter()
-    count = 0
-    for plant, ctx, grasp, params, q, V in work:
-        for qk, Vk in zip(q, V, strict=True):
-            plant.SetPositions(ctx, qk)
-            DoDifferentialInverseKinematics(
-                plant, ctx, twist_to_spatial_velocity(Vk).get_coeffs(), grasp, params
-            )
-            count += 1
-    return time.perf_counter() - t0, count
+def run_interleaved(factories: dict, duration: float, slice_s: float, rng) -> dict:
+    """CPU seconds per simulator to simulate ``duration``, advanced ``slice_s`` at a time in
+    a shuffled order each round (simulators built by ``factories``, not timed)."""
+    sims = {name: make() for name, make in factories.items()}
+    cpu = dict.fromkeys(sims, 0.0)
+    t = 0.0
+    names = list(sims)
+    while t < duration - 1e-9:
+        t = min(duration, t + slice_s)
+        rng.shuffle(names)
+        for name in names:
+            c0 = time.process_time()
+            sims[name].AdvanceTo(t)
+            cpu[name] += time.process_time() - c0
+    return cpu
 
 
-def count_controller_updates(scenario, duration: float) -> int:
-    """Periodic updates of the Python systems other than the IK in ``duration`` seconds."""
-    from handover_drake.scenario.builder import all_systems, build_handover
-    from handover_drake.systems.ik import DifferentialIK
+class CallbackTimer:
+    """Exclusive CPU time of every Python system's callbacks, by system name.
 
-    count = 0
-    for system in all_systems(build_handover(scenario).diagram):
-        timing = system.GetUniquePeriodicDiscreteUpdateAttribute()
-        if timing is None or isinstance(system, DifferentialIK):
-            continue
-        if type(system).__module__.startswith("handover_drake"):
-            count += int(duration / timing.period_sec() + 1e-9) + 1
-    return count
+    While active, the ``LeafSystem.Declare...`` methods that take a callback wrap it; a
+    callback's time excludes that of the callbacks it evaluates through its input ports.
+    Build the diagram inside ``with CallbackTimer() as timer:``.
+    """
+
+    WRAPPED = ("DeclareVectorOutputPort", "DeclareAbstractOutputPort",
+               "DeclarePeriodicDiscreteUpdateEvent", "DeclarePeriodicUnrestrictedUpdateEvent",
+               "DeclarePeriodicPublishEvent", "DeclareInitializationDiscreteUpdateEvent")
+
+    def __init__(self):
+        self.exclusive = collections.defaultdict(float)
+        self.calls = collections.Counter()
+        self._stack: list[float] = []  # time spent in children of each open callback
+        self._saved = {}
+
+    def _wrap(self, system, callback):
+        timer = self
+
+        @functools.wraps(callback)
+        def timed(*args):
+            timer._stack.append(0.0)
+            c0 = time.process_time()
+            try:
+                return callback(*args)
+            finally:
+                spent = time.process_time() - c0
+                children = timer._stack.pop()
+                name = system.get_name()
+                timer.exclusive[name] += spent - children
+                timer.calls[name] += 1
+                if timer._stack:
+                    timer._stack[-1] += spent
+
+        return timed
+
+    def __enter__(self):
+        from pydrake.systems.framework import LeafSystem
+
+        for method in self.WRAPPED:
+            original = getattr(LeafSystem, method)
+            self._saved[method] = original
+
+            def patched(system, *args, _original=original, **kwargs):
+                args = [self._wrap(system, a) if callable(a) and not isinstance(a, type)
+                        else a for a in args]
+                kwargs = {k: (self._wrap(system, v) if k in ("calc", "update", "publish")
+                              and callable(v) else v) for k, v in kwargs.items()}
+                return _original(system, *args, **kwargs)
+
+            setattr(LeafSystem, method, patched)
+        return self
+
+    def __exit__(self, *exc):
+        from pydrake.systems.framework import LeafSystem
+
+        for method, original in self._saved.items():
+            setattr(LeafSystem, method, original)
+
+
+def per_system_cost(scenario, duration: float, baseline_cpu: float) -> dict:
+    """Exclusive CPU time of each Python system over one handover of ``duration``, in % of
+    ``baseline_cpu`` (the baseline's CPU time for the same simulated time)."""
+    with CallbackTimer() as timer:
+        simulator = _handover_simulator(scenario)
+    timer.exclusive.clear()
+    timer.calls.clear()
+    c0 = time.process_time()
+    simulator.AdvanceTo(duration)
+    total = time.process_time() - c0
+    rows = {name: {"percent_of_baseline": 100.0 * cpu / baseline_cpu,
+                   "us_per_call": 1e6 * cpu / max(timer.calls[name], 1),
+                   "calls": timer.calls[name]}
+            for name, cpu in sorted(timer.exclusive.items(), key=lambda kv: -kv[1])}
+    python = sum(timer.exclusive.values())
+    return {"systems": rows, "python_percent_of_baseline": 100.0 * python / baseline_cpu,
+            "rest_percent_of_baseline": 100.0 * (total - python) / baseline_cpu}
+
+
+def _stats(values) -> dict:
+    a = np.asarray(values, float)
+    q1, med, q3 = np.percentile(a, [25, 50, 75])
+    return {"median": float(med), "iqr": float(q3 - q1), "values": a.tolist()}
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--time-step", type=float, default=1e-3)
+    parser.add_argument("--slice", type=float, default=0.05, help="simulated s per turn")
     parser.add_argument("--scenario", default="moving")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", metavar="FILE", help="write the figures as JSON")
     args = parser.parse_args(argv)
 
+    from handover_drake.ds.gmr import one_blas_thread
     from handover_drake.scenario.config import load_scenario
+    from handover_drake.scenario.simulate import simulate
 
     scenario = load_scenario(args.scenario)
-    scenario.plant.time_step = args.time_step
     if scenario.receiver.behaviour not in ("arm_ds", "fixed_site"):
         parser.error("the benchmark needs a scenario whose receiver is an arm "
                      f"(arm_ds or fixed_site); {args.scenario} has {scenario.receiver.behaviour}")
-    rows = []
-    replayed = []
-    qps = []
-    for _ in range(args.repeats):
-        sim_t, wall_h, ok, logs = run_handover(scenario)
-        wall_b = run_baseline(scenario, sim_t)
-        rows.append((sim_t, wall_h, wall_b, ok))
-        replayed.append((float(logs["t"][-1]), run_replayed(scenario, logs)))
-        qps.append(run_ik_qps(scenario, logs))
-    sim_t = statistics.median(r[0] for r in rows)
-    wall_h = statistics.median(r[1] for r in rows)
-    wall_b = statistics.median(r[2] for r in rows)
-    rtf_h = statistics.median(r[0] / r[1] for r in rows)
-    rtf_b = statistics.median(r[0] / r[2] for r in rows)
-    overhead = statistics.median(r[1] / r[2] for r in rows)
-    print(f"handover simulation benchmark: scenario {scenario.name}, time step "
-          f"{args.time_step * 1e3:g} ms, {args.repeats} repeats (medians)")
-    print(f"{'run':<28}{'simulated s':>12}{'wall s':>10}{'real-time factor':>18}")
-    print(f"{'handover (full diagram)':<28}{sim_t:>12.2f}{wall_h:>10.2f}{rtf_h:>18.2f}")
-    print(f"{'baseline (constant refs)':<28}{sim_t:>12.2f}{wall_b:>10.2f}{rtf_b:>18.2f}")
-    sim_r = statistics.median(r[0] for r in replayed)
-    wall_r = statistics.median(r[1] for r in replayed)
-    print(f"{'replayed refs (no Python)':<28}{sim_r:>12.2f}{wall_r:>10.2f}{sim_r / wall_r:>18.2f}")
-    wall_qp = statistics.median(q[0] for q in qps)
-    n_qp = qps[0][1]
-    print(f"{'IK QPs alone (' + str(n_qp) + ' solves)':<28}{'':>12}{wall_qp:>10.3f}"
-          f"{'':>18}")
-    wall_r_at_sim_t = wall_r * sim_t / sim_r  # the replayed run's wall time for sim_t
-    print(f"controllers' overhead (wall ratio handover / baseline): {overhead:.2f}; "
-          f"handover / replayed refs: {wall_h / wall_r_at_sim_t:.2f}")
-    floor = (wall_r_at_sim_t + wall_qp) / wall_b
-    budget = (1.5 - floor) * wall_b
-    updates = count_controller_updates(scenario, sim_t)
-    print(f"lower bound of the overhead (replayed + IK QPs) / baseline: {floor:.2f}; the 1.5 "
-          f"target leaves {budget * 1e3:.0f} ms for all other controller work, "
-          f"{budget / updates * 1e6:.1f} µs for each of the other {updates} Python updates "
-          "(filters, load estimators, release, grasp and gripper logic, with the DS "
-          "evaluations and poses they read)")
-    spent = wall_h - wall_r_at_sim_t - wall_qp
-    print(f"those updates take {spent * 1e3:.0f} ms here: {spent / updates * 1e6:.0f} µs each")
-    print(f"targets: real-time factor >= 1.5 -> {'met' if rtf_h >= 1.5 else 'NOT met'}; "
-          f"overhead <= 1.5 -> {'met' if overhead <= 1.5 else 'NOT met'}; "
-          f"handovers succeeded: {sum(r[3] for r in rows)}/{len(rows)}")
+    default_step = float(scenario.plant.time_step)
+    at_1ms = copy.deepcopy(scenario)
+    at_1ms.plant.time_step = 1e-3
+    rng = random.Random(args.seed)
+    with one_blas_thread():
+        reference = simulate(at_1ms)  # untimed: duration, outcome and logs to replay
+        duration = float(reference.timing["simulated_s"])
+        factories = {
+            "handover": lambda: _handover_simulator(at_1ms),
+            "baseline": lambda: _baseline_simulator(at_1ms),
+            "replayed": lambda: _replayed_simulator(at_1ms, reference.logs),
+        }
+        if abs(default_step - 1e-3) > 1e-12:
+            factories["handover_default"] = lambda: _handover_simulator(scenario)
+        runs = [run_interleaved(factories, duration, args.slice, rng)
+                for _ in range(args.repeats)]
+        baseline_cpu = float(np.median([r["baseline"] for r in runs]))
+        systems = per_system_cost(at_1ms, duration, baseline_cpu)
+    default_key = "handover_default" if "handover_default" in factories else "handover"
+    figures = {
+        "overhead_1ms": _stats([r["handover"] / r["baseline"] for r in runs]),
+        "floor_1ms": _stats([r["replayed"] / r["baseline"] for r in runs]),
+        "rtf_default": _stats([duration / r[default_key] for r in runs]),
+        "rtf_baseline_1ms": _stats([duration / r["baseline"] for r in runs]),
+        "cpu_s": {name: _stats([r[name] for r in runs]) for name in factories},
+    }
+    print(f"handover simulation benchmark: scenario {scenario.name}, {duration:.2f} s simulated "
+          f"({'succeeded' if reference.success else 'FAILED'}, release "
+          f"{reference.events['release']:.3f} s), default step {default_step * 1e3:g} ms, "
+          f"{args.repeats} repeats interleaved in {args.slice * 1e3:g} ms slices; "
+          "median [IQR] of CPU time")
+    for name in factories:
+        s = figures["cpu_s"][name]
+        print(f"  {name:<18} CPU {s['median']:7.2f} s [{s['iqr']:.2f}]   real-time factor "
+              f"{duration / s['median']:5.2f}")
+    for key, label in (("overhead_1ms", "overhead_1ms (handover / baseline)"),
+                       ("floor_1ms", "physics floor (replayed / baseline)"),
+                       ("rtf_default", "rtf_default (handover at the default step)")):
+        s = figures[key]
+        print(f"{label:<46}{s['median']:6.3f}  [IQR {s['iqr']:.3f}]")
+    print("per-system in-simulation cost (exclusive CPU of the callbacks, % of the baseline):")
+    for name, row in systems["systems"].items():
+        print(f"  {name:<34}{row['percent_of_baseline']:7.2f} %  {row['us_per_call']:7.1f} µs"
+              f" x {row['calls']}")
+    print(f"  {'all Python callbacks':<34}{systems['python_percent_of_baseline']:7.2f} %;"
+          f" the rest (plant, C++ systems, framework): "
+          f"{systems['rest_percent_of_baseline']:.1f} %")
+    if args.json:
+        from handover_drake.fileio import write_json
+
+        write_json(args.json, {
+            "scenario": scenario.name, "simulated_s": duration, "repeats": args.repeats,
+            "slice_s": args.slice, "default_time_step": default_step,
+            "release_s": reference.events["release"], "success": bool(reference.success),
+            "overhead_1ms": figures["overhead_1ms"]["median"],
+            "rtf_default": figures["rtf_default"]["median"],
+            "physics_floor_1ms": figures["floor_1ms"]["median"],
+            "figures": figures, "per_system": systems, "python": sys.version.split()[0],
+        })
+        print(f"wrote {args.json}")
     return 0
 
 
