@@ -366,13 +366,13 @@ def test_fault_systems_are_wired_between_the_signals_and_their_consumers():
     sys_ = {n: giver.GetSubsystemByName(n) for n in (
         "giver_wrist_load", "load_sensor_faults", "release_logic", "perception_faults",
         "giver_ds")}
-    sys_["receiver_hand_pose"] = hd.systems["station"].GetSubsystemByName("receiver_hand_pose")
+    sys_["station"] = hd.systems["station"]
     ctx = {n: s.GetMyContextFromRoot(root) for n, s in sys_.items()}
     true_load = sys_["giver_wrist_load"].GetOutputPort("load").Eval(ctx["giver_wrist_load"])[0]
     seen_load = sys_["release_logic"].GetInputPort("load").Eval(ctx["release_logic"])[0]
     added = sys_["load_sensor_faults"].GetOutputPort("fault").Eval(ctx["load_sensor_faults"])[0]
     assert seen_load == pytest.approx(true_load + added) and abs(added) > 1e-3
-    true_pose = sys_["receiver_hand_pose"].get_output_port().Eval(ctx["receiver_hand_pose"])
+    true_pose = sys_["station"].GetOutputPort("receiver.hand_pose").Eval(ctx["station"])
     seen_pose = sys_["giver_ds"].GetInputPort("target_pose").Eval(ctx["giver_ds"])
     assert 1e-4 < np.linalg.norm(seen_pose[:3] - true_pose[:3]) < 0.1
 

@@ -10,7 +10,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import ConstantVectorSource
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from handover_drake.errors import HandoverError, ScenarioError
 from handover_drake.scenario import station as st
@@ -174,7 +174,8 @@ def _run_ik(V, duration, q0_deg=(0, 40, 0, -80, 0, 50, 0), dt=0.01):
     start = grasp.CalcPoseInWorld(ctx)
     qs = []
     ik_ctx = ik.GetMyContextFromRoot(sim.get_mutable_context())
-    for t in np.arange(dt, duration + 1e-9, dt):
+    # Sampled between the IK's steps: its reference is held over each integration step.
+    for t in np.arange(dt, duration + 1e-9, dt) + 0.5 * dt:
         sim.AdvanceTo(t)
         qs.append(ik.GetOutputPort("position_desired").Eval(ik_ctx).copy())
     plant.SetPositions(ctx, qs[-1])
@@ -233,3 +234,28 @@ def test_differential_ik_retreat_returns_to_the_initial_configuration():
     assert np.linalg.norm(moved - q0) > 0.05
     sim.AdvanceTo(5.0)
     assert ik.GetOutputPort("position_desired").Eval(ctx) == pytest.approx(q0, abs=1e-3)
+
+
+def test_differential_ik_reference_moves_every_integration_step_along_the_held_velocity():
+    # Control every 10 ms, reference integrated every 1 ms. What a system sampling at 1 kHz
+    # reads (a logger, as the plant: the values before that instant's updates) is the
+    # linear interpolation q_k + v_k (t - t_k) of the references q_k at the control steps
+    # t_k, q_{k+1} = q_k + v_k Δt, v_k the velocity held from t_k on.
+    plant, grasp = st.add_control_arm(RigidTransform([0, 0, 0.6]))
+    q0 = np.radians([0, 40, 0, -80, 0, 50, 0])
+    builder = DiagramBuilder()
+    ik = builder.AddSystem(DifferentialIK(plant, grasp, 0.01, q0, integration_step=1e-3))
+    src = builder.AddSystem(ConstantVectorSource(np.array([0.05, -0.03, 0.04, 0, 0, 0.2])))
+    builder.Connect(src.get_output_port(), ik.GetInputPort("twist_command"))
+    log = LogVectorOutput(ik.GetOutputPort("state_desired"), builder, 1e-3)
+    sim = Simulator(builder.Build())
+    sim.AdvanceTo(0.2)
+    x = log.FindLog(sim.get_context()).data().T  # rows at t = 0, 1, ..., 200 ms
+    q, v = x[:, :7], x[:, 7:]
+    assert np.allclose(q[0], q0) and np.linalg.norm(v[1]) > 0.01
+    for i in range(1, 200):
+        k = 10 * ((i - 1) // 10)  # the control step whose velocity is held at sample i
+        assert np.allclose(v[i], v[k + 1], atol=1e-15)
+        assert q[i] == pytest.approx(q[k] + (i - k) * 1e-3 * v[k + 1], abs=1e-12)
+    with pytest.raises(HandoverError, match="whole number"):
+        DifferentialIK(plant, grasp, 0.01, q0, integration_step=3e-3)

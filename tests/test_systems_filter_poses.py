@@ -134,3 +134,43 @@ def test_frame_pose_source_on_a_plant():
     plant.SetFreeBodyPose(plant.GetMyMutableContextFromRoot(ctx), body, X_WB)
     x = source.GetOutputPort("pose").Eval(source.GetMyContextFromRoot(ctx))
     assert pose_from_vector(x).IsNearlyEqualTo(X_WB @ X_BF, 1e-12)
+
+
+def test_plant_poses_match_frame_pose_sources_with_one_kinematics_pass_per_state():
+    from handover_drake.systems.poses import AddPlantPoses, PlantPoses
+
+    calls = []
+
+    class Counted(PlantPoses):
+        def _calc_poses(self, context, value):
+            calls.append(context.get_time())
+            super()._calc_poses(context, value)
+
+    plant = MultibodyPlant(0.0)
+    inertia = SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidSphere(0.1))
+    hand, other = plant.AddRigidBody("hand", inertia), plant.AddRigidBody("other", inertia)
+    X_BF = RigidTransform(RollPitchYaw(0.1, 0.2, 0.3), [0.0, 0.0, 0.13])
+    frame = plant.AddFrame(FixedOffsetFrame("grasp", hand.body_frame(), X_BF))
+    plant.Finalize()
+    X_FP = RigidTransform(RollPitchYaw(0.0, np.pi, 0.0), [0.01, 0.0, 0.0])
+    builder = DiagramBuilder()
+    builder.AddSystem(plant)
+    frames = {"hand": (frame, X_FP), "other": (other.body_frame(), None)}
+    poses = builder.AddSystem(Counted(plant, frames))
+    builder.Connect(plant.get_state_output_port(), poses.get_input_port(0))
+    sources = {"hand": AddFramePoseSource(builder, plant, frame, "hand_src", X_FP),
+               "other": AddFramePoseSource(builder, plant, other.body_frame(), "other_src")}
+    diagram = builder.Build()
+    ctx = diagram.CreateDefaultContext()
+    pc, poses_ctx = plant.GetMyMutableContextFromRoot(ctx), poses.GetMyContextFromRoot(ctx)
+    rng = np.random.default_rng(3)
+    for trial in range(5):
+        for body in (hand, other):
+            rpy, p = rng.uniform(-3, 3, 3), rng.uniform(-1, 1, 3)
+            plant.SetFreeBodyPose(pc, body, RigidTransform(RollPitchYaw(rpy), p))
+        for name, source in sources.items():
+            expected = source.get_output_port().Eval(source.GetMyContextFromRoot(ctx))
+            assert np.array_equal(poses.GetOutputPort(name).Eval(poses_ctx), expected)
+        assert len(calls) == trial + 1  # both ports read, one pass for this state
+    with pytest.raises(HandoverError, match="at least one frame"):
+        AddPlantPoses(DiagramBuilder(), plant, {})

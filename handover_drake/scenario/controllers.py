@@ -212,6 +212,7 @@ def _add_arm_ik(builder, s, X_W_base, q0, twist_port, who):
     ik = AddDifferentialIK(
         builder, control_plant, control_grasp, s.control_period, q0, name=f"{who}_diff_ik",
         max_hand_speed=s.max_hand_speed, max_hand_rotation_speed=s.max_hand_rotation_speed,
+        integration_step=s.plant.time_step,
     )
     builder.Connect(twist_port, ik.GetInputPort("twist_command"))
     builder.ExportOutput(ik.GetOutputPort("state_desired"), "desired_state")

@@ -57,7 +57,7 @@ from handover_drake.systems.hand_mount import (  # noqa: F401  (re-exported)
     mount_coordinates,
 )
 from handover_drake.systems.load_estimator import AddWristWrenchSensor
-from handover_drake.systems.poses import AddFramePoseSource
+from handover_drake.systems.poses import AddPlantPoses
 
 #: Models of the paper's objects: (file, half width across the closing axis in m,
 #: half length along the object's axis in m).
@@ -285,7 +285,7 @@ def set_initial_state(
     plant.SetVelocities(plant_context, np.zeros(plant.num_velocities()))
 
 
-def _export_arm(builder, station: Station, prefix: str, arm, gripper, weld, grasp, X_GH,
+def _export_arm(builder, station: Station, prefix: str, arm, gripper, weld, poses,
                 is_arm: bool) -> None:
     plant = station.plant
     builder.ExportInput(plant.get_desired_state_input_port(arm), f"{prefix}.desired_state")
@@ -293,7 +293,8 @@ def _export_arm(builder, station: Station, prefix: str, arm, gripper, weld, gras
         builder.ExportInput(plant.get_actuation_input_port(arm), f"{prefix}.feedforward_torque")
     builder.ExportOutput(plant.get_state_output_port(arm), f"{prefix}.state_estimated")
     wrench = AddWristWrenchSensor(
-        builder, plant, weld, plant.GetBodyByName("palm", gripper), name=f"{prefix}_wrist_sensor"
+        builder, plant, weld, plant.GetBodyByName("palm", gripper), name=f"{prefix}_wrist_sensor",
+        child_pose=poses.GetOutputPort(f"{prefix}.wrist_pose"),
     )
     builder.ExportOutput(wrench.get_output_port(), f"{prefix}.wrist_wrench")
     builder.ExportInput(
@@ -303,8 +304,7 @@ def _export_arm(builder, station: Station, prefix: str, arm, gripper, weld, gras
     fingers = AddFingerSensor(builder, plant, gripper, f"{prefix}_finger_sensor")
     builder.ExportOutput(fingers.GetOutputPort("finger_force"), f"{prefix}.gripper.force")
     builder.ExportOutput(fingers.GetOutputPort("finger_width"), f"{prefix}.gripper.width")
-    hand = AddFramePoseSource(builder, plant, grasp, f"{prefix}_hand_pose", X_GH)
-    builder.ExportOutput(hand.get_output_port(), f"{prefix}.hand_pose")
+    builder.ExportOutput(poses.GetOutputPort(f"{prefix}.hand_pose"), f"{prefix}.hand_pose")
 
 
 def MakeStation(scenario) -> Station:
@@ -341,14 +341,19 @@ def MakeStation(scenario) -> Station:
     builder = DiagramBuilder()
     station = add_plant(builder, scenario)
     plant = station.plant
+    # One forward-kinematics pass per state for every pose the station reports.
+    poses = AddPlantPoses(builder, plant, {
+        "giver.hand_pose": (station.giver_grasp, GIVER_HAND_IN_GRASP),
+        "giver.wrist_pose": (station.giver_weld.child_body().body_frame(), None),
+        "receiver.hand_pose": (station.receiver_grasp, RECEIVER_HAND_IN_GRASP),
+        "receiver.wrist_pose": (station.receiver_weld.child_body().body_frame(), None),
+        "object_pose": (station.object_body.body_frame(), None),
+    }, name="poses")
     _export_arm(builder, station, "giver", station.giver_arm, station.giver_gripper,
-                station.giver_weld, station.giver_grasp, GIVER_HAND_IN_GRASP, True)
+                station.giver_weld, poses, True)
     _export_arm(builder, station, "receiver", station.receiver_arm, station.receiver_gripper,
-                station.receiver_weld, station.receiver_grasp, RECEIVER_HAND_IN_GRASP,
-                station.receiver_is_arm)
-    object_pose = AddFramePoseSource(builder, plant, station.object_body.body_frame(),
-                                     "object_pose")
-    builder.ExportOutput(object_pose.get_output_port(), "object_pose")
+                station.receiver_weld, poses, station.receiver_is_arm)
+    builder.ExportOutput(poses.GetOutputPort("object_pose"), "object_pose")
     builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
     builder.ExportOutput(station.scene_graph.get_query_output_port(), "query_object")

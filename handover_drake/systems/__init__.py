@@ -29,7 +29,9 @@ from handover_drake.systems.load_estimator import (
 )
 from handover_drake.systems.poses import (
     AddFramePoseSource,
+    AddPlantPoses,
     FramePoseSource,
+    PlantPoses,
     checked_pose_vector,
     pose_from_vector,
     pose_vector,
@@ -70,6 +72,7 @@ __all__ = [
     "AddGripperCommand",
     "AddHandMountReference",
     "AddHandTarget",
+    "AddPlantPoses",
     "AddReceiverGraspLogic",
     "AddReleaseLogic",
     "AddVelocityFilter",
@@ -82,6 +85,7 @@ __all__ = [
     "GiverCoordinator",
     "GripperCommand",
     "HandMountReference",
+    "PlantPoses",
     "ReceiverGraspLogic",
     "ReceiverGraspStateMachine",
     "ReceiverPhase",

@@ -25,7 +25,8 @@ from pydrake.multibody.inverse_kinematics import (
     DoDifferentialInverseKinematics,
 )
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import AffineSystem, Demultiplexer
 
 from handover_drake.errors import HandoverError
 from handover_drake.systems.conversions import twist_to_spatial_velocity
@@ -64,30 +65,28 @@ def differential_ik_parameters(
     return params
 
 
-class DifferentialIK(LeafSystem):
-    """Commanded twist of a frame E -> joint velocities -> integrated joint references.
+class DifferentialIKSolver(LeafSystem):
+    """The differential IK's Python part: a commanded twist of a frame E at the measured
+    reference ``q`` -> the joint velocities held until the next step.
 
-    The joint references ``q_ref`` are the system's discrete state, starting at ``q0``;
-    each step of ``time_step`` solves the differential-IK QP at ``q_ref`` and integrates
-    ``q_ref += v Δt``. Between steps the output is interpolated linearly
-    (``q_ref(t) = q_k + v_k (t - t_k)``), so the joint controllers see a continuous reference
-    even when the IK runs slower than the plant.
+    Each step of ``time_step`` solves the differential-IK QP at the reference ``q`` (the
+    integrator's output) and holds its joint velocities ``v``; ``v`` is also limited so
+    that ``q + v Δt`` stays within the QP's joint position limits.
 
     With ``retract`` ≥ 0.5 the twist is ignored and the arm retreats: first it withdraws
     frame E along its own −z (the approach axis) at ``withdraw_speed`` for
     ``withdraw_time`` (the open fingers slide off the object instead of sweeping across
-    it), then ``q_ref`` returns to ``q0`` in joint space (velocity
-    ``(q0 - q_ref) / retract_time_constant``, clipped to the velocity limits, with at most
+    it), then the velocity returns the reference to ``q0`` in joint space (velocity
+    ``(q0 - q) / retract_time_constant``, clipped to the velocity limits, with at most
     ``retract_acceleration`` rad/s²).
 
     Input ports:
         twist_command (6): V_WE = [v; ω] of frame E's origin, world frame, m/s and rad/s.
         retract (1, optional): 1 = go back to the initial configuration.
+        position (n): the joint reference q being integrated, rad.
 
     Output ports:
-        state_desired (14 = 2n): [q_ref; v_ref] for the plant's desired-state input
-            (rad, rad/s).
-        position_desired (n): q_ref, rad.
+        velocity (n): the held joint velocities v, rad/s (the discrete state).
         status (1): 0 solution found; 1 no solution, 2 stuck (α ≈ 0): the step then
             falls back to damped least squares (:meth:`damped_least_squares`).
     """
@@ -105,6 +104,7 @@ class DifferentialIK(LeafSystem):
         withdraw_time: float = 0.8,
         max_hand_speed: float = math.inf,
         max_hand_rotation_speed: float = math.inf,
+        integration_step: float | None = None,
     ):
         super().__init__()
         if not time_step > 0:
@@ -129,23 +129,20 @@ class DifferentialIK(LeafSystem):
         self._retract_dv = float(retract_acceleration) * self._dt
         self._withdraw_speed = float(withdraw_speed)
         self._withdraw_time = float(withdraw_time)
+        #: Step of the integrator this solver's velocities feed, s (default ``time_step``).
+        self.integration_step = float(time_step if integration_step is None
+                                      else integration_step)
         if not (max_hand_speed > 0 and max_hand_rotation_speed > 0):
             raise HandoverError("hand speed limits must be positive (m/s, rad/s)")
         self._max_speed = (float(max_hand_speed), float(max_hand_rotation_speed))
         self._twist = self.DeclareVectorInputPort("twist_command", 6)
         self._retract = self.DeclareVectorInputPort("retract", 1)
-        # State: q_ref after the last step, v of that step, status, time of that step,
-        # time the retreat began (NaN before).
-        x0 = np.concatenate([q0, np.zeros(n), [0.0, -time_step, np.nan]])
-        self._state = self.DeclareDiscreteState(BasicVector(x0))
+        self._position = self.DeclareVectorInputPort("position", n)
+        # State: v of the last step; its status and the time the retreat began (NaN before).
+        velocity = self.DeclareDiscreteState(BasicVector(np.zeros(n)))
+        self.DeclareDiscreteState(BasicVector(np.array([0.0, np.nan])))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
-        deps = {self.xd_ticket(), self.time_ticket()}
-        self.DeclareVectorOutputPort(
-            "state_desired", 2 * n, self._calc_state, prerequisites_of_calc=deps
-        )
-        self.DeclareVectorOutputPort(
-            "position_desired", n, self._calc_position, prerequisites_of_calc=deps
-        )
+        self.DeclareStateOutputPort("velocity", velocity)
         self.DeclareVectorOutputPort(
             "status", 1, self._calc_status, prerequisites_of_calc={self.xd_ticket()}
         )
@@ -205,10 +202,9 @@ class DifferentialIK(LeafSystem):
 
     def _update(self, context, discrete_state):
         t = context.get_time()
-        x = context.get_discrete_state_vector().value()
-        n = self._n
-        q, v = x[:n], x[n : 2 * n]
-        t_retract = x[2 * n + 2]
+        v = context.get_discrete_state(0).value()
+        t_retract = context.get_discrete_state(1).GetAtIndex(1)
+        q = self._position.Eval(context)
         retract = self._retract.HasValue(context) and self._retract.Eval(context)[0] >= 0.5
         if retract:
             if np.isnan(t_retract):
@@ -225,27 +221,82 @@ class DifferentialIK(LeafSystem):
         else:
             V = self._twist.Eval(context)
             v_next, code = self.joint_velocities(q, v, V)
-        q_next = np.clip(q + v_next * self._dt, self._qlim[0], self._qlim[1])
-        discrete_state.get_mutable_vector().SetFromVector(
-            np.concatenate([q_next, v_next, [float(code), t, t_retract]])
-        )
-
-    def _reference(self, context) -> tuple[np.ndarray, np.ndarray]:
-        x = context.get_discrete_state_vector().value()
-        n = self._n
-        q_next, v, t_k = x[:n], x[n : 2 * n], x[2 * n + 1]
-        lag = min(max(t_k + self._dt - context.get_time(), 0.0), self._dt)
-        return q_next - v * lag, v
-
-    def _calc_state(self, context, output):
-        q, v = self._reference(context)
-        output.SetFromVector(np.concatenate([q, v]))
-
-    def _calc_position(self, context, output):
-        output.SetFromVector(self._reference(context)[0])
+        v_next = np.clip(v_next, (self._qlim[0] - q) / self._dt, (self._qlim[1] - q) / self._dt)
+        discrete_state.get_mutable_vector(0).SetFromVector(v_next)
+        discrete_state.get_mutable_vector(1).SetFromVector([float(code), t_retract])
 
     def _calc_status(self, context, output):
-        output.SetAtIndex(0, context.get_discrete_state_vector().GetAtIndex(2 * self._n))
+        output.SetAtIndex(0, context.get_discrete_state(1).GetAtIndex(0))
+
+
+class DifferentialIK(Diagram):
+    """Commanded twist of a frame E -> joint velocities -> integrated joint references.
+
+    Two systems: ``solver`` (:class:`DifferentialIKSolver`, Python) solves the QP every
+    ``time_step`` at the current reference and holds the joint velocities ``v``;
+    ``integrator`` (Drake's discrete ``AffineSystem``, C++) integrates them every
+    ``integration_step`` (default ``time_step``):
+    ``q[j+1] = q[j] + v Δt_int``, from ``q0``, and outputs ``[q; v]``: between control
+    steps ``t_k`` the reference at ``t_k + j Δt_int`` is ``q_k + j Δt_int v_k``, the
+    samples of the linear interpolation ``q_k + v_k (t - t_k)``. With an integration
+    step of the plant's, the joint controllers see a reference that moves every plant step
+    (a held velocity integrated at 1 kHz) without any Python running between control steps.
+
+    Input ports:
+        twist_command (6): V_WE = [v; ω] of frame E's origin, world frame, m/s and rad/s.
+        retract (1, optional): 1 = go back to the initial configuration.
+
+    Output ports:
+        state_desired (14 = 2n): [q_ref; v_ref] for the plant's desired-state input
+            (rad, rad/s).
+        position_desired (n): q_ref, rad.
+        status (1): the solver's (0 solution found; 1 no solution, 2 stuck).
+    """
+
+    def __init__(self, control_plant, frame_E, time_step: float, q0,
+                 parameters: DifferentialInverseKinematicsParameters | None = None,
+                 integration_step: float | None = None, **kwargs):
+        super().__init__()
+        h = float(time_step if integration_step is None else integration_step)
+        kwargs["integration_step"] = h
+        steps = time_step / h if h > 0 else math.nan
+        if not (h > 0 and abs(steps - round(steps)) < 1e-9 and round(steps) >= 1):
+            raise HandoverError(
+                f"the IK's integration step {integration_step} s must divide its time step "
+                f"{time_step} s a whole number of times"
+            )
+        builder = DiagramBuilder()
+        solver = builder.AddSystem(
+            DifferentialIKSolver(control_plant, frame_E, time_step, q0, parameters, **kwargs)
+        )
+        solver.set_name("solver")
+        n = control_plant.num_positions()
+        eye, zero = np.eye(n), np.zeros((n, n))
+        # State x = q_ref - q0 - Δt_int v (what the reference was one integration step
+        # ago); output q_ref = q0 + x + Δt_int v, so that a system updating at the same
+        # instant reads the reference the velocity held until then has reached.
+        integrator = builder.AddSystem(AffineSystem(
+            eye, h * eye, np.zeros(n), np.vstack([eye, zero]), np.vstack([h * eye, eye]),
+            np.concatenate([solver.q0, np.zeros(n)]), h,
+        ))
+        integrator.set_name("integrator")
+        split = builder.AddSystem(Demultiplexer([n, n]))
+        split.set_name("split")
+        builder.Connect(solver.GetOutputPort("velocity"), integrator.get_input_port())
+        builder.Connect(integrator.get_output_port(), split.get_input_port())
+        builder.Connect(split.get_output_port(0), solver.GetInputPort("position"))
+        builder.ExportInput(solver.GetInputPort("twist_command"), "twist_command")
+        builder.ExportInput(solver.GetInputPort("retract"), "retract")
+        builder.ExportOutput(integrator.get_output_port(), "state_desired")
+        builder.ExportOutput(split.get_output_port(0), "position_desired")
+        builder.ExportOutput(solver.GetOutputPort("status"), "status")
+        builder.BuildInto(self)
+        self.solver = solver
+        self.integration_step = h
+
+    @property
+    def q0(self) -> np.ndarray:
+        return self.solver.q0
 
 
 def AddDifferentialIK(
@@ -256,12 +307,14 @@ def AddDifferentialIK(
     q0,
     parameters: DifferentialInverseKinematicsParameters | None = None,
     name: str = "differential_ik",
+    integration_step: float | None = None,
     **kwargs,
 ) -> DifferentialIK:
     """Add a :class:`DifferentialIK` to ``builder`` (ports left unconnected) and return it;
     ``kwargs`` go to its constructor."""
     system = builder.AddSystem(
-        DifferentialIK(control_plant, frame_E, time_step, q0, parameters, **kwargs)
+        DifferentialIK(control_plant, frame_E, time_step, q0, parameters, integration_step,
+                       **kwargs)
     )
     system.set_name(name)
     return system

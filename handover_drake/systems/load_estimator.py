@@ -18,8 +18,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.math import SpatialForce
 from pydrake.systems.framework import BasicVector, LeafSystem
 
@@ -40,14 +41,16 @@ class WristWrenchSensor(LeafSystem):
 
     Input ports:
         reaction_forces: the plant's ``get_reaction_forces_output_port()``.
-        body_poses: the plant's ``get_body_poses_output_port()``.
+        body_poses: the plant's ``get_body_poses_output_port()``; or, with
+            ``child_pose_input``, child_pose (7): the joint's child body's pose in the world
+            ``[x, y, z, qw, qx, qy, qz]`` (e.g. a :class:`PlantPoses` output).
 
     Output ports:
         wrist_wrench (6): ``[torque; force]`` on the gripper at the wrist (Jc's origin),
             world frame, N·m and N.
     """
 
-    def __init__(self, plant, weld_joint, gripper_body=None):
+    def __init__(self, plant, weld_joint, gripper_body=None, child_pose_input: bool = False):
         super().__init__()
         self._joint_index = int(weld_joint.index())
         self._child_index = int(weld_joint.child_body().index())
@@ -64,9 +67,13 @@ class WristWrenchSensor(LeafSystem):
         self._reaction_forces = self.DeclareAbstractInputPort(
             "reaction_forces", AbstractValue.Make([SpatialForce()])
         )
-        self._body_poses = self.DeclareAbstractInputPort(
-            "body_poses", AbstractValue.Make([RigidTransform()])
-        )
+        self._child_pose_input = bool(child_pose_input)
+        if self._child_pose_input:
+            self._body_poses = self.DeclareVectorInputPort("child_pose", 7)
+        else:
+            self._body_poses = self.DeclareAbstractInputPort(
+                "body_poses", AbstractValue.Make([RigidTransform()])
+            )
         self.DeclareVectorOutputPort("wrist_wrench", 6, self._calc)
 
     def _calc(self, context, output):
@@ -75,18 +82,28 @@ class WristWrenchSensor(LeafSystem):
         if not np.any(f_Jc) and not np.any(tau_Jc):
             output.SetFromVector(np.zeros(6))
             return
-        R_WC = self._body_poses.Eval(context)[self._child_index].rotation().matrix()
+        if self._child_pose_input:
+            R_WC = RotationMatrix(Quaternion(self._body_poses.Eval(context)[3:])).matrix()
+        else:
+            R_WC = self._body_poses.Eval(context)[self._child_index].rotation().matrix()
         f_W = self._sign * (R_WC @ (self._R_CJc @ f_Jc))
         tau_W = self._sign * (R_WC @ (self._R_CJc @ tau_Jc))
         output.SetFromVector(np.concatenate([tau_W, f_W]))
 
 
-def AddWristWrenchSensor(builder, plant, weld_joint, gripper_body=None, name=None):
-    """Add a :class:`WristWrenchSensor` wired to the plant's reaction forces and body poses."""
-    system = builder.AddSystem(WristWrenchSensor(plant, weld_joint, gripper_body))
+def AddWristWrenchSensor(builder, plant, weld_joint, gripper_body=None, name=None,
+                         child_pose=None):
+    """Add a :class:`WristWrenchSensor` wired to the plant's reaction forces and body poses
+    (or, given ``child_pose``, an output port with the weld's child body pose, to it)."""
+    system = builder.AddSystem(
+        WristWrenchSensor(plant, weld_joint, gripper_body, child_pose_input=child_pose is not None)
+    )
     system.set_name(name or f"{weld_joint.name()}_wrench")
     builder.Connect(plant.get_reaction_forces_output_port(), system.GetInputPort("reaction_forces"))
-    builder.Connect(plant.get_body_poses_output_port(), system.GetInputPort("body_poses"))
+    if child_pose is None:
+        builder.Connect(plant.get_body_poses_output_port(), system.GetInputPort("body_poses"))
+    else:
+        builder.Connect(child_pose, system.GetInputPort("child_pose"))
     return system
 
 

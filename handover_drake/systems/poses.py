@@ -12,7 +12,7 @@ import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from handover_drake.errors import HandoverError
 
@@ -99,4 +99,72 @@ def AddFramePoseSource(
     system = builder.AddSystem(FramePoseSource(plant, frame, X_FP))
     system.set_name(name or f"{frame.name()}_pose")
     builder.Connect(plant.get_body_poses_output_port(), system.get_input_port(0))
+    return system
+
+
+class PlantPoses(LeafSystem):
+    """The world poses of several plant frames, from one forward-kinematics pass per state.
+
+    One system for all the poses a diagram reads (the hands, the wrists, the object):
+    the plant's positions are copied into this system's own plant context once per
+    state (a cache entry; the plant then evaluates its kinematics once) and every output
+    reads that cache, so no list of all body poses is converted per read.
+
+    ``frames``: ``{port name: (frame, X_FP or None)}``; port ``name`` reports the frame P
+    fixed at ``X_FP`` (default identity) in ``frame``.
+
+    Input ports:
+        plant_state: the plant's ``get_state_output_port()`` ([q; v], rad, m, rad/s, m/s).
+
+    Output ports:
+        one per entry of ``frames`` (7): X_WP, ``[x, y, z, qw, qx, qy, qz]`` in the world
+            frame (m, unit quaternion).
+    """
+
+    def __init__(self, plant, frames: dict):
+        super().__init__()
+        if not frames:
+            raise HandoverError("PlantPoses needs at least one frame to report")
+        self._plant = plant
+        self._plant_context = plant.CreateDefaultContext()
+        self._nq = plant.num_positions()
+        self._targets = []
+        for name, (frame, X_FP) in frames.items():
+            X_BP = frame.GetFixedPoseInBodyFrame()
+            if X_FP is not None:
+                X_BP = X_BP @ X_FP
+            self._targets.append((name, frame.body(), X_BP))
+        self._state = self.DeclareVectorInputPort(
+            "plant_state", plant.num_positions() + plant.num_velocities()
+        )
+        self._poses = self.DeclareCacheEntry(
+            "poses",
+            ValueProducer(
+                allocate=AbstractValue.Make(np.zeros((len(self._targets), 7))).Clone,
+                calc=self._calc_poses,
+            ),
+            prerequisites_of_calc={self._state.ticket()},
+        )
+        for i, (name, _, _) in enumerate(self._targets):
+            self.DeclareVectorOutputPort(
+                name, 7, lambda context, output, i=i: output.SetFromVector(
+                    self._poses.Eval(context)[i]
+                ),
+                prerequisites_of_calc={self._poses.ticket()},
+            )
+
+    def _calc_poses(self, context, value):
+        q = self._state.Eval(context)[: self._nq]
+        self._plant.SetPositions(self._plant_context, q)
+        poses = value.get_mutable_value()
+        for i, (_, body, X_BP) in enumerate(self._targets):
+            X_WB = self._plant.EvalBodyPoseInWorld(self._plant_context, body)
+            poses[i] = pose_vector(X_WB @ X_BP)
+
+
+def AddPlantPoses(builder, plant, frames: dict, name: str = "poses") -> PlantPoses:
+    """Add a :class:`PlantPoses` of ``frames`` and connect the plant's state to it."""
+    system = builder.AddSystem(PlantPoses(plant, frames))
+    system.set_name(name)
+    builder.Connect(plant.get_state_output_port(), system.get_input_port(0))
     return system

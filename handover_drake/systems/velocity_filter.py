@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import LinearSystem
 
 from handover_drake.errors import HandoverError
 
@@ -26,13 +27,15 @@ def lag_coefficient(time_step: float, time_constant: float) -> float:
     return 1.0 - math.exp(-time_step / time_constant)
 
 
-class VelocityFilter(LeafSystem):
+class VelocityFilter(Diagram):
     """Discrete first-order filter of the velocity error (section 7).
 
-    ``V_cmd[k+1] = V_cmd[k] + α (V_d[k] - V_cmd[k])`` with ``α = 1 - exp(-Δt/τ)``:
-    the commanded twist approaches the DS output with time constant τ, starting
-    from zero (the robot at rest), so a non-zero initial DS output ``V_d(0)``
-    does not become a velocity step.
+    ``V_cmd[k+1] = (1 - α) V_cmd[k] + α V_d[k]`` with ``α = 1 - exp(-Δt/τ)``: the
+    commanded twist approaches the DS output with time constant τ, starting from zero
+    (the robot at rest), so a non-zero initial DS output ``V_d(0)`` does not become a
+    velocity step. Built from Drake's discrete ``LinearSystem``
+    ``((1 - α) I, α I, I, 0, Δt)`` (C++: no Python runs in the simulation loop), named
+    ``lag`` inside this diagram.
 
     Input ports:
         twist_desired (6): V_d = [v; ω], world frame, m/s and rad/s.
@@ -46,22 +49,24 @@ class VelocityFilter(LeafSystem):
         self._alpha = lag_coefficient(time_step, time_constant)
         self.time_step = float(time_step)
         self.time_constant = float(time_constant)
-        self._twist_desired = self.DeclareVectorInputPort("twist_desired", 6)
-        state = self.DeclareDiscreteState(BasicVector(np.zeros(6)))
-        self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
-        self.DeclareStateOutputPort("twist_command", state)
+        eye = np.eye(6)
+        builder = DiagramBuilder()
+        self._lag = builder.AddSystem(LinearSystem(
+            (1.0 - self._alpha) * eye, self._alpha * eye, eye, np.zeros((6, 6)),
+            self.time_step,
+        ))
+        self._lag.set_name("lag")
+        builder.ExportInput(self._lag.get_input_port(), "twist_desired")
+        builder.ExportOutput(self._lag.get_output_port(), "twist_command")
+        builder.BuildInto(self)
 
     def set_initial_twist(self, context, V) -> None:
-        """Start from the twist ``V`` instead of rest."""
+        """Start from the twist ``V`` instead of rest (``context``: this filter's)."""
         V = np.asarray(V, dtype=float)
         if V.shape != (6,):
             raise HandoverError(f"the initial twist must be a 6-vector; got shape {V.shape}")
-        context.get_mutable_discrete_state_vector().SetFromVector(V)
-
-    def _update(self, context, discrete_state):
-        V_cmd = context.get_discrete_state_vector().value()
-        V_d = self._twist_desired.Eval(context)
-        discrete_state.get_mutable_vector().SetFromVector(V_cmd + self._alpha * (V_d - V_cmd))
+        lag_context = self.GetMutableSubsystemContext(self._lag, context)
+        lag_context.get_mutable_discrete_state_vector().SetFromVector(V)
 
 
 def AddVelocityFilter(
