@@ -156,6 +156,15 @@ class CallbackTimer:
         self.calls = collections.Counter()
         self._stack: list[float] = []  # time spent in children of each open callback
         self._saved = {}
+        self._names: dict[int, str] = {}
+
+    def _name(self, system) -> str:
+        """``parent/name`` of a system (``giver_diff_ik/solver``, ``station/poses``)."""
+        key = id(system)
+        if key not in self._names:
+            parts = system.GetSystemPathname().split("::")
+            self._names[key] = "/".join(parts[-2:])
+        return self._names[key]
 
     def _wrap(self, system, callback):
         timer = self
@@ -169,7 +178,7 @@ class CallbackTimer:
             finally:
                 spent = time.process_time() - c0
                 children = timer._stack.pop()
-                name = system.get_name()
+                name = timer._name(system)
                 timer.exclusive[name] += spent - children
                 timer.calls[name] += 1
                 if timer._stack:
@@ -201,23 +210,33 @@ class CallbackTimer:
             setattr(LeafSystem, method, original)
 
 
-def per_system_cost(scenario, duration: float, baseline_cpu: float) -> dict:
+def per_system_cost(scenario, duration: float, slice_s: float, rng) -> dict:
     """Exclusive CPU time of each Python system over one handover of ``duration``, in % of
-    ``baseline_cpu`` (the baseline's CPU time for the same simulated time)."""
+    the CPU time of a baseline advanced in turn with it (``slice_s`` slices, shuffled)."""
     with CallbackTimer() as timer:
-        simulator = _handover_simulator(scenario)
+        handover = _handover_simulator(scenario)
+    baseline = _baseline_simulator(scenario)
     timer.exclusive.clear()
     timer.calls.clear()
-    c0 = time.process_time()
-    simulator.AdvanceTo(duration)
-    total = time.process_time() - c0
-    rows = {name: {"percent_of_baseline": 100.0 * cpu / baseline_cpu,
-                   "us_per_call": 1e6 * cpu / max(timer.calls[name], 1),
+    cpu = {"handover": 0.0, "baseline": 0.0}
+    sims = {"handover": handover, "baseline": baseline}
+    names, t = list(sims), 0.0
+    while t < duration - 1e-9:
+        t = min(duration, t + slice_s)
+        rng.shuffle(names)
+        for name in names:
+            c0 = time.process_time()
+            sims[name].AdvanceTo(t)
+            cpu[name] += time.process_time() - c0
+    base = cpu["baseline"]
+    rows = {name: {"percent_of_baseline": 100.0 * c / base,
+                   "us_per_call": 1e6 * c / max(timer.calls[name], 1),
                    "calls": timer.calls[name]}
-            for name, cpu in sorted(timer.exclusive.items(), key=lambda kv: -kv[1])}
+            for name, c in sorted(timer.exclusive.items(), key=lambda kv: -kv[1])}
     python = sum(timer.exclusive.values())
-    return {"systems": rows, "python_percent_of_baseline": 100.0 * python / baseline_cpu,
-            "rest_percent_of_baseline": 100.0 * (total - python) / baseline_cpu}
+    return {"systems": rows, "python_percent_of_baseline": 100.0 * python / base,
+            "rest_percent_of_baseline": 100.0 * (cpu["handover"] - python) / base,
+            "instrumented_overhead": cpu["handover"] / base}
 
 
 def _stats(values) -> dict:
@@ -259,8 +278,7 @@ def main(argv=None) -> int:
             factories["handover_default"] = lambda: _handover_simulator(scenario)
         runs = [run_interleaved(factories, duration, args.slice, rng)
                 for _ in range(args.repeats)]
-        baseline_cpu = float(np.median([r["baseline"] for r in runs]))
-        systems = per_system_cost(at_1ms, duration, baseline_cpu)
+        systems = per_system_cost(at_1ms, duration, args.slice, rng)
     default_key = "handover_default" if "handover_default" in factories else "handover"
     figures = {
         "overhead_1ms": _stats([r["handover"] / r["baseline"] for r in runs]),
@@ -289,7 +307,8 @@ def main(argv=None) -> int:
               f" x {row['calls']}")
     print(f"  {'all Python callbacks':<34}{systems['python_percent_of_baseline']:7.2f} %;"
           f" the rest (plant, C++ systems, framework): "
-          f"{systems['rest_percent_of_baseline']:.1f} %")
+          f"{systems['rest_percent_of_baseline']:.1f} % (instrumented overhead "
+          f"{systems['instrumented_overhead']:.2f})")
     if args.json:
         from handover_drake.fileio import write_json
 

@@ -106,15 +106,15 @@ class PlantPoses(LeafSystem):
     """The world poses of several plant frames, from one forward-kinematics pass per state.
 
     One system for all the poses a diagram reads (the hands, the wrists, the object):
-    the plant's positions are copied into this system's own plant context once per
-    state (a cache entry; the plant then evaluates its kinematics once) and every output
-    reads that cache, so no list of all body poses is converted per read.
+    the plant's body poses (its forward kinematics, which it evaluates once per state
+    anyway) are converted from their list once per state into a cache entry, and every
+    output reads that cache.
 
     ``frames``: ``{port name: (frame, X_FP or None)}``; port ``name`` reports the frame P
     fixed at ``X_FP`` (default identity) in ``frame``.
 
     Input ports:
-        plant_state: the plant's ``get_state_output_port()`` ([q; v], rad, m, rad/s, m/s).
+        body_poses: the plant's ``get_body_poses_output_port()`` (list of X_WB).
 
     Output ports:
         one per entry of ``frames`` (7): X_WP, ``[x, y, z, qw, qx, qy, qz]`` in the world
@@ -125,17 +125,14 @@ class PlantPoses(LeafSystem):
         super().__init__()
         if not frames:
             raise HandoverError("PlantPoses needs at least one frame to report")
-        self._plant = plant
-        self._plant_context = plant.CreateDefaultContext()
-        self._nq = plant.num_positions()
         self._targets = []
         for name, (frame, X_FP) in frames.items():
             X_BP = frame.GetFixedPoseInBodyFrame()
             if X_FP is not None:
                 X_BP = X_BP @ X_FP
-            self._targets.append((name, frame.body(), X_BP))
-        self._state = self.DeclareVectorInputPort(
-            "plant_state", plant.num_positions() + plant.num_velocities()
+            self._targets.append((name, int(frame.body().index()), X_BP))
+        self._state = self.DeclareAbstractInputPort(
+            "body_poses", AbstractValue.Make([RigidTransform()])
         )
         self._poses = self.DeclareCacheEntry(
             "poses",
@@ -154,17 +151,15 @@ class PlantPoses(LeafSystem):
             )
 
     def _calc_poses(self, context, value):
-        q = self._state.Eval(context)[: self._nq]
-        self._plant.SetPositions(self._plant_context, q)
+        X_WB = self._state.Eval(context)
         poses = value.get_mutable_value()
         for i, (_, body, X_BP) in enumerate(self._targets):
-            X_WB = self._plant.EvalBodyPoseInWorld(self._plant_context, body)
-            poses[i] = pose_vector(X_WB @ X_BP)
+            poses[i] = pose_vector(X_WB[body] @ X_BP)
 
 
 def AddPlantPoses(builder, plant, frames: dict, name: str = "poses") -> PlantPoses:
-    """Add a :class:`PlantPoses` of ``frames`` and connect the plant's state to it."""
+    """Add a :class:`PlantPoses` of ``frames`` and connect the plant's body poses to it."""
     system = builder.AddSystem(PlantPoses(plant, frames))
     system.set_name(name)
-    builder.Connect(plant.get_state_output_port(), system.get_input_port(0))
+    builder.Connect(plant.get_body_poses_output_port(), system.get_input_port(0))
     return system
