@@ -17,8 +17,9 @@ repeat are same-run ratios. Printed: medians and interquartile ranges over ``--r
 
 Then one more run of the handover, with every Python system's callbacks (output
 calculations and updates) timed exclusively (time in a callback minus the time of the
-callbacks it evaluates): the per-system in-simulation cost, in percent of the baseline's CPU
-time for the same simulated time.
+callbacks it evaluates): the per-system in-simulation cost, in percent of the CPU time of a
+baseline advanced in turn with it. A callback's time includes the plant computations its
+port evaluations trigger (e.g. the body poses or reaction forces it is the first to read).
 
 ``--json FILE`` writes ``overhead_1ms`` (handover / baseline at 1 ms), ``rtf_default``
 (simulated / CPU seconds of the handover at the default step), ``floor_1ms`` (replayed /
