@@ -533,22 +533,22 @@ def test_fault_systems_are_wired_between_the_signals_and_their_consumers():
     sys_ = {n: giver.GetSubsystemByName(n) for n in (
         "giver_wrist_load", "load_sensor_faults", "release_logic", "giver_camera",
         "giver_joint_grasp")}
-    sys_["receiver_hand_pose"] = hd.systems["station"].GetSubsystemByName("receiver_hand_pose")
+    sys_["station"] = hd.systems["station"]
     ctx = {n: s.GetMyContextFromRoot(root) for n, s in sys_.items()}
     true_load = sys_["giver_wrist_load"].GetOutputPort("load").Eval(ctx["giver_wrist_load"])[0]
     seen_load = sys_["release_logic"].GetInputPort("load").Eval(ctx["release_logic"])[0]
     added = sys_["load_sensor_faults"].GetOutputPort("fault").Eval(ctx["load_sensor_faults"])[0]
     assert seen_load == pytest.approx(true_load + added) and abs(added) > 1e-3
-    true_pose = sys_["receiver_hand_pose"].get_output_port().Eval(ctx["receiver_hand_pose"])
+    true_pose = sys_["station"].GetOutputPort("receiver.hand_pose").Eval(ctx["station"])
     seen_pose = sys_["giver_joint_grasp"].GetInputPort("other_hand_pose").Eval(
         ctx["giver_joint_grasp"])
     assert 1e-4 < np.linalg.norm(seen_pose[:3] - true_pose[:3]) < 0.1
     # Perception faults reach the receiver too: its camera sees the giver's hand noisily.
     receiver = hd.systems["receiver_controller"]
     cam = receiver.GetSubsystemByName("receiver_camera")
-    giver_true = hd.systems["station"].GetSubsystemByName("giver_hand_pose")
+    station = hd.systems["station"]
     seen = cam.GetOutputPort("pose").Eval(cam.GetMyContextFromRoot(root))
-    true = giver_true.get_output_port().Eval(giver_true.GetMyContextFromRoot(root))
+    true = station.GetOutputPort("giver.hand_pose").Eval(ctx["station"])
     assert 1e-4 < np.linalg.norm(seen[:3] - true[:3]) < 0.1
 
 

@@ -12,7 +12,7 @@ import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from handover_drake.errors import HandoverError
 
@@ -98,5 +98,68 @@ def AddFramePoseSource(
     """Add a :class:`FramePoseSource` for ``frame`` and connect the plant's body poses to it."""
     system = builder.AddSystem(FramePoseSource(plant, frame, X_FP))
     system.set_name(name or f"{frame.name()}_pose")
+    builder.Connect(plant.get_body_poses_output_port(), system.get_input_port(0))
+    return system
+
+
+class PlantPoses(LeafSystem):
+    """The world poses of several plant frames, from one forward-kinematics pass per state.
+
+    One system for all the poses a diagram reads (the hands, the wrists, the object):
+    the plant's body poses (its forward kinematics, which it evaluates once per state
+    anyway) are converted from their list once per state into a cache entry, and every
+    output reads that cache.
+
+    ``frames``: ``{port name: (frame, X_FP or None)}``; port ``name`` reports the frame P
+    fixed at ``X_FP`` (default identity) in ``frame``.
+
+    Input ports:
+        body_poses: the plant's ``get_body_poses_output_port()`` (list of X_WB).
+
+    Output ports:
+        one per entry of ``frames`` (7): X_WP, ``[x, y, z, qw, qx, qy, qz]`` in the world
+            frame (m, unit quaternion).
+    """
+
+    def __init__(self, plant, frames: dict):
+        super().__init__()
+        if not frames:
+            raise HandoverError("PlantPoses needs at least one frame to report")
+        self._targets = []
+        for name, (frame, X_FP) in frames.items():
+            X_BP = frame.GetFixedPoseInBodyFrame()
+            if X_FP is not None:
+                X_BP = X_BP @ X_FP
+            self._targets.append((name, int(frame.body().index()), X_BP))
+        self._state = self.DeclareAbstractInputPort(
+            "body_poses", AbstractValue.Make([RigidTransform()])
+        )
+        self._poses = self.DeclareCacheEntry(
+            "poses",
+            ValueProducer(
+                allocate=AbstractValue.Make(np.zeros((len(self._targets), 7))).Clone,
+                calc=self._calc_poses,
+            ),
+            prerequisites_of_calc={self._state.ticket()},
+        )
+        for i, (name, _, _) in enumerate(self._targets):
+            self.DeclareVectorOutputPort(
+                name, 7, lambda context, output, i=i: output.SetFromVector(
+                    self._poses.Eval(context)[i]
+                ),
+                prerequisites_of_calc={self._poses.ticket()},
+            )
+
+    def _calc_poses(self, context, value):
+        X_WB = self._state.Eval(context)
+        poses = value.get_mutable_value()
+        for i, (_, body, X_BP) in enumerate(self._targets):
+            poses[i] = pose_vector(X_WB[body] @ X_BP)
+
+
+def AddPlantPoses(builder, plant, frames: dict, name: str = "poses") -> PlantPoses:
+    """Add a :class:`PlantPoses` of ``frames`` and connect the plant's body poses to it."""
+    system = builder.AddSystem(PlantPoses(plant, frames))
+    system.set_name(name)
     builder.Connect(plant.get_body_poses_output_port(), system.get_input_port(0))
     return system
