@@ -1,0 +1,397 @@
+"""The mock robot: a Drake simulation of the giver's arm, gripper, the object and the person,
+speaking the real robot's LCM messages (like Drake's mock manipulation station).
+
+- The arm (the package's LWR4+ model) is driven by Drake's ``SimIiwaDriver`` in position
+  mode: inverse dynamics on a controller plant of the arm with the gripper as a lumped tool
+  load, i.e. gravity is compensated by the driver, not switched off. The model's
+  plant-internal PD gains (``drake:controller_gains``) are removed first: with them and an
+  unconnected desired-state port, the discrete (SAP) plant ignores the actuation input and the
+  arm falls. It reads ``IIWA_COMMAND`` (``lcmt_iiwa_command``, joint positions) and publishes
+  ``IIWA_STATUS`` (``lcmt_iiwa_status``) every 5 ms with the measured joints and the external
+  joint torques (the generalized contact forces on the arm, low-pass filtered by the driver:
+  the gripper's own weight is part of the driver's model, the held object's is external).
+- The gripper reads ``SCHUNK_WSG_COMMAND`` (a width) and publishes ``SCHUNK_WSG_STATUS``
+  (width, speed, finger force) every 10 ms; its fingers are held by the plant's PD, whose
+  effort limit (40 N) makes the force-limited grip.
+- The person: a floating hand (the simulation's replayed-receiver mount) that follows the
+  receiver's hand pose on the motion-capture channel (``HANDOVER_MOCAP``, through the same
+  calibration the controller uses), closes once the robot's hand is within reach and then
+  pulls the object up, as :class:`~handover_drake.systems.ReceiverGraspLogic` does in
+  simulation. The pull is the simulated person's own: the recorded hand on the mocap channel
+  stops at its grasp.
+
+The outcome is judged from this simulation's state (:func:`handover_outcome`): where the
+object is, who grips it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+
+import numpy as np
+from drake import (
+    lcmt_iiwa_command,
+    lcmt_iiwa_status,
+    lcmt_schunk_wsg_command,
+    lcmt_schunk_wsg_status,
+)
+from pydrake.geometry import Box
+from pydrake.lcm import DrakeLcm
+from pydrake.manipulation import (
+    IiwaCommandReceiver,
+    IiwaControlMode,
+    IiwaDriver,
+    IiwaStatusSender,
+    SchunkWsgCommandReceiver,
+    SchunkWsgStatusSender,
+    SimIiwaDriver,
+)
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    CoulombFriction,
+    MultibodyPlant,
+    MultibodyPlantConfig,
+)
+from pydrake.multibody.tree import SpatialInertia
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
+from pydrake.systems.primitives import LogVectorOutput
+
+from handover_drake.hardware import channels as ch
+from handover_drake.hardware.lcmtypes import mocap_frame_t
+from handover_drake.hardware.systems import (
+    FingerStateToWsgState,
+    MocapHandPose,
+    WsgWidthToFingerTargets,
+)
+from handover_drake.models import models_dir, package_url
+from handover_drake.scenario import station as st
+from handover_drake.systems import (
+    AddDSVelocitySource,
+    AddFingerSensor,
+    AddFramePoseSource,
+    AddGripperCommand,
+    AddReceiverGraspLogic,
+)
+from handover_drake.systems.poses import pose_from_vector, pose_vector
+
+#: Status and gripper-status periods of the mock robot, s (a KUKA FRI / iiwa driver runs at
+#: 200 Hz; a WSG reports at tens of Hz).
+STATUS_PERIOD = 0.005
+WSG_STATUS_PERIOD = 0.01
+#: Position gain of the mock driver's inverse-dynamics loop, 1/s² (a stiff position-controlled
+#: arm: the held object's weight deflects the wrist by well under a degree).
+DRIVER_KP = 1000.0
+
+
+def arm_urdf_without_pd() -> str:
+    """The LWR4+ URDF text with its plant-internal PD gains removed (torque-driven arm)."""
+    text = (models_dir() / "lwr4.urdf").read_text()
+    return re.sub(r"<drake:controller_gains[^>]*/>", "", text)
+
+
+def _add_torque_arm(plant, prefix: str, X_WB: RigidTransform):
+    parser = Parser(plant, prefix)
+    st.add_package(parser)
+    (arm,) = parser.AddModelsFromString(arm_urdf_without_pd(), "urdf")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm), X_WB)
+    return arm
+
+
+def driver_control_plant(X_WB: RigidTransform, M_tool: SpatialInertia) -> MultibodyPlant:
+    """The driver's model: the arm alone with the gripper as one rigid tool body at the
+    flange (a KUKA "tool load"), continuous, finalised."""
+    plant = MultibodyPlant(0.0)
+    arm = _add_torque_arm(plant, "driver", X_WB)
+    tool = plant.AddRigidBody("tool_load", arm, M_tool)
+    plant.WeldFrames(plant.GetFrameByName("tool0", arm), tool.body_frame())
+    plant.Finalize()
+    return plant
+
+
+class PersonHandMount(LeafSystem):
+    """The person's grasp frame from the tracked hand pose: X_WG = X_WH · X_HG + pull.
+
+    Input ports:
+        hand_pose (7): X_WH of the person's hand frame H, world.
+        displacement (3, optional): added to the position (the person's pull), world, m.
+
+    Output ports:
+        pose (7): X_WG of the person's grasp frame (for HandMountReference), world.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self._X_HG = st.RECEIVER_HAND_IN_GRASP.inverse()
+        self._hand = self.DeclareVectorInputPort("hand_pose", 7)
+        self._disp = self.DeclareVectorInputPort("displacement", 3)
+        self.DeclareVectorOutputPort("pose", 7, self._calc)
+
+    def _calc(self, context, output):
+        x = pose_vector(pose_from_vector(self._hand.Eval(context)) @ self._X_HG)
+        if self._disp.HasValue(context):
+            x[:3] += self._disp.Eval(context)
+        output.SetFromVector(x)
+
+
+@dataclasses.dataclass
+class MockRobot:
+    """The mock robot's diagram and what its outcome is judged from."""
+
+    diagram: object
+    station: st.Station
+    scenario: object
+    systems: dict
+    loggers: dict
+    giver_q0: np.ndarray
+    receiver_q0: np.ndarray
+
+    def set_initial_state(self, context) -> None:
+        plant = self.station.plant
+        st.set_initial_state(
+            self.station, plant.GetMyMutableContextFromRoot(context), self.giver_q0,
+            self.receiver_q0, self.scenario.giver.grip_below_centre, self.scenario.object_mass,
+        )
+
+
+def first_person_hand_pose(scenario) -> RigidTransform:
+    """X_WH of the person's hand at the recording's first played frame."""
+    from handover_drake.hardware.mock_mocap import replay_hand_poses
+
+    _, p, Q = replay_hand_poses(scenario)
+    return pose_from_vector(np.concatenate([p[0], Q[0]]))
+
+
+def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None) -> MockRobot:
+    """The mock robot diagram for ``scenario`` on ``lcm``; the person follows the mocap channel
+    through ``calibration`` (a :class:`~handover_drake.hardware.calibration.MocapCalibration`).
+    """
+    from handover_drake.scenario.builder import hand_target_offset, load_pose_ds
+    from handover_drake.scenario.faults import receiver_pull_settings
+
+    s = scenario
+    builder = DiagramBuilder()
+    builder.AddSystem(LcmInterfaceSystem(lcm)).set_name("lcm_interface")
+    config = MultibodyPlantConfig(
+        time_step=s.time_step, contact_model=s.contact_model,
+        discrete_contact_approximation=s.discrete_contact_approximation,
+    )
+    plant, scene_graph = AddMultibodyPlant(config, builder)
+    plant.set_name("plant")
+    X_WG = st.pose_from_config(s.giver.base_xyz, s.giver.base_rpy_deg)
+    giver_arm = _add_torque_arm(plant, "giver", X_WG)
+    parser = Parser(plant, "receiver")
+    st.add_package(parser)
+    (mount,) = parser.AddModels(url=package_url("floating_hand_mount.urdf"))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("mount_base", mount))
+    grippers, welds = [], []
+    for prefix, arm, X_FP in (("giver", giver_arm, RigidTransform()),
+                              ("receiver", mount, st._mount_to_palm())):
+        parser = Parser(plant, prefix)
+        st.add_package(parser)
+        (gripper,) = parser.AddModels(url=package_url("parallel_gripper.urdf"))
+        welds.append(plant.WeldFrames(plant.GetFrameByName("tool0", arm),
+                                      plant.GetFrameByName("palm", gripper), X_FP))
+        grippers.append(gripper)
+    file, half_width, _ = st.OBJECTS[s.object]
+    parser = Parser(plant)
+    st.add_package(parser)
+    (obj,) = parser.AddModels(url=package_url(file))
+    plant.RegisterCollisionGeometry(
+        plant.world_body(), RigidTransform([0.0, 0.0, -st.FLOOR_THICKNESS / 2]),
+        Box(st.FLOOR_SIZE, st.FLOOR_SIZE, st.FLOOR_THICKNESS), "floor",
+        CoulombFriction(0.8, 0.6),
+    )
+    plant.set_gravity_enabled(mount, False)  # the person's arm carries itself
+    plant.Finalize()
+    gripper_mass = sum(plant.get_body(b).default_mass() for b in plant.GetBodyIndices(grippers[0]))
+    station = st.Station(
+        plant=plant, scene_graph=scene_graph, giver_arm=giver_arm, giver_gripper=grippers[0],
+        receiver_arm=mount, receiver_gripper=grippers[1], object_instance=obj,
+        object_body=plant.GetBodyByName("object", obj), giver_weld=welds[0],
+        receiver_weld=welds[1], giver_grasp=plant.GetFrameByName("grasp", grippers[0]),
+        receiver_grasp=plant.GetFrameByName("grasp", grippers[1]), receiver_is_arm=False,
+        object_name=s.object, object_half_width=half_width, gripper_mass=float(gripper_mass),
+        X_W_giver_base=X_WG, X_W_receiver_base=st.pose_from_config(
+            s.receiver.base_xyz, s.receiver.base_rpy_deg),
+    )
+
+    # The arm's driver, with the gripper as its tool load (at the closed finger positions).
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, grippers[0], station.finger_positions(True))
+    flange = plant.GetFrameByName("tool0", giver_arm)
+    M_tool = plant.CalcSpatialInertia(ctx, flange, plant.GetBodyIndices(grippers[0]))
+    control_plant = driver_control_plant(X_WG, M_tool)
+    driver_config = IiwaDriver(control_mode="position_only", lcm_bus="default",
+                               desired_kp_gains=np.full(7, DRIVER_KP))
+    driver = SimIiwaDriver.AddToBuilder(builder, plant, giver_arm, driver_config, control_plant)
+    driver.set_name("sim_iiwa_driver")
+
+    command_sub = builder.AddSystem(LcmSubscriberSystem.Make(
+        ch.IIWA_COMMAND, lcmt_iiwa_command, lcm, use_cpp_serializer=True))
+    command_sub.set_name("iiwa_command_subscriber")
+    command_rx = builder.AddSystem(IiwaCommandReceiver(7, IiwaControlMode.kPositionOnly))
+    command_rx.set_name("iiwa_command_receiver")
+    builder.Connect(command_sub.get_output_port(), command_rx.GetInputPort("lcmt_iiwa_command"))
+    builder.Connect(driver.GetOutputPort("position_measured"),
+                    command_rx.GetInputPort("position_measured"))
+    builder.Connect(command_rx.GetOutputPort("position"), driver.GetInputPort("position"))
+
+    status_tx = builder.AddSystem(IiwaStatusSender(7))
+    status_tx.set_name("iiwa_status_sender")
+    for name in ("position_commanded", "position_measured", "velocity_estimated",
+                 "torque_commanded", "torque_measured", "torque_external"):
+        builder.Connect(driver.GetOutputPort(name), status_tx.GetInputPort(name))
+    status_pub = builder.AddSystem(LcmPublisherSystem.Make(
+        ch.IIWA_STATUS, lcmt_iiwa_status, lcm, publish_period=STATUS_PERIOD,
+        use_cpp_serializer=True))
+    status_pub.set_name("iiwa_status_publisher")
+    builder.Connect(status_tx.get_output_port(), status_pub.get_input_port())
+
+    # The gripper over the WSG messages.
+    closed = station.finger_positions(True)
+    wsg_sub = builder.AddSystem(LcmSubscriberSystem.Make(
+        ch.WSG_COMMAND, lcmt_schunk_wsg_command, lcm, use_cpp_serializer=True))
+    wsg_sub.set_name("wsg_command_subscriber")
+    wsg_rx = builder.AddSystem(SchunkWsgCommandReceiver(float(np.sum(closed)), 40.0))
+    wsg_rx.set_name("wsg_command_receiver")
+    builder.Connect(wsg_sub.get_output_port(), wsg_rx.GetInputPort("command_message"))
+    fingers_ref = builder.AddSystem(WsgWidthToFingerTargets())
+    fingers_ref.set_name("wsg_finger_targets")
+    builder.Connect(wsg_rx.GetOutputPort("position"), fingers_ref.GetInputPort("position"))
+    builder.Connect(fingers_ref.GetOutputPort("desired_state"),
+                    plant.get_desired_state_input_port(grippers[0]))
+    giver_fingers = AddFingerSensor(builder, plant, grippers[0], "giver_finger_sensor")
+    wsg_state = builder.AddSystem(FingerStateToWsgState())
+    wsg_state.set_name("wsg_state")
+    builder.Connect(plant.get_state_output_port(grippers[0]), wsg_state.GetInputPort("state"))
+    wsg_tx = builder.AddSystem(SchunkWsgStatusSender())
+    wsg_tx.set_name("wsg_status_sender")
+    builder.Connect(wsg_state.get_output_port(), wsg_tx.get_input_port(0))
+    builder.Connect(giver_fingers.GetOutputPort("finger_force"), wsg_tx.get_input_port(1))
+    wsg_pub = builder.AddSystem(LcmPublisherSystem.Make(
+        ch.WSG_STATUS, lcmt_schunk_wsg_status, lcm, publish_period=WSG_STATUS_PERIOD,
+        use_cpp_serializer=True))
+    wsg_pub.set_name("wsg_status_publisher")
+    builder.Connect(wsg_tx.get_output_port(), wsg_pub.get_input_port())
+
+    # The person: hand from the mocap channel, grasp logic and pull as in simulation.
+    X_WM = X_WG @ calibration.X_BM
+    first_hand = first_person_hand_pose(s)
+    mocap_sub = builder.AddSystem(LcmSubscriberSystem.Make(ch.MOCAP, mocap_frame_t, lcm))
+    mocap_sub.set_name("mocap_subscriber")
+    person_hand = builder.AddSystem(MocapHandPose(X_WM, calibration.hand_body, s.time_step,
+                                                  first_hand))
+    person_hand.set_name("person_tracked_hand")
+    builder.Connect(mocap_sub.get_output_port(), person_hand.GetInputPort("mocap_frame"))
+    hand_mount = builder.AddSystem(PersonHandMount())
+    hand_mount.set_name("person_hand_mount")
+    builder.Connect(person_hand.GetOutputPort("pose"), hand_mount.GetInputPort("hand_pose"))
+    mount_ref = builder.AddSystem(st.HandMountReference())
+    mount_ref.set_name("person_mount_reference")
+    builder.Connect(hand_mount.GetOutputPort("pose"), mount_ref.GetInputPort("pose"))
+    builder.Connect(mount_ref.GetOutputPort("state_desired"),
+                    plant.get_desired_state_input_port(mount))
+
+    giver_hand = AddFramePoseSource(builder, plant, station.giver_grasp, "giver_hand_pose",
+                                    st.GIVER_HAND_IN_GRASP)
+    receiver_hand = AddFramePoseSource(builder, plant, station.receiver_grasp,
+                                       "receiver_hand_pose", st.RECEIVER_HAND_IN_GRASP)
+    object_pose = AddFramePoseSource(builder, plant, station.object_body.body_frame(),
+                                     "object_pose")
+    pose_ds = load_pose_ds(None, s, s.receiver.speed_scale)
+    grasp_target = AddDSVelocitySource(
+        builder, pose_ds, hand_target_offset(s.grasp_separation, giver=False),
+        name="person_grasp_target",
+    )
+    builder.Connect(receiver_hand.get_output_port(), grasp_target.GetInputPort("hand_pose"))
+    builder.Connect(giver_hand.get_output_port(), grasp_target.GetInputPort("target_pose"))
+    pulls, pull_speed = receiver_pull_settings(s)
+    grasp_logic = AddReceiverGraspLogic(
+        builder, name="person_grasp_logic", time_step=s.control_period,
+        position_tolerance=s.receiver.reach_tolerance,
+        grasp_force_threshold=s.receiver.grip_force_threshold, pull_speed=pull_speed,
+        pull_distance=max(s.receiver.pull_distance, 1e-6), pulls=pulls,
+    )
+    builder.Connect(receiver_hand.get_output_port(), grasp_logic.GetInputPort("hand_pose"))
+    builder.Connect(grasp_target.GetOutputPort("target"), grasp_logic.GetInputPort("target_pose"))
+    person_fingers = AddFingerSensor(builder, plant, grippers[1], "person_finger_sensor")
+    builder.Connect(person_fingers.GetOutputPort("finger_force"),
+                    grasp_logic.GetInputPort("finger_force"))
+    builder.Connect(person_fingers.GetOutputPort("finger_width"),
+                    grasp_logic.GetInputPort("finger_width"))
+    person_gripper = AddGripperCommand(
+        builder, plant, grippers[1], station.finger_positions(False),
+        station.finger_positions(True), name="person_gripper_command", closing_speed=0.1,
+        time_step=s.control_period,
+    )
+    builder.Connect(grasp_logic.GetOutputPort("grip"), person_gripper.GetInputPort("grip"))
+    builder.Connect(grasp_logic.GetOutputPort("pull_offset"),
+                    hand_mount.GetInputPort("displacement"))
+
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
+
+        params = MeshcatVisualizerParams()
+        params.role = Role.kIllustration
+        params.publish_period = 1.0 / 30.0
+        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, params)
+
+    period = 0.01
+    loggers = {
+        "giver_pose": LogVectorOutput(giver_hand.get_output_port(), builder, period),
+        "receiver_pose": LogVectorOutput(receiver_hand.get_output_port(), builder, period),
+        "object_pose": LogVectorOutput(object_pose.get_output_port(), builder, period),
+        "giver_q": LogVectorOutput(driver.GetOutputPort("position_measured"), builder, period),
+        "giver_fingers": LogVectorOutput(plant.get_state_output_port(grippers[0]), builder,
+                                         period),
+        "receiver_fingers": LogVectorOutput(plant.get_state_output_port(grippers[1]), builder,
+                                            period),
+        "person_phase": LogVectorOutput(grasp_logic.GetOutputPort("phase"), builder, period),
+    }
+    for name, logger in loggers.items():
+        logger.set_name(f"log_{name}")
+    diagram = builder.Build()
+    diagram.set_name("mock_robot")
+    return MockRobot(
+        diagram=diagram, station=station, scenario=s,
+        systems={"driver": driver, "command_receiver": command_rx, "status_sender": status_tx,
+                 "grasp_logic": grasp_logic, "person_hand": person_hand,
+                 "giver_hand": giver_hand, "object_pose": object_pose,
+                 "receiver_hand": receiver_hand},
+        loggers=loggers, giver_q0=np.radians(s.giver.q0_deg),
+        receiver_q0=st.mount_coordinates(first_hand @ st.RECEIVER_HAND_IN_GRASP.inverse()),
+    )
+
+
+def handover_outcome(mock: MockRobot, context) -> dict:
+    """What happened, from the simulated state: is the object in the person's closed grip,
+    off the robot's, and above the floor?"""
+    plant = mock.station.plant
+    pc = plant.GetMyContextFromRoot(context)
+    X_WO = plant.EvalBodyPoseInWorld(pc, mock.station.object_body)
+    X_WRg = mock.station.receiver_grasp.CalcPoseInWorld(pc)
+    X_WGg = mock.station.giver_grasp.CalcPoseInWorld(pc)
+    w = mock.station.object_half_width
+    q_r = plant.GetPositions(pc, mock.station.receiver_gripper)
+    q_g = plant.GetPositions(pc, mock.station.giver_gripper)
+    d_receiver = float(np.linalg.norm(X_WO.translation() - X_WRg.translation()))
+    d_giver = float(np.linalg.norm(X_WO.translation() - X_WGg.translation()))
+    _, _, half_length = st.OBJECTS[mock.station.object_name]
+    in_receiver = d_receiver < half_length + 0.02 and bool(np.all(q_r <= w + 1e-3))
+    giver_open = bool(np.all(q_g > w + 5e-3))
+    above_floor = float(X_WO.translation()[2]) > 0.2
+    return {
+        "object_in_receiver_grip": bool(in_receiver),
+        "giver_open": giver_open,
+        "object_above_floor": above_floor,
+        "success": bool(in_receiver and giver_open and above_floor),
+        "object_to_receiver_grasp_m": d_receiver,
+        "object_to_giver_grasp_m": d_giver,
+        "object_height_m": float(X_WO.translation()[2]),
+        "receiver_fingers_m": q_r.tolist(),
+        "giver_fingers_m": q_g.tolist(),
+    }

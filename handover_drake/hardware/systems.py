@@ -1,0 +1,374 @@
+"""Leaf systems between LCM messages and the giver's controllers.
+
+What a real robot has: its joint positions and external joint torques (``lcmt_iiwa_status``),
+its gripper's opening and force (``lcmt_schunk_wsg_status``) and the tracked pose of the
+receiver's hand (:class:`~handover_drake.hardware.lcmtypes.mocap_frame_t`). These systems turn
+them into the ports of the simulated station (the hand poses, the wrist load along gravity)
+and turn the gripper command of :class:`~handover_drake.systems.GripperCommand` into a WSG
+width.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from handover_drake.errors import HandoverError
+from handover_drake.hardware.lcmtypes import mocap_frame_t
+from handover_drake.systems.poses import pose_vector
+from handover_drake.systems.velocity_filter import lag_coefficient
+
+
+def mocap_body_pose(msg, body: str):
+    """``(X_MB, tracked)`` of rigid body ``body`` in a mocap frame message, or ``None``."""
+    for i in range(msg.num_bodies):
+        if msg.body_names[i] == body:
+            q = np.asarray(msg.quaternion[i], float)
+            n = float(np.linalg.norm(q))
+            if not (math.isfinite(n) and n > 0.5):
+                return None
+            X = RigidTransform(Quaternion(q / n), np.asarray(msg.position[i], float))
+            return X, bool(msg.tracking_valid[i])
+    return None
+
+
+def make_mocap_frame(utime: int, frame_number: int, bodies: dict) -> mocap_frame_t:
+    """A mocap frame message of ``{name: (X_MB, tracked)}``."""
+    msg = mocap_frame_t()
+    msg.utime, msg.frame_number = int(utime), int(frame_number)
+    msg.num_bodies = len(bodies)
+    msg.body_names = list(bodies)
+    msg.position, msg.quaternion, msg.tracking_valid = [], [], []
+    for X, tracked in bodies.values():
+        v = pose_vector(X)
+        msg.position.append([float(a) for a in v[:3]])
+        msg.quaternion.append([float(a) for a in v[3:]])
+        msg.tracking_valid.append(1 if tracked else 0)
+    return msg
+
+
+class MocapHandPose(LeafSystem):
+    """A tracked body's pose from mocap frames, in the world frame: X_WH = X_WM · X_MH.
+
+    ``X_WM`` is the calibration (the giver's base in the world times X_BM). The last
+    tracked pose is held while the body is occluded or no frame arrives (the watchdog decides
+    whether it is too old); before the first tracked frame the output is ``initial_pose``.
+
+    Input ports:
+        mocap_frame: the latest :class:`mocap_frame_t` (an LcmSubscriberSystem's output).
+
+    Output ports:
+        pose (7): X_WH, ``[x, y, z, qw, qx, qy, qz]``, world, m.
+        stamp (1): frame number of the last tracked frame of the body (NaN before one).
+    """
+
+    def __init__(self, X_WM: RigidTransform, body: str, time_step: float,
+                 initial_pose: RigidTransform | None = None):
+        super().__init__()
+        self._X_WM = RigidTransform(X_WM)
+        self._body = str(body)
+        self._frame = self.DeclareAbstractInputPort("mocap_frame", AbstractValue.Make(
+            mocap_frame_t()))
+        x0 = np.concatenate([pose_vector(initial_pose or RigidTransform()), [np.nan]])
+        self.DeclareDiscreteState(BasicVector(x0))
+        self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
+        self.DeclareVectorOutputPort("pose", 7, self._calc_pose,
+                                     prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("stamp", 1, self._calc_stamp,
+                                     prerequisites_of_calc={self.xd_ticket()})
+
+    def _update(self, context, discrete_state):
+        msg = self._frame.Eval(context)
+        found = mocap_body_pose(msg, self._body) if msg.num_bodies else None
+        if found is None or not found[1]:
+            return
+        x = np.concatenate([pose_vector(self._X_WM @ found[0]), [float(msg.frame_number)]])
+        discrete_state.get_mutable_vector().SetFromVector(x)
+
+    def _calc_pose(self, context, output):
+        output.SetFromVector(context.get_discrete_state_vector().value()[:7])
+
+    def _calc_stamp(self, context, output):
+        output.SetAtIndex(0, context.get_discrete_state_vector().GetAtIndex(7))
+
+
+class ArmFramePose(LeafSystem):
+    """Forward kinematics of a control plant at the measured joints: a frame's world pose.
+
+    Input ports:
+        position_measured (n): joint positions, rad.
+
+    Output ports:
+        pose (7): X_WP of the frame P = ``frame`` · ``X_FP``, world, m.
+    """
+
+    def __init__(self, control_plant, frame, X_FP: RigidTransform | None = None):
+        super().__init__()
+        self._plant = control_plant
+        self._context = control_plant.CreateDefaultContext()
+        self._frame = frame
+        self._X_FP = RigidTransform() if X_FP is None else RigidTransform(X_FP)
+        self._q = self.DeclareVectorInputPort("position_measured", control_plant.num_positions())
+        self.DeclareVectorOutputPort("pose", 7, self._calc)
+
+    def _calc(self, context, output):
+        self._plant.SetPositions(self._context, self._q.Eval(context))
+        output.SetFromVector(pose_vector(self._frame.CalcPoseInWorld(self._context) @ self._X_FP))
+
+
+def wrench_from_joint_torques(J_W, tau_ext, damping: float = 1e-3) -> np.ndarray:
+    """The wrench W = [torque; force] on the hand (world frame, at the frame of ``J_W``) that
+    explains external joint torques: τ_ext = Jᵀ W, solved as W = (J Jᵀ + λ² I)⁻¹ J τ_ext.
+
+    ``J_W`` is the 6×n spatial-velocity Jacobian [ω; v] of the hand frame, world frame.
+    """
+    J = np.asarray(J_W, float)
+    return np.linalg.solve(J @ J.T + damping**2 * np.eye(6), J @ np.asarray(tau_ext, float))
+
+
+class JointTorqueWristWrench(LeafSystem):
+    """The wrench on the giver's hand from the external joint torques (no F/T sensor needed).
+
+    The paper's robot used KUKA's own external-force estimate; here it is the status's
+    ``joint_torque_external`` (τ_ext, the torque the arm's model does not explain: the
+    gripper is part of the model, as a KUKA tool load, so its weight is not in it) mapped
+    through the hand Jacobian (:func:`wrench_from_joint_torques`).
+
+    Input ports:
+        position_measured (n): rad.
+        torque_external (n): external joint torques, N·m (the torque the environment
+            applies to the joints).
+
+    Output ports:
+        wrist_wrench (6): [torque; force] the environment applies to the hand, at the hand
+            frame's origin, world frame, N·m and N.
+    """
+
+    def __init__(self, control_plant, frame_E):
+        super().__init__()
+        self._plant = control_plant
+        self._context = control_plant.CreateDefaultContext()
+        self._frame = frame_E
+        n = control_plant.num_positions()
+        self._q = self.DeclareVectorInputPort("position_measured", n)
+        self._tau = self.DeclareVectorInputPort("torque_external", n)
+        self.DeclareVectorOutputPort("wrist_wrench", 6, self._calc)
+
+    def wrench(self, q, tau_ext) -> np.ndarray:
+        self._plant.SetPositions(self._context, np.asarray(q, float))
+        J = self._plant.CalcJacobianSpatialVelocity(
+            self._context, JacobianWrtVariable.kV, self._frame, np.zeros(3),
+            self._plant.world_frame(), self._plant.world_frame(),
+        )
+        return wrench_from_joint_torques(J, tau_ext)
+
+    def _calc(self, context, output):
+        output.SetFromVector(self.wrench(self._q.Eval(context), self._tau.Eval(context)))
+
+
+class WristWrenchLoad(LeafSystem):
+    """The load along gravity carried by the hand, from the wrench on it (section 5's cue).
+
+    ``load = -F·u - tool_weight`` with F the force the environment applies to the hand and u
+    up: ``m g`` while the hand holds an object of mass m, 0 once a receiver carries it,
+    negative while one pulls it up. ``tool_weight`` (N) is 0 for a wrench that excludes the
+    gripper (a KUKA tool load, :class:`JointTorqueWristWrench`). Low-pass filtered with time
+    constant τ; the output ports are those of
+    :class:`~handover_drake.systems.WristLoadEstimator`.
+
+    Input ports:
+        wrist_wrench (6): [torque; force], world frame, N·m and N.
+
+    Output ports:
+        load (1): filtered, N. load_raw (1): unfiltered, N. load_valid (1): 1 once sampled.
+    """
+
+    def __init__(self, time_step: float, time_constant: float = 0.01, tool_weight: float = 0.0,
+                 gravity=(0.0, 0.0, -9.81)):
+        super().__init__()
+        g = np.asarray(gravity, float)
+        if not np.linalg.norm(g) > 0:
+            raise HandoverError("the load along gravity needs a non-zero gravity vector")
+        self._up = -g / np.linalg.norm(g)
+        self._tool_weight = float(tool_weight)
+        self._alpha = lag_coefficient(time_step, time_constant)
+        self._wrench = self.DeclareVectorInputPort("wrist_wrench", 6)
+        self.DeclareDiscreteState(BasicVector(np.zeros(3)))
+        self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
+        for name, i in (("load", 0), ("load_raw", 1), ("load_valid", 2)):
+            self.DeclareVectorOutputPort(name, 1, self._scalar(i),
+                                         prerequisites_of_calc={self.xd_ticket()})
+
+    def _update(self, context, discrete_state):
+        x = context.get_discrete_state_vector().value().copy()
+        raw = -float(self._wrench.Eval(context)[3:] @ self._up) - self._tool_weight
+        x[0] = raw if x[2] < 0.5 else x[0] + self._alpha * (raw - x[0])
+        x[1], x[2] = raw, 1.0
+        discrete_state.get_mutable_vector().SetFromVector(x)
+
+    def _scalar(self, i):
+        def calc(context, output):
+            output.SetAtIndex(0, context.get_discrete_state_vector().GetAtIndex(i))
+
+        return calc
+
+
+class PerceivedJointGrasp(LeafSystem):
+    """The joint grasp as the giver perceives it: the receiver's hand held at the object.
+
+    In simulation the receiver's own grasp logic says when its fingers hold the object; a
+    real giver only sees the receiver's tracked hand (the paper confirms the joint grasp
+    visually). The giver keeps converging on the receiver's hand; once its hand has stayed
+    within ``reach_distance`` of its DS target (the tracked hand composed with the grasp
+    offset: the receiver's hand is at the object's free part) for ``dwell_time`` — the time
+    a person takes to close their fingers — the grasp counts as joint: ``joint_grasp`` 1 and
+    the giver halts (``receiver_motion_scale`` 0) to let the receiver lead the transfer, as in
+    simulation. Parting by more than ``release_distance`` disarms it. The release itself still
+    needs the wrist load's zero crossing (:class:`~handover_drake.systems.ReleaseLogic`), so a
+    hand that only hovers there never makes the giver let go.
+
+    Input ports:
+        hand_pose (7): the giver's hand, world. target_pose (7): its DS target, world.
+
+    Output ports:
+        joint_grasp (1), receiver_motion_scale (1): for the giver coordinator.
+        distance (1): |p_hand - p_target|, m.
+    """
+
+    def __init__(self, time_step: float, reach_distance: float = 0.03,
+                 dwell_time: float = 0.6, release_distance: float = 0.1):
+        super().__init__()
+        for name, v in (("time_step", time_step), ("reach_distance", reach_distance),
+                        ("release_distance", release_distance)):
+            if not (math.isfinite(v) and v > 0):
+                raise HandoverError(f"{name} must be positive; got {v}")
+        if not (math.isfinite(dwell_time) and dwell_time >= 0):
+            raise HandoverError(f"dwell_time must be ≥ 0 s; got {dwell_time}")
+        self.time_step = float(time_step)
+        self.reach_distance = float(reach_distance)
+        self.dwell_time = float(dwell_time)
+        self.release_distance = max(float(release_distance), self.reach_distance)
+        self._hand = self.DeclareVectorInputPort("hand_pose", 7)
+        self._target = self.DeclareVectorInputPort("target_pose", 7)
+        # State: near since (NaN), joint grasp, distance.
+        self.DeclareDiscreteState(BasicVector(np.array([np.nan, 0.0, np.inf])))
+        self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
+        deps = {self.xd_ticket()}
+        self.DeclareVectorOutputPort("joint_grasp", 1, self._calc_grasp,
+                                     prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("receiver_motion_scale", 1, self._calc_scale,
+                                     prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("distance", 1, self._calc_distance,
+                                     prerequisites_of_calc=deps)
+
+    def _update(self, context, discrete_state):
+        t = context.get_time()
+        x = context.get_discrete_state_vector().value().copy()
+        d = float(np.linalg.norm(self._hand.Eval(context)[:3] - self._target.Eval(context)[:3]))
+        x[2] = d
+        if d > self.release_distance or (x[1] < 0.5 and d > self.reach_distance):
+            x[0], x[1] = np.nan, 0.0
+        elif math.isnan(x[0]):
+            x[0] = t
+        if not math.isnan(x[0]) and t - x[0] >= self.dwell_time - 1e-9:
+            x[1] = 1.0
+        discrete_state.get_mutable_vector().SetFromVector(x)
+
+    def _calc_grasp(self, context, output):
+        output.SetAtIndex(0, context.get_discrete_state_vector().GetAtIndex(1))
+
+    def _calc_scale(self, context, output):
+        grasped = context.get_discrete_state_vector().GetAtIndex(1) >= 0.5
+        output.SetAtIndex(0, 0.0 if grasped else 1.0)
+
+    def _calc_distance(self, context, output):
+        output.SetAtIndex(0, context.get_discrete_state_vector().GetAtIndex(2))
+
+
+class FingerTargetsToWsgWidth(LeafSystem):
+    """A two-finger command ``[q1, q2, v1, v2]`` (finger distances from the grasp frame's
+    mid-plane, m) as a WSG width command ``q1 + q2`` (m); ``keep_grip`` = 1 holds the width
+    at the closed value and never lets it grow again (the stop behaviour).
+
+    Input ports:
+        desired_state (4): :class:`~handover_drake.systems.GripperCommand` ``desired_state``.
+        keep_grip (1, optional): the watchdog's ``keep_grip``.
+
+    Output ports:
+        position (1): WSG target width, m (for SchunkWsgCommandSender ``position``).
+    """
+
+    def __init__(self, closed_width: float):
+        super().__init__()
+        self._closed = float(closed_width)
+        self._desired = self.DeclareVectorInputPort("desired_state", 4)
+        self._keep = self.DeclareVectorInputPort("keep_grip", 1)
+        self.DeclareVectorOutputPort("position", 1, self._calc)
+
+    def _calc(self, context, output):
+        width = float(np.sum(self._desired.Eval(context)[:2]))
+        if self._keep.HasValue(context) and self._keep.Eval(context)[0] >= 0.5:
+            width = min(width, self._closed)
+        output.SetAtIndex(0, width)
+
+
+class WsgWidthToFingerTargets(LeafSystem):
+    """Mock gripper: a commanded WSG width (m) as targets of the plant's finger PD.
+
+    Input ports:
+        position (1): target width, m (SchunkWsgCommandReceiver ``position``).
+
+    Output ports:
+        desired_state (4): ``[w/2, w/2, 0, 0]`` for the gripper's desired-state input.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self._w = self.DeclareVectorInputPort("position", 1)
+        self.DeclareVectorOutputPort("desired_state", 4, self._calc)
+
+    def _calc(self, context, output):
+        h = 0.5 * float(self._w.Eval(context)[0])
+        output.SetFromVector([h, h, 0.0, 0.0])
+
+
+class FingerStateToWsgState(LeafSystem):
+    """Mock gripper: the plant's finger state ``[q1, q2, v1, v2]`` as WSG ``[width, speed]``.
+
+    Input ports:
+        state (4): the gripper instance's state, m and m/s.
+
+    Output ports:
+        state (2): width (m) and its rate (m/s), for SchunkWsgStatusSender.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self._x = self.DeclareVectorInputPort("state", 4)
+        self.DeclareVectorOutputPort("wsg_state", 2, self._calc)
+
+    def _calc(self, context, output):
+        x = self._x.Eval(context)
+        output.SetFromVector([x[0] + x[1], x[2] + x[3]])
+
+
+class ScaleProduct(LeafSystem):
+    """The product of two scale factors (e.g. the coordinator's and the watchdog's).
+
+    Input ports: a (1), b (1). Output ports: product (1).
+    """
+
+    def __init__(self):
+        super().__init__()
+        self._a = self.DeclareVectorInputPort("a", 1)
+        self._b = self.DeclareVectorInputPort("b", 1)
+        self.DeclareVectorOutputPort("product", 1, self._calc)
+
+    def _calc(self, context, output):
+        output.SetAtIndex(0, float(self._a.Eval(context)[0]) * float(self._b.Eval(context)[0]))

@@ -1,0 +1,150 @@
+"""The hardware controller's watchdog: stale data or a stop request decelerate the giver.
+
+Two data streams keep the giver moving: the robot's status (its joints, its wrist load) and
+the perceived pose of the receiver's hand (motion capture). Each stream's age is the time
+since its last *new* sample (a new status time stamp, a new tracked mocap frame). Then:
+
+- hand pose older than ``max_pose_age`` (default 100 ms): ``motion_scale`` ramps to 0 over
+  ``deceleration_time`` (the DS twist, hence the hand, decelerates smoothly to rest and
+  holds); once fresh poses return it ramps back to 1 over ``resume_time``;
+- robot status older than ``max_status_age``: the same, and ``hold`` = 1: the joint
+  commands decelerate at the acceleration limit and hold (see
+  :class:`~handover_drake.systems.command_limits.CommandLimiter`);
+- ``stop`` = 1 (SIGINT, or a lost status treated as final by the caller): as a stale status,
+  for good, and ``keep_grip`` = 1: the gripper is kept closed whatever the release logic
+  says (nothing is dropped while stopping).
+
+A stream that has never delivered a sample counts as infinitely old.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from handover_drake.errors import HandoverError
+
+#: ``fault`` output bits.
+POSE_STALE, STATUS_STALE, STOPPED = 1, 2, 4
+
+# State layout.
+_LAST_STATUS, _STATUS_AT, _LAST_POSE, _POSE_AT, _SCALE, _STOPPED, _N_STATUS, _N_POSE = range(8)
+
+
+class Watchdog(LeafSystem):
+    """Ages of the robot status and of the hand pose; deceleration and hold on faults.
+
+    Input ports:
+        status_stamp (1): time stamp of the latest robot status (e.g. IiwaStatusReceiver
+            ``time_measured``, s); a change = a new status.
+        pose_stamp (1): frame number (or time stamp) of the latest *tracked* hand pose; a
+            change = a new pose.
+        stop (1, optional): 1 = stop for good (SIGINT); unconnected: 0.
+
+    Output ports:
+        motion_scale (1): in [0, 1], factor on the giver's DS twist.
+        hold (1): 1 = hold the joint commands (stale status or stop).
+        keep_grip (1): 1 = keep the gripper closed (stop).
+        status_age (1), pose_age (1): s since the last new sample (inf before the first).
+        fault (1): bits 1 pose stale, 2 status stale, 4 stopped.
+        counts (2): new status and pose samples seen so far (for the message rates).
+    """
+
+    def __init__(self, time_step: float = 0.005, max_pose_age: float = 0.1,
+                 max_status_age: float = 0.05, deceleration_time: float = 0.3,
+                 resume_time: float = 0.5):
+        super().__init__()
+        for name, v in (("time_step", time_step), ("max_pose_age", max_pose_age),
+                        ("max_status_age", max_status_age),
+                        ("deceleration_time", deceleration_time), ("resume_time", resume_time)):
+            if not (math.isfinite(v) and v > 0):
+                raise HandoverError(f"watchdog {name} must be a positive number of s; got {v}")
+        self.time_step = float(time_step)
+        self.max_pose_age = float(max_pose_age)
+        self.max_status_age = float(max_status_age)
+        self.deceleration_time = float(deceleration_time)
+        self.resume_time = float(resume_time)
+        self._status = self.DeclareVectorInputPort("status_stamp", 1)
+        self._pose = self.DeclareVectorInputPort("pose_stamp", 1)
+        self._stop = self.DeclareVectorInputPort("stop", 1)
+        x0 = np.array([np.nan, -np.inf, np.nan, -np.inf, 0.0, 0.0, 0.0, 0.0])
+        self.DeclareDiscreteState(BasicVector(x0))
+        self.DeclarePeriodicDiscreteUpdateEvent(self.time_step, 0.0, self._update)
+        deps = {self.xd_ticket(), self.time_ticket()}
+        for name, calc in (("motion_scale", self._calc_scale), ("hold", self._calc_hold),
+                           ("keep_grip", self._calc_keep), ("status_age", self._calc_sage),
+                           ("pose_age", self._calc_page), ("fault", self._calc_fault)):
+            self.DeclareVectorOutputPort(name, 1, calc, prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("counts", 2, self._calc_counts,
+                                     prerequisites_of_calc={self.xd_ticket()})
+
+    # -- pure parts -------------------------------------------------------------
+
+    def ages(self, x, t: float) -> tuple[float, float]:
+        """(status age, pose age) in s at time ``t`` for the state ``x``."""
+        return t - x[_STATUS_AT], t - x[_POSE_AT]
+
+    def fault_bits(self, x, t: float) -> int:
+        status_age, pose_age = self.ages(x, t)
+        bits = 0
+        if pose_age > self.max_pose_age:
+            bits |= POSE_STALE
+        if status_age > self.max_status_age:
+            bits |= STATUS_STALE
+        if x[_STOPPED] >= 0.5:
+            bits |= STOPPED
+        return bits
+
+    def _update(self, context, discrete_state):
+        t = context.get_time()
+        x = context.get_discrete_state_vector().value().copy()
+        s = float(self._status.Eval(context)[0])
+        p = float(self._pose.Eval(context)[0])
+        if math.isfinite(s) and s != x[_LAST_STATUS]:
+            x[_LAST_STATUS], x[_STATUS_AT] = s, t
+            x[_N_STATUS] += 1
+        if math.isfinite(p) and p != x[_LAST_POSE]:
+            x[_LAST_POSE], x[_POSE_AT] = p, t
+            x[_N_POSE] += 1
+        if self._stop.HasValue(context) and self._stop.Eval(context)[0] >= 0.5:
+            x[_STOPPED] = 1.0
+        if self.fault_bits(x, t):
+            x[_SCALE] = max(0.0, x[_SCALE] - self.time_step / self.deceleration_time)
+        else:
+            x[_SCALE] = min(1.0, x[_SCALE] + self.time_step / self.resume_time)
+        discrete_state.get_mutable_vector().SetFromVector(x)
+
+    def _x(self, context):
+        return context.get_discrete_state_vector().value()
+
+    def _calc_scale(self, context, output):
+        output.SetAtIndex(0, float(self._x(context)[_SCALE]))
+
+    def _calc_hold(self, context, output):
+        bits = self.fault_bits(self._x(context), context.get_time())
+        output.SetAtIndex(0, 1.0 if bits & (STATUS_STALE | STOPPED) else 0.0)
+
+    def _calc_keep(self, context, output):
+        output.SetAtIndex(0, float(self._x(context)[_STOPPED] >= 0.5))
+
+    def _calc_sage(self, context, output):
+        output.SetAtIndex(0, self.ages(self._x(context), context.get_time())[0])
+
+    def _calc_page(self, context, output):
+        output.SetAtIndex(0, self.ages(self._x(context), context.get_time())[1])
+
+    def _calc_fault(self, context, output):
+        output.SetAtIndex(0, float(self.fault_bits(self._x(context), context.get_time())))
+
+    def _calc_counts(self, context, output):
+        x = self._x(context)
+        output.SetFromVector([x[_N_STATUS], x[_N_POSE]])
+
+
+def AddWatchdog(builder, name: str = "watchdog", **parameters) -> Watchdog:
+    """Add a :class:`Watchdog` (ports left unconnected) and return it."""
+    system = builder.AddSystem(Watchdog(**parameters))
+    system.set_name(name)
+    return system
