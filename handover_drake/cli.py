@@ -493,8 +493,13 @@ def _run_sweep(args):
 
 COMMANDS.append(_add_sweep)
 
+from handover_drake.hardware.commands import HARDWARE_COMMAND_NAMES, HARDWARE_COMMANDS  # noqa: E402
+
+COMMANDS.extend(HARDWARE_COMMANDS)
+
 # --help lists the commands in the order of the work: learn, simulate, evaluate, scale out.
-_HELP_ORDER = ("train", "simulate", "diagram", "evaluate", "validate-mirroring", "sweep", "report")
+_HELP_ORDER = ("train", "simulate", "diagram", "evaluate", "validate-mirroring", "sweep", "report",
+               *HARDWARE_COMMAND_NAMES)
 COMMANDS.sort(
     key=lambda add: _HELP_ORDER.index(add.__name__.removeprefix("_add_").replace("_", "-"))
 )

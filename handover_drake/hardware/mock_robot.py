@@ -395,3 +395,12 @@ def handover_outcome(mock: MockRobot, context) -> dict:
         "receiver_fingers_m": q_r.tolist(),
         "giver_fingers_m": q_g.tolist(),
     }
+
+
+def hand_distance(mock: MockRobot, context) -> float:
+    """Distance between the robot's grasp frame and the person's, m (simulated state)."""
+    plant = mock.station.plant
+    pc = plant.GetMyContextFromRoot(context)
+    a = mock.station.giver_grasp.CalcPoseInWorld(pc).translation()
+    b = mock.station.receiver_grasp.CalcPoseInWorld(pc).translation()
+    return float(np.linalg.norm(a - b))

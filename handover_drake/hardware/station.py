@@ -428,9 +428,13 @@ class HardwareControllerLoop:
         self.status_arrivals: list[float] = []
         self.latencies: list[float] = []
         self.cycle_times: list[float] = []
-        lcm.Subscribe(ch.IIWA_STATUS, lambda _data: self.status_arrivals.append(
-            time.perf_counter()))
+        self.latest_status_time = None
+        lcm.Subscribe(ch.IIWA_STATUS, self._on_status)
         self._last_handled = 0
+
+    def _on_status(self, data) -> None:
+        self.status_arrivals.append(time.perf_counter())
+        self.latest_status_time = lcmt_iiwa_status.decode(data).utime * 1e-6
 
     @property
     def time(self) -> float:
@@ -474,19 +478,37 @@ class HardwareControllerLoop:
 
     def run_realtime(self, duration: float | None = None, should_stop=lambda: False,
                      log=print, log_period: float = 1.0, stop_when_done: bool = True) -> str:
-        """Run on the wall clock until ``duration`` s, ``should_stop()`` (then stop smoothly:
-        decelerate, hold, gripper closed, and return once at rest), or the handover is over
-        (released and retracted); returns why it ended."""
+        """Run until ``duration`` s, ``should_stop()`` (then stop smoothly: decelerate, hold,
+        gripper closed, and return once at rest), or the handover is over (released and
+        retracted); returns why it ended.
+
+        The controller's clock is the robot's: each new status advances it to the status's
+        time stamp, and a cycle runs at once. Without a status for longer than the watchdog's
+        ``max_status_age`` of wall time, the clock runs on the wall clock (every command
+        period) so that the watchdog sees the status age grow and holds the arm. With a real
+        robot both clocks run alike; a mock robot simulating slower than real time is then
+        simply a slower world, not a stale one.
+        """
         period = self.controller.station.limiter.time_step
-        start = time.monotonic() - self.time
+        max_gap = self.controller.station.watchdog.max_status_age
         next_log, last_counts, reason = self.time + log_period, None, "duration"
         stopping_since = None
+        last_status_wall = time.monotonic()
+        last_stamp = None
         while True:
             deadline = time.monotonic() + period
             n0 = len(self.status_arrivals)
             while len(self.status_arrivals) == n0 and time.monotonic() < deadline:
                 self.lcm.HandleSubscriptions(1)
-            self.step(time.monotonic() - start)
+            now = time.monotonic()
+            stamp = self.latest_status_time
+            if stamp is not None and stamp != last_stamp:
+                last_stamp, last_status_wall = stamp, now
+                self.step(max(stamp, self.time + 1e-6))
+            elif now - last_status_wall > max_gap:
+                self.step(self.time + period)
+            else:
+                continue
             t = self.time
             if t >= next_log:
                 s = self.safety()

@@ -1,0 +1,312 @@
+"""The controllers on a (mock) robot over LCM: calibration, command limits, watchdog, wrist
+wrench from joint torques, and end-to-end handovers judged from the mock robot's simulation."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from handover_drake.hardware.calibration import (
+    CalibrationError,
+    MocapCalibration,
+    estimate_rigid_transform,
+    load_calibration,
+    save_calibration,
+)
+from handover_drake.hardware.systems import wrench_from_joint_torques
+from handover_drake.scenario import load_scenario
+from handover_drake.systems.command_limits import limit_step
+from handover_drake.systems.watchdog import POSE_STALE, STATUS_STALE, Watchdog
+
+# -- calibration -----------------------------------------------------------------------------
+
+
+def test_kabsch_recovers_a_rigid_transform_from_noisy_point_pairs():
+    rng = np.random.default_rng(0)
+    X_BM = RigidTransform(RollPitchYaw(1.2, -0.4, 2.5), [0.9, -0.3, -0.6])
+    p_M = rng.uniform(-1.0, 1.0, (8, 3))
+    p_B = p_M @ X_BM.rotation().matrix().T + X_BM.translation() + rng.normal(0, 5e-4, (8, 3))
+    X, rms = estimate_rigid_transform(p_M, p_B)
+    assert np.allclose(X.GetAsMatrix4(), X_BM.GetAsMatrix4(), atol=2e-3)
+    assert 1e-4 < rms < 1.5e-3
+    assert np.isclose(np.linalg.det(X.rotation().matrix()), 1.0)
+
+
+def test_kabsch_never_returns_a_reflection_and_rejects_degenerate_points():
+    p_M = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])
+    p_B = p_M * np.array([1.0, 1.0, -1.0])  # a mirror image: no rotation fits it exactly
+    X, rms = estimate_rigid_transform(p_M, p_B)
+    assert np.isclose(np.linalg.det(X.rotation().matrix()), 1.0) and rms > 0.1
+    with pytest.raises(CalibrationError, match="one line"):
+        estimate_rigid_transform(np.outer(np.arange(4.0), [1, 2, 3]), np.zeros((4, 3)))
+    with pytest.raises(CalibrationError, match="too few"):
+        estimate_rigid_transform(np.zeros((2, 3)), np.zeros((2, 3)))
+
+
+def test_calibrate_command_writes_a_yaml_that_loads_back(tmp_path):
+    from handover_drake.cli import main
+
+    X_BM = RigidTransform(RollPitchYaw(np.pi / 2, 0.0, 2.6), [1.0, -0.5, -0.6])
+    p_M = np.array([[0, 0, 0], [0.5, 0, 0], [0, 0.5, 0], [0, 0, 0.5], [0.3, 0.4, 0.2]])
+    p_B = p_M @ X_BM.rotation().matrix().T + X_BM.translation()
+    csv = tmp_path / "pairs.csv"
+    csv.write_text("mx,my,mz,bx,by,bz\n" + "\n".join(
+        ",".join(f"{v:.9f}" for v in np.concatenate([a, b])) for a, b in zip(p_M, p_B,
+                                                                               strict=True)))
+    out = tmp_path / "cal.yaml"
+    assert main(["calibrate", "--points", str(csv), "--out", str(out)]) == 0
+    cal = load_calibration(out)
+    assert np.allclose(cal.X_BM.GetAsMatrix4(), X_BM.GetAsMatrix4(), atol=1e-6)
+    assert cal.num_points == 5 and cal.rms_residual < 1e-6
+    save_calibration(MocapCalibration.from_transform(X_BM), tmp_path / "b.yaml")
+    assert np.allclose(load_calibration(tmp_path / "b.yaml").X_BM.GetAsMatrix4(),
+                       X_BM.GetAsMatrix4(), atol=1e-9)
+    (tmp_path / "bad.yaml").write_text("mocap_in_base: {xyz: [1, 2]}\n")
+    with pytest.raises(CalibrationError, match="3 finite numbers"):
+        load_calibration(tmp_path / "bad.yaml")
+
+
+# -- limits, watchdog, wrench ---------------------------------------------------------------
+
+
+def test_limited_commands_never_exceed_position_velocity_and_acceleration_limits():
+    rng = np.random.default_rng(1)
+    n, dt = 7, 0.005
+    q_min, q_max = -np.full(n, 2.0), np.full(n, 2.0)
+    v_max, a_max = np.full(n, 1.5), np.full(n, 20.0)
+    q, v = np.zeros(n), np.zeros(n)
+    qs, vs = [q], [v]
+    far = rng.uniform(-4.0, 4.0, n)
+    for k in range(3000):
+        # Targets far outside the limits held for 1.5 s, random jumps, and holds.
+        if k % 300 == 0:
+            far = rng.uniform(-4.0, 4.0, n)
+        q_d = far if k % 600 < 300 else q + rng.normal(0, 0.5, n)
+        q, v = limit_step(q, v, q_d, dt, q_min, q_max, v_max, a_max, hold=(k % 700 > 650))
+        qs.append(q)
+        vs.append(v)
+    qs, vs = np.array(qs), np.array(vs)
+    assert np.all(qs >= q_min - 1e-12) and np.all(qs <= q_max + 1e-12)
+    assert np.all(np.abs(np.diff(qs, axis=0)) / dt <= v_max + 1e-9)
+    assert np.all(np.abs(np.diff(vs, axis=0)) / dt <= a_max + 1e-6)
+    assert np.max(np.abs(qs)) > 1.9  # the limits were reached, not merely avoided
+
+
+def test_watchdog_decelerates_on_a_stale_pose_and_holds_on_a_stale_status():
+    builder = DiagramBuilder()
+    dog = builder.AddSystem(Watchdog(0.005, max_pose_age=0.1, max_status_age=0.05,
+                                     deceleration_time=0.3, resume_time=0.5))
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    ctx = dog.GetMyContextFromRoot(sim.get_mutable_context())
+    scale = []
+    for k in range(400):  # 2 s: pose frames stop between 0.5 and 1.1 s, status at 1.5-1.6 s
+        t = k * 0.005
+        dog.GetInputPort("status_stamp").FixValue(ctx, [t if not 1.5 <= t < 1.6 else 1.5])
+        dog.GetInputPort("pose_stamp").FixValue(ctx, [int(t * 120) if not 0.5 <= t < 1.1
+                                                      else 60])
+        sim.AdvanceTo(t)
+        scale.append((t, dog.GetOutputPort("motion_scale").Eval(ctx)[0],
+                      dog.GetOutputPort("hold").Eval(ctx)[0],
+                      dog.GetOutputPort("fault").Eval(ctx)[0]))
+    s = np.array(scale)
+    at = {round(r[0], 3): r for r in s}
+    assert at[0.5][1] == 1.0 and at[0.55][3] == 0  # fresh; 50 ms old is not stale
+    assert int(at[0.62][3]) & POSE_STALE and at[0.62][2] == 0  # stale pose: no joint hold
+    assert at[1.0][1] == 0.0  # decelerated to rest within 0.3 s
+    assert at[1.45][1] > 0.5  # resumes once fresh poses return
+    assert int(at[1.58][3]) & STATUS_STALE and at[1.58][2] == 1.0  # stale status: hold
+    assert np.all(np.diff(s[:, 1]) <= 0.005 / 0.3 + 1e-12)  # smooth, never a step
+
+
+def test_wrist_wrench_from_joint_torques_inverts_the_hand_jacobian():
+    from handover_drake.scenario import station as st
+
+    plant, grasp = st.add_control_arm(RigidTransform([0, 0, 0.6]))
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, np.radians([43.8, 76.0, -27.4, -112.0, -133.1, 73.8, 22.1]))
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, grasp, np.zeros(3),
+                                          plant.world_frame(), plant.world_frame())
+    W = np.array([0.1, -0.2, 0.05, 0.0, 0.0, -2.943])  # a 300 g object's weight and a twist
+    assert np.allclose(wrench_from_joint_torques(J, J.T @ W), W, atol=1e-4)
+
+
+# -- end to end over memq:// (one process, lockstep) ----------------------------------------
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario("replay_human")
+
+
+def _record_commands(run):
+    sent = []
+    pub = run.loop.controller.station.command_publisher
+
+    def on_step(r):
+        if pub.last is not None:
+            sent.append((r.loop.time, np.array(pub.last.joint_position)))
+    return sent, on_step
+
+
+def test_memq_handover_completes_with_limited_commands_from_the_measured_start(scenario):
+    from handover_drake.hardware.inprocess import start_in_process
+    from handover_drake.hardware.station import arm_limits
+
+    run = start_in_process(scenario)
+    sent, on_step = _record_commands(run)
+    run.advance_to(4.0, on_step)
+    outcome = run.outcome()
+    assert outcome["success"], outcome  # the object in the person's grip, the robot's open
+    assert outcome["object_to_giver_grasp_m"] > 0.15
+    q = np.array([c[1] for c in sent])
+    assert np.allclose(q[0], run.loop.controller.q_start, atol=1e-12)  # no jump at the start
+    q_min, q_max, v_max, a_max = arm_limits(run.loop.controller.station.control_plant,
+                                            _config())
+    dt = 0.005
+    v = np.diff(q, axis=0) / dt
+    assert np.all(q >= q_min - 1e-9) and np.all(q <= q_max + 1e-9)
+    assert np.max(np.abs(v) - v_max) <= 1e-6
+    assert np.max(np.abs(np.diff(v, axis=0)) - a_max) <= 1e-3
+    rel = run.loop.controller.systems["release"]
+    assert rel.phase(rel.GetMyContextFromRoot(run.loop.context)) >= 3  # released
+
+
+def _config():
+    from handover_drake.hardware.station import HardwareConfig
+
+    return HardwareConfig()
+
+
+def _giver_speed(run) -> float:
+    plant = run.mock.station.plant
+    pc = plant.GetMyContextFromRoot(run.mock_simulator.get_context())
+    return float(np.max(np.abs(plant.GetVelocities(pc, run.mock.station.giver_arm))))
+
+
+def test_mocap_dropout_stops_the_giver_and_it_resumes_when_poses_return(scenario):
+    from handover_drake.hardware.inprocess import start_in_process
+
+    run = start_in_process(scenario, dropouts=[(0.8, 0.7)])
+    run.advance_to(0.8)
+    moving = _giver_speed(run)
+    run.advance_to(1.45)  # 0.65 s without a pose: decelerated (0.1 s + 0.3 s) and holding
+    held = _giver_speed(run)
+    assert int(run.loop.safety()["fault"]) & POSE_STALE
+    run.advance_to(2.1)
+    resumed = _giver_speed(run)
+    assert moving > 0.05 and held < 0.01 and resumed > 0.03, (moving, held, resumed)
+
+
+def test_stale_status_holds_the_commands_still(scenario):
+    from handover_drake.hardware.inprocess import start_in_process
+
+    run = start_in_process(scenario)
+    sent, on_step = _record_commands(run)
+    run.advance_to(0.8, on_step)
+    run.status_enabled = False
+    run.advance_to(1.3, on_step)
+    assert int(run.loop.safety()["fault"]) & STATUS_STALE
+    q = np.array([c[1] for c in sent])
+    t = np.array([c[0] for c in sent])
+    v = np.abs(np.diff(q, axis=0)).max(axis=1) / 0.005
+    assert v[t[1:] <= 0.8].max() > 0.05  # it was moving
+    assert v[t[1:] > 1.1].max() < 1e-9  # held still within 0.3 s of the last status
+
+
+def test_stop_mid_approach_brings_the_arm_to_rest_with_the_object_held(scenario):
+    from handover_drake.hardware.inprocess import start_in_process
+
+    run = start_in_process(scenario)
+    run.advance_to(1.0)
+    assert _giver_speed(run) > 0.05
+    run.loop.request_stop()  # what SIGINT does
+    run.advance_to(2.2)
+    assert _giver_speed(run) < 0.01
+    outcome = run.outcome()
+    assert outcome["object_to_giver_grasp_m"] < 0.07 and not outcome["giver_open"]
+    assert outcome["object_above_floor"] and not outcome["object_in_receiver_grip"]
+
+
+# -- between processes over udpm (ttl=0, loopback) ------------------------------------------
+
+
+def _multicast_works(url) -> str | None:
+    from pydrake.lcm import DrakeLcm
+
+    try:
+        a, b = DrakeLcm(url), DrakeLcm(url)
+    except RuntimeError as exc:
+        return f"cannot open {url}: {str(exc).splitlines()[0]}"
+    got = []
+    b.Subscribe("HANDOVER_SELFTEST", got.append)
+    for _ in range(50):
+        a.Publish("HANDOVER_SELFTEST", b"x")
+        b.HandleSubscriptions(20)
+        if got:
+            return None
+    return f"no multicast delivery on {url} (no multicast route on this host?)"
+
+
+def test_udpm_processes_talk_and_sigint_stops_the_giver_holding_the_object(tmp_path):
+    url = "udpm://239.255.76.67:7693?ttl=0"
+    reason = _multicast_works(url)
+    if reason:
+        print(f"skipped: {reason}")
+        pytest.skip(reason)
+    exe = [sys.executable, "-m", "handover_drake.cli"]
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    procs = []
+    try:
+        robot = subprocess.Popen(exe + ["mock-robot", "--lcm-url", url, "--out",
+                                        str(tmp_path / "robot")], env=env,
+                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        procs.append(robot)
+        mocap = subprocess.Popen(exe + ["mock-mocap", "--lcm-url", url], env=env,
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        procs.append(mocap)
+        hw = subprocess.Popen(exe + ["hardware", "--lcm-url", url, "--out", str(tmp_path / "hw"),
+                                     "--max-status-age", "0.5", "--status-timeout", "60"],
+                              env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                              text=True)
+        procs.append(hw)
+        # Let the giver approach for a while (robot time), then interrupt it.
+        deadline = time.monotonic() + 120
+        for line in hw.stdout:
+            if line.startswith("t=") and float(line.split()[0][2:] or 0) >= 1.5:
+                break
+            assert time.monotonic() < deadline, "the controller never ran"
+        hw.send_signal(signal.SIGINT)
+        assert hw.wait(60) == 0
+        summary = json.loads((tmp_path / "hw" / "summary.json").read_text())
+        assert summary["ended"] == "stopped"
+        assert summary["commands_sent"] > 100 and min(summary["safety"]["counts"]) > 50
+        time.sleep(1.0)
+        robot.send_signal(signal.SIGINT)
+        assert robot.wait(60) == 0
+        outcome = json.loads((tmp_path / "robot" / "summary.json").read_text())["outcome"]
+        # Judged from the mock robot's simulation: the giver approached the person's hand
+        # and, stopped, still holds the object.
+        d = outcome["hand_distance_m"]
+        assert d["end"] < d["start"] - 0.1, d
+        assert not outcome["giver_open"] and outcome["object_to_giver_grasp_m"] < 0.07
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+                try:
+                    p.wait(10)
+                except subprocess.TimeoutExpired:
+                    p.kill()
