@@ -32,6 +32,7 @@ class InProcessHandover:
     mocap_enabled: bool = True
     status_enabled: bool = True
     _next_frame: int = 0
+    _t: float = 0.0  # robot time of the last cycle
 
     def _publish_mocap(self, t: float) -> None:
         while self._next_frame / MOCAP_RATE <= t + 1e-9:
@@ -42,9 +43,10 @@ class InProcessHandover:
 
     def advance_to(self, t_end: float, on_step=None) -> None:
         dt = self.loop.controller.station.limiter.time_step
-        t = self.loop.time
+        t = self._t
         while t < t_end - 1e-9:
-            t = min(t + dt, t_end)
+            t = t + dt
+            self._t = t
             if self.status_enabled:  # else: the robot's link is down (no status, no physics)
                 self.mock_simulator.AdvanceTo(max(t, self.mock_simulator.get_context().get_time()))
             self._publish_mocap(t)

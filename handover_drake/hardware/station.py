@@ -173,6 +173,7 @@ class HardwareStation:
     limiter: CommandLimiter
     watchdog: Watchdog
     command_publisher: IiwaCommandPublisher
+    gripper_publisher: WsgCommandPublisher
     X_W_giver_base: RigidTransform
 
 
@@ -228,7 +229,7 @@ def add_hardware_station(builder, lcm, scenario, calibration,
     b.ExportOutput(wsg.GetOutputPort("force"), "giver.gripper.force")
 
     watchdog = b.AddSystem(Watchdog(dt, config.max_pose_age, config.max_status_age,
-                                    config.deceleration_time, config.resume_time))
+                                    config.deceleration_time, config.resume_time, dt / 2))
     watchdog.set_name("watchdog")
     b.Connect(status.GetOutputPort("time_measured"), watchdog.GetInputPort("status_stamp"))
     b.Connect(receiver_hand.GetOutputPort("stamp"), watchdog.GetInputPort("pose_stamp"))
@@ -237,7 +238,7 @@ def add_hardware_station(builder, lcm, scenario, calibration,
         b.ExportOutput(watchdog.GetOutputPort(name), f"safety.{name}")
 
     q_min, q_max, v_max, a_max = arm_limits(control_plant, config)
-    limiter = b.AddSystem(CommandLimiter(q_min, q_max, v_max, a_max, dt, q_initial))
+    limiter = b.AddSystem(CommandLimiter(q_min, q_max, v_max, a_max, dt, q_initial, dt / 2))
     limiter.set_name("command_limiter")
     b.ExportInput(limiter.GetInputPort("position_desired"), "giver.position")
     b.Connect(watchdog.GetOutputPort("hold"), limiter.GetInputPort("hold"))
@@ -262,7 +263,7 @@ def add_hardware_station(builder, lcm, scenario, calibration,
     diagram.set_name("hardware_station")
     builder.AddSystem(diagram)
     return HardwareStation(diagram, control_plant, control_grasp, limiter, watchdog, publisher,
-                           X_WB)
+                           wsg_pub, X_WB)
 
 
 @dataclasses.dataclass
@@ -445,16 +446,28 @@ class HardwareControllerLoop:
         self._stop_port.FixValue(self.context, [1.0])
 
     def step(self, t: float) -> None:
+        """One cycle for the status of robot time ``t``: the command first, then the rest.
+
+        The station's limiter and watchdog tick half a period after the status (their
+        ``offset``), the controllers on the period: so the diagram is first advanced to
+        ``t + offset`` (the new status is read, the limiter steps), the commands are published
+        at once, and only then is it advanced to ``t + period``, where the DS, the filter, the
+        differential IK and the release logic update, before the next status arrives.
+        """
         t0 = time.perf_counter()
-        if t > self.context.get_time():
-            self.simulator.AdvanceTo(t)
-        self.controller.diagram.ForcedPublish(self.context)
+        st_ = self.controller.station
+        target = t + st_.limiter.offset
+        if target > self.context.get_time():
+            self.simulator.AdvanceTo(target)
+        for pub in (st_.command_publisher, st_.gripper_publisher):
+            pub.ForcedPublish(pub.GetMyContextFromRoot(self.context))
         t1 = time.perf_counter()
-        self.cycle_times.append(t1 - t0)
         new = self.status_arrivals[self._last_handled:]
         if new:
             self.latencies.append(t1 - new[-1])
             self._last_handled = len(self.status_arrivals)
+        self.simulator.AdvanceTo(t + st_.limiter.time_step)
+        self.cycle_times.append(time.perf_counter() - t0)
 
     def safety(self) -> dict:
         st_ = self.controller.station
@@ -504,9 +517,9 @@ class HardwareControllerLoop:
             stamp = self.latest_status_time
             if stamp is not None and stamp != last_stamp:
                 last_stamp, last_status_wall = stamp, now
-                self.step(max(stamp, self.time + 1e-6))
+                self.step(max(stamp, self.time))
             elif now - last_status_wall > max_gap:
-                self.step(self.time + period)
+                self.step(self.time)
             else:
                 continue
             t = self.time

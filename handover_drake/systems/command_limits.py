@@ -77,7 +77,8 @@ class CommandLimiter(LeafSystem):
         velocity_command (n): its rate, rad/s.
     """
 
-    def __init__(self, q_min, q_max, v_max, a_max, time_step: float = 0.005, q_initial=None):
+    def __init__(self, q_min, q_max, v_max, a_max, time_step: float = 0.005, q_initial=None,
+                 offset: float = 0.0):
         super().__init__()
         self.q_min, self.q_max = np.asarray(q_min, float), np.asarray(q_max, float)
         self.v_max, self.a_max = np.asarray(v_max, float), np.asarray(a_max, float)
@@ -90,13 +91,15 @@ class CommandLimiter(LeafSystem):
         if not (math.isfinite(time_step) and time_step > 0):
             raise HandoverError(f"time_step must be positive seconds; got {time_step}")
         self.time_step = float(time_step)
+        #: Time of the first update, s (the updates are at offset + k·time_step).
+        self.offset = float(offset)
         self._n = n
         q0 = np.clip(np.zeros(n) if q_initial is None else np.asarray(q_initial, float),
                      self.q_min, self.q_max)
         self._desired = self.DeclareVectorInputPort("position_desired", n)
         self._hold = self.DeclareVectorInputPort("hold", 1)
         self.DeclareDiscreteState(BasicVector(np.concatenate([q0, np.zeros(n)])))
-        self.DeclarePeriodicDiscreteUpdateEvent(self.time_step, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.time_step, self.offset, self._update)
         self.DeclareVectorOutputPort("position_command", n, self._calc_q,
                                      prerequisites_of_calc={self.xd_ticket()})
         self.DeclareVectorOutputPort("velocity_command", n, self._calc_v,
@@ -125,8 +128,9 @@ class CommandLimiter(LeafSystem):
 
 
 def AddCommandLimiter(builder, q_min, q_max, v_max, a_max, time_step=0.005, q_initial=None,
-                      name="command_limiter") -> CommandLimiter:
+                      offset=0.0, name="command_limiter") -> CommandLimiter:
     """Add a :class:`CommandLimiter` (ports left unconnected) and return it."""
-    system = builder.AddSystem(CommandLimiter(q_min, q_max, v_max, a_max, time_step, q_initial))
+    system = builder.AddSystem(
+        CommandLimiter(q_min, q_max, v_max, a_max, time_step, q_initial, offset))
     system.set_name(name)
     return system

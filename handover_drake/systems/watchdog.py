@@ -54,7 +54,7 @@ class Watchdog(LeafSystem):
 
     def __init__(self, time_step: float = 0.005, max_pose_age: float = 0.1,
                  max_status_age: float = 0.05, deceleration_time: float = 0.3,
-                 resume_time: float = 0.5):
+                 resume_time: float = 0.5, offset: float = 0.0):
         super().__init__()
         for name, v in (("time_step", time_step), ("max_pose_age", max_pose_age),
                         ("max_status_age", max_status_age),
@@ -66,12 +66,14 @@ class Watchdog(LeafSystem):
         self.max_status_age = float(max_status_age)
         self.deceleration_time = float(deceleration_time)
         self.resume_time = float(resume_time)
+        #: Time of the first update, s (the updates are at offset + k·time_step).
+        self.offset = float(offset)
         self._status = self.DeclareVectorInputPort("status_stamp", 1)
         self._pose = self.DeclareVectorInputPort("pose_stamp", 1)
         self._stop = self.DeclareVectorInputPort("stop", 1)
         x0 = np.array([np.nan, -np.inf, np.nan, -np.inf, 0.0, 0.0, 0.0, 0.0])
         self.DeclareDiscreteState(BasicVector(x0))
-        self.DeclarePeriodicDiscreteUpdateEvent(self.time_step, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.time_step, self.offset, self._update)
         deps = {self.xd_ticket(), self.time_ticket()}
         for name, calc in (("motion_scale", self._calc_scale), ("hold", self._calc_hold),
                            ("keep_grip", self._calc_keep), ("status_age", self._calc_sage),
