@@ -53,6 +53,10 @@ def udpm_run(port: int) -> dict:
                 if p.poll() is None:
                     p.send_signal(signal.SIGINT)
                     p.wait(30)
+    print(f"  udpm run: ended {hw['ended']} at {hw['time_s']:.2f} s robot time, events "
+          f"{ {k: v for k, v in hw['events'].items() if v is not None} }, handed over "
+          f"{outcome['success']}; status and mocap samples {hw['safety']['counts']}, fault "
+          f"{hw['safety']['fault']}", flush=True)
     return {"latency": hw["status_to_command_latency"], "cycle": hw["cycle_time"],
             "ended": hw["ended"], "success": outcome["success"], "time_s": hw["time_s"]}
 

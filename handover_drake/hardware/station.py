@@ -95,7 +95,7 @@ class HardwareConfig:
     #: The perceived joint grasp: the giver's hand within this distance of its target (the
     #: tracked hand with the grasp offset), m, for this long, s.
     grasp_reach_distance: float = 0.03
-    grasp_dwell_time: float = 0.6
+    grasp_dwell_time: float = 0.9
     #: WSG force limit sent with every gripper command, N.
     gripper_force_limit: float = 40.0
 
@@ -303,7 +303,15 @@ def build_hardware_controller(lcm, scenario, calibration, q_measured, model=None
     pose_ds = load_pose_ds(model, s, s.giver.speed_scale)
     ds = AddDSVelocitySource(builder, pose_ds, hand_target_offset(s.grasp_separation, True),
                              name="giver_ds")
-    builder.Connect(out("giver.hand_pose"), ds.GetInputPort("hand_pose"))
+    # The DS is closed on the commanded hand (forward kinematics of the limited joint
+    # commands), as for any position-controlled arm: the robot's tracking lag and the
+    # network's jitter then stay out of the DS loop. Measured poses feed the joint grasp.
+    commanded_hand = builder.AddSystem(ArmFramePose(hw.control_plant, hw.control_grasp,
+                                                    st.GIVER_HAND_IN_GRASP))
+    commanded_hand.set_name("giver_commanded_hand")
+    builder.Connect(out("giver.position_commanded"),
+                    commanded_hand.GetInputPort("position_measured"))
+    builder.Connect(commanded_hand.GetOutputPort("pose"), ds.GetInputPort("hand_pose"))
     builder.Connect(out("receiver.hand_pose"), ds.GetInputPort("target_pose"))
     vfilter = AddVelocityFilter(builder, s.control_period, s.velocity_filter_time_constant,
                                 "giver_velocity_filter")
