@@ -361,3 +361,26 @@ def test_udpm_sigint_mid_approach_stops_the_giver_holding_the_object(tmp_path):
     assert d["end"] < d["start"] - 0.05, d
     assert not outcome["giver_open"] and outcome["object_to_giver_grasp_m"] < 0.07
     assert not outcome["object_in_receiver_grip"]
+
+
+@pytest.mark.slow
+def test_hardware_mode_hand_path_matches_the_plain_simulation(scenario):
+    """The giver's hand path over LCM (mock robot, limits, watchdog, perceived joint grasp)
+    against the plain simulation of the same scenario, as geometric paths (the hardware run
+    starts 0.5 s slower: the watchdog ramps the motion in): measured 2.7 cm at most, 0.9 cm
+    median, up to the hand's arrival."""
+    from handover_drake.hardware.inprocess import start_in_process
+    from handover_drake.scenario.simulate import simulate
+
+    r = simulate(scenario, duration=3.0)
+    sim_path = r.logs["giver_pose"][r.logs["t"] <= r.events["joint_grasp"], :3]
+    run = start_in_process(scenario)
+    run.advance_to(3.0)
+    p_hw = run.mock.loggers["giver_pose"].FindLog(run.mock_simulator.get_context()).data().T[
+        :, :3]
+    assert np.allclose(p_hw[0], sim_path[0], atol=1e-6)
+    arrived = np.linalg.norm(p_hw - sim_path[-1], axis=1) < 0.01
+    assert arrived.any(), "the hardware-mode hand never reached the simulation's exchange"
+    k = int(np.argmax(arrived))
+    gap = np.min(np.linalg.norm(p_hw[:k, None, :] - sim_path[None], axis=2), axis=1)
+    assert gap.max() < 0.04 and np.median(gap) < 0.015, (gap.max(), np.median(gap))
