@@ -36,13 +36,13 @@ def udpm_run(port: int) -> dict:
     exe = [sys.executable, "-m", "handover_drake.cli"]
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     with tempfile.TemporaryDirectory() as tmp:
-        robot = subprocess.Popen(exe + ["mock-robot", "--lcm-url", url, "--out", f"{tmp}/r"],
+        robot = subprocess.Popen([*exe, "mock-robot", "--lcm-url", url, "--out", f"{tmp}/r"],
                                  env=env, stdout=subprocess.DEVNULL)
-        mocap = subprocess.Popen(exe + ["mock-mocap", "--lcm-url", url], env=env,
+        mocap = subprocess.Popen([*exe, "mock-mocap", "--lcm-url", url], env=env,
                                  stdout=subprocess.DEVNULL)
         try:
-            subprocess.run(exe + ["hardware", "--lcm-url", url, "--out", f"{tmp}/h",
-                                  "--duration", "30", "--max-status-age", "0.5"],
+            subprocess.run([*exe, "hardware", "--lcm-url", url, "--out", f"{tmp}/h",
+                            "--duration", "30", "--max-status-age", "0.5"],
                            env=env, stdout=subprocess.DEVNULL, check=True, timeout=300)
             robot.send_signal(signal.SIGINT)
             robot.wait(60)
@@ -99,6 +99,8 @@ def main(argv=None) -> int:
     print(f"memq, one process: {sum(r['success'] for r in runs)} of {len(runs)} handed over; "
           f"5 s of robot time in {np.median([r['wall_s'] for r in runs]):.1f} s wall "
           "(controller and mock robot together)")
+    print(f"load average during the run (1 min, {os.cpu_count()} cores): "
+          f"{os.getloadavg()[0]:.1f}")
     print()
     print(f"| {'measure':50s} | median ms | p99 ms | target ms | median / budget |")
     print(f"|{'-' * 52}|-----------|--------|-----------|-----------------|")

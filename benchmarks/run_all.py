@@ -24,6 +24,7 @@ BENCHMARKS = (
     ("bench_simulation.py", ["--repeats", "3"], ["--repeats", "2"]),
     ("bench_sweep.py", [], ["--repeats", "1", "--throughput-episodes", "4",
                             "--fault-episodes", "40"]),
+    ("bench_hardware.py", ["--repeats", "3"], ["--repeats", "1"]),
 )
 
 
