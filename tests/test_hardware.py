@@ -384,3 +384,44 @@ def test_hardware_mode_hand_path_matches_the_plain_simulation(scenario):
     k = int(np.argmax(arrived))
     gap = np.min(np.linalg.norm(p_hw[:k, None, :] - sim_path[None], axis=2), axis=1)
     assert gap.max() < 0.04 and np.median(gap) < 0.015, (gap.max(), np.median(gap))
+
+
+def test_live_giver_follows_the_hand_set_by_the_meshcat_sliders(scenario):
+    from pydrake.geometry import StartMeshcat
+
+    from handover_drake.hardware.live import start_live
+
+    meshcat = StartMeshcat()
+    run = start_live(scenario, meshcat)
+    player = run.player
+    ds = run.loop.controller.systems["ds"]
+
+    def target():  # the giver's DS target: the slider hand with the grasp offset
+        return ds.GetOutputPort("target").Eval(ds.GetMyContextFromRoot(run.loop.context))[:3]
+
+    def giver():
+        return run.mock.systems["giver_hand"].get_output_port().Eval(
+            run.mock.systems["giver_hand"].GetMyContextFromRoot(run.mock_simulator.get_context())
+        )[:3]
+
+    from handover_drake.hardware.mock_mocap import replay_hand_poses
+    from handover_drake.systems.poses import pose_from_vector
+
+    _, p, Q = replay_hand_poses(scenario)  # around the recorded hand's exchange pose
+    rpy = np.degrees(RollPitchYaw(pose_from_vector(np.r_[p[-1], Q[-1]]).rotation()).vector())
+    a = p[-1] + np.array([0.0, 0.12, 0.0])  # the user drags the hand to one side
+    player.set_hand(a, rpy)
+    run.advance_to(0.2)
+    assert np.allclose(player.hand_in_world().translation(), a, atol=3e-3)
+    t_a, d0 = target(), np.linalg.norm(giver() - target())
+    run.advance_to(2.0)  # includes the watchdog's 0.5 s ramp at the start
+    d1 = np.linalg.norm(giver() - t_a)
+    b = p[-1] + np.array([0.0, -0.12, 0.05])  # ... and then to the other
+    player.set_hand(b, rpy)
+    run.advance_to(2.2)
+    t_b = target()
+    assert np.linalg.norm(t_b - t_a) > 0.2  # the giver's target moved with the sliders
+    d2 = np.linalg.norm(giver() - t_b)
+    run.advance_to(3.6)
+    d3 = np.linalg.norm(giver() - t_b)
+    assert d1 < 0.5 * d0 and d3 < 0.5 * d2, (d0, d1, d2, d3)

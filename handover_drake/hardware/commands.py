@@ -203,6 +203,34 @@ def _run_calibrate(args):
     return 0
 
 
+def _add_live(sub):
+    p = sub.add_parser("live", help="the receiver's hand as Meshcat sliders; the giver adapts "
+                       "in real time (mock robot and controller in one process)")
+    p.add_argument("--scenario", default="replay_human",
+                   help="scenario preset or YAML file (default: replay_human)")
+    p.add_argument("--duration", type=float, default=None, help="stop after this many s")
+    p.set_defaults(run=_run_live)
+
+
+def _run_live(args):
+    from pydrake.geometry import StartMeshcat
+
+    from handover_drake.hardware.live import run_live, start_live
+    from handover_drake.hardware.mock_robot import handover_outcome
+    from handover_drake.hardware.station import SigintStop
+    from handover_drake.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    meshcat = StartMeshcat()
+    run = start_live(scenario, meshcat)
+    print(f"open {meshcat.web_url()} and move the hand with the sliders; Ctrl-C ends", flush=True)
+    with SigintStop() as sigint:
+        t = run_live(run, args.duration, should_stop=lambda: sigint.requested)
+    outcome = handover_outcome(run.mock, run.mock_simulator.get_context())
+    print(f"ran {t:.1f} s; handed over: {outcome['success']}")
+    return 0
+
+
 #: (add-arguments functions) in the order of --help.
-HARDWARE_COMMANDS = [_add_hardware, _add_mock_robot, _add_mock_mocap, _add_calibrate]
-HARDWARE_COMMAND_NAMES = ("hardware", "mock-robot", "mock-mocap", "calibrate")
+HARDWARE_COMMANDS = [_add_hardware, _add_mock_robot, _add_mock_mocap, _add_calibrate, _add_live]
+HARDWARE_COMMAND_NAMES = ("hardware", "mock-robot", "mock-mocap", "calibrate", "live")

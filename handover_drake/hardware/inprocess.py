@@ -60,14 +60,21 @@ class InProcessHandover:
 
 
 def start_in_process(scenario, calibration=DEFAULT_CALIBRATION, model=None,
-                     config: HardwareConfig | None = None, dropouts=()) -> InProcessHandover:
-    """Build the mock robot, the mocap player and (after the first status) the controller."""
+                     config: HardwareConfig | None = None, dropouts=(), meshcat=None,
+                     player_factory=None) -> InProcessHandover:
+    """Build the mock robot, the mocap player and (after the first status) the controller.
+
+    ``player_factory()`` may give another source of mocap frames (an object with
+    ``publish(lcm, t, utime)``), e.g. the Meshcat sliders of ``live``; ``meshcat`` draws the
+    mock robot.
+    """
     lcm = DrakeLcm("memq://")
-    mock = build_mock_robot(lcm, scenario, calibration)
+    mock = build_mock_robot(lcm, scenario, calibration, meshcat)
     sim = Simulator(mock.diagram)
     mock.set_initial_state(sim.get_mutable_context())
     sim.Initialize()
-    player = MocapPlayer(scenario, calibration, dropouts=dropouts)
+    player = (player_factory() if player_factory is not None
+              else MocapPlayer(scenario, calibration, dropouts=dropouts))
     status = wait_for_status(lcm, timeout=5.0, poll=lambda: sim.AdvanceTo(
         sim.get_context().get_time() + 0.005))
     controller = build_hardware_controller(lcm, scenario, calibration,
