@@ -25,7 +25,7 @@ MOCAP_RATE = 120.0
 def replay_hand_poses(scenario, recording=None):
     """``(t, p, Q)``: the receiver's hand frame H in the world along the recording."""
     from handover_drake.scenario import station as st
-    from handover_drake.scenario.builder import grasp_offset, replay_poses
+    from handover_drake.scenario.controllers import grasp_offset, replay_poses
     from handover_drake.systems.poses import pose_vector
 
     s = scenario

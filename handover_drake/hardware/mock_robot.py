@@ -49,12 +49,7 @@ from pydrake.manipulation import (
 )
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import (
-    AddMultibodyPlant,
-    CoulombFriction,
-    MultibodyPlant,
-    MultibodyPlantConfig,
-)
+from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
@@ -76,6 +71,7 @@ from handover_drake.systems import (
     AddGripperCommand,
     AddReceiverGraspLogic,
 )
+from handover_drake.systems.hand_mount import mount_coordinates
 from handover_drake.systems.poses import pose_from_vector, pose_vector
 
 #: Status and gripper-status periods of the mock robot, s (a KUKA FRI / iiwa driver runs at
@@ -169,17 +165,14 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None) -> Mock
     """The mock robot diagram for ``scenario`` on ``lcm``; the person follows the mocap channel
     through ``calibration`` (a :class:`~handover_drake.hardware.calibration.MocapCalibration`).
     """
-    from handover_drake.scenario.builder import hand_target_offset, load_pose_ds
+    from handover_drake.scenario.controllers import hand_target_offset, load_pose_ds
     from handover_drake.scenario.faults import receiver_pull_settings
+    from handover_drake.systems.hand_mount import HandMountReference
 
     s = scenario
     builder = DiagramBuilder()
     builder.AddSystem(LcmInterfaceSystem(lcm)).set_name("lcm_interface")
-    config = MultibodyPlantConfig(
-        time_step=s.time_step, contact_model=s.contact_model,
-        discrete_contact_approximation=s.discrete_contact_approximation,
-    )
-    plant, scene_graph = AddMultibodyPlant(config, builder)
+    plant, scene_graph = AddMultibodyPlant(s.plant, builder)
     plant.set_name("plant")
     X_WG = st.pose_from_config(s.giver.base_xyz, s.giver.base_rpy_deg)
     giver_arm = _add_torque_arm(plant, "giver", X_WG)
@@ -283,14 +276,14 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None) -> Mock
     first_hand = first_person_hand_pose(s)
     mocap_sub = builder.AddSystem(LcmSubscriberSystem.Make(ch.MOCAP, mocap_frame_t, lcm))
     mocap_sub.set_name("mocap_subscriber")
-    person_hand = builder.AddSystem(MocapHandPose(X_WM, calibration.hand_body, s.time_step,
+    person_hand = builder.AddSystem(MocapHandPose(X_WM, calibration.hand_body, s.plant.time_step,
                                                   first_hand))
     person_hand.set_name("person_tracked_hand")
     builder.Connect(mocap_sub.get_output_port(), person_hand.GetInputPort("mocap_frame"))
     hand_mount = builder.AddSystem(PersonHandMount())
     hand_mount.set_name("person_hand_mount")
     builder.Connect(person_hand.GetOutputPort("pose"), hand_mount.GetInputPort("hand_pose"))
-    mount_ref = builder.AddSystem(st.HandMountReference())
+    mount_ref = builder.AddSystem(HandMountReference())
     mount_ref.set_name("person_mount_reference")
     builder.Connect(hand_mount.GetOutputPort("pose"), mount_ref.GetInputPort("pose"))
     builder.Connect(mount_ref.GetOutputPort("state_desired"),
@@ -311,10 +304,8 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None) -> Mock
     builder.Connect(giver_hand.get_output_port(), grasp_target.GetInputPort("target_pose"))
     pulls, pull_speed = receiver_pull_settings(s)
     grasp_logic = AddReceiverGraspLogic(
-        builder, name="person_grasp_logic", time_step=s.control_period,
-        position_tolerance=s.receiver.reach_tolerance,
-        grasp_force_threshold=s.receiver.grip_force_threshold, pull_speed=pull_speed,
-        pull_distance=max(s.receiver.pull_distance, 1e-6), pulls=pulls,
+        builder, s.control_period, name="person_grasp_logic",
+        **s.receiver.grasp_parameters(pulls, pull_speed),
     )
     builder.Connect(receiver_hand.get_output_port(), grasp_logic.GetInputPort("hand_pose"))
     builder.Connect(grasp_target.GetOutputPort("target"), grasp_logic.GetInputPort("target_pose"))
@@ -325,7 +316,9 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None) -> Mock
                     grasp_logic.GetInputPort("finger_width"))
     person_gripper = AddGripperCommand(
         builder, plant, grippers[1], station.finger_positions(False),
-        station.finger_positions(True), name="person_gripper_command", closing_speed=0.1,
+        station.finger_positions(True), name="person_gripper_command",
+        closing_speed=s.receiver.finger_closing_speed,
+        opening_speed=s.receiver.finger_opening_speed, initially_closed=False,
         time_step=s.control_period,
     )
     builder.Connect(grasp_logic.GetOutputPort("grip"), person_gripper.GetInputPort("grip"))
@@ -363,7 +356,7 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None) -> Mock
                  "giver_hand": giver_hand, "object_pose": object_pose,
                  "receiver_hand": receiver_hand},
         loggers=loggers, giver_q0=np.radians(s.giver.q0_deg),
-        receiver_q0=st.mount_coordinates(first_hand @ st.RECEIVER_HAND_IN_GRASP.inverse()),
+        receiver_q0=mount_coordinates(first_hand @ st.RECEIVER_HAND_IN_GRASP.inverse()),
     )
 
 

@@ -4,15 +4,17 @@
 mock) robot over LCM and exports the port names of the simulated station
 (``scenario/station.py``, after RussTedrake/manipulation's hardware station)::
 
-    inputs   giver.position (7, rad)           -> limits -> IIWA_COMMAND (position mode)
-             giver.gripper.position (4)        -> width  -> SCHUNK_WSG_COMMAND
+    inputs   giver.desired_state (14)          q part -> limits -> IIWA_COMMAND (position)
+             giver.gripper.desired_state (4)   -> width  -> SCHUNK_WSG_COMMAND
              stop (1)                          SIGINT: decelerate, hold, keep the grip
     outputs  giver.state_estimated (14)        [q; v] from IIWA_STATUS
-             giver.wrist_wrench (6)            [torque; force] on the hand, world, from the
-                                               status's external joint torques via the
-                                               hand Jacobian
-             giver.gripper.state (2), giver.gripper.force (1)   from SCHUNK_WSG_STATUS
+             giver.wrist_wrench (6)            [torque; force] on the gripper at the flange,
+                                               world, from the status's external joint
+                                               torques via the flange Jacobian (+ tool weight)
+             giver.gripper.state (4), .width (1), .force (1)   from SCHUNK_WSG_STATUS
              giver.hand_pose (7)               forward kinematics of the measured joints
+             giver.hand_pose_commanded (7)     ... of the limited commands
+             giver.position_commanded (7)      the limited joint command, rad
              receiver.hand_pose (7)            HANDOVER_MOCAP through the calibration
              safety.motion_scale (1), safety.keep_grip (1), safety.fault (1),
              safety.status_age (1), safety.pose_age (1), safety.counts (2)  the watchdog
@@ -22,9 +24,8 @@ CommandLimiter` (position, velocity, acceleration limits; its first command is t
 position) and the :class:`~handover_drake.systems.watchdog.Watchdog` (stale hand pose or
 status: decelerate and hold; ``stop``: the same for good with the gripper kept closed).
 
-:func:`build_hardware_controller` wires the giver's controllers of the simulation (DS source,
-velocity filter, differential IK, wrist load, release logic, gripper command, coordinator;
-``handover_drake/systems``) to it; :class:`HardwareControllerLoop` runs it, one cycle per
+:func:`build_hardware_controller` connects the simulation's giver controller subdiagram
+(:func:`~handover_drake.scenario.controllers.MakeGiverController`) to it by port name; :class:`HardwareControllerLoop` runs it, one cycle per
 robot status, publishing the command right after the status is read.
 """
 
@@ -48,7 +49,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
-from pydrake.systems.primitives import Adder, LogVectorOutput, Multiplexer
+from pydrake.systems.primitives import Demultiplexer, LogVectorOutput, Multiplexer
 
 from handover_drake.errors import HandoverError
 from handover_drake.hardware import channels as ch
@@ -60,17 +61,11 @@ from handover_drake.hardware.systems import (
     MocapHandPose,
     PerceivedJointGrasp,
     ScaleProduct,
-    WristWrenchLoad,
+    WsgStateToFingerState,
+    gripper_tool_load,
 )
 from handover_drake.scenario import station as st
-from handover_drake.systems import (
-    AddDSVelocitySource,
-    AddReleaseLogic,
-    AddVelocityFilter,
-    GripperCommand,
-)
 from handover_drake.systems.command_limits import CommandLimiter
-from handover_drake.systems.ik import AddDifferentialIK
 from handover_drake.systems.watchdog import Watchdog
 
 
@@ -204,7 +199,9 @@ def add_hardware_station(builder, lcm, scenario, calibration,
     hand.set_name("giver_hand_kinematics")
     b.Connect(status.GetOutputPort("position_measured"), hand.GetInputPort("position_measured"))
     b.ExportOutput(hand.GetOutputPort("pose"), "giver.hand_pose")
-    wrench = b.AddSystem(JointTorqueWristWrench(control_plant, control_grasp))
+    tool_mass, tool_com = gripper_tool_load()
+    wrench = b.AddSystem(JointTorqueWristWrench(
+        control_plant, control_plant.GetFrameByName("tool0"), tool_mass, tool_com))
     wrench.set_name("giver_wrist_wrench")
     b.Connect(status.GetOutputPort("position_measured"),
               wrench.GetInputPort("position_measured"))
@@ -225,7 +222,11 @@ def add_hardware_station(builder, lcm, scenario, calibration,
     wsg = b.AddSystem(SchunkWsgStatusReceiver())
     wsg.set_name("wsg_status_receiver")
     b.Connect(wsg_sub.get_output_port(), wsg.get_input_port())
-    b.ExportOutput(wsg.GetOutputPort("state"), "giver.gripper.state")
+    fingers = b.AddSystem(WsgStateToFingerState())
+    fingers.set_name("wsg_finger_state")
+    b.Connect(wsg.GetOutputPort("state"), fingers.GetInputPort("wsg_state"))
+    b.ExportOutput(fingers.GetOutputPort("state"), "giver.gripper.state")
+    b.ExportOutput(fingers.GetOutputPort("width"), "giver.gripper.width")
     b.ExportOutput(wsg.GetOutputPort("force"), "giver.gripper.force")
 
     watchdog = b.AddSystem(Watchdog(dt, config.max_pose_age, config.max_status_age,
@@ -240,9 +241,18 @@ def add_hardware_station(builder, lcm, scenario, calibration,
     q_min, q_max, v_max, a_max = arm_limits(control_plant, config)
     limiter = b.AddSystem(CommandLimiter(q_min, q_max, v_max, a_max, dt, q_initial, dt / 2))
     limiter.set_name("command_limiter")
-    b.ExportInput(limiter.GetInputPort("position_desired"), "giver.position")
+    desired = b.AddSystem(Demultiplexer([7, 7]))
+    desired.set_name("giver_desired_position")
+    b.ExportInput(desired.get_input_port(), "giver.desired_state")
+    b.Connect(desired.get_output_port(0), limiter.GetInputPort("position_desired"))
     b.Connect(watchdog.GetOutputPort("hold"), limiter.GetInputPort("hold"))
     b.ExportOutput(limiter.GetOutputPort("position_command"), "giver.position_commanded")
+    commanded_hand = b.AddSystem(ArmFramePose(control_plant, control_grasp,
+                                              st.GIVER_HAND_IN_GRASP))
+    commanded_hand.set_name("giver_commanded_hand_kinematics")
+    b.Connect(limiter.GetOutputPort("position_command"),
+              commanded_hand.GetInputPort("position_measured"))
+    b.ExportOutput(commanded_hand.GetOutputPort("pose"), "giver.hand_pose_commanded")
     publisher = b.AddSystem(IiwaCommandPublisher(lcm))
     publisher.set_name("iiwa_command_publisher")
     b.Connect(limiter.GetOutputPort("position_command"), publisher.GetInputPort("position"))
@@ -252,7 +262,7 @@ def add_hardware_station(builder, lcm, scenario, calibration,
     closed_width = 2.0 * max(half_width - st.FINGER_SQUEEZE, 0.0)
     width = b.AddSystem(FingerTargetsToWsgWidth(closed_width))
     width.set_name("wsg_width_command")
-    b.ExportInput(width.GetInputPort("desired_state"), "giver.gripper.position")
+    b.ExportInput(width.GetInputPort("desired_state"), "giver.gripper.desired_state")
     b.Connect(watchdog.GetOutputPort("keep_grip"), width.GetInputPort("keep_grip"))
     wsg_pub = b.AddSystem(WsgCommandPublisher(lcm, config.gripper_force_limit))
     wsg_pub.set_name("wsg_command_publisher")
@@ -280,120 +290,99 @@ class HardwareController:
 
 def build_hardware_controller(lcm, scenario, calibration, q_measured, model=None,
                               config: HardwareConfig | None = None) -> HardwareController:
-    """The giver's controllers (those of the simulation) wired to the LCM hardware station.
+    """The giver's controller subdiagram of the simulation
+    (:func:`~handover_drake.scenario.controllers.MakeGiverController`) on the LCM hardware
+    station, connected by the same port names, plus what a real giver needs besides:
 
-    ``q_measured`` (7, rad) is the robot's first measured position: the differential IK
-    starts there (and retracts there), as does the command limiter (first command = measured
+    - its DS closed on ``giver.hand_pose_commanded`` (forward kinematics of the limited
+      commands) rather than the measured hand, so network jitter and the arm's tracking lag
+      stay out of the DS loop;
+    - ``joint_grasp`` and ``receiver_motion_scale`` from :class:`PerceivedJointGrasp` (the
+      tracked hand held at the object), the latter times the watchdog's ``motion_scale``.
+
+    ``q_measured`` (7, rad) is the robot's first measured position: the controller's initial
+    (and retract) configuration, and the command limiter's start (first command = measured
     position).
     """
-    from handover_drake.scenario.builder import (
-        GiverCoordinator,
+    from handover_drake.scenario.controllers import (
+        ArmConstants,
+        MakeGiverController,
         hand_target_offset,
         load_pose_ds,
     )
 
     config = config or HardwareConfig()
-    s = scenario
+    if scenario.target_case == "fixed":
+        raise HandoverError(
+            "the hardware controller tracks the receiver's hand; use target_case moving or "
+            "mixed (the fixed case needs no motion capture)"
+        )
     q_measured = np.asarray(q_measured, float)
     builder = DiagramBuilder()
-    hw = add_hardware_station(builder, lcm, s, calibration, config, q_measured)
-    station = hw.diagram
-    out = station.GetOutputPort
-
-    pose_ds = load_pose_ds(model, s, s.giver.speed_scale)
-    ds = AddDSVelocitySource(builder, pose_ds, hand_target_offset(s.grasp_separation, True),
-                             name="giver_ds")
-    # The DS is closed on the commanded hand (forward kinematics of the limited joint
-    # commands), as for any position-controlled arm: the robot's tracking lag and the
-    # network's jitter then stay out of the DS loop. Measured poses feed the joint grasp.
-    commanded_hand = builder.AddSystem(ArmFramePose(hw.control_plant, hw.control_grasp,
-                                                    st.GIVER_HAND_IN_GRASP))
-    commanded_hand.set_name("giver_commanded_hand")
-    builder.Connect(out("giver.position_commanded"),
-                    commanded_hand.GetInputPort("position_measured"))
-    builder.Connect(commanded_hand.GetOutputPort("pose"), ds.GetInputPort("hand_pose"))
-    builder.Connect(out("receiver.hand_pose"), ds.GetInputPort("target_pose"))
-    vfilter = AddVelocityFilter(builder, s.control_period, s.velocity_filter_time_constant,
-                                "giver_velocity_filter")
-    builder.Connect(ds.GetOutputPort("twist"), vfilter.GetInputPort("twist_desired"))
+    hw = add_hardware_station(builder, lcm, scenario, calibration, config, q_measured)
     lo, hi = hw.control_plant.GetPositionLowerLimits(), hw.control_plant.GetPositionUpperLimits()
     if np.any(q_measured < lo) or np.any(q_measured > hi):
         raise HandoverError(
             f"the robot's measured joints {np.degrees(q_measured).round(1).tolist()}° are "
             "outside the model's limits; jog the arm inside them before starting"
         )
-    ik = AddDifferentialIK(
-        builder, hw.control_plant, hw.control_grasp, s.control_period,
-        np.clip(q_measured, lo + 0.021, hi - 0.021), name="giver_diff_ik",
-        max_hand_speed=s.max_hand_speed, max_hand_rotation_speed=s.max_hand_rotation_speed,
-    )
-    builder.Connect(vfilter.GetOutputPort("twist_command"), ik.GetInputPort("twist_command"))
-    builder.Connect(ik.GetOutputPort("position_desired"), station.GetInputPort("giver.position"))
-
-    load = builder.AddSystem(WristWrenchLoad(s.sensing_period, s.release.load_time_constant))
-    load.set_name("giver_wrist_load")
-    builder.Connect(out("giver.wrist_wrench"), load.GetInputPort("wrist_wrench"))
-    release = AddReleaseLogic(
-        builder, load, s.sensing_period, name="release_logic",
-        release_threshold=s.release.zero_crossing_threshold,
-        debounce_time=s.release.debounce_time, transfer_timeout=s.release.timeout,
-        deceleration_time=s.release.stop_time,
-    )
-    grasp = builder.AddSystem(PerceivedJointGrasp(
-        s.control_period, config.grasp_reach_distance, config.grasp_dwell_time))
-    grasp.set_name("perceived_joint_grasp")
-    builder.Connect(out("giver.hand_pose"), grasp.GetInputPort("hand_pose"))
-    builder.Connect(ds.GetOutputPort("target"), grasp.GetInputPort("target_pose"))
-    builder.Connect(grasp.GetOutputPort("joint_grasp"), release.GetInputPort("joint_grasp"))
-    gate = builder.AddSystem(GiverCoordinator())
-    gate.set_name("giver_coordinator")
-    for name in ("motion_scale", "retract", "grip"):
-        builder.Connect(release.GetOutputPort(name), gate.GetInputPort(name))
-    builder.Connect(grasp.GetOutputPort("receiver_motion_scale"),
-                    gate.GetInputPort("receiver_motion_scale"))
-    builder.Connect(grasp.GetOutputPort("joint_grasp"), gate.GetInputPort("joint_grasp"))
-    speed = builder.AddSystem(ScaleProduct())
-    speed.set_name("giver_speed_scale")
-    builder.Connect(gate.GetOutputPort("speed_scale"), speed.get_input_port(0))
-    builder.Connect(out("safety.motion_scale"), speed.get_input_port(1))
-    builder.Connect(speed.get_output_port(), ds.GetInputPort("speed_scale"))
-    builder.Connect(gate.GetOutputPort("retract"), ik.GetInputPort("retract"))
-
+    q0 = np.clip(q_measured, lo + 0.021, hi - 0.021)
+    s = dataclasses.replace(scenario, giver=dataclasses.replace(
+        scenario.giver, q0_deg=[float(v) for v in np.degrees(q0)]))
+    station = hw.diagram
+    out = station.GetOutputPort
     _, half_width, _ = st.OBJECTS[s.object]
     closed = np.full(2, max(half_width - st.FINGER_SQUEEZE, 0.0))
-    gripper = builder.AddSystem(GripperCommand(
-        np.full(2, st.FINGER_OPEN), closed, closing_speed=0.2, opening_speed=1.0,
-        time_step=s.control_period, initially_closed=True))
-    gripper.set_name("giver_gripper_command")
-    grip = builder.AddSystem(Adder(2, 1))
-    grip.set_name("giver_grip_or_keep")
-    builder.Connect(release.GetOutputPort("grip"), grip.get_input_port(0))
-    builder.Connect(out("safety.keep_grip"), grip.get_input_port(1))
-    builder.Connect(grip.get_output_port(), gripper.GetInputPort("grip"))
-    builder.Connect(gripper.GetOutputPort("desired_state"),
-                    station.GetInputPort("giver.gripper.position"))
+    tool_mass, _ = gripper_tool_load()
+    arm = ArmConstants(hw.X_W_giver_base, tool_mass, np.array([0.0, 0.0, -9.81]),
+                       np.full(2, st.FINGER_OPEN), closed)
+    ctrl = MakeGiverController(s, load_pose_ds(model, s, s.giver.speed_scale), arm)
+    giver = builder.AddSystem(ctrl.diagram)
+    builder.Connect(out("giver.hand_pose_commanded"), giver.GetInputPort("hand_pose"))
+    builder.Connect(out("receiver.hand_pose"), giver.GetInputPort("receiver_hand_pose"))
+    builder.Connect(out("giver.wrist_wrench"), giver.GetInputPort("wrist_wrench"))
+    builder.Connect(giver.GetOutputPort("desired_state"),
+                    station.GetInputPort("giver.desired_state"))
+    builder.Connect(giver.GetOutputPort("gripper.desired_state"),
+                    station.GetInputPort("giver.gripper.desired_state"))
+
+    grasp = builder.AddSystem(PerceivedJointGrasp(
+        s.control_period, hand_target_offset(s.grasp_separation, True),
+        config.grasp_reach_distance, config.grasp_dwell_time))
+    grasp.set_name("perceived_joint_grasp")
+    builder.Connect(out("giver.hand_pose"), grasp.GetInputPort("hand_pose"))
+    builder.Connect(out("receiver.hand_pose"), grasp.GetInputPort("receiver_hand_pose"))
+    builder.Connect(grasp.GetOutputPort("joint_grasp"), giver.GetInputPort("joint_grasp"))
+    scale = builder.AddSystem(ScaleProduct())
+    scale.set_name("receiver_motion_scale_and_watchdog")
+    builder.Connect(grasp.GetOutputPort("receiver_motion_scale"), scale.GetInputPort("a"))
+    builder.Connect(out("safety.motion_scale"), scale.GetInputPort("b"))
+    builder.Connect(scale.GetOutputPort("product"), giver.GetInputPort("receiver_motion_scale"))
     builder.ExportInput(station.GetInputPort("stop"), "stop")
 
     period = 0.01
     loggers = {
         "giver_pose": LogVectorOutput(out("giver.hand_pose"), builder, period),
         "receiver_pose": LogVectorOutput(out("receiver.hand_pose"), builder, period),
-        "giver_load": LogVectorOutput(load.GetOutputPort("load"), builder, period),
-        "release_phase": LogVectorOutput(release.GetOutputPort("phase"), builder, period),
+        "giver_load": LogVectorOutput(giver.GetOutputPort("load"), builder, period),
+        "release_phase": LogVectorOutput(giver.GetOutputPort("release_phase"), builder, period),
         "joint_grasp": LogVectorOutput(grasp.GetOutputPort("joint_grasp"), builder, period),
         "motion_scale": LogVectorOutput(out("safety.motion_scale"), builder, period),
         "fault": LogVectorOutput(out("safety.fault"), builder, period),
-        "giver_twist_command": LogVectorOutput(vfilter.GetOutputPort("twist_command"), builder,
+        "giver_twist_command": LogVectorOutput(giver.GetOutputPort("twist_command"), builder,
                                                period),
     }
     for name, logger in loggers.items():
         logger.set_name(f"log_{name}")
     diagram = builder.Build()
     diagram.set_name("hardware_handover")
+    c = ctrl.systems
     return HardwareController(
         diagram=diagram, station=hw, scenario=s, q_start=q_measured,
-        systems={"ds": ds, "filter": vfilter, "ik": ik, "load": load, "release": release,
-                 "joint_grasp": grasp, "coordinator": gate, "gripper": gripper},
+        systems={"controller": giver, "ds": c["giver_ds"], "filter": c["giver_filter"],
+                 "ik": c["giver_ik"], "load": c["giver_load"], "release": c["release"],
+                 "joint_grasp": grasp, "coordinator": c["giver_coordinator"],
+                 "gripper": c["giver_gripper"]},
         loggers=loggers,
     )
 

@@ -21,8 +21,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from handover_drake.errors import HandoverError
 from handover_drake.hardware.lcmtypes import mocap_frame_t
-from handover_drake.systems.poses import pose_vector
-from handover_drake.systems.velocity_filter import lag_coefficient
+from handover_drake.systems.poses import pose_from_vector, pose_vector
 
 
 def mocap_body_pose(msg, body: str):
@@ -132,13 +131,38 @@ def wrench_from_joint_torques(J_W, tau_ext, damping: float = 1e-3) -> np.ndarray
     return np.linalg.solve(J @ J.T + damping**2 * np.eye(6), J @ np.asarray(tau_ext, float))
 
 
+def gripper_tool_load() -> tuple[float, np.ndarray]:
+    """The gripper model's mass (kg) and centre of mass in the flange frame (m): the tool
+    load a KUKA controller is configured with (then its external torques exclude it)."""
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from handover_drake.models import package_url
+    from handover_drake.scenario import station as st
+
+    plant = MultibodyPlant(0.0)
+    parser = Parser(plant)
+    st.add_package(parser)
+    (gripper,) = parser.AddModels(url=package_url("parallel_gripper.urdf"))
+    palm = plant.GetFrameByName("palm", gripper)
+    plant.WeldFrames(plant.world_frame(), palm)
+    plant.Finalize()
+    ctx = plant.CreateDefaultContext()
+    M = plant.CalcSpatialInertia(ctx, palm, plant.GetBodyIndices(gripper))
+    return float(M.get_mass()), np.asarray(M.get_com(), float)
+
+
 class JointTorqueWristWrench(LeafSystem):
-    """The wrench on the giver's hand from the external joint torques (no F/T sensor needed).
+    """The wrench the arm applies to the gripper at the flange, from the external joint
+    torques (the station's ``giver.wrist_wrench``; no F/T sensor needed).
 
     The paper's robot used KUKA's own external-force estimate; here it is the status's
-    ``joint_torque_external`` (τ_ext, the torque the arm's model does not explain: the
-    gripper is part of the model, as a KUKA tool load, so its weight is not in it) mapped
-    through the hand Jacobian (:func:`wrench_from_joint_torques`).
+    ``joint_torque_external`` (τ_ext: the torque the arm's model does not explain, with the
+    gripper configured as its tool load). The environment's wrench on the hand,
+    W_ext = [τ; f] (world, at the flange), follows through the flange Jacobian
+    (:func:`wrench_from_joint_torques`); statically the arm then applies
+    ``-W_ext`` plus the tool's weight: force ``-f + m_tool |g| u``, torque
+    ``-τ + p_com × (m_tool |g| u)`` (u up), as the simulated station's weld reaction gives.
 
     Input ports:
         position_measured (n): rad.
@@ -146,21 +170,24 @@ class JointTorqueWristWrench(LeafSystem):
             applies to the joints).
 
     Output ports:
-        wrist_wrench (6): [torque; force] the environment applies to the hand, at the hand
-            frame's origin, world frame, N·m and N.
+        wrist_wrench (6): [torque; force] on the gripper at the flange, world, N·m and N.
     """
 
-    def __init__(self, control_plant, frame_E):
+    def __init__(self, control_plant, flange, tool_mass: float = 0.0, tool_com=(0, 0, 0),
+                 gravity=(0.0, 0.0, -9.81)):
         super().__init__()
         self._plant = control_plant
         self._context = control_plant.CreateDefaultContext()
-        self._frame = frame_E
+        self._frame = flange
+        self._weight = -float(tool_mass) * np.asarray(gravity, float)  # up, N
+        self._com = np.asarray(tool_com, float)
         n = control_plant.num_positions()
         self._q = self.DeclareVectorInputPort("position_measured", n)
         self._tau = self.DeclareVectorInputPort("torque_external", n)
         self.DeclareVectorOutputPort("wrist_wrench", 6, self._calc)
 
-    def wrench(self, q, tau_ext) -> np.ndarray:
+    def external_wrench(self, q, tau_ext) -> np.ndarray:
+        """W_ext = [τ; f], the environment's wrench on the hand at the flange, world."""
         self._plant.SetPositions(self._context, np.asarray(q, float))
         J = self._plant.CalcJacobianSpatialVelocity(
             self._context, JacobianWrtVariable.kV, self._frame, np.zeros(3),
@@ -169,54 +196,12 @@ class JointTorqueWristWrench(LeafSystem):
         return wrench_from_joint_torques(J, tau_ext)
 
     def _calc(self, context, output):
-        output.SetFromVector(self.wrench(self._q.Eval(context), self._tau.Eval(context)))
-
-
-class WristWrenchLoad(LeafSystem):
-    """The load along gravity carried by the hand, from the wrench on it (section 5's cue).
-
-    ``load = -F·u - tool_weight`` with F the force the environment applies to the hand and u
-    up: ``m g`` while the hand holds an object of mass m, 0 once a receiver carries it,
-    negative while one pulls it up. ``tool_weight`` (N) is 0 for a wrench that excludes the
-    gripper (a KUKA tool load, :class:`JointTorqueWristWrench`). Low-pass filtered with time
-    constant τ; the output ports are those of
-    :class:`~handover_drake.systems.WristLoadEstimator`.
-
-    Input ports:
-        wrist_wrench (6): [torque; force], world frame, N·m and N.
-
-    Output ports:
-        load (1): filtered, N. load_raw (1): unfiltered, N. load_valid (1): 1 once sampled.
-    """
-
-    def __init__(self, time_step: float, time_constant: float = 0.01, tool_weight: float = 0.0,
-                 gravity=(0.0, 0.0, -9.81)):
-        super().__init__()
-        g = np.asarray(gravity, float)
-        if not np.linalg.norm(g) > 0:
-            raise HandoverError("the load along gravity needs a non-zero gravity vector")
-        self._up = -g / np.linalg.norm(g)
-        self._tool_weight = float(tool_weight)
-        self._alpha = lag_coefficient(time_step, time_constant)
-        self._wrench = self.DeclareVectorInputPort("wrist_wrench", 6)
-        self.DeclareDiscreteState(BasicVector(np.zeros(3)))
-        self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
-        for name, i in (("load", 0), ("load_raw", 1), ("load_valid", 2)):
-            self.DeclareVectorOutputPort(name, 1, self._scalar(i),
-                                         prerequisites_of_calc={self.xd_ticket()})
-
-    def _update(self, context, discrete_state):
-        x = context.get_discrete_state_vector().value().copy()
-        raw = -float(self._wrench.Eval(context)[3:] @ self._up) - self._tool_weight
-        x[0] = raw if x[2] < 0.5 else x[0] + self._alpha * (raw - x[0])
-        x[1], x[2] = raw, 1.0
-        discrete_state.get_mutable_vector().SetFromVector(x)
-
-    def _scalar(self, i):
-        def calc(context, output):
-            output.SetAtIndex(0, context.get_discrete_state_vector().GetAtIndex(i))
-
-        return calc
+        q = self._q.Eval(context)
+        W = -self.external_wrench(q, self._tau.Eval(context))
+        R = self._frame.CalcPoseInWorld(self._context).rotation().matrix()
+        W[:3] += np.cross(R @ self._com, self._weight)
+        W[3:] += self._weight
+        output.SetFromVector(W)
 
 
 class PerceivedJointGrasp(LeafSystem):
@@ -234,15 +219,18 @@ class PerceivedJointGrasp(LeafSystem):
     hand that only hovers there never makes the giver let go.
 
     Input ports:
-        hand_pose (7): the giver's hand, world. target_pose (7): its DS target, world.
+        hand_pose (7): the giver's (measured) hand, world.
+        receiver_hand_pose (7): the tracked receiver's hand, world; composed with
+            ``target_offset`` (X_TD of the giver's DS) it gives the target.
 
     Output ports:
-        joint_grasp (1), receiver_motion_scale (1): for the giver coordinator.
+        joint_grasp (1), receiver_motion_scale (1): for the giver controller.
         distance (1): |p_hand - p_target|, m.
     """
 
-    def __init__(self, time_step: float, reach_distance: float = 0.03,
-                 dwell_time: float = 0.6, release_distance: float = 0.1):
+    def __init__(self, time_step: float, target_offset: RigidTransform,
+                 reach_distance: float = 0.03, dwell_time: float = 0.6,
+                 release_distance: float = 0.1):
         super().__init__()
         for name, v in (("time_step", time_step), ("reach_distance", reach_distance),
                         ("release_distance", release_distance)):
@@ -254,8 +242,9 @@ class PerceivedJointGrasp(LeafSystem):
         self.reach_distance = float(reach_distance)
         self.dwell_time = float(dwell_time)
         self.release_distance = max(float(release_distance), self.reach_distance)
+        self._X_TD = RigidTransform(target_offset)
         self._hand = self.DeclareVectorInputPort("hand_pose", 7)
-        self._target = self.DeclareVectorInputPort("target_pose", 7)
+        self._target = self.DeclareVectorInputPort("receiver_hand_pose", 7)
         # State: near since (NaN), joint grasp, distance.
         self.DeclareDiscreteState(BasicVector(np.array([np.nan, 0.0, np.inf])))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
@@ -270,7 +259,8 @@ class PerceivedJointGrasp(LeafSystem):
     def _update(self, context, discrete_state):
         t = context.get_time()
         x = context.get_discrete_state_vector().value().copy()
-        d = float(np.linalg.norm(self._hand.Eval(context)[:3] - self._target.Eval(context)[:3]))
+        p_target = (pose_from_vector(self._target.Eval(context)) @ self._X_TD).translation()
+        d = float(np.linalg.norm(self._hand.Eval(context)[:3] - p_target))
         x[2] = d
         if d > self.release_distance or (x[1] < 0.5 and d > self.reach_distance):
             x[0], x[1] = np.nan, 0.0
@@ -372,3 +362,25 @@ class ScaleProduct(LeafSystem):
 
     def _calc(self, context, output):
         output.SetAtIndex(0, float(self._a.Eval(context)[0]) * float(self._b.Eval(context)[0]))
+
+
+class WsgStateToFingerState(LeafSystem):
+    """A WSG ``[width, speed]`` as the station's two-finger state ``[q1, q2, v1, v2]`` (each
+    finger half the opening) and the width.
+
+    Input ports: wsg_state (2), m and m/s.
+    Output ports: state (4), m and m/s; width (1), m.
+    """
+
+    def __init__(self):
+        super().__init__()
+        self._x = self.DeclareVectorInputPort("wsg_state", 2)
+        self.DeclareVectorOutputPort("state", 4, self._calc_state)
+        self.DeclareVectorOutputPort("width", 1, self._calc_width)
+
+    def _calc_state(self, context, output):
+        w, v = self._x.Eval(context)
+        output.SetFromVector([w / 2, w / 2, v / 2, v / 2])
+
+    def _calc_width(self, context, output):
+        output.SetAtIndex(0, float(self._x.Eval(context)[0]))
