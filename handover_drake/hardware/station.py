@@ -25,8 +25,9 @@ position) and the :class:`~handover_drake.systems.watchdog.Watchdog` (stale hand
 status: decelerate and hold; ``stop``: the same for good with the gripper kept closed).
 
 :func:`build_hardware_controller` connects the simulation's giver controller subdiagram
-(:func:`~handover_drake.scenario.controllers.MakeGiverController`) to it by port name; :class:`HardwareControllerLoop` runs it, one cycle per
-robot status, publishing the command right after the status is read.
+(:func:`~handover_drake.scenario.controllers.MakeGiverController`) to it by port name;
+:class:`HardwareControllerLoop` runs it, one cycle per robot status, publishing the command
+right after the status is read.
 """
 
 from __future__ import annotations
