@@ -1,0 +1,593 @@
+"""The LCM hardware station and the giver's controller diagram on it.
+
+:func:`add_hardware_station` adds a subdiagram ``hardware_station`` that speaks to a real (or
+mock) robot over LCM and exports the port names of the simulated station
+(``scenario/station.py``, after RussTedrake/manipulation's hardware station)::
+
+    inputs   giver.desired_state (14)          q part -> limits -> IIWA_COMMAND (position)
+             giver.gripper.desired_state (4)   -> width  -> SCHUNK_WSG_COMMAND
+             stop (1)                          SIGINT: decelerate, hold, keep the grip
+    outputs  giver.state_estimated (14)        [q; v] from IIWA_STATUS
+             giver.wrist_wrench (6)            [torque; force] on the gripper at the flange,
+                                               world, from the status's external joint
+                                               torques via the flange Jacobian (+ tool weight)
+             giver.gripper.state (4), .width (1), .force (1)   from SCHUNK_WSG_STATUS
+             giver.hand_pose (7)               forward kinematics of the measured joints
+             giver.hand_pose_commanded (7)     ... of the limited commands
+             giver.position_commanded (7)      the limited joint command, rad
+             receiver.hand_pose (7)            HANDOVER_MOCAP through the calibration
+             safety.motion_scale (1), safety.keep_grip (1), safety.fault (1),
+             safety.status_age (1), safety.pose_age (1), safety.counts (2)  the watchdog
+
+Every joint command passes the station's :class:`~handover_drake.systems.command_limits.
+CommandLimiter` (position, velocity, acceleration limits; its first command is the measured
+position) and the :class:`~handover_drake.systems.watchdog.Watchdog` (stale hand pose or
+status: decelerate and hold; ``stop``: the same for good with the gripper kept closed).
+
+:func:`build_hardware_controller` connects the simulation's giver controller subdiagram
+(:func:`~handover_drake.scenario.controllers.MakeGiverController`) to it by port name;
+:class:`HardwareControllerLoop` runs it, one cycle per robot status, publishing the command
+right after the status is read.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import signal
+import time
+
+import numpy as np
+from drake import (
+    lcmt_iiwa_command,
+    lcmt_iiwa_status,
+    lcmt_schunk_wsg_command,
+    lcmt_schunk_wsg_status,
+)
+from pydrake.lcm import DrakeLcm
+from pydrake.manipulation import IiwaStatusReceiver, SchunkWsgStatusReceiver
+from pydrake.math import RigidTransform
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.lcm import LcmInterfaceSystem, LcmSubscriberSystem
+from pydrake.systems.primitives import Demultiplexer, LogVectorOutput, Multiplexer
+
+from handover_drake.errors import HandoverError
+from handover_drake.hardware import channels as ch
+from handover_drake.hardware.lcmtypes import mocap_frame_t
+from handover_drake.hardware.systems import (
+    ArmFramePose,
+    FingerTargetsToWsgWidth,
+    JointTorqueWristWrench,
+    MocapHandPose,
+    PerceivedJointGrasp,
+    ScaleProduct,
+    WsgStateToFingerState,
+    gripper_tool_load,
+)
+from handover_drake.scenario import station as st
+from handover_drake.systems.command_limits import CommandLimiter
+from handover_drake.systems.watchdog import Watchdog
+
+
+@dataclasses.dataclass
+class HardwareConfig:
+    """Settings of the hardware controller that the simulation does not have."""
+
+    #: Command period (the robot's status period), s.
+    command_period: float = 0.005
+    #: The hand pose may be this old before the giver decelerates and holds, s.
+    max_pose_age: float = 0.1
+    #: The robot status may be this old before the commands hold, s.
+    max_status_age: float = 0.05
+    #: Deceleration of the DS twist to rest on a fault, and its ramp back, s.
+    deceleration_time: float = 0.3
+    resume_time: float = 0.5
+    #: Joint acceleration limit, rad/s², and the fraction of the model's velocity limits and
+    #: the margin inside its position limits (rad) that commands may use.
+    max_joint_acceleration: float = 20.0
+    velocity_fraction: float = 0.9
+    position_margin: float = 0.02
+    #: The perceived joint grasp: the giver's hand within this distance of its target (the
+    #: tracked hand with the grasp offset), m, for this long, s.
+    grasp_reach_distance: float = 0.03
+    grasp_dwell_time: float = 0.9
+    #: WSG force limit sent with every gripper command, N.
+    gripper_force_limit: float = 40.0
+
+
+def arm_limits(control_plant, config: HardwareConfig):
+    """``(q_min, q_max, v_max, a_max)`` of the commands, from the arm model and ``config``."""
+    q_min = control_plant.GetPositionLowerLimits() + config.position_margin
+    q_max = control_plant.GetPositionUpperLimits() - config.position_margin
+    v_max = control_plant.GetVelocityUpperLimits() * config.velocity_fraction
+    a_max = np.full(q_min.size, config.max_joint_acceleration)
+    return q_min, q_max, v_max, a_max
+
+
+class IiwaCommandPublisher(LeafSystem):
+    """Publishes ``lcmt_iiwa_command`` (position mode) on a forced publish.
+
+    Input ports:
+        position (7): joint position command, rad.
+        time (1): time stamp to echo (the status's ``utime``, s).
+    """
+
+    def __init__(self, lcm, channel: str = ch.IIWA_COMMAND, n: int = 7):
+        super().__init__()
+        self._lcm, self._channel, self._n = lcm, channel, n
+        self._q = self.DeclareVectorInputPort("position", n)
+        self._t = self.DeclareVectorInputPort("time", 1)
+        self.DeclareForcedPublishEvent(self._publish)
+        self.sent = 0
+        self.last = None
+
+    def message(self, context) -> lcmt_iiwa_command:
+        msg = lcmt_iiwa_command()
+        msg.utime = round(float(self._t.Eval(context)[0]) * 1e6)
+        msg.num_joints = self._n
+        msg.joint_position = [float(v) for v in self._q.Eval(context)]
+        msg.num_torques = 0
+        msg.joint_torque = []
+        return msg
+
+    def _publish(self, context):
+        msg = self.message(context)
+        self._lcm.Publish(self._channel, msg.encode())
+        self.sent += 1
+        self.last = msg
+
+
+class WsgCommandPublisher(LeafSystem):
+    """Publishes ``lcmt_schunk_wsg_command`` on a forced publish.
+
+    Input ports:
+        position (1): target width, m.
+    """
+
+    def __init__(self, lcm, force_limit: float, channel: str = ch.WSG_COMMAND):
+        super().__init__()
+        self._lcm, self._channel, self._force = lcm, channel, float(force_limit)
+        self._w = self.DeclareVectorInputPort("position", 1)
+        self.DeclareForcedPublishEvent(self._publish)
+
+    def _publish(self, context):
+        msg = lcmt_schunk_wsg_command()
+        msg.utime = round(context.get_time() * 1e6)
+        msg.target_position_mm = 1000.0 * float(self._w.Eval(context)[0])
+        msg.force = self._force
+        self._lcm.Publish(self._channel, msg.encode())
+
+
+@dataclasses.dataclass
+class HardwareStation:
+    """The station subdiagram and the systems the loop needs."""
+
+    diagram: object
+    control_plant: object
+    control_grasp: object
+    limiter: CommandLimiter
+    watchdog: Watchdog
+    command_publisher: IiwaCommandPublisher
+    gripper_publisher: WsgCommandPublisher
+    X_W_giver_base: RigidTransform
+
+
+def add_hardware_station(builder, lcm, scenario, calibration,
+                         config: HardwareConfig | None = None, q_initial=None) -> HardwareStation:
+    """Add the LCM hardware station subdiagram ``hardware_station`` to ``builder``."""
+    config = config or HardwareConfig()
+    s = scenario
+    dt = config.command_period
+    b = DiagramBuilder()
+    b.AddSystem(LcmInterfaceSystem(lcm)).set_name("lcm_interface")
+    X_WB = st.pose_from_config(s.giver.base_xyz, s.giver.base_rpy_deg)
+    control_plant, control_grasp = st.add_control_arm(X_WB)
+
+    status_sub = b.AddSystem(LcmSubscriberSystem.Make(ch.IIWA_STATUS, lcmt_iiwa_status, lcm,
+                                                      use_cpp_serializer=True))
+    status_sub.set_name("iiwa_status_subscriber")
+    status = b.AddSystem(IiwaStatusReceiver(7))
+    status.set_name("iiwa_status_receiver")
+    b.Connect(status_sub.get_output_port(), status.get_input_port())
+    state = b.AddSystem(Multiplexer([7, 7]))
+    state.set_name("giver_state_estimated")
+    b.Connect(status.GetOutputPort("position_measured"), state.get_input_port(0))
+    b.Connect(status.GetOutputPort("velocity_estimated"), state.get_input_port(1))
+    b.ExportOutput(state.get_output_port(), "giver.state_estimated")
+
+    hand = b.AddSystem(ArmFramePose(control_plant, control_grasp, st.GIVER_HAND_IN_GRASP))
+    hand.set_name("giver_hand_kinematics")
+    b.Connect(status.GetOutputPort("position_measured"), hand.GetInputPort("position_measured"))
+    b.ExportOutput(hand.GetOutputPort("pose"), "giver.hand_pose")
+    tool_mass, tool_com = gripper_tool_load()
+    wrench = b.AddSystem(JointTorqueWristWrench(
+        control_plant, control_plant.GetFrameByName("tool0"), tool_mass, tool_com))
+    wrench.set_name("giver_wrist_wrench")
+    b.Connect(status.GetOutputPort("position_measured"),
+              wrench.GetInputPort("position_measured"))
+    b.Connect(status.GetOutputPort("torque_external"), wrench.GetInputPort("torque_external"))
+    b.ExportOutput(wrench.GetOutputPort("wrist_wrench"), "giver.wrist_wrench")
+
+    mocap_sub = b.AddSystem(LcmSubscriberSystem.Make(ch.MOCAP, mocap_frame_t, lcm))
+    mocap_sub.set_name("mocap_subscriber")
+    receiver_hand = b.AddSystem(MocapHandPose(X_WB @ calibration.X_BM, calibration.hand_body,
+                                              dt))
+    receiver_hand.set_name("receiver_tracked_hand")
+    b.Connect(mocap_sub.get_output_port(), receiver_hand.GetInputPort("mocap_frame"))
+    b.ExportOutput(receiver_hand.GetOutputPort("pose"), "receiver.hand_pose")
+
+    wsg_sub = b.AddSystem(LcmSubscriberSystem.Make(ch.WSG_STATUS, lcmt_schunk_wsg_status, lcm,
+                                                   use_cpp_serializer=True))
+    wsg_sub.set_name("wsg_status_subscriber")
+    wsg = b.AddSystem(SchunkWsgStatusReceiver())
+    wsg.set_name("wsg_status_receiver")
+    b.Connect(wsg_sub.get_output_port(), wsg.get_input_port())
+    fingers = b.AddSystem(WsgStateToFingerState())
+    fingers.set_name("wsg_finger_state")
+    b.Connect(wsg.GetOutputPort("state"), fingers.GetInputPort("wsg_state"))
+    b.ExportOutput(fingers.GetOutputPort("state"), "giver.gripper.state")
+    b.ExportOutput(fingers.GetOutputPort("width"), "giver.gripper.width")
+    b.ExportOutput(wsg.GetOutputPort("force"), "giver.gripper.force")
+
+    watchdog = b.AddSystem(Watchdog(dt, config.max_pose_age, config.max_status_age,
+                                    config.deceleration_time, config.resume_time, dt / 2))
+    watchdog.set_name("watchdog")
+    b.Connect(status.GetOutputPort("time_measured"), watchdog.GetInputPort("status_stamp"))
+    b.Connect(receiver_hand.GetOutputPort("stamp"), watchdog.GetInputPort("pose_stamp"))
+    b.ExportInput(watchdog.GetInputPort("stop"), "stop")
+    for name in ("motion_scale", "keep_grip", "fault", "status_age", "pose_age", "counts"):
+        b.ExportOutput(watchdog.GetOutputPort(name), f"safety.{name}")
+
+    q_min, q_max, v_max, a_max = arm_limits(control_plant, config)
+    limiter = b.AddSystem(CommandLimiter(q_min, q_max, v_max, a_max, dt, q_initial, dt / 2))
+    limiter.set_name("command_limiter")
+    desired = b.AddSystem(Demultiplexer([7, 7]))
+    desired.set_name("giver_desired_position")
+    b.ExportInput(desired.get_input_port(), "giver.desired_state")
+    b.Connect(desired.get_output_port(0), limiter.GetInputPort("position_desired"))
+    b.Connect(watchdog.GetOutputPort("hold"), limiter.GetInputPort("hold"))
+    b.ExportOutput(limiter.GetOutputPort("position_command"), "giver.position_commanded")
+    commanded_hand = b.AddSystem(ArmFramePose(control_plant, control_grasp,
+                                              st.GIVER_HAND_IN_GRASP))
+    commanded_hand.set_name("giver_commanded_hand_kinematics")
+    b.Connect(limiter.GetOutputPort("position_command"),
+              commanded_hand.GetInputPort("position_measured"))
+    b.ExportOutput(commanded_hand.GetOutputPort("pose"), "giver.hand_pose_commanded")
+    publisher = b.AddSystem(IiwaCommandPublisher(lcm))
+    publisher.set_name("iiwa_command_publisher")
+    b.Connect(limiter.GetOutputPort("position_command"), publisher.GetInputPort("position"))
+    b.Connect(status.GetOutputPort("time_measured"), publisher.GetInputPort("time"))
+
+    _, half_width, _ = st.OBJECTS[s.object]
+    closed_width = 2.0 * max(half_width - st.FINGER_SQUEEZE, 0.0)
+    width = b.AddSystem(FingerTargetsToWsgWidth(closed_width))
+    width.set_name("wsg_width_command")
+    b.ExportInput(width.GetInputPort("desired_state"), "giver.gripper.desired_state")
+    b.Connect(watchdog.GetOutputPort("keep_grip"), width.GetInputPort("keep_grip"))
+    wsg_pub = b.AddSystem(WsgCommandPublisher(lcm, config.gripper_force_limit))
+    wsg_pub.set_name("wsg_command_publisher")
+    b.Connect(width.GetOutputPort("position"), wsg_pub.GetInputPort("position"))
+    b.ExportOutput(width.GetOutputPort("position"), "giver.gripper.width_commanded")
+
+    diagram = b.Build()
+    diagram.set_name("hardware_station")
+    builder.AddSystem(diagram)
+    return HardwareStation(diagram, control_plant, control_grasp, limiter, watchdog, publisher,
+                           wsg_pub, X_WB)
+
+
+@dataclasses.dataclass
+class HardwareController:
+    """The controller diagram on the hardware station."""
+
+    diagram: object
+    station: HardwareStation
+    scenario: object
+    q_start: np.ndarray
+    systems: dict
+    loggers: dict
+
+
+def build_hardware_controller(lcm, scenario, calibration, q_measured, model=None,
+                              config: HardwareConfig | None = None) -> HardwareController:
+    """The giver's controller subdiagram of the simulation
+    (:func:`~handover_drake.scenario.controllers.MakeGiverController`) on the LCM hardware
+    station, connected by the same port names, plus what a real giver needs besides:
+
+    - its DS closed on ``giver.hand_pose_commanded`` (forward kinematics of the limited
+      commands) rather than the measured hand, so network jitter and the arm's tracking lag
+      stay out of the DS loop;
+    - ``joint_grasp`` and ``receiver_motion_scale`` from :class:`PerceivedJointGrasp` (the
+      tracked hand held at the object), the latter times the watchdog's ``motion_scale``.
+
+    ``q_measured`` (7, rad) is the robot's first measured position: the controller's initial
+    (and retract) configuration, and the command limiter's start (first command = measured
+    position).
+    """
+    from handover_drake.scenario.controllers import (
+        ArmConstants,
+        MakeGiverController,
+        hand_target_offset,
+        load_pose_ds,
+    )
+
+    config = config or HardwareConfig()
+    if scenario.target_case == "fixed":
+        raise HandoverError(
+            "the hardware controller tracks the receiver's hand; use target_case moving or "
+            "mixed (the fixed case needs no motion capture)"
+        )
+    q_measured = np.asarray(q_measured, float)
+    builder = DiagramBuilder()
+    hw = add_hardware_station(builder, lcm, scenario, calibration, config, q_measured)
+    lo, hi = hw.control_plant.GetPositionLowerLimits(), hw.control_plant.GetPositionUpperLimits()
+    if np.any(q_measured < lo) or np.any(q_measured > hi):
+        raise HandoverError(
+            f"the robot's measured joints {np.degrees(q_measured).round(1).tolist()}° are "
+            "outside the model's limits; jog the arm inside them before starting"
+        )
+    q0 = np.clip(q_measured, lo + 0.021, hi - 0.021)
+    s = dataclasses.replace(scenario, giver=dataclasses.replace(
+        scenario.giver, q0_deg=[float(v) for v in np.degrees(q0)]))
+    station = hw.diagram
+    out = station.GetOutputPort
+    _, half_width, _ = st.OBJECTS[s.object]
+    closed = np.full(2, max(half_width - st.FINGER_SQUEEZE, 0.0))
+    tool_mass, _ = gripper_tool_load()
+    arm = ArmConstants(hw.X_W_giver_base, tool_mass, np.array([0.0, 0.0, -9.81]),
+                       np.full(2, st.FINGER_OPEN), closed)
+    ctrl = MakeGiverController(s, load_pose_ds(model, s, s.giver.speed_scale), arm)
+    giver = builder.AddSystem(ctrl.diagram)
+    builder.Connect(out("giver.hand_pose_commanded"), giver.GetInputPort("hand_pose"))
+    builder.Connect(out("receiver.hand_pose"), giver.GetInputPort("receiver_hand_pose"))
+    builder.Connect(out("giver.wrist_wrench"), giver.GetInputPort("wrist_wrench"))
+    builder.Connect(giver.GetOutputPort("desired_state"),
+                    station.GetInputPort("giver.desired_state"))
+    builder.Connect(giver.GetOutputPort("gripper.desired_state"),
+                    station.GetInputPort("giver.gripper.desired_state"))
+
+    grasp = builder.AddSystem(PerceivedJointGrasp(
+        s.control_period, hand_target_offset(s.grasp_separation, True),
+        config.grasp_reach_distance, config.grasp_dwell_time))
+    grasp.set_name("perceived_joint_grasp")
+    builder.Connect(out("giver.hand_pose"), grasp.GetInputPort("hand_pose"))
+    builder.Connect(out("receiver.hand_pose"), grasp.GetInputPort("receiver_hand_pose"))
+    builder.Connect(grasp.GetOutputPort("joint_grasp"), giver.GetInputPort("joint_grasp"))
+    scale = builder.AddSystem(ScaleProduct())
+    scale.set_name("receiver_motion_scale_and_watchdog")
+    builder.Connect(grasp.GetOutputPort("receiver_motion_scale"), scale.GetInputPort("a"))
+    builder.Connect(out("safety.motion_scale"), scale.GetInputPort("b"))
+    builder.Connect(scale.GetOutputPort("product"), giver.GetInputPort("receiver_motion_scale"))
+    builder.ExportInput(station.GetInputPort("stop"), "stop")
+
+    period = 0.01
+    loggers = {
+        "giver_pose": LogVectorOutput(out("giver.hand_pose"), builder, period),
+        "receiver_pose": LogVectorOutput(out("receiver.hand_pose"), builder, period),
+        "giver_load": LogVectorOutput(giver.GetOutputPort("load"), builder, period),
+        "release_phase": LogVectorOutput(giver.GetOutputPort("release_phase"), builder, period),
+        "joint_grasp": LogVectorOutput(grasp.GetOutputPort("joint_grasp"), builder, period),
+        "motion_scale": LogVectorOutput(out("safety.motion_scale"), builder, period),
+        "fault": LogVectorOutput(out("safety.fault"), builder, period),
+        "giver_twist_command": LogVectorOutput(giver.GetOutputPort("twist_command"), builder,
+                                               period),
+    }
+    for name, logger in loggers.items():
+        logger.set_name(f"log_{name}")
+    diagram = builder.Build()
+    diagram.set_name("hardware_handover")
+    c = ctrl.systems
+    return HardwareController(
+        diagram=diagram, station=hw, scenario=s, q_start=q_measured,
+        systems={"controller": giver, "ds": c["giver_ds"], "filter": c["giver_filter"],
+                 "ik": c["giver_ik"], "load": c["giver_load"], "release": c["release"],
+                 "joint_grasp": grasp, "coordinator": c["giver_coordinator"],
+                 "gripper": c["giver_gripper"]},
+        loggers=loggers,
+    )
+
+
+def wait_for_status(lcm: DrakeLcm, timeout: float = 5.0, poll=None) -> lcmt_iiwa_status:
+    """Block until an ``lcmt_iiwa_status`` arrives (``poll()`` is called between waits, e.g.
+    to advance a mock robot in the same process); raise after ``timeout`` s."""
+    got = []
+    lcm.Subscribe(ch.IIWA_STATUS, lambda data: got.append(lcmt_iiwa_status.decode(data)))
+    deadline = time.monotonic() + timeout
+    while not got:
+        if poll is not None:
+            poll()
+        lcm.HandleSubscriptions(10)
+        if time.monotonic() > deadline:
+            raise HandoverError(
+                f"no robot status on {ch.IIWA_STATUS} within {timeout:g} s; is the robot "
+                "driver (or `handover-drake mock-robot`) running on the same --lcm-url?"
+            )
+    return got[-1]
+
+
+class HardwareControllerLoop:
+    """Runs a :class:`HardwareController`: one cycle per robot status.
+
+    Each :meth:`step` advances the controller diagram to time ``t`` (the LCM messages that
+    arrived are read, the periodic controllers and the limiter update) and publishes the
+    joint and gripper commands at once. :meth:`run_realtime` waits for each status (or the
+    command period, whichever comes first) on the wall clock and records the latency from
+    the status's arrival to the command's publication and the time each cycle took.
+    """
+
+    def __init__(self, lcm, controller: HardwareController):
+        self.lcm = lcm
+        self.controller = controller
+        self.simulator = Simulator(controller.diagram)
+        self.context = self.simulator.get_mutable_context()
+        self._stop_port = controller.diagram.GetInputPort("stop")
+        self._stop_port.FixValue(self.context, [0.0])
+        self.simulator.Initialize()
+        self.status_arrivals: list[float] = []
+        self.latencies: list[float] = []
+        self.cycle_times: list[float] = []
+        self.latest_status_time = None
+        lcm.Subscribe(ch.IIWA_STATUS, self._on_status)
+        self._last_handled = 0
+
+    def _on_status(self, data) -> None:
+        self.status_arrivals.append(time.perf_counter())
+        self.latest_status_time = lcmt_iiwa_status.decode(data).utime * 1e-6
+
+    @property
+    def time(self) -> float:
+        return self.context.get_time()
+
+    def request_stop(self) -> None:
+        """Stop for good: decelerate, hold, keep the gripper closed."""
+        self._stop_port.FixValue(self.context, [1.0])
+
+    def step(self, t: float) -> None:
+        """One cycle for the status of robot time ``t``: the command first, then the rest.
+
+        The station's limiter and watchdog tick half a period after the status (their
+        ``offset``), the controllers on the period: so the diagram is first advanced to
+        ``t + offset`` (the new status is read, the limiter steps), the commands are published
+        at once, and only then is it advanced to ``t + period``, where the DS, the filter, the
+        differential IK and the release logic update, before the next status arrives.
+        """
+        t0 = time.perf_counter()
+        st_ = self.controller.station
+        target = t + st_.limiter.offset
+        if target > self.context.get_time():
+            self.simulator.AdvanceTo(target)
+        for pub in (st_.command_publisher, st_.gripper_publisher):
+            pub.ForcedPublish(pub.GetMyContextFromRoot(self.context))
+        t1 = time.perf_counter()
+        new = self.status_arrivals[self._last_handled:]
+        if new:
+            self.latencies.append(t1 - new[-1])
+            self._last_handled = len(self.status_arrivals)
+        self.simulator.AdvanceTo(t + st_.limiter.time_step)
+        self.cycle_times.append(time.perf_counter() - t0)
+
+    def safety(self) -> dict:
+        st_ = self.controller.station
+        wctx = st_.watchdog.GetMyContextFromRoot(self.context)
+        return {
+            "fault": int(st_.watchdog.GetOutputPort("fault").Eval(wctx)[0]),
+            "status_age_s": float(st_.watchdog.GetOutputPort("status_age").Eval(wctx)[0]),
+            "pose_age_s": float(st_.watchdog.GetOutputPort("pose_age").Eval(wctx)[0]),
+            "counts": st_.watchdog.GetOutputPort("counts").Eval(wctx).tolist(),
+            "motion_scale": float(st_.watchdog.GetOutputPort("motion_scale").Eval(wctx)[0]),
+        }
+
+    def commanded_position(self) -> np.ndarray:
+        lim = self.controller.station.limiter
+        return lim.GetOutputPort("position_command").Eval(
+            lim.GetMyContextFromRoot(self.context)).copy()
+
+    def release_phase(self) -> int:
+        rel = self.controller.systems["release"]
+        return int(rel.phase(rel.GetMyContextFromRoot(self.context)))
+
+    def run_realtime(self, duration: float | None = None, should_stop=lambda: False,
+                     log=print, log_period: float = 1.0, stop_when_done: bool = True) -> str:
+        """Run until ``duration`` s, ``should_stop()`` (then stop smoothly: decelerate, hold,
+        gripper closed, and return once at rest), or the handover is over (released and
+        retracted); returns why it ended.
+
+        The controller's clock is the robot's: each new status advances it to the status's
+        time stamp, and a cycle runs at once. Without a status for longer than the watchdog's
+        ``max_status_age`` of wall time, the clock runs on the wall clock (every command
+        period) so that the watchdog sees the status age grow and holds the arm. With a real
+        robot both clocks run alike; a mock robot simulating slower than real time is then
+        simply a slower world, not a stale one.
+        """
+        period = self.controller.station.limiter.time_step
+        max_gap = self.controller.station.watchdog.max_status_age
+        next_log, last_counts, reason = self.time + log_period, None, "duration"
+        stopping_since = None
+        last_status_wall = time.monotonic()
+        last_stamp = None
+        while True:
+            deadline = time.monotonic() + period
+            n0 = len(self.status_arrivals)
+            while len(self.status_arrivals) == n0 and time.monotonic() < deadline:
+                self.lcm.HandleSubscriptions(1)
+            now = time.monotonic()
+            stamp = self.latest_status_time
+            if stamp is not None and stamp != last_stamp:
+                last_stamp, last_status_wall = stamp, now
+                self.step(max(stamp, self.time))
+            elif now - last_status_wall > max_gap:
+                self.step(self.time)
+            else:
+                continue
+            t = self.time
+            if t >= next_log:
+                s = self.safety()
+                counts = np.array(s["counts"])
+                rate = (counts - last_counts) / log_period if last_counts is not None else counts
+                last_counts, next_log = counts, t + log_period
+                log(f"t={t:6.2f} s  {ch.IIWA_STATUS} {rate[0]:5.0f} Hz age "
+                    f"{1e3 * s['status_age_s']:6.1f} ms  {ch.MOCAP} {rate[1]:5.0f} Hz age "
+                    f"{1e3 * s['pose_age_s']:6.1f} ms  fault {s['fault']}  release phase "
+                    f"{self.release_phase()}")
+            if stopping_since is None and should_stop():
+                self.request_stop()
+                stopping_since, reason = t, "stopped"
+                log(f"t={t:6.2f} s  stop requested: decelerating, gripper kept closed")
+            if stopping_since is not None:
+                lim = self.controller.station.limiter
+                v = lim.GetOutputPort("velocity_command").Eval(lim.GetMyContextFromRoot(
+                    self.context))
+                if float(np.max(np.abs(v))) < 1e-4 and t - stopping_since > 0.05:
+                    return reason
+                if t - stopping_since > 5.0:
+                    return reason
+                continue
+            if duration is not None and t >= duration:
+                return "duration"
+            if stop_when_done and self.handover_done():
+                return "done"
+
+    def handover_done(self) -> bool:
+        """Released (or timed out) and the retreat has ended near the start position."""
+        from handover_drake.systems.release import ReleasePhase
+
+        rel = self.controller.systems["release"]
+        rctx = rel.GetMyContextFromRoot(self.context)
+        ev = rel.events(rctx)
+        if not math.isfinite(ev["retract"]):
+            return False
+        q = self.commanded_position()
+        return self.time - ev["retract"] > 1.0 and (
+            float(np.max(np.abs(q - self.controller.q_start))) < 0.05
+            or (rel.phase(rctx) == ReleasePhase.TIMED_OUT and self.time - ev["retract"] > 4.0)
+        )
+
+
+def latency_summary(values) -> dict:
+    """Median and 99th percentile (ms) of a list of durations in s."""
+    a = 1e3 * np.asarray(values, float)
+    if a.size == 0:
+        return {"n": 0, "median_ms": None, "p99_ms": None, "max_ms": None}
+    return {"n": int(a.size), "median_ms": float(np.median(a)),
+            "p99_ms": float(np.percentile(a, 99)), "max_ms": float(a.max())}
+
+
+class SigintStop:
+    """Context manager: SIGINT sets ``requested`` instead of raising (a second one raises)."""
+
+    def __init__(self):
+        self.requested = False
+
+    def _handler(self, signum, frame):
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def __enter__(self):
+        self._old = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        signal.signal(signal.SIGINT, self._old)
+        return False
