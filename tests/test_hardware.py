@@ -168,7 +168,7 @@ def test_memq_handover_completes_with_limited_commands_from_the_measured_start(s
 
     run = start_in_process(scenario)
     sent, on_step = _record_commands(run)
-    run.advance_to(4.0, on_step)
+    run.advance_to(5.0, on_step)
     outcome = run.outcome()
     assert outcome["success"], outcome  # the object in the person's grip, the robot's open
     assert outcome["object_to_giver_grasp_m"] > 0.1  # the giver has withdrawn
@@ -341,7 +341,7 @@ def test_udpm_sigint_mid_approach_stops_the_giver_holding_the_object(tmp_path):
             t = _controller_time(line)
             if t is not None:
                 seen.append(t)
-            if len(seen) >= 2:  # 1 to 2 s after its start: mid-approach
+            if len(seen) >= 1:  # within 1 s of its start: mid-approach
                 break
             assert time.monotonic() < deadline, "the controller never ran"
         hw.send_signal(signal.SIGINT)

@@ -337,7 +337,8 @@ def build_hardware_controller(lcm, scenario, calibration, q_measured, model=None
     tool_mass, _ = gripper_tool_load()
     arm = ArmConstants(hw.X_W_giver_base, tool_mass, np.array([0.0, 0.0, -9.81]),
                        np.full(2, st.FINGER_OPEN), closed)
-    ctrl = MakeGiverController(s, load_pose_ds(model, s, s.giver.speed_scale), arm)
+    ctrl = MakeGiverController(s, load_pose_ds(model, s, s.giver.speed_scale), arm,
+                               speed_scale_input=True, joint_grasp_input=True)
     giver = builder.AddSystem(ctrl.diagram)
     builder.Connect(out("giver.hand_pose_commanded"), giver.GetInputPort("hand_pose"))
     builder.Connect(out("receiver.hand_pose"), giver.GetInputPort("receiver_hand_pose"))
@@ -358,7 +359,7 @@ def build_hardware_controller(lcm, scenario, calibration, q_measured, model=None
     scale.set_name("receiver_motion_scale_and_watchdog")
     builder.Connect(grasp.GetOutputPort("receiver_motion_scale"), scale.GetInputPort("a"))
     builder.Connect(out("safety.motion_scale"), scale.GetInputPort("b"))
-    builder.Connect(scale.GetOutputPort("product"), giver.GetInputPort("receiver_motion_scale"))
+    builder.Connect(scale.GetOutputPort("product"), giver.GetInputPort("speed_scale"))
     builder.ExportInput(station.GetInputPort("stop"), "stop")
 
     period = 0.01

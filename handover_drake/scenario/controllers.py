@@ -49,6 +49,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import PassThrough
 
 from handover_drake.errors import ModelError, ScenarioError
 from handover_drake.scenario import station as st
@@ -69,7 +70,7 @@ from handover_drake.systems import (
     ReplayedHandTarget,
     ScriptedTarget,
 )
-from handover_drake.systems.coordinator import AddGiverCoordinator
+from handover_drake.systems.coordinator import AddGiverCoordinator, ScaleProduct
 from handover_drake.systems.hand_mount import AddHandMountReference, mount_coordinates
 from handover_drake.systems.ik import AddDifferentialIK
 from handover_drake.systems.impedance import CartesianImpedanceController, control_model
@@ -233,8 +234,17 @@ def _add_gripper_command(builder, arm: ArmConstants, name, *, closing_speed, ope
     return system
 
 
-def MakeGiverController(scenario, pose_ds, arm: ArmConstants) -> Controller:
-    """The giver's controller diagram ``giver_controller`` (ports: module docstring)."""
+def MakeGiverController(scenario, pose_ds, arm: ArmConstants, *,
+                       speed_scale_input: bool = False,
+                       joint_grasp_input: bool = False) -> Controller:
+    """The giver's controller diagram ``giver_controller`` (ports: module docstring).
+
+    With ``speed_scale_input`` the diagram also exports an input ``speed_scale`` (1, in
+    [0, 1]) multiplied into the DS's speed scale: a hardware watchdog's way to decelerate
+    and hold the giver (:mod:`handover_drake.hardware`). With ``joint_grasp_input`` the
+    joint-grasp cue comes from an exported input ``joint_grasp`` (1) instead of the
+    controller's own :class:`JointGraspDetection` (the hardware mode's perceived cue).
+    """
     s = scenario
     dt, ts = s.control_period, s.sensing_period
     builder = DiagramBuilder()
@@ -273,7 +283,14 @@ def MakeGiverController(scenario, pose_ds, arm: ArmConstants) -> Controller:
     gate = AddGiverCoordinator(builder, "giver_coordinator")
     for name in ("motion_scale", "retract", "grip"):
         builder.Connect(release.GetOutputPort(name), gate.GetInputPort(name))
-    builder.Connect(gate.GetOutputPort("speed_scale"), giver_ds.GetInputPort("speed_scale"))
+    if speed_scale_input:
+        product = builder.AddNamedSystem("giver_speed_scale", ScaleProduct())
+        builder.Connect(gate.GetOutputPort("speed_scale"), product.GetInputPort("a"))
+        builder.ExportInput(product.GetInputPort("b"), "speed_scale")
+        builder.Connect(product.GetOutputPort("product"), giver_ds.GetInputPort("speed_scale"))
+    else:
+        builder.Connect(gate.GetOutputPort("speed_scale"),
+                        giver_ds.GetInputPort("speed_scale"))
     builder.Connect(gate.GetOutputPort("retract"), giver_ik.GetInputPort("retract"))
     giver_gripper = _add_gripper_command(
         builder, arm, "giver_gripper_command", closing_speed=s.giver.finger_closing_speed,
@@ -286,17 +303,23 @@ def MakeGiverController(scenario, pose_ds, arm: ArmConstants) -> Controller:
     camera = AddHandPerception(builder, None, dt, "giver_camera", f.perception, seed=f.seed,
                                stream=GIVER_CAMERA)
     builder.ExportInput(camera.GetInputPort("pose"), "receiver_hand_pose")
-    cue = AddJointGraspDetection(
-        builder, ts, "giver_joint_grasp", X_HR=hand_target_offset(s.grasp_separation, False),
-        inertial_mass=arm.gripper_mass + st.held_mass(s), gravity=arm.gravity,
-        **s.release.joint_grasp_parameters(),
-    )
-    builder.ConnectInput("hand_pose", cue.GetInputPort("hand_pose"))
-    builder.Connect(camera.GetOutputPort("pose"), cue.GetInputPort("other_hand_pose"))
-    builder.Connect(camera.GetOutputPort("tracking"), cue.GetInputPort("tracking"))
-    builder.ConnectInput("wrist_wrench", cue.GetInputPort("wrist_wrench"))
-    builder.Connect(cue.GetOutputPort("joint_grasp"), release.GetInputPort("joint_grasp"))
-    builder.Connect(cue.GetOutputPort("joint_grasp"), gate.GetInputPort("joint_grasp"))
+    if joint_grasp_input:
+        cue = builder.AddNamedSystem("giver_joint_grasp", PassThrough(1))
+        builder.ExportInput(cue.get_input_port(), "joint_grasp")
+        cue_out = cue.get_output_port()
+    else:
+        cue = AddJointGraspDetection(
+            builder, ts, "giver_joint_grasp", X_HR=hand_target_offset(s.grasp_separation, False),
+            inertial_mass=arm.gripper_mass + st.held_mass(s), gravity=arm.gravity,
+            **s.release.joint_grasp_parameters(),
+        )
+        builder.ConnectInput("hand_pose", cue.GetInputPort("hand_pose"))
+        builder.Connect(camera.GetOutputPort("pose"), cue.GetInputPort("other_hand_pose"))
+        builder.Connect(camera.GetOutputPort("tracking"), cue.GetInputPort("tracking"))
+        builder.ConnectInput("wrist_wrench", cue.GetInputPort("wrist_wrench"))
+        cue_out = cue.GetOutputPort("joint_grasp")
+    builder.Connect(cue_out, release.GetInputPort("joint_grasp"))
+    builder.Connect(cue_out, gate.GetInputPort("joint_grasp"))
     faults = add_giver_faults(builder, s, giver_load=giver_load, release=release,
                               giver_ds=giver_ds)
     if not fixed:
@@ -305,10 +328,10 @@ def MakeGiverController(scenario, pose_ds, arm: ArmConstants) -> Controller:
             s.release.exchange_adaptation_time))
         builder.Connect(camera.GetOutputPort("pose"), latch.GetInputPort("other_hand_pose"))
         builder.ConnectInput("hand_pose", latch.GetInputPort("hand_pose"))
-        builder.Connect(cue.GetOutputPort("joint_grasp"), latch.GetInputPort("joint_grasp"))
+        builder.Connect(cue_out, latch.GetInputPort("joint_grasp"))
         builder.Connect(latch.GetOutputPort("target_pose"), giver_ds.GetInputPort("target_pose"))
         systems["giver_exchange_target"] = latch
-    builder.ExportOutput(cue.GetOutputPort("joint_grasp"), "joint_grasp")
+    builder.ExportOutput(cue_out, "joint_grasp")
     builder.ExportOutput(giver_filter.GetOutputPort("twist_command"), "twist_command")
     builder.ExportOutput(giver_load.GetOutputPort("load"), "load")
     builder.ExportOutput(release.GetOutputPort("phase"), "release_phase")

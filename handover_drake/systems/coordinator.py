@@ -53,3 +53,19 @@ def AddGiverCoordinator(builder, name: str = "giver_coordinator") -> GiverCoordi
     system = builder.AddSystem(GiverCoordinator())
     system.set_name(name)
     return system
+
+
+class ScaleProduct(LeafSystem):
+    """The product of two scale factors (e.g. the coordinator's and the watchdog's).
+
+    Input ports: a (1), b (1). Output ports: product (1).
+    """
+
+    def __init__(self):
+        super().__init__()
+        self._a = self.DeclareVectorInputPort("a", 1)
+        self._b = self.DeclareVectorInputPort("b", 1)
+        self.DeclareVectorOutputPort("product", 1, self._calc)
+
+    def _calc(self, context, output):
+        output.SetAtIndex(0, float(self._a.Eval(context)[0]) * float(self._b.Eval(context)[0]))
