@@ -80,9 +80,12 @@ def test_error_quaternion_is_identity_iff_same_rotation(Q, Q_d):
     """ΔQ = [1, 0, 0, 0] iff R = R_d (note after eq. 27)."""
     np.testing.assert_allclose(g.quaternion_error(Q, Q), [1, 0, 0, 0], atol=1e-12)
     np.testing.assert_allclose(g.quaternion_error(-Q, Q), [1, 0, 0, 0], atol=1e-12)
-    same = np.allclose(g.quaternion_to_rotation_matrix(Q), g.quaternion_to_rotation_matrix(Q_d))
+    # How far apart the rotations are, from the matrices alone (‖R − R_d‖ ≈ the angle for
+    # small angles); pairs in the grey zone between the two tolerances are not judged.
+    gap = np.abs(g.quaternion_to_rotation_matrix(Q) - g.quaternion_to_rotation_matrix(Q_d)).max()
+    assume(gap < 1e-12 or gap > 1e-6)
     is_identity = np.allclose(g.quaternion_error(Q, Q_d), [1, 0, 0, 0], atol=1e-9)
-    assert same == is_identity
+    assert (gap < 1e-12) == is_identity
 
 
 @given(unit_quaternions(), unit_quaternions())

@@ -11,3 +11,7 @@ exchange_site:
   xyz: [0.745, 0.015, 0.817]
   rpy_deg: [90.94, 8.16, 76.29]
 duration: 8.0
+release:
+  # a lower release threshold than the default 0.5 N keeps the giver's overshoot below
+  # 0.3 of the weight (measured 0.26 W; 0.34 W at 0.3 N)
+  zero_crossing_threshold: 0.2

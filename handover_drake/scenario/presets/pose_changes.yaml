@@ -1,14 +1,15 @@
 # Figure 18: the receiver's hand (a floating hand, as a person's) changes its position and
 # orientation three times after the robot has started its approach; the giver keeps
 # targeting the hand and hands over at the last pose.
-# The compliant receiver's pull speed and the release threshold keep the load transfer
-# within 100-400 ms and the giver's overshoot below 0.3 of the weight (README).
+# The slow pull and the low release threshold keep the load transfer within 100-400 ms
+# (measured 0.27 s); the giver's overshoot is 0.42 of the weight, above the 0.3 aimed at
+# (README, "The haptic phase").
 name: pose_changes
 description: "Fig. 18: the receiver changes its hand pose three times mid-approach"
 target_case: moving
 object: cylinder_300g
 receiver:
-  pull_speed: 0.03
+  pull_speed: 0.015
   behaviour: scripted
   # Start facing the giver (turned 10°), then: sideways and twisted, up and tilted, back
   # toward the giver with a roll of the hand.
@@ -20,4 +21,4 @@ receiver:
     - {xyz: [0.80, 0.05, 1.08], rpy_deg: [90.0, -15.0, -90.0]}
 duration: 10.0
 release:
-  zero_crossing_threshold: 0.3
+  zero_crossing_threshold: 0.15

@@ -5,7 +5,7 @@
 # pulls the object up. The robot moves at 0.7 of the DS speed. The person's path is
 # replayed but not their wrist rotation (replay_rotation_scale 0): with the recorded 39°
 # turn of the wrist during the reach the robot does not reach the hand (see the report);
-# the receiver closes once the robot's hand is within 1 cm.
+# the receiver closes once the robot's hand is within 2 cm.
 # The compliant receiver's pull speed and the release threshold keep the load transfer
 # within 100-400 ms and the giver's overshoot below 0.3 of the weight (README).
 name: replay_human
@@ -23,7 +23,7 @@ receiver:
   behaviour: replay
   replay_start_frame: 200
   replay_rotation_scale: 0.0
-  reach_tolerance: 0.01
+  reach_tolerance: 0.02
 exchange_site:
   xyz: [0.80, 0.0, 0.80]
   rpy_deg: [90.0, 0.0, 90.0]
