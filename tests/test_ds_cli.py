@@ -35,7 +35,8 @@ def test_train_on_npz_writes_model_and_summary(tmp_path, pairs, capsys):
     assert summary["solver"] == "Clarabel" and summary["solve_time"] > 0
     # the file holds the model the library learns from these pairs with these settings
     ref = fit_stable_ds(X, Y, n_components=3, method="sdp", seed=0, epsilon=1e-3)
-    np.testing.assert_allclose(model.predict(X), ref.predict(X), rtol=1e-6, atol=1e-9)
+    # to the interior-point solver's accuracy (the SDP is solved twice; BLAS order differs)
+    np.testing.assert_allclose(model.predict(X), ref.predict(X), rtol=1e-6, atol=1e-8)
     # and it fits them: far better than predicting no motion
     assert np.sqrt(np.mean(np.sum((model.predict(X) - Y) ** 2, axis=1))) < 0.5 * np.sqrt(
         np.mean(np.sum(Y**2, axis=1)))

@@ -160,6 +160,7 @@ def test_summary_rates_carry_wilson_intervals():
             + [row("dropped_by_receiver", "receiver_lets_go", dropped=True)] * 2
             + [row("dropped", "receiver_lets_go", dropped=True)]
             + [row("error", "none")])
+    rows = [dict(r, episode=str(i)) for i, r in enumerate(rows)]  # as episodes.csv holds
     s = summarize(rows, 26, 26, 1.0)
     assert set(s["rates"]) == set(RATE_NAMES)
     expect = {"success": 17, "handed_over": 17, "kept": 5, "dropped": 3, "dropped_by_giver": 1,

@@ -147,7 +147,9 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
     )
 
 
-#: Groups of bodies whose contact forces on the object are logged (the outcome's evidence).
+#: Groups of bodies whose contact forces on the object are logged (the outcome's evidence);
+#: ``floor`` is the whole environment: the floor and, where the scene has them, the table
+#: and the pedestals (a dropped object that lands on the table has been dropped too).
 CONTACT_GROUPS = ("giver_left_finger", "giver_right_finger", "giver_palm",
                   "receiver_left_finger", "receiver_right_finger", "receiver_palm", "floor")
 
@@ -160,7 +162,11 @@ def _add_contact_forces(builder, station, sd):
     for who, gripper in (("giver", station.giver_gripper), ("receiver", station.receiver_gripper)):
         for body in ("left_finger", "right_finger", "palm"):
             groups[f"{who}_{body}"] = [plant.GetBodyByName(body, gripper)]
-    groups["floor"] = [plant.world_body()]
+    groups["floor"] = [plant.world_body()] + [
+        plant.get_body(index)
+        for name in ("table", "giver::pedestal", "receiver::pedestal")
+        if plant.HasModelInstanceNamed(name)
+        for index in plant.GetBodyIndices(plant.GetModelInstanceByName(name))]
     assert tuple(groups) == CONTACT_GROUPS
     system = builder.AddNamedSystem(
         "object_contact_forces", ObjectContactForces(plant, station.object_body, groups,
