@@ -21,6 +21,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from handover_drake.errors import HandoverError
 from handover_drake.hardware.lcmtypes import mocap_frame_t
+from handover_drake.systems.coordinator import ScaleProduct  # noqa: F401 (hardware.station imports it here)
 from handover_drake.systems.poses import pose_from_vector, pose_vector
 
 
@@ -346,22 +347,6 @@ class FingerStateToWsgState(LeafSystem):
     def _calc(self, context, output):
         x = self._x.Eval(context)
         output.SetFromVector([x[0] + x[1], x[2] + x[3]])
-
-
-class ScaleProduct(LeafSystem):
-    """The product of two scale factors (e.g. the coordinator's and the watchdog's).
-
-    Input ports: a (1), b (1). Output ports: product (1).
-    """
-
-    def __init__(self):
-        super().__init__()
-        self._a = self.DeclareVectorInputPort("a", 1)
-        self._b = self.DeclareVectorInputPort("b", 1)
-        self.DeclareVectorOutputPort("product", 1, self._calc)
-
-    def _calc(self, context, output):
-        output.SetAtIndex(0, float(self._a.Eval(context)[0]) * float(self._b.Eval(context)[0]))
 
 
 class WsgStateToFingerState(LeafSystem):

@@ -19,7 +19,6 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
-from handover_drake.errors import ScenarioError
 from handover_drake.scenario import station as st
 from handover_drake.scenario.controllers import (  # noqa: F401  (re-exported)
     KTH_GRASP_FRAME,
@@ -32,6 +31,7 @@ from handover_drake.scenario.controllers import (  # noqa: F401  (re-exported)
     load_pose_ds,
     replay_poses,
 )
+from handover_drake.scenario.graphviz import diagram_to_svg as render_diagram
 from handover_drake.systems.coordinator import GiverCoordinator
 
 
@@ -193,21 +193,9 @@ def diagram_svg(scenario, model=None, max_depth: int = 1) -> str:
 
 
 def diagram_to_svg(diagram, max_depth: int = 1) -> str:
-    """SVG text of a built Drake ``diagram`` (Graphviz ``dot`` through pydot)."""
-    import pydot
-
-    dot = diagram.GetGraphvizString(max_depth=max_depth)
-    graphs = pydot.graph_from_dot_data(dot)
-    if not graphs:
-        raise ScenarioError("Drake produced an unreadable Graphviz description of the diagram")
-    try:
-        svg = graphs[0].create_svg()
-    except (FileNotFoundError, OSError) as exc:
-        raise ScenarioError(
-            f"Graphviz 'dot' is needed to render the diagram ({exc}); install it with "
-            "`apt-get install graphviz` (make install does this)"
-        ) from None
-    return svg.decode() if isinstance(svg, bytes) else svg
+    """SVG text of a built Drake ``diagram``, log sinks included (Graphviz ``dot`` through
+    pydot; :func:`handover_drake.scenario.graphviz.diagram_to_svg` hides them)."""
+    return render_diagram(diagram, max_depth=max_depth, with_loggers=True)
 
 
 __all__ = [
