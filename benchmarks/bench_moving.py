@@ -18,15 +18,15 @@ def run_moving(path, seeds=(0, 1, 2), train_fraction: float = 0.5, filter_window
     former defaults (K = 4, ε = 10⁻³) and take the linear DS ``V = -ξ``; roll each out on
     the test handovers toward the recorded taker hand and report the DTW-aligned
     position error and the final error (cm), and how far below the linear DS they are."""
-    from handover_drake.data import load_demonstrations, prepare
-    from handover_drake.ds import PoseDS, fit_stable_ds
-    from handover_drake.evaluation.experiments import (
+    from handover_drake.apps.experiments import (
         _with_target_offset,
         evaluate_model,
         linear_ds,
         moving_target_inputs,
         split_by_pair,
     )
+    from handover_drake.data import load_demonstrations, prepare
+    from handover_drake.ds import PoseDS, fit_stable_ds
 
     demos = [prepare(d) for d in load_demonstrations(path, "stl")]
     out = {"n_handovers": len(demos), "splits": []}

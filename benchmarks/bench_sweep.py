@@ -20,9 +20,9 @@ import statistics
 import tempfile
 from pathlib import Path
 
+from handover_drake.apps.sweep import FAULT_KINDS, Randomization, run_sweep
 from handover_drake.evaluation.statistics import format_rate
 from handover_drake.scenario.config import load_scenario
-from handover_drake.scenario.sweep import FAULT_KINDS, Randomization, run_sweep
 
 
 def throughput(scenario, episodes: int, jobs: int, seed: int, root: Path, episode: str) -> float:

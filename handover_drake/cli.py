@@ -18,8 +18,12 @@ import re
 import signal
 import sys
 import threading
+from pathlib import Path
+
+import numpy as np
 
 from handover_drake import __version__
+from handover_drake.apps.hardware_commands import HARDWARE_COMMAND_NAMES, HARDWARE_COMMANDS
 from handover_drake.errors import HandoverError
 
 # (name, add-arguments function) pairs, filled in below; order = order in --help.
@@ -97,6 +101,7 @@ def main(argv: list[str] | None = None) -> int:
         if _Interrupt.seen:
             print(f"{prefix}: interrupted", file=sys.stderr)
             return 130
+        # lazy import: the command's stack, loaded when it runs (fast --help)
         from handover_drake.fileio import os_error_message
 
         print(f"{prefix}: error: {_one_line(os_error_message(exc))}", file=sys.stderr)
@@ -179,6 +184,7 @@ def _check_model_argument(flag: str, value):
     if value is None:
         return None
     _check_path_argument(flag, value)
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.ds import load_model
 
     load_model(value)
@@ -224,12 +230,12 @@ def _add_evaluate(sub):
 
 
 def _run_evaluate(args):
-    from pathlib import Path
-
+    # lazy import: matplotlib takes ~1.5 s to import and only figures need it
     import matplotlib
 
     matplotlib.use("Agg")
-    from handover_drake.evaluation import experiments as ex
+    # lazy import: the command's stack, loaded when it runs (fast --help)
+    from handover_drake.apps import experiments as ex
     from handover_drake.fileio import output_folder
 
     d = args.defaults
@@ -249,6 +255,7 @@ def _run_evaluate(args):
         _refuse_together("--experiment simulation",
                          _given(args, d, "data", "format", "n_train", "split", "seed"),
                          "the simulation cases use the scenario presets, not demonstrations")
+        # lazy import: the command's stack, loaded when it runs (fast --help)
         from handover_drake.scenario.simulate import check_pose_model
 
         check_pose_model(args.model)
@@ -286,6 +293,7 @@ def _run_evaluate(args):
                 print(f"  stable DS closer than {name}: in "
                       f"{row['fraction_reference_gap_smaller']:.0%} of the test handovers")
         else:
+            # lazy import: the command's stack, loaded when it runs (fast --help)
             from handover_drake.ds import load_model
             from handover_drake.resources import default_model_path
 
@@ -314,6 +322,7 @@ def _run_evaluate(args):
 
 
 def _check_same_dimension(model, path, demos) -> None:
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.data import demonstration_state
 
     if demos:
@@ -343,12 +352,12 @@ def _add_validate_mirroring(sub):
 
 
 def _run_validate_mirroring(args):
-    from pathlib import Path
-
+    # lazy import: matplotlib takes ~1.5 s to import and only figures need it
     import matplotlib
 
     matplotlib.use("Agg")
-    from handover_drake.evaluation import experiments as ex
+    # lazy import: the command's stack, loaded when it runs (fast --help)
+    from handover_drake.apps import experiments as ex
     from handover_drake.evaluation.mirroring import synthetic_mirroring_demonstrations
     from handover_drake.fileio import output_folder
 
@@ -370,6 +379,7 @@ def _run_validate_mirroring(args):
     out = Path(args.out)
     with output_folder(out, _command_line(args)) as stage:
         if args.data_p is not None:
+            # lazy import: the command's stack, loaded when it runs (fast --help)
             from handover_drake.data import load_demonstrations
 
             A = load_demonstrations(args.data_p, args.format)
@@ -405,12 +415,12 @@ def _add_report(sub):
 
 
 def _run_report(args):
-    from pathlib import Path
-
+    # lazy import: matplotlib takes ~1.5 s to import and only figures need it
     import matplotlib
 
     matplotlib.use("Agg")
-    from handover_drake.evaluation.report import build_report
+    # lazy import: the command's stack, loaded when it runs (fast --help)
+    from handover_drake.apps.report import build_report
     from handover_drake.fileio import output_folder
 
     _check_model_argument("--model", args.model)
@@ -487,8 +497,7 @@ def _add_train(sub):
 
 
 def _run_train(args):
-    from pathlib import Path
-
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.ds.learning import fit_stable_ds, mirror_into_half_space, velocity_rmse
     from handover_drake.ds.model_io import load_training_pairs, save_any_model
     from handover_drake.fileio import staged_files, write_json
@@ -531,6 +540,7 @@ def _run_train(args):
             X, Y = mirror_into_half_space(X, Y)
         X_test = Y_test = None
     else:
+        # lazy import: the command's stack, loaded when it runs (fast --help)
         from handover_drake.data import load_training_set
 
         # --half-space: train in x̂ < 0; a set with no demonstration there is mirrored into it.
@@ -585,8 +595,7 @@ def _run_train(args):
 
 
 def _run_train_preset(args):
-    from pathlib import Path
-
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.data.presets import train_preset
     from handover_drake.fileio import staged_files, write_json
 
@@ -628,8 +637,6 @@ def _check_epsilon(epsilon: float, X, Y) -> None:
     own rate scale is ``|V| / |ξ|``. If ε exceeds its 95th percentile the learned DS must
     move faster than (almost) every demonstration and cannot fit them.
     """
-    import numpy as np
-
     X, Y = np.asarray(X, float), np.asarray(Y, float)
     nx = np.linalg.norm(X, axis=1)
     ok = nx > 1e-6 * max(1.0, float(nx.max(initial=0.0)))
@@ -659,8 +666,7 @@ def _add_convert(sub):
 
 
 def _run_convert(args):
-    from pathlib import Path
-
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.ds import load_model
     from handover_drake.ds.model_io import check_model_file, save_any_model
     from handover_drake.ds.seds_mat import import_seds_mat
@@ -723,8 +729,7 @@ def _add_simulate(sub):
 
 
 def _run_simulate(args):
-    from pathlib import Path
-
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.fileio import output_folder, write_json
     from handover_drake.scenario.config import load_scenario
     from handover_drake.scenario.simulate import check_pose_model, simulate
@@ -735,6 +740,7 @@ def _run_simulate(args):
     out = Path(args.out)
     with output_folder(out, _command_line(args)) as stage:
         if args.html:
+            # lazy import: the command's stack, loaded when it runs (fast --help)
             from handover_drake.scenario.replay import simulate_with_replay
 
             print("recording the replay through a local Meshcat server (it stops when the "
@@ -748,6 +754,7 @@ def _run_simulate(args):
         if args.html:
             names["replay"] = "replay.html"
         if args.plots:
+            # lazy import: the command's stack, loaded when it runs (fast --help)
             from handover_drake.scenario.plots import write_plots
 
             names.update({k: Path(v).name for k, v in write_plots(result, stage).items()})
@@ -785,8 +792,7 @@ def _add_diagram(sub):
 
 
 def _run_diagram(args):
-    from pathlib import Path
-
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.fileio import staged_files, write_json, write_text
     from handover_drake.scenario.builder import all_systems, build_handover
     from handover_drake.scenario.config import load_scenario
@@ -839,7 +845,8 @@ def _add_sweep(sub):
 
 
 def _run_sweep(args):
-    from handover_drake.scenario.sweep import run_sweep
+    # lazy import: the command's stack, loaded when it runs (fast --help)
+    from handover_drake.apps.sweep import run_sweep
 
     _check_path_argument("--out", args.out)
     _check_model_argument("--model", args.model)
@@ -851,6 +858,7 @@ def _run_sweep(args):
         dask_scheduler=args.dask_scheduler, randomize=not args.no_randomize,
         episode=args.episode, model=args.model,
     )
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.evaluation.statistics import format_rate
 
     s = result.summary
@@ -874,9 +882,6 @@ def _run_sweep(args):
 
 
 COMMANDS.append(_add_sweep)
-
-from handover_drake.hardware.commands import HARDWARE_COMMAND_NAMES, HARDWARE_COMMANDS  # noqa: E402
-
 COMMANDS.extend(HARDWARE_COMMANDS)
 
 # --help lists the commands in the order of the work: learn, simulate, evaluate, scale out.

@@ -27,6 +27,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, Any
 
+import numpy as np
+
 from handover_drake.errors import HandoverError, OutputError
 
 #: What to do about a failed write, by errno.
@@ -131,8 +133,6 @@ def write_json(path: str | os.PathLike, obj: Any) -> None:
 
 def json_default(o: Any):
     """``json.dumps(default=...)`` for numpy scalars and arrays and paths."""
-    import numpy as np
-
     if isinstance(o, np.generic):
         return o.item()
     if isinstance(o, np.ndarray):

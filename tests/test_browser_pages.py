@@ -99,7 +99,7 @@ def test_replay_renders_offline_with_the_arms_on_pedestals_at_a_table(browser, r
 
 @pytest.fixture(scope="module")
 def report_html(tmp_path_factory):
-    from handover_drake.evaluation.report import build_report
+    from handover_drake.apps.report import build_report
 
     out = tmp_path_factory.mktemp("report")
     s = build_report(out, kth_path=out / "no-kth-data", simulation=True,

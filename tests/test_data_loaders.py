@@ -11,8 +11,8 @@ import scipy.io
 
 from handover_drake import geometry
 from handover_drake.data import load_demonstrations
+from handover_drake.data.demonstration import RECEIVER_TO_TARGET
 from handover_drake.data.loaders import csv_files, read_bone_pose, write_csv
-from handover_drake.data.preprocessing import RECEIVER_TO_TARGET
 from handover_drake.errors import DataError
 
 # ---------------------------------------------------------------------------

@@ -7,8 +7,8 @@ import re
 
 import pytest
 
+from handover_drake.apps.report import PAPER_TABLE1, build_report
 from handover_drake.cli import main
-from handover_drake.evaluation.report import PAPER_TABLE1, build_report
 
 
 def test_evaluate_table1_writes_summary_and_figures(tmp_path, capsys):
@@ -99,7 +99,7 @@ def test_report_is_one_self_contained_page(tmp_path, repo_data):
 
 
 def test_report_defaults_to_the_shipped_kth_handovers(repo_data):
-    from handover_drake.evaluation.report import find_kth_data
+    from handover_drake.apps.report import find_kth_data
 
     assert find_kth_data() == repo_data / "stl_kth_handovers"
     assert len(list((find_kth_data() / "learning_data").glob("*.csv.gz"))) == 888

@@ -5,11 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from handover_drake.data import Demonstration
-from handover_drake.data.presets import preset_demonstrations
-from handover_drake.ds import PoseDS, load_model
-from handover_drake.errors import DataError, HandoverError
-from handover_drake.evaluation.experiments import (
+from handover_drake.apps.experiments import (
     evaluate_model,
     figure5,
     interpolated_target,
@@ -21,6 +17,10 @@ from handover_drake.evaluation.experiments import (
     table1,
     untrained_side,
 )
+from handover_drake.data import Demonstration
+from handover_drake.data.presets import preset_demonstrations
+from handover_drake.ds import PoseDS, load_model
+from handover_drake.errors import DataError, HandoverError
 from handover_drake.resources import default_model_path
 
 

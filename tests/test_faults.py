@@ -327,14 +327,14 @@ def fault_run(kind: str, value: float, *, duration: float | None = None,
     """One simulated moving-target episode under one fault, on the sweep's path (its
     inputs and its row), with the result and its logs. ``duration`` cuts the episode
     short; ``timeout`` shortens the giver's wait for a transfer."""
-    from handover_drake.scenario.config import load_scenario
-    from handover_drake.scenario.simulate import simulate
-    from handover_drake.scenario.sweep import (
+    from handover_drake.apps.sweep import (
         NO_RANDOMIZATION,
         apply_inputs,
         episode_inputs,
         episode_row,
     )
+    from handover_drake.scenario.config import load_scenario
+    from handover_drake.scenario.simulate import simulate
 
     scenario = load_scenario("moving")
     if duration is not None:
@@ -447,7 +447,7 @@ SHORT_TIMEOUT = 1.0
 
 
 def test_every_fault_kind_of_the_sweep_has_a_case():
-    from handover_drake.scenario.sweep import FAULT_KINDS
+    from handover_drake.apps.sweep import FAULT_KINDS
 
     assert tuple(FAULTS) == FAULT_KINDS
 
@@ -502,9 +502,9 @@ def test_every_fault_the_giver_never_drops_the_object(kind, full_baseline):
 
 def test_noisy_drifting_wrist_sensor_still_hands_over_after_the_transfer(short_baseline):
     """Noise and a drifting bias on the giver's wrist load together (σ 0.3 N, +1 N/s)."""
+    from handover_drake.apps.sweep import episode_row
     from handover_drake.scenario.config import load_scenario
     from handover_drake.scenario.simulate import simulate
-    from handover_drake.scenario.sweep import episode_row
 
     scenario = load_scenario("moving")
     scenario.duration, scenario.release.timeout = FAULTS["none"][1], SHORT_TIMEOUT

@@ -143,8 +143,8 @@ def test_report_page_shows_the_role_key():
 
 @pytest.fixture(scope="module")
 def evaluation():
+    from handover_drake.apps.experiments import evaluation_demonstrations, run_evaluation
     from handover_drake.ds import load_model
-    from handover_drake.evaluation.experiments import evaluation_demonstrations, run_evaluation
     from handover_drake.resources import default_model_path
 
     train, test, source = evaluation_demonstrations(seed=0)
@@ -183,7 +183,7 @@ def test_metric_bars_keep_their_legend_off_the_bars(evaluation):
 
 
 def test_admissible_region_has_its_legend_below_the_panels():
-    from handover_drake.evaluation.experiments import run_mirroring_validation
+    from handover_drake.apps.experiments import run_mirroring_validation
     from handover_drake.evaluation.mirroring import synthetic_mirroring_demonstrations
 
     A, B = synthetic_mirroring_demonstrations(5, obey=True, seed=0)

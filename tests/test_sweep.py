@@ -17,10 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from handover_drake.errors import HandoverError, ScenarioError
-from handover_drake.resources import default_model_path
-from handover_drake.scenario.config import Scenario
-from handover_drake.scenario.sweep import (
+from handover_drake.apps.sweep import (
     CSV_NAME,
     FAULT_KINDS,
     NO_RANDOMIZATION,
@@ -34,6 +31,9 @@ from handover_drake.scenario.sweep import (
     read_rows,
     run_sweep,
 )
+from handover_drake.errors import HandoverError, ScenarioError
+from handover_drake.resources import default_model_path
+from handover_drake.scenario.config import Scenario
 
 REPO = Path(__file__).resolve().parents[1]
 #: Columns that depend on the machine's speed, not on the episode.
@@ -148,8 +148,8 @@ def test_sweep_writes_one_row_per_episode_and_a_consistent_summary(scenario, mod
 def test_summary_rates_carry_wilson_intervals():
     """Every outcome's rate, overall and per fault, with its 95 % Wilson interval; the
     giver's and the receiver's drops are told apart and add up to all drops."""
+    from handover_drake.apps.sweep import RATE_NAMES, summarize
     from handover_drake.evaluation.statistics import wilson_interval
-    from handover_drake.scenario.sweep import RATE_NAMES, summarize
 
     def row(outcome, fault, success=False, dropped=False):
         return {"outcome": outcome, "fault": fault, "success": str(success).lower(),
@@ -239,7 +239,7 @@ def test_sweep_on_a_dask_local_cluster(scenario, model_path, tmp_path):
 
 def test_unreachable_dask_scheduler_is_a_clean_error(scenario, model_path, tmp_path,
                                                      monkeypatch):
-    monkeypatch.setattr("handover_drake.scenario.sweep.DASK_CONNECT_TIMEOUT", 1.0)
+    monkeypatch.setattr("handover_drake.apps.sweep.DASK_CONNECT_TIMEOUT", 1.0)
     with pytest.raises(HandoverError, match="cannot connect to the Dask scheduler"):
         kinematic_sweep(scenario, tmp_path, model_path, 1, dask_scheduler="tcp://127.0.0.1:9")
 
@@ -334,8 +334,8 @@ def test_short_real_simulation_sweep(tmp_path):
 
 
 def test_supported_fault_kinds_follow_the_scenario():
+    from handover_drake.apps.sweep import supported_fault_kinds
     from handover_drake.scenario.config import load_scenario
-    from handover_drake.scenario.sweep import supported_fault_kinds
 
     assert supported_fault_kinds(load_scenario("moving")) == FAULT_KINDS
     fixed = supported_fault_kinds(load_scenario("fixed"))
@@ -366,6 +366,6 @@ def test_supported_fault_kinds_follow_the_scenario():
     ],
 )
 def test_outcome_classification(facts, outcome):
-    from handover_drake.scenario.sweep import classify_outcome
+    from handover_drake.apps.sweep import classify_outcome
 
     assert classify_outcome(**facts) == outcome

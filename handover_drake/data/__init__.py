@@ -8,14 +8,18 @@ reaches for tests and the default model; ``presets.train_preset`` reproduces
 the shipped default model.
 """
 
-from handover_drake.data.demonstration import MIN_SAMPLES, QUATERNION_TOLERANCE, Demonstration
+from handover_drake.data.demonstration import (
+    MIN_SAMPLES,
+    QUATERNION_TOLERANCE,
+    Demonstration,
+    giver_target_pose,
+)
 from handover_drake.data.loaders import FORMATS, load_demonstrations, read_numeric_csv
 from handover_drake.data.preprocessing import (
     TrainingSet,
     cut_at_closest,
     demonstration_state,
     demonstration_twists,
-    giver_target_pose,
     load_training_set,
     make_training_set,
     mean_final_offset,

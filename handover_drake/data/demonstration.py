@@ -3,7 +3,7 @@
 A :class:`Demonstration` holds time stamps, the giver's hand positions and unit
 quaternions (scalar-first, as everywhere in the package) and the giver's
 *target* pose: the receiver's hand frame rotated 180° about its y-axis plus a
-constant offset (section 3; see :func:`handover_drake.data.preprocessing.giver_target_pose`),
+constant offset (section 3; see :func:`giver_target_pose`),
 either fixed or one per sample (a moving receiver hand). Position-only data
 (``Q is None``) and planar data (positions of shape ``(N, 2)``) are allowed.
 
@@ -19,6 +19,36 @@ import numpy as np
 
 from handover_drake import geometry
 from handover_drake.errors import DataError
+
+#: Rotation taking the receiver's hand frame to the giver's target frame: 180° about y.
+RECEIVER_TO_TARGET = np.array([0.0, 0.0, 1.0, 0.0])
+
+
+def giver_target_pose(receiver_p, receiver_Q, offset=(0.0, 0.0, 0.0)):
+    """The giver's target pose from the receiver's hand pose (section 3).
+
+    ``R_d = R_r R_y(π)`` and ``p_d = p_r + R_r offset``: the receiver's hand frame
+    rotated by 180° about its own y-axis, shifted by a constant ``offset`` given
+    in the receiver's hand frame (towards the free part of the object). Vectorised
+    over samples: ``receiver_p (..., 3)``, ``receiver_Q (..., 4)`` scalar-first.
+    Returns ``(p_d, Q_d)``.
+    """
+    p_r = np.asarray(receiver_p, float)
+    q_r = np.asarray(receiver_Q, float)
+    q_r = q_r / np.linalg.norm(q_r, axis=-1, keepdims=True)  # recorded files are rounded
+    offset = _offset(offset)
+    R_r = geometry.quaternion_to_rotation_matrix(q_r)
+    p_d = p_r + np.einsum("...ij,j->...i", R_r, offset)
+    Q_d = geometry.quaternion_product(q_r, np.broadcast_to(RECEIVER_TO_TARGET, q_r.shape))
+    return p_d, Q_d
+
+
+def _offset(offset) -> np.ndarray:
+    o = np.asarray(offset, dtype=float)
+    if o.shape != (3,) or not np.all(np.isfinite(o)):
+        raise DataError(f"target offset must be 3 finite numbers (metres); got {offset!r}")
+    return o
+
 
 #: Fewest samples a demonstration may have (a twist needs two; filtering and
 #: trimming need a few more).

@@ -12,7 +12,7 @@
     column: rows are frames at ``rate`` Hz (120). ``path`` is such a folder or any
     folder above several of them (searched recursively). The giver's hand is the
     demonstration; the taker's hand gives the target through
-    :func:`~handover_drake.data.preprocessing.giver_target_pose` (rotated 180° about
+    :func:`~handover_drake.data.demonstration.giver_target_pose` (rotated 180° about
     its y-axis, plus ``target_offset`` in the taker's hand frame), per sample.
 ``"stl"``
     The preprocessed KTH handovers of the STL-handovers repository (Fredberg 2023):
@@ -61,10 +61,12 @@ import zlib
 from pathlib import Path
 
 import numpy as np
+from scipy.io import loadmat
+from scipy.io.matlab import MatReadError
 
-from handover_drake.data.demonstration import QUATERNION_TOLERANCE, Demonstration
-from handover_drake.data.preprocessing import giver_target_pose
+from handover_drake.data.demonstration import QUATERNION_TOLERANCE, Demonstration, giver_target_pose
 from handover_drake.errors import DataError
+from handover_drake.fileio import atomic_path, write_text
 
 FORMATS = ("kth", "stl", "robottasks", "lasa", "csv")
 
@@ -414,9 +416,6 @@ def load_robottasks(path, *, rate: float = ROBOTTASKS_RATE_HZ, units: str = "cm"
 
 def load_lasa(path, *, units: str = "mm"):
     """LASA handwriting ``.mat`` files; see the module docstring."""
-    from scipy.io import loadmat
-    from scipy.io.matlab import MatReadError
-
     scale = _scale(units)
     demos = []
     for f in _files(Path(path), "*.mat", "LASA .mat"):
@@ -502,8 +501,6 @@ def export_hand_poses(folder, out, *, rate: float = KTH_RATE_HZ, giver_bone: str
     scalar-first, sign-continuous quaternions; ``frames`` is an optional ``(start, stop)``.
     This is how ``handover_drake/resources/kth_sample_hands.npz`` was made.
     """
-    from handover_drake.fileio import atomic_path
-
     taker_bone = taker_bone or giver_bone
     (demo,) = load_kth(folder, rate=rate, giver_bone=giver_bone, taker_bone=taker_bone)
     taker = Demonstration(t=demo.t, p=demo.meta["receiver_p"], Q=demo.meta["receiver_Q"],
@@ -542,8 +539,6 @@ def write_csv(demo: Demonstration, path) -> Path:
     per-sample target pose ``target_x, ..., target_qz`` (the receiver-hand form is
     not written: the target is already the giver's target).
     """
-    from handover_drake.fileio import write_text
-
     if demo.p.shape[1] != 3:
         raise DataError(f"{demo.source}: the csv format holds 3-D positions only")
     header = list(CSV_COLUMNS["required"])

@@ -2,9 +2,10 @@
 
 The pipeline, each step a function:
 
-1. :func:`giver_target_pose` — the giver's target frame is the receiver's hand
-   frame rotated 180° about its y-axis, plus a constant offset expressed in the
-   receiver's hand frame (section 3). Loaders apply it to recorded receiver poses.
+1. :func:`~handover_drake.data.demonstration.giver_target_pose` — the giver's target
+   frame is the receiver's hand frame rotated 180° about its y-axis, plus a constant
+   offset expressed in the receiver's hand frame (section 3). Loaders apply it to
+   recorded receiver poses.
 2. :func:`trim_still` — drop the still start and end of a recording;
    :func:`cut_at_closest` — end a full handover recording where the hands are closest;
    :func:`resample` — optional uniform resampling (linear positions, slerp orientations).
@@ -30,44 +31,11 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from handover_drake import geometry
 from handover_drake.data.demonstration import MIN_SAMPLES, Demonstration
+from handover_drake.data.loaders import load_demonstrations
 from handover_drake.errors import DataError
-
-#: Rotation taking the receiver's hand frame to the giver's target frame: 180° about y.
-RECEIVER_TO_TARGET = np.array([0.0, 0.0, 1.0, 0.0])
 
 #: Default moving-average window (samples) for the finite-difference twists.
 DEFAULT_FILTER_WINDOW = 5
-
-
-# ---------------------------------------------------------------------------
-# Target frame (section 3)
-# ---------------------------------------------------------------------------
-
-
-def giver_target_pose(receiver_p, receiver_Q, offset=(0.0, 0.0, 0.0)):
-    """The giver's target pose from the receiver's hand pose (section 3).
-
-    ``R_d = R_r R_y(π)`` and ``p_d = p_r + R_r offset``: the receiver's hand frame
-    rotated by 180° about its own y-axis, shifted by a constant ``offset`` given
-    in the receiver's hand frame (towards the free part of the object). Vectorised
-    over samples: ``receiver_p (..., 3)``, ``receiver_Q (..., 4)`` scalar-first.
-    Returns ``(p_d, Q_d)``.
-    """
-    p_r = np.asarray(receiver_p, float)
-    q_r = np.asarray(receiver_Q, float)
-    q_r = q_r / np.linalg.norm(q_r, axis=-1, keepdims=True)  # recorded files are rounded
-    offset = _offset(offset)
-    R_r = geometry.quaternion_to_rotation_matrix(q_r)
-    p_d = p_r + np.einsum("...ij,j->...i", R_r, offset)
-    Q_d = geometry.quaternion_product(q_r, np.broadcast_to(RECEIVER_TO_TARGET, q_r.shape))
-    return p_d, Q_d
-
-
-def _offset(offset) -> np.ndarray:
-    o = np.asarray(offset, dtype=float)
-    if o.shape != (3,) or not np.all(np.isfinite(o)):
-        raise DataError(f"target offset must be 3 finite numbers (metres); got {offset!r}")
-    return o
 
 
 # ---------------------------------------------------------------------------
@@ -439,8 +407,6 @@ def load_training_set(
     it, eq. 12-16). ``info["split"]`` says which split was made and ``info["split_note"]``
     why, when it is not the one asked for or leaves no untrained side.
     """
-    from handover_drake.data.loaders import load_demonstrations
-
     unknown = set(loader_options) - LOADER_OPTIONS
     if unknown:
         raise DataError(

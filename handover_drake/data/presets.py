@@ -36,7 +36,9 @@ import numpy as np
 
 from handover_drake.data.preprocessing import make_training_set, trim_still
 from handover_drake.data.synthetic import KTH_MOVING_DURATION_LAW, synthetic_handovers
+from handover_drake.ds import PoseDS, fit_stable_ds, rollout
 from handover_drake.ds.mirroring import mirrored_field
+from handover_drake.ds.pose_ds import DOMAIN_INFO_KEY, domain_threshold
 from handover_drake.errors import DataError
 
 #: Recipes: how many demonstrations of which side, and the learner's settings.
@@ -115,8 +117,6 @@ def rollout_check(model, demos, duration: float = 8.0, dt: float = 0.01, tol: fl
     Returns the fraction that reached ``‖ξ‖ ≤ tol`` within ``duration`` and the largest
     final ``‖ξ‖``.
     """
-    from handover_drake.ds import PoseDS, rollout
-
     pds = PoseDS(model, mirroring=True)
     p0 = np.array([d.p[0] for d in demos])
     Q0 = np.array([d.Q[0] for d in demos])
@@ -137,9 +137,6 @@ def train_preset(name: str = "default", out=None, seed: int = 0):
     rollout check. ``train_preset("default", out=default_model_path())`` rebuilds the
     shipped model.
     """
-    from handover_drake.ds import fit_stable_ds
-    from handover_drake.ds.pose_ds import DOMAIN_INFO_KEY, domain_threshold
-
     cfg = _preset(name)
     t0 = time.perf_counter()
     train, test = preset_demonstrations(name, seed)

@@ -47,8 +47,7 @@ from __future__ import annotations
 import numpy as np
 
 from handover_drake import geometry
-from handover_drake.data.demonstration import Demonstration
-from handover_drake.data.preprocessing import giver_target_pose
+from handover_drake.data.demonstration import Demonstration, giver_target_pose
 from handover_drake.errors import DataError
 
 #: The receiver's hand position in the world frame (m): giver at the origin, facing +X.

@@ -22,7 +22,10 @@ from __future__ import annotations
 import functools
 
 import numpy as np
+from threadpoolctl import ThreadpoolController
 
+from handover_drake.ds.model_format import save_model
+from handover_drake.ds.stability import stability_margin
 from handover_drake.errors import ModelError
 
 LOG_2PI = float(np.log(2.0 * np.pi))
@@ -38,8 +41,6 @@ _BLOCK = 2048
 
 @functools.cache
 def _blas_controller():
-    from threadpoolctl import ThreadpoolController
-
     return ThreadpoolController()
 
 
@@ -300,8 +301,6 @@ class GMRDynamicalSystem:
         ``Ẇ ≤ margin · ξᵀ P ξ``. (Condition (5), ``b^k = 0``, is checked separately by
         :attr:`is_stable`.)
         """
-        from handover_drake.ds.stability import stability_margin
-
         return stability_margin(self.gains, self.metric)
 
     @property
@@ -325,6 +324,4 @@ class GMRDynamicalSystem:
 
     def save(self, path) -> None:
         """Write the model to ``path`` (compressed ``.npz`` + JSON header), atomically."""
-        from handover_drake.ds.model_io import save_model
-
         save_model(self, path)

@@ -29,15 +29,21 @@ import time
 import warnings
 from itertools import pairwise
 
+import dtw as dtw_python
 import numpy as np
+import pydrake.solvers
+from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue
+from pydrake.solvers import MathematicalProgram, SolverOptions
+from threadpoolctl import threadpool_limits
 
+from handover_drake import geometry
 from handover_drake.ds.gmr import (
     LOG_2PI,
     LOG_WEIGHT_FLOOR,
     GMRDynamicalSystem,
     one_blas_thread,
 )
-from handover_drake.ds.stability import stability_margin
+from handover_drake.ds.stability import check_certificate, stability_margin
 from handover_drake.errors import DataError, SolverError
 
 #: Candidate numbers of components for ``n_components="auto"`` (validation; the range is
@@ -144,8 +150,6 @@ def make_solver(name: str | None, default: str = "Clarabel"):
     Raises :class:`SolverError` for an unknown name or a solver that is not
     available or not enabled here (e.g. Mosek without a licence).
     """
-    import pydrake.solvers as ds
-
     name = default if name is None else str(name)
     key = name.strip().lower()
     if key not in _SOLVER_CLASSES:
@@ -153,7 +157,7 @@ def make_solver(name: str | None, default: str = "Clarabel"):
             f"unknown solver {name!r}; choose one of "
             f"{', '.join(sorted(c[:-6] for c in _SOLVER_CLASSES.values()))}"
         )
-    cls = getattr(ds, _SOLVER_CLASSES[key])
+    cls = getattr(pydrake.solvers, _SOLVER_CLASSES[key])
     solver = cls()
     if not solver.available():
         raise SolverError(
@@ -187,9 +191,9 @@ def fit_joint_gmm(X, Y, n_components: int, seed=0, reg_covar: float = 1e-6, max_
 
     Returns the fitted :class:`sklearn.mixture.GaussianMixture`.
     """
+    # lazy import: scikit-learn takes ~1.5 s to import and only fitting needs it
     from sklearn.exceptions import ConvergenceWarning
     from sklearn.mixture import GaussianMixture
-    from threadpoolctl import threadpool_limits  # a dependency of scikit-learn
 
     Z = np.concatenate([X, Y], axis=1)
     gmm = GaussianMixture(
@@ -384,8 +388,6 @@ def solve_gains_sdp(
     is numerical (``A^k = -2εI`` is feasible for every ``P``). Returns ``(gains (K, d, d),
     report dict)``; its ``setup_time`` includes the sufficient statistics.
     """
-    from pydrake.solvers import MathematicalProgram, SolverOptions
-
     t0 = time.perf_counter()
     N, d = X.shape
     K = h.shape[1]
@@ -661,9 +663,6 @@ def solve_seds(
     Returns ``(priors, means, covariances, gains, report)`` - the start's parameters when the
     solver does not improve on them (never a worse objective than the start).
     """
-    from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue
-    from pydrake.solvers import MathematicalProgram, SolverOptions
-
     t0 = time.perf_counter()
     solver_obj = make_solver(solver, "SNOPT")
     name = solver_obj.solver_id().name()
@@ -746,9 +745,9 @@ def fit_state_gmm(X, n_components: int, seed=0, reg_covar: float = 1e-6, max_ite
     The clusters then follow the positions of the demonstrations, not the joint
     ``[ξ; V]`` density. Returns the fitted :class:`sklearn.mixture.GaussianMixture`.
     """
+    # lazy import: scikit-learn takes ~1.5 s to import and only fitting needs it
     from sklearn.exceptions import ConvergenceWarning
     from sklearn.mixture import GaussianMixture
-    from threadpoolctl import threadpool_limits
 
     gmm = GaussianMixture(
         n_components=int(n_components), covariance_type="full", reg_covar=reg_covar,
@@ -895,8 +894,6 @@ def estimate_lyapunov_metric(
     that ``P`` commutes with the mirror map of Algorithm 1 and mirroring keeps the
     certificate (``M P M = P``). Returns ``(P (d, d), report)``.
     """
-    from pydrake.solvers import MathematicalProgram
-
     X, Y = check_training_data(X, Y)
     d = X.shape[1]
     m = min(d, 3)
@@ -1032,8 +1029,6 @@ def _segments(labels):
 def _dtw_mean(a, b, n_max: int = 80) -> float:
     """Mean Euclidean distance along the DTW alignment of two paths (each thinned to
     at most ``n_max`` points)."""
-    import dtw as dtw_python
-
     a = a[np.linspace(0, len(a) - 1, min(len(a), n_max)).round().astype(int)]
     b = b[np.linspace(0, len(b) - 1, min(len(b), n_max)).round().astype(int)]
     cost = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)
@@ -1373,8 +1368,6 @@ def fit_stable_ds(
     RMSE ``sqrt(mean ‖f̂(ξ) - V‖²)``, the times, the solver and the selection with its
     validation scores.
     """
-    from handover_drake.ds.stability import check_certificate
-
     t0 = time.perf_counter()
     if method not in ("sdp", "seds"):
         raise SolverError(f"method must be 'sdp' or 'seds'; got {method!r}")
@@ -1539,8 +1532,6 @@ def mirror_into_half_space(X, Y):
     d = 6: ``ξ`` and ``V`` as a pose state and a twist (eq. 12, 14, 15, 16); d = 3:
     positions and linear velocities (eq. 12, 15); d = 2: ``x ↦ -x``.
     """
-    from handover_drake import geometry
-
     X, Y = check_training_data(X, Y)
     right = X[:, 0] > 0.0
     return (
@@ -1565,7 +1556,6 @@ def velocity_rmse(model, X, Y, mirroring: bool = False) -> float:
         return float("nan")
     if mirroring:
         right = X[:, 0] > 0.0
-        from handover_drake import geometry
 
         P = model.predict(np.where(right[:, None], _mirror_vectors(X, geometry.mirror_state), X))
         P = np.where(right[:, None], _mirror_vectors(P, geometry.mirror_twist), P)

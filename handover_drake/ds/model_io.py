@@ -1,4 +1,5 @@
-"""Model files: a compressed ``.npz`` of the model arrays plus a JSON header.
+"""Model files: a compressed ``.npz`` of the model arrays plus a JSON header (layout and
+writer in :mod:`handover_drake.ds.model_format`), or a SEDS toolbox ``.mat``.
 
 The header (array ``header``, a JSON string) holds the format name and version, d,
 K, the learning method and solver, the stability margin (in the model's Lyapunov
@@ -19,23 +20,14 @@ from pathlib import Path
 import numpy as np
 
 from handover_drake.ds.gmr import GMRDynamicalSystem
-from handover_drake.errors import HandoverError, ModelError
-from handover_drake.fileio import atomic_path, json_default
-
-FORMAT_NAME = "handover_drake.gmr_ds"
-FORMAT_VERSION = 2
-
-ARRAY_SHAPES = {
-    "priors": ("K",),
-    "means": ("K", "d"),
-    "covariances": ("K", "d", "d"),
-    "gains": ("K", "d", "d"),
-    "offsets": ("K", "d"),
-    "velocity_means": ("K", "d"),
-    "cross_covariances": ("K", "d", "d"),
-    "velocity_covariances": ("K", "d", "d"),
-    "metric": ("d", "d"),
-}
+from handover_drake.ds.model_format import (
+    ARRAY_SHAPES,
+    FORMAT_NAME,
+    FORMAT_VERSION,
+    save_model,
+)
+from handover_drake.ds.seds_mat import export_seds_mat, import_seds_mat
+from handover_drake.errors import DataError, HandoverError, ModelError
 
 #: Arrays a file of an older format version may lack, with the value they then take:
 #: version 1 had no learned Lyapunov metric (``P = I``).
@@ -45,49 +37,12 @@ OPTIONAL_ARRAYS = {"metric": lambda K, d: np.eye(d)}
 _MARGIN_ATOL = 1e-9
 
 
-def model_header(model: GMRDynamicalSystem) -> dict:
-    """The JSON header written with a model."""
-    info = model.info
-    return {
-        "format": FORMAT_NAME,
-        "format_version": FORMAT_VERSION,
-        "dim": model.dim,
-        "n_components": model.n_components,
-        "method": info.get("method"),
-        "solver": info.get("solver"),
-        "stability_margin": model.stability_margin(),
-        "certified": bool(model.is_stable),
-        "epsilon": info.get("epsilon"),
-        "metric": info.get("metric", "identity"),
-        "gating": info.get("gating"),
-        "selection": info.get("selection"),
-        "training": {
-            k: info[k]
-            for k in ("n_samples", "objective", "rmse", "seed", "source", "half_space")
-            if k in info
-        },
-        "info": info,
-    }
-
-
-def save_model(model: GMRDynamicalSystem, path) -> Path:
-    """Write ``model`` to ``path`` (``.npz``) atomically; returns the path."""
-    path = Path(path)
-    header = json.dumps(model_header(model), default=json_default, allow_nan=True)
-    arrays = {name: getattr(model, name) for name in ARRAY_SHAPES}
-    with atomic_path(path, suffix=".npz") as tmp, open(tmp, "wb") as f:
-        np.savez_compressed(f, header=np.array(header), **arrays)
-    return path
-
-
 def save_any_model(model: GMRDynamicalSystem, path, like=None) -> Path:
     """Write ``model`` to ``path`` in the format its suffix (or that of ``like``) names:
     ``.mat`` the SEDS toolbox layout (:func:`~handover_drake.ds.seds_mat.export_seds_mat`),
     anything else this package's ``.npz``."""
     suffix = Path(like if like is not None else path).suffix.lower()
     if suffix == ".mat":
-        from handover_drake.ds.seds_mat import export_seds_mat
-
         return export_seds_mat(model, path)
     return save_model(model, path)
 
@@ -131,8 +86,6 @@ def load_model(path) -> GMRDynamicalSystem:
     is not a valid model."""
     path = check_model_file(path)
     if path.suffix.lower() == ".mat":
-        from handover_drake.ds.seds_mat import import_seds_mat
-
         return import_seds_mat(path)
     try:
         with np.load(path, allow_pickle=False) as z:
@@ -212,8 +165,6 @@ def load_training_pairs(path) -> tuple[np.ndarray, np.ndarray]:
     A CSV holds one sample per row, the d state columns then the d velocity columns
     (comma-separated; one header row and ``#`` comment lines allowed).
     """
-    from handover_drake.errors import DataError
-
     path = Path(path)
     if not path.is_file():
         raise DataError(f"training data file {path} not found")

@@ -29,7 +29,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import logsumexp
 
+from handover_drake.ds.gmr import gaussian_log_densities
 from handover_drake.ds.mirroring import (
     DEFAULT_BAND,
     blend_weight,
@@ -179,10 +181,6 @@ class PoseDS:
 def state_log_density(model, X) -> np.ndarray:
     """``log Σ_k π^k P(ξ; μ^k, Σ^k)``: the GMM log-density of states ``X`` (N, d) (eq. 4's
     mixture over the state), the measure of how well the demonstrations covered ``ξ``."""
-    from scipy.special import logsumexp
-
-    from handover_drake.ds.gmr import gaussian_log_densities
-
     X = model._check_states(X)
     logp = gaussian_log_densities(X, model.means, model._chol_inv, model._log_det)
     return logsumexp(logp + np.log(model.priors), axis=1)

@@ -15,6 +15,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+from scipy.io import loadmat, savemat
 
 from handover_drake.ds.gmr import GMRDynamicalSystem
 from handover_drake.errors import ModelError
@@ -26,8 +27,6 @@ _GAIN_RTOL = 1e-8
 
 def export_seds_mat(model: GMRDynamicalSystem, path) -> Path:
     """Write ``model`` as a SEDS toolbox ``.mat`` (``Priors``, ``Mu``, ``Sigma``), atomically."""
-    from scipy.io import savemat
-
     path = Path(path)
     header = {
         "format": "handover_drake.seds_mat",
@@ -92,8 +91,6 @@ def import_seds_mat(path, frame: str = "target") -> GMRDynamicalSystem:
     coordinates of ``x`` instead (means moved by ``att``, offsets ``b = -A att``), so that
     ``predict(x)`` is the toolbox's ``ds_seds(x)``.
     """
-    from scipy.io import loadmat
-
     if frame not in ("target", "world"):
         raise ModelError(f"frame must be 'target' or 'world'; got {frame!r}")
     path = Path(path)

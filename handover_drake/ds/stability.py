@@ -15,9 +15,10 @@ second, independent eigenvalue test.
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg import eigh
 
 from handover_drake.errors import ModelError
-from handover_drake.geometry import as_unit_quaternions, as_vectors
+from handover_drake.geometry import as_unit_quaternions, as_vectors, quaternion_to_rotation_matrix
 
 
 def symmetric_parts(gains) -> np.ndarray:
@@ -58,8 +59,6 @@ def check_certificate(gains, metric=None, epsilon: float = 0.0, offsets=None) ->
     ``scipy.linalg.eigh`` and checks the eigenvalues of ``P`` itself. Returns ``passed``,
     the largest generalised eigenvalue ``margin`` and the smallest eigenvalue of ``P``.
     """
-    from scipy.linalg import eigh
-
     A = np.asarray(gains, dtype=float)
     d = A.shape[-1]
     P = np.eye(d) if metric is None else 0.5 * (np.asarray(metric, float) + np.asarray(metric).T)
@@ -101,7 +100,6 @@ def lyapunov_fixed_target(p, Q, p_d, Q_d, metric=None) -> np.ndarray:
     dq = Q - Q_d
     if metric is None:
         return 0.5 * np.sum(dp * dp, axis=-1) + np.sum(dq * dq, axis=-1)
-    from handover_drake.geometry import quaternion_to_rotation_matrix
 
     P = np.asarray(metric, float)[:3, :3]
     p_hat = np.einsum("...ji,...j->...i", quaternion_to_rotation_matrix(Q_d), dp)

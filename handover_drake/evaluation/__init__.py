@@ -1,5 +1,6 @@
 """Evaluation as in the paper: DTW (eq. 17-18), metrics M1-M3 (eq. 19-20), the mirroring test
-(section 3.2), the experiments of section 4.3 and a moving-target test on real handovers."""
+(section 3.2), figures and their style, rate statistics. The experiments of section 4.3 that
+run them (and simulations) are in :mod:`handover_drake.apps.experiments`."""
 
 from handover_drake.evaluation.dtw import (
     Alignment,

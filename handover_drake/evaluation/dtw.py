@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import dtw as dtw_python
 import numpy as np
 
 from handover_drake.errors import HandoverError
@@ -89,8 +90,6 @@ class Alignment:
 
 def align_cost_matrix(cost) -> Alignment:
     """Align two sequences given their local cost matrix ``(N₁, N₂)`` with dtw-python."""
-    import dtw as dtw_python
-
     cost = np.asarray(cost, dtype=float)
     if cost.ndim != 2 or cost.shape[0] < 1 or cost.shape[1] < 1:
         raise HandoverError(f"a DTW cost matrix must be 2-D and non-empty; got shape {cost.shape}")

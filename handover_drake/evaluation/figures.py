@@ -31,6 +31,7 @@ from handover_drake.evaluation.style import (
     figure_to_base64,
     save_figure,
 )
+from handover_drake.geometry import quaternion_to_rotation_matrix
 
 #: Sets compared on one axis (train, test, ...): neutral greys, none a role colour.
 SET_COLOURS = ("#4d4d4d", "#a6a6a6", "#7a7a7a", "#d0d0d0")
@@ -52,8 +53,6 @@ def _target_handle(label="target (origin of the target frame)") -> Line2D:
 
 
 def _draw_frames(ax, p, Q, every: int, length: float):
-    from handover_drake.geometry import quaternion_to_rotation_matrix
-
     if Q is None or every <= 0:
         return False
     style.draw_frames(ax, p[::every], quaternion_to_rotation_matrix(Q[::every]), length, lw=0.8)

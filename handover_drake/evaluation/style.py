@@ -25,12 +25,14 @@ from __future__ import annotations
 
 import base64
 import io
+import math
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.ticker import MaxNLocator
 
 from handover_drake.fileio import atomic_path
 
@@ -124,8 +126,6 @@ def set_equal_3d(ax, points, margin: float = 0.08, min_half_range: float = 0.05)
     ax.set_zlim(c[2] - r, c[2] + r)
     ax.set_box_aspect((1, 1, 1))
     # four ticks per axis at most, so labels of neighbouring ticks never collide
-    from matplotlib.ticker import MaxNLocator
-
     for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
         axis.set_major_locator(MaxNLocator(4))
 
@@ -180,8 +180,6 @@ def draw_frames(ax, p, R, length: float, lw: float = 1.0) -> None:
 def mark_events(ax, events, *, label: bool = True) -> None:
     """Vertical lines at the finite event times of ``events`` (seconds), in
     :data:`EVENT_STYLES`; with ``label`` each gets a legend entry."""
-    import math
-
     for name, (text, colour, ls) in EVENT_STYLES.items():
         t = events.get(name)
         if t is not None and math.isfinite(t):

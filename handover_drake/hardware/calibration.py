@@ -24,6 +24,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 from handover_drake.errors import HandoverError
@@ -77,8 +78,6 @@ DEFAULT_CALIBRATION = MocapCalibration(PoseYaml([1.0, -0.5, -0.6], [90.0, 0.0, 1
 
 def load_calibration(path) -> MocapCalibration:
     """Read a calibration YAML file (unknown keys and wrong types are errors)."""
-    from pydrake.common.yaml import yaml_load_typed
-
     path = Path(path)
     if not path.is_file():
         raise CalibrationError(
@@ -109,8 +108,6 @@ def load_calibration(path) -> MocapCalibration:
 
 def save_calibration(cal: MocapCalibration, path) -> None:
     """Write ``cal`` as YAML, atomically."""
-    from pydrake.common.yaml import yaml_dump_typed
-
     header = "# handover-drake mocap calibration: the mocap frame M in the giver's base frame B\n"
     write_text(path, header + yaml_dump_typed(cal))
 

@@ -17,7 +17,11 @@ import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
 
 from handover_drake.hardware import channels as ch
+from handover_drake.hardware.calibration import DEFAULT_CALIBRATION
+from handover_drake.hardware.inprocess import start_in_process
+from handover_drake.hardware.mock_robot import first_person_hand_pose
 from handover_drake.hardware.systems import make_mocap_frame
+from handover_drake.scenario import station as st
 
 #: Slider names, ranges and steps: (name, min, max, step).
 SLIDERS = (
@@ -31,8 +35,6 @@ class SliderMocap:
     """The receiver's hand pose from Meshcat sliders, published as mocap frames."""
 
     def __init__(self, meshcat, scenario, calibration, X_WH0: RigidTransform):
-        from handover_drake.scenario import station as st
-
         self.meshcat = meshcat
         X_WB = st.pose_from_config(scenario.giver.base_xyz, scenario.giver.base_rpy_deg)
         self._X_MW = (X_WB @ calibration.X_BM).inverse()
@@ -61,10 +63,6 @@ class SliderMocap:
 
 def start_live(scenario, meshcat, calibration=None, model=None):
     """The in-process handover with the slider hand (not yet running)."""
-    from handover_drake.hardware.calibration import DEFAULT_CALIBRATION
-    from handover_drake.hardware.inprocess import start_in_process
-    from handover_drake.hardware.mock_robot import first_person_hand_pose
-
     calibration = calibration or DEFAULT_CALIBRATION
     X_WH0 = first_person_hand_pose(scenario)
     return start_in_process(

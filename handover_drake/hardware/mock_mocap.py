@@ -16,7 +16,9 @@ import numpy as np
 
 from handover_drake.hardware import channels as ch
 from handover_drake.hardware.systems import make_mocap_frame
-from handover_drake.systems.poses import pose_from_vector
+from handover_drake.scenario import station as st
+from handover_drake.scenario.controllers import grasp_offset, replay_poses
+from handover_drake.systems.poses import pose_from_vector, pose_vector
 
 #: Publishing rate of the mock mocap (the KTH recording's frame rate), Hz.
 MOCAP_RATE = 120.0
@@ -24,10 +26,6 @@ MOCAP_RATE = 120.0
 
 def replay_hand_poses(scenario, recording=None):
     """``(t, p, Q)``: the receiver's hand frame H in the world along the recording."""
-    from handover_drake.scenario import station as st
-    from handover_drake.scenario.controllers import grasp_offset, replay_poses
-    from handover_drake.systems.poses import pose_vector
-
     s = scenario
     X_W_site_hand = st.pose_from_config(s.exchange_site.xyz, s.exchange_site.rpy_deg)
     X_W_exchange = X_W_site_hand @ st.GIVER_HAND_IN_GRASP.inverse() @ grasp_offset(
@@ -54,8 +52,6 @@ class MocapPlayer:
     """
 
     def __init__(self, scenario, calibration, recording=None, dropouts=()):
-        from handover_drake.scenario import station as st
-
         self.t, self.p, self.Q = replay_hand_poses(scenario, recording)
         X_WB = st.pose_from_config(scenario.giver.base_xyz, scenario.giver.base_rpy_deg)
         self._X_MW = (X_WB @ calibration.X_BM).inverse()

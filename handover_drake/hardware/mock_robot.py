@@ -36,7 +36,7 @@ from drake import (
     lcmt_schunk_wsg_command,
     lcmt_schunk_wsg_status,
 )
-from pydrake.geometry import Box
+from pydrake.geometry import Box, MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.lcm import DrakeLcm
 from pydrake.manipulation import (
     IiwaCommandReceiver,
@@ -57,6 +57,7 @@ from pydrake.systems.primitives import LogVectorOutput
 
 from handover_drake.hardware import channels as ch
 from handover_drake.hardware.lcmtypes import mocap_frame_t
+from handover_drake.hardware.mock_mocap import replay_hand_poses
 from handover_drake.hardware.systems import (
     FingerStateToWsgState,
     MocapHandPose,
@@ -64,6 +65,8 @@ from handover_drake.hardware.systems import (
 )
 from handover_drake.models import models_dir, package_url
 from handover_drake.scenario import station as st
+from handover_drake.scenario.controllers import hand_target_offset, load_pose_ds
+from handover_drake.scenario.faults import receiver_pull_settings
 from handover_drake.systems import (
     AddDSVelocitySource,
     AddFingerSensor,
@@ -71,7 +74,7 @@ from handover_drake.systems import (
     AddGripperCommand,
     AddReceiverGraspLogic,
 )
-from handover_drake.systems.hand_mount import mount_coordinates
+from handover_drake.systems.hand_mount import HandMountReference, mount_coordinates
 from handover_drake.systems.poses import pose_from_vector, pose_vector
 
 #: Status and gripper-status periods of the mock robot, s (a KUKA FRI / iiwa driver runs at
@@ -155,8 +158,6 @@ class MockRobot:
 
 def first_person_hand_pose(scenario) -> RigidTransform:
     """X_WH of the person's hand at the recording's first played frame."""
-    from handover_drake.hardware.mock_mocap import replay_hand_poses
-
     _, p, Q = replay_hand_poses(scenario)
     return pose_from_vector(np.concatenate([p[0], Q[0]]))
 
@@ -165,10 +166,6 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None) -> Mock
     """The mock robot diagram for ``scenario`` on ``lcm``; the person follows the mocap channel
     through ``calibration`` (a :class:`~handover_drake.hardware.calibration.MocapCalibration`).
     """
-    from handover_drake.scenario.controllers import hand_target_offset, load_pose_ds
-    from handover_drake.scenario.faults import receiver_pull_settings
-    from handover_drake.systems.hand_mount import HandMountReference
-
     s = scenario
     builder = DiagramBuilder()
     builder.AddSystem(LcmInterfaceSystem(lcm)).set_name("lcm_interface")
@@ -326,8 +323,6 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None) -> Mock
                     hand_mount.GetInputPort("displacement"))
 
     if meshcat is not None:
-        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
-
         params = MeshcatVisualizerParams()
         params.role = Role.kIllustration
         params.publish_period = 1.0 / 30.0

@@ -66,7 +66,14 @@ from handover_drake.hardware.systems import (
     gripper_tool_load,
 )
 from handover_drake.scenario import station as st
+from handover_drake.scenario.controllers import (
+    ArmConstants,
+    MakeGiverController,
+    hand_target_offset,
+    load_pose_ds,
+)
 from handover_drake.systems.command_limits import CommandLimiter
+from handover_drake.systems.release import ReleasePhase
 from handover_drake.systems.watchdog import Watchdog
 
 
@@ -305,13 +312,6 @@ def build_hardware_controller(lcm, scenario, calibration, q_measured, model=None
     (and retract) configuration, and the command limiter's start (first command = measured
     position).
     """
-    from handover_drake.scenario.controllers import (
-        ArmConstants,
-        MakeGiverController,
-        hand_target_offset,
-        load_pose_ds,
-    )
-
     config = config or HardwareConfig()
     if scenario.target_case == "fixed":
         raise HandoverError(
@@ -551,8 +551,6 @@ class HardwareControllerLoop:
 
     def handover_done(self) -> bool:
         """Released (or timed out) and the retreat has ended near the start position."""
-        from handover_drake.systems.release import ReleasePhase
-
         rel = self.controller.systems["release"]
         rctx = rel.GetMyContextFromRoot(self.context)
         ev = rel.events(rctx)

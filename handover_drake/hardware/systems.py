@@ -16,11 +16,15 @@ import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from handover_drake.errors import HandoverError
 from handover_drake.hardware.lcmtypes import mocap_frame_t
+from handover_drake.models import package_url
+from handover_drake.scenario import station as st
 from handover_drake.systems.coordinator import ScaleProduct  # noqa: F401 (hardware.station imports it here)
 from handover_drake.systems.poses import pose_from_vector, pose_vector
 
@@ -135,12 +139,6 @@ def wrench_from_joint_torques(J_W, tau_ext, damping: float = 1e-3) -> np.ndarray
 def gripper_tool_load() -> tuple[float, np.ndarray]:
     """The gripper model's mass (kg) and centre of mass in the flange frame (m): the tool
     load a KUKA controller is configured with (then its external torques exclude it)."""
-    from pydrake.multibody.parsing import Parser
-    from pydrake.multibody.plant import MultibodyPlant
-
-    from handover_drake.models import package_url
-    from handover_drake.scenario import station as st
-
     plant = MultibodyPlant(0.0)
     parser = Parser(plant)
     st.add_package(parser)

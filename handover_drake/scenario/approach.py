@@ -39,6 +39,11 @@ import math
 import numpy as np
 
 from handover_drake import geometry as geo
+from handover_drake.ds import rollout
+from handover_drake.ds.pose_ds import outside_domain
+from handover_drake.scenario.builder import hand_target_offset
+from handover_drake.scenario.station import pose_from_config
+from handover_drake.systems.poses import pose_from_vector, pose_vector
 
 #: The centred moving average applied to speeds, s (5 samples at the 10 ms log rate).
 SMOOTHING_TIME = 0.05
@@ -87,6 +92,7 @@ def smoothed(x, t) -> np.ndarray:
 
 def count_peaks(speed, prominence: float = PEAK_PROMINENCE) -> int:
     """Local maxima of ``speed`` that stand out by ``prominence`` × its maximum."""
+    # lazy import: scipy.signal takes ~1.5 s to import and only this check needs it
     from scipy.signal import find_peaks
 
     speed = np.asarray(speed, float)
@@ -177,8 +183,6 @@ def rollout_peak_speed(pose_ds, pose0, target0, duration: float = 8.0,
                        dt: float = 0.01) -> float:
     """Peak linear speed (m/s, after the same 50 ms moving average) of the DS rolled out
     alone from the pose ``pose0`` (7) toward the fixed target ``target0`` (7)."""
-    from handover_drake.ds import rollout
-
     pose0 = np.asarray(pose0, float)
     target0 = np.asarray(target0, float)
     r = rollout(pose_ds, pose0[:3], pose0[3:], (target0[:3], target0[3:]), dt=dt,
@@ -194,8 +198,6 @@ def ds_approach(pose_ds, t, pose, target, threshold: float | None = None) -> dic
     same instants (the approach only). ``threshold``: the domain's log-density threshold
     (default: the model's, :func:`handover_drake.ds.pose_ds.domain_threshold`).
     """
-    from handover_drake.ds.pose_ds import outside_domain
-
     xi = ds_states(pose_ds, pose, target)
     outside = outside_domain(pose_ds, xi, threshold)
     lin, _ = hand_speeds(t, pose)
@@ -216,10 +218,6 @@ def ds_targets(scenario, logs, n: int | None = None) -> dict:
     (case 1) or the site (cases 2 and 3), composed with its offset. A floating (replayed
     or scripted) receiver has no DS and no entry.
     """
-    from handover_drake.scenario.builder import hand_target_offset
-    from handover_drake.scenario.station import pose_from_config
-    from handover_drake.systems.poses import pose_from_vector, pose_vector
-
     s = scenario
     n = len(logs["t"]) if n is None else n
     site = pose_from_config(s.exchange_site.xyz, s.exchange_site.rpy_deg)

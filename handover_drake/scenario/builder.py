@@ -16,7 +16,8 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
+from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from handover_drake.scenario import station as st
@@ -32,6 +33,7 @@ from handover_drake.scenario.controllers import (  # noqa: F401  (re-exported)
     replay_poses,
 )
 from handover_drake.scenario.graphviz import diagram_to_svg as render_diagram
+from handover_drake.systems.contacts import ObjectContactForces
 from handover_drake.systems.coordinator import GiverCoordinator
 
 
@@ -99,8 +101,6 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
                         sd.GetInputPort("receiver.feedforward_torque"))
 
     if meshcat is not None:
-        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
-
         params = MeshcatVisualizerParams()
         params.role = Role.kIllustration
         params.publish_period = 1.0 / 30.0
@@ -155,8 +155,6 @@ CONTACT_GROUPS = ("giver_left_finger", "giver_right_finger", "giver_palm",
 
 
 def _add_contact_forces(builder, station, sd):
-    from handover_drake.systems.contacts import ObjectContactForces
-
     plant = station.plant
     groups = {}
     for who, gripper in (("giver", station.giver_gripper), ("receiver", station.receiver_gripper)):
@@ -177,8 +175,6 @@ def _add_contact_forces(builder, station, sd):
 
 def all_systems(diagram) -> list:
     """Every system of ``diagram``, subdiagrams and their insides included (depth first)."""
-    from pydrake.systems.framework import Diagram
-
     out = []
     for system in diagram.GetSystems():
         out.append(system)

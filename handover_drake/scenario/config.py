@@ -15,14 +15,20 @@ convention, ``R = Rz(yaw) Ry(pitch) Rx(roll)``), in the world frame (z up).
 import copyreg
 import dataclasses
 import math
+import zipfile
 from importlib.resources import files
 from pathlib import Path
 
 import numpy as np
+from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 
+from handover_drake.ds.mirroring import MIRRORING_MODES
 from handover_drake.errors import ScenarioError
 from handover_drake.scenario.faults import FaultConfig, check_fault_config
+from handover_drake.scenario.guard import check_hands_can_meet
+from handover_drake.scenario.station import OBJECTS, pose_from_config
+from handover_drake.scenario.yaml_text import check_yaml, read_yaml_text
 
 
 def _plant_config(fields: dict) -> MultibodyPlantConfig:
@@ -300,8 +306,6 @@ MAX_PAYLOAD = 7.0
 def _check_reach(s: Scenario) -> None:
     """Both arms can reach the exchange site of cases 2 and 3 (giver's hand there, the
     receiver's ``grasp_separation`` above it)."""
-    from handover_drake.scenario.station import pose_from_config
-
     site = np.asarray(s.exchange_site.xyz, float)
     for who, arm, lift in (("giver", s.giver, 0.0), ("receiver", s.receiver, s.grasp_separation)):
         X_WB = pose_from_config(arm.base_xyz, arm.base_rpy_deg)
@@ -357,8 +361,6 @@ REPLAY_ARRAYS = ("t", "taker_p", "taker_Q", "giver_p")
 def _check_replay_file(s: Scenario) -> None:
     """A ``replay`` receiver's file exists and is a recording (an ``.npz`` with
     :data:`REPLAY_ARRAYS`), not a model or another archive."""
-    import zipfile
-
     path = s.receiver.replay_file
     if s.receiver.behaviour != "replay" or not path:
         return
@@ -390,8 +392,6 @@ def _check_replay_file(s: Scenario) -> None:
 
 def validate(s: Scenario) -> Scenario:
     """Raise :class:`ScenarioError` if ``s`` is inconsistent or physically impossible."""
-    from handover_drake.scenario.station import OBJECTS
-
     if s.target_case not in TARGET_CASES:
         raise ScenarioError(f"target_case {s.target_case!r} unknown; use one of {TARGET_CASES}")
     b = s.receiver.behaviour
@@ -409,7 +409,6 @@ def validate(s: Scenario) -> Scenario:
             f"target_case {s.target_case!r} has the receiver going to the exchange site; "
             "set receiver.behaviour: fixed_site"
         )
-    from handover_drake.ds.mirroring import MIRRORING_MODES
 
     if s.mirroring not in MIRRORING_MODES:
         raise ScenarioError(f"mirroring {s.mirroring!r} unknown; use one of {MIRRORING_MODES}")
@@ -532,8 +531,6 @@ def validate(s: Scenario) -> Scenario:
     if s.target_case in ("mixed", "fixed"):
         _check_reach(s)
     if s.target_case in ("moving", "mixed"):
-        from handover_drake.scenario.guard import check_hands_can_meet
-
         check_hands_can_meet(s)
     check_fault_config(s.faults)
     if not 0.0 <= s.receiver.replay_rotation_scale <= 1.0:
@@ -568,7 +565,6 @@ def load_scenario(name_or_file: str | Path = "moving") -> Scenario:
         path = preset_path(str(name_or_file))
     if not path.is_file():
         raise ScenarioError(f"scenario file {str(path)!r} does not exist")
-    from handover_drake.scenario.yaml_text import read_yaml_text
 
     scenario = scenario_from_yaml(read_yaml_text(path), source=str(path))
     if scenario.name == "custom" and path.parent != preset_path("moving").parent:
@@ -585,8 +581,6 @@ MOVED_FIELDS = {
 
 
 def _reject_moved_fields(text: str, source: str) -> None:
-    from pydrake.common.yaml import yaml_load
-
     try:
         data = yaml_load(data=text)
     except RuntimeError:
@@ -604,10 +598,6 @@ def _reject_moved_fields(text: str, source: str) -> None:
 
 def scenario_from_yaml(text: str, source: str = "<string>") -> Scenario:
     """Parse and validate a scenario from YAML text (unknown keys are errors)."""
-    from pydrake.common.yaml import yaml_load_typed
-
-    from handover_drake.scenario.yaml_text import check_yaml
-
     if not text.strip():
         raise ScenarioError(f"scenario {source} is empty")
     check_yaml(text, source)
@@ -625,6 +615,4 @@ def scenario_from_yaml(text: str, source: str = "<string>") -> Scenario:
 
 def scenario_to_yaml(s: Scenario) -> str:
     """YAML text of a scenario (round-trips through :func:`scenario_from_yaml`)."""
-    from pydrake.common.yaml import yaml_dump_typed
-
     return yaml_dump_typed(s)

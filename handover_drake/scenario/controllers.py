@@ -51,7 +51,10 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import PassThrough
 
+from handover_drake import geometry as geo
+from handover_drake.ds import GMRDynamicalSystem, PoseDS, load_model
 from handover_drake.errors import ModelError, ScenarioError
+from handover_drake.resources import default_model_path, resource_path
 from handover_drake.scenario import station as st
 from handover_drake.scenario.faults import (
     add_giver_faults,
@@ -138,9 +141,6 @@ def hand_target_offset(separation: float, giver: bool) -> RigidTransform:
 
 def load_pose_ds(model, scenario, speed_scale: float):
     """A PoseDS of a model path or object (default: the shipped default model)."""
-    from handover_drake.ds import GMRDynamicalSystem, PoseDS, load_model
-    from handover_drake.resources import default_model_path
-
     if model is None:
         path = default_model_path()
         if not Path(path).is_file():
@@ -170,9 +170,6 @@ def replay_poses(
     to the grasp frame (scaled by ``rotation_scale`` in angle), so the person's wrist turns
     are replayed on a robot-hand convention.
     """
-    from handover_drake import geometry as geo
-    from handover_drake.resources import resource_path
-
     path = resource_path("kth_sample_hands.npz") if not path else Path(path)
     if not Path(path).is_file():
         raise ScenarioError(

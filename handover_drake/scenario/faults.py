@@ -32,6 +32,12 @@ import math
 from dataclasses import dataclass, field, fields
 
 from handover_drake.errors import ScenarioError
+from handover_drake.systems.faults import (
+    AddLoadSensorFaults,
+    ReceiverEarlyPull,
+    ReceiverGripFaults,
+    ReceiverStartDelay,
+)
 
 
 @dataclass
@@ -192,8 +198,6 @@ def add_giver_faults(builder, scenario, *, giver_load, release, giver_ds) -> dic
     that cannot be realised in this scenario raises :class:`ScenarioError`. Returns the
     added systems by name.
     """
-    from handover_drake.systems.faults import AddLoadSensorFaults
-
     f = check_fault_config(scenario.faults)
     added: dict = {}
     if f.load_sensor.is_active():
@@ -217,12 +221,6 @@ def add_receiver_faults(
     scenario raises :class:`ScenarioError` rather than being ignored. Returns the added
     systems by name.
     """
-    from handover_drake.systems.faults import (
-        ReceiverEarlyPull,
-        ReceiverGripFaults,
-        ReceiverStartDelay,
-    )
-
     f = check_fault_config(scenario.faults)
     added: dict = {}
     r = f.receiver

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import re
 
+import pydot
+
 from handover_drake.errors import ScenarioError
 
 #: The class name Drake prints in bold at the top of a log sink's box.
@@ -67,8 +69,6 @@ def diagram_dot(diagram, max_depth: int = 1, with_loggers: bool = False) -> str:
 
 def dot_to_svg(dot: str) -> str:
     """SVG text of Graphviz ``dot`` text (pydot and Graphviz's ``dot`` program)."""
-    import pydot
-
     graphs = pydot.graph_from_dot_data(dot)
     if not graphs:
         raise ScenarioError("Drake produced an unreadable Graphviz description of the diagram")

@@ -27,6 +27,9 @@ from pydrake.multibody.tree import FixedOffsetFrame, JacobianWrtVariable
 from pydrake.solvers import Solve
 
 from handover_drake.errors import ScenarioError
+from handover_drake.scenario.builder import grasp_offset
+from handover_drake.scenario.station import pose_from_config
+from handover_drake.systems.impedance import add_torque_controlled_arm
 
 #: Below this manipulability (√det(JJᵀ) of the 6×7 Jacobian) the arm counts as near a
 #: singularity. In the moving preset the arms stay at or above 0.048 (the receiver's start
@@ -94,8 +97,6 @@ def dexterity_warnings(t, w, margin, threshold: float = MANIPULABILITY_THRESHOLD
 
 
 def _two_arm_plant(X_WG: RigidTransform, X_WR: RigidTransform):
-    from handover_drake.systems.impedance import add_torque_controlled_arm
-
     plant = MultibodyPlant(0.0)
     frames = []
     for name, X in (("giver", X_WG), ("receiver", X_WR)):
@@ -147,9 +148,6 @@ def check_hands_can_meet(scenario) -> None:
     separation are rejected at once; otherwise one IK problem decides
     (:func:`meeting_configuration`).
     """
-    from handover_drake.scenario.builder import grasp_offset
-    from handover_drake.scenario.station import pose_from_config
-
     s = scenario
     if s.receiver.behaviour not in ("arm_ds", "fixed_site"):
         return

@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.lines import Line2D
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RigidTransform
 
 from handover_drake import geometry as geo
 from handover_drake.evaluation import style
@@ -30,6 +32,7 @@ from handover_drake.evaluation.style import (
     START_MARKER,
     TARGET_COLOUR,
 )
+from handover_drake.scenario.builder import hand_target_offset
 
 HANDS = (("giver", GIVER_COLOUR, "giver's hand (robot)"),
          ("receiver", RECEIVER_COLOUR, "receiver's hand"))
@@ -51,11 +54,6 @@ def giver_target_positions(result) -> np.ndarray | None:
     offset of section 3 (:func:`~handover_drake.scenario.builder.hand_target_offset`);
     a fixed target: the exchange site the scenario names (one row). None if unknown.
     """
-    from pydrake.common.eigen_geometry import Quaternion
-    from pydrake.math import RigidTransform
-
-    from handover_drake.scenario.builder import hand_target_offset
-
     s = result.scenario
     if s.target_case == "fixed":
         xyz = getattr(getattr(s, "exchange_site", None), "xyz", None)

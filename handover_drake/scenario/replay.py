@@ -13,15 +13,15 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from pydrake.geometry import Meshcat, MeshcatParams
 
 from handover_drake.errors import HandoverError
 from handover_drake.fileio import write_text
+from handover_drake.scenario.simulate import simulate
 
 
 def start_meshcat():
     """A local Meshcat server for recording (raises HandoverError if it cannot start)."""
-    from pydrake.geometry import Meshcat, MeshcatParams
-
     params = MeshcatParams()
     params.port = 0  # any free port
     try:
@@ -35,8 +35,6 @@ def simulate_with_replay(scenario, html_path, model=None, duration=None):
 
     Returns ``(result, html_path)``.
     """
-    from handover_drake.scenario.simulate import simulate
-
     meshcat = start_meshcat()
     result = simulate(scenario, model=model, meshcat=meshcat, duration=duration)
     frame_exchange(meshcat, exchange_point(result))

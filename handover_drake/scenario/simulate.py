@@ -15,12 +15,21 @@ import time
 from pathlib import Path
 
 import numpy as np
+from pydrake.geometry import MeshcatVisualizer
+from pydrake.systems.analysis import Simulator
 
 from handover_drake import geometry as geo
-from handover_drake.errors import ScenarioError
+from handover_drake.ds import load_model
+from handover_drake.errors import ModelError, ScenarioError
 from handover_drake.fileio import atomic_path
+from handover_drake.scenario import outcome as oc
 from handover_drake.scenario.approach import approach_summary, rounded
+from handover_drake.scenario.builder import CONTACT_GROUPS, build_handover
 from handover_drake.scenario.config import Scenario, load_scenario, validate
+from handover_drake.scenario.guard import dexterity, dexterity_warnings
+from handover_drake.scenario.station import add_control_arm, set_initial_state
+from handover_drake.systems.receiver import ReceiverPhase
+from handover_drake.systems.release import ReleasePhase
 
 #: Simulated time after the retreat begins (or after a time-out) before stopping early, s:
 #: long enough for the arms to be back at their start configurations.
@@ -166,9 +175,6 @@ def check_pose_model(model):
     Raises :class:`~handover_drake.errors.ModelError` for a model of another dimension, so
     a run never starts with a DS that cannot drive a hand's position and orientation.
     """
-    from handover_drake.ds import load_model
-    from handover_drake.errors import ModelError
-
     if model is None:
         return None
     m = load_model(model) if isinstance(model, str | Path) else model
@@ -201,13 +207,6 @@ def simulate(scenario="moving", model=None, meshcat=None, duration=None) -> Hand
     scenario's. The run stops early once the giver has retreated for a second (or the
     transfer timed out, or the receiver missed the object).
     """
-    from pydrake.systems.analysis import Simulator
-
-    from handover_drake.scenario.builder import build_handover
-    from handover_drake.scenario.station import set_initial_state
-    from handover_drake.systems.receiver import ReceiverPhase
-    from handover_drake.systems.release import ReleasePhase
-
     s = _as_scenario(scenario)
     duration = s.duration if duration is None else check_duration(duration)
     model = check_pose_model(model)
@@ -326,11 +325,6 @@ def _sample_at(logs, key, t_event):
 def _outcome(logs, events, weight: float, s, hd) -> dict:
     """The outcome from physics (:mod:`handover_drake.scenario.outcome`): contact results,
     wrist loads, the giver's gripper command; the transfer figures; dexterity warnings."""
-    from handover_drake.scenario import outcome as oc
-    from handover_drake.scenario.builder import CONTACT_GROUPS
-    from handover_drake.scenario.guard import dexterity, dexterity_warnings
-    from handover_drake.scenario.station import add_control_arm
-
     t = logs["t"]
     contacts = {g: logs["contact_forces"][:, i] for i, g in enumerate(CONTACT_GROUPS)}
     # The giver's gripper command: open when its finger targets move outward.
@@ -387,6 +381,4 @@ def _stop_recording(diagram):
 
 
 def _visualizers(diagram):
-    from pydrake.geometry import MeshcatVisualizer
-
     return [s for s in diagram.GetSystems() if isinstance(s, MeshcatVisualizer)]

@@ -52,6 +52,7 @@ from pydrake.multibody.plant import (
     CoulombFriction,
     MultibodyPlant,
 )
+from pydrake.multibody.tree import FixedOffsetFrame
 from pydrake.systems.framework import DiagramBuilder
 
 from handover_drake.errors import ScenarioError
@@ -62,6 +63,7 @@ from handover_drake.systems.hand_mount import (  # noqa: F401  (re-exported)
     HandMountReference,
     mount_coordinates,
 )
+from handover_drake.systems.impedance import add_torque_controlled_arm
 from handover_drake.systems.load_estimator import AddWristWrenchSensor
 from handover_drake.systems.poses import AddPlantPoses
 
@@ -186,8 +188,6 @@ def add_control_arm(X_WB: RigidTransform, time_step: float = 0.0) -> tuple:
 
 
 def _fixed_frame(name, parent, xyz):
-    from pydrake.multibody.tree import FixedOffsetFrame
-
     return FixedOffsetFrame(name, parent, RigidTransform(np.asarray(xyz, float)))
 
 
@@ -210,8 +210,6 @@ def add_plant(builder: DiagramBuilder, scenario) -> Station:
     giver_arm = _add_arm(plant, plant, "giver", X_WG)
     receiver_is_arm = scenario.receiver.behaviour in ("arm_ds", "fixed_site")
     if receiver_is_arm:
-        from handover_drake.systems.impedance import add_torque_controlled_arm
-
         receiver_arm = add_torque_controlled_arm(plant, X_WR, "receiver")
     else:
         parser = Parser(plant, "receiver")

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import yaml
+
 from handover_drake.errors import ScenarioError
 
 
@@ -32,8 +34,6 @@ def read_yaml_text(path) -> str:
 
 
 def _unique_key_loader():
-    import yaml
-
     class UniqueKeyLoader(yaml.SafeLoader):
         """A SafeLoader that refuses a key given twice in one mapping."""
 
@@ -63,8 +63,6 @@ def _unique_key_loader():
 def check_yaml(text: str, source: str = "<string>") -> None:
     """Raise :class:`ScenarioError` (file, line, column, problem) unless ``text`` is
     well-formed YAML with no key repeated within a mapping."""
-    import yaml
-
     try:
         yaml.load(text, Loader=_unique_key_loader())
     except yaml.MarkedYAMLError as exc:

@@ -35,6 +35,7 @@ import math
 from enum import IntEnum
 
 import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
@@ -361,8 +362,6 @@ def latched_offset(X_WT, X_WH, X_TD) -> RigidTransform:
 def blend_pose(X_a, X_b, alpha: float) -> RigidTransform:
     """The pose a fraction ``alpha`` of the way from ``X_a`` to ``X_b`` (position linear,
     orientation by slerp)."""
-    from pydrake.common.eigen_geometry import Quaternion
-
     qa = X_a.rotation().ToQuaternion()
     qb = X_b.rotation().ToQuaternion()
     if float(np.dot(qa.wxyz(), qb.wxyz())) < 0.0:

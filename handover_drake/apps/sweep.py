@@ -31,19 +31,30 @@ import csv
 import dataclasses
 import io
 import json
+import logging
 import math
 import os
 import time
 import traceback
+import xml.etree.ElementTree as ET
 from collections.abc import Callable, Iterable, Iterator
+from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from joblib import Parallel, delayed
+from tqdm import tqdm
 
+from handover_drake.ds import PoseDS, load_model
 from handover_drake.errors import HandoverError, ScenarioError
 from handover_drake.evaluation.statistics import CONFIDENCE, CONFIDENCE_METHOD, rate_with_interval
 from handover_drake.fileio import write_json
+from handover_drake.geometry import axis_angle_to_quaternion, integrate_pose, quaternion_product
+from handover_drake.resources import default_model_path
+from handover_drake.scenario.config import Scenario, load_scenario, scenario_to_yaml
+from handover_drake.scenario.faults import FaultConfig
+from handover_drake.scenario.simulate import check_pose_model, simulate
 
 #: Seconds to wait for a Dask scheduler to answer.
 DASK_CONNECT_TIMEOUT = 10.0
@@ -138,9 +149,6 @@ NO_RANDOMIZATION = Randomization(
 
 def object_mass(name: str) -> float:
     """Mass (kg) of a shipped object model, read from its SDF."""
-    import xml.etree.ElementTree as ET
-    from importlib.resources import files
-
     path = Path(str(files("handover_drake.models").joinpath(f"{name}.sdf")))
     if not path.is_file():
         raise ScenarioError(f"object {name!r} has no model file {path.name}")
@@ -235,8 +243,6 @@ def _fault_value(kind: str, u: float) -> float:
 
 def fault_config(kind: str, value: float, seed: int):
     """The :class:`~handover_drake.scenario.faults.FaultConfig` of a fault kind and magnitude."""
-    from handover_drake.scenario.faults import FaultConfig
-
     if kind not in _FAULT_SETTINGS:
         raise ScenarioError(f"unknown fault kind {kind!r}; use one of {list(FAULT_KINDS)}")
     f = FaultConfig(seed=int(seed))
@@ -312,10 +318,6 @@ def classify_outcome(success, dropped, released, in_giver, released_early,
 
 def simulate_episode(scenario, inputs: dict, model=None) -> dict:
     """One episode on the real contact simulation (:func:`handover_drake.scenario.simulate`)."""
-    import logging
-
-    from handover_drake.scenario.simulate import simulate
-
     s = apply_inputs(scenario, inputs)
     drake_log = logging.getLogger("drake")  # keep per-plant warnings off the progress bar
     level = drake_log.level
@@ -380,10 +382,6 @@ def kinematic_episode(scenario, inputs: dict, model=None) -> dict:
     that moment and the exchange pose the giver's pose then. No forces (the load columns
     stay empty); faults are not simulated here.
     """
-    from handover_drake.ds import PoseDS, load_model
-    from handover_drake.geometry import axis_angle_to_quaternion, integrate_pose, quaternion_product
-    from handover_drake.resources import default_model_path
-
     t0 = time.perf_counter()
     s = apply_inputs(scenario, {**inputs, "fault": "none"})
     if model is None:
@@ -466,14 +464,13 @@ def _run_serial(tasks) -> Iterator[dict]:
 
 
 def _run_joblib(tasks, jobs: int) -> Iterator[dict]:
-    from joblib import Parallel, delayed
-
     parallel = Parallel(n_jobs=jobs, return_as="generator_unordered", backend="loky")
     yield from parallel(delayed(_run_one)(*task) for task in tasks)
 
 
 def _connect_dask(address: str):
     """A ``dask.distributed.Client`` of the scheduler at ``address``; a clean error if none."""
+    # lazy import: dask.distributed takes ~1.5 s to import and only a scheduler address needs it
     from dask.distributed import Client
 
     try:
@@ -486,6 +483,7 @@ def _connect_dask(address: str):
 
 
 def _run_dask(tasks, client) -> Iterator[dict]:
+    # lazy import: dask.distributed takes ~1.5 s to import and only a scheduler address needs it
     from dask.distributed import as_completed
 
     try:
@@ -669,8 +667,6 @@ def summarize(rows: list[dict], requested: int, new_episodes: int, wall_s: float
 
 
 def _settings(scenario, seed, randomize, episode_name, model) -> dict:
-    from handover_drake.scenario.config import scenario_to_yaml
-
     try:
         scenario_text = scenario_to_yaml(scenario)
     except Exception:  # a scenario that cannot be dumped: compare by repr
@@ -707,8 +703,6 @@ def run_sweep(
     ``(scenario, inputs, model=None) -> dict``. ``model``: path of the pose DS (None =
     the shipped default). Returns a :class:`SweepResult`.
     """
-    from handover_drake.scenario.config import Scenario, load_scenario
-
     if isinstance(episodes, bool) or not isinstance(episodes, int | np.integer) or episodes < 1:
         raise HandoverError(f"episodes must be a positive integer; got {episodes!r}")
     if isinstance(jobs, bool) or not isinstance(jobs, int | np.integer) or jobs < 1:
@@ -742,13 +736,8 @@ def run_sweep(
         raise HandoverError("model must be a path to a saved pose DS (.npz) for a sweep")
     model = None if model is None else str(model)
     if episode_name in EPISODE_FUNCTIONS:  # fail now, not once per episode
-        from handover_drake.ds import PoseDS, load_model
-        from handover_drake.resources import default_model_path
-
         PoseDS(load_model(model or default_model_path()))
         if episode_name == "simulate":
-            from handover_drake.scenario.simulate import check_pose_model
-
             check_pose_model(model)
 
     out = Path(out)
@@ -795,8 +784,6 @@ def run_sweep(
     else:
         results = _run_serial(tasks)
         backend = "serial"
-
-    from tqdm import tqdm
 
     writer = csv.writer(f)
     n_new = 0

@@ -22,11 +22,27 @@ import math
 import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
+from matplotlib.figure import Figure
 
+from handover_drake import geometry
+from handover_drake.data import (
+    Demonstration,
+    load_demonstrations,
+    load_training_set,
+    prepare,
+    training_pairs,
+)
+from handover_drake.data.presets import preset_demonstrations
+from handover_drake.ds import PoseDS, fit_stable_ds, fit_unconstrained_gmr, rollout
+from handover_drake.ds.gmr import GMRDynamicalSystem
+from handover_drake.ds.learning import METHOD_NAMES
 from handover_drake.ds.pose_ds import Rollout
 from handover_drake.errors import DataError, HandoverError
+from handover_drake.evaluation import figures as fg
+from handover_drake.evaluation.figures import plot_simulation_cases, save_figure
 from handover_drake.evaluation.metrics import (
     REST_SPEED,
     Metrics,
@@ -36,7 +52,16 @@ from handover_drake.evaluation.metrics import (
     distance_metrics,
     trajectory_in_target_frame,
 )
+from handover_drake.evaluation.mirroring import (
+    pose_trajectory_from_demonstration,
+    validate_mirroring,
+)
+from handover_drake.fileio import write_json
 from handover_drake.geometry import IDENTITY_QUATERNION
+from handover_drake.scenario import Scenario, load_scenario, preset_names
+from handover_drake.scenario.approach import approach_end, hand_speeds, smoothed
+from handover_drake.scenario.config import ReceiverConfig
+from handover_drake.scenario.simulate import simulate
 
 #: Largest integration step of the rollouts (s).
 MAX_STEP = 0.01
@@ -103,8 +128,6 @@ def rollout_demonstrations(
     slower than the human is compared over its whole path, not cut off mid-way.
     Demonstrations with the same sample period are rolled out as one vectorised batch.
     """
-    from handover_drake.ds import rollout
-
     if not demos:
         return []
     if not duration_factor > 0:
@@ -228,8 +251,6 @@ def table1(model, demos_train: Sequence, demos_test: Sequence, *, mirroring: boo
     its demonstration's duration and stops once as close to the target as the human
     ended (``stop_at_human_end``); keyword arguments go to :func:`evaluate_model`.
     """
-    from handover_drake.ds import PoseDS
-
     kw.setdefault("duration_factor", FIXED_TARGET_DURATION_FACTOR)
     kw.setdefault("stop_at_human_end", True)
     pose_ds = PoseDS(model, mirroring=mirroring)
@@ -241,8 +262,6 @@ def table1(model, demos_train: Sequence, demos_test: Sequence, *, mirroring: boo
 
 def untrained_side(demos: Sequence) -> list:
     """The demonstrations that start at ``x̂ > 0`` of their target frame (Fig. 5)."""
-    from handover_drake.evaluation.mirroring import pose_trajectory_from_demonstration
-
     return [d for d in demos if pose_trajectory_from_demonstration(d).p[0, 0] > 0.0]
 
 
@@ -251,8 +270,6 @@ def figure5(model, demos: Sequence, **kw) -> dict[str, ModelEvaluation]:
 
     Rollout settings as in :func:`table1`.
     """
-    from handover_drake.ds import PoseDS
-
     kw.setdefault("duration_factor", FIXED_TARGET_DURATION_FACTOR)
     kw.setdefault("stop_at_human_end", True)
     unseen = untrained_side(demos)
@@ -283,8 +300,6 @@ def figure5_cases(result: dict[str, ModelEvaluation], max_cases: int = 4) -> lis
 
 def linear_ds(dim: int = 3):
     """The linear baseline ``V = −ξ`` as a one-component GMR dynamical system."""
-    from handover_drake.ds.gmr import GMRDynamicalSystem
-
     eye = np.eye(dim)
     return GMRDynamicalSystem(
         priors=[1.0], means=np.zeros((1, dim)), covariances=eye[None], gains=-eye[None],
@@ -325,9 +340,6 @@ def moving_target_inputs(demos, filter_window: int = FILTER_WINDOW):
     target_velocity)``. Groups are the participant pairs (the validation holds whole pairs
     out) and ``target_velocity`` the receiver hand's velocity, filtered as the giver's
     (so that ``ξ̇ = V − u``)."""
-    from handover_drake import geometry
-    from handover_drake.data import training_pairs
-
     X, Y = training_pairs(demos, filter_window)
     ids, groups, U = [], [], []
     for i, d in enumerate(demos):
@@ -340,8 +352,6 @@ def moving_target_inputs(demos, filter_window: int = FILTER_WINDOW):
 
 
 def _with_target_offset(demo, offset):
-    from handover_drake.data import Demonstration
-
     return Demonstration(t=demo.t, p=demo.p, Q=None, target_p=np.asarray(demo.target_p) + offset,
                          target_Q=None, source=demo.source, meta=dict(demo.meta))
 
@@ -422,9 +432,6 @@ def moving_target_experiment(
        ``frozen_target_row`` the stable DS is also scored with the target frozen at the
        taker's initial hand position, to show what following the moving hand buys.
     """
-    from handover_drake.data import load_demonstrations, prepare
-    from handover_drake.ds import PoseDS, fit_stable_ds, fit_unconstrained_gmr
-
     demos = [prepare(d) for d in load_demonstrations(path, "stl")]
     train, test, train_pairs = split_by_pair(demos, train_fraction, seed)
     rng = np.random.default_rng(seed)
@@ -436,7 +443,6 @@ def moving_target_experiment(
     train = [_with_target_offset(d, offset) for d in train]
     test = [_with_target_offset(d, offset) for d in test]
     X, Y, ids, groups, U = moving_target_inputs(train, filter_window)
-    from handover_drake.ds.learning import METHOD_NAMES
 
     label = METHOD_NAMES[method] if method != "sdp" else STABLE_LABEL
     stable = fit_stable_ds(X, Y, n_components=n_components, method=method, seed=seed,
@@ -530,8 +536,6 @@ def run_evaluation(model, demos_train: Sequence, demos_test: Sequence, out=None,
     left no side untrained), and the inputs. The figure objects are returned under
     ``"_figures"`` (not written to JSON).
     """
-    from handover_drake.evaluation import figures as fg
-
     t1 = table1(model, demos_train, demos_test)
     summary: dict = {
         "source": source,
@@ -571,8 +575,6 @@ def run_evaluation(model, demos_train: Sequence, demos_test: Sequence, out=None,
 
 def run_moving_target(path, out=None, *, figures: bool = True, **kw) -> dict:
     """:func:`moving_target_experiment`; with ``out``, write figures and ``summary.json``."""
-    from handover_drake.evaluation import figures as fg
-
     res = moving_target_experiment(path, **kw)
     summary = res.as_dict()
     summary["_result"] = res
@@ -591,9 +593,6 @@ def run_moving_target(path, out=None, *, figures: bool = True, **kw) -> dict:
 def run_mirroring_validation(from_P, from_Pm, out=None, *, source: str = "",
                              figures: bool = True) -> dict:
     """:func:`~handover_drake.evaluation.mirroring.validate_mirroring` with figure and summary."""
-    from handover_drake.evaluation import figures as fg
-    from handover_drake.evaluation.mirroring import validate_mirroring
-
     res = validate_mirroring(from_P, from_Pm)
     summary = {"source": source, **res.as_dict()}
     figs = {}
@@ -611,9 +610,6 @@ def run_mirroring_validation(from_P, from_Pm, out=None, *, source: str = "",
 def simulation_cases(max_cases: int = 8) -> list:
     """The scenarios to simulate: the simulation layer's presets, or, while it has none,
     the three target cases of Table 2 with default settings."""
-    from handover_drake.scenario import Scenario, load_scenario, preset_names
-    from handover_drake.scenario.config import ReceiverConfig
-
     names = list(preset_names())[:max_cases]
     if names:
         return [load_scenario(n) for n in names]
@@ -633,10 +629,6 @@ def run_simulation_cases(out=None, *, model=None, max_cases: int = 8,
     :class:`~handover_drake.scenario.Scenario` objects are under ``"scenarios"`` and the
     figures under ``"_figures"`` (neither is written to JSON).
     """
-    from handover_drake.evaluation.figures import plot_simulation_cases
-    from handover_drake.scenario import preset_names
-    from handover_drake.scenario.simulate import simulate
-
     scenarios = simulation_cases(max_cases)
     presets = set(preset_names())
     results, rows = [], {}
@@ -683,8 +675,6 @@ GIVER_COLOUR, RECEIVER_COLOUR = "tab:blue", "tab:green"
 
 
 def _approach_slice(result) -> slice:
-    from handover_drake.scenario.approach import approach_end
-
     return slice(0, approach_end(result.logs["t"], result.events))
 
 
@@ -693,8 +683,6 @@ def _case_title(result) -> str:
 
 
 def _panels(n: int, rows: int = 1, projection=None, height: float = 4.2):
-    from matplotlib.figure import Figure
-
     fig = Figure(figsize=(4.6 * n, height * rows))
     axes = [[fig.add_subplot(rows, n, r * n + k + 1, projection=projection) for k in range(n)]
             for r in range(rows)]
@@ -702,8 +690,6 @@ def _panels(n: int, rows: int = 1, projection=None, height: float = 4.2):
 
 
 def _paths_panel(ax, result, frames: bool) -> None:
-    from handover_drake import geometry as geo
-
     sl = _approach_slice(result)
     logs = result.logs
     for key, colour, label in (("giver_pose", GIVER_COLOUR, "giver hand"),
@@ -713,7 +699,7 @@ def _paths_panel(ax, result, frames: bool) -> None:
         ax.scatter(*pose[0, :3], color=colour, marker="o", s=18)
         if frames:  # the hand frame (x red, y green, z blue) every 0.15 s
             step = max(1, len(pose) // 10)
-            R = geo.quaternion_to_rotation_matrix(pose[::step, 3:])
+            R = geometry.quaternion_to_rotation_matrix(pose[::step, 3:])
             for axis, c in zip(range(3), ("r", "g", "b"), strict=True):
                 ax.quiver(*pose[::step, :3].T, *R[:, :, axis].T, length=0.04, color=c,
                           lw=0.7, normalize=True)
@@ -758,8 +744,6 @@ def plot_case_speeds(results):
     """Fig. 9: Euclidean norms of the linear (m/s) and angular (rad/s) velocities of both
     hands from the plant's poses (50 ms moving average), one column per case; the joint
     grasp marked."""
-    from handover_drake.scenario.approach import hand_speeds, smoothed
-
     fig, (top, bottom) = _panels(len(results), rows=2, height=3.2)
     for k, r in enumerate(results):
         t = np.asarray(r.logs["t"])
@@ -813,11 +797,6 @@ def three_case_figures(results) -> dict:
 
 
 def _write(out, summary: dict, figs: dict) -> None:
-    from pathlib import Path
-
-    from handover_drake.evaluation.figures import save_figure
-    from handover_drake.fileio import write_json
-
     out = Path(out)
     names = {}
     for name, fig in figs.items():
@@ -840,11 +819,7 @@ def evaluation_demonstrations(data=None, format: str | None = None, *, seed: int
     default model was trained on (:func:`handover_drake.data.presets.preset_demonstrations`:
     25 from ``x̂ < 0`` and 25 from anywhere, as section 4.1).
     """
-    from handover_drake.data import load_training_set
-
     if data is None:
-        from handover_drake.data.presets import preset_demonstrations
-
         train, test = preset_demonstrations(preset, seed=seed)
         source = f"SYNTHETIC: preset_demonstrations({preset!r}, seed={seed})"
         return (train, test, source, "half-space") if with_info else (train, test, source)

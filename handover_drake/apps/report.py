@@ -4,26 +4,41 @@ Sections: Table 1 and Fig. 5 of the default (or a given) model on its SYNTHETIC
 train/test demonstrations; the section 3.2 mirroring test on SYNTHETIC repetitions
 that obey and that violate mirroring; the moving-target test on the real STL KTH
 handovers (when their folder is given or found); the simulated handover cases and the
-diagram (when the simulation layer imports and runs). Every figure is embedded as
+diagram (unless ``--no-simulation``). Every figure is embedded as
 base64 PNG (the diagram as inline SVG), so the page needs no other file. The page ends
 with the exact commands and package versions that made it. A skipped section says why.
 """
 
 from __future__ import annotations
 
+import base64
 import html
 import importlib.metadata
 import math
 import platform
+import re
 import time
 import traceback
 from pathlib import Path
 
 import numpy as np
 
+from handover_drake.apps.experiments import (
+    evaluation_demonstrations,
+    moving_target_splits,
+    run_evaluation,
+    run_mirroring_validation,
+    run_moving_target,
+    run_simulation_cases,
+)
+from handover_drake.ds import load_model
 from handover_drake.errors import HandoverError
-from handover_drake.evaluation.style import role_key_html
+from handover_drake.evaluation.mirroring import synthetic_mirroring_demonstrations
+from handover_drake.evaluation.style import PNG_DPI, figure_to_base64, role_key_html
 from handover_drake.fileio import write_json, write_text
+from handover_drake.resources import default_model_path, repository_data_path
+from handover_drake.scenario.builder import build_handover
+from handover_drake.scenario.graphviz import diagram_to_svg
 
 #: The paper's Table 1, for comparison on the page.
 PAPER_TABLE1 = {"train": {"M1": 0.0177, "M2": 0.1708, "M3": 0.1523},
@@ -35,8 +50,6 @@ _PACKAGES = ("handover_drake", "drake", "numpy", "scipy", "scikit-learn", "matpl
 
 def find_kth_data() -> Path | None:
     """The STL KTH handovers shipped in the repository's ``data/stl_kth_handovers``, if there."""
-    from handover_drake.resources import repository_data_path
-
     folder = repository_data_path("stl_kth_handovers")
     return folder if (folder / "learning_data").is_dir() else None
 
@@ -87,10 +100,6 @@ def _table(rows: dict, columns, *, first: str = "") -> str:
 def _img(fig, alt: str, wide: bool = False) -> str:
     """A figure as an embedded PNG (the package's figure style, 200 dpi), shown at most as
     wide as the page; ``wide`` figures take the full width."""
-    import base64
-
-    from handover_drake.evaluation.style import PNG_DPI, figure_to_base64
-
     data = figure_to_base64(fig)
     png = base64.b64decode(data[:64])  # the IHDR chunk: width and height at bytes 16-24
     width = int.from_bytes(png[16:20], "big") * 100 // PNG_DPI  # shown at 100 px per inch
@@ -158,8 +167,6 @@ document.querySelectorAll('.zoom').forEach(function(box){
 def _zoomable_svg(svg: str, caption: str) -> str:
     """An inline SVG shown whole (fitted to the page width) that the reader can zoom with the
     mouse wheel or the buttons and pan by dragging."""
-    import re
-
     svg = svg[svg.index("<svg"):]
     head_end = svg.index(">")
     head = re.sub(r'\s(width|height)="[^"]*"', "", svg[:head_end])
@@ -181,8 +188,6 @@ def _zoomable_svg(svg: str, caption: str) -> str:
 
 
 def _section_table1(model, model_label: str, seed: int, cmds: list) -> tuple[str, dict]:
-    from handover_drake.evaluation.experiments import evaluation_demonstrations, run_evaluation
-
     train, test, source = evaluation_demonstrations(seed=seed)
     s = run_evaluation(model, train, test, source=source)
     figs = s.pop("_figures")
@@ -220,9 +225,6 @@ def _section_table1(model, model_label: str, seed: int, cmds: list) -> tuple[str
 
 
 def _section_mirroring(seed: int, cmds: list) -> tuple[str, dict]:
-    from handover_drake.evaluation.experiments import run_mirroring_validation
-    from handover_drake.evaluation.mirroring import synthetic_mirroring_demonstrations
-
     out, parts = {}, [
         "<h2>Section 3.2: the mirroring hypothesis test</h2>",
         "<p>SYNTHETIC repeated demonstrations (10 from a pose P, 10 from its mirror P_m, with "
@@ -254,8 +256,6 @@ def _section_mirroring(seed: int, cmds: list) -> tuple[str, dict]:
 
 def _section_moving(kth_path, seed: int, max_test, cmds: list, n_splits: int = 3,
                     max_train=None) -> tuple[str, dict]:
-    from handover_drake.evaluation.experiments import moving_target_splits, run_moving_target
-
     s = run_moving_target(kth_path, seed=seed, max_test=max_test, max_train=max_train)
     figs = s.pop("_figures")
     main_result = s.pop("_result")
@@ -321,8 +321,6 @@ def _section_moving(kth_path, seed: int, max_test, cmds: list, n_splits: int = 3
 
 
 def _section_simulation(model, max_cases: int, cmds: list) -> tuple[str, dict]:
-    from handover_drake.evaluation.experiments import run_simulation_cases
-
     s = run_simulation_cases(model=model, max_cases=max_cases)
     figs = s.pop("_figures")
     cmds.append("handover-drake evaluate --experiment simulation --out out/simulation")
@@ -352,9 +350,6 @@ def _section_simulation(model, max_cases: int, cmds: list) -> tuple[str, dict]:
 def _diagram_svg(scenario, model) -> str:
     """Inline SVG of the handover diagram, or the reason it could not be made."""
     try:
-        from handover_drake.scenario.builder import build_handover
-        from handover_drake.scenario.graphviz import diagram_to_svg
-
         svg = diagram_to_svg(build_handover(scenario, model).diagram, max_depth=1)
         return svg[svg.index("<svg"):]
     except Exception as exc:  # the SVG is optional: Graphviz 'dot' may be missing
@@ -377,9 +372,6 @@ def build_report(out, *, model_path=None, kth_path=None, seed: int = 0, max_test
     ``simulation=False`` skips the simulated cases. Returns the summary (with the
     status of each section and the path of the page).
     """
-    from handover_drake.ds import load_model
-    from handover_drake.resources import default_model_path
-
     t0 = time.perf_counter()
     out = Path(out)
     path = Path(model_path) if model_path else default_model_path()
@@ -422,15 +414,7 @@ def build_report(out, *, model_path=None, kth_path=None, seed: int = 0, max_test
         run("moving_target", _section_moving, kth, seed, max_test, cmds, moving_splits,
             max_train)
     if simulation:
-        try:
-            import handover_drake.scenario
-            import handover_drake.scenario.simulate  # noqa: F401
-        except Exception as exc:
-            why = f"the simulation layer does not import ({type(exc).__name__}: {exc})"
-            body.append(f"<h2>Simulated handovers</h2><p class=skip>Skipped: {_esc(why)}</p>")
-            sections["simulation"] = f"skipped: {why}"
-        else:
-            run("simulation", _section_simulation, model, max_simulation_cases, cmds)
+        run("simulation", _section_simulation, model, max_simulation_cases, cmds)
     else:
         body.append("<h2>Simulated handovers</h2><p class=skip>Skipped: --no-simulation was "
                     "given.</p>")

@@ -6,11 +6,14 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import numpy as np
+
 from handover_drake.errors import HandoverError
 from handover_drake.hardware import channels as ch
 
 
 def _lcm(url: str):
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from pydrake.lcm import DrakeLcm
 
     try:
@@ -24,6 +27,7 @@ def _lcm(url: str):
 
 
 def _calibration(path):
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.hardware.calibration import DEFAULT_CALIBRATION, load_calibration
 
     return DEFAULT_CALIBRATION if path is None else load_calibration(path)
@@ -54,8 +58,7 @@ def _add_hardware(sub):
 
 
 def _run_hardware(args):
-    import numpy as np
-
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.fileio import write_json
     from handover_drake.hardware.station import (
         HardwareConfig,
@@ -111,6 +114,7 @@ def _add_mock_robot(sub):
 
 
 def _run_mock_robot(args):
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from pydrake.systems.analysis import Simulator
 
     from handover_drake.fileio import write_json
@@ -162,6 +166,7 @@ def _add_mock_mocap(sub):
 
 
 def _run_mock_mocap(args):
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.hardware.mock_mocap import MOCAP_RATE, MocapPlayer, run_mock_mocap
     from handover_drake.hardware.station import SigintStop
     from handover_drake.scenario import load_scenario
@@ -192,6 +197,7 @@ def _add_calibrate(sub):
 
 
 def _run_calibrate(args):
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.hardware.calibration import calibrate_from_file
 
     s = calibrate_from_file(args.points, args.out, args.hand_body)
@@ -213,6 +219,7 @@ def _add_live(sub):
 
 
 def _run_live(args):
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from pydrake.geometry import StartMeshcat
 
     from handover_drake.hardware.live import run_live, start_live
