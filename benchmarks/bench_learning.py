@@ -53,8 +53,7 @@ def task_pairs(task, data=None):
     X, Y, ids, targets = [], [], [], []
     for i, demo in enumerate(np.load((data or DATA) / f"{task}.npy")):
         p = demo[:, :3] / 100.0
-        Q = g.make_sign_continuous(g.as_unit_quaternions(demo[:, 3:], tol=1e-3,
-                                                         normalize=True))
+        Q = g.make_sign_continuous(g.as_unit_quaternions(demo[:, 3:]))
         V = g.moving_average(g.twists_from_poses(np.arange(len(p)) / 100.0, p, Q), 5)
         R_d = g.quaternion_to_rotation_matrix(Q[-1])
         X.append(g.target_frame_state(p[:-1], Q[:-1], p[-1], Q[-1]))
@@ -106,8 +105,7 @@ def robottasks_pairs():
     for task in TASKS:
         for demo in np.load(DATA / f"{task}.npy"):
             p = demo[:, :3] / 100.0
-            Q = g.make_sign_continuous(g.as_unit_quaternions(demo[:, 3:], tol=1e-3,
-                                                             normalize=True))
+            Q = g.make_sign_continuous(g.as_unit_quaternions(demo[:, 3:]))
             V = g.moving_average(g.twists_from_poses(np.arange(len(p)) / 100.0, p, Q), 5)
             R_d = g.quaternion_to_rotation_matrix(Q[-1])
             X.append(g.target_frame_state(p[:-1], Q[:-1], p[-1], Q[-1]))
@@ -153,7 +151,7 @@ def bench_learning(X_all, Y_all, Ks, Ns, repeats, seds_repeats, seds_iterations)
                 t1 = time.perf_counter()
                 gmr = gmr_from_em(gmm, d)
                 gmr_time = em + time.perf_counter() - t1
-                gmr_rmse = velocity_rmse(gmr, X, Y)
+                gmr_rmse = velocity_rmse(gmr, X, Y)["rmse"]
                 rec["gmr"]["setup"].append(0.0)
                 rec["gmr"]["solve"].append(gmr_time - em)
                 rec["gmr"]["total"].append(gmr_time)
@@ -168,7 +166,7 @@ def bench_learning(X_all, Y_all, Ks, Ns, repeats, seds_repeats, seds_iterations)
                     rec["sdp"]["setup"].append(time.perf_counter() - t2 - rep_sdp["solve_time"])
                     rec["sdp"]["solve"].append(rep_sdp["solve_time"])
                     rec["sdp"]["total"].append(sdp_total)
-                    rec["sdp"]["rmse"].append(velocity_rmse(sdp, X, Y))
+                    rec["sdp"]["rmse"].append(velocity_rmse(sdp, X, Y)["rmse"])
                     ratios["sdp"]["time"].append(sdp_total / gmr_time)
                     ratios["sdp"]["rmse"].append(rec["sdp"]["rmse"][-1] / gmr_rmse)
                 if rep < seds_repeats:
@@ -180,7 +178,7 @@ def bench_learning(X_all, Y_all, Ks, Ns, repeats, seds_repeats, seds_iterations)
                     rec["seds"]["setup"].append(rep_seds["setup_time"])
                     rec["seds"]["solve"].append(rep_seds["solve_time"])
                     rec["seds"]["total"].append(seds_total)
-                    rec["seds"]["rmse"].append(velocity_rmse(seds, X, Y))
+                    rec["seds"]["rmse"].append(velocity_rmse(seds, X, Y)["rmse"])
                     ratios["seds"]["time"].append(seds_total / gmr_time)
                     ratios["seds"]["rmse"].append(rec["seds"]["rmse"][-1] / gmr_rmse)
             for method in ("gmr", "sdp", "seds"):

@@ -534,6 +534,7 @@ def _run_train(args):
                 "stl, robottasks, lasa, csv for demonstrations)")
         fmt = "xy"
     summary = {"data": str(data), "format": fmt, "half_space": bool(args.half_space)}
+    fit_kw = {}
     if fmt == "xy":
         X, Y = load_training_pairs(data)
         if args.half_space:
@@ -548,6 +549,19 @@ def _run_train(args):
                                seed=args.seed)
         X, Y, X_test, Y_test = ts.X_train, ts.Y_train, ts.X_test, ts.Y_test
         summary["data_info"] = ts.info
+        moving = [d for d in ts.demos_train if np.ndim(d.target_p) == 2]
+        if fmt == "stl" and len(moving) == len(ts.demos_train):
+            # Moving receivers: the validation rolls the DS out against the recorded
+            # receiver hand (ξ̇ = V - u), its folds holding out whole participant pairs,
+            # as the moving-target experiment does.
+            # lazy import: the command's stack, loaded when it runs (fast --help)
+            from handover_drake.apps.experiments import moving_target_inputs
+            from handover_drake.data.preprocessing import DEFAULT_FILTER_WINDOW
+
+            X_m, _, ids, groups, U = moving_target_inputs(ts.demos_train, DEFAULT_FILTER_WINDOW)
+            if np.array_equal(X_m, X):  # the same pairs, in the same order
+                fit_kw = {"demo_ids": ids, "groups": groups, "target_velocity": U}
+                summary["validation"] = "rollouts against the recorded receiver's velocity"
         if ts.info.get("split_note"):
             print(f"note: {ts.info['split_note']}")
     epsilon = args.epsilon
@@ -558,7 +572,8 @@ def _run_train(args):
         model = fit_stable_ds(X, Y, n_components=components, method=args.method,
                               solver=args.solver, seed=args.seed, epsilon=epsilon,
                               metric=args.metric, gating=args.gating,
-                              mirror_symmetric=bool(args.half_space) or X.shape[1] == 6)
+                              mirror_symmetric=bool(args.half_space) or X.shape[1] == 6,
+                              **fit_kw)
         model.info.update(source=str(data), half_space=bool(args.half_space), format=fmt)
         info = model.info
         summary.update(
@@ -575,9 +590,10 @@ def _run_train(args):
             summary["bic"] = info["bic"]
         if X_test is not None:
             summary["n_test"] = len(X_test)
-            summary["train_rmse"] = velocity_rmse(model, X, Y)
+            summary["train_rmse"] = velocity_rmse(model, X, Y)["rmse"]
             summary["test_rmse"] = (
-                velocity_rmse(model, X_test, Y_test, mirroring=args.half_space)
+                velocity_rmse(model, X_test, Y_test,
+                              mirroring="hard" if args.half_space else "off")["rmse"]
                 if len(X_test) else None)
         save_any_model(model, model_tmp, like=out)
         write_json(summary_tmp, summary)

@@ -18,14 +18,18 @@ section 2 eq. 3, section 3 eq. 12-16, Algorithm 1 and section 4.1.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.ndimage import uniform_filter1d
 from scipy.spatial.transform import Rotation
 
 from handover_drake.errors import HandoverError
 
-#: Largest accepted deviation of ``|Q|`` from 1 before a quaternion is rejected.
-UNIT_TOLERANCE = 1e-6
+#: The package's one unit-quaternion tolerance: a quaternion whose norm differs from 1 by
+#: at most this much is renormalised, beyond it rejected (recorded files are rounded to a
+#: few digits; a wrong column order or unit is off by far more).
+UNIT_QUATERNION_TOLERANCE = 1e-2
 
 #: Normal of the target frame's yz-plane, the mirroring plane of section 3.
 YZ_PLANE_NORMAL = np.array([1.0, 0.0, 0.0])
@@ -55,15 +59,13 @@ def as_vectors(x, name: str = "vector", dim: int = 3) -> np.ndarray:
     return a
 
 
-def as_unit_quaternions(
-    Q, name: str = "quaternion", tol: float = UNIT_TOLERANCE, normalize: bool = False
-) -> np.ndarray:
+def as_unit_quaternions(Q, name: str = "quaternion") -> np.ndarray:
     """Return ``Q`` as a finite ``(..., 4)`` array of unit quaternions (scalar-first).
 
-    A quaternion whose norm differs from 1 by more than ``tol`` is rejected with
-    :class:`HandoverError`; with ``normalize=True`` those within ``tol`` are
-    renormalised exactly.
+    A quaternion whose norm differs from 1 by more than :data:`UNIT_QUATERNION_TOLERANCE`
+    is rejected with :class:`HandoverError`; those within it are renormalised.
     """
+    tol = UNIT_QUATERNION_TOLERANCE
     q = as_vectors(Q, name=name, dim=4)
     norms = np.linalg.norm(q, axis=-1)
     bad = np.abs(norms - 1.0) > tol
@@ -76,9 +78,7 @@ def as_unit_quaternions(
             "Quaternions must be unit length and scalar-first (w, x, y, z); "
             "normalise them, or check the column order."
         )
-    if normalize:
-        q = q / norms[..., None]
-    return q
+    return q / norms[..., None]
 
 
 def as_rotation_matrices(R, name: str = "rotation matrix", tol: float = 1e-6) -> np.ndarray:
@@ -178,6 +178,16 @@ def quaternion_error(Q, Q_d) -> np.ndarray:
     ``ΔQ = [1, 0, 0, 0]`` if and only if ``R = R_d``.
     """
     return canonical_hemisphere(quaternion_product(Q, quaternion_inverse(Q_d)))
+
+
+def rotation_angle(Q, Q_d):
+    """Angle ``θ ∈ [0, π]`` of the rotation between unit quaternions ``Q`` and ``Q_d``:
+    ``2 atan2(‖Δε‖, |Δη|)`` of the error quaternion (eq. 27), accurate at small angles
+    (unlike ``2 acos|Q · Q_d|``). A float for one pair, else an array over the pairs."""
+    dq = quaternion_error(Q, Q_d)
+    if dq.ndim == 1:
+        return 2.0 * math.atan2(float(np.linalg.norm(dq[1:])), abs(float(dq[0])))
+    return 2.0 * np.arctan2(np.linalg.norm(dq[..., 1:], axis=-1), np.abs(dq[..., 0]))
 
 
 def quaternion_jacobian(Q) -> np.ndarray:
@@ -448,7 +458,7 @@ def as_pose_sequence(t, p, Q, what: str = "a pose sequence", error=HandoverError
     """
     t = check_time_stamps(t, f"{what}: time stamps")
     p = as_vectors(p, f"{what}: positions")
-    Q = as_unit_quaternions(Q, f"{what}: quaternions", tol=1e-3, normalize=True)
+    Q = as_unit_quaternions(Q, f"{what}: quaternions")
     if p.shape != (t.size, 3) or Q.shape != (t.size, 4):
         raise error(
             f"{what} needs t (N,), p (N, 3), Q (N, 4) of one length N; got "
@@ -471,6 +481,13 @@ def twists_from_poses(t, p, Q) -> np.ndarray:
     dq = quaternion_product(Q[1:], quaternion_inverse(Q[:-1]))  # R(t2) R(t1)^T
     omega = quaternion_to_axis_angle(dq) / dt
     return np.concatenate([v, omega], axis=-1)
+
+
+def minimum_jerk(tau) -> np.ndarray:
+    """Minimum-jerk phase ``s(τ) = 10τ³ − 15τ⁴ + 6τ⁵`` on ``τ ∈ [0, 1]`` (clipped): the
+    time law of the synthetic reaches (section 4.1's demonstrations are human reaches)."""
+    tau = np.clip(np.asarray(tau, float), 0.0, 1.0)
+    return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
 
 
 def moving_average(x, window: int) -> np.ndarray:

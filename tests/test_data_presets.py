@@ -12,9 +12,9 @@ from handover_drake.data.presets import (
     predict_with_mirroring,
     preset_demonstrations,
     train_preset,
-    velocity_rmse,
 )
 from handover_drake.ds import PoseDS, load_model, rollout
+from handover_drake.ds.learning import velocity_rmse
 from handover_drake.errors import DataError
 from handover_drake.geometry import mirror_state, mirror_twist, target_frame_state
 from handover_drake.resources import default_model_path, resource_path
@@ -114,7 +114,7 @@ def test_mirrored_prediction_is_algorithm_1(trained):
     # The RMSE is against the velocities given: a known error e gives sqrt(mean ‖e‖²),
     # and its linear and angular parts apart.
     e = np.array([[0.03, 0.0, -0.04, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.1, 0.2, -0.2]])
-    err = velocity_rmse(model, X, V + e)
+    err = velocity_rmse(model, X, V + e, mirroring="smooth")
     assert err["rmse"] == pytest.approx(np.sqrt((0.05**2 + 0.3**2) / 2), rel=1e-9)
     assert err["rmse_linear"] == pytest.approx(0.05 / np.sqrt(2), rel=1e-9)
     assert err["rmse_angular"] == pytest.approx(0.3 / np.sqrt(2), rel=1e-9)

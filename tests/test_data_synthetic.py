@@ -13,8 +13,9 @@ from handover_drake.data import (
     synthetic_handovers,
     trim_still,
 )
-from handover_drake.data.synthetic import RECEIVER_POSITION, minimum_jerk
+from handover_drake.data.synthetic import RECEIVER_POSITION
 from handover_drake.errors import DataError
+from handover_drake.geometry import minimum_jerk
 
 
 @pytest.fixture(scope="module")

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
 
+from handover_drake.apps.experiments import moving_target_inputs
 from handover_drake.cli import main
+from handover_drake.data import load_training_set
 from handover_drake.ds import fit_stable_ds, load_model
 from handover_drake.ds.learning import seds_objective
 
@@ -131,3 +134,32 @@ def test_train_preset_default(tmp_path, capsys):
     summary = json.loads(out.with_suffix(".json").read_text())
     assert summary["preset"] == "default" and model.is_stable
     assert summary["stability_margin"] == model.stability_margin()
+
+
+def test_train_on_stl_validates_against_the_recorded_receivers_velocity(tmp_path, repo_data):
+    """STL KTH handovers have a moving receiver: `train --format stl` selects ε by rolling the
+    DS out against the recorded receiver hand (ξ̇ = V - u), folds holding out whole
+    participant pairs, as the moving-target experiment and benchmarks/bench_moving.py do."""
+    folder = tmp_path / "stl"
+    folder.mkdir()
+    for pair in ("P1", "P2", "P3", "P4"):
+        src = repo_data / "stl_kth_handovers" / "learning_data"
+        for f in sorted(src.glob(f"{pair}_S1_handover_*.csv.gz"))[:6]:
+            shutil.copy(f, folder / f.name)
+    out = tmp_path / "m.npz"
+    settings = ["--components", "2", "--metric", "identity", "--gating", "joint"]
+    assert main(["train", "--data", str(folder), "--format", "stl", "--out", str(out),
+                 *settings]) == 0
+    selection = json.loads(out.with_suffix(".json").read_text())["selection"]
+    ts = load_training_set(folder, "stl", half_space=False)
+    X, Y, ids, groups, U = moving_target_inputs(ts.demos_train, 5)
+    np.testing.assert_array_equal(X, ts.X_train)
+    fit = dict(n_components=2, metric="identity", gating="joint", seed=0,
+               mirror_symmetric=False, demo_ids=ids, groups=groups)
+    moving = fit_stable_ds(X, Y, target_velocity=U, **fit).info["selection"]
+    fixed = fit_stable_ds(X, Y, **fit).info["selection"]
+    scores = [r["score"] for r in selection["scores"]]
+    assert scores == pytest.approx([r["score"] for r in moving["scores"]], rel=1e-9)
+    assert selection["sample_time"] == pytest.approx(moving["sample_time"], rel=1e-12)
+    # and a fixed-target validation would have scored other rollouts
+    assert [r["score"] for r in fixed["scores"]] != pytest.approx(scores, rel=1e-3)

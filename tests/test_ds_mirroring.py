@@ -153,3 +153,14 @@ def test_scenario_mirroring_field():
     assert scenario_from_yaml("mirroring: hard").mirroring == "hard"
     with pytest.raises(ScenarioError, match="mirroring 'soft' unknown"):
         scenario_from_yaml("mirroring: soft")
+
+
+def test_mirror_signs_are_the_reflections_of_eq_12_to_16():
+    """``M`` of the mirroring is the yz-plane reflection of geometry (Householder, eq. 12-16),
+    applied to states and twists as sign patterns: the same numbers either way."""
+    rng = np.random.default_rng(3)
+    xi = rng.normal(size=(50, 6))
+    np.testing.assert_array_equal(xi * mirror_signs(6), g.mirror_state(xi))
+    np.testing.assert_array_equal(xi * mirror_signs(6), g.mirror_twist(xi))
+    np.testing.assert_array_equal(xi[:, :3] * mirror_signs(3), g.reflect_polar(xi[:, :3]))
+    np.testing.assert_array_equal(xi[:, :2] * mirror_signs(2), -xi[:, :2] * [1, -1])

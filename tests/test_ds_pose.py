@@ -95,10 +95,11 @@ def test_algorithm_1_step_by_step(rng):
         v, w = ds.twist(p, Q, p_d, Q_d)
         np.testing.assert_allclose(v, R_d @ V[:3], atol=1e-10)
         np.testing.assert_allclose(w, R_d @ V[3:], atol=1e-10)
-        # The control loop's path (inputs checked by the caller) gives the same twist.
+        # The control loop's path (inputs checked by the caller) gives the same twist, up to
+        # the rounding of the checked path's renormalisation of the quaternions.
         v_u, w_u = ds.twist_unchecked(p, Q, p_d, Q_d)
-        np.testing.assert_array_equal(v_u, v)
-        np.testing.assert_array_equal(w_u, w)
+        np.testing.assert_allclose(v_u, v, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(w_u, w, rtol=0, atol=1e-14)
 
 
 def test_twist_is_frame_invariant_and_scales_with_speed(rng):

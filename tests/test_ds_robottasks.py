@@ -41,7 +41,7 @@ def contract_pairs(path, window=5):
     X, Y = [], []
     for demo in demos:
         p = demo[:, :3] / 100.0  # cm -> m
-        Q = g.make_sign_continuous(g.as_unit_quaternions(demo[:, 3:], tol=1e-3, normalize=True))
+        Q = g.make_sign_continuous(g.as_unit_quaternions(demo[:, 3:]))
         t = np.arange(len(p)) / ASSUMED_RATE_HZ
         V = g.moving_average(g.twists_from_poses(t, p, Q), window)
         p_d, Q_d = p[-1], Q[-1]

@@ -1,4 +1,5 @@
-"""Fault-injection systems with a Drake context: determinism, exact delay, dropout, noise σ."""
+"""Fault-injection systems with a Drake context: determinism, noise σ, drift (the camera's
+delay, noise and dropouts: tests/test_systems_perception.py)."""
 
 from __future__ import annotations
 
@@ -8,16 +9,10 @@ import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, PassThrough
 
 from handover_drake.errors import ScenarioError
-from handover_drake.geometry import (
-    axis_angle_to_quaternion,
-    quaternion_inverse,
-    quaternion_product,
-    quaternion_to_axis_angle,
-)
 from handover_drake.scenario.faults import (
     FaultConfig,
     LoadSensorFaultConfig,
@@ -26,149 +21,13 @@ from handover_drake.scenario.faults import (
 )
 from handover_drake.systems.faults import (
     AddLoadSensorFaults,
-    AddPerceptionFaults,
     LoadSensorFaults,
-    PerceptionFaults,
     ReceiverEarlyPull,
     ReceiverGripFaults,
     ReceiverStartDelay,
 )
 
 T = 0.01  # sample period of the fault systems in these tests, s
-
-
-def true_pose(t: float) -> np.ndarray:
-    """A moving hand pose: a straight line and a rotation about a tilted axis."""
-    axis = np.array([1.0, 2.0, 2.0]) / 3.0
-    return np.concatenate([[0.1 * t, -0.2 * t, 0.3 + 0.05 * t], axis_angle_to_quaternion(axis * t)])
-
-
-class TimePose(LeafSystem):
-    """Outputs ``true_pose(t)`` on a 7-vector port ``pose``."""
-
-    def __init__(self):
-        super().__init__()
-        self.DeclareVectorOutputPort(
-            "pose", 7, lambda c, o: o.SetFromVector(true_pose(c.get_time()))
-        )
-
-
-def run_perception(sample_times, **kwargs):
-    """Simulate TimePose → PerceptionFaults; return (pose, tracking) at each time."""
-    builder = DiagramBuilder()
-    source = builder.AddSystem(TimePose())
-    faults = AddPerceptionFaults(
-        builder, source.get_output_port(), config=PerceptionFaultConfig(**kwargs), period=T
-    )
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    simulator.Initialize()
-    context = faults.GetMyContextFromRoot(simulator.get_mutable_context())
-    poses, tracking = [], []
-    for t in sample_times:
-        simulator.AdvanceTo(t)
-        poses.append(faults.GetOutputPort("pose").Eval(context).copy())
-        tracking.append(faults.GetOutputPort("tracking").Eval(context)[0])
-    return np.array(poses), np.array(tracking)
-
-
-def perception_with_seed(seed, n, **kwargs):
-    builder = DiagramBuilder()
-    source = builder.AddSystem(TimePose())
-    faults = builder.AddSystem(PerceptionFaults(period=T, seed=seed, **kwargs))
-    builder.Connect(source.get_output_port(), faults.get_input_port())
-    simulator = Simulator(builder.Build())
-    context = faults.GetMyContextFromRoot(simulator.get_mutable_context())
-    out = []
-    for k in range(n):
-        simulator.AdvanceTo(k * T + T / 2)
-        out.append(faults.GetOutputPort("pose").Eval(context).copy())
-    return np.array(out)
-
-
-def mid_sample_times(n):
-    """Times half a period after each sample ``t_k = kT``: the output then holds sample k."""
-    return np.arange(n) * T + T / 2
-
-
-def test_perception_delay_is_exact():
-    times = mid_sample_times(60)
-    poses, tracking = run_perception(times, delay=0.05)
-    k = np.arange(60)
-    expected = np.array([true_pose(max(kk * T - 0.05, 0.0)) for kk in k])
-    np.testing.assert_allclose(poses, expected, rtol=0, atol=1e-12)
-    assert np.all(tracking == 1.0)
-    # the output really lags: it differs from the current sample after the FIFO filled
-    assert np.linalg.norm(poses[-1, :3] - true_pose(59 * T)[:3]) > 0.004
-
-
-def test_perception_delay_rounds_to_whole_periods():
-    assert PerceptionFaults(period=T, delay=0.0449).delay_steps == 4
-    assert PerceptionFaults(period=T, delay=0.0449).delay == pytest.approx(0.04)
-    assert PerceptionFaults(period=T, delay=0.0).delay_steps == 0
-
-
-def test_perception_dropout_holds_last_pose_then_jumps_to_true_pose():
-    start, duration = 0.2, 0.3
-    times = mid_sample_times(80)
-    poses, tracking = run_perception(times, dropout_start=start, dropout_duration=duration)
-    k = np.arange(80)
-    before = k < 20
-    during = (k >= 20) & (k < 50)
-    after = k >= 50
-    np.testing.assert_allclose(poses[before], [true_pose(kk * T) for kk in k[before]], atol=1e-12)
-    # held: the last pose perceived before the dropout, sample 19
-    np.testing.assert_allclose(poses[during], np.tile(true_pose(19 * T), (30, 1)), atol=1e-12)
-    assert np.all(tracking[during] == 0.0) and np.all(tracking[~during] == 1.0)
-    # on return the output is the true pose again: a jump of the whole motion missed
-    np.testing.assert_allclose(poses[after], [true_pose(kk * T) for kk in k[after]], atol=1e-12)
-    jump = np.linalg.norm(poses[50, :3] - poses[49, :3])
-    step = np.linalg.norm(poses[19, :3] - poses[18, :3])
-    assert jump == pytest.approx(31 * step, rel=1e-6)
-
-
-def test_perception_dropout_with_delay_returns_to_delayed_pose():
-    times = mid_sample_times(70)
-    poses, tracking = run_perception(times, delay=0.05, dropout_start=0.2, dropout_duration=0.2)
-    np.testing.assert_allclose(poses[30], true_pose(0.19 - 0.05), atol=1e-12)  # held
-    np.testing.assert_allclose(poses[40], true_pose(0.40 - 0.05), atol=1e-12)  # jumped back
-    assert tracking[30] == 0.0 and tracking[40] == 1.0
-
-
-def test_perception_noise_sigma_matches_configuration_and_quaternion_stays_unit():
-    n = 3000
-    sigma_p, sigma_o = 0.01, 0.03
-    builder = DiagramBuilder()
-    pose = true_pose(0.7)
-    source = builder.AddSystem(ConstantVectorSource(pose))
-    faults = builder.AddSystem(
-        PerceptionFaults(period=T, position_sigma=sigma_p, orientation_sigma=sigma_o, seed=3)
-    )
-    builder.Connect(source.get_output_port(), faults.get_input_port())
-    simulator = Simulator(builder.Build())
-    context = faults.GetMyContextFromRoot(simulator.get_mutable_context())
-    out = []
-    for k in range(n):
-        simulator.AdvanceTo(k * T + T / 2)
-        out.append(faults.GetOutputPort("pose").Eval(context).copy())
-    out = np.array(out)
-    dp = out[:, :3] - pose[:3]
-    np.testing.assert_allclose(dp.std(axis=0), sigma_p, rtol=0.06)
-    assert np.all(np.abs(dp.mean(axis=0)) < 4 * sigma_p / np.sqrt(n))
-    np.testing.assert_allclose(np.linalg.norm(out[:, 3:], axis=1), 1.0, atol=1e-12)
-    rotvec = quaternion_to_axis_angle(quaternion_product(out[:, 3:], quaternion_inverse(pose[3:])))
-    np.testing.assert_allclose(rotvec.std(axis=0), sigma_o, rtol=0.06)
-    # samples are independent: lag-1 correlation ≈ 0
-    assert abs(np.corrcoef(dp[1:, 0], dp[:-1, 0])[0, 1]) < 0.06
-
-
-def test_perception_noise_is_deterministic_given_the_seed():
-    kwargs = dict(position_sigma=0.01, orientation_sigma=0.02, delay=0.03)
-    a = perception_with_seed(11, 40, **kwargs)
-    b = perception_with_seed(11, 40, **kwargs)
-    c = perception_with_seed(12, 40, **kwargs)
-    np.testing.assert_array_equal(a, b)
-    assert np.max(np.abs(a - c)) > 1e-3
 
 
 def run_load(n, value=2.94, seed=0, **kwargs):
@@ -240,13 +99,6 @@ def test_load_faults_reject_bad_settings(kwargs):
     kwargs.setdefault("period", T)
     with pytest.raises(ScenarioError, match="must be a finite"):
         LoadSensorFaults(**kwargs)
-
-
-def test_perception_faults_reject_bad_settings():
-    with pytest.raises(ScenarioError, match="dropout_duration"):
-        PerceptionFaults(period=T, dropout_duration=-1.0)
-    with pytest.raises(ScenarioError, match="delay"):
-        PerceptionFaults(period=T, delay=float("inf"))
 
 
 def test_fault_config_loads_from_yaml_and_is_checked():

@@ -48,6 +48,10 @@ def run_model(model: HandPerceptionModel, duration: float):
 def test_the_delivered_pose_is_the_capture_taken_exactly_latency_ago_at_the_frame_rate():
     model = HandPerceptionModel(DT, period=1 / 30, latency=0.05)
     assert model.capture_ticks == 33 and model.latency_ticks == 50
+    # settings between ticks round to the nearest whole tick, and say what they became
+    odd = HandPerceptionModel(DT, period=0.0334, latency=0.0449)
+    assert (odd.capture_ticks, odd.latency_ticks) == (33, 45)
+    assert odd.latency == pytest.approx(0.045) and odd.period == pytest.approx(0.033)
     t, pose, t_cap, tracking = run_model(model, 1.0)
     assert np.all(tracking == 1.0)
     late = t >= model.latency
@@ -77,6 +81,9 @@ def test_noise_has_the_configured_sigma_on_position_and_orientation():
                     for q, q0 in zip(pose[:, 3:], truth[:, 3:], strict=True)])
     np.testing.assert_allclose(rot.std(axis=0), 0.02, rtol=0.06)
     np.testing.assert_allclose(np.linalg.norm(pose[:, 3:], axis=1), 1.0, atol=1e-12)
+    # captures are independent: lag-1 correlation ≈ 0
+    assert abs(np.corrcoef(dp[1:, 0], dp[:-1, 0])[0, 1]) < 0.06
+    assert abs(np.corrcoef(rot[1:, 1], rot[:-1, 1])[0, 1]) < 0.06
 
 
 def test_a_dropout_holds_the_last_seen_pose_then_jumps_to_the_current_one():

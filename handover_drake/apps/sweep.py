@@ -50,7 +50,12 @@ from handover_drake.ds import PoseDS, load_model
 from handover_drake.errors import HandoverError, ScenarioError
 from handover_drake.evaluation.statistics import CONFIDENCE, CONFIDENCE_METHOD, rate_with_interval
 from handover_drake.fileio import write_json
-from handover_drake.geometry import axis_angle_to_quaternion, integrate_pose, quaternion_product
+from handover_drake.geometry import (
+    axis_angle_to_quaternion,
+    integrate_pose,
+    quaternion_product,
+    rotation_angle,
+)
 from handover_drake.resources import default_model_path
 from handover_drake.scenario.config import Scenario, load_scenario, scenario_to_yaml
 from handover_drake.scenario.faults import FaultConfig
@@ -400,7 +405,7 @@ def kinematic_episode(scenario, inputs: dict, model=None) -> dict:
     met = math.nan
     steps = round(s.duration / dt)
     for k in range(steps + 1):
-        angle = 2.0 * math.acos(min(1.0, abs(float(Q1 @ Q2))))
+        angle = rotation_angle(Q1, Q2)
         if np.linalg.norm(p1 - p2) < MEET_DISTANCE and angle < MEET_ANGLE:
             met = k * dt
             break

@@ -55,8 +55,9 @@ def _offset(offset) -> np.ndarray:
 MIN_SAMPLES = 5
 
 #: A quaternion whose norm differs from 1 by at most this much is renormalised;
-#: beyond it the sample is rejected (recorded files are rounded to a few digits).
-QUATERNION_TOLERANCE = 1e-2
+#: beyond it the sample is rejected: the package's one tolerance
+#: (:data:`handover_drake.geometry.UNIT_QUATERNION_TOLERANCE`).
+QUATERNION_TOLERANCE = geometry.UNIT_QUATERNION_TOLERANCE
 
 
 @dataclass

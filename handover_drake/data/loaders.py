@@ -491,6 +491,8 @@ def load_csv(path, *, target_offset=(0.0, 0.0, 0.0)):
 # ---------------------------------------------------------------------------
 
 HAND_POSE_KEYS = ("t", "giver_p", "giver_Q", "taker_p", "taker_Q")
+#: The arrays of them a replayed receiver needs (``receiver.replay_file`` of a scenario).
+RECEIVER_REPLAY_KEYS = ("t", "taker_p", "taker_Q", "giver_p")
 
 
 def export_hand_poses(folder, out, *, rate: float = KTH_RATE_HZ, giver_bone: str = "RHand",
@@ -513,22 +515,32 @@ def export_hand_poses(folder, out, *, rate: float = KTH_RATE_HZ, giver_bone: str
     return Path(out)
 
 
-def read_hand_poses(path) -> dict:
-    """Read a file written by :func:`export_hand_poses`; validated, keys :data:`HAND_POSE_KEYS`."""
+def read_hand_poses(path, keys=HAND_POSE_KEYS) -> dict:
+    """Read the arrays ``keys`` (default :data:`HAND_POSE_KEYS`) of a hand-pose ``.npz``
+    (written by :func:`export_hand_poses`, e.g. the shipped ``kth_sample_hands.npz``), as
+    floats; every hand with both ``_p`` and ``_Q`` among them is validated (shapes,
+    finiteness, unit quaternions). Raises :class:`DataError` for a missing or unreadable
+    file or a missing array. The one reader of these files (the replayed receiver of the
+    scenario and :class:`~handover_drake.systems.receiver.ReplayedHandTarget` use it)."""
     path = Path(path)
+    if not path.is_file():
+        raise DataError(f"hand-pose file {path} not found; give an .npz with arrays "
+                        f"{list(keys)} (export_hand_poses writes one)")
     try:
         with np.load(path, allow_pickle=False) as z:
-            missing = [k for k in HAND_POSE_KEYS if k not in z.files]
+            missing = [k for k in keys if k not in z.files]
             if missing:
-                raise DataError(f"{path}: missing arrays {', '.join(missing)}")
-            arrays = {k: np.array(z[k], dtype=float) for k in HAND_POSE_KEYS}
+                raise DataError(f"{path} lacks the array(s) {missing}; it has "
+                                f"{sorted(z.files)}")
+            arrays = {k: np.array(z[k], dtype=float) for k in keys}
     except DataError:
         raise
-    except (OSError, ValueError, EOFError) as exc:
+    except (OSError, ValueError, EOFError, AttributeError) as exc:
         raise DataError(f"{path}: not a readable hand-pose .npz ({exc})") from None
-    for who in ("giver", "taker"):  # validates shapes, finiteness, unit quaternions
-        Demonstration(t=arrays["t"], p=arrays[f"{who}_p"], Q=arrays[f"{who}_Q"],
-                      target_p=np.zeros(3), source=f"{path} ({who})")
+    for who in sorted({k[:-2] for k in keys if k.endswith(("_p", "_Q"))}):
+        if f"{who}_p" in arrays and f"{who}_Q" in arrays:
+            Demonstration(t=arrays["t"], p=arrays[f"{who}_p"], Q=arrays[f"{who}_Q"],
+                          target_p=np.zeros(3), source=f"{path} ({who})")
     return arrays
 
 

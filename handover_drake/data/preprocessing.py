@@ -152,10 +152,8 @@ def demonstration_state(demo: Demonstration) -> np.ndarray:
     """
     if demo.p.shape[1] == 2:
         return demo.p - demo.target_positions()
-    R_d = demo.target_rotations()
-    p_hat = np.einsum("nji,nj->ni", R_d, demo.p - demo.target_positions())
     if demo.Q is None:
-        return p_hat
+        return np.einsum("nji,nj->ni", demo.target_rotations(), demo.p - demo.target_positions())
     return geometry.target_frame_state(
         demo.p, demo.Q, demo.target_positions(), demo.target_quaternions()
     )

@@ -37,6 +37,7 @@ import numpy as np
 from handover_drake.data.preprocessing import make_training_set, trim_still
 from handover_drake.data.synthetic import KTH_MOVING_DURATION_LAW, synthetic_handovers
 from handover_drake.ds import PoseDS, fit_stable_ds, rollout
+from handover_drake.ds.learning import velocity_rmse
 from handover_drake.ds.mirroring import mirrored_field
 from handover_drake.ds.pose_ds import DOMAIN_INFO_KEY, domain_threshold
 from handover_drake.errors import DataError
@@ -98,19 +99,6 @@ def predict_with_mirroring(model, X, mode: str = "smooth") -> np.ndarray:
     return mirrored_field(model.predict, np.asarray(X, float), mode)[0]
 
 
-def velocity_rmse(model, X, Y, mirroring: bool = True) -> dict:
-    """Velocity RMSE ``sqrt(mean ‖V̂_model − V̂‖²)``, overall and for ``v`` and ``ω`` apart."""
-    if len(X) == 0:
-        return {"rmse": float("nan")}
-    P = predict_with_mirroring(model, X) if mirroring else model.predict(X)
-    r = P - np.asarray(Y, float)
-    out = {"rmse": float(np.sqrt(np.mean(np.sum(r**2, axis=1))))}
-    if r.shape[1] == 6:
-        out["rmse_linear"] = float(np.sqrt(np.mean(np.sum(r[:, :3] ** 2, axis=1))))
-        out["rmse_angular"] = float(np.sqrt(np.mean(np.sum(r[:, 3:] ** 2, axis=1))))
-    return out
-
-
 def rollout_check(model, demos, duration: float = 8.0, dt: float = 0.01, tol: float = 1e-3):
     """Roll the pose DS (with mirroring) out from each demonstration's start to its target.
 
@@ -150,8 +138,8 @@ def train_preset(name: str = "default", out=None, seed: int = 0):
     fit_time = time.perf_counter() - t_fit
     # The model's domain: the 1st percentile of the training states' GMM log-density.
     model.info[DOMAIN_INFO_KEY] = domain_threshold(model, ts.X_train)
-    tr = velocity_rmse(model, ts.X_train, ts.Y_train)
-    te = velocity_rmse(model, ts.X_test, ts.Y_test)
+    tr = velocity_rmse(model, ts.X_train, ts.Y_train, mirroring="smooth")
+    te = velocity_rmse(model, ts.X_test, ts.Y_test, mirroring="smooth")
     report = {
         "preset": name,
         "description": cfg["description"],

@@ -57,12 +57,6 @@ RECEIVER_POSITION = np.array([0.65, 0.0, 1.05])
 RECEIVER_ROTATION = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 
 
-def minimum_jerk(tau) -> np.ndarray:
-    """Minimum-jerk phase ``s(τ) = 10τ³ − 15τ⁴ + 6τ⁵`` on ``τ ∈ [0, 1]`` (clipped)."""
-    tau = np.clip(np.asarray(tau, float), 0.0, 1.0)
-    return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
-
-
 #: The start box of the reaches in the target frame (x̂, ŷ, ẑ ranges, m) by default.
 START_BOX = ((-0.30, -0.02), (-0.35, 0.05), (-0.55, -0.15))
 #: Reach duration ``T = a + b·d`` (s, s/m) by default, and that of real human reaches:
@@ -155,8 +149,8 @@ def synthetic_handovers(
         t_pre, t_post = rng.uniform(*still), rng.uniform(*still)
         t = np.arange(0.0, t_pre + T + t_post, 1.0 / rate)
         tau = (t - t_pre) / T
-        s = minimum_jerk(tau)[:, None]
-        s_o = minimum_jerk(tau * lead)[:, None]
+        s = geometry.minimum_jerk(tau)[:, None]
+        s_o = geometry.minimum_jerk(tau * lead)[:, None]
         p_hat = (1.0 - s) * p0 + 4.0 * s * (1.0 - s) * bow
         R_hat = geometry.quaternion_to_rotation_matrix(
             geometry.axis_angle_to_quaternion((1.0 - s_o) * rv0)

@@ -76,11 +76,40 @@ def gaussian_log_densities(X, means, cholesky_inverses, log_determinants) -> np.
     return out
 
 
+def shifted_log_weights(logits, axis: int = -1) -> np.ndarray:
+    """The log-space kernel of the responsibilities ``h^k(ξ)`` (eq. 4), in place.
+
+    ``logits`` are ``log π^k + log P(ξ; μ^k, Σ^k)`` along ``axis``; they are shifted so the
+    largest is 0 and clipped at :data:`LOG_WEIGHT_FLOOR`, so ``exp`` of them are the
+    responsibilities up to their sum (the log-sum-exp trick: finite for any finite ξ, the
+    component with the largest log-density wins, no ``0 / 0``). Every responsibility of the
+    package goes through here: :meth:`GMRDynamicalSystem.predict`,
+    :meth:`~GMRDynamicalSystem.predict_one`, :func:`log_responsibilities` and the SEDS
+    objective (:class:`handover_drake.ds.learning.SedsObjective`).
+    """
+    if logits.ndim == 1:  # one state (predict_one): a scalar maximum is quicker
+        logits -= logits.max()
+    else:
+        logits -= logits.max(axis=axis, keepdims=True)
+    return np.maximum(logits, LOG_WEIGHT_FLOOR, out=logits)
+
+
 def log_responsibilities(log_weighted_densities) -> np.ndarray:
-    """``log h^k(ξ)`` (eq. 4) from ``log π^k + log P(ξ; μ^k, Σ^k)``, by log-sum-exp."""
-    a = np.asarray(log_weighted_densities, dtype=float)
-    a = np.maximum(a - a.max(axis=1, keepdims=True), LOG_WEIGHT_FLOOR)
+    """``log h^k(ξ)`` (eq. 4) from ``log π^k + log P(ξ; μ^k, Σ^k)`` (N, K), by log-sum-exp."""
+    a = shifted_log_weights(np.array(log_weighted_densities, dtype=float), axis=1)
     return a - np.log(np.exp(a).sum(axis=1, keepdims=True))
+
+
+def regression_gains(covariances, cross_covariances) -> np.ndarray:
+    """GMR's gains ``A^k = Σ_Vξ^k (Σ_ξ^k)⁻¹`` (eq. 4 of a joint Gaussian over ``[ξ; V]``)
+    from ``Σ_ξ^k`` (K, d, d) and ``Σ_Vξ^k`` (K, d, d); raises ``LinAlgError`` if a
+    ``Σ_ξ^k`` is singular."""
+    return np.linalg.solve(covariances, np.swapaxes(cross_covariances, 1, 2)).transpose(0, 2, 1)
+
+
+def regression_offsets(gains, means, velocity_means) -> np.ndarray:
+    """GMR's offsets ``b^k = μ_V^k - A^k μ_ξ^k`` (eq. 4 of a joint Gaussian), (K, d)."""
+    return velocity_means - np.einsum("kij,kj->ki", gains, means)
 
 
 class GMRDynamicalSystem:
@@ -257,9 +286,7 @@ class GMRDynamicalSystem:
         y -= self._stack_shift[:, None]
         np.multiply(y, y, out=y)
         logits = np.subtract(self._log_const[:, None], y.reshape(K, d, N).sum(axis=1))
-        logits -= logits.max(axis=0, keepdims=True)
-        np.maximum(logits, LOG_WEIGHT_FLOOR, out=logits)
-        h = np.exp(logits, out=logits)
+        h = np.exp(shifted_log_weights(logits, axis=0), out=logits)
         h /= h.sum(axis=0, keepdims=True)
         AX = R[K * d :].reshape(K, d, N)
         AX *= h[:, None, :]
@@ -281,8 +308,7 @@ class GMRDynamicalSystem:
         np.multiply(y, y, out=y)
         w = np.add.reduce(self._y3, axis=1, out=self._logits)
         np.subtract(self._log_const, w, out=w)  # log π^k P^k(ξ)
-        w -= w.max()
-        np.exp(w, out=w)  # (8 weights: a subnormal one costs nothing here)
+        np.exp(shifted_log_weights(w), out=w)
         v = np.dot(w, self._buf_ax)
         if self._has_offsets:
             v += np.dot(w, self.offsets)

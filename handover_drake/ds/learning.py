@@ -36,13 +36,15 @@ from pydrake.autodiffutils import AutoDiffXd, ExtractGradient, ExtractValue
 from pydrake.solvers import MathematicalProgram, SolverOptions
 from threadpoolctl import threadpool_limits
 
-from handover_drake import geometry
 from handover_drake.ds.gmr import (
     LOG_2PI,
-    LOG_WEIGHT_FLOOR,
     GMRDynamicalSystem,
     one_blas_thread,
+    regression_gains,
+    regression_offsets,
+    shifted_log_weights,
 )
+from handover_drake.ds.mirroring import mirror_signs, mirrored_field, mirroring_mode
 from handover_drake.ds.stability import check_certificate, stability_margin
 from handover_drake.errors import DataError, SolverError
 
@@ -191,11 +193,15 @@ def fit_joint_gmm(X, Y, n_components: int, seed=0, reg_covar: float = 1e-6, max_
 
     Returns the fitted :class:`sklearn.mixture.GaussianMixture`.
     """
+    return _fit_gmm(np.concatenate([X, Y], axis=1), n_components, seed, reg_covar, max_iter)
+
+
+def _fit_gmm(Z, n_components: int, seed, reg_covar: float, max_iter: int):
+    """scikit-learn's EM on ``Z`` (N, D): full covariances, k-means start, one BLAS thread."""
     # lazy import: scikit-learn takes ~1.5 s to import and only fitting needs it
     from sklearn.exceptions import ConvergenceWarning
     from sklearn.mixture import GaussianMixture
 
-    Z = np.concatenate([X, Y], axis=1)
     gmm = GaussianMixture(
         n_components=int(n_components),
         covariance_type="full",
@@ -277,8 +283,8 @@ def fit_unconstrained_gmr(X, Y, n_components, seed=0, reg_covar: float = 1e-6):
     priors, mu, cov = _marginal(gmm, d)
     mu_v = gmm.means_[:, d:]
     cross = gmm.covariances_[:, d:, :d]
-    gains = np.linalg.solve(cov, np.swapaxes(cross, 1, 2)).transpose(0, 2, 1)
-    offsets = mu_v - np.einsum("kij,kj->ki", gains, mu)
+    gains = regression_gains(cov, cross)
+    offsets = regression_offsets(gains, mu, mu_v)
     model = GMRDynamicalSystem(
         priors,
         mu,
@@ -615,8 +621,7 @@ class SedsObjective:
         logits = (np.log(priors) - 0.5 * (d * LOG_2PI + logdet))[:, None] - 0.5 * np.sum(
             y * y, axis=2
         )
-        logits = np.maximum(logits - logits.max(axis=0, keepdims=True), LOG_WEIGHT_FLOOR)
-        h = np.exp(logits)
+        h = np.exp(shifted_log_weights(logits, axis=0))
         h /= h.sum(axis=0, keepdims=True)  # (K, N)
         AX = X[None, :, :] @ np.swapaxes(A, 1, 2)  # (K, N, d): A^k ξ_n
         r = np.sum(h[:, :, None] * AX, axis=0) - Y
@@ -745,25 +750,7 @@ def fit_state_gmm(X, n_components: int, seed=0, reg_covar: float = 1e-6, max_ite
     The clusters then follow the positions of the demonstrations, not the joint
     ``[ξ; V]`` density. Returns the fitted :class:`sklearn.mixture.GaussianMixture`.
     """
-    # lazy import: scikit-learn takes ~1.5 s to import and only fitting needs it
-    from sklearn.exceptions import ConvergenceWarning
-    from sklearn.mixture import GaussianMixture
-
-    gmm = GaussianMixture(
-        n_components=int(n_components), covariance_type="full", reg_covar=reg_covar,
-        max_iter=max_iter, n_init=1, init_params="kmeans",
-        random_state=np.random.RandomState(_seed_int(seed)),
-    )
-    try:
-        with warnings.catch_warnings(), threadpool_limits(limits=1):
-            warnings.simplefilter("ignore", ConvergenceWarning)
-            gmm.fit(np.asarray(X, float))
-    except ValueError as exc:
-        raise DataError(
-            f"EM for {n_components} components failed ({exc}); use fewer components, more "
-            "samples, or raise reg_covar"
-        ) from None
-    return gmm
+    return _fit_gmm(np.asarray(X, float), n_components, seed, reg_covar, max_iter)
 
 
 def gaussian_mixture_em(Z, n_components: int, seed=0, reg_covar: float = 1e-6,
@@ -1530,35 +1517,29 @@ def mirror_into_half_space(X, Y):
     """Mirror the pairs with ``x̂ > 0`` into the training half-space ``x̂ < 0``.
 
     d = 6: ``ξ`` and ``V`` as a pose state and a twist (eq. 12, 14, 15, 16); d = 3:
-    positions and linear velocities (eq. 12, 15); d = 2: ``x ↦ -x``.
+    positions and linear velocities (eq. 12, 15); d = 2: ``x ↦ -x``
+    (:func:`~handover_drake.ds.mirroring.mirror_signs`).
     """
     X, Y = check_training_data(X, Y)
-    right = X[:, 0] > 0.0
-    return (
-        np.where(right[:, None], _mirror_vectors(X, geometry.mirror_state), X),
-        np.where(right[:, None], _mirror_vectors(Y, geometry.mirror_twist), Y),
-    )
+    M = mirror_signs(X.shape[1])
+    right = X[:, 0:1] > 0.0
+    return np.where(right, X * M, X), np.where(right, Y * M, Y)
 
 
-def _mirror_vectors(A, mirror6):
-    d = A.shape[1]
-    if d == 6:
-        return mirror6(A)
-    if d in (2, 3):
-        return A * np.r_[-1.0, np.ones(d - 1)]
-    raise DataError(f"mirroring needs 2-, 3- or 6-D data; got d = {d}")
+def velocity_rmse(model, X, Y, mirroring="off") -> dict:
+    """Velocity RMSE ``sqrt(mean ‖f̂(ξ) - V‖²)``, overall (``rmse``) and, for a pose model,
+    of ``v`` and ``ω`` apart (``rmse_linear``, ``rmse_angular``); NaN without pairs.
 
-
-def velocity_rmse(model, X, Y, mirroring: bool = False) -> float:
-    """``sqrt(mean ‖f̂(ξ) - V‖²)``; with ``mirroring``, Algorithm 1 for states with ``x̂ > 0``."""
+    ``mirroring`` is a mode of :func:`~handover_drake.ds.mirroring.mirrored_field`:
+    ``"off"`` (``f̂`` itself), ``"hard"`` (Algorithm 1 for states with ``x̂ > 0``) or
+    ``"smooth"`` (its blend, as :class:`~handover_drake.ds.pose_ds.PoseDS` uses it).
+    """
     X, Y = check_training_data(X, Y)
     if len(X) == 0:
-        return float("nan")
-    if mirroring:
-        right = X[:, 0] > 0.0
-
-        P = model.predict(np.where(right[:, None], _mirror_vectors(X, geometry.mirror_state), X))
-        P = np.where(right[:, None], _mirror_vectors(P, geometry.mirror_twist), P)
-    else:
-        P = model.predict(X)
-    return float(np.sqrt(np.mean(np.sum((P - Y) ** 2, axis=1))))
+        return {"rmse": float("nan")}
+    r = mirrored_field(model.predict, X, mirroring_mode(mirroring))[0] - Y
+    out = {"rmse": float(np.sqrt(np.mean(np.sum(r**2, axis=1))))}
+    if r.shape[1] == 6:
+        out["rmse_linear"] = float(np.sqrt(np.mean(np.sum(r[:, :3] ** 2, axis=1))))
+        out["rmse_angular"] = float(np.sqrt(np.mean(np.sum(r[:, 3:] ** 2, axis=1))))
+    return out

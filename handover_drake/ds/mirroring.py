@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from handover_drake import geometry
 from handover_drake.errors import HandoverError
 
 #: Mirroring modes: Algorithm 1 (``hard``), the blended field (``smooth``), none (``off``).
@@ -63,14 +64,14 @@ MIRRORING_MODES = ("smooth", "hard", "off")
 #: Half-width δ of the blending band of ``smooth`` about the plane x̂ = 0 (m).
 DEFAULT_BAND = 0.05
 
-#: ``M`` as sign patterns: the state/twist mirror map of a pose (6) and a position (3) model.
+#: ``M`` as sign patterns, from the reflections about the target's yz-plane (eq. 12-16 in
+#: :mod:`handover_drake.geometry`): a pose state or twist (6: ``p̂``, ``v̂`` polar, ``e_o``,
+#: ``ω̂`` pseudovectors), a position (3) and a planar position (2).
 MIRROR_SIGNS = {
-    6: np.array([-1.0, 1.0, 1.0, 1.0, -1.0, -1.0]),
-    3: np.array([-1.0, 1.0, 1.0]),
-    2: np.array([-1.0, 1.0]),
+    6: geometry.mirror_state(np.ones(6)),
+    3: geometry.reflect_polar(np.ones(3)),
+    2: geometry.reflect_polar(np.ones(3))[:2],
 }
-#: The quaternion's sign pattern of eq. 14 about the yz-plane: ``[η, εx, −εy, −εz]``.
-MIRROR_QUATERNION_SIGNS = np.array([1.0, 1.0, -1.0, -1.0])
 
 
 def mirroring_mode(mirroring) -> str:

@@ -43,16 +43,13 @@ from handover_drake.ds.mirroring import (
 )
 from handover_drake.errors import HandoverError, ModelError
 from handover_drake.geometry import (
-    IDENTITY_QUATERNION,
     as_unit_quaternions,
     as_vectors,
     express_in_target_frame,
     integrate_pose,
-    pose_error,
     quaternion_to_rotation_matrix,
+    target_frame_state,
 )
-
-_ZERO3 = np.zeros(3)
 
 
 class PoseDS:
@@ -90,10 +87,9 @@ class PoseDS:
 
     def raw_state(self, p, Q, p_d, Q_d) -> np.ndarray:
         """``ξ`` of Algorithm 1 steps 1-4 before any mirroring (``p̂`` for a 3-D model)."""
-        p_hat, q_hat = express_in_target_frame(p, Q, p_d, Q_d)
         if self.position_only:
-            return p_hat
-        return pose_error(p_hat, q_hat, _ZERO3, IDENTITY_QUATERNION)
+            return express_in_target_frame(p, Q, p_d, Q_d)[0]
+        return target_frame_state(p, Q, p_d, Q_d)
 
     def state(self, p, Q, p_d, Q_d):
         """``(ξ, mirrored)``: the model input of Algorithm 1 steps 1-4 with the state
@@ -155,9 +151,9 @@ class PoseDS:
         ``Q`` and ``Q_d`` are scalar-first unit quaternions. Batches of poses are accepted.
         """
         p = as_vectors(p, "hand position")
-        Q = as_unit_quaternions(Q, "hand quaternion", tol=1e-6)
+        Q = as_unit_quaternions(Q, "hand quaternion")
         p_d = as_vectors(p_d, "target position")
-        Q_d = as_unit_quaternions(Q_d, "target quaternion", tol=1e-6)
+        Q_d = as_unit_quaternions(Q_d, "target quaternion")
         return self.twist_unchecked(p, Q, p_d, Q_d)
 
     def twist_unchecked(self, p, Q, p_d, Q_d):
@@ -272,7 +268,7 @@ def rollout(
     if not (np.isfinite(dt) and dt > 0 and np.isfinite(duration) and duration >= 0):
         raise HandoverError(f"dt must be > 0 and duration ≥ 0; got dt={dt}, duration={duration}")
     p = as_vectors(p0, "initial position").copy()
-    Q = as_unit_quaternions(Q0, "initial quaternion", tol=1e-6).copy()
+    Q = as_unit_quaternions(Q0, "initial quaternion").copy()
     if p.shape[:-1] != Q.shape[:-1]:
         raise HandoverError(f"p0 {p.shape} and Q0 {Q.shape} must hold the same number of poses")
     target_fn: Callable = target if callable(target) else _fixed_target(target)
@@ -283,7 +279,7 @@ def rollout(
         t = i * dt
         p_d, Q_d = target_fn(t)
         p_d = as_vectors(p_d, "target position")
-        Q_d = as_unit_quaternions(Q_d, "target quaternion", tol=1e-6)
+        Q_d = as_unit_quaternions(Q_d, "target quaternion")
         xi, v, w = pose_ds._world_twist(p, Q, p_d, Q_d)
         V = np.concatenate([v, w], axis=-1)
         ts.append(t)
@@ -321,7 +317,7 @@ def _fixed_target(target):
             "target must be a (p_d, Q_d) tuple or a callable t -> (p_d, Q_d)"
         ) from None
     p_d = as_vectors(p_d, "target position")
-    Q_d = as_unit_quaternions(Q_d, "target quaternion", tol=1e-6)
+    Q_d = as_unit_quaternions(Q_d, "target quaternion")
     return lambda t: (p_d, Q_d)
 
 

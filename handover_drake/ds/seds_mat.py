@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from scipy.io import loadmat, savemat
 
-from handover_drake.ds.gmr import GMRDynamicalSystem
+from handover_drake.ds.gmr import GMRDynamicalSystem, regression_gains, regression_offsets
 from handover_drake.errors import ModelError
 from handover_drake.fileio import atomic_path
 
@@ -154,7 +154,7 @@ def import_seds_mat(path, frame: str = "target") -> GMRDynamicalSystem:
     mu = Mu.T
     cov, cross, cov_v = sig[:, :d, :d], sig[:, d:, :d], sig[:, d:, d:]
     try:
-        gains = np.linalg.solve(cov, np.swapaxes(cross, 1, 2)).transpose(0, 2, 1)
+        gains = regression_gains(cov, cross)
     except np.linalg.LinAlgError:
         raise ModelError(f"{path}: a Σ_ξ block is singular; the model is corrupt") from None
     if A_file is not None:
@@ -162,7 +162,7 @@ def import_seds_mat(path, frame: str = "target") -> GMRDynamicalSystem:
         if np.abs(A_file - gains).max() <= _GAIN_RTOL * scale:
             gains = A_file
     mu_x, mu_v = mu[:, :d], mu[:, d:]
-    offsets = mu_v - np.einsum("kij,kj->ki", gains, mu_x)
+    offsets = regression_offsets(gains, mu_x, mu_v)
     tol = 1e-9 * max(1.0, float(np.abs(mu_v).max()), float(np.abs(mu_x).max()))
     if np.abs(offsets).max() <= tol:
         offsets = np.zeros_like(offsets)

@@ -93,8 +93,8 @@ def lyapunov_fixed_target(p, Q, p_d, Q_d, metric=None) -> np.ndarray:
     """
     p = as_vectors(p, "position")
     p_d = as_vectors(p_d, "target position")
-    Q = as_unit_quaternions(Q, "quaternion", tol=1e-6)
-    Q_d = as_unit_quaternions(Q_d, "target quaternion", tol=1e-6)
+    Q = as_unit_quaternions(Q, "quaternion")
+    Q_d = as_unit_quaternions(Q_d, "target quaternion")
     Q = _hemisphere_aligned(Q, Q_d)
     dp = p - p_d
     dq = Q - Q_d
@@ -113,8 +113,8 @@ def lyapunov_moving_targets(p1, Q1, p2, Q2) -> np.ndarray:
     ``p̃₁ = p₁ - p₂ = -p̃₂``; ``Q₁`` is taken on the hemisphere of ``Q₂``.
     """
     p1, p2 = as_vectors(p1, "position 1"), as_vectors(p2, "position 2")
-    Q1 = as_unit_quaternions(Q1, "quaternion 1", tol=1e-6)
-    Q2 = as_unit_quaternions(Q2, "quaternion 2", tol=1e-6)
+    Q1 = as_unit_quaternions(Q1, "quaternion 1")
+    Q2 = as_unit_quaternions(Q2, "quaternion 2")
     Q1 = _hemisphere_aligned(Q1, Q2)
     p1t, p2t = p1 - p2, p2 - p1
     dq12, dq21 = Q1 - Q2, Q2 - Q1

@@ -122,7 +122,7 @@ def _check_trajectory(p, Q, name: str):
         raise HandoverError(f"{name} positions must have shape (N, 3) with N ≥ 1; got {p.shape}")
     if Q is None:
         return p, None
-    Q = as_unit_quaternions(Q, f"{name} quaternions", tol=1e-3, normalize=True)
+    Q = as_unit_quaternions(Q, f"{name} quaternions")
     if Q.shape != (p.shape[0], 4):
         raise HandoverError(
             f"{name}: quaternions must have shape ({p.shape[0]}, 4), one per position; "

@@ -183,7 +183,7 @@ class Trajectory:
             V = V[:, :3]
             Q = None
         else:
-            Q = as_unit_quaternions(self.Q, "trajectory quaternions", tol=1e-3, normalize=True)
+            Q = as_unit_quaternions(self.Q, "trajectory quaternions")
             if Q.shape != (p.shape[0], 4):
                 raise HandoverError(
                     f"trajectory quaternions must be ({p.shape[0]}, 4); got {Q.shape}"
@@ -213,8 +213,7 @@ def trajectory_in_target_frame(t, p, Q, V, target_p, target_Q=None) -> Trajector
         p_hat = p - tp
         Q_hat = None if Q is None else np.asarray(Q, float)
     else:
-        tq = np.broadcast_to(as_unit_quaternions(target_Q, "target quaternions", tol=1e-3,
-                                                 normalize=True), (p.shape[0], 4))
+        tq = np.broadcast_to(as_unit_quaternions(target_Q, "target quaternions"), (p.shape[0], 4))
         Q_in = np.tile([1.0, 0.0, 0.0, 0.0], (p.shape[0], 1)) if Q is None else Q
         p_hat, Q_hat = express_in_target_frame(p, Q_in, tp, tq)
         if Q is None:

@@ -42,6 +42,7 @@ from handover_drake.geometry import (
     as_vectors,
     axis_angle_to_quaternion,
     express_in_target_frame,
+    minimum_jerk,
     mirror_pose,
     quaternion_product,
 )
@@ -60,7 +61,7 @@ class PoseTrajectory:
             raise HandoverError(f"a trajectory needs positions (T, 3) with T ≥ 2; got {p.shape}")
         object.__setattr__(self, "p", p)
         if self.Q is not None:
-            Q = as_unit_quaternions(self.Q, "quaternions", tol=1e-3, normalize=True)
+            Q = as_unit_quaternions(self.Q, "quaternions")
             if Q.shape != (p.shape[0], 4):
                 raise HandoverError(f"quaternions must have shape ({p.shape[0]}, 4); got {Q.shape}")
             object.__setattr__(self, "Q", Q)
@@ -279,15 +280,11 @@ def validate_mirroring(
 # ---------------------------------------------------------------------------
 
 
-def _min_jerk(s):
-    return 10 * s**3 - 15 * s**4 + 6 * s**5
-
-
 def _repetition(rng, p0, rv0, bow, bump, duration, rate, start_error, noise):
     """One noisy repetition from (p0, rotation vector rv0) to the target at the origin."""
     T = max(round(duration * rng.uniform(0.85, 1.15) * rate), 10)
     s = np.linspace(0.0, 1.0, T) ** rng.uniform(0.85, 1.15)  # timing variability
-    sig = _min_jerk(s)[:, None]
+    sig = minimum_jerk(s)[:, None]
     arc = np.sin(np.pi * sig)
     p_start = p0 + rng.normal(0.0, start_error, 3)
     p = (1.0 - sig) * p_start + arc * bow + rng.normal(0.0, noise, (T, 3))

@@ -186,7 +186,7 @@ def rollout_peak_speed(pose_ds, pose0, target0, duration: float = 8.0,
     pose0 = np.asarray(pose0, float)
     target0 = np.asarray(target0, float)
     r = rollout(pose_ds, pose0[:3], pose0[3:], (target0[:3], target0[3:]), dt=dt,
-                duration=duration, tol=1e-4)
+                duration=duration)
     v = smoothed(np.linalg.norm(r.V[:, :3], axis=1), r.t)
     return float(v.max()) if len(v) else 0.0
 

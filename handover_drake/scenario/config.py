@@ -23,6 +23,7 @@ import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 
+from handover_drake.data.loaders import RECEIVER_REPLAY_KEYS
 from handover_drake.ds.mirroring import MIRRORING_MODES
 from handover_drake.errors import ScenarioError
 from handover_drake.scenario.faults import FaultConfig, check_fault_config
@@ -355,7 +356,7 @@ def _check_floor_and_bases(s: Scenario) -> None:
 
 
 #: Arrays a recorded receiver (``receiver.replay_file``) must hold.
-REPLAY_ARRAYS = ("t", "taker_p", "taker_Q", "giver_p")
+REPLAY_ARRAYS = RECEIVER_REPLAY_KEYS
 
 
 def _check_replay_file(s: Scenario) -> None:

@@ -52,6 +52,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import PassThrough
 
 from handover_drake import geometry as geo
+from handover_drake.data.loaders import RECEIVER_REPLAY_KEYS, read_hand_poses
 from handover_drake.ds import GMRDynamicalSystem, PoseDS, load_model
 from handover_drake.errors import ModelError, ScenarioError
 from handover_drake.resources import default_model_path, resource_path
@@ -176,11 +177,7 @@ def replay_poses(
             f"the recorded receiver {path} is missing; give receiver.replay_file "
             "(an npz with t, taker_p, taker_Q, giver_p)"
         )
-    with np.load(path) as data:
-        try:
-            t, p, Q, pg = (np.array(data[k], float) for k in ("t", "taker_p", "taker_Q", "giver_p"))
-        except KeyError as exc:
-            raise ScenarioError(f"{path} lacks the array {exc}; it has {data.files}") from None
+    t, p, Q, pg = read_hand_poses(path, RECEIVER_REPLAY_KEYS).values()
     k = min(KTH_GRASP_FRAME, t.size - 1)
     if not 0 <= start_frame < k - 1:
         raise ScenarioError(
@@ -189,7 +186,7 @@ def replay_poses(
         )
     sl = slice(start_frame, k + 1)
     t, p, Q, pg = t[sl], p[sl], Q[sl], pg[sl]
-    Q = geo.make_sign_continuous(geo.as_unit_quaternions(Q, "taker_Q", tol=1e-3, normalize=True))
+    Q = geo.make_sign_continuous(geo.as_unit_quaternions(Q, "taker_Q"))
     d_rec = p[0] - pg[0]
     d_world = np.asarray(giver_direction, float)
     yaw = np.arctan2(d_world[1], d_world[0]) - np.arctan2(d_rec[1], d_rec[0])

@@ -11,10 +11,11 @@ A :class:`FaultConfig` is plain data, loadable from YAML with
 
 All defaults mean "no fault", so ``FaultConfig()`` is a healthy handover.
 
-* The wrist-sensor and perception faults are injected by the LeafSystems of
-  :mod:`handover_drake.systems.faults` (``LoadSensorFaults`` between the giver's
-  ``WristLoadEstimator`` and its ``ReleaseLogic``; ``PerceptionFaults`` between the
-  receiver's true hand pose and the giver's ``DSVelocitySource``).
+* The wrist-sensor faults are injected by ``LoadSensorFaults`` of
+  :mod:`handover_drake.systems.faults` between the giver's ``WristLoadEstimator`` and
+  its ``ReleaseLogic``; the perception faults are settings of the giver's camera,
+  ``HandPerception`` of :mod:`handover_drake.systems.perception`, between the receiver's
+  true hand pose and the giver's ``DSVelocitySource``.
 * The receiver faults: ``never_pulls`` and ``pull_speed_scale`` are parameters of
   the receiver's grasp logic (:func:`receiver_pull_settings`); ``start_delay``,
   ``lets_go_after`` and ``pulls_before_closed`` are small systems around it

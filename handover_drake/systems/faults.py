@@ -1,13 +1,11 @@
-"""Fault injection between a signal and its consumer: a faulty wrist sensor, faulty perception.
+"""Fault injection between a signal and its consumer: a faulty wrist sensor, a misbehaving
+receiver (a faulty camera is :mod:`handover_drake.systems.perception`'s HandPerception).
 
 Each system sits on a wire of the handover diagram and passes the signal on
 with a fault added:
 
 * :class:`LoadSensorFaults` on the giver's wrist load (``WristLoadEstimator`` →
   ``ReleaseLogic``): white noise and a slowly drifting bias;
-* :class:`PerceptionFaults` on the receiver's hand pose as the giver sees it
-  (true hand pose → ``DSVelocitySource``): delay, noise, and dropouts during
-  which the last pose is held, with a jump when tracking returns;
 * receiver misbehaviours around its grasp logic: :class:`ReceiverStartDelay`
   (arrives late), :class:`ReceiverGripFaults` (lets go again mid-transfer),
   :class:`ReceiverEarlyPull` (pulls before its fingers are closed). A receiver
@@ -17,9 +15,9 @@ with a fault added:
 Randomness is deterministic given the seed and does not live in hidden Python
 state: sample ``k`` of a noise stream is a pure function of ``(seed, stream,
 k)`` (drawn in blocks from ``numpy.random.default_rng([seed, stream, block])``)
-and every value that persists between samples (the bias, the FIFO, the held
-pose) is discrete state of the context. Re-running a simulation from the same
-context, or in another process, gives the same signal bit for bit.
+and every value that persists between samples (the bias) is discrete state of
+the context. Re-running a simulation from the same context, or in another
+process, gives the same signal bit for bit.
 
 The settings come from :mod:`handover_drake.scenario.faults`.
 """
@@ -33,13 +31,12 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from handover_drake.errors import ScenarioError
-from handover_drake.geometry import axis_angle_to_quaternion, quaternion_product
 
 #: Samples drawn per block of a noise stream.
 _BLOCK = 4096
 
 # Noise streams (the second entry of the generator seed).
-_LOAD_NOISE, _BIAS_WALK, _POSE_NOISE = 1, 2, 3
+_LOAD_NOISE, _BIAS_WALK = 1, 2
 
 
 class _NoiseStream:
@@ -143,114 +140,6 @@ class LoadSensorFaults(LeafSystem):
     def _calc_load(self, context, output):
         x = context.get_discrete_state_vector().value()
         output.SetAtIndex(0, float(self._load.Eval(context)[0] + x[0] + x[1]))
-
-
-class PerceptionFaults(LeafSystem):
-    """The receiver's hand pose as perceived: delayed, noisy, dropping out.
-
-    Perception samples the true pose ``u`` every ``T`` seconds. The measurement
-    at ``t_k = kT`` is the pose ``n = round(delay / T)`` samples old (a FIFO; the
-    oldest known sample ``u(0)`` until ``n`` samples exist), so the delay is
-    exactly ``n T``, with noise: position ``+ σ_p z``, orientation
-    ``Q ← exp(σ_o z') ⊗ Q`` (a world-frame rotation vector), renormalised. Inside
-    the dropout window ``[dropout_start, dropout_start + dropout_duration)`` the
-    last pose perceived before it is held; at the first sample after it, the
-    output jumps to the current measurement. Between samples the output holds.
-
-    Input ports:
-        pose (7): the true hand pose ``[x, y, z, qw, qx, qy, qz]``, world frame, m.
-
-    Output ports:
-        pose (7): the perceived hand pose, same layout.
-        tracking (1): 1 while the hand is tracked, 0 during a dropout.
-    """
-
-    def __init__(
-        self,
-        period: float,
-        delay: float = 0.0,
-        position_sigma: float = 0.0,
-        orientation_sigma: float = 0.0,
-        dropout_start: float = 0.0,
-        dropout_duration: float = 0.0,
-        seed: int = 0,
-    ):
-        super().__init__()
-        self.period = _check("perception period", period, positive=True)
-        self.delay_steps = round(_check("perception delay", delay) / self.period)
-        #: The delay actually realised, a whole number of periods, s.
-        self.delay = self.delay_steps * self.period
-        self.position_sigma = _check("perception position_sigma", position_sigma)
-        self.orientation_sigma = _check("perception orientation_sigma", orientation_sigma)
-        self.dropout_start = float(dropout_start)
-        if not math.isfinite(self.dropout_start):
-            raise ScenarioError(f"perception dropout_start must be finite; got {dropout_start}")
-        self.dropout_duration = _check("perception dropout_duration", dropout_duration)
-        self.seed = int(seed)
-        self._noise = _NoiseStream(seed, _POSE_NOISE, 6)
-        self._n = self.delay_steps + 1  # FIFO length: newest first, oldest last
-        self._pose = self.DeclareVectorInputPort("pose", 7)
-        # state: [FIFO (n·7) | perceived pose (7) | tracking (1)]
-        initial = np.zeros(7 * self._n + 8)
-        initial[3::7][: self._n] = 1.0
-        initial[7 * self._n + 3] = 1.0
-        initial[-1] = 1.0
-        self._state = self.DeclareDiscreteState(BasicVector(initial))
-        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.period, self._update)
-        out = 7 * self._n
-        self.DeclareVectorOutputPort(
-            "pose", 7,
-            lambda c, o: o.SetFromVector(c.get_discrete_state_vector().value()[out:out + 7]),
-            prerequisites_of_calc={self.xd_ticket()},
-        )
-        self.DeclareVectorOutputPort(
-            "tracking", 1,
-            lambda c, o: o.SetAtIndex(0, c.get_discrete_state_vector().value()[-1]),
-            prerequisites_of_calc={self.xd_ticket()},
-        )
-
-    def in_dropout(self, t: float) -> bool:
-        """Whether tracking is lost at time ``t`` (to within a millionth of a period)."""
-        eps = 1e-6 * self.period
-        start = self.dropout_start - eps
-        return start <= t < start + self.dropout_duration
-
-    def measurement(self, pose: np.ndarray, k: int) -> np.ndarray:
-        """``pose`` (7) with sample ``k``'s position and orientation noise added."""
-        pose = np.array(pose, dtype=float)
-        if self.position_sigma == 0.0 and self.orientation_sigma == 0.0:
-            return pose
-        z = self._noise(k)
-        pose[:3] += self.position_sigma * z[:3]
-        if self.orientation_sigma > 0.0:
-            dq = axis_angle_to_quaternion(self.orientation_sigma * z[3:])
-            q = quaternion_product(dq, pose[3:])
-            pose[3:] = q / np.linalg.norm(q)
-        return pose
-
-    def _write(self, discrete_state, fifo, perceived, tracking):
-        x = np.concatenate([fifo.ravel(), perceived, [tracking]])
-        discrete_state.get_mutable_vector().SetFromVector(x)
-
-    def _initialize(self, context, discrete_state):
-        u = np.asarray(self._pose.Eval(context), dtype=float)
-        fifo = np.tile(u, (self._n, 1))
-        k = _sample_index(context.get_time(), self.period)
-        self._write(discrete_state, fifo, self.measurement(u, k), 1.0)
-
-    def _update(self, context, discrete_state):
-        t = context.get_time()
-        k = _sample_index(t, self.period)
-        x = context.get_discrete_state_vector().value()
-        n = self._n
-        fifo = np.empty((n, 7))
-        fifo[0] = self._pose.Eval(context)
-        fifo[1:] = x[: 7 * (n - 1)].reshape(n - 1, 7)
-        if self.in_dropout(t):
-            self._write(discrete_state, fifo, x[7 * n : 7 * n + 7], 0.0)
-        else:
-            self._write(discrete_state, fifo, self.measurement(fifo[-1], k), 1.0)
 
 
 class ReceiverStartDelay(LeafSystem):
@@ -380,15 +269,4 @@ def AddLoadSensorFaults(
     fault system. Returns the system.
     """
     return _add_configured(builder, LoadSensorFaults, config, period, seed, name, load_port,
-                           consumer)
-
-
-def AddPerceptionFaults(
-    builder, pose_port, consumer=None, *, config, period: float, seed: int = 0,
-    name: str = "perception_faults",
-) -> PerceptionFaults:
-    """Add a :class:`PerceptionFaults` on the wire ``pose_port → consumer`` (as
-    :func:`AddLoadSensorFaults`, with a
-    :class:`~handover_drake.scenario.faults.PerceptionFaultConfig`)."""
-    return _add_configured(builder, PerceptionFaults, config, period, seed, name, pose_port,
                            consumer)

@@ -40,8 +40,9 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from handover_drake.errors import HandoverError
-from handover_drake.geometry import quaternion_error
+from handover_drake.geometry import rotation_angle
 from handover_drake.systems.poses import pose_from_vector, pose_vector
+from handover_drake.systems.velocity_filter import lag_coefficient
 
 
 class JointGraspPhase(IntEnum):
@@ -160,8 +161,7 @@ class JointGraspDetector:
         """(distance in m, angle in rad) of the perceived hand from the region's centre."""
         c = self.region_centre(hand_pose)
         other = np.asarray(other_pose, float)
-        dq = quaternion_error(other[3:], c[3:])
-        angle = 2.0 * math.atan2(float(np.linalg.norm(dq[1:])), abs(float(dq[0])))
+        angle = rotation_angle(other[3:], c[3:])
         return float(np.linalg.norm(other[:3] - c[:3])), angle
 
     def horizontal(self, force) -> np.ndarray:
@@ -396,7 +396,7 @@ class ExchangeTargetLatch(LeafSystem):
     def __init__(self, X_TD, time_step: float, adaptation_time: float = 0.1):
         super().__init__()
         self._X_TD = RigidTransform(X_TD)
-        self._alpha = 1.0 - math.exp(-float(time_step) / _positive(
+        self._alpha = lag_coefficient(float(time_step), _positive(
             "adaptation_time", adaptation_time, allow_zero=False))
         self._other = self.DeclareVectorInputPort("other_hand_pose", 7)
         self._hand = self.DeclareVectorInputPort("hand_pose", 7)

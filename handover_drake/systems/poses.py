@@ -15,10 +15,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from handover_drake.errors import HandoverError
-
-#: Largest accepted deviation of the quaternion norm from 1 in a pose vector;
-#: within it the quaternion is renormalised.
-POSE_QUATERNION_TOLERANCE = 1e-3
+from handover_drake.geometry import UNIT_QUATERNION_TOLERANCE
 
 
 def pose_vector(X: RigidTransform) -> np.ndarray:
@@ -34,7 +31,7 @@ def checked_pose_vector(x) -> np.ndarray:
 
     Raises :class:`HandoverError` if the vector has the wrong size, is not
     finite, or its quaternion is not unit length within
-    :data:`POSE_QUATERNION_TOLERANCE`.
+    :data:`~handover_drake.geometry.UNIT_QUATERNION_TOLERANCE`.
     """
     a = np.array(x, dtype=float)
     if a.shape != (7,):
@@ -45,7 +42,7 @@ def checked_pose_vector(x) -> np.ndarray:
         raise HandoverError(f"the pose vector contains a non-finite value: {a.tolist()}")
     q = a[3:]
     norm = math.sqrt(float(q @ q))
-    if abs(norm - 1.0) > POSE_QUATERNION_TOLERANCE:
+    if abs(norm - 1.0) > UNIT_QUATERNION_TOLERANCE:
         raise HandoverError(
             f"the pose vector's quaternion {q.tolist()} has norm {norm:.6g}, not 1; poses are "
             "[x, y, z, qw, qx, qy, qz] with a scalar-first unit quaternion"
@@ -59,7 +56,7 @@ def pose_from_vector(x) -> RigidTransform:
 
     Raises :class:`HandoverError` if the vector has the wrong size, is not
     finite, or its quaternion is not unit length within
-    :data:`POSE_QUATERNION_TOLERANCE` (within it, it is renormalised).
+    :data:`~handover_drake.geometry.UNIT_QUATERNION_TOLERANCE` (within it, it is renormalised).
     """
     a = checked_pose_vector(x)
     return RigidTransform(Quaternion(a[3:]), a[:3])

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import math
 from enum import IntEnum
-from pathlib import Path
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
@@ -27,13 +26,14 @@ from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.trajectories import PiecewisePose
 
+from handover_drake.data.loaders import read_hand_poses
 from handover_drake.errors import DataError, HandoverError
 from handover_drake.geometry import (
     as_pose_sequence,
     as_vectors,
     make_sign_continuous,
     moving_average,
-    quaternion_error,
+    rotation_angle,
 )
 from handover_drake.systems.conversions import spatial_velocity_to_twist
 from handover_drake.systems.poses import pose_from_vector, pose_vector
@@ -149,18 +149,9 @@ class ReplayedHandTarget(_HandTargetSource):
     def from_npz(cls, path, hand: str = "taker", **kwargs) -> ReplayedHandTarget:
         """Replay ``{hand}_p`` / ``{hand}_Q`` against ``t`` of an ``.npz`` file (e.g. the
         shipped ``kth_sample_hands.npz``, whose hands are ``giver`` and ``taker``)."""
-        path = Path(path)
-        if not path.is_file():
-            raise DataError(f"recorded hand file {path} not found")
-        with np.load(path) as data:
-            keys = ("t", f"{hand}_p", f"{hand}_Q")
-            missing = [k for k in keys if k not in data]
-            if missing:
-                raise DataError(
-                    f"{path} lacks {missing}; it has {sorted(data.files)}. "
-                    "Pick a hand whose _p and _Q arrays it contains."
-                )
-            t, p, Q = (np.array(data[k]) for k in keys)
+        keys = ("t", f"{hand}_p", f"{hand}_Q")
+        arrays = read_hand_poses(path, keys)
+        t, p, Q = (arrays[k] for k in keys)
         return cls(t, p, Q, **kwargs)
 
     def _recording_time(self, s: float) -> float | None:
@@ -428,9 +419,7 @@ class ReceiverGraspStateMachine:
         hand, target = np.asarray(hand, float), np.asarray(target, float)
         if np.linalg.norm(hand[:3] - target[:3]) > self.position_tolerance:
             return False
-        dq = quaternion_error(hand[3:], target[3:])
-        angle = 2.0 * math.atan2(float(np.linalg.norm(dq[1:])), float(abs(dq[0])))
-        return angle <= self.orientation_tolerance
+        return rotation_angle(hand[3:], target[3:]) <= self.orientation_tolerance
 
     # -- dynamics -------------------------------------------------------------
 

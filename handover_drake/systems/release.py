@@ -25,6 +25,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from handover_drake.errors import HandoverError
+from handover_drake.systems.velocity_filter import lag_coefficient
 
 
 class ReleasePhase(IntEnum):
@@ -197,7 +198,8 @@ class ReleaseStateMachine:
                 if n == 0 or math.isnan(w):
                     w = load
                 else:
-                    w += (1.0 - math.exp(-dt / self.weight_time_constant)) * (load - w)
+                    if dt > 0.0:
+                        w += lag_coefficient(dt, self.weight_time_constant) * (load - w)
                 self._set("weight", w)
                 self._set("weight_samples", n + 1)
             if grasped:
