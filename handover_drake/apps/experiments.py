@@ -721,20 +721,19 @@ def _paths_panel(ax, result, frames: bool) -> None:
 def plot_case_paths_with_frames(results):
     """Fig. 7: 3-D paths of both hands during the approach (start to joint grasp), with the
     hand frames along them, one panel per case (world frame, m)."""
-    fig, (axes,) = _panels(len(results), projection="3d", height=4.6)
-    for ax, r in zip(axes, results, strict=True):
-        _paths_panel(ax, r, frames=True)
-    axes[0].legend(fontsize=7, loc="upper left")
-    fig.tight_layout()
-    return fig
+    return _paths_figure(results, frames=True)
 
 
 def plot_case_paths(results):
     """Fig. 8: 3-D paths of both hands during the approach, without frames, one panel per
     case, with the exchange site of cases 2-3 and the joint-grasp position (m)."""
+    return _paths_figure(results, frames=False)
+
+
+def _paths_figure(results, frames: bool):
     fig, (axes,) = _panels(len(results), projection="3d", height=4.6)
     for ax, r in zip(axes, results, strict=True):
-        _paths_panel(ax, r, frames=False)
+        _paths_panel(ax, r, frames=frames)
     axes[0].legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     return fig
