@@ -35,6 +35,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import signal
+import struct
 import time
 
 import numpy as np
@@ -407,14 +408,35 @@ def wait_for_status(lcm: DrakeLcm, timeout: float = 5.0, poll=None) -> lcmt_iiwa
     return got[-1]
 
 
+#: How far past an event time a cycle advances the controller diagram, s: Drake's
+#: ``Simulator.AdvanceTo(T)`` applies the discrete updates due at ``T`` only at the start of
+#: the *next* call, so each phase of a cycle ends just after its update time to have them done.
+EVENT_SLACK = 1e-6
+
+
+def status_utime(data: bytes) -> int:
+    """The ``utime`` of an encoded ``lcmt_iiwa_status`` (its first field, after the 8-byte
+    type fingerprint), without decoding the rest."""
+    return struct.unpack_from(">q", data, 8)[0]
+
+
 class HardwareControllerLoop:
     """Runs a :class:`HardwareController`: one cycle per robot status.
 
-    Each :meth:`step` advances the controller diagram to time ``t`` (the LCM messages that
-    arrived are read, the periodic controllers and the limiter update) and publishes the
-    joint and gripper commands at once. :meth:`run_realtime` waits for each status (or the
-    command period, whichever comes first) on the wall clock and records the latency from
-    the status's arrival to the command's publication and the time each cycle took.
+    Each :meth:`step` advances the controller diagram for the status of robot time ``t`` in
+    two phases, so that only what the command depends on lies between the status's arrival and
+    the command's publication:
+
+    1. to just after ``t + offset`` (half a period): the new status is read, the watchdog and
+       the command limiter tick (the limiter steps toward the differential IK's latest
+       desired position), and the joint command is published at once, then the gripper's;
+    2. to just after ``t + period``: the DS, the velocity filter, the differential IK, the
+       wrist load, the release logic and the perceived joint grasp update with this status,
+       so the desired position for the next status is ready before it arrives.
+
+    :meth:`run_realtime` waits for each status (or the command period, whichever comes first)
+    on the wall clock and records the latency from the status's arrival to the command's
+    publication and the time each cycle (both phases) took.
     """
 
     def __init__(self, lcm, controller: HardwareController):
@@ -428,13 +450,21 @@ class HardwareControllerLoop:
         self.status_arrivals: list[float] = []
         self.latencies: list[float] = []
         self.cycle_times: list[float] = []
+        self.command_times: list[float] = []
         self.latest_status_time = None
+        #: Robot time of the last cycle, s (None before the first).
+        self.cycle_time = None
         lcm.Subscribe(ch.IIWA_STATUS, self._on_status)
         self._last_handled = 0
+        st_ = controller.station
+        self._command = (st_.command_publisher,
+                         st_.command_publisher.GetMyContextFromRoot(self.context))
+        self._gripper = (st_.gripper_publisher,
+                         st_.gripper_publisher.GetMyContextFromRoot(self.context))
 
     def _on_status(self, data) -> None:
         self.status_arrivals.append(time.perf_counter())
-        self.latest_status_time = lcmt_iiwa_status.decode(data).utime * 1e-6
+        self.latest_status_time = status_utime(data) * 1e-6
 
     @property
     def time(self) -> float:
@@ -445,27 +475,25 @@ class HardwareControllerLoop:
         self._stop_port.FixValue(self.context, [1.0])
 
     def step(self, t: float) -> None:
-        """One cycle for the status of robot time ``t``: the command first, then the rest.
-
-        The station's limiter and watchdog tick half a period after the status (their
-        ``offset``), the controllers on the period: so the diagram is first advanced to
-        ``t + offset`` (the new status is read, the limiter steps), the commands are published
-        at once, and only then is it advanced to ``t + period``, where the DS, the filter, the
-        differential IK and the release logic update, before the next status arrives.
-        """
+        """One cycle for the status of robot time ``t`` (the two phases of the class
+        docstring): the commands first, then the controllers for the next status."""
         t0 = time.perf_counter()
-        st_ = self.controller.station
-        target = t + st_.limiter.offset
+        lim = self.controller.station.limiter
+        target = t + lim.offset + EVENT_SLACK
         if target > self.context.get_time():
             self.simulator.AdvanceTo(target)
-        for pub in (st_.command_publisher, st_.gripper_publisher):
-            pub.ForcedPublish(pub.GetMyContextFromRoot(self.context))
+        pub, ctx = self._command
+        pub.ForcedPublish(ctx)
         t1 = time.perf_counter()
         new = self.status_arrivals[self._last_handled:]
         if new:
             self.latencies.append(t1 - new[-1])
             self._last_handled = len(self.status_arrivals)
-        self.simulator.AdvanceTo(t + st_.limiter.time_step)
+        self.command_times.append(t1 - t0)
+        pub, ctx = self._gripper  # the gripper's own driver runs far slower than 200 Hz
+        pub.ForcedPublish(ctx)
+        self.simulator.AdvanceTo(max(t + lim.time_step + EVENT_SLACK, self.context.get_time()))
+        self.cycle_time = t
         self.cycle_times.append(time.perf_counter() - t0)
 
     def safety(self) -> dict:
@@ -494,31 +522,36 @@ class HardwareControllerLoop:
         gripper closed, and return once at rest), or the handover is over (released and
         retracted); returns why it ended.
 
-        The controller's clock is the robot's: each new status advances it to the status's
-        time stamp, and a cycle runs at once. Without a status for longer than the watchdog's
-        ``max_status_age`` of wall time, the clock runs on the wall clock (every command
-        period) so that the watchdog sees the status age grow and holds the arm. With a real
-        robot both clocks run alike; a mock robot simulating slower than real time is then
-        simply a slower world, not a stale one.
+        The controller's clock is the robot's: each new status advances it by the status's
+        time stamp's advance (the first status maps to the next cycle: a real robot's stamps
+        may count from any epoch), and a cycle runs at once. Without a status for longer than
+        the watchdog's ``max_status_age`` of wall time, the clock runs on the wall clock (every
+        command period) so that the watchdog sees the status age grow and holds the arm. With
+        a real robot both clocks run alike; a mock robot simulating slower than real time is
+        then simply a slower world, not a stale one.
         """
         period = self.controller.station.limiter.time_step
         max_gap = self.controller.station.watchdog.max_status_age
         next_log, last_counts, reason = self.time + log_period, None, "duration"
         stopping_since = None
         last_status_wall = time.monotonic()
-        last_stamp = None
+        last_stamp = clock_offset = None
         while True:
+            # A status that arrived while the last cycle ran (the diagram's LCM interface
+            # handles messages too) is served at once; otherwise wait for one.
             deadline = time.monotonic() + period
-            n0 = len(self.status_arrivals)
-            while len(self.status_arrivals) == n0 and time.monotonic() < deadline:
+            while self.latest_status_time == last_stamp and time.monotonic() < deadline:
                 self.lcm.HandleSubscriptions(1)
             now = time.monotonic()
             stamp = self.latest_status_time
+            next_cycle = (self.time if self.cycle_time is None else self.cycle_time) + period
             if stamp is not None and stamp != last_stamp:
+                if clock_offset is None:
+                    clock_offset = stamp - next_cycle
                 last_stamp, last_status_wall = stamp, now
-                self.step(max(stamp, self.time))
+                self.step(max(stamp - clock_offset, next_cycle))
             elif now - last_status_wall > max_gap:
-                self.step(self.time)
+                self.step(next_cycle)
             else:
                 continue
             t = self.time
