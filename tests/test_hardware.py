@@ -77,6 +77,31 @@ def test_calibrate_command_writes_a_yaml_that_loads_back(tmp_path):
         load_calibration(tmp_path / "bad.yaml")
 
 
+def test_hardware_config_yaml_and_its_command_line_overrides(tmp_path):
+    import argparse
+
+    from handover_drake.errors import HandoverError
+    from handover_drake.hardware.commands import _hardware_config
+    from handover_drake.hardware.config import load_hardware_config
+
+    f = tmp_path / "hw.yaml"
+    f.write_text("ft_channel: WRIST_FT\nmax_pose_age: 0.2\n"
+                 "ft_sensor_in_flange: {xyz: [0, 0, 0.03], rpy_deg: [0, 0, 90]}\n")
+    c = load_hardware_config(f)
+    assert c.ft_channel == "WRIST_FT" and c.max_pose_age == 0.2
+    assert np.allclose(c.X_FS.translation(), [0, 0, 0.03])
+    args = argparse.Namespace(hardware_config=str(f), max_pose_age=None, max_status_age=0.3,
+                              ft_channel="OTHER_FT")
+    c = _hardware_config(args)
+    assert (c.ft_channel, c.max_pose_age, c.max_status_age) == ("OTHER_FT", 0.2, 0.3)
+    f.write_text("ft_chanel: WRIST_FT\n")
+    with pytest.raises(HandoverError, match="ft_chanel"):
+        load_hardware_config(f)
+    f.write_text("max_ft_age: -1\n")
+    with pytest.raises(HandoverError, match="max_ft_age must be a positive"):
+        load_hardware_config(f)
+
+
 # -- limits, watchdog, wrench ---------------------------------------------------------------
 
 
@@ -142,6 +167,50 @@ def test_wrist_wrench_from_joint_torques_inverts_the_hand_jacobian():
                                           plant.world_frame(), plant.world_frame())
     W = np.array([0.1, -0.2, 0.05, 0.0, 0.0, -2.943])  # a 300 g object's weight and a twist
     assert np.allclose(wrench_from_joint_torques(J, J.T @ W), W, atol=1e-4)
+
+
+def test_ft_reading_is_the_tools_wrench_on_a_turned_and_offset_sensor():
+    from handover_drake.hardware.systems import ft_reading_from_wrench, wrench_on_tool_from_ft
+
+    X_WF = RigidTransform(RollPitchYaw(0.3, -1.1, 2.0), [0.4, 0.2, 0.9])
+    X_WS = X_WF @ RigidTransform(RollPitchYaw(np.pi, 0.0, np.pi / 2), [0.01, 0.0, 0.03])
+    # A 1 kg tool hanging still, its centre of mass 10 cm from the flange along world x: the
+    # arm holds it up with 9.81 N and the torque of that weight about the flange.
+    c = np.array([0.1, 0.0, 0.0])
+    f_up = np.array([0.0, 0.0, 9.81])
+    W = np.concatenate([-np.cross(c, -f_up), f_up])  # torque balancing the weight's moment
+    r = ft_reading_from_wrench(W, X_WS, X_WF.translation())
+    R_WS = X_WS.rotation().matrix()
+    assert np.allclose(R_WS @ r[3:], [0.0, 0.0, -9.81])  # the tool pulls the sensor down
+    # ... and turns it about the sensor's origin as the weight at c does.
+    r_S = c - (X_WS.translation() - X_WF.translation())
+    assert np.allclose(R_WS @ r[:3], np.cross(r_S, [0.0, 0.0, -9.81]))
+    assert np.allclose(wrench_on_tool_from_ft(r, X_WS, X_WF.translation()), W)
+
+
+def test_watchdog_on_a_stale_ft_reading_decelerates_and_keeps_the_grip():
+    from handover_drake.systems.watchdog import WRENCH_STALE
+
+    builder = DiagramBuilder()
+    dog = builder.AddSystem(Watchdog(0.005, max_pose_age=0.1, max_status_age=0.05,
+                                     max_wrench_age=0.05))
+    sim = Simulator(builder.Build())
+    ctx = dog.GetMyContextFromRoot(sim.get_mutable_context())
+    rows = []
+    for k in range(300):  # F/T readings stop between 0.5 and 1.0 s
+        t = k * 0.005
+        dog.GetInputPort("status_stamp").FixValue(ctx, [t])
+        dog.GetInputPort("pose_stamp").FixValue(ctx, [k])
+        dog.GetInputPort("wrench_stamp").FixValue(ctx, [t if not 0.5 <= t < 1.0 else 0.5])
+        sim.AdvanceTo(t)
+        rows.append([t] + [dog.GetOutputPort(n).Eval(ctx)[0]
+                           for n in ("motion_scale", "hold", "keep_grip", "fault")])
+    at = {round(r[0], 3): r for r in rows}
+    assert at[0.5][1] == 1.0 and at[0.5][3] == 0.0 and at[0.54][4] == 0  # fresh
+    assert int(at[0.6][4]) == WRENCH_STALE and at[0.6][3] == 1.0 and at[0.6][2] == 0.0
+    assert at[0.95][1] == 0.0  # at rest, the gripper kept closed
+    assert at[1.2][3] == 0.0 and 0.0 < at[1.2][1] < 1.0  # readings back: resuming
+    assert dog.GetOutputPort("counts").Eval(ctx)[2] > 150
 
 
 # -- end to end over memq:// (one process, lockstep) ----------------------------------------
@@ -241,6 +310,60 @@ def test_stop_mid_approach_brings_the_arm_to_rest_with_the_object_held(scenario)
     assert outcome["object_above_floor"] and not outcome["object_in_receiver_grip"]
 
 
+def test_memq_handover_with_a_wrist_ft_sensor_whose_force_the_load_estimate_follows(scenario):
+    """The wrist load from an F/T sensor (turned and offset on the flange) instead of the
+    joint torques: the mock robot's sensor publishes on one channel, a relay passes it to the
+    controller's, adding a known pull of 2 N down (world) between 0.25 and 0.45 s."""
+    from drake import lcmt_force_torque
+
+    from handover_drake.hardware.calibration import PoseYaml
+    from handover_drake.hardware.config import HardwareConfig
+    from handover_drake.hardware.inprocess import start_in_process
+    from handover_drake.hardware.systems import ft_message_vector
+
+    sensor = PoseYaml(xyz=[0.01, 0.0, 0.03], rpy_deg=[180.0, 0.0, 90.0])
+    config = HardwareConfig(ft_channel="TEST_WRIST_FT", ft_sensor_in_flange=sensor)
+    run = start_in_process(scenario, config=config, mock_ft_channel="TEST_WRIST_FT_RAW")
+    plant = run.mock.station.plant
+    flange = plant.GetFrameByName("tool0", run.mock.station.giver_arm)
+    extra = 2.0
+
+    def relay(data):
+        msg = lcmt_force_torque.decode(data)
+        if 0.25 <= msg.timestamp * 1e-6 < 0.45:
+            pc = plant.GetMyContextFromRoot(run.mock_simulator.get_context())
+            R_WS = (flange.CalcPoseInWorld(pc) @ config.X_FS).rotation().matrix()
+            msg.fx, msg.fy, msg.fz = ft_message_vector(msg)[3:] + R_WS.T @ [0, 0, -extra]
+        run.lcm.Publish("TEST_WRIST_FT", msg.encode())
+
+    run.lcm.Subscribe("TEST_WRIST_FT_RAW", relay)
+    station = run.loop.controller.station.diagram
+    load = run.loop.controller.systems["load"]
+    rows = []
+
+    def on_step(r):
+        sc = station.GetMyContextFromRoot(r.loop.context)
+        lc = load.GetMyContextFromRoot(r.loop.context)
+        rows.append((r.loop.time, load.GetOutputPort("load").Eval(lc)[0],
+                     load.load_of(station.GetOutputPort(
+                         "giver.wrist_wrench_from_torques").Eval(sc)) or 0.0))
+    run.advance_to(5.0, on_step)
+    outcome = run.outcome()
+    assert outcome["success"], outcome  # judged from the mock robot's simulation
+    a = np.array(rows)
+
+    def at(t):
+        return a[np.argmin(np.abs(a[:, 0] - t))]
+    weight = scenario.object_mass or 0.3
+    # Before the pull (the mock arm settled, barely moving yet): the object's weight, as the
+    # joint torques give it.
+    assert abs(at(0.24)[1] - 9.81 * weight) < 0.2 and abs(at(0.24)[1] - at(0.24)[2]) < 0.15
+    rise_ft, rise_torques = at(0.43)[1] - at(0.23)[1], at(0.43)[2] - at(0.23)[2]
+    assert abs(rise_ft - extra) < 0.3 and abs(rise_torques) < 0.3, (rise_ft, rise_torques)
+    assert abs(at(0.6)[1] - at(0.2)[1]) < 0.3  # and back once the pull ends
+    assert run.loop.safety()["counts"][2] > 900  # the readings reached the watchdog
+
+
 # -- between processes over udpm (ttl=0, loopback) ------------------------------------------
 
 
@@ -310,17 +433,29 @@ def _controller_time(line) -> float | None:
 
 
 def test_udpm_three_processes_complete_a_handover(tmp_path):
+    """... with the wrist load from the mock robot's F/T sensor (``--ft-channel`` on both)."""
     url = _udpm_or_skip(7693)
+    ft = ["--ft-channel", "HANDOVER_WRIST_FT"]
     with _Processes(url, tmp_path) as ps:
-        robot = ps.start("mock-robot", out="robot")
+        robot = ps.start("mock-robot", *ft, out="robot")
         ps.start("mock-mocap")
-        hw = ps.start("hardware", "--max-status-age", "0.5", "--status-timeout", "60",
+        hw = ps.start("hardware", *ft, "--max-status-age", "0.5", "--status-timeout", "60",
                       "--duration", "30", out="hw")
         log = hw.communicate(timeout=240)[0]
         assert hw.returncode == 0, log
         summary = ps.summary("hw")
         assert summary["ended"] == "done", log  # released and retracted
         assert summary["status_to_command_latency"]["n"] > 200
+        assert summary["wrist_load_source"] == "HANDOVER_WRIST_FT"
+        assert min(summary["messages"].values()) > 100, summary["messages"]
+        # Every channel's rate and age in the log, once a second.
+        lines = [ln for ln in log.splitlines() if _controller_time(ln) is not None
+                 and "release phase" in ln]
+        assert len(lines) >= 3, log
+        for channel in ("IIWA_STATUS", "HANDOVER_MOCAP", "SCHUNK_WSG_STATUS",
+                        "HANDOVER_WRIST_FT"):
+            m = re.search(rf"{channel}\s+([0-9.]+) Hz age\s+([0-9.]+) ms", lines[-1])
+            assert m and float(m.group(1)) > 10 and float(m.group(2)) < 500, (channel, lines[-1])
         robot.send_signal(signal.SIGINT)
         assert robot.wait(60) == 0
         outcome = ps.summary("robot")["outcome"]
@@ -334,14 +469,11 @@ def test_udpm_sigint_mid_approach_stops_the_giver_holding_the_object(tmp_path):
         robot = ps.start("mock-robot", out="robot")
         ps.start("mock-mocap")
         hw = ps.start("hardware", "--max-status-age", "0.5", "--status-timeout", "60",
-                      out="hw")
+                      "--log-period", "0.25", out="hw")
         deadline = time.monotonic() + 180
-        seen = []
-        for line in hw.stdout:  # the controller logs each second of (robot) time
+        for line in hw.stdout:  # the controller logs every 0.25 s of (robot) time
             t = _controller_time(line)
-            if t is not None:
-                seen.append(t)
-            if len(seen) >= 1:  # within 1 s of its start: mid-approach
+            if t is not None and t >= 0.5:  # the motion ramped in: mid-approach
                 break
             assert time.monotonic() < deadline, "the controller never ran"
         hw.send_signal(signal.SIGINT)

@@ -29,6 +29,29 @@ def _calibration(path):
     return DEFAULT_CALIBRATION if path is None else load_calibration(path)
 
 
+def _hardware_config(args):
+    """The :class:`HardwareConfig` of ``--hardware-config`` with the command-line overrides."""
+    import dataclasses
+
+    from handover_drake.hardware.config import HardwareConfig, load_hardware_config
+
+    config = (HardwareConfig() if args.hardware_config is None
+              else load_hardware_config(args.hardware_config))
+    overrides = {k: getattr(args, k) for k in ("max_pose_age", "max_status_age", "ft_channel")
+                 if getattr(args, k, None) is not None}
+    return dataclasses.replace(config, **overrides).check()
+
+
+def _add_config_options(p):
+    p.add_argument("--hardware-config", default=None, metavar="FILE",
+                   help="hardware settings YAML (HardwareConfig: watchdog ages, limits, F/T "
+                   "sensor); the options below override it")
+    p.add_argument("--ft-channel", default=None, metavar="CHANNEL",
+                   help="lcmt_force_torque channel of a wrist F/T sensor (e.g. "
+                   f"{ch.WRIST_FT}); default: none, the wrist load comes from the status's "
+                   "external joint torques")
+
+
 def _common(p, scenario_default="replay_human"):
     p.add_argument("--lcm-url", default=ch.DEFAULT_LCM_URL,
                    help=f"LCM URL (default {ch.DEFAULT_LCM_URL}: this host only)")
@@ -43,10 +66,15 @@ def _add_hardware(sub):
     p = sub.add_parser("hardware", help="the giver's controllers on a real or mock robot over LCM")
     _common(p)
     p.add_argument("--model", default=None, help="pose DS model (default: the shipped one)")
-    p.add_argument("--max-pose-age", type=float, default=0.1,
-                   help="hand pose age (s) beyond which the giver decelerates and holds")
-    p.add_argument("--max-status-age", type=float, default=0.05,
-                   help="robot status age (s, wall clock) beyond which the commands hold")
+    _add_config_options(p)
+    p.add_argument("--max-pose-age", type=float, default=None,
+                   help="hand pose age (s) beyond which the giver decelerates and holds "
+                   "(default 0.1)")
+    p.add_argument("--max-status-age", type=float, default=None,
+                   help="robot status age (s, wall clock) beyond which the commands hold "
+                   "(default 0.05)")
+    p.add_argument("--log-period", type=float, default=1.0,
+                   help="print the message rates and ages every this many s (robot time)")
     p.add_argument("--status-timeout", type=float, default=10.0,
                    help="wait this long (s) for the robot's first status")
     p.add_argument("--out", default="out/hardware", help="output folder (summary.json)")
@@ -58,7 +86,6 @@ def _run_hardware(args):
 
     from handover_drake.fileio import write_json
     from handover_drake.hardware.station import (
-        HardwareConfig,
         HardwareControllerLoop,
         SigintStop,
         build_hardware_controller,
@@ -69,19 +96,21 @@ def _run_hardware(args):
 
     scenario = load_scenario(args.scenario)
     calibration = _calibration(args.calibration)
+    config = _hardware_config(args)
     lcm = _lcm(args.lcm_url)
     print(f"waiting for {ch.IIWA_STATUS} on {args.lcm_url} ...", flush=True)
     status = wait_for_status(lcm, args.status_timeout)
     q0 = np.asarray(status.joint_position_measured, float)
     print(f"robot at q = {np.degrees(q0).round(1).tolist()}°; first command = this position",
           flush=True)
-    config = HardwareConfig(max_pose_age=args.max_pose_age,
-                            max_status_age=args.max_status_age)
+    print("wrist load from " + (f"the F/T sensor on {config.ft_channel}" if config.ft_channel
+                                else "the status's external joint torques"), flush=True)
     controller = build_hardware_controller(lcm, scenario, calibration, q0, args.model, config)
     loop = HardwareControllerLoop(lcm, controller)
     with SigintStop() as sigint:
         reason = loop.run_realtime(args.duration, should_stop=lambda: sigint.requested,
-                                   log=lambda m: print(m, flush=True))
+                                   log=lambda m: print(m, flush=True),
+                                   log_period=args.log_period)
     rel = controller.systems["release"]
     events = rel.events(rel.GetMyContextFromRoot(loop.context))
     summary = {
@@ -92,6 +121,8 @@ def _run_hardware(args):
         "cycle_time": latency_summary(loop.cycle_times),
         "safety": loop.safety(), "commands_sent": controller.station.command_publisher.sent,
         "first_status_q_rad": q0.tolist(),
+        "wrist_load_source": config.ft_channel or "joint_torque_external",
+        "messages": {c: n for c, n in loop.monitor.counts.items()},
     }
     out = Path(args.out)
     write_json(out / "summary.json", summary)
@@ -106,6 +137,7 @@ def _add_mock_robot(sub):
     p = sub.add_parser("mock-robot", help="a simulated arm, gripper, object and person speaking "
                        "the robot's LCM messages")
     _common(p)
+    _add_config_options(p)
     p.add_argument("--out", default="out/mock-robot", help="output folder (summary.json)")
     p.set_defaults(run=_run_mock_robot)
 
@@ -123,13 +155,16 @@ def _run_mock_robot(args):
     from handover_drake.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
+    config = _hardware_config(args)
     lcm = _lcm(args.lcm_url)
-    mock = build_mock_robot(lcm, scenario, _calibration(args.calibration))
+    mock = build_mock_robot(lcm, scenario, _calibration(args.calibration),
+                            ft_channel=config.ft_channel, X_FS=config.X_FS)
     sim = Simulator(mock.diagram)
     mock.set_initial_state(sim.get_mutable_context())
     sim.set_target_realtime_rate(1.0)
     sim.Initialize()
-    print(f"mock robot on {args.lcm_url}: publishing {ch.IIWA_STATUS}, {ch.WSG_STATUS}; "
+    ft = f", {config.ft_channel} (wrist F/T)" if config.ft_channel else ""
+    print(f"mock robot on {args.lcm_url}: publishing {ch.IIWA_STATUS}, {ch.WSG_STATUS}{ft}; "
           f"reading {ch.IIWA_COMMAND}, {ch.WSG_COMMAND}, {ch.MOCAP}", flush=True)
     start = time.monotonic()
     d0 = hand_distance(mock, sim.get_context())

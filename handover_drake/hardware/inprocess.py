@@ -61,15 +61,21 @@ class InProcessHandover:
 
 def start_in_process(scenario, calibration=DEFAULT_CALIBRATION, model=None,
                      config: HardwareConfig | None = None, dropouts=(), meshcat=None,
-                     player_factory=None) -> InProcessHandover:
+                     player_factory=None, mock_ft_channel: str | None = None
+                     ) -> InProcessHandover:
     """Build the mock robot, the mocap player and (after the first status) the controller.
 
     ``player_factory()`` may give another source of mocap frames (an object with
     ``publish(lcm, t, utime)``), e.g. the Meshcat sliders of ``live``; ``meshcat`` draws the
-    mock robot.
+    mock robot. With ``config.ft_channel`` the mock robot publishes its wrist F/T readings
+    there and the controller takes the wrist load from them; ``mock_ft_channel`` puts the mock
+    sensor on another channel (for a relay between the two).
     """
     lcm = DrakeLcm("memq://")
-    mock = build_mock_robot(lcm, scenario, calibration, meshcat)
+    config = config or HardwareConfig()
+    mock = build_mock_robot(lcm, scenario, calibration, meshcat,
+                            config.ft_channel if mock_ft_channel is None else mock_ft_channel,
+                            config.X_FS)
     sim = Simulator(mock.diagram)
     mock.set_initial_state(sim.get_mutable_context())
     sim.Initialize()

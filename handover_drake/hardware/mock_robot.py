@@ -10,6 +10,11 @@ speaking the real robot's LCM messages (like Drake's mock manipulation station).
   ``IIWA_STATUS`` (``lcmt_iiwa_status``) every 5 ms with the measured joints and the external
   joint torques (the generalized contact forces on the arm, low-pass filtered by the driver:
   the gripper's own weight is part of the driver's model, the held object's is external).
+- With an F/T channel (``ft_channel``), a wrist force/torque sensor at the flange (or at
+  ``X_FS`` in it) publishes ``lcmt_force_torque`` every 5 ms: the plant's reaction wrench at
+  the flange-gripper weld (what the arm applies to the gripper, the simulated station's own
+  wrist sensor) as the reading of the tool on the sensor
+  (:func:`~handover_drake.hardware.systems.ft_reading_from_wrench`).
 - The gripper reads ``SCHUNK_WSG_COMMAND`` (a width) and publishes ``SCHUNK_WSG_STATUS``
   (width, speed, finger force) every 10 ms; its fingers are held by the plant's PD, whose
   effort limit (40 N) makes the force-limited grip.
@@ -31,6 +36,7 @@ import re
 
 import numpy as np
 from drake import (
+    lcmt_force_torque,
     lcmt_iiwa_command,
     lcmt_iiwa_status,
     lcmt_schunk_wsg_command,
@@ -60,6 +66,7 @@ from handover_drake.hardware.lcmtypes import mocap_frame_t
 from handover_drake.hardware.systems import (
     FingerStateToWsgState,
     MocapHandPose,
+    WristWrenchToForceTorque,
     WsgWidthToFingerTargets,
 )
 from handover_drake.models import models_dir, package_url
@@ -70,6 +77,7 @@ from handover_drake.systems import (
     AddFramePoseSource,
     AddGripperCommand,
     AddReceiverGraspLogic,
+    AddWristWrenchSensor,
 )
 from handover_drake.systems.hand_mount import mount_coordinates
 from handover_drake.systems.poses import pose_from_vector, pose_vector
@@ -78,6 +86,8 @@ from handover_drake.systems.poses import pose_from_vector, pose_vector
 #: 200 Hz; a WSG reports at tens of Hz).
 STATUS_PERIOD = 0.005
 WSG_STATUS_PERIOD = 0.01
+#: Period of the mock wrist F/T sensor's readings, s.
+FT_PERIOD = 0.005
 #: Position gain of the mock driver's inverse-dynamics loop, 1/s² (a stiff position-controlled
 #: arm: the held object's weight deflects the wrist by well under a degree).
 DRIVER_KP = 1000.0
@@ -161,9 +171,12 @@ def first_person_hand_pose(scenario) -> RigidTransform:
     return pose_from_vector(np.concatenate([p[0], Q[0]]))
 
 
-def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None) -> MockRobot:
+def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None,
+                     ft_channel: str = "", X_FS: RigidTransform | None = None) -> MockRobot:
     """The mock robot diagram for ``scenario`` on ``lcm``; the person follows the mocap channel
     through ``calibration`` (a :class:`~handover_drake.hardware.calibration.MocapCalibration`).
+    With ``ft_channel`` a wrist F/T sensor at ``X_FS`` in the flange frame (default: the
+    flange) publishes on it.
     """
     from handover_drake.scenario.controllers import hand_target_offset, load_pose_ds
     from handover_drake.scenario.faults import receiver_pull_settings
@@ -271,6 +284,20 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None) -> Mock
     wsg_pub.set_name("wsg_status_publisher")
     builder.Connect(wsg_tx.get_output_port(), wsg_pub.get_input_port())
 
+    ft = None
+    if ft_channel:
+        sensor = AddWristWrenchSensor(builder, plant, welds[0],
+                                      plant.GetBodyByName("palm", grippers[0]),
+                                      name="giver_wrist_sensor")
+        ft = builder.AddSystem(WristWrenchToForceTorque(plant, flange, X_FS))
+        ft.set_name("wrist_ft_sensor")
+        builder.Connect(sensor.get_output_port(), ft.GetInputPort("wrist_wrench"))
+        builder.Connect(plant.get_body_poses_output_port(), ft.GetInputPort("body_poses"))
+        ft_pub = builder.AddSystem(LcmPublisherSystem.Make(
+            ft_channel, lcmt_force_torque, lcm, publish_period=FT_PERIOD))
+        ft_pub.set_name("wrist_ft_publisher")
+        builder.Connect(ft.get_output_port(), ft_pub.get_input_port())
+
     # The person: hand from the mocap channel, grasp logic and pull as in simulation.
     X_WM = X_WG @ calibration.X_BM
     first_hand = first_person_hand_pose(s)
@@ -354,7 +381,7 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None) -> Mock
         systems={"driver": driver, "command_receiver": command_rx, "status_sender": status_tx,
                  "grasp_logic": grasp_logic, "person_hand": person_hand,
                  "giver_hand": giver_hand, "object_pose": object_pose,
-                 "receiver_hand": receiver_hand},
+                 "receiver_hand": receiver_hand, "wrist_ft": ft},
         loggers=loggers, giver_q0=np.radians(s.giver.q0_deg),
         receiver_q0=mount_coordinates(first_hand @ st.RECEIVER_HAND_IN_GRASP.inverse()),
     )

@@ -9,15 +9,19 @@ mock) robot over LCM and exports the port names of the simulated station
              stop (1)                          SIGINT: decelerate, hold, keep the grip
     outputs  giver.state_estimated (14)        [q; v] from IIWA_STATUS
              giver.wrist_wrench (6)            [torque; force] on the gripper at the flange,
-                                               world, from the status's external joint
+                                               world: from the wrist F/T sensor's
+                                               lcmt_force_torque if ``ft_channel`` is set,
+                                               else from the status's external joint
                                                torques via the flange Jacobian (+ tool weight)
+             giver.wrist_wrench_from_torques (6)   the latter, always (for comparison)
              giver.gripper.state (4), .width (1), .force (1)   from SCHUNK_WSG_STATUS
              giver.hand_pose (7)               forward kinematics of the measured joints
              giver.hand_pose_commanded (7)     ... of the limited commands
              giver.position_commanded (7)      the limited joint command, rad
              receiver.hand_pose (7)            HANDOVER_MOCAP through the calibration
              safety.motion_scale (1), safety.keep_grip (1), safety.fault (1),
-             safety.status_age (1), safety.pose_age (1), safety.counts (2)  the watchdog
+             safety.status_age (1), safety.pose_age (1), safety.counts (2; 3 with F/T),
+             safety.wrench_age (1, with F/T)   the watchdog
 
 Every joint command passes the station's :class:`~handover_drake.systems.command_limits.
 CommandLimiter` (position, velocity, acceleration limits; its first command is the measured
@@ -40,6 +44,7 @@ import time
 
 import numpy as np
 from drake import (
+    lcmt_force_torque,
     lcmt_iiwa_command,
     lcmt_iiwa_status,
     lcmt_schunk_wsg_command,
@@ -55,10 +60,12 @@ from pydrake.systems.primitives import Demultiplexer, LogVectorOutput, Multiplex
 
 from handover_drake.errors import HandoverError
 from handover_drake.hardware import channels as ch
+from handover_drake.hardware.config import HardwareConfig
 from handover_drake.hardware.lcmtypes import mocap_frame_t
 from handover_drake.hardware.systems import (
     ArmFramePose,
     FingerTargetsToWsgWidth,
+    ForceTorqueWristWrench,
     JointTorqueWristWrench,
     MocapHandPose,
     PerceivedJointGrasp,
@@ -69,32 +76,6 @@ from handover_drake.hardware.systems import (
 from handover_drake.scenario import station as st
 from handover_drake.systems.command_limits import CommandLimiter
 from handover_drake.systems.watchdog import Watchdog
-
-
-@dataclasses.dataclass
-class HardwareConfig:
-    """Settings of the hardware controller that the simulation does not have."""
-
-    #: Command period (the robot's status period), s.
-    command_period: float = 0.005
-    #: The hand pose may be this old before the giver decelerates and holds, s.
-    max_pose_age: float = 0.1
-    #: The robot status may be this old before the commands hold, s.
-    max_status_age: float = 0.05
-    #: Deceleration of the DS twist to rest on a fault, and its ramp back, s.
-    deceleration_time: float = 0.3
-    resume_time: float = 0.5
-    #: Joint acceleration limit, rad/s², and the fraction of the model's velocity limits and
-    #: the margin inside its position limits (rad) that commands may use.
-    max_joint_acceleration: float = 20.0
-    velocity_fraction: float = 0.9
-    position_margin: float = 0.02
-    #: The perceived joint grasp: the giver's hand within this distance of its target (the
-    #: tracked hand with the grasp offset), m, for this long, s.
-    grasp_reach_distance: float = 0.03
-    grasp_dwell_time: float = 0.9
-    #: WSG force limit sent with every gripper command, N.
-    gripper_force_limit: float = 40.0
 
 
 def arm_limits(control_plant, config: HardwareConfig):
@@ -172,6 +153,12 @@ class HardwareStation:
     command_publisher: IiwaCommandPublisher
     gripper_publisher: WsgCommandPublisher
     X_W_giver_base: RigidTransform
+    config: HardwareConfig
+
+    def channels(self) -> list[str]:
+        """The channels the station reads."""
+        return [ch.IIWA_STATUS, ch.MOCAP, ch.WSG_STATUS] + (
+            [self.config.ft_channel] if self.config.ft_channel else [])
 
 
 def add_hardware_station(builder, lcm, scenario, calibration,
@@ -208,7 +195,20 @@ def add_hardware_station(builder, lcm, scenario, calibration,
     b.Connect(status.GetOutputPort("position_measured"),
               wrench.GetInputPort("position_measured"))
     b.Connect(status.GetOutputPort("torque_external"), wrench.GetInputPort("torque_external"))
-    b.ExportOutput(wrench.GetOutputPort("wrist_wrench"), "giver.wrist_wrench")
+    b.ExportOutput(wrench.GetOutputPort("wrist_wrench"), "giver.wrist_wrench_from_torques")
+    ft = None
+    if config.ft_channel:
+        ft_sub = b.AddSystem(LcmSubscriberSystem.Make(config.ft_channel, lcmt_force_torque, lcm))
+        ft_sub.set_name("wrist_ft_subscriber")
+        ft = b.AddSystem(ForceTorqueWristWrench(
+            control_plant, control_plant.GetFrameByName("tool0"), config.X_FS))
+        ft.set_name("giver_wrist_ft")
+        b.Connect(ft_sub.get_output_port(), ft.GetInputPort("ft"))
+        b.Connect(status.GetOutputPort("position_measured"),
+                  ft.GetInputPort("position_measured"))
+        b.ExportOutput(ft.GetOutputPort("wrist_wrench"), "giver.wrist_wrench")
+    else:
+        b.ExportOutput(wrench.GetOutputPort("wrist_wrench"), "giver.wrist_wrench")
 
     mocap_sub = b.AddSystem(LcmSubscriberSystem.Make(ch.MOCAP, mocap_frame_t, lcm))
     mocap_sub.set_name("mocap_subscriber")
@@ -232,12 +232,17 @@ def add_hardware_station(builder, lcm, scenario, calibration,
     b.ExportOutput(wsg.GetOutputPort("force"), "giver.gripper.force")
 
     watchdog = b.AddSystem(Watchdog(dt, config.max_pose_age, config.max_status_age,
-                                    config.deceleration_time, config.resume_time, dt / 2))
+                                    config.deceleration_time, config.resume_time, dt / 2,
+                                    config.max_ft_age if ft is not None else None))
     watchdog.set_name("watchdog")
     b.Connect(status.GetOutputPort("time_measured"), watchdog.GetInputPort("status_stamp"))
     b.Connect(receiver_hand.GetOutputPort("stamp"), watchdog.GetInputPort("pose_stamp"))
+    safety = ["motion_scale", "keep_grip", "fault", "status_age", "pose_age", "counts"]
+    if ft is not None:
+        b.Connect(ft.GetOutputPort("stamp"), watchdog.GetInputPort("wrench_stamp"))
+        safety.append("wrench_age")
     b.ExportInput(watchdog.GetInputPort("stop"), "stop")
-    for name in ("motion_scale", "keep_grip", "fault", "status_age", "pose_age", "counts"):
+    for name in safety:
         b.ExportOutput(watchdog.GetOutputPort(name), f"safety.{name}")
 
     q_min, q_max, v_max, a_max = arm_limits(control_plant, config)
@@ -275,7 +280,7 @@ def add_hardware_station(builder, lcm, scenario, calibration,
     diagram.set_name("hardware_station")
     builder.AddSystem(diagram)
     return HardwareStation(diagram, control_plant, control_grasp, limiter, watchdog, publisher,
-                           wsg_pub, X_WB)
+                           wsg_pub, X_WB, config)
 
 
 @dataclasses.dataclass
@@ -420,6 +425,40 @@ def status_utime(data: bytes) -> int:
     return struct.unpack_from(">q", data, 8)[0]
 
 
+class MessageMonitor:
+    """Counts the messages on some channels and when the last one arrived (wall clock), for
+    the log's message rates and ages."""
+
+    def __init__(self, lcm, channels):
+        self.channels = list(channels)
+        self.counts = dict.fromkeys(self.channels, 0)
+        self.last_arrival = dict.fromkeys(self.channels, None)
+        self._since = (time.perf_counter(), dict(self.counts))
+        for name in self.channels:
+            if name != ch.IIWA_STATUS:  # the loop's own status callback reports those
+                lcm.Subscribe(name, lambda data, name=name: self.arrived(name))
+
+    def arrived(self, channel: str, at: float | None = None) -> None:
+        self.counts[channel] += 1
+        self.last_arrival[channel] = time.perf_counter() if at is None else at
+
+    def report(self) -> dict:
+        """``{channel: (rate Hz since the last report, age s of the last message or inf)}``."""
+        now = time.perf_counter()
+        t0, counts0 = self._since
+        span = max(now - t0, 1e-9)
+        out = {c: ((self.counts[c] - counts0[c]) / span,
+                   math.inf if self.last_arrival[c] is None else now - self.last_arrival[c])
+               for c in self.channels}
+        self._since = (now, dict(self.counts))
+        return out
+
+    @staticmethod
+    def format(report: dict) -> str:
+        return "  ".join(f"{c} {rate:4.0f} Hz age {1e3 * age:6.1f} ms"
+                         for c, (rate, age) in report.items())
+
+
 class HardwareControllerLoop:
     """Runs a :class:`HardwareController`: one cycle per robot status.
 
@@ -454,6 +493,7 @@ class HardwareControllerLoop:
         self.latest_status_time = None
         #: Robot time of the last cycle, s (None before the first).
         self.cycle_time = None
+        self.monitor = MessageMonitor(lcm, controller.station.channels())
         lcm.Subscribe(ch.IIWA_STATUS, self._on_status)
         self._last_handled = 0
         st_ = controller.station
@@ -463,8 +503,10 @@ class HardwareControllerLoop:
                          st_.gripper_publisher.GetMyContextFromRoot(self.context))
 
     def _on_status(self, data) -> None:
-        self.status_arrivals.append(time.perf_counter())
+        now = time.perf_counter()
+        self.status_arrivals.append(now)
         self.latest_status_time = status_utime(data) * 1e-6
+        self.monitor.arrived(ch.IIWA_STATUS, now)
 
     @property
     def time(self) -> float:
@@ -499,13 +541,17 @@ class HardwareControllerLoop:
     def safety(self) -> dict:
         st_ = self.controller.station
         wctx = st_.watchdog.GetMyContextFromRoot(self.context)
-        return {
-            "fault": int(st_.watchdog.GetOutputPort("fault").Eval(wctx)[0]),
-            "status_age_s": float(st_.watchdog.GetOutputPort("status_age").Eval(wctx)[0]),
-            "pose_age_s": float(st_.watchdog.GetOutputPort("pose_age").Eval(wctx)[0]),
-            "counts": st_.watchdog.GetOutputPort("counts").Eval(wctx).tolist(),
-            "motion_scale": float(st_.watchdog.GetOutputPort("motion_scale").Eval(wctx)[0]),
+        dog = st_.watchdog
+        out = {
+            "fault": int(dog.GetOutputPort("fault").Eval(wctx)[0]),
+            "status_age_s": float(dog.GetOutputPort("status_age").Eval(wctx)[0]),
+            "pose_age_s": float(dog.GetOutputPort("pose_age").Eval(wctx)[0]),
+            "counts": dog.GetOutputPort("counts").Eval(wctx).tolist(),
+            "motion_scale": float(dog.GetOutputPort("motion_scale").Eval(wctx)[0]),
         }
+        if dog.HasOutputPort("wrench_age"):
+            out["wrench_age_s"] = float(dog.GetOutputPort("wrench_age").Eval(wctx)[0])
+        return out
 
     def commanded_position(self) -> np.ndarray:
         lim = self.controller.station.limiter
@@ -532,7 +578,7 @@ class HardwareControllerLoop:
         """
         period = self.controller.station.limiter.time_step
         max_gap = self.controller.station.watchdog.max_status_age
-        next_log, last_counts, reason = self.time + log_period, None, "duration"
+        next_log, reason = self.time + log_period, "duration"
         stopping_since = None
         last_status_wall = time.monotonic()
         last_stamp = clock_offset = None
@@ -556,14 +602,9 @@ class HardwareControllerLoop:
                 continue
             t = self.time
             if t >= next_log:
-                s = self.safety()
-                counts = np.array(s["counts"])
-                rate = (counts - last_counts) / log_period if last_counts is not None else counts
-                last_counts, next_log = counts, t + log_period
-                log(f"t={t:6.2f} s  {ch.IIWA_STATUS} {rate[0]:5.0f} Hz age "
-                    f"{1e3 * s['status_age_s']:6.1f} ms  {ch.MOCAP} {rate[1]:5.0f} Hz age "
-                    f"{1e3 * s['pose_age_s']:6.1f} ms  fault {s['fault']}  release phase "
-                    f"{self.release_phase()}")
+                next_log = t + log_period
+                log(f"t={t:6.2f} s  {MessageMonitor.format(self.monitor.report())}  fault "
+                    f"{self.safety()['fault']}  release phase {self.release_phase()}")
             if stopping_since is None and should_stop():
                 self.request_stop()
                 stopping_since, reason = t, "stopped"

@@ -1,8 +1,9 @@
 """Leaf systems between LCM messages and the giver's controllers.
 
 What a real robot has: its joint positions and external joint torques (``lcmt_iiwa_status``),
-its gripper's opening and force (``lcmt_schunk_wsg_status``) and the tracked pose of the
-receiver's hand (:class:`~handover_drake.hardware.lcmtypes.mocap_frame_t`). These systems turn
+its gripper's opening and force (``lcmt_schunk_wsg_status``), the tracked pose of the
+receiver's hand (:class:`~handover_drake.hardware.lcmtypes.mocap_frame_t`) and, if it has one,
+a wrist force/torque sensor's reading (``lcmt_force_torque``). These systems turn
 them into the ports of the simulated station (the hand poses, the wrist load along gravity)
 and turn the gripper command of :class:`~handover_drake.systems.GripperCommand` into a WSG
 width.
@@ -203,6 +204,122 @@ class JointTorqueWristWrench(LeafSystem):
         W[:3] += np.cross(R @ self._com, self._weight)
         W[3:] += self._weight
         output.SetFromVector(W)
+
+
+def wrench_on_tool_from_ft(reading_S, X_WS: RigidTransform, p_WF) -> np.ndarray:
+    """The wrench the arm applies to the tool, W = [τ; f] (world, about the flange origin F at
+    ``p_WF``), from an F/T reading ``[τ_S; f_S]``: the wrench the tool applies to the sensor,
+    about the sensor's origin, in the sensor frame S (N·m and N, not tared: the tool's own
+    weight is in it).
+
+    ``f = -R_WS f_S``, ``τ = -R_WS τ_S + (p_WS - p_WF) × f``.
+    """
+    r = np.asarray(reading_S, float)
+    R = X_WS.rotation().matrix()
+    f = -R @ r[3:]
+    tau = -R @ r[:3] + np.cross(X_WS.translation() - np.asarray(p_WF, float), f)
+    return np.concatenate([tau, f])
+
+
+def ft_reading_from_wrench(W, X_WS: RigidTransform, p_WF) -> np.ndarray:
+    """The F/T reading ``[τ_S; f_S]`` (see :func:`wrench_on_tool_from_ft`, its inverse) of a
+    sensor at X_WS through which the arm applies the wrench W = [τ; f] (world, about the
+    flange origin ``p_WF``) to the tool."""
+    W = np.asarray(W, float)
+    R_T = X_WS.rotation().matrix().T
+    f = W[3:]
+    tau_S = W[:3] - np.cross(X_WS.translation() - np.asarray(p_WF, float), f)
+    return np.concatenate([-R_T @ tau_S, -R_T @ f])
+
+
+def ft_message_vector(msg) -> np.ndarray:
+    """``[τ; f]`` of an ``lcmt_force_torque``."""
+    return np.array([msg.tx, msg.ty, msg.tz, msg.fx, msg.fy, msg.fz], float)
+
+
+class ForceTorqueWristWrench(LeafSystem):
+    """The wrench the arm applies to the gripper at the flange, from a wrist F/T sensor (the
+    station's ``giver.wrist_wrench`` when an F/T channel is configured).
+
+    The sensor frame S sits at ``X_FS`` in the flange frame F; the reading is the wrench the
+    tool applies to the sensor (:func:`wrench_on_tool_from_ft`), so no tool load needs
+    configuring: the gripper's weight is measured with everything it holds. An all-zero
+    reading (no message yet) gives an all-zero wrench, which the load estimator skips.
+
+    Input ports:
+        position_measured (n): rad (for the flange's pose).
+        ft: ``lcmt_force_torque`` (abstract): forces N, torques N·m, in S; ``timestamp`` µs.
+
+    Output ports:
+        wrist_wrench (6): [torque; force] on the gripper at the flange, world, N·m and N.
+        stamp (1): the reading's ``timestamp``, s (NaN before the first message): a change
+            is a new reading, for the watchdog.
+    """
+
+    def __init__(self, control_plant, flange, X_FS: RigidTransform | None = None):
+        super().__init__()
+        from drake import lcmt_force_torque
+
+        self._plant = control_plant
+        self._context = control_plant.CreateDefaultContext()
+        self._frame = flange
+        self._X_FS = RigidTransform() if X_FS is None else RigidTransform(X_FS)
+        self._q = self.DeclareVectorInputPort("position_measured", control_plant.num_positions())
+        self._ft = self.DeclareAbstractInputPort("ft", AbstractValue.Make(lcmt_force_torque()))
+        self.DeclareVectorOutputPort("wrist_wrench", 6, self._calc)
+        self.DeclareVectorOutputPort("stamp", 1, self._calc_stamp)
+
+    def _calc(self, context, output):
+        reading = ft_message_vector(self._ft.Eval(context))
+        if not np.any(reading):
+            output.SetFromVector(np.zeros(6))
+            return
+        self._plant.SetPositions(self._context, self._q.Eval(context))
+        X_WF = self._frame.CalcPoseInWorld(self._context)
+        output.SetFromVector(wrench_on_tool_from_ft(reading, X_WF @ self._X_FS,
+                                                    X_WF.translation()))
+
+    def _calc_stamp(self, context, output):
+        msg = self._ft.Eval(context)
+        output.SetAtIndex(0, msg.timestamp * 1e-6 if msg.timestamp else np.nan)
+
+
+class WristWrenchToForceTorque(LeafSystem):
+    """Mock F/T sensor: the simulated wrist wrench as an ``lcmt_force_torque`` reading.
+
+    Input ports:
+        wrist_wrench (6): [torque; force] the arm applies to the gripper at the flange, world
+            (a :class:`~handover_drake.systems.WristWrenchSensor` on the flange weld).
+        body_poses: the plant's ``get_body_poses_output_port()``.
+
+    Output ports:
+        ft: ``lcmt_force_torque`` (abstract) of a sensor at ``X_FS`` in the flange frame
+            (:func:`ft_reading_from_wrench`), ``timestamp`` the simulation time in µs.
+    """
+
+    def __init__(self, plant, flange, X_FS: RigidTransform | None = None):
+        super().__init__()
+        from drake import lcmt_force_torque
+
+        self._type = lcmt_force_torque
+        self._body_index = int(flange.body().index())
+        self._X_BF = flange.GetFixedPoseInBodyFrame()
+        self._X_FS = RigidTransform() if X_FS is None else RigidTransform(X_FS)
+        self._W = self.DeclareVectorInputPort("wrist_wrench", 6)
+        self._poses = self.DeclareAbstractInputPort("body_poses",
+                                                    AbstractValue.Make([RigidTransform()]))
+        self.DeclareAbstractOutputPort("ft", lambda: AbstractValue.Make(lcmt_force_torque()),
+                                       self._calc)
+
+    def _calc(self, context, output):
+        X_WF = self._poses.Eval(context)[self._body_index] @ self._X_BF
+        W = self._W.Eval(context)
+        r = (ft_reading_from_wrench(W, X_WF @ self._X_FS, X_WF.translation()) if np.any(W)
+             else np.zeros(6))
+        msg = self._type()
+        msg.timestamp = round(context.get_time() * 1e6)
+        msg.tx, msg.ty, msg.tz, msg.fx, msg.fy, msg.fz = (float(v) for v in r)
+        output.set_value(msg)
 
 
 class PerceivedJointGrasp(LeafSystem):

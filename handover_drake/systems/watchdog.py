@@ -12,7 +12,10 @@ since its last *new* sample (a new status time stamp, a new tracked mocap frame)
   :class:`~handover_drake.systems.command_limits.CommandLimiter`);
 - ``stop`` = 1 (SIGINT, or a lost status treated as final by the caller): as a stale status,
   for good, and ``keep_grip`` = 1: the gripper is kept closed whatever the release logic
-  says (nothing is dropped while stopping).
+  says (nothing is dropped while stopping);
+- with a wrist F/T sensor (``max_wrench_age`` given), its reading older than
+  ``max_wrench_age``: as a stale pose, and ``keep_grip`` = 1 while it lasts (a load the giver
+  cannot measure must not make it let go).
 
 A stream that has never delivered a sample counts as infinitely old.
 """
@@ -27,10 +30,11 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from handover_drake.errors import HandoverError
 
 #: ``fault`` output bits.
-POSE_STALE, STATUS_STALE, STOPPED = 1, 2, 4
+POSE_STALE, STATUS_STALE, STOPPED, WRENCH_STALE = 1, 2, 4, 8
 
 # State layout.
-_LAST_STATUS, _STATUS_AT, _LAST_POSE, _POSE_AT, _SCALE, _STOPPED, _N_STATUS, _N_POSE = range(8)
+(_LAST_STATUS, _STATUS_AT, _LAST_POSE, _POSE_AT, _SCALE, _STOPPED, _N_STATUS, _N_POSE,
+ _LAST_WRENCH, _WRENCH_AT, _N_WRENCH) = range(11)
 
 
 class Watchdog(LeafSystem):
@@ -42,19 +46,23 @@ class Watchdog(LeafSystem):
         pose_stamp (1): frame number (or time stamp) of the latest *tracked* hand pose; a
             change = a new pose.
         stop (1, optional): 1 = stop for good (SIGINT); unconnected: 0.
+        wrench_stamp (1, only with ``max_wrench_age``): time stamp of the latest F/T reading.
 
     Output ports:
         motion_scale (1): in [0, 1], factor on the giver's DS twist.
         hold (1): 1 = hold the joint commands (stale status or stop).
-        keep_grip (1): 1 = keep the gripper closed (stop).
+        keep_grip (1): 1 = keep the gripper closed (stop, or a stale F/T reading).
         status_age (1), pose_age (1): s since the last new sample (inf before the first).
-        fault (1): bits 1 pose stale, 2 status stale, 4 stopped.
-        counts (2): new status and pose samples seen so far (for the message rates).
+        wrench_age (1, only with ``max_wrench_age``): the same for the F/T readings.
+        fault (1): bits 1 pose stale, 2 status stale, 4 stopped, 8 F/T reading stale.
+        counts (2, or 3 with ``max_wrench_age``): new status, pose (and F/T) samples seen so
+            far (for the message rates).
     """
 
     def __init__(self, time_step: float = 0.005, max_pose_age: float = 0.1,
                  max_status_age: float = 0.05, deceleration_time: float = 0.3,
-                 resume_time: float = 0.5, offset: float = 0.0):
+                 resume_time: float = 0.5, offset: float = 0.0,
+                 max_wrench_age: float | None = None):
         super().__init__()
         for name, v in (("time_step", time_step), ("max_pose_age", max_pose_age),
                         ("max_status_age", max_status_age),
@@ -66,12 +74,21 @@ class Watchdog(LeafSystem):
         self.max_status_age = float(max_status_age)
         self.deceleration_time = float(deceleration_time)
         self.resume_time = float(resume_time)
+        if max_wrench_age is not None and not (math.isfinite(max_wrench_age)
+                                               and max_wrench_age > 0):
+            raise HandoverError("watchdog max_wrench_age must be a positive number of s; got "
+                                f"{max_wrench_age}")
+        #: Limit on the F/T reading's age, s (None: no F/T stream watched).
+        self.max_wrench_age = None if max_wrench_age is None else float(max_wrench_age)
         #: Time of the first update, s (the updates are at offset + k·time_step).
         self.offset = float(offset)
         self._status = self.DeclareVectorInputPort("status_stamp", 1)
         self._pose = self.DeclareVectorInputPort("pose_stamp", 1)
         self._stop = self.DeclareVectorInputPort("stop", 1)
-        x0 = np.array([np.nan, -np.inf, np.nan, -np.inf, 0.0, 0.0, 0.0, 0.0])
+        self._wrench = (None if self.max_wrench_age is None
+                        else self.DeclareVectorInputPort("wrench_stamp", 1))
+        x0 = np.array([np.nan, -np.inf, np.nan, -np.inf, 0.0, 0.0, 0.0, 0.0,
+                       np.nan, -np.inf, 0.0])
         self.DeclareDiscreteState(BasicVector(x0))
         self.DeclarePeriodicDiscreteUpdateEvent(self.time_step, self.offset, self._update)
         deps = {self.xd_ticket(), self.time_ticket()}
@@ -79,8 +96,11 @@ class Watchdog(LeafSystem):
                            ("keep_grip", self._calc_keep), ("status_age", self._calc_sage),
                            ("pose_age", self._calc_page), ("fault", self._calc_fault)):
             self.DeclareVectorOutputPort(name, 1, calc, prerequisites_of_calc=deps)
-        self.DeclareVectorOutputPort("counts", 2, self._calc_counts,
-                                     prerequisites_of_calc={self.xd_ticket()})
+        if self._wrench is not None:
+            self.DeclareVectorOutputPort("wrench_age", 1, self._calc_wage,
+                                         prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("counts", 2 if self._wrench is None else 3,
+                                     self._calc_counts, prerequisites_of_calc={self.xd_ticket()})
 
     # -- pure parts -------------------------------------------------------------
 
@@ -97,6 +117,8 @@ class Watchdog(LeafSystem):
             bits |= STATUS_STALE
         if x[_STOPPED] >= 0.5:
             bits |= STOPPED
+        if self.max_wrench_age is not None and t - x[_WRENCH_AT] > self.max_wrench_age:
+            bits |= WRENCH_STALE
         return bits
 
     def _update(self, context, discrete_state):
@@ -110,6 +132,11 @@ class Watchdog(LeafSystem):
         if math.isfinite(p) and p != x[_LAST_POSE]:
             x[_LAST_POSE], x[_POSE_AT] = p, t
             x[_N_POSE] += 1
+        if self._wrench is not None:
+            w = float(self._wrench.Eval(context)[0])
+            if math.isfinite(w) and w != x[_LAST_WRENCH]:
+                x[_LAST_WRENCH], x[_WRENCH_AT] = w, t
+                x[_N_WRENCH] += 1
         if self._stop.HasValue(context) and self._stop.Eval(context)[0] >= 0.5:
             x[_STOPPED] = 1.0
         if self.fault_bits(x, t):
@@ -129,7 +156,8 @@ class Watchdog(LeafSystem):
         output.SetAtIndex(0, 1.0 if bits & (STATUS_STALE | STOPPED) else 0.0)
 
     def _calc_keep(self, context, output):
-        output.SetAtIndex(0, float(self._x(context)[_STOPPED] >= 0.5))
+        bits = self.fault_bits(self._x(context), context.get_time())
+        output.SetAtIndex(0, 1.0 if bits & (STOPPED | WRENCH_STALE) else 0.0)
 
     def _calc_sage(self, context, output):
         output.SetAtIndex(0, self.ages(self._x(context), context.get_time())[0])
@@ -140,9 +168,13 @@ class Watchdog(LeafSystem):
     def _calc_fault(self, context, output):
         output.SetAtIndex(0, float(self.fault_bits(self._x(context), context.get_time())))
 
+    def _calc_wage(self, context, output):
+        output.SetAtIndex(0, context.get_time() - self._x(context)[_WRENCH_AT])
+
     def _calc_counts(self, context, output):
         x = self._x(context)
-        output.SetFromVector([x[_N_STATUS], x[_N_POSE]])
+        output.SetFromVector([x[_N_STATUS], x[_N_POSE]] + (
+            [] if self._wrench is None else [x[_N_WRENCH]]))
 
 
 def AddWatchdog(builder, name: str = "watchdog", **parameters) -> Watchdog:
