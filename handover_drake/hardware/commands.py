@@ -119,6 +119,7 @@ def _run_hardware(args):
         "events": {k: (None if not np.isfinite(v) else float(v)) for k, v in events.items()},
         "status_to_command_latency": latency_summary(loop.latencies),
         "cycle_time": latency_summary(loop.cycle_times),
+        "status_to_command_compute": latency_summary(loop.command_times),
         "safety": loop.safety(), "commands_sent": controller.station.command_publisher.sent,
         "first_status_q_rad": q0.tolist(),
         "wrist_load_source": config.ft_channel or "joint_torque_external",

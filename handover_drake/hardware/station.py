@@ -36,6 +36,7 @@ right after the status is read.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import signal
@@ -334,7 +335,13 @@ def build_hardware_controller(lcm, scenario, calibration, q_measured, model=None
             "outside the model's limits; jog the arm inside them before starting"
         )
     q0 = np.clip(q_measured, lo + 0.021, hi - 0.021)
-    s = dataclasses.replace(scenario, giver=dataclasses.replace(
+    # The controller has no plant of its own: the robot it commands steps at the command
+    # period, and the limiter samples the differential IK's reference only then, so the IK
+    # integrates its velocities at that period (not the simulated plant's 1 ms: five
+    # simulator steps per command for a reference nobody reads in between).
+    controller_plant = copy.copy(scenario.plant)
+    controller_plant.time_step = config.command_period
+    s = dataclasses.replace(scenario, plant=controller_plant, giver=dataclasses.replace(
         scenario.giver, q0_deg=[float(v) for v in np.degrees(q0)]))
     station = hw.diagram
     out = station.GetOutputPort
@@ -417,6 +424,9 @@ def wait_for_status(lcm: DrakeLcm, timeout: float = 5.0, poll=None) -> lcmt_iiwa
 #: ``Simulator.AdvanceTo(T)`` applies the discrete updates due at ``T`` only at the start of
 #: the *next* call, so each phase of a cycle ends just after its update time to have them done.
 EVENT_SLACK = 1e-6
+#: How far the waiting loop advances the diagram to read messages other than the status
+#: (far less than a period: no periodic event falls in it), s.
+ABSORB_STEP = 1e-8
 
 
 def status_utime(data: bytes) -> int:
@@ -584,10 +594,13 @@ class HardwareControllerLoop:
         last_stamp = clock_offset = None
         while True:
             # A status that arrived while the last cycle ran (the diagram's LCM interface
-            # handles messages too) is served at once; otherwise wait for one.
+            # handles messages too) is served at once; otherwise wait for one. Other messages
+            # (mocap, gripper, F/T) that arrive meanwhile are read into the diagram at once,
+            # so that the next cycle's first phase has only the status left to read.
             deadline = time.monotonic() + period
             while self.latest_status_time == last_stamp and time.monotonic() < deadline:
-                self.lcm.HandleSubscriptions(1)
+                if self.lcm.HandleSubscriptions(1) and self.latest_status_time == last_stamp:
+                    self.simulator.AdvanceTo(self.time + ABSORB_STEP)
             now = time.monotonic()
             stamp = self.latest_status_time
             next_cycle = (self.time if self.cycle_time is None else self.cycle_time) + period
