@@ -80,8 +80,8 @@ def test_calibrate_command_writes_a_yaml_that_loads_back(tmp_path):
 def test_hardware_config_yaml_and_its_command_line_overrides(tmp_path):
     import argparse
 
+    from handover_drake.apps.hardware_commands import _hardware_config
     from handover_drake.errors import HandoverError
-    from handover_drake.hardware.commands import _hardware_config
     from handover_drake.hardware.config import load_hardware_config
 
     f = tmp_path / "hw.yaml"

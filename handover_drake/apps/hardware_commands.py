@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -35,8 +36,7 @@ def _calibration(path):
 
 def _hardware_config(args):
     """The :class:`HardwareConfig` of ``--hardware-config`` with the command-line overrides."""
-    import dataclasses
-
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.hardware.config import HardwareConfig, load_hardware_config
 
     config = (HardwareConfig() if args.hardware_config is None

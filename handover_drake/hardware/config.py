@@ -18,6 +18,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
 
 from handover_drake.errors import HandoverError
@@ -86,8 +87,6 @@ class HardwareConfig:
 
 def load_hardware_config(path) -> HardwareConfig:
     """Read a :class:`HardwareConfig` YAML file (see the module docstring)."""
-    from pydrake.common.yaml import yaml_load_typed
-
     path = Path(path)
     if not path.is_file():
         raise HandoverError(f"hardware config {path} not found")

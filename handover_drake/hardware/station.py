@@ -338,11 +338,14 @@ def build_hardware_controller(lcm, scenario, calibration, q_measured, model=None
     # The controller has no plant of its own: the robot it commands steps at the command
     # period, and the limiter samples the differential IK's reference only then, so the IK
     # integrates its velocities at that period (not the simulated plant's 1 ms: five
-    # simulator steps per command for a reference nobody reads in between).
+    # simulator steps per command for a reference nobody reads in between). Likewise the
+    # wrist data change once per status: the load estimate and the release logic (the
+    # scenario's sensing period) run at the command period.
     controller_plant = copy.copy(scenario.plant)
     controller_plant.time_step = config.command_period
-    s = dataclasses.replace(scenario, plant=controller_plant, giver=dataclasses.replace(
-        scenario.giver, q0_deg=[float(v) for v in np.degrees(q0)]))
+    s = dataclasses.replace(
+        scenario, plant=controller_plant, sensing_period=config.command_period,
+        giver=dataclasses.replace(scenario.giver, q0_deg=[float(v) for v in np.degrees(q0)]))
     station = hw.diagram
     out = station.GetOutputPort
     _, half_width, _ = st.OBJECTS[s.object]

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from drake import lcmt_force_torque
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
@@ -256,8 +257,6 @@ class ForceTorqueWristWrench(LeafSystem):
 
     def __init__(self, control_plant, flange, X_FS: RigidTransform | None = None):
         super().__init__()
-        from drake import lcmt_force_torque
-
         self._plant = control_plant
         self._context = control_plant.CreateDefaultContext()
         self._frame = flange
@@ -297,9 +296,6 @@ class WristWrenchToForceTorque(LeafSystem):
 
     def __init__(self, plant, flange, X_FS: RigidTransform | None = None):
         super().__init__()
-        from drake import lcmt_force_torque
-
-        self._type = lcmt_force_torque
         self._body_index = int(flange.body().index())
         self._X_BF = flange.GetFixedPoseInBodyFrame()
         self._X_FS = RigidTransform() if X_FS is None else RigidTransform(X_FS)
@@ -314,7 +310,7 @@ class WristWrenchToForceTorque(LeafSystem):
         W = self._W.Eval(context)
         r = (ft_reading_from_wrench(W, X_WF @ self._X_FS, X_WF.translation()) if np.any(W)
              else np.zeros(6))
-        msg = self._type()
+        msg = lcmt_force_torque()
         msg.timestamp = round(context.get_time() * 1e6)
         msg.tx, msg.ty, msg.tz, msg.fx, msg.fy, msg.fz = (float(v) for v in r)
         output.set_value(msg)
