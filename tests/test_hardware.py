@@ -144,7 +144,8 @@ def test_watchdog_decelerates_on_a_stale_pose_and_holds_on_a_stale_status():
         sim.AdvanceTo(t)
         scale.append((t, dog.GetOutputPort("motion_scale").Eval(ctx)[0],
                       dog.GetOutputPort("hold").Eval(ctx)[0],
-                      dog.GetOutputPort("fault").Eval(ctx)[0]))
+                      dog.GetOutputPort("fault").Eval(ctx)[0],
+                      dog.GetOutputPort("keep_grip").Eval(ctx)[0]))
     s = np.array(scale)
     at = {round(r[0], 3): r for r in s}
     assert at[0.5][1] == 1.0 and at[0.55][3] == 0  # fresh; 50 ms old is not stale
@@ -152,6 +153,7 @@ def test_watchdog_decelerates_on_a_stale_pose_and_holds_on_a_stale_status():
     assert at[1.0][1] == 0.0  # decelerated to rest within 0.3 s
     assert at[1.45][1] > 0.5  # resumes once fresh poses return
     assert int(at[1.58][3]) & STATUS_STALE and at[1.58][2] == 1.0  # stale status: hold
+    assert at[1.58][4] == 1.0 and at[0.62][4] == 0.0 and at[1.8][4] == 0.0  # grip kept then
     assert np.all(np.diff(s[:, 1]) <= 0.005 / 0.3 + 1e-12)  # smooth, never a step
 
 
@@ -280,7 +282,7 @@ def test_mocap_dropout_stops_the_giver_and_it_resumes_when_poses_return(scenario
     assert moving > 0.05 and held < 0.01 and resumed > 0.03, (moving, held, resumed)
 
 
-def test_stale_status_holds_the_commands_still(scenario):
+def test_stale_status_holds_the_commands_still_and_they_resume_with_it(scenario):
     from handover_drake.hardware.inprocess import start_in_process
 
     run = start_in_process(scenario)
@@ -289,11 +291,107 @@ def test_stale_status_holds_the_commands_still(scenario):
     run.status_enabled = False
     run.advance_to(1.3, on_step)
     assert int(run.loop.safety()["fault"]) & STATUS_STALE
+    run.status_enabled = True
+    run.advance_to(2.0, on_step)
+    assert not int(run.loop.safety()["fault"]) & STATUS_STALE
     q = np.array([c[1] for c in sent])
     t = np.array([c[0] for c in sent])
     v = np.abs(np.diff(q, axis=0)).max(axis=1) / 0.005
     assert v[t[1:] <= 0.8].max() > 0.05  # it was moving
-    assert v[t[1:] > 1.1].max() < 1e-9  # held still within 0.3 s of the last status
+    assert v[(t[1:] > 1.1) & (t[1:] <= 1.3)].max() < 1e-9  # held still within 0.3 s
+    assert v[t[1:] > 1.8].max() > 0.05  # and moves again once the status is back
+
+
+def test_first_command_is_the_robots_measured_position_wherever_it_stands(scenario):
+    """The robot starts 4° away (every joint) from the scenario's start configuration: the
+    controller starts where the robot is, without a jump."""
+    import dataclasses
+
+    from pydrake.lcm import DrakeLcm
+
+    from handover_drake.hardware.calibration import DEFAULT_CALIBRATION
+    from handover_drake.hardware.inprocess import InProcessHandover
+    from handover_drake.hardware.mock_mocap import MocapPlayer
+    from handover_drake.hardware.mock_robot import build_mock_robot
+    from handover_drake.hardware.station import (
+        HardwareControllerLoop,
+        build_hardware_controller,
+        wait_for_status,
+    )
+
+    moved = dataclasses.replace(scenario, giver=dataclasses.replace(
+        scenario.giver, q0_deg=[v + 4.0 for v in scenario.giver.q0_deg]))
+    lcm = DrakeLcm("memq://")
+    mock = build_mock_robot(lcm, moved, DEFAULT_CALIBRATION)
+    sim = Simulator(mock.diagram)
+    mock.set_initial_state(sim.get_mutable_context())
+    sim.Initialize()
+    status = wait_for_status(lcm, poll=lambda: sim.AdvanceTo(sim.get_context().get_time()
+                                                               + 0.005))
+    q_measured = np.array(status.joint_position_measured)
+    controller = build_hardware_controller(lcm, scenario, DEFAULT_CALIBRATION, q_measured)
+    loop = HardwareControllerLoop(lcm, controller)
+    run = InProcessHandover(lcm, mock, sim, MocapPlayer(scenario, DEFAULT_CALIBRATION), loop)
+    sent, on_step = _record_commands(run)
+    run.advance_to(0.1, on_step)
+    assert np.allclose(q_measured, np.radians(moved.giver.q0_deg), atol=np.radians(0.2))
+    assert np.allclose(sent[0][1], q_measured, atol=1e-12)  # not the scenario's q0
+    # The arm in the simulation did not jump: slow (the watchdog ramps the motion in) and
+    # still where it stood 30 ms in.
+    log = mock.loggers["giver_q"].FindLog(sim.get_context())
+    q_arm, t_arm = log.data().T, log.sample_times()
+    assert np.max(np.abs(np.diff(q_arm, axis=0)) / np.diff(t_arm)[:, None]) < 1.0
+    assert np.max(np.abs(q_arm[np.searchsorted(t_arm, 0.03)] - q_measured)) < np.radians(1.0)
+
+
+def test_stop_in_the_haptic_phase_keeps_the_gripper_closed(scenario):
+    """A stop once the giver perceives the joint grasp: the person still pulls, the release
+    logic would let go, but the gripper is kept closed (judged from the simulation)."""
+    from handover_drake.hardware.inprocess import start_in_process
+    from handover_drake.scenario import station as st
+
+    run = start_in_process(scenario)
+    grasp = run.loop.controller.systems["joint_grasp"]
+    gctx = grasp.GetMyContextFromRoot(run.loop.context)
+    while grasp.GetOutputPort("joint_grasp").Eval(gctx)[0] < 0.5:
+        assert run.loop.time < 4.0, "the giver never perceived the joint grasp"
+        run.advance_to(run.loop.time + 0.05)
+    run.loop.request_stop()
+    station = run.loop.controller.station.diagram
+    sctx = station.GetMyContextFromRoot(run.loop.context)
+    widths = []
+    run.advance_to(run.loop.time + 2.5, lambda r: widths.append(station.GetOutputPort(
+        "giver.gripper.width_commanded").Eval(sctx)[0]))
+    _, half_width, _ = st.OBJECTS[scenario.object]
+    assert max(widths) <= 2 * (half_width - st.FINGER_SQUEEZE) + 1e-9
+    outcome = run.outcome()
+    assert not outcome["giver_open"] and outcome["object_to_giver_grasp_m"] < 0.07, outcome
+    assert outcome["object_above_floor"]
+
+
+def test_the_tracked_hand_goes_through_the_calibration_file(scenario, tmp_path):
+    """Another mocap frame (as a calibration file): the mock mocap publishes in it, the
+    controller reads it back through the file; the hand it perceives is the person's hand in
+    the mock robot's simulation."""
+    from handover_drake.hardware.inprocess import start_in_process
+
+    X_BM = RigidTransform(RollPitchYaw(0.3, -0.2, 1.0), [0.8, 0.4, -0.3])
+    save_calibration(MocapCalibration.from_transform(X_BM), tmp_path / "cal.yaml")
+    from handover_drake.hardware.mock_mocap import MOCAP_RATE
+
+    run = start_in_process(scenario, calibration=load_calibration(tmp_path / "cal.yaml"))
+    run.advance_to(0.3)
+    station = run.loop.controller.station.diagram
+    sctx = station.GetMyContextFromRoot(run.loop.context)
+    perceived = station.GetOutputPort("receiver.hand_pose").Eval(sctx)
+    tracked = station.GetSubsystemByName("receiver_tracked_hand")
+    frame = tracked.GetOutputPort("stamp").Eval(tracked.GetMyContextFromRoot(run.loop.context))[0]
+    i = int(np.searchsorted(run.player.t, (frame - 1) / MOCAP_RATE))  # the frame's hand, world
+    assert frame > 20 and np.allclose(perceived[:3], run.player.p[i], atol=1e-9)
+    assert abs(abs(float(perceived[3:] @ run.player.Q[i])) - 1.0) < 1e-9
+    hand = run.mock.systems["receiver_hand"]  # the person's hand in the mock's simulation
+    true = hand.get_output_port().Eval(hand.GetMyContextFromRoot(run.mock_simulator.get_context()))
+    assert np.linalg.norm(perceived[:3] - true[:3]) < 0.03, (perceived, true)
 
 
 def test_stop_mid_approach_brings_the_arm_to_rest_with_the_object_held(scenario):

@@ -7,9 +7,11 @@ since its last *new* sample (a new status time stamp, a new tracked mocap frame)
 - hand pose older than ``max_pose_age`` (default 100 ms): ``motion_scale`` ramps to 0 over
   ``deceleration_time`` (the DS twist, hence the hand, decelerates smoothly to rest and
   holds); once fresh poses return it ramps back to 1 over ``resume_time``;
-- robot status older than ``max_status_age``: the same, and ``hold`` = 1: the joint
+- robot status older than ``max_status_age``: the same, ``hold`` = 1: the joint
   commands decelerate at the acceleration limit and hold (see
-  :class:`~handover_drake.systems.command_limits.CommandLimiter`);
+  :class:`~handover_drake.systems.command_limits.CommandLimiter`), and ``keep_grip`` = 1
+  while it lasts (the wrist load comes with the status: unmeasured, it must not open the
+  gripper);
 - ``stop`` = 1 (SIGINT, or a lost status treated as final by the caller): as a stale status,
   for good, and ``keep_grip`` = 1: the gripper is kept closed whatever the release logic
   says (nothing is dropped while stopping);
@@ -51,7 +53,7 @@ class Watchdog(LeafSystem):
     Output ports:
         motion_scale (1): in [0, 1], factor on the giver's DS twist.
         hold (1): 1 = hold the joint commands (stale status or stop).
-        keep_grip (1): 1 = keep the gripper closed (stop, or a stale F/T reading).
+        keep_grip (1): 1 = keep the gripper closed (stop, a stale status or F/T reading).
         status_age (1), pose_age (1): s since the last new sample (inf before the first).
         wrench_age (1, only with ``max_wrench_age``): the same for the F/T readings.
         fault (1): bits 1 pose stale, 2 status stale, 4 stopped, 8 F/T reading stale.
@@ -157,7 +159,7 @@ class Watchdog(LeafSystem):
 
     def _calc_keep(self, context, output):
         bits = self.fault_bits(self._x(context), context.get_time())
-        output.SetAtIndex(0, 1.0 if bits & (STOPPED | WRENCH_STALE) else 0.0)
+        output.SetAtIndex(0, 1.0 if bits & (STOPPED | STATUS_STALE | WRENCH_STALE) else 0.0)
 
     def _calc_sage(self, context, output):
         output.SetAtIndex(0, self.ages(self._x(context), context.get_time())[0])
