@@ -132,7 +132,8 @@ def _run_hardware(args):
     write_json(out / "summary.json", summary)
     lat = summary["status_to_command_latency"]
     print(f"ended: {reason} at t = {loop.time:.2f} s; release phase {summary['release_phase']}; "
-          f"status-to-command latency median {lat['median_ms']} ms, p99 {lat['p99_ms']} ms")
+          f"status-to-command latency median {lat['median_ms'] or 0:.3f} ms, p99 "
+          f"{lat['p99_ms'] or 0:.2f} ms")
     print(f"wrote {out / 'summary.json'}")
     return 0
 
