@@ -13,7 +13,7 @@ from handover_drake.hardware.lcmtypes.mocap_frame_t import mocap_frame_t
 
 
 def _copy_by_codec(message, memo=None):
-    """A deep copy through the message's own encoding (about 10x faster than the generic
+    """A deep copy through the message's own encoding (about twice as fast as the generic
     ``copy.deepcopy``, which Drake's Python-serialized LCM subscriber calls for every
     message it stores)."""
     return type(message).decode(message.encode())
