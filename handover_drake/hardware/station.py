@@ -501,11 +501,12 @@ class HardwareControllerLoop:
         self.simulator.Initialize()
         self.status_arrivals: list[float] = []
         self.latencies: list[float] = []
+        #: Wall time of each whole cycle and of its first phase (status to command), s.
         self.cycle_times: list[float] = []
         self.command_times: list[float] = []
         self.latest_status_time = None
         #: Robot time of the last cycle, s (None before the first).
-        self.cycle_time = None
+        self.last_cycle = None
         self.monitor = MessageMonitor(lcm, controller.station.channels())
         lcm.Subscribe(ch.IIWA_STATUS, self._on_status)
         self._last_handled = 0
@@ -548,7 +549,7 @@ class HardwareControllerLoop:
         pub, ctx = self._gripper  # the gripper's own driver runs far slower than 200 Hz
         pub.ForcedPublish(ctx)
         self.simulator.AdvanceTo(max(t + lim.time_step + EVENT_SLACK, self.context.get_time()))
-        self.cycle_time = t
+        self.last_cycle = t
         self.cycle_times.append(time.perf_counter() - t0)
 
     def safety(self) -> dict:
@@ -606,7 +607,7 @@ class HardwareControllerLoop:
                     self.simulator.AdvanceTo(self.time + ABSORB_STEP)
             now = time.monotonic()
             stamp = self.latest_status_time
-            next_cycle = (self.time if self.cycle_time is None else self.cycle_time) + period
+            next_cycle = (self.time if self.last_cycle is None else self.last_cycle) + period
             if stamp is not None and stamp != last_stamp:
                 if clock_offset is None:
                     clock_offset = stamp - next_cycle
