@@ -143,3 +143,32 @@ def test_gripper_command_ramps_at_the_finger_speed():
         GripperCommand([0.07, 0.07], [0.0], **speeds)
     with pytest.raises(HandoverError, match="closing_speed"):
         GripperCommand([0.07], [0.0], **{**speeds, "closing_speed": 0.0})
+
+
+def test_gripper_closes_fast_while_clear_of_the_object_then_slows():
+    """Two-speed closing: 0.5 m/s down to the contact position (0.05 m), 0.1 m/s after; the
+    opening is unchanged."""
+    cmd = GripperCommand([0.09, 0.09], [0.01, 0.01], closing_speed=0.1, opening_speed=0.5,
+                         time_step=1e-3, initially_closed=False, free_closing_speed=0.5,
+                         contact_positions=[0.05, 0.05])
+    ctx = cmd.CreateDefaultContext()
+    sim = Simulator(cmd, ctx)
+    port = cmd.GetInputPort("grip")
+    port.FixValue(ctx, [1.0])
+    sim.AdvanceTo(0.04)  # 0.5 m/s for 0.04 s: 2 cm, still clear
+    x = cmd.GetOutputPort("desired_state").Eval(ctx)
+    assert x[:2] == pytest.approx([0.07, 0.07], abs=1e-9)
+    assert x[2:] == pytest.approx([-0.5, -0.5])
+    sim.AdvanceTo(0.08)  # at the contact position at 0.08 s, then 0.1 m/s
+    sim.AdvanceTo(0.18)
+    x = cmd.GetOutputPort("desired_state").Eval(ctx)
+    assert x[:2] == pytest.approx([0.05 - 0.1 * 0.1] * 2, abs=1e-6)
+    assert x[2:] == pytest.approx([-0.1, -0.1])
+    port.FixValue(ctx, [0.0])
+    sim.AdvanceTo(0.20)
+    x = cmd.GetOutputPort("desired_state").Eval(ctx)
+    assert x[2:] == pytest.approx([0.5, 0.5])
+    with pytest.raises(HandoverError, match="contact_positions"):
+        GripperCommand([0.09], [0.01], closing_speed=0.1, opening_speed=0.5, time_step=1e-3,
+                       initially_closed=False, free_closing_speed=0.5,
+                       contact_positions=[0.05, 0.05])

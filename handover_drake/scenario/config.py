@@ -129,6 +129,14 @@ class ReceiverConfig:
     #: Finger speeds of the receiver's gripper, m/s per finger.
     finger_closing_speed: float = 0.1
     finger_opening_speed: float = 0.1
+    #: Closing fingers move at ``finger_free_closing_speed`` (m/s) while they are more than
+    #: ``finger_contact_clearance`` (m) from the object's surface, then at
+    #: ``finger_closing_speed``: a hand's grip closes fast and slows just before touching.
+    #: From fully open the fingers then reach the object in 0.13 s instead of 0.46 s, so the
+    #: moment of the grasp follows the approach, not the fingers (a receiver at half speed
+    #: joins the grasp >= 30 % later, README). 0 closes at ``finger_closing_speed`` all the way.
+    finger_free_closing_speed: float = 0.5
+    finger_contact_clearance: float = 0.005
     #: ``replay``: recording (npz with t, taker_p, taker_Q, ...); empty = the shipped sample.
     replay_file: str = ""
     #: ``replay``: playback speed factor, and the recording's first frame played (the
@@ -467,6 +475,10 @@ def validate(s: Scenario) -> Scenario:
     for name, v in positive.items():
         if not (math.isfinite(v) and v > 0):
             raise ScenarioError(f"{name} must be a positive number; got {v}")
+    for name, v in (("receiver.finger_free_closing_speed", s.receiver.finger_free_closing_speed),
+                    ("receiver.finger_contact_clearance", s.receiver.finger_contact_clearance)):
+        if not (math.isfinite(v) and v >= 0):
+            raise ScenarioError(f"{name} must be a number >= 0; got {v}")
     if s.plant.time_step > 5e-3:
         raise ScenarioError(
             f"plant.time_step {s.plant.time_step} s is too coarse for the grasp contact; use "

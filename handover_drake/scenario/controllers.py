@@ -71,6 +71,7 @@ from handover_drake.systems import (
     ScriptedTarget,
 )
 from handover_drake.systems.coordinator import AddGiverCoordinator, ScaleProduct
+from handover_drake.systems.gripper import ClosingAxisOffset
 from handover_drake.systems.hand_mount import AddHandMountReference, mount_coordinates
 from handover_drake.systems.ik import AddDifferentialIK
 from handover_drake.systems.impedance import CartesianImpedanceController, control_model
@@ -103,13 +104,14 @@ class ArmConstants:
     gravity: np.ndarray  #: world, m/s²
     finger_open: np.ndarray  #: finger targets of an open grip, m
     finger_closed: np.ndarray  #: finger targets of a force-limited grip on the object, m
+    object_half_width: float = 0.0  #: the object's half width between the fingers, m
 
     @classmethod
     def of(cls, station: st.Station, who: str) -> ArmConstants:
         """The constants of ``who`` (``giver`` / ``receiver``) of a station."""
         X = station.X_W_giver_base if who == "giver" else station.X_W_receiver_base
         return cls(X, station.gripper_mass, station.gravity, station.finger_positions(False),
-                   station.finger_positions(True))
+                   station.finger_positions(True), float(station.object_half_width))
 
 
 def grasp_offset(separation: float) -> RigidTransform:
@@ -224,10 +226,16 @@ def _add_arm_ik(builder, s, X_W_base, q0, twist_port, who):
 
 
 def _add_gripper_command(builder, arm: ArmConstants, name, *, closing_speed, opening_speed,
-                         time_step, initially_closed):
+                         time_step, initially_closed, free_closing_speed: float = 0.0,
+                         contact_clearance: float = 0.0):
+    # Two-speed closing (fast while clear of the object) when the object's width is known.
+    two_speed = free_closing_speed > 0.0 and arm.object_half_width > 0.0
     system = builder.AddSystem(GripperCommand(
         arm.finger_open, arm.finger_closed, closing_speed=closing_speed,
         opening_speed=opening_speed, time_step=time_step, initially_closed=initially_closed,
+        free_closing_speed=free_closing_speed if two_speed else None,
+        contact_positions=np.full_like(arm.finger_open, arm.object_half_width
+                                       + contact_clearance) if two_speed else None,
     ))
     system.set_name(name)
     builder.ExportOutput(system.GetOutputPort("desired_state"), "gripper.desired_state")
@@ -412,8 +420,19 @@ def _make_receiver_controller(scenario, pose_ds, arm: ArmConstants, is_arm: bool
     receiver_gripper = _add_gripper_command(
         builder, arm, "receiver_gripper_command", closing_speed=s.receiver.finger_closing_speed,
         opening_speed=s.receiver.finger_opening_speed, time_step=dt, initially_closed=False,
+        free_closing_speed=s.receiver.finger_free_closing_speed,
+        contact_clearance=s.receiver.finger_contact_clearance,
     )
     builder.Connect(grasp_logic.GetOutputPort("grip"), receiver_gripper.GetInputPort("grip"))
+    if receiver_gripper.HasInputPort("object_offset"):
+        # The fingers slow before the object where the receiver sees it (its camera's view of
+        # the giver's hand): the object's axis is at the grasp target's origin, and the
+        # closing axis (the grasp frame's y, toward the first finger) is the hand frame's x.
+        seen = builder.AddNamedSystem("receiver_closing_axis_offset", ClosingAxisOffset())
+        builder.ConnectInput("hand_pose", seen.GetInputPort("hand_pose"))
+        builder.Connect(grasp_target.GetOutputPort("target"), seen.GetInputPort("centred_pose"))
+        builder.Connect(seen.GetOutputPort("offset"), receiver_gripper.GetInputPort("object_offset"))
+        systems["receiver_closing_axis_offset"] = seen
     builder.Connect(grasp_target.GetOutputPort("target"), grasp_logic.GetInputPort("target_pose"))
     receiver_load = AddWristLoadEstimator(
         builder, None, gripper_mass=arm.gripper_mass, gravity=arm.gravity,

@@ -23,6 +23,13 @@ class GripperCommand(LeafSystem):
     The targets move from their current value toward ``closed_positions`` (grip
     1) or ``open_positions`` (grip 0) at ``closing_speed`` / ``opening_speed``
     (m/s per finger), the paper's "fingers close with a predefined velocity".
+    With ``free_closing_speed`` and ``contact_positions`` given, closing fingers outside
+    ``contact_positions`` (m; where they are still clear of the object) move at
+    ``free_closing_speed`` and slow to ``closing_speed`` from there on, as a hand's grip
+    closes fast and slows before touching. Their optional input ``object_offset`` (1, m)
+    says where the object's axis is along the closing axis (from the grasp frame's
+    mid-plane toward the first finger): the first finger's contact position moves out by it,
+    the second's in (seen by the hand's own eyes, :class:`ClosingAxisOffset`).
 
     Input ports:
         grip (1): 1 close, 0 open (threshold 0.5).
@@ -42,6 +49,8 @@ class GripperCommand(LeafSystem):
         opening_speed: float,
         time_step: float,
         initially_closed: bool,
+        free_closing_speed: float | None = None,
+        contact_positions=None,
     ):
         super().__init__()
         q_open = np.asarray(open_positions, dtype=float).ravel()
@@ -60,6 +69,20 @@ class GripperCommand(LeafSystem):
                 raise HandoverError(f"{name} must be positive; got {value}")
         self._q_open, self._q_closed = q_open, q_closed
         self._speeds = (float(opening_speed), float(closing_speed))
+        self._free = None
+        if free_closing_speed is not None:
+            q_contact = np.asarray(contact_positions, dtype=float).ravel()
+            if not (math.isfinite(free_closing_speed) and free_closing_speed > 0.0):
+                raise HandoverError(
+                    f"free_closing_speed must be positive; got {free_closing_speed}")
+            if q_contact.shape != q_open.shape or not np.all(np.isfinite(q_contact)):
+                raise HandoverError(
+                    f"contact_positions must be {q_open.size} finite finger positions; got "
+                    f"{q_contact}")
+            self._free = (float(free_closing_speed), q_contact)
+            if q_open.size != 2:
+                raise HandoverError("two-speed closing needs a two-finger gripper")
+            self._offset = self.DeclareVectorInputPort("object_offset", 1)
         self.time_step = float(time_step)
         n = q_open.size
         self._grip = self.DeclareVectorInputPort("grip", 1)
@@ -74,11 +97,59 @@ class GripperCommand(LeafSystem):
         q = context.get_discrete_state_vector().value()[:n]
         closing = self._grip.Eval(context)[0] >= 0.5
         goal = self._q_closed if closing else self._q_open
-        max_step = self._speeds[int(closing)] * self.time_step
+        max_step = np.full(n, self._speeds[int(closing)] * self.time_step)
+        if closing and self._free is not None:
+            # Fast while clear of the object (toward closed = decreasing q), then slow.
+            speed, q_contact = self._free
+            if self._offset.HasValue(context):
+                d = float(self._offset.Eval(context)[0])
+                q_contact = q_contact + np.array([d, -d])
+            clear = q - q_contact
+            fast = speed * self.time_step
+            max_step = np.where(clear > 0.0, np.minimum(fast, clear + max_step), max_step)
         step = np.clip(goal - q, -max_step, max_step)
         discrete_state.get_mutable_vector().SetFromVector(
             np.concatenate([q + step, step / self.time_step])
         )
+
+
+class ClosingAxisOffset(LeafSystem):
+    """Where the object lies along a gripper's closing axis, from two hand poses.
+
+    The object is centred between the fingers when the hand is at ``centred_pose`` (e.g.
+    the receiver's grasp target on the perceived giver hand); its axis is then at that
+    pose's origin. The output is that origin's coordinate along ``closing_axis`` (the
+    closing axis toward the first finger, in the hand frame of ``hand_pose``).
+
+    Input ports:
+        hand_pose (7): the hand frame now, world, ``[x, y, z, qw, qx, qy, qz]``, m.
+        centred_pose (7): the hand frame for a centred grasp, world, same layout.
+
+    Output ports:
+        offset (1): the object's axis along ``closing_axis`` from the hand's mid-plane, m.
+    """
+
+    def __init__(self, closing_axis=(1.0, 0.0, 0.0)):
+        super().__init__()
+        a = np.asarray(closing_axis, dtype=float).ravel()
+        if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) < 1e-9:
+            raise HandoverError(f"closing_axis must be a non-zero 3-vector; got {closing_axis}")
+        self._axis = a / np.linalg.norm(a)
+        self._hand = self.DeclareVectorInputPort("hand_pose", 7)
+        self._centred = self.DeclareVectorInputPort("centred_pose", 7)
+        self.DeclareVectorOutputPort("offset", 1, self._calc)
+
+    def offset(self, hand_pose, centred_pose) -> float:
+        """The output for two 7-vector poses."""
+        from handover_drake.geometry import quaternion_to_rotation_matrix
+
+        hand = np.asarray(hand_pose, float)
+        c = np.asarray(centred_pose, float)
+        R = quaternion_to_rotation_matrix(hand[3:] / np.linalg.norm(hand[3:]))
+        return float(self._axis @ (R.T @ (c[:3] - hand[:3])))
+
+    def _calc(self, context, output):
+        output.SetAtIndex(0, self.offset(self._hand.Eval(context), self._centred.Eval(context)))
 
 
 class FingerSensor(LeafSystem):

@@ -8,10 +8,10 @@ object: cylinder_300g
 receiver:
   behaviour: fixed_site
 exchange_site:
-  xyz: [0.745, 0.015, 0.817]
-  rpy_deg: [90.94, 8.16, 76.29]
+  xyz: [0.7395, 0.0091, 0.8243]
+  rpy_deg: [91.12, 7.86, 76.84]
 duration: 8.0
 release:
   # a lower release threshold than the default 0.5 N keeps the giver's overshoot below
   # 0.3 of the weight (measured 0.26 W; 0.34 W at 0.3 N)
-  zero_crossing_threshold: 0.2
+  zero_crossing_threshold: 0.15

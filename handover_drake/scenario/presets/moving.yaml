@@ -11,4 +11,6 @@ receiver:
   behaviour: arm_ds
 duration: 8.0
 release:
-  zero_crossing_threshold: 0.3
+  # 0.2 N keeps the giver's overshoot below 0.3 of the weight with the receiver's
+  # two-speed finger closing (measured 0.25 W; 0.30 W at 0.3 N)
+  zero_crossing_threshold: 0.2
