@@ -16,6 +16,7 @@ import pytest
 from handover_drake.scenario import load_scenario
 from handover_drake.scenario.approach import (
     approach_end,
+    count_motions,
     count_peaks,
     final_monotone_fraction,
     hand_approach,
@@ -45,13 +46,15 @@ THRESHOLDS = {
     "heavy_cylinder": {"hands": ("giver", "receiver")},
     "unreliable_receiver": {"hands": ("giver", "receiver")},
     "replay_human": {"hands": ("giver",)},
-    # Fig. 18: the receiver's hand jumps three times; the giver follows each of its four
-    # poses, and re-accelerates once more after the last (README, 'The approach').
-    "pose_changes": {"hands": ("giver",), "max_peaks": 5},
+    # Fig. 18: the receiver's hand changes its pose three times, and each change restarts
+    # the giver's reach: one speed peak per segment between the changes, the changes
+    # counted from the plant's poses of the receiver's hand (its own speed peaks above
+    # 0.1 m/s): giver n_peaks <= 1 + receiver n_motions (README, 'The approach').
+    "pose_changes": {"hands": ("giver",), "peaks_per_segment_of": "receiver"},
 }
 #: The essential ones run by default (the three cases of Table 2), the rest are slow.
 DEFAULT_RUN = ("moving", "mixed", "fixed")
-#: A receiver at half speed joins the grasp (closes on the object) this much later.
+#: A receiver at half speed joins the grasp (both fingers press the object) this much later.
 MIN_HALF_SPEED_DELAY = 1.3
 
 
@@ -71,6 +74,8 @@ def check_preset(name: str):
     for hand in row["hands"]:
         h = a[hand]
         lim = {**PER_HAND, **{k: v for k, v in row.items() if k in PER_HAND}}
+        if "peaks_per_segment_of" in row:
+            lim["max_peaks"] = 1 + a[row["peaks_per_segment_of"]]["n_motions"]
         assert h["n_peaks"] <= lim["max_peaks"], (name, hand, h)
         assert h["final_monotone_fraction"] >= lim["min_final_monotone_fraction"], (name, hand, h)
         assert h["peak_over_rollout"] <= lim["max_peak_over_rollout"], (name, hand, h)
@@ -105,12 +110,25 @@ def test_case_2_exchange_lies_away_from_the_receivers_site():
     assert a["exchange_to_site"] >= THRESHOLDS["mixed"]["min_exchange_to_site"]
 
 
+def _grasp_time(r) -> float:
+    """When both receiver fingers first pressed the object with the grasp threshold (the
+    plant's contact results)."""
+    from handover_drake.scenario.builder import CONTACT_GROUPS
+    from handover_drake.scenario.outcome import first_grasp_time
+
+    contacts = {g: r.logs["contact_forces"][:, i] for i, g in enumerate(CONTACT_GROUPS)}
+    return first_grasp_time(r.logs["t"], contacts, r.scenario.receiver.grip_force_threshold)
+
+
 @pytest.mark.slow
 def test_a_receiver_at_half_speed_joins_the_grasp_later():
+    """Issue 17 item 4: the receiver's speed shows in when the grasp happens (from the
+    contact results: both receiver fingers pressing the object)."""
     full, half = _run("moving"), _run("moving", 0.5)
-    ratio = half.events["receiver_close"] / full.events["receiver_close"]
-    assert ratio >= MIN_HALF_SPEED_DELAY
-    assert half.events["joint_grasp"] > full.events["joint_grasp"]
+    t_full, t_half = _grasp_time(full), _grasp_time(half)
+    assert math.isfinite(t_full) and math.isfinite(t_half)
+    assert t_half / t_full >= MIN_HALF_SPEED_DELAY, (t_full, t_half)
+    assert half.success and full.success
 
 
 # -- the measures themselves, on known signals ---------------------------------------
@@ -131,6 +149,10 @@ def test_peaks_and_final_monotone_fraction():
     assert count_peaks(bell) == 1
     twin = bell + 0.5 * np.exp(-((t - 0.85) / 0.03) ** 2)
     assert count_peaks(twin) == 2
+    # motions: peaks that reach 0.1 m/s (a 0.06 m/s settle of a floating hand is none)
+    settle = 0.06 * np.exp(-((t - 0.05) / 0.02) ** 2)
+    moves = settle + 0.4 * np.exp(-((t - 0.4) / 0.05) ** 2) + 0.2 * np.exp(-((t - 0.7) / 0.05) ** 2)
+    assert count_peaks(moves) == 3 and count_motions(moves) == 2
     p = np.cumsum(bell)[:, None] * np.array([[1e-3, 0.0, 0.0]])
     assert final_monotone_fraction(p, bell) == 1.0
     assert final_monotone_fraction(p, twin) < 0.9

@@ -33,10 +33,9 @@ def moving():
     return simulate("moving")
 
 
-#: The bound on the giver's overshoot is 0.3 W; the floating human hand of pose_changes
-#: (stiff, position driven) misses it: 0.42 W measured with the default model and placement
-#: (README, "The haptic phase"), so its row records that shortfall rather than hide it.
-OVERSHOOT_ALLOWED = {"pose_changes": 0.45}
+#: The bound on the giver's overshoot below zero before release, a fraction of the weight
+#: (issue 12 item 2), for every preset.
+MAX_OVERSHOOT = 0.3
 
 
 def _check_success(result):
@@ -61,7 +60,7 @@ def _check_success(result):
     assert o["released_after_joint_grasp"] and o["released_after_load_transfer"]
     assert o["failure_reason"] is None and not o["touched_floor"]
     assert 0.1 <= o["transfer_time_s"] <= 0.4, o
-    assert o["giver_overshoot_fraction"] <= OVERSHOOT_ALLOWED.get(result.scenario.name, 0.3), o
+    assert o["giver_overshoot_fraction"] <= MAX_OVERSHOOT, o
     # Both arms retract to their start configurations (the receiver with the object).
     s = result.scenario
     # (2.5 s after the retreat began; the giver of pose_changes is still 5° away then)
@@ -97,10 +96,6 @@ def test_moving_target_exchange_site_was_told_to_neither_arm(moving):
         assert np.linalg.norm(logs[key][i, :3] - logs[key][0, :3]) > 0.10
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "the sites of mixed and fixed were taken from the moving run before the compliant "
-    "receiver and the giver's own joint-grasp cue changed where case 1 meets; they must be "
-    "re-taken from the current moving run (open defect)"))
 def test_cases_2_and_3_go_to_where_case_1_met(moving):
     """Section 6: case 2's fixed target "was set at the exchange location resulting from the
     first simulation case"; the mixed and fixed presets hold the simulated one."""

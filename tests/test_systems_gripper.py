@@ -172,3 +172,36 @@ def test_gripper_closes_fast_while_clear_of_the_object_then_slows():
         GripperCommand([0.09], [0.01], closing_speed=0.1, opening_speed=0.5, time_step=1e-3,
                        initially_closed=False, free_closing_speed=0.5,
                        contact_positions=[0.05, 0.05])
+
+
+def test_closing_axis_offset_is_the_centred_pose_along_the_closing_axis():
+    """The object's axis (the centred pose's origin) along the hand's closing axis, in the
+    hand's own frame: a hand turned 90° about z sees a world +y offset along its x."""
+    from handover_drake.systems.gripper import ClosingAxisOffset
+
+    seen = ClosingAxisOffset()
+    c = np.sqrt(0.5)
+    hand = np.array([0.1, 0.2, 0.3, c, 0.0, 0.0, c])  # x of the hand = world y
+    assert seen.offset(hand, hand + [0.0, 0.01, 0.0, 0, 0, 0, 0]) == pytest.approx(0.01)
+    assert seen.offset(hand, hand + [0.01, 0.0, 0.0, 0, 0, 0, 0]) == pytest.approx(0.0, abs=1e-12)
+    ctx = seen.CreateDefaultContext()
+    seen.GetInputPort("hand_pose").FixValue(ctx, hand)
+    seen.GetInputPort("centred_pose").FixValue(ctx, hand + [0.0, -0.02, 0.005, 0, 0, 0, 0])
+    assert seen.GetOutputPort("offset").Eval(ctx)[0] == pytest.approx(-0.02)
+
+
+def test_two_speed_closing_follows_the_seen_object():
+    """An object 1 cm toward the first finger: that finger slows 1 cm further out, the
+    second 1 cm further in."""
+    cmd = GripperCommand([0.09, 0.09], [0.01, 0.01], closing_speed=0.1, opening_speed=0.5,
+                         time_step=1e-3, initially_closed=False, free_closing_speed=0.5,
+                         contact_positions=[0.05, 0.05])
+    ctx = cmd.CreateDefaultContext()
+    sim = Simulator(cmd, ctx)
+    cmd.GetInputPort("grip").FixValue(ctx, [1.0])
+    cmd.GetInputPort("object_offset").FixValue(ctx, [0.01])
+    sim.AdvanceTo(0.07)
+    x = cmd.GetOutputPort("desired_state").Eval(ctx)
+    assert x[0] == pytest.approx(0.06 - 0.1 * 0.01, abs=1e-6)  # slowed at 0.06 (0.06 s)
+    assert x[1] == pytest.approx(0.09 - 0.5 * 0.07, abs=1e-6)  # still fast
+    assert x[2:] == pytest.approx([-0.1, -0.5])

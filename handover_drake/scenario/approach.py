@@ -13,7 +13,8 @@ Per hand (:func:`hand_approach`):
 - ``peak_speed`` (m/s) and ``peak_time`` (s) of the linear speed after a 50 ms centred
   moving average (:data:`SMOOTHING_WINDOW`);
 - ``n_peaks``: local maxima of that speed with a prominence of at least
-  :data:`PEAK_PROMINENCE` of the peak (1 = a single bell);
+  :data:`PEAK_PROMINENCE` of the peak (1 = a single bell); ``n_motions``: those of them
+  reaching :data:`MOTION_SPEED` (a scripted receiver's pose changes);
 - ``final_monotone_fraction``: over the last 30 % of the path (by arc length), the fraction
   of sample-to-sample steps whose speed does not rise by more than
   :data:`MONOTONE_TOLERANCE` of the peak (1 = the hand slows down all the way);
@@ -99,6 +100,27 @@ def count_peaks(speed, prominence: float = PEAK_PROMINENCE) -> int:
     return len(peaks)
 
 
+#: A hand's speed peak counts as a deliberate motion (e.g. a pose change of Fig. 18's
+#: receiver) if it reaches this speed, m/s (a floating hand settling at the start: 0.06).
+MOTION_SPEED = 0.1
+
+
+def count_motions(speed, min_speed: float = MOTION_SPEED,
+                  prominence: float = PEAK_PROMINENCE) -> int:
+    """Deliberate motions in a smoothed speed signal: its peaks (as :func:`count_peaks`)
+    that reach ``min_speed``. With a receiver that changes its pose k times before the
+    grasp, the giver following it may show up to one speed peak per segment between the
+    changes: ``count_peaks(giver) <= 1 + count_motions(receiver)``."""
+    from scipy.signal import find_peaks
+
+    speed = np.asarray(speed, float)
+    if len(speed) < 3 or speed.max() <= 0:
+        return 0
+    padded = np.concatenate([[0.0], speed, [0.0]])
+    peaks, _ = find_peaks(padded, prominence=prominence * speed.max(), height=min_speed)
+    return len(peaks)
+
+
 def path_length(p) -> float:
     """Length of a sampled path ``(T, 3)``, m."""
     p = np.asarray(p, float)
@@ -160,6 +182,7 @@ def hand_approach(t, pose, max_speed: float = math.inf,
         "peak_time": float(t[i_peak]) if len(t) else 0.0,
         "peak_angular_speed": float(w.max()) if len(w) else 0.0,
         "n_peaks": count_peaks(v),
+        "n_motions": count_motions(v),
         "final_monotone_fraction": final_monotone_fraction(p, v),
         "time_at_cap": float(np.mean(at_cap)) if len(v) else 0.0,
         "path_bend": path_bend(p),

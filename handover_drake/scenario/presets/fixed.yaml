@@ -10,8 +10,8 @@ receiver:
   pull_speed: 0.03
   behaviour: fixed_site
 exchange_site:
-  xyz: [0.7395, 0.0091, 0.8243]
-  rpy_deg: [91.12, 7.86, 76.84]
+  xyz: [0.7398, 0.0093, 0.8240]
+  rpy_deg: [91.07, 7.89, 76.78]
 duration: 8.0
 release:
   zero_crossing_threshold: 0.3

@@ -8,10 +8,11 @@ object: cylinder_300g
 receiver:
   behaviour: fixed_site
 exchange_site:
-  xyz: [0.7395, 0.0091, 0.8243]
-  rpy_deg: [91.12, 7.86, 76.84]
+  xyz: [0.7398, 0.0093, 0.8240]
+  rpy_deg: [91.07, 7.89, 76.78]
 duration: 8.0
 release:
-  # a lower release threshold than the default 0.5 N keeps the giver's overshoot below
-  # 0.3 of the weight (measured 0.26 W; 0.34 W at 0.3 N)
-  zero_crossing_threshold: 0.15
+  # a lower release threshold than the default 0.5 N and a 20 ms debounce keep the giver's
+  # overshoot below 0.3 of the weight (README, "The haptic phase")
+  zero_crossing_threshold: 0.2
+  debounce_time: 0.02

@@ -2,14 +2,17 @@
 # orientation three times after the robot has started its approach; the giver keeps
 # targeting the hand and hands over at the last pose.
 # The slow pull and the low release threshold keep the load transfer within 100-400 ms
-# (measured 0.27 s); the giver's overshoot is 0.42 of the weight, above the 0.3 aimed at
-# (README, "The haptic phase").
+# and the giver's overshoot below 0.3 of the weight (README, "The haptic phase"). The
+# hand closes only once the object has stayed in it for 0.2 s: a person does not close
+# while still moving to a new pose (closing during the last change grabbed the object
+# off-centre and the giver's overshoot reached 0.42 of the weight).
 name: pose_changes
 description: "Fig. 18: the receiver changes its hand pose three times mid-approach"
 target_case: moving
 object: cylinder_300g
 receiver:
   pull_speed: 0.015
+  dwell_time: 0.2
   behaviour: scripted
   # Start facing the giver (turned 10°), then: sideways and twisted, up and tilted, back
   # toward the giver with a roll of the hand.
