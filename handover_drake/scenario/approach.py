@@ -117,6 +117,7 @@ def count_motions(speed, min_speed: float = MOTION_SPEED,
     that reach ``min_speed``. With a receiver that changes its pose k times before the
     grasp, the giver following it may show up to one speed peak per segment between the
     changes: ``count_peaks(giver) <= 1 + count_motions(receiver)``."""
+    # lazy import: scipy.signal takes ~1.5 s to import and only this check needs it
     from scipy.signal import find_peaks
 
     speed = np.asarray(speed, float)

@@ -428,7 +428,8 @@ def _make_receiver_controller(scenario, pose_ds, arm: ArmConstants, is_arm: bool
         seen = builder.AddNamedSystem("receiver_closing_axis_offset", ClosingAxisOffset())
         builder.ConnectInput("hand_pose", seen.GetInputPort("hand_pose"))
         builder.Connect(grasp_target.GetOutputPort("target"), seen.GetInputPort("centred_pose"))
-        builder.Connect(seen.GetOutputPort("offset"), receiver_gripper.GetInputPort("object_offset"))
+        builder.Connect(seen.GetOutputPort("offset"),
+                        receiver_gripper.GetInputPort("object_offset"))
         systems["receiver_closing_axis_offset"] = seen
     builder.Connect(grasp_target.GetOutputPort("target"), grasp_logic.GetInputPort("target_pose"))
     receiver_load = AddWristLoadEstimator(

@@ -15,6 +15,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from handover_drake.errors import HandoverError
+from handover_drake.geometry import quaternion_to_rotation_matrix
 
 
 class GripperCommand(LeafSystem):
@@ -141,8 +142,6 @@ class ClosingAxisOffset(LeafSystem):
 
     def offset(self, hand_pose, centred_pose) -> float:
         """The output for two 7-vector poses."""
-        from handover_drake.geometry import quaternion_to_rotation_matrix
-
         hand = np.asarray(hand_pose, float)
         c = np.asarray(centred_pose, float)
         R = quaternion_to_rotation_matrix(hand[3:] / np.linalg.norm(hand[3:]))
