@@ -182,11 +182,14 @@ def test_closing_axis_offset_is_the_centred_pose_along_the_closing_axis():
     seen = ClosingAxisOffset()
     c = np.sqrt(0.5)
     hand = np.array([0.1, 0.2, 0.3, c, 0.0, 0.0, c])  # x of the hand = world y
-    assert seen.offset(hand, hand + np.array([0.0, 0.01, 0.0, 0, 0, 0, 0])) == pytest.approx(0.01)
-    assert seen.offset(hand, hand + np.array([0.01, 0.0, 0.0, 0, 0, 0, 0])) == pytest.approx(0.0, abs=1e-12)
+    def moved(dx, dy, dz):
+        return hand + np.array([dx, dy, dz, 0.0, 0.0, 0.0, 0.0])
+
+    assert seen.offset(hand, moved(0.0, 0.01, 0.0)) == pytest.approx(0.01)
+    assert seen.offset(hand, moved(0.01, 0.0, 0.0)) == pytest.approx(0.0, abs=1e-12)
     ctx = seen.CreateDefaultContext()
     seen.GetInputPort("hand_pose").FixValue(ctx, hand)
-    seen.GetInputPort("centred_pose").FixValue(ctx, hand + np.array([0.0, -0.02, 0.005, 0, 0, 0, 0]))
+    seen.GetInputPort("centred_pose").FixValue(ctx, moved(0.0, -0.02, 0.005))
     assert seen.GetOutputPort("offset").Eval(ctx)[0] == pytest.approx(-0.02)
 
 
