@@ -102,8 +102,11 @@ def test_preset_approach(name):
     assert r.success or name == "unreliable_receiver"
 
 
-@pytest.mark.xfail(strict=True, reason="measured 3.7 cm: the receiver is 93 % of the way to its "
-                   "site when the giver reaches it (README, 'The approach')")
+@pytest.mark.xfail(strict=True, reason=(
+    "measured 2.9 cm with the site where case 1 met (the paper's design): the default model "
+    "is nearly isochronous, so the receiver, half as far from its site, arrives when the "
+    "giver does; no placement or receiver delay tried reaches 5 cm with both case-1 paths "
+    ">= 0.3 m (tools/case2_exchange_scan.py; README, 'The approach')"))
 def test_case_2_exchange_lies_away_from_the_receivers_site():
     """Fig. 8: in case 2 the giver catches the receiver on its way to its site."""
     a = _run("mixed").summary()["approach"]
