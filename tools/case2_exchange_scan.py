@@ -78,7 +78,9 @@ def case2_gap(g0, r0, **kw):
     t2, _, r2 = run("mixed", g0, r0, site=site, **kw)
     roff = hand_target_offset(load_scenario("moving").grasp_separation, False)
     gap = float(np.linalg.norm(r2[:3] - _compose(site, roff)[:3]))
-    return t1, float(np.linalg.norm(g1[:3] - g0[:3])), float(np.linalg.norm(r1[:3] - r0[:3])), t2, gap
+    chord_g = float(np.linalg.norm(g1[:3] - g0[:3]))
+    chord_r = float(np.linalg.norm(r1[:3] - r0[:3]))
+    return t1, chord_g, chord_r, t2, gap
 
 
 def main():
