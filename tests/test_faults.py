@@ -403,9 +403,13 @@ def check_fault_episode(kind, row, result, base_row, base):
         d = np.linalg.norm(logs["object_pose"][:, :3] - logs["giver_pose"][:, :3], axis=1)
         assert d.max() < HELD_DISTANCE
         assert logs["giver_fingers"][-1] == pytest.approx([0.044, 0.044], abs=0.004)
-    elif kind == "receiver_pulls_before_closed":  # the load leaves at once
+    elif kind == "receiver_pulls_before_closed":  # the load leaves sooner
+        # (the receiver's fingers close in 0.13 s, so pulling before they are closed gains
+        # less than it did with 0.46 s of closing: 1.43 s vs 1.46 s, 0.29 s vs 0.34 s after
+        # the joint grasp)
+        assert row["release_time"] < base_row["release_time"]
         assert (row["release_time"] - row["joint_grasp_time"]
-                < 0.5 * (base_row["release_time"] - base_row["joint_grasp_time"]))
+                < base_row["release_time"] - base_row["joint_grasp_time"])
     elif kind == "receiver_lets_go":  # opens 50 ms after its grasp, closes 0.5 s later
         grasp = result.events["receiver_grasp"]
         width = logs["receiver_fingers"].sum(axis=1)  # the plant's finger opening, m
@@ -463,12 +467,12 @@ def full_baseline():
     return fault_run("none", 0.0)
 
 
-#: Kinds whose short-episode expectations predate the haptic phase (the giver's own
-#: joint-grasp cue, the compliant receiver) and do not hold with it yet (open defects):
-#: a 0.2 s perception delay leaves the handover incomplete at 3 s, a 1 s dropout moves the
-#: giver 9 mm from the fault-free path by 2 s (the check asks for 10 mm), and a receiver
-#: that lets go and regrasps leaves the object with the giver ('kept').
-_SHORT_EPISODE_DEFECTS = ("perception_delay", "perception_dropout", "receiver_lets_go")
+#: Kinds whose short-episode expectations do not hold yet (open defects). The three
+#: recorded here before (a 0.2 s perception delay leaving the handover incomplete at 3 s,
+#: a 1 s dropout moving the giver only 9 mm from the fault-free path by 2 s, a receiver
+#: that lets go and regrasps leaving the object with the giver) hold since the receiver's
+#: fingers close in 0.13 s instead of 0.46 s (two-speed closing).
+_SHORT_EPISODE_DEFECTS: tuple[str, ...] = ()
 
 
 @pytest.mark.parametrize("kind", [
