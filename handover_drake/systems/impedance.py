@@ -143,6 +143,13 @@ class CartesianImpedanceController(LeafSystem):
             for a in control_plant.GetJointActuatorIndices(self._arm)
         ]) if control_plant.num_actuators() else np.full(n, np.inf)
         self._velocity_start = joints[0].velocity_start() if joints else 0
+        self._cols = slice(self._velocity_start, self._velocity_start + n)
+        # [v; ω] rows (Drake's are [ω; v]) and the arm's columns of the Jacobian.
+        self._rows_v_w = np.ix_([3, 4, 5, 0, 1, 2], np.arange(self._cols.start, self._cols.stop))
+        self._origin, self._world = np.zeros(3), control_plant.world_frame()
+        self._has_nullspace = bool(np.any(self.Kn) or np.any(self.Dn))
+        # A second context for the reference state's kinematics (see _kinematics).
+        self._ctx_desired = self._ctx.Clone()
         self._state = self.DeclareVectorInputPort("state", 2 * n)
         self._desired = self.DeclareVectorInputPort("state_desired", 2 * n)
         self._wrench = self.DeclareVectorInputPort("wrench_feedforward", 6)
@@ -150,34 +157,48 @@ class CartesianImpedanceController(LeafSystem):
         self.DeclareVectorOutputPort("actuation", n, self._calc_actuation)
         self.DeclareVectorOutputPort("hand_pose_error", 6, self._calc_error)
 
-    def _kinematics(self, q, v):
-        """(X_WG, J (6×n, rows [v; ω]), twist [v; ω]) of the grasp frame at (q, v)."""
+    def _kinematics(self, context, x):
+        """(X_WG, J (6×n, rows [v; ω]), twist [v; ω]) of the grasp frame at the arm state
+        ``x = [q; v]``, evaluated in ``context`` (one per kind of state, so that a state
+        that did not change since the last call reuses the plant's cached kinematics)."""
         p = self._plant
-        p.SetPositions(self._ctx, self._arm, q)
-        p.SetVelocities(self._ctx, self._arm, v)
-        X = self._frame.CalcPoseInWorld(self._ctx)
-        Jw = p.CalcJacobianSpatialVelocity(self._ctx, JacobianWrtVariable.kV, self._frame,
-                                           np.zeros(3), p.world_frame(), p.world_frame())
-        cols = slice(self._velocity_start, self._velocity_start + self._n)
-        J = np.vstack([Jw[3:, cols], Jw[:3, cols]])  # [v; ω] rows
-        return X, J, J @ v
+        p.SetPositionsAndVelocities(context, self._arm, x)
+        X = self._frame.CalcPoseInWorld(context)
+        Jw = p.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, self._frame,
+                                           self._origin, self._world, self._world)
+        J = Jw[self._rows_v_w]
+        return X, J, J @ x[self._n:]
+
+    @staticmethod
+    def _quaternion(X) -> np.ndarray:
+        return X.rotation().ToQuaternion().wxyz()
 
     def pose_error(self, X, X_d) -> np.ndarray:
         """``[p_d − p; −e_o]``: the restoring direction of the hand toward X_d (world)."""
         # ΔQ = Q ⊗ Q_d⁻¹ (eq. 27, Δη ≥ 0): the world-frame rotation from R_d to R, its
         # vector part ≈ ½ θ·axis; the restoring rotation is its opposite.
-        e = quaternion_error(X.rotation().ToQuaternion().wxyz(),
-                             X_d.rotation().ToQuaternion().wxyz())
+        e = quaternion_error(self._quaternion(X), self._quaternion(X_d))
         return np.concatenate([X_d.translation() - X.translation(), -2.0 * e[1:]])
+
+    def nullspace_torque(self, J, y) -> np.ndarray:
+        """``Nᵀ y`` with ``N = I − J⁺J``: ``y − J⁺J y`` (``J⁺J`` is symmetric).
+
+        With ``J`` of full row rank ``J⁺J y = Jᵀ (J Jᵀ)⁻¹ J y`` (one 6×6 solve); at a
+        singular ``J J ᵀ`` the pseudo-inverse (SVD) is used.
+        """
+        try:
+            return y - J.T @ np.linalg.solve(J @ J.T, J @ y)
+        except np.linalg.LinAlgError:
+            return y - np.linalg.pinv(J) @ (J @ y)
 
     def torques(self, state, desired, wrench=None, free: float = 0.0) -> np.ndarray:
         """The joint torques for measured ``state`` and reference ``desired`` (2n each);
         ``free`` in [0, 1] blends from the compliant gains (0) to the free-motion ones (1)."""
         n = self._n
-        q, v = np.asarray(state[:n], float), np.asarray(state[n:], float)
-        q_d, v_d = np.asarray(desired[:n], float), np.asarray(desired[n:], float)
-        X_d, _J_d, V_d = self._kinematics(q_d, v_d)
-        X, J, V = self._kinematics(q, v)
+        x = np.asarray(state, float)
+        x_d = np.asarray(desired, float)
+        X_d, _J_d, V_d = self._kinematics(self._ctx_desired, x_d)
+        X, J, V = self._kinematics(self._ctx, x)
         u = min(max(float(free), 0.0), 1.0)
         K = self.K + u * (self.K_free - self.K)
         D = self.D + u * (self.D_free - self.D)
@@ -185,11 +206,9 @@ class CartesianImpedanceController(LeafSystem):
         if wrench is not None:
             F = F + np.concatenate([wrench[3:], wrench[:3]])
         tau = J.T @ F
-        if np.any(self.Kn) or np.any(self.Dn):
-            N = np.eye(n) - np.linalg.pinv(J) @ J
-            tau += N.T @ (self.Kn * (q_d - q) - self.Dn * v)
-        tau -= self._plant.CalcGravityGeneralizedForces(self._ctx)[
-            self._velocity_start:self._velocity_start + n]
+        if self._has_nullspace:
+            tau += self.nullspace_torque(J, self.Kn * (x_d[:n] - x[:n]) - self.Dn * x[n:])
+        tau -= self._plant.CalcGravityGeneralizedForces(self._ctx)[self._cols]
         return np.clip(tau, -self.effort_limits, self.effort_limits)
 
     def _calc_actuation(self, context, output):
@@ -200,7 +219,6 @@ class CartesianImpedanceController(LeafSystem):
                                           w, free))
 
     def _calc_error(self, context, output):
-        n = self._n
-        X_d, _, _ = self._kinematics(self._desired.Eval(context)[:n], np.zeros(n))
-        X, _, _ = self._kinematics(self._state.Eval(context)[:n], np.zeros(n))
+        X_d, _, _ = self._kinematics(self._ctx_desired, self._desired.Eval(context))
+        X, _, _ = self._kinematics(self._ctx, self._state.Eval(context))
         output.SetFromVector(self.pose_error(X, X_d))

@@ -580,9 +580,11 @@ class ReceiverGraspLogic(LeafSystem):
         self.DeclareDiscreteState(BasicVector(self._machine.initial_vector()))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
         deps = {self.time_ticket(), self.xd_ticket()}
+        # The phase and what follows from it alone change only at an update: computed once
+        # per update, however often they are read (the impedance reads joint_grasp each step).
         for name in ("grip", "joint_grasp", "phase", "motion_scale"):
             self.DeclareVectorOutputPort(
-                name, 1, self._scalar_output(name), prerequisites_of_calc=deps
+                name, 1, self._scalar_output(name), prerequisites_of_calc={self.xd_ticket()}
             )
         self.DeclareVectorOutputPort(
             "pull_twist", 6, self._calc_pull_twist, prerequisites_of_calc=deps
