@@ -205,3 +205,54 @@ def test_integrate_state_of_a_2d_model(rng):
     assert batch.shape == (len(t), 50, 2) and np.abs(batch[-1]).max() < 1e-6
     with pytest.raises(ModelError, match="2 entries"):
         integrate_state(model, np.zeros(3))
+
+
+POSITION_MODEL = fit_stable_ds(
+    np.random.default_rng(3).uniform(-1, 1, size=(1000, 3)) * np.array([0.5, 1.0, 1.0])
+    - np.array([0.5, 0.0, 0.0]),
+    -np.random.default_rng(3).uniform(-1, 1, size=(1000, 3)), n_components=3, seed=0)
+
+
+@pytest.mark.parametrize("mirroring", ["smooth", "hard", "off"])
+@pytest.mark.parametrize("model", [MODEL, POSITION_MODEL], ids=["pose", "position"])
+def test_one_pose_closed_form_path_equals_the_batch_path(model, mirroring, rng):
+    """twist_one (floats, the simulation's path) and the vectorised twist agree to 1e-12 on
+    random poses, many of them in the mirroring band |x̂| < δ and on both sides of it."""
+    ds = PoseDS(model, mirroring=mirroring, speed_scale=1.7)
+    n = 400
+    p_d, Q_d = rng.normal(size=(n, 3)), random_quaternions(rng, n)
+    Q = random_quaternions(rng, n)
+    p_hat = rng.normal(scale=0.3, size=(n, 3))
+    p_hat[: n // 2, 0] = rng.uniform(-0.08, 0.08, size=n // 2)  # in and around the band
+    p = p_d + np.einsum("nij,nj->ni", g.quaternion_to_rotation_matrix(Q_d), p_hat)
+    v, w = ds.twist(p, Q, p_d, Q_d)
+    weights = ds.mirror_weight(p, Q, p_d, Q_d)
+    if mirroring == "smooth":
+        assert np.sum((weights > 0) & (weights < 1)) > 50  # the blend itself is exercised
+    if mirroring != "off":
+        assert np.sum(weights == 1.0) > 50 and np.sum(weights == 0.0) > 50
+    for i in range(n):
+        V = ds.twist_one(p[i], Q[i], p_d[i], Q_d[i])
+        assert V.shape == (6,)
+        np.testing.assert_allclose(V[:3], v[i], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(V[3:], w[i], rtol=0, atol=1e-12)
+        if model.dim == 3:
+            assert np.all(V[3:] == 0.0)
+    # The one-pose state is the batch path's state.
+    from handover_drake.ds.pose_ds import target_frame_state_one
+
+    xi = ds.raw_state(p, Q, p_d, Q_d)
+    for i in range(0, n, 7):
+        _, xi_one = target_frame_state_one(p[i], Q[i], p_d[i], Q_d[i], model.dim == 3)
+        np.testing.assert_allclose(xi_one, xi[i], rtol=0, atol=1e-12)
+
+
+def test_one_pose_state_at_a_half_turn_takes_the_batch_paths_sign():
+    from handover_drake.ds.pose_ds import target_frame_state_one
+
+    for eps in ([0.0, 0.6, -0.8], [-0.6, 0.0, 0.8], [0.0, 0.0, -1.0]):
+        Q = np.array([0.0, *eps])
+        _, xi = target_frame_state_one(np.zeros(3), Q, np.zeros(3), Q_ID)
+        np.testing.assert_array_equal(xi, g.target_frame_state(np.zeros((1, 3)), Q[None],
+                                                               np.zeros(3), Q_ID)[0])
+        assert next(c for c in xi[3:] if c != 0.0) > 0.0

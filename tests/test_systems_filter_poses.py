@@ -174,3 +174,19 @@ def test_plant_poses_match_frame_pose_sources_with_one_kinematics_pass_per_state
         assert len(calls) == trial + 1  # both ports read, one pass for this state
     with pytest.raises(HandoverError, match="at least one frame"):
         AddPlantPoses(DiagramBuilder(), plant, {})
+
+
+def test_compose_pose_is_the_rigid_transform_product():
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    from handover_drake.systems.poses import compose_pose, pose_vector
+
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        X_WT = RigidTransform(RollPitchYaw(*rng.uniform(-3, 3, 3)), rng.normal(size=3))
+        X_TD = RigidTransform(RollPitchYaw(*rng.uniform(-3, 3, 3)), rng.normal(size=3))
+        offset = pose_vector(X_TD)
+        got = compose_pose(pose_vector(X_WT), offset[:3], offset[3:])
+        want = pose_vector(X_WT @ X_TD)
+        assert got[3] >= 0.0
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)

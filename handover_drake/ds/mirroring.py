@@ -103,6 +103,17 @@ def blend_weight(x, band: float = DEFAULT_BAND) -> np.ndarray:
     return s * s * (3.0 - 2.0 * s)
 
 
+def blend_weight_one(x: float, band: float = DEFAULT_BAND) -> float:
+    """:func:`blend_weight` of one ``x̂`` in float arithmetic (the control loop's path; the
+    band is not checked here)."""
+    s = (x + band) / (2.0 * band)
+    if s <= 0.0:
+        return 0.0
+    if s >= 1.0:
+        return 1.0
+    return s * s * (3.0 - 2.0 * s)
+
+
 def hard_weight(x) -> np.ndarray:
     """Algorithm 1's switch: 1 where ``x̂ > 0`` (mirrored), else 0."""
     return (np.asarray(x, float) > 0.0).astype(float)

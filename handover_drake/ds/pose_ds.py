@@ -33,6 +33,7 @@ import numpy as np
 from handover_drake.ds.mirroring import (
     DEFAULT_BAND,
     blend_weight,
+    blend_weight_one,
     folded_state,
     hard_weight,
     mirror_signs,
@@ -41,6 +42,7 @@ from handover_drake.ds.mirroring import (
 )
 from handover_drake.errors import HandoverError, ModelError
 from handover_drake.geometry import (
+    HALF_TURN_TOLERANCE,
     IDENTITY_QUATERNION,
     as_unit_quaternions,
     as_vectors,
@@ -130,8 +132,9 @@ class PoseDS:
         mode = self.mirroring_mode
         if mode == "off":
             return self.model.predict_one(xi)
-        x = xi[0]
-        w = float(x > 0.0) if mode == "hard" else float(blend_weight(x, self.mirroring_band))
+        x = float(xi[0])
+        w = (1.0 if x > 0.0 else 0.0) if mode == "hard" else blend_weight_one(
+            x, self.mirroring_band)
         if w <= 0.0:
             return self.model.predict_one(xi)
         M = self._M_model
@@ -161,7 +164,36 @@ class PoseDS:
     def twist_unchecked(self, p, Q, p_d, Q_d):
         """:meth:`twist` without its input checks, for a control loop whose poses are
         already validated (finite float arrays, unit quaternions)."""
+        if np.ndim(p) == 1 and np.ndim(Q) == 1 and np.ndim(p_d) == 1 and np.ndim(Q_d) == 1:
+            V = self.twist_one(p, Q, p_d, Q_d)
+            return V[:3], V[3:]
         return self._world_twist(p, Q, p_d, Q_d)[1:]
+
+    def twist_one(self, p, Q, p_d, Q_d) -> np.ndarray:
+        """The world twist ``[v; ω]`` (6,) of ONE pose: Algorithm 1 in closed-form floats.
+
+        The control loop's path (no input checks: finite floats, unit quaternions). The
+        same steps as the batch path (:meth:`twist`), written out on scalars: the state
+        ``ξ`` of :func:`target_frame_state_one`, the mirrored field of
+        :meth:`field` (one model evaluation outside the blending band, two inside), and
+        ``v = R_d v̂``, ``ω = R_d ω̂`` times ``speed_scale``. Equal to the batch path up
+        to rounding (``tests/test_ds_pose.py`` checks 1e-12 on random states).
+        """
+        R, xi = target_frame_state_one(p, Q, p_d, Q_d, self.position_only)
+        V = self._field_one(np.array(xi)).tolist()
+        s = self.speed_scale
+        vx, vy, vz = V[0], V[1], V[2]
+        out = [s * (R[0] * vx + R[1] * vy + R[2] * vz),
+               s * (R[3] * vx + R[4] * vy + R[5] * vz),
+               s * (R[6] * vx + R[7] * vy + R[8] * vz)]
+        if self.position_only:
+            out += [0.0, 0.0, 0.0]
+        else:
+            wx, wy, wz = V[3], V[4], V[5]
+            out += [s * (R[0] * wx + R[1] * wy + R[2] * wz),
+                    s * (R[3] * wx + R[4] * wy + R[5] * wz),
+                    s * (R[6] * wx + R[7] * wy + R[8] * wz)]
+        return np.array(out)
 
     def _world_twist(self, p, Q, p_d, Q_d):
         xi, V = self._evaluate(p, Q, p_d, Q_d)
@@ -174,6 +206,50 @@ class PoseDS:
         """The world-frame twist ``V = [v; ω]`` as one array."""
         v, w = self.twist(p, Q, p_d, Q_d)
         return np.concatenate([v, w], axis=-1)
+
+
+def target_frame_state_one(p, Q, p_d, Q_d, position_only: bool = False):
+    """``(R_d, ξ)`` of ONE pose in closed-form floats (Algorithm 1 steps 1-4, eq. 3, 31).
+
+    ``R_d`` is the target's rotation matrix row by row (9 floats, as
+    :func:`~handover_drake.geometry.quaternion_to_rotation_matrix`), ``ξ`` the list
+    ``[p̂; e_o]`` (``p̂`` alone if ``position_only``) with ``p̂ = R_dᵀ (p − p_d)``,
+    ``Q̂ = Q_d⁻¹ ⊗ Q`` (eq. 25-26) and ``e_o`` its vector part on the hemisphere
+    ``η̂ ≥ 0`` (at a half turn the first non-zero component of ``ε̂`` made positive, as
+    :func:`~handover_drake.geometry.canonical_hemisphere`). The same values as
+    :func:`~handover_drake.geometry.target_frame_state` up to rounding.
+    """
+    px, py, pz = p.tolist() if isinstance(p, np.ndarray) else p
+    tx, ty, tz = p_d.tolist() if isinstance(p_d, np.ndarray) else p_d
+    w, x, y, z = Q.tolist() if isinstance(Q, np.ndarray) else Q
+    wd, xd, yd, zd = Q_d.tolist() if isinstance(Q_d, np.ndarray) else Q_d
+    s = 2.0 / (wd * wd + xd * xd + yd * yd + zd * zd)
+    xx, yy, zz = s * xd * xd, s * yd * yd, s * zd * zd
+    xy, xz, yz = s * xd * yd, s * xd * zd, s * yd * zd
+    wx, wy, wz = s * wd * xd, s * wd * yd, s * wd * zd
+    R = (1.0 - (yy + zz), xy - wz, xz + wy,
+         xy + wz, 1.0 - (xx + zz), yz - wx,
+         xz - wy, yz + wx, 1.0 - (xx + yy))
+    dx, dy, dz = px - tx, py - ty, pz - tz
+    xi = [R[0] * dx + R[3] * dy + R[6] * dz,
+          R[1] * dx + R[4] * dy + R[7] * dz,
+          R[2] * dx + R[5] * dy + R[8] * dz]
+    if position_only:
+        return R, xi
+    # Q̂ = Q_d⁻¹ ⊗ Q (eq. 25, 26); e_o(Q̂, [1, 0, 0, 0]) is its vector part (eq. 31).
+    eta = wd * w + xd * x + yd * y + zd * z
+    ex = wd * x - w * xd - yd * z + zd * y
+    ey = wd * y - w * yd - zd * x + xd * z
+    ez = wd * z - w * zd - xd * y + yd * x
+    if abs(eta) > HALF_TURN_TOLERANCE:
+        negative = eta < 0.0
+    else:
+        first = next((c for c in (ex, ey, ez) if abs(c) > HALF_TURN_TOLERANCE), 0.0)
+        negative = first < 0.0
+    if negative:
+        ex, ey, ez = -ex, -ey, -ez
+    xi += [ex, ey, ez]
+    return R, xi
 
 
 def state_log_density(model, X) -> np.ndarray:

@@ -8,7 +8,7 @@ from pydrake.systems.framework import LeafSystem
 
 from handover_drake.errors import HandoverError
 from handover_drake.geometry import target_frame_state
-from handover_drake.systems.poses import checked_pose_vector, pose_from_vector, pose_vector
+from handover_drake.systems.poses import checked_pose_vector, compose_pose, pose_vector
 
 
 class DSVelocitySource(LeafSystem):
@@ -18,7 +18,7 @@ class DSVelocitySource(LeafSystem):
     ``target_pose`` input) composed with the constant ``target_offset`` ``X_TD``
     (section 3: the receiver's hand frame rotated 180° about its y axis and
     shifted toward the object's free part). The twist is
-    ``speed_scale · pose_ds.twist_unchecked(p, Q, p_d, Q_d)`` (``pose_ds`` applies its own
+    ``speed_scale · pose_ds.twist_one(p, Q, p_d, Q_d)`` (``pose_ds`` applies its own
     speed scale and the mirroring, if on).
 
     With ``retract_pose`` given, an extra input ``retract`` switches the target
@@ -43,13 +43,15 @@ class DSVelocitySource(LeafSystem):
 
     def __init__(self, pose_ds, target_offset=None, retract_pose=None):
         super().__init__()
-        if not callable(getattr(pose_ds, "twist_unchecked", None)):
+        if not callable(getattr(pose_ds, "twist_one", None)):
             raise HandoverError(
-                "DSVelocitySource needs a PoseDS (an object with a twist_unchecked(p, Q, p_d, "
+                "DSVelocitySource needs a PoseDS (an object with a twist_one(p, Q, p_d, "
                 f"Q_d) method); got {type(pose_ds).__name__}"
             )
         self.pose_ds = pose_ds
         self._X_TD = RigidTransform() if target_offset is None else RigidTransform(target_offset)
+        offset = pose_vector(self._X_TD)
+        self._p_TD, self._q_TD = offset[:3].tolist(), offset[3:].tolist()
         self._hand_pose = self.DeclareVectorInputPort("hand_pose", 7)
         self._target_pose = self.DeclareVectorInputPort("target_pose", 7)
         self._speed_scale = self.DeclareVectorInputPort("speed_scale", 1)
@@ -74,8 +76,8 @@ class DSVelocitySource(LeafSystem):
             and self._retract.Eval(context)[0] >= 0.5
         ):
             return self._retract_pose
-        X_WT = pose_from_vector(self._target_pose.Eval(context))
-        return pose_vector(X_WT @ self._X_TD)
+        return compose_pose(checked_pose_vector(self._target_pose.Eval(context)), self._p_TD,
+                            self._q_TD)
 
     def _calc_twist(self, context, output):
         hand = checked_pose_vector(self._hand_pose.Eval(context))
@@ -87,8 +89,8 @@ class DSVelocitySource(LeafSystem):
             output.SetFromVector(np.zeros(6))
             return
         # Both poses are checked already (the hand here, the target by ds_target).
-        v, w = self.pose_ds.twist_unchecked(hand[:3], hand[3:], target[:3], target[3:])
-        output.SetFromVector(scale * np.concatenate([np.asarray(v, float), np.asarray(w, float)]))
+        V = self.pose_ds.twist_one(hand[:3], hand[3:], target[:3], target[3:])
+        output.SetFromVector(V if scale == 1.0 else scale * V)
 
     def _calc_xi(self, context, output):
         hand = checked_pose_vector(self._hand_pose.Eval(context))

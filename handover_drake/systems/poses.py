@@ -54,6 +54,29 @@ def checked_pose_vector(x) -> np.ndarray:
     return a
 
 
+def compose_pose(x_WT, p_TD, q_TD) -> np.ndarray:
+    """The 7-vector of ``X_WD = X_WT · X_TD`` in float arithmetic (one pose in a control
+    loop): ``p = p_WT + R_WT p_TD``, ``Q = Q_WT ⊗ Q_TD`` (eq. 26) with ``qw ≥ 0``.
+
+    ``x_WT`` is a checked pose vector (:func:`checked_pose_vector`), ``p_TD`` (3) and
+    ``q_TD`` (4, unit, scalar-first) the constant offset.
+    """
+    px, py, pz, w, x, y, z = x_WT.tolist() if isinstance(x_WT, np.ndarray) else x_WT
+    ox, oy, oz = p_TD
+    w2, x2, y2, z2 = q_TD
+    # R_WT p_TD = p_TD + 2 w (ε × p_TD) + 2 ε × (ε × p_TD) for the unit quaternion [w, ε].
+    cx, cy, cz = y * oz - z * oy, z * ox - x * oz, x * oy - y * ox
+    dx, dy, dz = y * cz - z * cy, z * cx - x * cz, x * cy - y * cx
+    q = [w * w2 - x * x2 - y * y2 - z * z2,
+         w * x2 + w2 * x + y * z2 - z * y2,
+         w * y2 + w2 * y + z * x2 - x * z2,
+         w * z2 + w2 * z + x * y2 - y * x2]
+    if q[0] < 0.0:
+        q = [-c for c in q]
+    return np.array([px + ox + 2.0 * (w * cx + dx), py + oy + 2.0 * (w * cy + dy),
+                     pz + oz + 2.0 * (w * cz + dz), *q])
+
+
 def pose_from_vector(x) -> RigidTransform:
     """``RigidTransform`` of a 7-vector ``[x, y, z, qw, qx, qy, qz]``.
 
