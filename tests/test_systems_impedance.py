@@ -119,3 +119,19 @@ def test_the_arm_model_without_plant_gains_and_the_checks():
     cplant, grasp = control_model(X_WB, FLANGE_TO_GRASP)
     with pytest.raises(HandoverError, match="stiffness"):
         CartesianImpedanceController(cplant, grasp, [1.0, 2.0])
+
+
+def test_nullspace_torque_is_the_pseudo_inverse_projection_also_at_a_singular_jacobian():
+    cplant, grasp = control_model(X_WB, FLANGE_TO_GRASP)
+    ctrl = CartesianImpedanceController(cplant, grasp, STIFFNESS,
+                                        nullspace_stiffness=np.full(7, 5.0))
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        J, y = rng.normal(size=(6, 7)), rng.normal(size=7)
+        want = (np.eye(7) - np.linalg.pinv(J) @ J).T @ y
+        np.testing.assert_allclose(ctrl.nullspace_torque(J, y), want, atol=1e-10)
+    J = rng.normal(size=(6, 7))
+    J[5] = J[4]  # rank 5: J Jᵀ is singular
+    y = rng.normal(size=7)
+    want = (np.eye(7) - np.linalg.pinv(J) @ J).T @ y
+    np.testing.assert_allclose(ctrl.nullspace_torque(J, y), want, atol=1e-10)

@@ -34,6 +34,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import FixedOffsetFrame, JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem
+from scipy.linalg.lapack import dposv
 
 from handover_drake.errors import HandoverError
 from handover_drake.geometry import quaternion_error
@@ -183,13 +184,14 @@ class CartesianImpedanceController(LeafSystem):
     def nullspace_torque(self, J, y) -> np.ndarray:
         """``Nᵀ y`` with ``N = I − J⁺J``: ``y − J⁺J y`` (``J⁺J`` is symmetric).
 
-        With ``J`` of full row rank ``J⁺J y = Jᵀ (J Jᵀ)⁻¹ J y`` (one 6×6 solve); at a
-        singular ``J J ᵀ`` the pseudo-inverse (SVD) is used.
+        With ``J`` of full row rank ``J⁺J y = Jᵀ (J Jᵀ)⁻¹ J y`` (one 6×6 Cholesky solve,
+        LAPACK ``dposv``); where ``J Jᵀ`` is not positive definite (a singular arm) the
+        pseudo-inverse (SVD) is used.
         """
-        try:
-            return y - J.T @ np.linalg.solve(J @ J.T, J @ y)
-        except np.linalg.LinAlgError:
+        _, x, info = dposv(J @ J.T, J @ y)
+        if info != 0:
             return y - np.linalg.pinv(J) @ (J @ y)
+        return y - J.T @ x
 
     def torques(self, state, desired, wrench=None, free: float = 0.0) -> np.ndarray:
         """The joint torques for measured ``state`` and reference ``desired`` (2n each);
@@ -209,7 +211,7 @@ class CartesianImpedanceController(LeafSystem):
         if self._has_nullspace:
             tau += self.nullspace_torque(J, self.Kn * (x_d[:n] - x[:n]) - self.Dn * x[n:])
         tau -= self._plant.CalcGravityGeneralizedForces(self._ctx)[self._cols]
-        return np.clip(tau, -self.effort_limits, self.effort_limits)
+        return np.minimum(np.maximum(tau, -self.effort_limits), self.effort_limits)
 
     def _calc_actuation(self, context, output):
         w = self._wrench.Eval(context) if self._wrench.HasValue(context) else None
