@@ -28,8 +28,10 @@ def handover_diagram():
 
 def test_log_sinks_and_their_arrows_are_hidden_by_default(handover_diagram):
     systems = handover_diagram.GetSystems()
-    sinks = [s for s in systems if type(s).__name__ == "VectorLogSink"]
-    assert sinks
+    # The log sink and the Multiplexer gathering the logged signals into it.
+    sinks = [s for s in systems if type(s).__name__ == "VectorLogSink"
+             or s.get_name() == gv.LOG_MULTIPLEXER_NAME]
+    assert len(sinks) >= 2
     full = handover_diagram.GetGraphvizString(max_depth=1)
     dot = gv.diagram_dot(handover_diagram)
     assert _boxes(full) == len(systems)
@@ -41,7 +43,7 @@ def test_log_sinks_and_their_arrows_are_hidden_by_default(handover_diagram):
         assert not re.search(rf"->\s*{node}\b", dot)
         assert not re.search(rf"^\s*{node}\b", dot, re.M)
     for s in systems:
-        if type(s).__name__ != "VectorLogSink":
+        if s not in sinks:
             assert f"name={s.get_name()}" in dot
     kept_edges = [line for line in full.splitlines() if "->" in line
                   and not any(re.search(rf"\b{n}\b", line) for n in hidden)]

@@ -17,7 +17,7 @@ import dataclasses
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from handover_drake.scenario import station as st
 from handover_drake.scenario.controllers import (  # noqa: F401  (re-exported)
@@ -31,8 +31,12 @@ from handover_drake.scenario.controllers import (  # noqa: F401  (re-exported)
     load_pose_ds,
     replay_poses,
 )
+from handover_drake.scenario.graphviz import LOG_MULTIPLEXER_NAME
 from handover_drake.scenario.graphviz import diagram_to_svg as render_diagram
 from handover_drake.systems.coordinator import GiverCoordinator
+from handover_drake.systems.load_estimator import WristLoadEstimator
+from handover_drake.systems.receiver import ReceiverGraspLogic
+from handover_drake.systems.release import ReleaseLogic
 
 
 @dataclasses.dataclass
@@ -51,6 +55,8 @@ class HandoverDiagram:
     receiver_q0: np.ndarray
     systems: dict
     loggers: dict
+    #: The logged signals' names and sizes, in the order of the log's columns.
+    log_layout: tuple = ()
 
 
 #: Wires between the station and the controllers: (station port, controller port).
@@ -110,18 +116,20 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
         vis.set_name("meshcat_visualizer")
 
     contacts = _add_contact_forces(builder, station, sd)
+    # The pose system's outputs, the plant's states and the controllers' state vectors
+    # (the load estimates and the phases are read from those: :data:`LOG_STATE_FIELDS`).
     logged = {
         "giver_pose": sd.GetOutputPort("giver.hand_pose"),
         "receiver_pose": sd.GetOutputPort("receiver.hand_pose"),
         "object_pose": sd.GetOutputPort("object_pose"),
         "giver_twist_command": gd.GetOutputPort("twist_command"),
         "receiver_twist_command": rd.GetOutputPort("twist_command"),
-        "giver_load": gd.GetOutputPort("load"),
-        "receiver_load": rd.GetOutputPort("load"),
+        "giver_load_state": gd.GetOutputPort("load_state"),
+        "receiver_load_state": rd.GetOutputPort("load_state"),
         "giver_fingers": sd.GetOutputPort("giver.gripper.state"),
         "receiver_fingers": sd.GetOutputPort("receiver.gripper.state"),
-        "release_phase": gd.GetOutputPort("release_phase"),
-        "receiver_phase": rd.GetOutputPort("phase"),
+        "release_state": gd.GetOutputPort("release_state"),
+        "receiver_grasp_state": rd.GetOutputPort("grasp_state"),
         # The joint-level commands (desired states of the arms and grippers).
         "giver_reference": gd.GetOutputPort("desired_state"),
         "receiver_reference": rd.GetOutputPort("desired_state"),
@@ -133,18 +141,49 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
         "giver_joint_grasp": gd.GetOutputPort("joint_grasp"),
         "contact_forces": contacts.GetOutputPort("forces"),
     }
-    loggers = {}
-    for name, port in logged.items():
-        loggers[name] = LogVectorOutput(port, builder, LOG_PERIOD)
-        loggers[name].set_name(f"log_{name}")
+    # One log of every signal: a Multiplexer (C++) into one log sink.
+    layout = tuple((name, port.size()) for name, port in logged.items())
+    mux = builder.AddNamedSystem(LOG_MULTIPLEXER, Multiplexer([n for _, n in layout]))
+    for i, port in enumerate(logged.values()):
+        builder.Connect(port, mux.get_input_port(i))
+    logger = LogVectorOutput(mux.get_output_port(), builder, LOG_PERIOD)
+    logger.set_name("log_signals")
+    loggers = {"signals": logger}
     systems = {**giver.systems, **receiver.systems,
                "station": sd, "giver_controller": gd, "receiver_controller": rd}
     diagram = builder.Build()
     diagram.set_name(f"handover_{s.name}")
     return HandoverDiagram(
         diagram=diagram, station=station, scenario=s, giver_q0=giver.q0,
-        receiver_q0=receiver.q0, systems=systems, loggers=loggers,
+        receiver_q0=receiver.q0, systems=systems, loggers=loggers, log_layout=layout,
     )
+
+
+#: Name of the Multiplexer that gathers the logged signals (hidden in the drawings with
+#: the log sink, :mod:`handover_drake.scenario.graphviz`).
+LOG_MULTIPLEXER = LOG_MULTIPLEXER_NAME
+
+#: Signals of the logs read from a logged state vector: ``name: (state, index)``.
+LOG_STATE_FIELDS = {
+    "giver_load": ("giver_load_state", WristLoadEstimator.LOAD_INDEX),
+    "receiver_load": ("receiver_load_state", WristLoadEstimator.LOAD_INDEX),
+    "release_phase": ("release_state", ReleaseLogic.PHASE_INDEX),
+    "receiver_phase": ("receiver_grasp_state", ReceiverGraspLogic.PHASE_INDEX),
+}
+
+
+def split_log(data, layout, t) -> dict:
+    """The logged signals by name from the log's rows ``data`` (T, Σ sizes) and its
+    ``layout``: every logged port's columns, and the :data:`LOG_STATE_FIELDS` (1-D)
+    instead of the state vectors they are read from."""
+    logs, start = {}, 0
+    for name, size in layout:
+        logs[name] = data[:, start:start + size]
+        start += size
+    for name, (state, index) in LOG_STATE_FIELDS.items():
+        logs[name] = logs.pop(state)[:, index]
+    logs["t"] = t
+    return logs
 
 
 #: Groups of bodies whose contact forces on the object are logged (the outcome's evidence);

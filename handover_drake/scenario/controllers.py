@@ -335,6 +335,9 @@ def MakeGiverController(scenario, pose_ds, arm: ArmConstants, *,
     builder.ExportOutput(giver_filter.GetOutputPort("twist_command"), "twist_command")
     builder.ExportOutput(giver_load.GetOutputPort("load"), "load")
     builder.ExportOutput(release.GetOutputPort("phase"), "release_phase")
+    # The state vectors the logs read (copies of the discrete states, no Python).
+    builder.ExportOutput(giver_load.GetOutputPort("state"), "load_state")
+    builder.ExportOutput(release.GetOutputPort("state"), "release_state")
     diagram = builder.Build()
     diagram.set_name("giver_controller")
     systems.update(faults)
@@ -477,6 +480,8 @@ def _make_receiver_controller(scenario, pose_ds, arm: ArmConstants, is_arm: bool
     for name in ("joint_grasp", "motion_scale", "phase"):
         builder.ExportOutput(grasp_logic.GetOutputPort(name), name)
     builder.ExportOutput(receiver_load.GetOutputPort("load"), "load")
+    builder.ExportOutput(receiver_load.GetOutputPort("state"), "load_state")
+    builder.ExportOutput(grasp_logic.GetOutputPort("state"), "grasp_state")
     diagram = builder.Build()
     diagram.set_name("receiver_controller" if is_arm else "receiver_hand_controller")
     systems.update(faults)

@@ -2,10 +2,10 @@
 
 Drake draws a diagram with ``Diagram.GetGraphvizString(max_depth)``: subdiagrams deeper
 than ``max_depth`` are drawn as one box. A handover diagram also holds one
-``VectorLogSink`` per logged signal (about half of its boxes), which say nothing about
-how the handover works; :func:`diagram_dot` leaves them, and the arrows into them, out
-unless ``with_loggers`` is set. Nothing else is changed: the boxes, ports and arrows are
-Drake's own.
+log sink (``VectorLogSink``) and the Multiplexer gathering the logged signals into it,
+which say nothing about how the handover works; :func:`diagram_dot` leaves them, and
+the arrows into them, out unless ``with_loggers`` is set. Nothing else is changed: the
+boxes, ports and arrows are Drake's own.
 """
 
 from __future__ import annotations
@@ -16,13 +16,17 @@ from handover_drake.errors import ScenarioError
 
 #: The class name Drake prints in bold at the top of a log sink's box.
 LOG_SINK_CLASS = "VectorLogSink"
+#: The name of the Multiplexer gathering the logged signals into one log sink (hidden
+#: with it: scenario.builder.LOG_MULTIPLEXER).
+LOG_MULTIPLEXER_NAME = "log_multiplexer"
 
 _NODE_START = re.compile(r"^\s*(s\d+)\s*\[")
 _EDGE = re.compile(r"^\s*(s\d+)\S*\s*->\s*(s\d+)")
 
 
 def log_sink_nodes(dot: str) -> set[str]:
-    """Graphviz node ids (``s<number>``) of the log sinks in Drake's ``dot`` text."""
+    """Graphviz node ids (``s<number>``) of the log sinks in Drake's ``dot`` text (and of
+    the Multiplexer named :data:`LOG_MULTIPLEXER_NAME` that feeds one)."""
     ids, current, block = set(), None, []
     for line in dot.splitlines():
         m = _NODE_START.match(line)
@@ -31,7 +35,9 @@ def log_sink_nodes(dot: str) -> set[str]:
         if current is not None:
             block.append(line)
             if line.rstrip().endswith("];"):
-                if f"<B>{LOG_SINK_CLASS}</B>" in "\n".join(block):
+                text = "\n".join(block)
+                if f"<B>{LOG_SINK_CLASS}</B>" in text or (
+                        "<B>Multiplexer</B>" in text and f"name={LOG_MULTIPLEXER_NAME}" in text):
                     ids.add(current)
                 current = None
     return ids

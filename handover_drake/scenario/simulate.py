@@ -290,20 +290,11 @@ def simulate(scenario="moving", model=None, meshcat=None, duration=None) -> Hand
 
 
 def _collect_logs(hd, root) -> dict:
-    logs: dict = {}
-    t = None
-    for name, logger in hd.loggers.items():
-        log = logger.FindLog(root)
-        data = log.data().T.copy()
-        if t is None:
-            t = log.sample_times().copy()
-        n = min(len(t), len(data))
-        logs[name] = data[:n]
-    n = min(len(v) for v in logs.values())
-    logs = {k: v[:n] for k, v in logs.items()}
-    logs["t"] = t[:n]
-    for k in ("giver_load", "receiver_load", "release_phase", "receiver_phase"):
-        logs[k] = logs[k][:, 0]
+    from handover_drake.scenario.builder import split_log
+
+    log = hd.loggers["signals"].FindLog(root)
+    logs = split_log(log.data().T.copy(), hd.log_layout, log.sample_times().copy())
+    n = len(logs["t"])
     for k in ("giver_fingers", "receiver_fingers"):
         logs[k] = logs[k][:, :2]
     for hand in ("giver", "receiver"):

@@ -133,7 +133,12 @@ class WristLoadEstimator(LeafSystem):
             supports weight.
         load_raw (1): the unfiltered load of the last sample, N.
         load_valid (1): 1 once a real sample has been read, else 0.
+        state (3): ``[load, load_raw, load_valid]`` (a copy of the discrete state, no
+            Python in between), for logging.
     """
+
+    #: Where the ``state`` output holds the filtered load.
+    LOAD_INDEX = _FILTERED
 
     def __init__(self, *, gripper_mass: float, gravity, time_constant: float,
                  time_step: float):
@@ -159,6 +164,7 @@ class WristLoadEstimator(LeafSystem):
         self._wrench = self.DeclareVectorInputPort("wrist_wrench", 6)
         self._state = self.DeclareDiscreteState(BasicVector(np.zeros(3)))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
+        self.DeclareStateOutputPort("state", self._state)
         self.DeclareVectorOutputPort(
             "load", 1, self._output(_FILTERED), prerequisites_of_calc={self.xd_ticket()}
         )

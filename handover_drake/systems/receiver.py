@@ -563,7 +563,12 @@ class ReceiverGraspLogic(LeafSystem):
         event_times (5): times in s of close, grasp, pull_start, pull_end,
             missed (NaN until they happen).
         retract (1): 1 once the pull ended ``retract_after`` s ago (for the arm's IK).
+        state (11): the state machine's state vector (a copy of the discrete state;
+            entry :attr:`PHASE_INDEX` is the phase), for logging.
     """
+
+    #: Where the ``state`` output holds the phase.
+    PHASE_INDEX = _R["phase"]
 
     def __init__(self, time_step: float, **parameters):
         super().__init__()
@@ -577,8 +582,9 @@ class ReceiverGraspLogic(LeafSystem):
         self._finger_width = self.DeclareVectorInputPort("finger_width", 1)
         self._close = self.DeclareVectorInputPort("close", 1)
         self._twist_approach = self.DeclareVectorInputPort("twist_approach", 6)
-        self.DeclareDiscreteState(BasicVector(self._machine.initial_vector()))
+        state = self.DeclareDiscreteState(BasicVector(self._machine.initial_vector()))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
+        self.DeclareStateOutputPort("state", state)
         deps = {self.time_ticket(), self.xd_ticket()}
         # The phase and what follows from it alone change only at an update: computed once
         # per update, however often they are read (the impedance reads joint_grasp each step).

@@ -282,6 +282,9 @@ class ReleaseStateMachine:
 
 
 class ReleaseLogic(LeafSystem):
+    #: Where the ``state`` output holds the phase.
+    PHASE_INDEX = _IDX["phase"]
+
     """Drake wrapper of :class:`ReleaseStateMachine`, updated every ``time_step``
     (``parameters``: those of the state machine, all required).
 
@@ -301,9 +304,14 @@ class ReleaseLogic(LeafSystem):
         retract (1): 1 when the giver should go back to its initial pose.
         event_times (6): times in s of joint_grasp, load_transfer,
             zero_crossing, release, retract, timeout (NaN until they happen).
+        state (14): the state machine's state vector (a copy of the discrete state, no
+            Python in between; entry :attr:`PHASE_INDEX` is the phase), for logging.
 
     All outputs depend only on the state and the time (no direct feedthrough).
     """
+
+    #: Where the ``state`` output holds the phase.
+    PHASE_INDEX = _IDX["phase"]
 
     def __init__(self, time_step: float, **parameters):
         super().__init__()
@@ -314,8 +322,9 @@ class ReleaseLogic(LeafSystem):
         self._load = self.DeclareVectorInputPort("load", 1)
         self._joint_grasp = self.DeclareVectorInputPort("joint_grasp", 1)
         self._load_valid = self.DeclareVectorInputPort("load_valid", 1)
-        self.DeclareDiscreteState(BasicVector(self._machine.initial_vector()))
+        state = self.DeclareDiscreteState(BasicVector(self._machine.initial_vector()))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
+        self.DeclareStateOutputPort("state", state)
         deps = {self.time_ticket(), self.xd_ticket()}
         for name in ("grip", "phase", "motion_scale", "retract"):
             self.DeclareVectorOutputPort(name, 1, self._output(name), prerequisites_of_calc=deps)
