@@ -8,10 +8,12 @@ repeat are same-run ratios. Printed: medians and interquartile ranges over ``--r
 
 - ``handover``: the full diagram of the scenario (default: moving) at 1 ms.
 - ``baseline``: the same plant and contact (both arms, grippers, the object held in the
-  giver's grip) with every joint reference held constant, no Python systems, at 1 ms.
+  giver's grip) with every joint reference held constant, no Python systems, at 1 ms (the
+  torque-controlled receiver arm held by a C++ joint PD plus its gravity torque).
 - ``replayed`` (the physics floor): the same plant driven open loop by the handover's
-  logged joint and finger references (C++ trajectory sources), at 1 ms: the cost of the
-  moving arms and changing contacts without any controller.
+  logged joint and finger references (C++ trajectory sources; the receiver arm through
+  the same C++ joint PD), at 1 ms: the cost of the moving arms and changing contacts
+  without the Python controllers.
 - ``handover_default``: the full diagram at the scenario's own plant step, when that is not
   1 ms (otherwise ``handover`` serves).
 
@@ -81,12 +83,50 @@ def _baseline_simulator(scenario):
     for instance, x in targets:
         src = builder.AddSystem(ConstantVectorSource(x))
         builder.Connect(src.get_output_port(), plant.get_desired_state_input_port(instance))
+        if instance == station.receiver_arm:
+            _hold_receiver_arm(builder, station, src.get_output_port(), qr)
     simulator = Simulator(builder.Build())
     pc = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
     st.set_initial_state(station, pc, qg, qr, scenario.giver.grip_below_centre,
                          scenario.object_mass)
     simulator.Initialize()
     return simulator
+
+
+#: Joint PD gains of the C++ controller holding a torque-controlled receiver arm in the
+#: baseline and the replay (those of the giver's plant-internal PD, models/lwr4.urdf).
+RECEIVER_HOLD_KP = np.array([3000.0, 3000.0, 2000.0, 2000.0, 1000.0, 600.0, 600.0])
+RECEIVER_HOLD_KD = np.array([150.0, 150.0, 90.0, 90.0, 40.0, 25.0, 25.0])
+
+
+def _hold_receiver_arm(builder, station, desired_port, q_gravity):
+    """A torque-controlled receiver arm (no plant-internal PD) held on ``desired_port`` by
+    C++ systems only: a joint PD (``PidController``) plus the constant gravity torque of
+    the arm and its gripper at ``q_gravity``, in place of its Python impedance controller."""
+    if not station.receiver_is_arm or station.plant.num_actuated_dofs(station.receiver_arm) == 0:
+        return
+    from pydrake.systems.controllers import PidController
+    from pydrake.systems.primitives import Adder, ConstantVectorSource
+
+    from handover_drake.scenario.station import FLANGE_TO_GRASP
+    from handover_drake.systems.impedance import control_model
+
+    plant = station.plant
+    model, _ = control_model(station.X_W_receiver_base, FLANGE_TO_GRASP,
+                             station.finger_positions(False))
+    ctx = model.CreateDefaultContext()
+    model.SetPositions(ctx, model.gripper_instance, model.finger_positions)
+    model.SetPositions(ctx, model.arm_instance, np.asarray(q_gravity, float)[:7])
+    tau_g = -model.CalcGravityGeneralizedForces(ctx)[:7]
+    pd = builder.AddSystem(PidController(RECEIVER_HOLD_KP, np.zeros(7), RECEIVER_HOLD_KD))
+    gravity = builder.AddSystem(ConstantVectorSource(tau_g))
+    total = builder.AddSystem(Adder(2, 7))
+    builder.Connect(plant.get_state_output_port(station.receiver_arm),
+                    pd.get_input_port_estimated_state())
+    builder.Connect(desired_port, pd.get_input_port_desired_state())
+    builder.Connect(pd.get_output_port_control(), total.get_input_port(0))
+    builder.Connect(gravity.get_output_port(), total.get_input_port(1))
+    builder.Connect(total.get_output_port(), plant.get_actuation_input_port(station.receiver_arm))
 
 
 def _replayed_simulator(scenario, logs):
@@ -113,6 +153,8 @@ def _replayed_simulator(scenario, logs):
         traj = PiecewisePolynomial.FirstOrderHold(t, x[:, :n].T)
         src = builder.AddSystem(TrajectorySource(traj, output_derivative_order=1))
         builder.Connect(src.get_output_port(), plant.get_desired_state_input_port(instance))
+        if instance == station.receiver_arm:
+            _hold_receiver_arm(builder, station, src.get_output_port(), x[0, :n])
     simulator = Simulator(builder.Build())
     pc = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
     n_r = plant.num_positions(station.receiver_arm)
