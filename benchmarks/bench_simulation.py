@@ -23,9 +23,13 @@ callbacks it evaluates): the per-system in-simulation cost, in percent of the CP
 baseline advanced in turn with it. A callback's time includes the plant computations its
 port evaluations trigger (e.g. the body poses or reaction forces it is the first to read).
 
+Last, ``--sweep-episodes`` randomised fault-free episodes of a sweep, one after the other:
+episodes per CPU second (diagram build, simulation and outcome included).
+
 ``--json FILE`` writes ``overhead_1ms`` (handover / baseline at 1 ms), ``rtf_default``
-(simulated / CPU seconds of the handover at the default step), ``floor_1ms`` (replayed /
-baseline), each with its median and IQR, the per-system costs and the run's settings.
+(simulated / CPU seconds of the handover at the default step), ``physics_floor_1ms``
+(replayed / baseline), each with its median and IQR under ``figures``, the per-system
+costs, ``sweep_episodes_per_cpu_s`` and the run's settings.
 
     python benchmarks/bench_simulation.py [--repeats 3] [--slice 0.05] [--json FILE]
 """
@@ -282,6 +286,25 @@ def per_system_cost(scenario, duration: float, slice_s: float, rng) -> dict:
             "instrumented_overhead": cpu["handover"] / base}
 
 
+def sweep_throughput(scenario, episodes: int, seed: int) -> dict:
+    """Episodes per CPU second of randomised fault-free sweep episodes (build, simulation,
+    outcome: :func:`simulate_episode` as a sweep runs it), one after the other in this
+    process; a sweep with ``jobs`` processes on ``jobs`` free cores runs ``jobs`` times as
+    many per second."""
+    from handover_drake.scenario.sweep import Randomization, episode_inputs, simulate_episode
+
+    randomize = Randomization(faults=("none",))
+    cpu, outcomes = [], []
+    for i in range(episodes):
+        inputs = episode_inputs(randomize, seed, i)
+        c0 = time.process_time()
+        row = simulate_episode(scenario, inputs)
+        cpu.append(time.process_time() - c0)
+        outcomes.append(row["outcome"])
+    return {"episodes": episodes, "cpu_s": cpu, "outcomes": outcomes,
+            "episodes_per_cpu_s": episodes / sum(cpu) if cpu else None}
+
+
 def _stats(values) -> dict:
     a = np.asarray(values, float)
     q1, med, q3 = np.percentile(a, [25, 50, 75])
@@ -295,6 +318,8 @@ def main(argv=None) -> int:
     parser.add_argument("--scenario", default="moving")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", metavar="FILE", help="write the figures as JSON")
+    parser.add_argument("--sweep-episodes", type=int, default=4,
+                        help="randomised episodes of the sweep throughput (0: skip it)")
     args = parser.parse_args(argv)
 
     from handover_drake.ds.gmr import one_blas_thread
@@ -322,6 +347,8 @@ def main(argv=None) -> int:
         runs = [run_interleaved(factories, duration, args.slice, rng)
                 for _ in range(args.repeats)]
         systems = per_system_cost(at_1ms, duration, args.slice, rng)
+        sweep = (sweep_throughput(scenario, args.sweep_episodes, args.seed)
+                 if args.sweep_episodes > 0 else None)
     default_key = "handover_default" if "handover_default" in factories else "handover"
     figures = {
         "overhead_1ms": _stats([r["handover"] / r["baseline"] for r in runs]),
@@ -352,6 +379,9 @@ def main(argv=None) -> int:
           f" the rest (plant, C++ systems, framework): "
           f"{systems['rest_percent_of_baseline']:.1f} % (instrumented overhead "
           f"{systems['instrumented_overhead']:.2f})")
+    if sweep is not None:
+        print(f"sweep throughput: {sweep['episodes_per_cpu_s']:.3f} episodes per CPU second "
+              f"({sweep['episodes']} randomised episodes, {', '.join(sweep['outcomes'])})")
     if args.json:
         from handover_drake.fileio import write_json
 
@@ -362,7 +392,9 @@ def main(argv=None) -> int:
             "overhead_1ms": figures["overhead_1ms"]["median"],
             "rtf_default": figures["rtf_default"]["median"],
             "physics_floor_1ms": figures["floor_1ms"]["median"],
-            "figures": figures, "per_system": systems, "python": sys.version.split()[0],
+            "sweep_episodes_per_cpu_s": sweep["episodes_per_cpu_s"] if sweep else None,
+            "figures": figures, "per_system": systems, "sweep": sweep,
+            "python": sys.version.split()[0],
         })
         print(f"wrote {args.json}")
     return 0
