@@ -292,7 +292,7 @@ def test_grasp_logic_ports_and_errors():
     }
     assert outputs == {"grip": 1, "joint_grasp": 1, "phase": 1, "motion_scale": 1,
                        "pull_twist": 6, "pull_offset": 3, "twist": 6, "event_times": 5,
-                       "retract": 1}
+                       "retract": 1, "state": 11}
     with pytest.raises(HandoverError, match="pull_direction"):
         ReceiverGraspLogic(DT, **grasp(pull_direction=(0.0, 0.0, 0.0)))
     with pytest.raises(HandoverError, match="grasp_force_threshold"):

@@ -250,7 +250,7 @@ def test_release_logic_ports_and_load_valid():
         "load", "joint_grasp", "load_valid",
     ]
     names = [logic.get_output_port(i).get_name() for i in range(logic.num_output_ports())]
-    assert names == ["grip", "phase", "motion_scale", "retract", "event_times"]
+    assert names == ["grip", "phase", "motion_scale", "retract", "event_times", "state"]
     for i in range(logic.num_output_ports()):
         assert not logic.HasDirectFeedthrough(0, i) and not logic.HasDirectFeedthrough(1, i)
     ctx = logic.CreateDefaultContext()

@@ -40,7 +40,12 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from handover_drake.errors import HandoverError
 from handover_drake.geometry import quaternion_error
-from handover_drake.systems.poses import pose_from_vector, pose_vector
+from handover_drake.systems.poses import (
+    checked_pose_vector,
+    compose_pose,
+    pose_from_vector,
+    pose_vector,
+)
 
 
 class JointGraspPhase(IntEnum):
@@ -106,6 +111,8 @@ class JointGraspDetector:
         gravity=(0.0, 0.0, -9.81),
     ):
         self.X_HR = RigidTransform(X_HR)
+        offset = pose_vector(self.X_HR)
+        self._p_HR, self._q_HR = offset[:3].tolist(), offset[3:].tolist()
         self.region_radius = _positive("region_radius", region_radius, allow_zero=False)
         self.orientation_tolerance = _positive("orientation_tolerance", orientation_tolerance,
                                                allow_zero=False)
@@ -153,7 +160,7 @@ class JointGraspDetector:
 
     def region_centre(self, hand_pose) -> np.ndarray:
         """The expected receiver hand pose (7) for the giver's hand at ``hand_pose`` (7)."""
-        return pose_vector(pose_from_vector(hand_pose) @ self.X_HR)
+        return compose_pose(checked_pose_vector(hand_pose), self._p_HR, self._q_HR)
 
     def offsets(self, hand_pose, other_pose) -> tuple[float, float]:
         """(distance in m, angle in rad) of the perceived hand from the region's centre."""

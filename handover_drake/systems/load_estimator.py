@@ -164,7 +164,6 @@ class WristLoadEstimator(LeafSystem):
         self._wrench = self.DeclareVectorInputPort("wrist_wrench", 6)
         self._state = self.DeclareDiscreteState(BasicVector(np.zeros(3)))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
-        self.DeclareStateOutputPort("state", self._state)
         self.DeclareVectorOutputPort(
             "load", 1, self._output(_FILTERED), prerequisites_of_calc={self.xd_ticket()}
         )
@@ -174,6 +173,7 @@ class WristLoadEstimator(LeafSystem):
         self.DeclareVectorOutputPort(
             "load_valid", 1, self._output(_VALID), prerequisites_of_calc={self.xd_ticket()}
         )
+        self.DeclareStateOutputPort("state", self._state)
 
     def load_of(self, wrench) -> float | None:
         """The unfiltered load of a wrist wrench (6), N, or ``None`` for an all-zero one."""

@@ -584,7 +584,6 @@ class ReceiverGraspLogic(LeafSystem):
         self._twist_approach = self.DeclareVectorInputPort("twist_approach", 6)
         state = self.DeclareDiscreteState(BasicVector(self._machine.initial_vector()))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
-        self.DeclareStateOutputPort("state", state)
         deps = {self.time_ticket(), self.xd_ticket()}
         # The phase and what follows from it alone change only at an update: computed once
         # per update, however often they are read (the impedance reads joint_grasp each step).
@@ -614,6 +613,7 @@ class ReceiverGraspLogic(LeafSystem):
             lambda c, o: o.SetAtIndex(0, self.machine_at(c).retract(c.get_time())),
             prerequisites_of_calc=deps,
         )
+        self.DeclareStateOutputPort("state", state)
 
     @property
     def machine(self) -> ReceiverGraspStateMachine:

@@ -324,13 +324,17 @@ class ReleaseLogic(LeafSystem):
         self._load_valid = self.DeclareVectorInputPort("load_valid", 1)
         state = self.DeclareDiscreteState(BasicVector(self._machine.initial_vector()))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
-        self.DeclareStateOutputPort("state", state)
         deps = {self.time_ticket(), self.xd_ticket()}
+        # grip, phase and retract follow from the state alone: computed once per update;
+        # motion_scale ramps with time.
         for name in ("grip", "phase", "motion_scale", "retract"):
-            self.DeclareVectorOutputPort(name, 1, self._output(name), prerequisites_of_calc=deps)
+            self.DeclareVectorOutputPort(
+                name, 1, self._output(name),
+                prerequisites_of_calc=deps if name == "motion_scale" else {self.xd_ticket()})
         self.DeclareVectorOutputPort(
             "event_times", len(RELEASE_EVENTS), self._calc_events, prerequisites_of_calc=deps
         )
+        self.DeclareStateOutputPort("state", state)
 
     def _machine_at(self, context) -> ReleaseStateMachine:
         self._machine.from_vector(context.get_discrete_state_vector().value())
