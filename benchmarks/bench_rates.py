@@ -43,7 +43,7 @@ PATHS = ("giver_pose", "receiver_pose", "object_pose")
 
 def outcome_of(result) -> str:
     """The sweep's outcome class of one simulated handover (handed over, kept, ...)."""
-    from handover_drake.scenario.sweep import episode_row
+    from handover_drake.apps.sweep import episode_row
 
     return episode_row(result)["outcome"]
 
@@ -118,7 +118,7 @@ def sensing(args) -> dict:
 
 
 def _sweep_rows(scenario, episodes, jobs, seed, out):
-    from handover_drake.scenario.sweep import run_sweep
+    from handover_drake.apps.sweep import run_sweep
 
     result = run_sweep(scenario, episodes, jobs=jobs, seed=seed, out=out, progress=False)
     return {int(r["episode"]): r for r in result.rows}, result.summary

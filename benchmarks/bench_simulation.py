@@ -291,7 +291,7 @@ def sweep_throughput(scenario, episodes: int, seed: int) -> dict:
     outcome: :func:`simulate_episode` as a sweep runs it), one after the other in this
     process; a sweep with ``jobs`` processes on ``jobs`` free cores runs ``jobs`` times as
     many per second."""
-    from handover_drake.scenario.sweep import Randomization, episode_inputs, simulate_episode
+    from handover_drake.apps.sweep import Randomization, episode_inputs, simulate_episode
 
     randomize = Randomization(faults=("none",))
     cpu, outcomes = [], []
