@@ -218,7 +218,7 @@ def main(argv=None) -> int:
     p.add_argument("--scenario", default="moving", help="the sweep's scenario")
     p.add_argument("--out", help="folder of the sweeps (default: a temporary one)")
     for p in sub.choices.values():
-        p.add_argument("--presets", nargs="+", default=list(PRESETS))
+        p.add_argument("--presets", nargs="*", default=list(PRESETS))
         p.add_argument("--json", metavar="FILE")
     args = parser.parse_args(argv)
 

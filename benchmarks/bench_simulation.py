@@ -16,6 +16,9 @@ repeat are same-run ratios. Printed: medians and interquartile ranges over ``--r
   without the Python controllers.
 - ``handover_default``: the full diagram at the scenario's own plant step, when that is not
   1 ms (otherwise ``handover`` serves).
+- ``handover_sensing_Xms``: the full diagram at 1 ms with the wrist sensing (load estimate,
+  joint-grasp cue, release logic) every X ms instead of the scenario's
+  ``sensing_period`` (``--sensing-period``, default 5 ms): the cost of that rate.
 
 Then one more run of the handover, with every Python system's callbacks (output
 calculations and updates) timed exclusively (time in a callback minus the time of the
@@ -318,6 +321,8 @@ def main(argv=None) -> int:
     parser.add_argument("--scenario", default="moving")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", metavar="FILE", help="write the figures as JSON")
+    parser.add_argument("--sensing-period", type=float, nargs="*", default=[0.005],
+                        help="also run the handover at these wrist-sensing periods (s)")
     parser.add_argument("--sweep-episodes", type=int, default=4,
                         help="randomised episodes of the sweep throughput (0: skip it)")
     args = parser.parse_args(argv)
@@ -344,6 +349,11 @@ def main(argv=None) -> int:
         }
         if abs(default_step - 1e-3) > 1e-12:
             factories["handover_default"] = lambda: _handover_simulator(scenario)
+        for period in args.sensing_period:  # the same handover at other wrist-sensing rates
+            other = copy.deepcopy(at_1ms)
+            other.sensing_period = period
+            factories[f"handover_sensing_{period * 1e3:g}ms"] = (
+                lambda other=other: _handover_simulator(other))
         runs = [run_interleaved(factories, duration, args.slice, rng)
                 for _ in range(args.repeats)]
         systems = per_system_cost(at_1ms, duration, args.slice, rng)
@@ -356,6 +366,9 @@ def main(argv=None) -> int:
         "rtf_default": _stats([duration / r[default_key] for r in runs]),
         "rtf_baseline_1ms": _stats([duration / r["baseline"] for r in runs]),
         "cpu_s": {name: _stats([r[name] for r in runs]) for name in factories},
+        "overhead_1ms_by_sensing_period": {
+            name.removeprefix("handover_sensing_"): _stats([r[name] / r["baseline"] for r in runs])
+            for name in factories if name.startswith("handover_sensing_")},
     }
     print(f"handover simulation benchmark: scenario {scenario.name}, {duration:.2f} s simulated "
           f"({'succeeded' if reference.success else 'FAILED'}, release "
@@ -371,6 +384,9 @@ def main(argv=None) -> int:
                        ("rtf_default", "rtf_default (handover at the default step)")):
         s = figures[key]
         print(f"{label:<46}{s['median']:6.3f}  [IQR {s['iqr']:.3f}]")
+    for period, st in figures["overhead_1ms_by_sensing_period"].items():
+        print(f"{'overhead_1ms at ' + period + ' wrist sensing':<46}{st['median']:6.3f}  "
+              f"[IQR {st['iqr']:.3f}]")
     print("per-system in-simulation cost (exclusive CPU of the callbacks, % of the baseline):")
     for name, row in systems["systems"].items():
         print(f"  {name:<34}{row['percent_of_baseline']:7.2f} %  {row['us_per_call']:7.1f} µs"

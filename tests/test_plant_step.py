@@ -26,6 +26,7 @@ def _criteria_hold(row) -> bool:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(5400)  # 16 handovers and 24 sweep episodes: ~15 min on a busy machine
 def test_the_default_plant_step_is_2ms_only_if_2ms_reproduces_1ms(tmp_path):
     from handover_drake.scenario.config import load_scenario
     from handover_drake.scenario.simulate import simulate

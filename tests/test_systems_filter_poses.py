@@ -157,7 +157,7 @@ def test_plant_poses_match_frame_pose_sources_with_one_kinematics_pass_per_state
     builder.AddSystem(plant)
     frames = {"hand": (frame, X_FP), "other": (other.body_frame(), None)}
     poses = builder.AddSystem(Counted(plant, frames))
-    builder.Connect(plant.get_body_poses_output_port(), poses.get_input_port(0))
+    builder.Connect(plant.get_state_output_port(), poses.get_input_port(0))
     sources = {"hand": AddFramePoseSource(builder, plant, frame, "hand_src", X_FP),
                "other": AddFramePoseSource(builder, plant, other.body_frame(), "other_src")}
     diagram = builder.Build()

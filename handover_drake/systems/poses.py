@@ -128,16 +128,17 @@ def AddFramePoseSource(
 class PlantPoses(LeafSystem):
     """The world poses of several plant frames, from one forward-kinematics pass per state.
 
-    One system for all the poses a diagram reads (the hands, the wrists, the object):
-    the plant's body poses (its forward kinematics, which it evaluates once per state
-    anyway) are converted from their list once per state into a cache entry, and every
-    output reads that cache.
+    One system for all the poses a diagram reads (the hands, the wrists, the object): the
+    plant's state is copied into a context of the plant held by this system, whose forward
+    kinematics (Drake's, in C++) is evaluated once per state into a cache entry; every
+    output reads that cache. Only the bodies of ``frames`` are converted to Python (not
+    the list of every body pose that the plant's ``body_poses`` port would give).
 
     ``frames``: ``{port name: (frame, X_FP or None)}``; port ``name`` reports the frame P
     fixed at ``X_FP`` (default identity) in ``frame``.
 
     Input ports:
-        body_poses: the plant's ``get_body_poses_output_port()`` (list of X_WB).
+        plant_state: the plant's ``get_state_output_port()`` ``[q; v]``.
 
     Output ports:
         one per entry of ``frames`` (7): X_WP, ``[x, y, z, qw, qx, qy, qz]`` in the world
@@ -148,14 +149,16 @@ class PlantPoses(LeafSystem):
         super().__init__()
         if not frames:
             raise HandoverError("PlantPoses needs at least one frame to report")
+        self._plant = plant
+        self._plant_context = plant.CreateDefaultContext()
         self._targets = []
         for name, (frame, X_FP) in frames.items():
             X_BP = frame.GetFixedPoseInBodyFrame()
             if X_FP is not None:
                 X_BP = X_BP @ X_FP
-            self._targets.append((name, int(frame.body().index()), X_BP))
-        self._state = self.DeclareAbstractInputPort(
-            "body_poses", AbstractValue.Make([RigidTransform()])
+            self._targets.append((name, frame.body(), X_BP))
+        self._state = self.DeclareVectorInputPort(
+            "plant_state", plant.num_positions() + plant.num_velocities()
         )
         self._poses = self.DeclareCacheEntry(
             "poses",
@@ -174,15 +177,16 @@ class PlantPoses(LeafSystem):
             )
 
     def _calc_poses(self, context, value):
-        X_WB = self._state.Eval(context)
+        plant, pc = self._plant, self._plant_context
+        plant.SetPositionsAndVelocities(pc, self._state.Eval(context))
         poses = value.get_mutable_value()
         for i, (_, body, X_BP) in enumerate(self._targets):
-            poses[i] = pose_vector(X_WB[body] @ X_BP)
+            poses[i] = pose_vector(plant.EvalBodyPoseInWorld(pc, body) @ X_BP)
 
 
 def AddPlantPoses(builder, plant, frames: dict, name: str = "poses") -> PlantPoses:
-    """Add a :class:`PlantPoses` of ``frames`` and connect the plant's body poses to it."""
+    """Add a :class:`PlantPoses` of ``frames`` and connect the plant's state to it."""
     system = builder.AddSystem(PlantPoses(plant, frames))
     system.set_name(name)
-    builder.Connect(plant.get_body_poses_output_port(), system.get_input_port(0))
+    builder.Connect(plant.get_state_output_port(), system.get_input_port(0))
     return system
