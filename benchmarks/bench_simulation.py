@@ -18,7 +18,7 @@ repeat are same-run ratios. Printed: medians and interquartile ranges over ``--r
   1 ms (otherwise ``handover`` serves).
 - ``handover_sensing_Xms``: the full diagram at 1 ms with the wrist sensing (load estimate,
   joint-grasp cue, release logic) every X ms instead of the scenario's
-  ``sensing_period`` (``--sensing-period``, default 5 ms): the cost of that rate.
+  ``sensing_period`` (``--sensing-period``, default 2 ms): the cost of that rate.
 
 Then one more run of the handover, with every Python system's callbacks (output
 calculations and updates) timed exclusively (time in a callback minus the time of the
@@ -321,7 +321,7 @@ def main(argv=None) -> int:
     parser.add_argument("--scenario", default="moving")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", metavar="FILE", help="write the figures as JSON")
-    parser.add_argument("--sensing-period", type=float, nargs="*", default=[0.005],
+    parser.add_argument("--sensing-period", type=float, nargs="*", default=[0.002],
                         help="also run the handover at these wrist-sensing periods (s)")
     parser.add_argument("--sweep-episodes", type=int, default=4,
                         help="randomised episodes of the sweep throughput (0: skip it)")

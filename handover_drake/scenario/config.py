@@ -282,7 +282,7 @@ class Scenario:
     #: Periods of the controllers (DS, twist filter, differential IK, receiver logic,
     #: grippers) and of the wrist sensing (load estimate, release logic), s.
     control_period: float = 0.01
-    sensing_period: float = 0.002
+    sensing_period: float = 0.005
     release: ReleaseConfig = dataclasses.field(default_factory=ReleaseConfig)
     #: Injected faults (wrist sensor, perception, receiver); the defaults mean none.
     faults: FaultConfig = dataclasses.field(default_factory=FaultConfig)
