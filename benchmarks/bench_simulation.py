@@ -8,12 +8,17 @@ repeat are same-run ratios. Printed: medians and interquartile ranges over ``--r
 
 - ``handover``: the full diagram of the scenario (default: moving) at 1 ms.
 - ``baseline``: the same plant and contact (both arms, grippers, the object held in the
-  giver's grip) with every joint reference held constant, no Python systems, at 1 ms.
+  giver's grip) with every joint reference held constant, no Python systems, at 1 ms (the
+  torque-controlled receiver arm held by a C++ joint PD plus its gravity torque).
 - ``replayed`` (the physics floor): the same plant driven open loop by the handover's
-  logged joint and finger references (C++ trajectory sources), at 1 ms: the cost of the
-  moving arms and changing contacts without any controller.
+  logged joint and finger references (C++ trajectory sources; the receiver arm through
+  the same C++ joint PD), at 1 ms: the cost of the moving arms and changing contacts
+  without the Python controllers.
 - ``handover_default``: the full diagram at the scenario's own plant step, when that is not
   1 ms (otherwise ``handover`` serves).
+- ``handover_sensing_Xms``: the full diagram at 1 ms with the wrist sensing (load estimate,
+  joint-grasp cue, release logic) every X ms instead of the scenario's
+  ``sensing_period`` (``--sensing-period``, default 2 ms): the cost of that rate.
 
 Then one more run of the handover, with every Python system's callbacks (output
 calculations and updates) timed exclusively (time in a callback minus the time of the
@@ -21,9 +26,13 @@ callbacks it evaluates): the per-system in-simulation cost, in percent of the CP
 baseline advanced in turn with it. A callback's time includes the plant computations its
 port evaluations trigger (e.g. the body poses or reaction forces it is the first to read).
 
+Last, ``--sweep-episodes`` randomised fault-free episodes of a sweep, one after the other:
+episodes per CPU second (diagram build, simulation and outcome included).
+
 ``--json FILE`` writes ``overhead_1ms`` (handover / baseline at 1 ms), ``rtf_default``
-(simulated / CPU seconds of the handover at the default step), ``floor_1ms`` (replayed /
-baseline), each with its median and IQR, the per-system costs and the run's settings.
+(simulated / CPU seconds of the handover at the default step), ``physics_floor_1ms``
+(replayed / baseline), each with its median and IQR under ``figures``, the per-system
+costs, ``sweep_episodes_per_cpu_s`` and the run's settings.
 
     python benchmarks/bench_simulation.py [--repeats 3] [--slice 0.05] [--json FILE]
 """
@@ -81,12 +90,50 @@ def _baseline_simulator(scenario):
     for instance, x in targets:
         src = builder.AddSystem(ConstantVectorSource(x))
         builder.Connect(src.get_output_port(), plant.get_desired_state_input_port(instance))
+        if instance == station.receiver_arm:
+            _hold_receiver_arm(builder, station, src.get_output_port(), qr)
     simulator = Simulator(builder.Build())
     pc = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
     st.set_initial_state(station, pc, qg, qr, scenario.giver.grip_below_centre,
                          scenario.object_mass)
     simulator.Initialize()
     return simulator
+
+
+#: Joint PD gains of the C++ controller holding a torque-controlled receiver arm in the
+#: baseline and the replay (those of the giver's plant-internal PD, models/lwr4.urdf).
+RECEIVER_HOLD_KP = np.array([3000.0, 3000.0, 2000.0, 2000.0, 1000.0, 600.0, 600.0])
+RECEIVER_HOLD_KD = np.array([150.0, 150.0, 90.0, 90.0, 40.0, 25.0, 25.0])
+
+
+def _hold_receiver_arm(builder, station, desired_port, q_gravity):
+    """A torque-controlled receiver arm (no plant-internal PD) held on ``desired_port`` by
+    C++ systems only: a joint PD (``PidController``) plus the constant gravity torque of
+    the arm and its gripper at ``q_gravity``, in place of its Python impedance controller."""
+    if not station.receiver_is_arm or station.plant.num_actuated_dofs(station.receiver_arm) == 0:
+        return
+    from pydrake.systems.controllers import PidController
+    from pydrake.systems.primitives import Adder, ConstantVectorSource
+
+    from handover_drake.scenario.station import FLANGE_TO_GRASP
+    from handover_drake.systems.impedance import control_model
+
+    plant = station.plant
+    model, _ = control_model(station.X_W_receiver_base, FLANGE_TO_GRASP,
+                             station.finger_positions(False))
+    ctx = model.CreateDefaultContext()
+    model.SetPositions(ctx, model.gripper_instance, model.finger_positions)
+    model.SetPositions(ctx, model.arm_instance, np.asarray(q_gravity, float)[:7])
+    tau_g = -model.CalcGravityGeneralizedForces(ctx)[:7]
+    pd = builder.AddSystem(PidController(RECEIVER_HOLD_KP, np.zeros(7), RECEIVER_HOLD_KD))
+    gravity = builder.AddSystem(ConstantVectorSource(tau_g))
+    total = builder.AddSystem(Adder(2, 7))
+    builder.Connect(plant.get_state_output_port(station.receiver_arm),
+                    pd.get_input_port_estimated_state())
+    builder.Connect(desired_port, pd.get_input_port_desired_state())
+    builder.Connect(pd.get_output_port_control(), total.get_input_port(0))
+    builder.Connect(gravity.get_output_port(), total.get_input_port(1))
+    builder.Connect(total.get_output_port(), plant.get_actuation_input_port(station.receiver_arm))
 
 
 def _replayed_simulator(scenario, logs):
@@ -113,6 +160,8 @@ def _replayed_simulator(scenario, logs):
         traj = PiecewisePolynomial.FirstOrderHold(t, x[:, :n].T)
         src = builder.AddSystem(TrajectorySource(traj, output_derivative_order=1))
         builder.Connect(src.get_output_port(), plant.get_desired_state_input_port(instance))
+        if instance == station.receiver_arm:
+            _hold_receiver_arm(builder, station, src.get_output_port(), x[0, :n])
     simulator = Simulator(builder.Build())
     pc = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
     n_r = plant.num_positions(station.receiver_arm)
@@ -240,6 +289,25 @@ def per_system_cost(scenario, duration: float, slice_s: float, rng) -> dict:
             "instrumented_overhead": cpu["handover"] / base}
 
 
+def sweep_throughput(scenario, episodes: int, seed: int) -> dict:
+    """Episodes per CPU second of randomised fault-free sweep episodes (build, simulation,
+    outcome: :func:`simulate_episode` as a sweep runs it), one after the other in this
+    process; a sweep with ``jobs`` processes on ``jobs`` free cores runs ``jobs`` times as
+    many per second."""
+    from handover_drake.apps.sweep import Randomization, episode_inputs, simulate_episode
+
+    randomize = Randomization(faults=("none",))
+    cpu, outcomes = [], []
+    for i in range(episodes):
+        inputs = episode_inputs(randomize, seed, i)
+        c0 = time.process_time()
+        row = simulate_episode(scenario, inputs)
+        cpu.append(time.process_time() - c0)
+        outcomes.append(row["outcome"])
+    return {"episodes": episodes, "cpu_s": cpu, "outcomes": outcomes,
+            "episodes_per_cpu_s": episodes / sum(cpu) if cpu else None}
+
+
 def _stats(values) -> dict:
     a = np.asarray(values, float)
     q1, med, q3 = np.percentile(a, [25, 50, 75])
@@ -253,6 +321,10 @@ def main(argv=None) -> int:
     parser.add_argument("--scenario", default="moving")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", metavar="FILE", help="write the figures as JSON")
+    parser.add_argument("--sensing-period", type=float, nargs="*", default=[0.002],
+                        help="also run the handover at these wrist-sensing periods (s)")
+    parser.add_argument("--sweep-episodes", type=int, default=4,
+                        help="randomised episodes of the sweep throughput (0: skip it)")
     args = parser.parse_args(argv)
 
     from handover_drake.ds.gmr import one_blas_thread
@@ -277,9 +349,16 @@ def main(argv=None) -> int:
         }
         if abs(default_step - 1e-3) > 1e-12:
             factories["handover_default"] = lambda: _handover_simulator(scenario)
+        for period in args.sensing_period:  # the same handover at other wrist-sensing rates
+            other = copy.deepcopy(at_1ms)
+            other.sensing_period = period
+            factories[f"handover_sensing_{period * 1e3:g}ms"] = (
+                lambda other=other: _handover_simulator(other))
         runs = [run_interleaved(factories, duration, args.slice, rng)
                 for _ in range(args.repeats)]
         systems = per_system_cost(at_1ms, duration, args.slice, rng)
+        sweep = (sweep_throughput(scenario, args.sweep_episodes, args.seed)
+                 if args.sweep_episodes > 0 else None)
     default_key = "handover_default" if "handover_default" in factories else "handover"
     figures = {
         "overhead_1ms": _stats([r["handover"] / r["baseline"] for r in runs]),
@@ -287,6 +366,9 @@ def main(argv=None) -> int:
         "rtf_default": _stats([duration / r[default_key] for r in runs]),
         "rtf_baseline_1ms": _stats([duration / r["baseline"] for r in runs]),
         "cpu_s": {name: _stats([r[name] for r in runs]) for name in factories},
+        "overhead_1ms_by_sensing_period": {
+            name.removeprefix("handover_sensing_"): _stats([r[name] / r["baseline"] for r in runs])
+            for name in factories if name.startswith("handover_sensing_")},
     }
     print(f"handover simulation benchmark: scenario {scenario.name}, {duration:.2f} s simulated "
           f"({'succeeded' if reference.success else 'FAILED'}, release "
@@ -302,6 +384,9 @@ def main(argv=None) -> int:
                        ("rtf_default", "rtf_default (handover at the default step)")):
         s = figures[key]
         print(f"{label:<46}{s['median']:6.3f}  [IQR {s['iqr']:.3f}]")
+    for period, st in figures["overhead_1ms_by_sensing_period"].items():
+        print(f"{'overhead_1ms at ' + period + ' wrist sensing':<46}{st['median']:6.3f}  "
+              f"[IQR {st['iqr']:.3f}]")
     print("per-system in-simulation cost (exclusive CPU of the callbacks, % of the baseline):")
     for name, row in systems["systems"].items():
         print(f"  {name:<34}{row['percent_of_baseline']:7.2f} %  {row['us_per_call']:7.1f} µs"
@@ -310,6 +395,9 @@ def main(argv=None) -> int:
           f" the rest (plant, C++ systems, framework): "
           f"{systems['rest_percent_of_baseline']:.1f} % (instrumented overhead "
           f"{systems['instrumented_overhead']:.2f})")
+    if sweep is not None:
+        print(f"sweep throughput: {sweep['episodes_per_cpu_s']:.3f} episodes per CPU second "
+              f"({sweep['episodes']} randomised episodes, {', '.join(sweep['outcomes'])})")
     if args.json:
         from handover_drake.fileio import write_json
 
@@ -320,7 +408,9 @@ def main(argv=None) -> int:
             "overhead_1ms": figures["overhead_1ms"]["median"],
             "rtf_default": figures["rtf_default"]["median"],
             "physics_floor_1ms": figures["floor_1ms"]["median"],
-            "figures": figures, "per_system": systems, "python": sys.version.split()[0],
+            "sweep_episodes_per_cpu_s": sweep["episodes_per_cpu_s"] if sweep else None,
+            "figures": figures, "per_system": systems, "sweep": sweep,
+            "python": sys.version.split()[0],
         })
         print(f"wrote {args.json}")
     return 0

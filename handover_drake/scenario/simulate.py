@@ -24,7 +24,7 @@ from handover_drake.errors import ModelError, ScenarioError
 from handover_drake.fileio import atomic_path
 from handover_drake.scenario import outcome as oc
 from handover_drake.scenario.approach import approach_summary, rounded
-from handover_drake.scenario.builder import CONTACT_GROUPS, build_handover
+from handover_drake.scenario.builder import CONTACT_GROUPS, build_handover, split_log
 from handover_drake.scenario.config import Scenario, load_scenario, validate
 from handover_drake.scenario.guard import dexterity, dexterity_warnings
 from handover_drake.scenario.station import add_control_arm, set_initial_state
@@ -289,20 +289,9 @@ def simulate(scenario="moving", model=None, meshcat=None, duration=None) -> Hand
 
 
 def _collect_logs(hd, root) -> dict:
-    logs: dict = {}
-    t = None
-    for name, logger in hd.loggers.items():
-        log = logger.FindLog(root)
-        data = log.data().T.copy()
-        if t is None:
-            t = log.sample_times().copy()
-        n = min(len(t), len(data))
-        logs[name] = data[:n]
-    n = min(len(v) for v in logs.values())
-    logs = {k: v[:n] for k, v in logs.items()}
-    logs["t"] = t[:n]
-    for k in ("giver_load", "receiver_load", "release_phase", "receiver_phase"):
-        logs[k] = logs[k][:, 0]
+    log = hd.loggers["signals"].FindLog(root)
+    logs = split_log(log.data().T.copy(), hd.log_layout, log.sample_times().copy())
+    n = len(logs["t"])
     for k in ("giver_fingers", "receiver_fingers"):
         logs[k] = logs[k][:, :2]
     for hand in ("giver", "receiver"):

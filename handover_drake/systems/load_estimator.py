@@ -133,7 +133,12 @@ class WristLoadEstimator(LeafSystem):
             supports weight.
         load_raw (1): the unfiltered load of the last sample, N.
         load_valid (1): 1 once a real sample has been read, else 0.
+        state (3): ``[load, load_raw, load_valid]`` (a copy of the discrete state, no
+            Python in between), for logging.
     """
+
+    #: Where the ``state`` output holds the filtered load.
+    LOAD_INDEX = _FILTERED
 
     def __init__(self, *, gripper_mass: float, gravity, time_constant: float,
                  time_step: float):
@@ -168,6 +173,7 @@ class WristLoadEstimator(LeafSystem):
         self.DeclareVectorOutputPort(
             "load_valid", 1, self._output(_VALID), prerequisites_of_calc={self.xd_ticket()}
         )
+        self.DeclareStateOutputPort("state", self._state)
 
     def load_of(self, wrench) -> float | None:
         """The unfiltered load of a wrist wrench (6), N, or ``None`` for an all-zero one."""

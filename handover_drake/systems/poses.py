@@ -51,6 +51,29 @@ def checked_pose_vector(x) -> np.ndarray:
     return a
 
 
+def compose_pose(x_WT, p_TD, q_TD) -> np.ndarray:
+    """The 7-vector of ``X_WD = X_WT · X_TD`` in float arithmetic (one pose in a control
+    loop): ``p = p_WT + R_WT p_TD``, ``Q = Q_WT ⊗ Q_TD`` (eq. 26) with ``qw ≥ 0``.
+
+    ``x_WT`` is a checked pose vector (:func:`checked_pose_vector`), ``p_TD`` (3) and
+    ``q_TD`` (4, unit, scalar-first) the constant offset.
+    """
+    px, py, pz, w, x, y, z = x_WT.tolist() if isinstance(x_WT, np.ndarray) else x_WT
+    ox, oy, oz = p_TD
+    w2, x2, y2, z2 = q_TD
+    # R_WT p_TD = p_TD + 2 w (ε × p_TD) + 2 ε × (ε × p_TD) for the unit quaternion [w, ε].
+    cx, cy, cz = y * oz - z * oy, z * ox - x * oz, x * oy - y * ox
+    dx, dy, dz = y * cz - z * cy, z * cx - x * cz, x * cy - y * cx
+    q = [w * w2 - x * x2 - y * y2 - z * z2,
+         w * x2 + w2 * x + y * z2 - z * y2,
+         w * y2 + w2 * y + z * x2 - x * z2,
+         w * z2 + w2 * z + x * y2 - y * x2]
+    if q[0] < 0.0:
+        q = [-c for c in q]
+    return np.array([px + ox + 2.0 * (w * cx + dx), py + oy + 2.0 * (w * cy + dy),
+                     pz + oz + 2.0 * (w * cz + dz), *q])
+
+
 def pose_from_vector(x) -> RigidTransform:
     """``RigidTransform`` of a 7-vector ``[x, y, z, qw, qx, qy, qz]``.
 
@@ -102,16 +125,17 @@ def AddFramePoseSource(
 class PlantPoses(LeafSystem):
     """The world poses of several plant frames, from one forward-kinematics pass per state.
 
-    One system for all the poses a diagram reads (the hands, the wrists, the object):
-    the plant's body poses (its forward kinematics, which it evaluates once per state
-    anyway) are converted from their list once per state into a cache entry, and every
-    output reads that cache.
+    One system for all the poses a diagram reads (the hands, the wrists, the object): the
+    plant's state is copied into a context of the plant held by this system, whose forward
+    kinematics (Drake's, in C++) is evaluated once per state into a cache entry; every
+    output reads that cache. Only the bodies of ``frames`` are converted to Python (not
+    the list of every body pose that the plant's ``body_poses`` port would give).
 
     ``frames``: ``{port name: (frame, X_FP or None)}``; port ``name`` reports the frame P
     fixed at ``X_FP`` (default identity) in ``frame``.
 
     Input ports:
-        body_poses: the plant's ``get_body_poses_output_port()`` (list of X_WB).
+        plant_state: the plant's ``get_state_output_port()`` ``[q; v]``.
 
     Output ports:
         one per entry of ``frames`` (7): X_WP, ``[x, y, z, qw, qx, qy, qz]`` in the world
@@ -122,14 +146,16 @@ class PlantPoses(LeafSystem):
         super().__init__()
         if not frames:
             raise HandoverError("PlantPoses needs at least one frame to report")
+        self._plant = plant
+        self._plant_context = plant.CreateDefaultContext()
         self._targets = []
         for name, (frame, X_FP) in frames.items():
             X_BP = frame.GetFixedPoseInBodyFrame()
             if X_FP is not None:
                 X_BP = X_BP @ X_FP
-            self._targets.append((name, int(frame.body().index()), X_BP))
-        self._state = self.DeclareAbstractInputPort(
-            "body_poses", AbstractValue.Make([RigidTransform()])
+            self._targets.append((name, frame.body(), X_BP))
+        self._state = self.DeclareVectorInputPort(
+            "plant_state", plant.num_positions() + plant.num_velocities()
         )
         self._poses = self.DeclareCacheEntry(
             "poses",
@@ -148,15 +174,16 @@ class PlantPoses(LeafSystem):
             )
 
     def _calc_poses(self, context, value):
-        X_WB = self._state.Eval(context)
+        plant, pc = self._plant, self._plant_context
+        plant.SetPositionsAndVelocities(pc, self._state.Eval(context))
         poses = value.get_mutable_value()
         for i, (_, body, X_BP) in enumerate(self._targets):
-            poses[i] = pose_vector(X_WB[body] @ X_BP)
+            poses[i] = pose_vector(plant.EvalBodyPoseInWorld(pc, body) @ X_BP)
 
 
 def AddPlantPoses(builder, plant, frames: dict, name: str = "poses") -> PlantPoses:
-    """Add a :class:`PlantPoses` of ``frames`` and connect the plant's body poses to it."""
+    """Add a :class:`PlantPoses` of ``frames`` and connect the plant's state to it."""
     system = builder.AddSystem(PlantPoses(plant, frames))
     system.set_name(name)
-    builder.Connect(plant.get_body_poses_output_port(), system.get_input_port(0))
+    builder.Connect(plant.get_state_output_port(), system.get_input_port(0))
     return system
