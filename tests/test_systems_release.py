@@ -134,6 +134,36 @@ def test_receiver_that_never_pulls_times_out_keeping_the_object(rng):
     assert out[-1, 3] == 1.0
 
 
+def test_timed_out_giver_releases_when_the_receiver_takes_the_load_late():
+    """A receiver that lets go, grasps again and pulls after the giver's time-out: the giver
+    follows its lead (releases on the zero crossing) instead of holding on against it."""
+    m = machine(transfer_timeout=1.0, deceleration_time=0.3, retract_ramp_time=0.3,
+                release_threshold=0.1, debounce_time=0.02)
+    t = np.arange(0.0, 3.5, DT)
+    load = np.where(t < 2.5, W, -0.6)  # the late pull: the receiver carries it all
+    out = run(m, t, load, (t >= 1.0).astype(float))
+    ev = m.events
+    assert ev["timeout"] == pytest.approx(2.0, abs=DT)
+    assert ev["zero_crossing"] == pytest.approx(2.5, abs=DT)
+    assert ev["release"] == pytest.approx(2.52, abs=1.5 * DT)
+    i = np.searchsorted(t, ev["release"])
+    assert np.all(out[:i, 0] == 1.0) and np.all(out[i + 1:, 0] == 0.0)
+    # the retraction comes after the release's deceleration (the time-out's was cancelled),
+    # and the deceleration starts from the speed the giver had then: no jump
+    assert ev["retract"] == pytest.approx(ev["release"] + 0.3, abs=1.5 * DT)
+    assert np.max(np.abs(np.diff(out[:, 2]))) < 2 * DT / 0.3 + 1e-9
+    assert m.phase == ReleasePhase.RETRACT
+
+
+def test_timed_out_giver_keeps_the_object_once_the_joint_grasp_is_gone():
+    m = machine(transfer_timeout=1.0, release_threshold=0.1, debounce_time=0.02)
+    t = np.arange(0.0, 3.5, DT)
+    load = np.where(t < 2.5, W, -0.6)  # pushed up after the receiver's hand left
+    out = run(m, t, load, ((t >= 1.0) & (t < 2.2)).astype(float))
+    assert np.all(out[:, 0] == 1.0)
+    assert m.phase == ReleasePhase.TIMED_OUT and math.isnan(m.events["release"])
+
+
 def test_never_opens_while_a_meaningful_load_remains():
     # The receiver takes 70 % of the weight and stays there: no release (time-out).
     m = machine(transfer_timeout=1.0)

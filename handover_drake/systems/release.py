@@ -9,7 +9,13 @@ retract to its initial pose. Before a joint grasp the detector is not armed, so
 disturbances of the approach (arm inertia, the receiver's fingers closing) can
 never open the grip; the crossing must last a debounce time, so short contact
 spikes cannot either. If no transfer happens within a time-out after the joint
-grasp, the giver keeps the object and retracts with it.
+grasp, the giver keeps the object (phase 5). It still follows the receiver's lead
+then: while the joint grasp lasts, a load that crosses zero beyond the threshold (a
+receiver that takes the load late, e.g. after letting go and grasping again) releases
+it as before, so a timed-out giver never holds on against a receiver that carries the
+whole weight and pulls. Once the joint grasp is gone the time-out is final and the
+giver retracts with the object (the coordinator holds the retraction back while the
+receiver's hand is still seen on the object).
 
 Phases (the ``phase`` output): 0 approach, 1 joint grasp, 2 load transfer,
 3 released (decelerating), 4 retract, 5 timed out (keeps the object, retracts).
@@ -44,7 +50,7 @@ RELEASE_EVENTS = ("joint_grasp", "load_transfer", "zero_crossing", "release", "r
 # Layout of the state vector: the phase, the running quantities, the events.
 _STATE_FIELDS = (
     "phase", "last_t", "weight", "weight_samples", "armed_at", "relieved_since",
-    "zero_since", "below_since",
+    "zero_since", "below_since", "release_scale",
     *(f"t_{name}" for name in RELEASE_EVENTS),
 )
 _IDX = {name: i for i, name in enumerate(_STATE_FIELDS)}
@@ -71,7 +77,8 @@ class ReleaseStateMachine:
             fallen by this fraction of the object weight after the joint grasp
             (for ``debounce_time``; the event time is when the fall began).
         transfer_timeout: without release this long after the joint grasp, the
-            giver keeps the object and retracts (phase 5).
+            giver keeps the object and retracts (phase 5); a zero crossing while the
+            joint grasp still lasts releases it then (a late transfer).
         deceleration_time: after release (or time-out) ``motion_scale`` ramps
             linearly from 1 to 0 over this time; then retraction begins.
         retract_ramp_time: during retraction ``motion_scale`` ramps back from 0
@@ -134,6 +141,7 @@ class ReleaseStateMachine:
         x = np.full(len(_STATE_FIELDS), np.nan)
         x[_IDX["phase"]] = float(ReleasePhase.APPROACH)
         x[_IDX["weight_samples"]] = 0.0
+        x[_IDX["release_scale"]] = 1.0
         if self.object_weight is not None:
             x[_IDX["weight"]] = self.object_weight
         return x
@@ -176,6 +184,25 @@ class ReleaseStateMachine:
     def _stop(self, phase: ReleasePhase, event: str, t: float):
         self._set("phase", float(phase))
         self._event(event, t)
+
+    def _zero_crossed(self, t: float, load: float) -> bool:
+        """Track the load's zero crossing; True once it has stayed at ``-release_threshold``
+        or below for ``debounce_time``."""
+        if load <= 0.0:
+            if math.isnan(self._get("zero_since")):
+                self._set("zero_since", t)
+        else:
+            self._set("zero_since", math.nan)
+        if load <= -self.release_threshold:
+            if math.isnan(self._get("below_since")):
+                self._set("below_since", t)
+            return t - self._get("below_since") >= self.debounce_time - 1e-9
+        self._set("below_since", math.nan)
+        return False
+
+    def _release(self, t: float) -> None:
+        self._event("zero_crossing", self._get("zero_since"))
+        self._stop(ReleasePhase.RELEASED, "release", t)
 
     def step(self, t: float, load: float, joint_grasp: float, load_valid: bool = True) -> None:
         """Advance with the sample ``(load [N], joint_grasp [0/1])`` taken at time ``t`` [s].
@@ -234,23 +261,26 @@ class ReleaseStateMachine:
                     phase = ReleasePhase.LOAD_TRANSFER
                     self._set("phase", float(phase))
                     self._event("load_transfer", since)
-                if load <= 0.0:
-                    if math.isnan(self._get("zero_since")):
-                        self._set("zero_since", t)
-                else:
-                    self._set("zero_since", math.nan)
-                if load <= -self.release_threshold:
-                    if math.isnan(self._get("below_since")):
-                        self._set("below_since", t)
-                    if t - self._get("below_since") >= self.debounce_time - 1e-9:
-                        self._event("zero_crossing", self._get("zero_since"))
-                        self._stop(ReleasePhase.RELEASED, "release", t)
-                        return
-                else:
-                    self._set("below_since", math.nan)
+                if self._zero_crossed(t, load):
+                    self._release(t)
+                    return
             if t - self._get("armed_at") >= self.transfer_timeout - 1e-9:
                 self._stop(ReleasePhase.TIMED_OUT, "timeout", t)
+                self._set("zero_since", math.nan)
+                self._set("below_since", math.nan)
             return
+
+        if phase == ReleasePhase.TIMED_OUT:
+            # A late transfer: the receiver still grasps (the cue) and now takes the load.
+            if not grasped:
+                self._set("zero_since", math.nan)
+                self._set("below_since", math.nan)
+            elif valid and self._zero_crossed(t, load):
+                # The deceleration after release starts from the speed the giver has now.
+                self._set("release_scale", self.outputs(t).motion_scale)
+                self._set("t_retract", math.nan)  # the retraction is re-timed from here
+                self._release(t)
+                return
 
         stopped_at = self._get("t_release") if phase == ReleasePhase.RELEASED else math.nan
         if phase == ReleasePhase.TIMED_OUT:
@@ -272,6 +302,8 @@ class ReleaseStateMachine:
                 scale = 0.0
             else:
                 scale = min(1.0, max(0.0, 1.0 - (t - stopped_at) / self.deceleration_time))
+            if phase == ReleasePhase.RELEASED:  # below 1 after a late release (time-out)
+                scale *= self._get("release_scale")
         elif self.retract_ramp_time == 0.0:
             scale = 1.0
         else:
