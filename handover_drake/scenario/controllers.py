@@ -12,6 +12,8 @@ gripper mass, gravity, finger positions) are numbers. Each controller is a ``Dia
         -> gripper.desired_state
     release_logic + joint_grasp, receiver_motion_scale -> giver_coordinator
         -> giver_ds.speed_scale (halt at the joint grasp), giver_diff_ik.retract
+    giver_camera.age -> giver_latency_slowdown -> giver_latency_speed (x the
+        coordinator's speed_scale) -> giver_ds.speed_scale (slower when the view is late)
 
     inputs: hand_pose (7), receiver_hand_pose (7; not in the fixed case), wrist_wrench (6),
         joint_grasp (1), receiver_motion_scale (1) (what the giver sees of the receiver)
@@ -75,7 +77,12 @@ from handover_drake.systems.hand_mount import AddHandMountReference, mount_coord
 from handover_drake.systems.ik import AddDifferentialIK
 from handover_drake.systems.impedance import CartesianImpedanceController, control_model
 from handover_drake.systems.joint_grasp import AddJointGraspDetection, ExchangeTargetLatch
-from handover_drake.systems.perception import GIVER_CAMERA, RECEIVER_CAMERA, AddHandPerception
+from handover_drake.systems.perception import (
+    GIVER_CAMERA,
+    RECEIVER_CAMERA,
+    AddHandPerception,
+    LatencySlowdown,
+)
 from handover_drake.systems.poses import pose_from_vector
 
 #: Sample period of the logs, s (also that of the receiver's wrist load, which is logged).
@@ -209,6 +216,14 @@ def replay_poses(
     return t - t[0], p_w, geo.rotation_matrix_to_quaternion(R_w)
 
 
+#: The giver's approach slows to 1 / (1 + h / this) of its DS speed while its view of the
+#: receiver's hand is h seconds late (:class:`LatencySlowdown`), s. With 0.05 s a 0.15 s
+#: latency quarters the giver's speed: the two hands then meet without the overshoot into
+#: each other that chasing a late pose at full speed gives (up to 50 N on the object), and
+#: the receiver's own late view of a slow giver is nearly right.
+LATENCY_SLOWDOWN_TIME = 0.05
+
+
 def _add_arm_ik(builder, s, X_W_base, q0, twist_port, who):
     """Differential IK of one arm on its own control plant: ``twist_port`` in, the arm's
     desired joint state out (exported as ``desired_state``)."""
@@ -283,14 +298,20 @@ def MakeGiverController(scenario, pose_ds, arm: ArmConstants, *,
     gate = AddGiverCoordinator(builder, "giver_coordinator")
     for name in ("motion_scale", "retract", "grip"):
         builder.Connect(release.GetOutputPort(name), gate.GetInputPort(name))
+    # The giver approaches more slowly when its view of the receiver's hand is late.
+    slowdown = builder.AddNamedSystem(
+        "giver_latency_slowdown", LatencySlowdown(dt, LATENCY_SLOWDOWN_TIME))
+    late = builder.AddNamedSystem("giver_latency_speed", ScaleProduct())
+    builder.Connect(gate.GetOutputPort("speed_scale"), late.GetInputPort("a"))
+    builder.Connect(slowdown.GetOutputPort("scale"), late.GetInputPort("b"))
+    systems["giver_latency_slowdown"] = slowdown
     if speed_scale_input:
         product = builder.AddNamedSystem("giver_speed_scale", ScaleProduct())
-        builder.Connect(gate.GetOutputPort("speed_scale"), product.GetInputPort("a"))
+        builder.Connect(late.GetOutputPort("product"), product.GetInputPort("a"))
         builder.ExportInput(product.GetInputPort("b"), "speed_scale")
         builder.Connect(product.GetOutputPort("product"), giver_ds.GetInputPort("speed_scale"))
     else:
-        builder.Connect(gate.GetOutputPort("speed_scale"),
-                        giver_ds.GetInputPort("speed_scale"))
+        builder.Connect(late.GetOutputPort("product"), giver_ds.GetInputPort("speed_scale"))
     builder.Connect(gate.GetOutputPort("retract"), giver_ik.GetInputPort("retract"))
     giver_gripper = _add_gripper_command(
         builder, arm, "giver_gripper_command", closing_speed=s.giver.finger_closing_speed,
@@ -303,6 +324,7 @@ def MakeGiverController(scenario, pose_ds, arm: ArmConstants, *,
     camera = AddHandPerception(builder, None, dt, "giver_camera", f.perception, seed=f.seed,
                                stream=GIVER_CAMERA)
     builder.ExportInput(camera.GetInputPort("pose"), "receiver_hand_pose")
+    builder.Connect(camera.GetOutputPort("age"), slowdown.GetInputPort("age"))
     if joint_grasp_input:
         cue = builder.AddNamedSystem("giver_joint_grasp", PassThrough(1))
         builder.ExportInput(cue.get_input_port(), "joint_grasp")

@@ -274,3 +274,34 @@ def AddHandPerception(
     for port in consumers:
         builder.Connect(system.GetOutputPort("pose"), port)
     return system
+
+
+class LatencySlowdown(LeafSystem):
+    """A speed scale for a controller whose view of the other hand is late.
+
+    The robot knows how old its camera's pose is (:class:`HandPerception` ``age``; one
+    tick of it is every consumer's sampling). Chasing a pose ``h`` seconds old overshoots
+    by about the closing speed times ``h``, so it approaches more slowly:
+    ``scale = 1 / (1 + h / time_scale)`` with ``h = max(age − time_step, 0)``; 1 for a
+    camera without latency.
+
+    Input ports:
+        age (1): time since the perceived pose was captured, s.
+
+    Output ports:
+        scale (1): the factor on the controller's DS twist, in (0, 1].
+    """
+
+    def __init__(self, time_step: float, time_scale: float):
+        super().__init__()
+        self.time_step = _non_negative("time_step", time_step, positive=True)
+        self.time_scale = _non_negative("time_scale", time_scale, positive=True)
+        self._age = self.DeclareVectorInputPort("age", 1)
+        self.DeclareVectorOutputPort("scale", 1, self._calc)
+
+    def scale(self, age: float) -> float:
+        h = max(float(age) - self.time_step, 0.0)
+        return 1.0 / (1.0 + h / self.time_scale)
+
+    def _calc(self, context, output):
+        output.SetAtIndex(0, self.scale(self._age.Eval(context)[0]))
