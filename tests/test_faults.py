@@ -373,6 +373,34 @@ def _jitter(run, t_end):
 HELD_DISTANCE = 0.09
 
 
+def _receiver_holds(run) -> float:
+    """When both receiver fingers first pressed on the object with the grasp threshold of
+    the moving preset (the contact results), s; inf if never."""
+    from handover_drake.scenario.builder import CONTACT_GROUPS
+    from handover_drake.scenario.config import load_scenario
+    from handover_drake.scenario.outcome import first_grasp_time
+
+    c = run.logs["contact_forces"]
+    threshold = load_scenario("moving").receiver.grip_force_threshold
+    t_hold = first_grasp_time(run.logs["t"], {g: c[:, i] for i, g in enumerate(CONTACT_GROUPS)},
+                              threshold)
+    return t_hold if math.isfinite(t_hold) else math.inf
+
+
+def _giver_opens(run) -> float:
+    """When the giver's fingers (plant) first opened 5 mm beyond their grip, s; inf if never."""
+    width = run.logs["giver_fingers"].sum(axis=1)
+    opened = np.flatnonzero(width > width[5] + 0.005)
+    return float(run.logs["t"][opened[0]]) if opened.size else math.inf
+
+
+def _peak_speed(run, key, t_end) -> float:
+    """The hand's largest speed (plant pose, m/s) before ``t_end``."""
+    t = run.logs["t"]
+    v = np.linalg.norm(np.gradient(run.logs[key][:, :3], t, axis=0), axis=1)
+    return float(v[t < t_end].max())
+
+
 def check_fault_episode(kind, row, result, base_row, base):
     """The outcome and what the fault did, read from the simulated state (plant poses,
     wrist forces, finger references) and compared with the fault-free run ``base``."""
@@ -388,16 +416,30 @@ def check_fault_episode(kind, row, result, base_row, base):
     elif kind == "load_bias_drift":  # a rising bias: the sensed load reaches -0.5 N later
         assert row["release_time"] >= base_row["release_time"] + 0.01
         assert row["giver_load_at_release"] < base_row["giver_load_at_release"]
-    elif kind == "perception_delay":  # the giver chases where the hand was: it meets later
+    elif kind == "perception_delay":  # a late view: the giver approaches slowly, meets later
         assert row["joint_grasp_time"] >= base_row["joint_grasp_time"] + 0.01
         assert _path_gap(result, base, "giver_pose", row["joint_grasp_time"]) > 0.005
+        hold, base_hold = _receiver_holds(result), _receiver_holds(base)
+        assert _peak_speed(result, "giver_pose", hold) < 0.5 * _peak_speed(base, "giver_pose",
+                                                                           base_hold)
+        # ... so no hand overshoots into the other: the receiver's palm never hits the
+        # object and the giver's wrist feels no impact before the receiver holds it (chasing
+        # the late pose at full speed: palm 50 N, wrist 20-40 N)
+        before = t < hold
+        assert logs["contact_forces"][before, 5].max() < 1.0
+        assert np.abs(logs["giver_load"][before]).max() < 2.0 * np.abs(
+            base.logs["giver_load"][base.logs["t"] < base_hold]).max()
     elif kind == "perception_noise":  # a jittering target makes the giver's command jitter
         # (far beyond what the fault system's sampling alone does: 10x here, 1x without noise)
         t_end = min(row["joint_grasp_time"], base_row["joint_grasp_time"]) - 0.05
         assert _jitter(result, t_end) > 3.0 * _jitter(base, t_end)
-    elif kind == "perception_dropout":  # blind from 1 s to 2 s: it heads for a stale pose
-        assert row["joint_grasp_time"] >= base_row["joint_grasp_time"] + 0.05
-        assert _path_gap(result, base, "giver_pose", 2.0) > 0.01
+    elif kind == "perception_dropout":  # blind from 1 s to 2 s, while the receiver grasps
+        # The hands meet before the camera goes blind; the receiver's fingers hold the object
+        # during the dropout, but the giver cannot confirm the joint grasp without seeing the
+        # hand: its fingers stay closed until tracking returns.
+        assert _receiver_holds(result) < 2.0
+        assert _giver_opens(result) >= 2.0 > _giver_opens(base)
+        assert row["joint_grasp_time"] >= 2.0
     elif kind == "receiver_never_pulls":  # the giver keeps the object, fingers closed
         assert row["timed_out"] and not row["released"] and row["joint_grasp_time"] > 0
         d = np.linalg.norm(logs["object_pose"][:, :3] - logs["giver_pose"][:, :3], axis=1)
@@ -429,7 +471,8 @@ def check_fault_episode(kind, row, result, base_row, base):
 #: Per fault kind: the magnitude (the sweep's largest, or beyond it where a smaller one
 #: changes nothing observable), the simulated seconds a short episode needs to decide
 #: its outcome, and that outcome. The giver's time-out is 1 s in the short episodes (3 s in
-#: the presets), which the receiver that lets go and grasps again 0.55 s later still meets.
+#: the presets); the receiver that lets go and grasps again 0.55 s later takes the load
+#: just after it, and the timed-out giver still follows its lead (a late transfer).
 FAULTS = {
     "none": (0.0, 2.5, "handed_over"),
     "load_noise": (0.3, 2.5, "handed_over"),
@@ -439,7 +482,7 @@ FAULTS = {
     "perception_dropout": (1.0, 2.7, "handed_over"),
     "receiver_never_pulls": (0.0, 3.1, "kept"),
     "receiver_pulls_before_closed": (0.0, 2.5, "handed_over"),
-    "receiver_lets_go": (0.05, 4.0, "handed_over"),
+    "receiver_lets_go": (0.05, 3.0, "handed_over"),
     "receiver_jerks_away": (6.0, 2.5, "handed_over"),
     "receiver_late": (1.5, 3.2, "handed_over"),
 }
@@ -463,17 +506,7 @@ def full_baseline():
     return fault_run("none", 0.0)
 
 
-#: Kinds whose short-episode expectations predate the haptic phase (the giver's own
-#: joint-grasp cue, the compliant receiver) and do not hold with it yet (open defects):
-#: a 0.2 s perception delay leaves the handover incomplete at 3 s, a 1 s dropout moves the
-#: giver 9 mm from the fault-free path by 2 s (the check asks for 10 mm), and a receiver
-#: that lets go and regrasps leaves the object with the giver ('kept').
-_SHORT_EPISODE_DEFECTS = ("perception_delay", "perception_dropout", "receiver_lets_go")
-
-
-@pytest.mark.parametrize("kind", [
-    pytest.param(k, marks=pytest.mark.xfail(strict=True, reason="see _SHORT_EPISODE_DEFECTS"))
-    if k in _SHORT_EPISODE_DEFECTS else k for k in FAULTS])
+@pytest.mark.parametrize("kind", list(FAULTS))
 def test_each_fault_kind_in_a_short_episode(kind, short_baseline):
     """Every fault kind, simulated up to the moment its outcome is decided."""
     value, duration, _ = FAULTS[kind]
