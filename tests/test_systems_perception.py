@@ -158,3 +158,54 @@ def test_the_drake_system_delivers_what_the_model_says_and_repeats_bit_for_bit()
     seen = (t > 0.05) & (tracking[:, 0] == 1.0)
     assert np.all(age[seen, 0] >= 0.03 - 1e-9) and np.all(age[seen, 0] < 0.05 + 1e-9)
     assert isinstance(HandPerception(DT), HandPerception)
+
+
+def test_latency_slowdown_follows_the_age_of_the_camera_pose():
+    """The giver's speed scale from its camera's ``age``: 1 without latency (one tick of age
+    is the sampling), 1 / (1 + h / T) with latency h, smaller while blind."""
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from handover_drake.systems.perception import LatencySlowdown
+
+    tick, T = 0.01, 0.05
+    slow = LatencySlowdown(tick, T)
+    assert slow.scale(tick) == 1.0 and slow.scale(0.0) == 1.0
+    assert slow.scale(0.15 + tick) == pytest.approx(0.25)
+    assert slow.scale(1.0 + tick) == pytest.approx(1.0 / 21.0)
+    with pytest.raises(ScenarioError, match="time_scale"):
+        LatencySlowdown(tick, 0.0)
+    # in a diagram behind a late camera: the camera's own age drives it (evaluated just
+    # after a delivery, the age is the latency itself)
+    for latency, expected in ((0.0, 1.0), (0.2, 1.0 / (1.0 + 0.19 / T))):
+        builder = DiagramBuilder()
+        source = builder.AddSystem(ConstantVectorSource(true_pose(0.3)))
+        camera = AddHandPerception(builder, source.get_output_port(), tick, "camera",
+                                   PerceptionFaultConfig(delay=latency))
+        s = builder.AddSystem(LatencySlowdown(tick, T))
+        builder.Connect(camera.GetOutputPort("age"), s.get_input_port())
+        simulator = Simulator(builder.Build())
+        simulator.AdvanceTo(0.5 + 1e-9)
+        context = s.GetMyContextFromRoot(simulator.get_context())
+        assert s.get_output_port().Eval(context)[0] == pytest.approx(expected)
+
+
+def test_the_giver_slows_down_behind_its_own_late_camera():
+    """Built from a scenario: the giver's camera age reaches its DS speed scale, the
+    receiver's camera has the same latency."""
+    from handover_drake.scenario.builder import build_handover
+    from handover_drake.scenario.config import load_scenario
+    from handover_drake.scenario.faults import FaultConfig
+
+    scenario = load_scenario("moving")
+    scenario.faults = FaultConfig(perception=PerceptionFaultConfig(delay=0.15))
+    hd = build_handover(scenario)
+    giver = hd.systems["giver_controller"]
+    receiver = hd.systems["receiver_controller"]
+    assert giver.GetSubsystemByName("giver_camera").model.latency == pytest.approx(0.15)
+    assert receiver.GetSubsystemByName("receiver_camera").model.latency == pytest.approx(0.15)
+    simulator = Simulator(hd.diagram)
+    simulator.AdvanceTo(0.3)
+    root = simulator.get_context()
+    ds = giver.GetSubsystemByName("giver_ds")
+    scale = ds.GetInputPort("speed_scale").Eval(ds.GetMyContextFromRoot(root))[0]
+    assert scale == pytest.approx(0.25, abs=1e-9)
