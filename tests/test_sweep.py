@@ -177,6 +177,11 @@ def test_summary_rates_carry_wilson_intervals():
     assert lets_go["dropped_by_giver"]["ci95"] == pytest.approx(list(wilson_interval(1, 3)))
     assert s["by_fault"]["none"]["rates"]["error"]["count"] == 1
     assert s["confidence"]["level"] == 0.95 and "Wilson" in s["confidence"]["method"]
+    # where the receiver cooperates: the 18 fault-free episodes, not the others
+    coop = s["cooperative"]
+    assert (coop["handed_over"]["count"], coop["handed_over"]["of"]) == (17, 18)
+    assert coop["error"]["count"] == 1 and coop["kept"]["count"] == 0
+    assert "receiver_never_pulls" not in s["cooperative_faults"]
     json.dumps(s)  # plain JSON
 
 

@@ -15,7 +15,8 @@ Output folder ``out``:
   same ``out`` resumes: finished episode indices are skipped.
 * ``sweep.json`` — the settings (scenario, seed, randomisation); a resume must match them.
 * ``summary.json`` — success rate, drop count, outcome counts, every outcome's rate with
-  its 95 % Wilson confidence interval (``rates``, overall and per fault kind),
+  its 95 % Wilson confidence interval (``rates``, overall, per fault kind and over the
+  episodes whose receiver cooperates, ``cooperative``: :data:`COOPERATIVE_FAULTS`),
   release-time statistics, episodes per second; written atomically at the end (and
   when interrupted).
 
@@ -104,6 +105,23 @@ FAULT_KINDS = (
     "receiver_never_pulls",
     "receiver_pulls_before_closed",
     "receiver_lets_go",
+    "receiver_jerks_away",
+    "receiver_late",
+)
+
+
+#: The fault kinds under which the receiver cooperates: it closes on the object, holds it
+#: and pulls (late, hard or seen badly, but as section 5's receiver does). The goal of the
+#: fault sweep: every such episode handed over. Under the others the receiver never takes
+#: the load or misbehaves in its grip; there only the giver's guarantees are asked for
+#: (it never drops the object, never opens before the receiver holds it).
+COOPERATIVE_FAULTS = (
+    "none",
+    "load_noise",
+    "load_bias_drift",
+    "perception_delay",
+    "perception_noise",
+    "perception_dropout",
     "receiver_jerks_away",
     "receiver_late",
 )
@@ -331,8 +349,9 @@ def episode_row(result) -> dict:
     """The :data:`OUTCOME_COLUMNS` of one simulated handover (a ``HandoverResult``)."""
     o, ev, logs = result.outcome, result.events, result.logs
     released = bool(o["released"])
-    early = released and not (o["released_after_joint_grasp"]
-                              and o["released_after_zero_crossing"])
+    # From the contact results: at the giver's opening both receiver fingers pressed on the
+    # object with the grasp threshold, or the release came before the receiver held it.
+    early = released and not o["released_after_joint_grasp"]
     timed_out = math.isfinite(ev.get("timeout", math.nan))
     row = {
         "outcome": classify_outcome(o["success"], o["dropped"], released,
@@ -661,6 +680,8 @@ def summarize(rows: list[dict], requested: int, new_episodes: int, wall_s: float
         "confidence": {"level": CONFIDENCE, "method": CONFIDENCE_METHOD},
         "release_time_s": stats,
         "by_fault": dict(sorted(by_fault.items())),
+        "cooperative_faults": list(COOPERATIVE_FAULTS),
+        "cooperative": outcome_rates([r for r in rows if r["fault"] in COOPERATIVE_FAULTS]),
         "episodes_this_run": int(new_episodes),
         "wall_s_this_run": round(wall_s, 3),
         "episodes_per_second": round(new_episodes / wall_s, 4) if wall_s > 0 else None,
