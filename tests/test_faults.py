@@ -618,3 +618,45 @@ def test_faults_in_scenario_yaml_are_checked():
     assert cam.model.latency == pytest.approx(0.1)
 
 
+
+
+# ---------------------------------------------------------------------------
+# A small fault sweep (every fault kind drawn at random) against the sweep's goals
+# ---------------------------------------------------------------------------
+
+#: Episodes of the small sweep (seed 0, the default randomisation, 2 processes).
+SMALL_SWEEP_EPISODES = 20
+
+
+@pytest.fixture(scope="module")
+def small_fault_sweep(tmp_path_factory):
+    from handover_drake.scenario.sweep import run_sweep
+
+    out = tmp_path_factory.mktemp("fault_sweep")
+    return run_sweep("moving", SMALL_SWEEP_EPISODES, jobs=2, seed=0, out=out, progress=False)
+
+
+@pytest.mark.slow
+def test_small_fault_sweep_the_giver_never_drops_the_object(small_fault_sweep):
+    """Judged from the contact results: the object never falls from the giver's grip, and
+    every episode ran (no errors)."""
+    s = small_fault_sweep.summary
+    assert s["episodes"] == SMALL_SWEEP_EPISODES and s["complete"]
+    assert s["giver_drop_count"] == 0 and s["error_count"] == 0
+    kept = s["by_fault"].get("receiver_never_pulls", {"rates": {"kept": {"count": 0, "of": 0}}})
+    assert kept["rates"]["kept"]["count"] == kept["rates"]["kept"]["of"]  # the giver kept it
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=(
+    "open defects, seen in the README's sweep: a receiver that lets go and grasps again, or "
+    "pulls before its fingers are closed, lifts the object with one finger and the giver "
+    "opens 30-60 ms before the second presses (episode 15 here); a receiver 1.6 s late "
+    "closes beside the object (episode 7)"))
+def test_small_fault_sweep_meets_the_release_and_handover_goals(small_fault_sweep):
+    """No release before the receiver holds the object (contact results), and every
+    episode whose receiver cooperates handed over."""
+    s = small_fault_sweep.summary
+    assert s["released_early_count"] == 0
+    coop = s["cooperative"]["handed_over"]
+    assert coop["count"] == coop["of"] > 0
