@@ -630,7 +630,7 @@ SMALL_SWEEP_EPISODES = 20
 
 @pytest.fixture(scope="module")
 def small_fault_sweep(tmp_path_factory):
-    from handover_drake.scenario.sweep import run_sweep
+    from handover_drake.apps.sweep import run_sweep
 
     out = tmp_path_factory.mktemp("fault_sweep")
     return run_sweep("moving", SMALL_SWEEP_EPISODES, jobs=2, seed=0, out=out, progress=False)
