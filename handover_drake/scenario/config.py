@@ -202,7 +202,10 @@ class ReleaseConfig:
     #: s) or, without one, vision alone after ``joint_grasp_vision_after`` s more. The cue
     #: is withdrawn once the hand is ``joint_grasp_exit_distance`` m away for
     #: ``joint_grasp_exit_time`` s. During it the giver's DS target settles on the grasp
-    #: made with time constant ``exchange_adaptation_time`` (s).
+    #: made with time constant ``exchange_adaptation_time`` (s). The release also waits
+    #: until the horizontal wrist force has not changed by ``joint_grasp_force`` N for
+    #: ``grasp_settle_time`` s: a receiver finger that has just touched the object pushes it
+    #: sideways (and can lift it) before the other finger presses.
     joint_grasp_distance: float = 0.04
     joint_grasp_angle: float = 0.35
     joint_grasp_dwell_time: float = 0.2
@@ -212,6 +215,7 @@ class ReleaseConfig:
     joint_grasp_exit_distance: float = 0.08
     joint_grasp_exit_time: float = 0.1
     exchange_adaptation_time: float = 0.1
+    grasp_settle_time: float = 0.08
 
     def joint_grasp_parameters(self) -> dict:
         """Parameters of :class:`~handover_drake.systems.joint_grasp.JointGraspDetector`
@@ -226,6 +230,7 @@ class ReleaseConfig:
             "force_threshold": max(self.joint_grasp_force, 1e-9),
             "force_confirm_time": self.joint_grasp_force_time,
             "vision_only_after": self.joint_grasp_vision_after,
+            "settle_time": self.grasp_settle_time,
         }
 
     def machine_parameters(self) -> dict:

@@ -336,6 +336,7 @@ def MakeGiverController(scenario, pose_ds, arm: ArmConstants, *,
         builder.Connect(camera.GetOutputPort("pose"), cue.GetInputPort("other_hand_pose"))
         builder.Connect(camera.GetOutputPort("tracking"), cue.GetInputPort("tracking"))
         builder.ConnectInput("wrist_wrench", cue.GetInputPort("wrist_wrench"))
+        builder.Connect(cue.GetOutputPort("settled"), release.GetInputPort("settled"))
         cue_out = cue.GetOutputPort("joint_grasp")
     builder.Connect(cue_out, release.GetInputPort("joint_grasp"))
     builder.Connect(cue_out, gate.GetInputPort("joint_grasp"))

@@ -20,6 +20,11 @@ tolerance on the perceived hand. The state machine:
 3. ``JOINT_GRASP``: ``joint_grasp`` is 1 until the perceived hand has been farther than
    ``exit_radius`` from the region's centre for ``exit_time`` (back to 0).
 
+**Settled** (the ``settled`` output, for the release): the horizontal wrist force has not
+changed by ``force_threshold`` for ``settle_time``. A receiver finger that has just
+touched the object pushes it sideways, and can lift it, before the other finger presses;
+the release waits for the push to end (the second finger balances it).
+
 Leaving the region before confirmation returns to ``SEARCHING``. While the camera has
 lost the hand (``tracking`` 0) nothing changes: no sample counts toward the dwell, and a
 joint grasp is not withdrawn.
@@ -61,7 +66,9 @@ _FIELDS = ("phase", "since", "out_since", "sig_since", "ref_x", "ref_y", "ref_z"
            *(f"t_{e}" for e in JOINT_GRASP_EVENTS),
            # the last two samples of the hand position and the last wrist force, for the
            # inertia-compensated force: p1 (newest), p2, their times, f1
-           "p1_x", "p1_y", "p1_z", "p2_x", "p2_y", "p2_z", "t1", "t2", "f1_x", "f1_y", "f1_z")
+           "p1_x", "p1_y", "p1_z", "p2_x", "p2_y", "p2_z", "t1", "t2", "f1_x", "f1_y", "f1_z",
+           # the horizontal force at its last change of ``force_threshold`` and that time
+           "set_x", "set_y", "set_z", "t_set")
 _I = {name: i for i, name in enumerate(_FIELDS)}
 
 
@@ -89,6 +96,8 @@ class JointGraspDetector:
         inertial_mass: the mass the wrist accelerates (gripper and held object), kg; its
             inertial force is removed from the wrist force (0: no compensation).
         gravity: the gravity vector (world), to take the horizontal force.
+        settle_time: the horizontal force must not have changed by ``force_threshold`` for
+            this long for ``settled`` (0: always settled).
     """
 
     def __init__(
@@ -105,6 +114,7 @@ class JointGraspDetector:
         vision_only_after: float,
         inertial_mass: float = 0.0,
         gravity=(0.0, 0.0, -9.81),
+        settle_time: float = 0.0,
     ):
         self.X_HR = RigidTransform(X_HR)
         self.region_radius = _positive("region_radius", region_radius, allow_zero=False)
@@ -126,6 +136,7 @@ class JointGraspDetector:
             raise HandoverError(f"joint-grasp vision_only_after must be ≥ 0 s; got {v}")
         self.vision_only_after = v
         self.inertial_mass = _positive("inertial_mass", inertial_mass)
+        self.settle_time = _positive("settle_time", settle_time)
         g = np.asarray(gravity, float)
         if g.shape != (3,) or not np.linalg.norm(g) > 0.0:
             raise HandoverError("joint-grasp gravity must be a non-zero 3-vector")
@@ -145,6 +156,14 @@ class JointGraspDetector:
     @staticmethod
     def events_of(x) -> dict[str, float]:
         return {e: float(x[_I[f"t_{e}"]]) for e in JOINT_GRASP_EVENTS}
+
+    def settled_of(self, x, t: float) -> float:
+        """1 when the horizontal wrist force has not changed by ``force_threshold`` for
+        ``settle_time`` before ``t`` (or no force is known), else 0."""
+        t_set = x[_I["t_set"]]
+        if self.settle_time == 0.0 or math.isnan(t_set):
+            return 1.0
+        return 1.0 if t - t_set >= self.settle_time - 1e-9 else 0.0
 
     @staticmethod
     def joint_grasp_of(x) -> float:
@@ -200,6 +219,13 @@ class JointGraspDetector:
         sensed = wrist_force is not None
         if sensed:
             wrist_force = self._contact_force(x, t, hand_pose, np.asarray(wrist_force, float))
+            if wrist_force is not None:
+                ref = x[_I["set_x"]:_I["set_z"] + 1]
+                first = bool(np.isnan(ref).any())
+                if first or np.linalg.norm(wrist_force - ref) >= self.force_threshold:
+                    x[_I["set_x"]:_I["set_z"] + 1] = wrist_force
+                    if not first:  # a change of the horizontal force
+                        x[_I["t_set"]] = t
         phase = self.phase_of(x)
         dist, angle = self.offsets(hand_pose, other_pose)
         inside = dist <= self.region_radius and angle <= self.orientation_tolerance
@@ -295,6 +321,8 @@ class JointGraspDetection(LeafSystem):
         phase (1): 0 searching, 1 dwelling, 2 confirming, 3 joint grasp.
         region_distance (1): the perceived hand's distance from the region's centre, m.
         event_times (5): times in s of entered, settled, signature, joint_grasp, withdrawn.
+        settled (1): 1 when the horizontal wrist force has been steady for ``settle_time``
+            (see the module docstring), for the release logic.
     """
 
     def __init__(self, time_step: float, **parameters):
@@ -321,6 +349,11 @@ class JointGraspDetection(LeafSystem):
             "region_distance", 1,
             lambda c, o: o.SetAtIndex(0, self.detector.offsets(
                 self._hand.Eval(c), self._other.Eval(c))[0]),
+        )
+        self.DeclareVectorOutputPort(
+            "settled", 1,
+            lambda c, o: o.SetAtIndex(0, self.detector.settled_of(self._x(c), c.get_time())),
+            prerequisites_of_calc={self.xd_ticket(), self.time_ticket()},
         )
         self.DeclareVectorOutputPort(
             "event_times", len(JOINT_GRASP_EVENTS),

@@ -1,14 +1,16 @@
 """The giver's haptic release strategy (section 5) as a state machine.
 
-Receiver-initiated: the giver holds the object until (a) a joint grasp has been
-confirmed (the receiver's fingers closed on the object; a proximity check stands
-in for the paper's visual confirmation) and then (b) its own wrist load estimate
+Receiver-initiated: the giver holds the object until (a) its joint-grasp cue is on (the
+giver's own: the perceived receiver hand on the object's free part, confirmed by the
+wrist, :mod:`handover_drake.systems.joint_grasp`) and then (b) its own wrist load estimate
 along gravity has crossed zero beyond a threshold, i.e. the receiver carries the
 whole weight and pulls. Only then does it open the grip, decelerate to rest and
 retract to its initial pose. Before a joint grasp the detector is not armed, so
 disturbances of the approach (arm inertia, the receiver's fingers closing) can
 never open the grip; the crossing must last a debounce time, so short contact
-spikes cannot either. If no transfer happens within a time-out after the joint
+spikes cannot either. A crossing also waits while the receiver's grasp still pushes the
+object sideways in the giver's grip (the optional ``settled`` input: one finger has
+touched, the other not yet). If no transfer happens within a time-out after the joint
 grasp, the giver keeps the object (phase 5). It still follows the receiver's lead
 then: while the joint grasp lasts, a load that crosses zero beyond the threshold (a
 receiver that takes the load late, e.g. after letting go and grasping again) releases
@@ -204,12 +206,16 @@ class ReleaseStateMachine:
         self._event("zero_crossing", self._get("zero_since"))
         self._stop(ReleasePhase.RELEASED, "release", t)
 
-    def step(self, t: float, load: float, joint_grasp: float, load_valid: bool = True) -> None:
+    def step(self, t: float, load: float, joint_grasp: float, load_valid: bool = True,
+             settled: float = 1.0) -> None:
         """Advance with the sample ``(load [N], joint_grasp [0/1])`` taken at time ``t`` [s].
 
         A sample with ``load_valid`` false or a non-finite load is no measurement:
-        it only advances the clocks (time-out, deceleration).
+        it only advances the clocks (time-out, deceleration). With ``settled`` 0 (the
+        receiver's grasp still changing the giver's wrist force sideways) a zero crossing
+        does not release yet; it does once settled if the load is still below the threshold.
         """
+        ready = settled >= 0.5
         phase = self.phase
         valid = bool(load_valid) and math.isfinite(load)
         grasped = joint_grasp >= 0.5
@@ -261,7 +267,7 @@ class ReleaseStateMachine:
                     phase = ReleasePhase.LOAD_TRANSFER
                     self._set("phase", float(phase))
                     self._event("load_transfer", since)
-                if self._zero_crossed(t, load):
+                if self._zero_crossed(t, load) and ready:
                     self._release(t)
                     return
             if t - self._get("armed_at") >= self.transfer_timeout - 1e-9:
@@ -275,7 +281,7 @@ class ReleaseStateMachine:
             if not grasped:
                 self._set("zero_since", math.nan)
                 self._set("below_since", math.nan)
-            elif valid and self._zero_crossed(t, load):
+            elif valid and self._zero_crossed(t, load) and ready:
                 # The deceleration after release starts from the speed the giver has now.
                 self._set("release_scale", self.outputs(t).motion_scale)
                 self._set("t_retract", math.nan)  # the retraction is re-timed from here
@@ -323,6 +329,8 @@ class ReleaseLogic(LeafSystem):
         joint_grasp (1): 1 when the receiver's fingers hold the object, else 0.
         load_valid (1, optional): 0 while the load is no measurement yet (the
             estimator's ``load_valid``); unconnected means always valid.
+        settled (1, optional): 0 while the receiver's grasp still changes the wrist force
+            sideways (``JointGraspDetection.settled``); no release then. Unconnected: 1.
 
     Output ports:
         grip (1): 1 keep the giver's grip closed, 0 open it.
@@ -346,6 +354,7 @@ class ReleaseLogic(LeafSystem):
         self._load = self.DeclareVectorInputPort("load", 1)
         self._joint_grasp = self.DeclareVectorInputPort("joint_grasp", 1)
         self._load_valid = self.DeclareVectorInputPort("load_valid", 1)
+        self._settled = self.DeclareVectorInputPort("settled", 1)
         self.DeclareDiscreteState(BasicVector(self._machine.initial_vector()))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
         deps = {self.time_ticket(), self.xd_ticket()}
@@ -371,11 +380,13 @@ class ReleaseLogic(LeafSystem):
         valid = True
         if self._load_valid.HasValue(context):
             valid = self._load_valid.Eval(context)[0] >= 0.5
+        settled = self._settled.Eval(context)[0] if self._settled.HasValue(context) else 1.0
         machine.step(
             context.get_time(),
             float(self._load.Eval(context)[0]),
             float(self._joint_grasp.Eval(context)[0]),
             valid,
+            float(settled),
         )
         discrete_state.get_mutable_vector().SetFromVector(machine.to_vector())
 
