@@ -249,3 +249,30 @@ def test_the_exchange_target_settles_on_the_grasp_made_with_the_adaptation_time(
     frac = np.linalg.norm(mid - nominal.translation()) / np.linalg.norm(
         X_WH.translation() - nominal.translation())
     assert 0.45 < frac < 0.75
+
+
+def test_the_grasp_is_unsettled_while_one_receiver_finger_pushes_the_object():
+    """``settled``: a sideways push of the wrist (one finger touching) holds it at 0 for
+    ``settle_time`` after the last change; the second finger balancing the push is a change
+    too. On a recorded handover the first finger's touch unsettles it within 10 ms."""
+    det = detector(settle_time=0.08, force_threshold=1.5)
+    t = np.arange(0.0, 1.5, 0.005)
+    n = t.size
+    pose = np.tile(np.r_[0.5, 0.0, 0.8, 1.0, 0.0, 0.0, 0.0], (n, 1))
+    force = np.tile([0.5, 0.2, -3.0], (n, 1))  # vertical: the weight, ignored
+    push = (t >= 1.0) & (t < 1.05)
+    force[push, 0] += 3.0  # one finger pushes for 50 ms, then the other balances it
+    force[:, 2] += np.where(t >= 1.0, 4.0, 0.0)  # and the receiver lifts: not sideways
+    X = det.run(t, pose, pose, wrist_force=force)
+    settled = np.array([det.settled_of(x, ti) for x, ti in zip(X, t, strict=True)])
+    assert np.all(settled[t < 1.0] == 1.0)
+    assert np.all(settled[(t >= 1.0) & (t < 1.05 + 0.08 - 1e-9)] == 0.0)
+    assert np.all(settled[t >= 1.05 + 0.08 + 1e-9] == 1.0)
+    assert detector().settled_of(X[-1], 1.06) == 1.0  # settle_time 0: always settled
+    tr = trace("moving")
+    t_touch = first_finger_contact(tr)
+    det = detector(settle_time=0.08, force_threshold=1.5)
+    X = det.run(tr["t"], tr["giver_pose"], tr["receiver_pose"],
+                wrist_force=tr["giver_wrench"][:, 3:])
+    i = np.searchsorted(tr["t"], t_touch + 0.01)
+    assert det.settled_of(X[i], tr["t"][i]) == 0.0

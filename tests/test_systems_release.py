@@ -277,7 +277,7 @@ def test_release_logic_in_a_diagram(rng):
 def test_release_logic_ports_and_load_valid():
     logic = ReleaseLogic(DT, **params())
     assert [logic.get_input_port(i).get_name() for i in range(logic.num_input_ports())] == [
-        "load", "joint_grasp", "load_valid",
+        "load", "joint_grasp", "load_valid", "settled",
     ]
     names = [logic.get_output_port(i).get_name() for i in range(logic.num_output_ports())]
     assert names == ["grip", "phase", "motion_scale", "retract", "event_times"]
@@ -294,3 +294,16 @@ def test_release_logic_ports_and_load_valid():
     sim.AdvanceTo(0.4)
     assert logic.GetOutputPort("grip").Eval(ctx)[0] == 0.0
     assert logic.GetOutputPort("phase").Eval(ctx)[0] == ReleasePhase.RELEASED
+
+
+def test_no_release_while_the_receivers_grasp_is_unsettled():
+    """A zero crossing while one receiver finger still pushes the object sideways (settled
+    0) waits; once settled, a load still below the threshold releases at once."""
+    m = machine(release_threshold=0.1, debounce_time=0.02)
+    t = np.arange(0.0, 2.0, DT)
+    load = np.where(t < 1.2, W, -0.6)
+    settled = np.where((t >= 1.15) & (t < 1.3), 0.0, 1.0)
+    for ti, li, si in zip(t, load, settled, strict=True):
+        m.step(ti, li, 1.0 if ti >= 1.0 else 0.0, True, si)
+    assert m.events["zero_crossing"] == pytest.approx(1.2, abs=DT)
+    assert m.events["release"] == pytest.approx(1.3, abs=1.5 * DT)
