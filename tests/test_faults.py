@@ -394,6 +394,15 @@ def _giver_opens(run) -> float:
     return float(run.logs["t"][opened[0]]) if opened.size else math.inf
 
 
+def _unloaded(run, t_from) -> float:
+    """When the giver's wrist (plant) first carried less than 10 % of the weight after
+    ``t_from``, s (the weight: its median load over the 0.2 s before); inf if never."""
+    t, load = run.logs["t"], run.logs["giver_load"]
+    weight = float(np.median(load[(t > t_from - 0.2) & (t <= t_from)]))
+    low = np.flatnonzero((t > t_from) & (load <= 0.1 * weight))
+    return float(t[low[0]]) if low.size else math.inf
+
+
 def _peak_speed(run, key, t_end) -> float:
     """The hand's largest speed (plant pose, m/s) before ``t_end``."""
     t = run.logs["t"]
@@ -445,9 +454,11 @@ def check_fault_episode(kind, row, result, base_row, base):
         d = np.linalg.norm(logs["object_pose"][:, :3] - logs["giver_pose"][:, :3], axis=1)
         assert d.max() < HELD_DISTANCE
         assert logs["giver_fingers"][-1] == pytest.approx([0.044, 0.044], abs=0.004)
-    elif kind == "receiver_pulls_before_closed":  # the load leaves at once
-        assert (row["release_time"] - row["joint_grasp_time"]
-                < 0.5 * (base_row["release_time"] - base_row["joint_grasp_time"]))
+    elif kind == "receiver_pulls_before_closed":  # the load leaves at once ...
+        assert (_unloaded(result, row["joint_grasp_time"])
+                < _unloaded(base, base_row["joint_grasp_time"]) - 0.2)
+        # ... lifted by the closing fingers; the giver opens only once both press on it
+        assert _giver_opens(result) > _receiver_holds(result)
     elif kind == "receiver_lets_go":  # opens 50 ms after its grasp, closes 0.5 s later
         grasp = result.events["receiver_grasp"]
         width = logs["receiver_fingers"].sum(axis=1)  # the plant's finger opening, m
