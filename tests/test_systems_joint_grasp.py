@@ -266,8 +266,11 @@ def test_the_grasp_is_unsettled_while_one_receiver_finger_pushes_the_object():
     X = det.run(t, pose, pose, wrist_force=force)
     settled = np.array([det.settled_of(x, ti) for x, ti in zip(X, t, strict=True)])
     assert np.all(settled[t < 1.0] == 1.0)
-    assert np.all(settled[(t >= 1.0) & (t < 1.05 + 0.08 - 1e-9)] == 0.0)
-    assert np.all(settled[t >= 1.05 + 0.08 + 1e-9] == 1.0)
+    # the push is seen within 20 ms (the low-pass) and holds it for 80 ms ...
+    assert np.all(settled[(t >= 1.02) & (t < 1.09)] == 0.0)
+    # ... and the balancing finger is a change too: still unsettled 80 ms after the push
+    assert settled[np.searchsorted(t, 1.15)] == 0.0
+    assert np.all(settled[t >= 1.25] == 1.0)
     assert detector().settled_of(X[-1], 1.06) == 1.0  # settle_time 0: always settled
     tr = trace("moving")
     t_touch = first_finger_contact(tr)

@@ -20,8 +20,9 @@ tolerance on the perceived hand. The state machine:
 3. ``JOINT_GRASP``: ``joint_grasp`` is 1 until the perceived hand has been farther than
    ``exit_radius`` from the region's centre for ``exit_time`` (back to 0).
 
-**Settled** (the ``settled`` output, for the release): the horizontal wrist force has not
-changed by ``force_threshold`` for ``settle_time``. A receiver finger that has just
+**Settled** (the ``settled`` output, for the release): the horizontal wrist force
+(low-passed, :data:`SETTLE_FILTER_TIME`) has not changed by ``force_threshold`` for
+``settle_time``. A receiver finger that has just
 touched the object pushes it sideways, and can lift it, before the other finger presses;
 the release waits for the push to end (the second finger balances it).
 
@@ -48,6 +49,11 @@ from handover_drake.errors import HandoverError
 from handover_drake.geometry import quaternion_error
 from handover_drake.systems.poses import pose_from_vector, pose_vector
 
+#: Time constant (s) of the low-pass on the horizontal wrist force that ``settled`` watches:
+#: a finger's push (a step of several N lasting tens of ms) passes, the hand's own jitter
+#: (a noisy perceived target makes the giver's command jitter) does not.
+SETTLE_FILTER_TIME = 0.02
+
 
 class JointGraspPhase(IntEnum):
     """Phases of :class:`JointGraspDetector` (values of the ``phase`` port)."""
@@ -68,7 +74,9 @@ _FIELDS = ("phase", "since", "out_since", "sig_since", "ref_x", "ref_y", "ref_z"
            # inertia-compensated force: p1 (newest), p2, their times, f1
            "p1_x", "p1_y", "p1_z", "p2_x", "p2_y", "p2_z", "t1", "t2", "f1_x", "f1_y", "f1_z",
            # the horizontal force at its last change of ``force_threshold`` and that time
-           "set_x", "set_y", "set_z", "t_set")
+           "set_x", "set_y", "set_z", "t_set",
+           # that force low-passed (the hand's own jitter filtered out) and its last time
+           "lp_x", "lp_y", "lp_z", "t_lp")
 _I = {name: i for i, name in enumerate(_FIELDS)}
 
 
@@ -220,10 +228,17 @@ class JointGraspDetector:
         if sensed:
             wrist_force = self._contact_force(x, t, hand_pose, np.asarray(wrist_force, float))
             if wrist_force is not None:
+                lp = x[_I["lp_x"]:_I["lp_z"] + 1]
+                if np.isnan(lp).any():
+                    lp = np.array(wrist_force, float)
+                else:
+                    a = 1.0 - math.exp(-max(t - x[_I["t_lp"]], 0.0) / SETTLE_FILTER_TIME)
+                    lp = lp + a * (wrist_force - lp)
+                x[_I["lp_x"]:_I["lp_z"] + 1], x[_I["t_lp"]] = lp, t
                 ref = x[_I["set_x"]:_I["set_z"] + 1]
                 first = bool(np.isnan(ref).any())
-                if first or np.linalg.norm(wrist_force - ref) >= self.force_threshold:
-                    x[_I["set_x"]:_I["set_z"] + 1] = wrist_force
+                if first or np.linalg.norm(lp - ref) >= self.force_threshold:
+                    x[_I["set_x"]:_I["set_z"] + 1] = lp
                     if not first:  # a change of the horizontal force
                         x[_I["t_set"]] = t
         phase = self.phase_of(x)
