@@ -225,6 +225,43 @@ def _jitter(run, t_end):
 HELD_DISTANCE = 0.09
 
 
+def _receiver_holds(run) -> float:
+    """When both receiver fingers first pressed on the object with the grasp threshold of
+    the moving preset (the contact results), s; inf if never."""
+    from handover_drake.scenario.builder import CONTACT_GROUPS
+    from handover_drake.scenario.config import load_scenario
+    from handover_drake.scenario.outcome import first_grasp_time
+
+    c = run.logs["contact_forces"]
+    threshold = load_scenario("moving").receiver.grip_force_threshold
+    t_hold = first_grasp_time(run.logs["t"], {g: c[:, i] for i, g in enumerate(CONTACT_GROUPS)},
+                              threshold)
+    return t_hold if math.isfinite(t_hold) else math.inf
+
+
+def _giver_opens(run) -> float:
+    """When the giver's fingers (plant) first opened 5 mm beyond their grip, s; inf if never."""
+    width = run.logs["giver_fingers"].sum(axis=1)
+    opened = np.flatnonzero(width > width[5] + 0.005)
+    return float(run.logs["t"][opened[0]]) if opened.size else math.inf
+
+
+def _unloaded(run, t_from) -> float:
+    """When the giver's wrist (plant) first carried less than 10 % of the weight after
+    ``t_from``, s (the weight: its median load over the 0.2 s before); inf if never."""
+    t, load = run.logs["t"], run.logs["giver_load"]
+    weight = float(np.median(load[(t > t_from - 0.2) & (t <= t_from)]))
+    low = np.flatnonzero((t > t_from) & (load <= 0.1 * weight))
+    return float(t[low[0]]) if low.size else math.inf
+
+
+def _peak_speed(run, key, t_end) -> float:
+    """The hand's largest speed (plant pose, m/s) before ``t_end``."""
+    t = run.logs["t"]
+    v = np.linalg.norm(np.gradient(run.logs[key][:, :3], t, axis=0), axis=1)
+    return float(v[t < t_end].max())
+
+
 def check_fault_episode(kind, row, result, base_row, base):
     """The outcome and what the fault did, read from the simulated state (plant poses,
     wrist forces, finger references) and compared with the fault-free run ``base``."""
@@ -240,28 +277,40 @@ def check_fault_episode(kind, row, result, base_row, base):
     elif kind == "load_bias_drift":  # a rising bias: the sensed load reaches -0.5 N later
         assert row["release_time"] >= base_row["release_time"] + 0.01
         assert row["giver_load_at_release"] < base_row["giver_load_at_release"]
-    elif kind == "perception_delay":  # the giver chases where the hand was: it meets later
+    elif kind == "perception_delay":  # a late view: the giver approaches slowly, meets later
         assert row["joint_grasp_time"] >= base_row["joint_grasp_time"] + 0.01
         assert _path_gap(result, base, "giver_pose", row["joint_grasp_time"]) > 0.005
+        hold, base_hold = _receiver_holds(result), _receiver_holds(base)
+        assert _peak_speed(result, "giver_pose", hold) < 0.5 * _peak_speed(base, "giver_pose",
+                                                                           base_hold)
+        # ... so no hand overshoots into the other: the receiver's palm never hits the
+        # object and the giver's wrist feels no impact before the receiver holds it (chasing
+        # the late pose at full speed: palm 50 N, wrist 20-40 N)
+        before = t < hold
+        assert logs["contact_forces"][before, 5].max() < 1.0
+        assert np.abs(logs["giver_load"][before]).max() < 2.0 * np.abs(
+            base.logs["giver_load"][base.logs["t"] < base_hold]).max()
     elif kind == "perception_noise":  # a jittering target makes the giver's command jitter
         # (far beyond what the fault system's sampling alone does: 10x here, 1x without noise)
         t_end = min(row["joint_grasp_time"], base_row["joint_grasp_time"]) - 0.05
         assert _jitter(result, t_end) > 3.0 * _jitter(base, t_end)
-    elif kind == "perception_dropout":  # blind from 1 s to 2 s: it heads for a stale pose
-        assert row["joint_grasp_time"] >= base_row["joint_grasp_time"] + 0.05
-        assert _path_gap(result, base, "giver_pose", 2.0) > 0.01
+    elif kind == "perception_dropout":  # blind from 1 s to 2 s, while the receiver grasps
+        # The hands meet before the camera goes blind; the receiver's fingers hold the object
+        # during the dropout, but the giver cannot confirm the joint grasp without seeing the
+        # hand: its fingers stay closed until tracking returns.
+        assert _receiver_holds(result) < 2.0
+        assert _giver_opens(result) >= 2.0 > _giver_opens(base)
+        assert row["joint_grasp_time"] >= 2.0
     elif kind == "receiver_never_pulls":  # the giver keeps the object, fingers closed
         assert row["timed_out"] and not row["released"] and row["joint_grasp_time"] > 0
         d = np.linalg.norm(logs["object_pose"][:, :3] - logs["giver_pose"][:, :3], axis=1)
         assert d.max() < HELD_DISTANCE
         assert logs["giver_fingers"][-1] == pytest.approx([0.044, 0.044], abs=0.004)
-    elif kind == "receiver_pulls_before_closed":  # the load leaves sooner
-        # (the receiver's fingers close in 0.13 s, so pulling before they are closed gains
-        # less than it did with 0.46 s of closing: 1.43 s vs 1.46 s, 0.29 s vs 0.34 s after
-        # the joint grasp)
-        assert row["release_time"] < base_row["release_time"]
-        assert (row["release_time"] - row["joint_grasp_time"]
-                < base_row["release_time"] - base_row["joint_grasp_time"])
+    elif kind == "receiver_pulls_before_closed":  # the load leaves at once ...
+        assert (_unloaded(result, row["joint_grasp_time"])
+                < _unloaded(base, base_row["joint_grasp_time"]) - 0.2)
+        # ... lifted by the closing fingers; the giver opens only once both press on it
+        assert _giver_opens(result) > _receiver_holds(result)
     elif kind == "receiver_lets_go":  # opens 50 ms after its grasp, closes 0.5 s later
         grasp = result.events["receiver_grasp"]
         width = logs["receiver_fingers"].sum(axis=1)  # the plant's finger opening, m
@@ -285,7 +334,8 @@ def check_fault_episode(kind, row, result, base_row, base):
 #: Per fault kind: the magnitude (the sweep's largest, or beyond it where a smaller one
 #: changes nothing observable), the simulated seconds a short episode needs to decide
 #: its outcome, and that outcome. The giver's time-out is 1 s in the short episodes (3 s in
-#: the presets), which the receiver that lets go and grasps again 0.55 s later still meets.
+#: the presets); the receiver that lets go and grasps again 0.55 s later takes the load
+#: just after it, and the timed-out giver still follows its lead (a late transfer).
 FAULTS = {
     "none": (0.0, 2.5, "handed_over"),
     "load_noise": (0.3, 2.5, "handed_over"),
@@ -295,7 +345,7 @@ FAULTS = {
     "perception_dropout": (1.0, 2.7, "handed_over"),
     "receiver_never_pulls": (0.0, 3.1, "kept"),
     "receiver_pulls_before_closed": (0.0, 2.5, "handed_over"),
-    "receiver_lets_go": (0.05, 4.0, "handed_over"),
+    "receiver_lets_go": (0.05, 3.0, "handed_over"),
     "receiver_jerks_away": (6.0, 2.5, "handed_over"),
     "receiver_late": (1.5, 3.2, "handed_over"),
 }
@@ -319,17 +369,7 @@ def full_baseline():
     return fault_run("none", 0.0)
 
 
-#: Kinds whose short-episode expectations do not hold yet (open defects). The three
-#: recorded here before (a 0.2 s perception delay leaving the handover incomplete at 3 s,
-#: a 1 s dropout moving the giver only 9 mm from the fault-free path by 2 s, a receiver
-#: that lets go and regrasps leaving the object with the giver) hold since the receiver's
-#: fingers close in 0.13 s instead of 0.46 s (two-speed closing).
-_SHORT_EPISODE_DEFECTS: tuple[str, ...] = ()
-
-
-@pytest.mark.parametrize("kind", [
-    pytest.param(k, marks=pytest.mark.xfail(strict=True, reason="see _SHORT_EPISODE_DEFECTS"))
-    if k in _SHORT_EPISODE_DEFECTS else k for k in FAULTS])
+@pytest.mark.parametrize("kind", list(FAULTS))
 def test_each_fault_kind_in_a_short_episode(kind, short_baseline):
     """Every fault kind, simulated up to the moment its outcome is decided."""
     value, duration, _ = FAULTS[kind]
@@ -441,3 +481,44 @@ def test_faults_in_scenario_yaml_are_checked():
     assert cam.model.latency == pytest.approx(0.1)
 
 
+
+
+# ---------------------------------------------------------------------------
+# A small fault sweep (every fault kind drawn at random) against the sweep's goals
+# ---------------------------------------------------------------------------
+
+#: Episodes of the small sweep (seed 0, the default randomisation, 2 processes).
+SMALL_SWEEP_EPISODES = 20
+
+
+@pytest.fixture(scope="module")
+def small_fault_sweep(tmp_path_factory):
+    from handover_drake.apps.sweep import run_sweep
+
+    out = tmp_path_factory.mktemp("fault_sweep")
+    return run_sweep("moving", SMALL_SWEEP_EPISODES, jobs=2, seed=0, out=out, progress=False)
+
+
+@pytest.mark.slow
+def test_small_fault_sweep_the_giver_never_drops_the_object(small_fault_sweep):
+    """Judged from the contact results: the object never falls from the giver's grip, and
+    every episode ran (no errors)."""
+    s = small_fault_sweep.summary
+    assert s["episodes"] == SMALL_SWEEP_EPISODES and s["complete"]
+    assert s["giver_drop_count"] == 0 and s["error_count"] == 0
+    kept = s["by_fault"].get("receiver_never_pulls", {"rates": {"kept": {"count": 0, "of": 0}}})
+    assert kept["rates"]["kept"]["count"] == kept["rates"]["kept"]["of"]  # the giver kept it
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=(
+    "open defect, seen in the README's sweep: a receiver 1.6 s late (episode 7) starts "
+    "when the giver already holds the object at its hand, its elbow within 1 degree of its "
+    "joint limit; it closes 2 cm beside the object and misses (the run ends 'incomplete')"))
+def test_small_fault_sweep_meets_the_release_and_handover_goals(small_fault_sweep):
+    """No release before the receiver holds the object (contact results), and every
+    episode whose receiver cooperates handed over."""
+    s = small_fault_sweep.summary
+    assert s["released_early_count"] == 0
+    coop = s["cooperative"]["handed_over"]
+    assert coop["count"] == coop["of"] > 0

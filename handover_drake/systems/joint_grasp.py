@@ -20,6 +20,12 @@ tolerance on the perceived hand. The state machine:
 3. ``JOINT_GRASP``: ``joint_grasp`` is 1 until the perceived hand has been farther than
    ``exit_radius`` from the region's centre for ``exit_time`` (back to 0).
 
+**Settled** (the ``settled`` output, for the release): the horizontal wrist force
+(low-passed, :data:`SETTLE_FILTER_TIME`) has not changed by ``force_threshold`` for
+``settle_time``. A receiver finger that has just
+touched the object pushes it sideways, and can lift it, before the other finger presses;
+the release waits for the push to end (the second finger balances it).
+
 Leaving the region before confirmation returns to ``SEARCHING``. While the camera has
 lost the hand (``tracking`` 0) nothing changes: no sample counts toward the dwell, and a
 joint grasp is not withdrawn.
@@ -49,6 +55,11 @@ from handover_drake.systems.poses import (
 )
 from handover_drake.systems.velocity_filter import lag_coefficient
 
+#: Time constant (s) of the low-pass on the horizontal wrist force that ``settled`` watches:
+#: a finger's push (a step of several N lasting tens of ms) passes, the hand's own jitter
+#: (a noisy perceived target makes the giver's command jitter) does not.
+SETTLE_FILTER_TIME = 0.02
+
 
 class JointGraspPhase(IntEnum):
     """Phases of :class:`JointGraspDetector` (values of the ``phase`` port)."""
@@ -67,7 +78,11 @@ _FIELDS = ("phase", "since", "out_since", "sig_since", "ref_x", "ref_y", "ref_z"
            *(f"t_{e}" for e in JOINT_GRASP_EVENTS),
            # the last two samples of the hand position and the last wrist force, for the
            # inertia-compensated force: p1 (newest), p2, their times, f1
-           "p1_x", "p1_y", "p1_z", "p2_x", "p2_y", "p2_z", "t1", "t2", "f1_x", "f1_y", "f1_z")
+           "p1_x", "p1_y", "p1_z", "p2_x", "p2_y", "p2_z", "t1", "t2", "f1_x", "f1_y", "f1_z",
+           # the horizontal force at its last change of ``force_threshold`` and that time
+           "set_x", "set_y", "set_z", "t_set",
+           # that force low-passed (the hand's own jitter filtered out) and its last time
+           "lp_x", "lp_y", "lp_z", "t_lp")
 _I = {name: i for i, name in enumerate(_FIELDS)}
 
 
@@ -95,6 +110,8 @@ class JointGraspDetector:
         inertial_mass: the mass the wrist accelerates (gripper and held object), kg; its
             inertial force is removed from the wrist force (0: no compensation).
         gravity: the gravity vector (world), to take the horizontal force.
+        settle_time: the horizontal force must not have changed by ``force_threshold`` for
+            this long for ``settled`` (0: always settled).
     """
 
     def __init__(
@@ -111,6 +128,7 @@ class JointGraspDetector:
         vision_only_after: float,
         inertial_mass: float = 0.0,
         gravity=(0.0, 0.0, -9.81),
+        settle_time: float = 0.0,
     ):
         self.X_HR = RigidTransform(X_HR)
         offset = pose_vector(self.X_HR)
@@ -134,6 +152,7 @@ class JointGraspDetector:
             raise HandoverError(f"joint-grasp vision_only_after must be ≥ 0 s; got {v}")
         self.vision_only_after = v
         self.inertial_mass = _positive("inertial_mass", inertial_mass)
+        self.settle_time = _positive("settle_time", settle_time)
         g = np.asarray(gravity, float)
         if g.shape != (3,) or not np.linalg.norm(g) > 0.0:
             raise HandoverError("joint-grasp gravity must be a non-zero 3-vector")
@@ -153,6 +172,14 @@ class JointGraspDetector:
     @staticmethod
     def events_of(x) -> dict[str, float]:
         return {e: float(x[_I[f"t_{e}"]]) for e in JOINT_GRASP_EVENTS}
+
+    def settled_of(self, x, t: float) -> float:
+        """1 when the horizontal wrist force has not changed by ``force_threshold`` for
+        ``settle_time`` before ``t`` (or no force is known), else 0."""
+        t_set = x[_I["t_set"]]
+        if self.settle_time == 0.0 or math.isnan(t_set):
+            return 1.0
+        return 1.0 if t - t_set >= self.settle_time - 1e-9 else 0.0
 
     @staticmethod
     def joint_grasp_of(x) -> float:
@@ -207,6 +234,20 @@ class JointGraspDetector:
         sensed = wrist_force is not None
         if sensed:
             wrist_force = self._contact_force(x, t, hand_pose, np.asarray(wrist_force, float))
+            if wrist_force is not None:
+                lp = x[_I["lp_x"]:_I["lp_z"] + 1]
+                if np.isnan(lp).any():
+                    lp = np.array(wrist_force, float)
+                else:
+                    a = 1.0 - math.exp(-max(t - x[_I["t_lp"]], 0.0) / SETTLE_FILTER_TIME)
+                    lp = lp + a * (wrist_force - lp)
+                x[_I["lp_x"]:_I["lp_z"] + 1], x[_I["t_lp"]] = lp, t
+                ref = x[_I["set_x"]:_I["set_z"] + 1]
+                first = bool(np.isnan(ref).any())
+                if first or np.linalg.norm(lp - ref) >= self.force_threshold:
+                    x[_I["set_x"]:_I["set_z"] + 1] = lp
+                    if not first:  # a change of the horizontal force
+                        x[_I["t_set"]] = t
         phase = self.phase_of(x)
         dist, angle = self.offsets(hand_pose, other_pose)
         inside = dist <= self.region_radius and angle <= self.orientation_tolerance
@@ -302,6 +343,8 @@ class JointGraspDetection(LeafSystem):
         phase (1): 0 searching, 1 dwelling, 2 confirming, 3 joint grasp.
         region_distance (1): the perceived hand's distance from the region's centre, m.
         event_times (5): times in s of entered, settled, signature, joint_grasp, withdrawn.
+        settled (1): 1 when the horizontal wrist force has been steady for ``settle_time``
+            (see the module docstring), for the release logic.
     """
 
     def __init__(self, time_step: float, **parameters):
@@ -328,6 +371,11 @@ class JointGraspDetection(LeafSystem):
             "region_distance", 1,
             lambda c, o: o.SetAtIndex(0, self.detector.offsets(
                 self._hand.Eval(c), self._other.Eval(c))[0]),
+        )
+        self.DeclareVectorOutputPort(
+            "settled", 1,
+            lambda c, o: o.SetAtIndex(0, self.detector.settled_of(self._x(c), c.get_time())),
+            prerequisites_of_calc={self.xd_ticket(), self.time_ticket()},
         )
         self.DeclareVectorOutputPort(
             "event_times", len(JOINT_GRASP_EVENTS),

@@ -1,15 +1,23 @@
 """The giver's haptic release strategy (section 5) as a state machine.
 
-Receiver-initiated: the giver holds the object until (a) a joint grasp has been
-confirmed (the receiver's fingers closed on the object; a proximity check stands
-in for the paper's visual confirmation) and then (b) its own wrist load estimate
+Receiver-initiated: the giver holds the object until (a) its joint-grasp cue is on (the
+giver's own: the perceived receiver hand on the object's free part, confirmed by the
+wrist, :mod:`handover_drake.systems.joint_grasp`) and then (b) its own wrist load estimate
 along gravity has crossed zero beyond a threshold, i.e. the receiver carries the
 whole weight and pulls. Only then does it open the grip, decelerate to rest and
 retract to its initial pose. Before a joint grasp the detector is not armed, so
 disturbances of the approach (arm inertia, the receiver's fingers closing) can
 never open the grip; the crossing must last a debounce time, so short contact
-spikes cannot either. If no transfer happens within a time-out after the joint
-grasp, the giver keeps the object and retracts with it.
+spikes cannot either. A crossing also waits while the receiver's grasp still pushes the
+object sideways in the giver's grip (the optional ``settled`` input: one finger has
+touched, the other not yet). If no transfer happens within a time-out after the joint
+grasp, the giver keeps the object (phase 5). It still follows the receiver's lead
+then: while the joint grasp lasts, a load that crosses zero beyond the threshold (a
+receiver that takes the load late, e.g. after letting go and grasping again) releases
+it as before, so a timed-out giver never holds on against a receiver that carries the
+whole weight and pulls. Once the joint grasp is gone the time-out is final and the
+giver retracts with the object (the coordinator holds the retraction back while the
+receiver's hand is still seen on the object).
 
 Phases (the ``phase`` output): 0 approach, 1 joint grasp, 2 load transfer,
 3 released (decelerating), 4 retract, 5 timed out (keeps the object, retracts).
@@ -45,7 +53,7 @@ RELEASE_EVENTS = ("joint_grasp", "load_transfer", "zero_crossing", "release", "r
 # Layout of the state vector: the phase, the running quantities, the events.
 _STATE_FIELDS = (
     "phase", "last_t", "weight", "weight_samples", "armed_at", "relieved_since",
-    "zero_since", "below_since",
+    "zero_since", "below_since", "release_scale",
     *(f"t_{name}" for name in RELEASE_EVENTS),
 )
 _IDX = {name: i for i, name in enumerate(_STATE_FIELDS)}
@@ -72,7 +80,8 @@ class ReleaseStateMachine:
             fallen by this fraction of the object weight after the joint grasp
             (for ``debounce_time``; the event time is when the fall began).
         transfer_timeout: without release this long after the joint grasp, the
-            giver keeps the object and retracts (phase 5).
+            giver keeps the object and retracts (phase 5); a zero crossing while the
+            joint grasp still lasts releases it then (a late transfer).
         deceleration_time: after release (or time-out) ``motion_scale`` ramps
             linearly from 1 to 0 over this time; then retraction begins.
         retract_ramp_time: during retraction ``motion_scale`` ramps back from 0
@@ -135,6 +144,7 @@ class ReleaseStateMachine:
         x = np.full(len(_STATE_FIELDS), np.nan)
         x[_IDX["phase"]] = float(ReleasePhase.APPROACH)
         x[_IDX["weight_samples"]] = 0.0
+        x[_IDX["release_scale"]] = 1.0
         if self.object_weight is not None:
             x[_IDX["weight"]] = self.object_weight
         return x
@@ -178,12 +188,35 @@ class ReleaseStateMachine:
         self._set("phase", float(phase))
         self._event(event, t)
 
-    def step(self, t: float, load: float, joint_grasp: float, load_valid: bool = True) -> None:
+    def _zero_crossed(self, t: float, load: float) -> bool:
+        """Track the load's zero crossing; True once it has stayed at ``-release_threshold``
+        or below for ``debounce_time``."""
+        if load <= 0.0:
+            if math.isnan(self._get("zero_since")):
+                self._set("zero_since", t)
+        else:
+            self._set("zero_since", math.nan)
+        if load <= -self.release_threshold:
+            if math.isnan(self._get("below_since")):
+                self._set("below_since", t)
+            return t - self._get("below_since") >= self.debounce_time - 1e-9
+        self._set("below_since", math.nan)
+        return False
+
+    def _release(self, t: float) -> None:
+        self._event("zero_crossing", self._get("zero_since"))
+        self._stop(ReleasePhase.RELEASED, "release", t)
+
+    def step(self, t: float, load: float, joint_grasp: float, load_valid: bool = True,
+             settled: float = 1.0) -> None:
         """Advance with the sample ``(load [N], joint_grasp [0/1])`` taken at time ``t`` [s].
 
         A sample with ``load_valid`` false or a non-finite load is no measurement:
-        it only advances the clocks (time-out, deceleration).
+        it only advances the clocks (time-out, deceleration). With ``settled`` 0 (the
+        receiver's grasp still changing the giver's wrist force sideways) a zero crossing
+        does not release yet; it does once settled if the load is still below the threshold.
         """
+        ready = settled >= 0.5
         phase = self.phase
         valid = bool(load_valid) and math.isfinite(load)
         grasped = joint_grasp >= 0.5
@@ -236,23 +269,26 @@ class ReleaseStateMachine:
                     phase = ReleasePhase.LOAD_TRANSFER
                     self._set("phase", float(phase))
                     self._event("load_transfer", since)
-                if load <= 0.0:
-                    if math.isnan(self._get("zero_since")):
-                        self._set("zero_since", t)
-                else:
-                    self._set("zero_since", math.nan)
-                if load <= -self.release_threshold:
-                    if math.isnan(self._get("below_since")):
-                        self._set("below_since", t)
-                    if t - self._get("below_since") >= self.debounce_time - 1e-9:
-                        self._event("zero_crossing", self._get("zero_since"))
-                        self._stop(ReleasePhase.RELEASED, "release", t)
-                        return
-                else:
-                    self._set("below_since", math.nan)
+                if self._zero_crossed(t, load) and ready:
+                    self._release(t)
+                    return
             if t - self._get("armed_at") >= self.transfer_timeout - 1e-9:
                 self._stop(ReleasePhase.TIMED_OUT, "timeout", t)
+                self._set("zero_since", math.nan)
+                self._set("below_since", math.nan)
             return
+
+        if phase == ReleasePhase.TIMED_OUT:
+            # A late transfer: the receiver still grasps (the cue) and now takes the load.
+            if not grasped:
+                self._set("zero_since", math.nan)
+                self._set("below_since", math.nan)
+            elif valid and self._zero_crossed(t, load) and ready:
+                # The deceleration after release starts from the speed the giver has now.
+                self._set("release_scale", self.outputs(t).motion_scale)
+                self._set("t_retract", math.nan)  # the retraction is re-timed from here
+                self._release(t)
+                return
 
         stopped_at = self._get("t_release") if phase == ReleasePhase.RELEASED else math.nan
         if phase == ReleasePhase.TIMED_OUT:
@@ -274,6 +310,8 @@ class ReleaseStateMachine:
                 scale = 0.0
             else:
                 scale = min(1.0, max(0.0, 1.0 - (t - stopped_at) / self.deceleration_time))
+            if phase == ReleasePhase.RELEASED:  # below 1 after a late release (time-out)
+                scale *= self._get("release_scale")
         elif self.retract_ramp_time == 0.0:
             scale = 1.0
         else:
@@ -296,6 +334,8 @@ class ReleaseLogic(LeafSystem):
         joint_grasp (1): 1 when the receiver's fingers hold the object, else 0.
         load_valid (1, optional): 0 while the load is no measurement yet (the
             estimator's ``load_valid``); unconnected means always valid.
+        settled (1, optional): 0 while the receiver's grasp still changes the wrist force
+            sideways (``JointGraspDetection.settled``); no release then. Unconnected: 1.
 
     Output ports:
         grip (1): 1 keep the giver's grip closed, 0 open it.
@@ -324,6 +364,7 @@ class ReleaseLogic(LeafSystem):
         self._load = self.DeclareVectorInputPort("load", 1)
         self._joint_grasp = self.DeclareVectorInputPort("joint_grasp", 1)
         self._load_valid = self.DeclareVectorInputPort("load_valid", 1)
+        self._settled = self.DeclareVectorInputPort("settled", 1)
         state = self.DeclareDiscreteState(BasicVector(self._machine.initial_vector()))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
         deps = {self.time_ticket(), self.xd_ticket()}
@@ -354,11 +395,13 @@ class ReleaseLogic(LeafSystem):
         valid = True
         if self._load_valid.HasValue(context):
             valid = self._load_valid.Eval(context)[0] >= 0.5
+        settled = self._settled.Eval(context)[0] if self._settled.HasValue(context) else 1.0
         machine.step(
             context.get_time(),
             float(self._load.Eval(context)[0]),
             float(self._joint_grasp.Eval(context)[0]),
             valid,
+            float(settled),
         )
         discrete_state.get_mutable_vector().SetFromVector(machine.to_vector())
 
