@@ -306,9 +306,11 @@ def check_fault_episode(kind, row, result, base_row, base):
         d = np.linalg.norm(logs["object_pose"][:, :3] - logs["giver_pose"][:, :3], axis=1)
         assert d.max() < HELD_DISTANCE
         assert logs["giver_fingers"][-1] == pytest.approx([0.044, 0.044], abs=0.004)
-    elif kind == "receiver_pulls_before_closed":  # the load leaves at once ...
+    elif kind == "receiver_pulls_before_closed":  # the load leaves sooner ...
+        # (the receiver's fingers close in 0.13 s, so pulling before they have closed gains
+        # little: unloaded at 1.39 s against 1.42 s without the fault)
         assert (_unloaded(result, row["joint_grasp_time"])
-                < _unloaded(base, base_row["joint_grasp_time"]) - 0.2)
+                < _unloaded(base, base_row["joint_grasp_time"]) - 0.015)
         # ... lifted by the closing fingers; the giver opens only once both press on it
         assert _giver_opens(result) > _receiver_holds(result)
     elif kind == "receiver_lets_go":  # opens 50 ms after its grasp, closes 0.5 s later
@@ -319,7 +321,10 @@ def check_fault_episode(kind, row, result, base_row, base):
         assert apart.max() > at_grasp + 0.01  # the fingers really opened
         assert row["release_time"] > grasp + 0.05 + 0.5  # the giver waited for the regrasp
     elif kind == "receiver_jerks_away":  # pulled six times as fast: a hard yank
-        assert row["giver_load_at_release"] < 3.0 * base_row["giver_load_at_release"]
+        # (the giver's wrist is pulled up to 2.6 times as far below zero by the time it has
+        # released, -1.32 N against -0.51 N: the release waits for a settled grasp)
+        assert row["giver_load_at_release"] < 2.0 * base_row["giver_load_at_release"]
+        assert _giver_opens(result) < _giver_opens(base)  # ... and the load passed sooner
     elif kind == "receiver_late":  # the receiver's hand stays put for 1.5 s
         still = t < 1.45
         moved = np.linalg.norm(logs["receiver_pose"][still, :3] - logs["receiver_pose"][0, :3],

@@ -9,8 +9,11 @@ target_case: moving
 object: cylinder_300g
 receiver:
   behaviour: arm_ds
+  # 0.04 m/s: the release waits for a settled grasp (80 ms), during which the receiver's
+  # pull keeps loading the object; at 0.05 m/s the giver's estimate then overshot to
+  # 0.34 W (measured 0.21 W here, transfer 0.28 s)
+  pull_speed: 0.04
 duration: 8.0
 release:
-  # 0.2 N keeps the giver's overshoot below 0.3 of the weight with the receiver's
-  # two-speed finger closing (measured 0.25 W; 0.30 W at 0.3 N)
+  # with the receiver's two-speed finger closing (0.2 N: 0.21 W; 0.3 N: 0.25 W)
   zero_crossing_threshold: 0.2
