@@ -131,16 +131,8 @@ FAULT_KINDS = (
 #: fault sweep: every such episode handed over. Under the others the receiver never takes
 #: the load or misbehaves in its grip; there only the giver's guarantees are asked for
 #: (it never drops the object, never opens before the receiver holds it).
-COOPERATIVE_FAULTS = (
-    "none",
-    "load_noise",
-    "load_bias_drift",
-    "perception_delay",
-    "perception_noise",
-    "perception_dropout",
-    "receiver_jerks_away",
-    "receiver_late",
-)
+UNCOOPERATIVE_FAULTS = ("receiver_never_pulls", "receiver_pulls_before_closed", "receiver_lets_go")
+COOPERATIVE_FAULTS = tuple(k for k in FAULT_KINDS if k not in UNCOOPERATIVE_FAULTS)
 
 
 @dataclasses.dataclass
