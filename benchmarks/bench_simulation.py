@@ -175,7 +175,13 @@ def _replayed_simulator(scenario, logs):
 def run_interleaved(factories: dict, duration: float, slice_s: float, rng) -> dict:
     """CPU seconds per simulator to simulate ``duration``, advanced ``slice_s`` at a time in
     a shuffled order each round (simulators built by ``factories``, not timed)."""
-    sims = {name: make() for name, make in factories.items()}
+    return advance_interleaved({name: make() for name, make in factories.items()}, duration,
+                               slice_s, rng)
+
+
+def advance_interleaved(sims: dict, duration: float, slice_s: float, rng) -> dict:
+    """CPU seconds each of the built simulators ``sims`` takes to reach ``duration``,
+    advanced ``slice_s`` at a time in a shuffled order each round."""
     cpu = dict.fromkeys(sims, 0.0)
     t = 0.0
     names = list(sims)
@@ -268,16 +274,8 @@ def per_system_cost(scenario, duration: float, slice_s: float, rng) -> dict:
     baseline = _baseline_simulator(scenario)
     timer.exclusive.clear()
     timer.calls.clear()
-    cpu = {"handover": 0.0, "baseline": 0.0}
-    sims = {"handover": handover, "baseline": baseline}
-    names, t = list(sims), 0.0
-    while t < duration - 1e-9:
-        t = min(duration, t + slice_s)
-        rng.shuffle(names)
-        for name in names:
-            c0 = time.process_time()
-            sims[name].AdvanceTo(t)
-            cpu[name] += time.process_time() - c0
+    cpu = advance_interleaved({"handover": handover, "baseline": baseline}, duration, slice_s,
+                              rng)
     base = cpu["baseline"]
     rows = {name: {"percent_of_baseline": 100.0 * c / base,
                    "us_per_call": 1e6 * c / max(timer.calls[name], 1),
