@@ -39,9 +39,11 @@ PER_HAND = {
 THRESHOLDS = {
     "moving": {"hands": ("giver", "receiver"),
                "min_path_length": 0.30, "path_ratio": (0.5, 2.0)},
-    "mixed": {"hands": ("giver", "receiver"),
+    # cases 2-3: the receiver reaches its site on the demonstration's minimum-jerk profile
+    # (receiver.site_reach), so only the giver has DS figures (rollout, domain)
+    "mixed": {"hands": ("giver", "receiver"), "ds_hands": ("giver",),
               "min_exchange_to_site": 0.05, "bend_exceeds": "fixed"},
-    "fixed": {"hands": ("giver", "receiver")},
+    "fixed": {"hands": ("giver", "receiver"), "ds_hands": ("giver",)},
     "light_cuboid": {"hands": ("giver", "receiver")},
     "heavy_cylinder": {"hands": ("giver", "receiver")},
     "unreliable_receiver": {"hands": ("giver", "receiver")},
@@ -78,9 +80,12 @@ def check_preset(name: str):
             lim["max_peaks"] = 1 + a[row["peaks_per_segment_of"]]["n_motions"]
         assert h["n_peaks"] <= lim["max_peaks"], (name, hand, h)
         assert h["final_monotone_fraction"] >= lim["min_final_monotone_fraction"], (name, hand, h)
-        assert h["peak_over_rollout"] <= lim["max_peak_over_rollout"], (name, hand, h)
         assert h["time_at_cap"] <= lim["max_time_at_cap"], (name, hand, h)
-        assert h["outside_domain"] <= lim["max_outside_domain"], (name, hand, h)
+        if hand in row.get("ds_hands", row["hands"]):
+            assert h["peak_over_rollout"] <= lim["max_peak_over_rollout"], (name, hand, h)
+            assert h["outside_domain"] <= lim["max_outside_domain"], (name, hand, h)
+        else:
+            assert "outside_domain" not in h, (name, hand, h)  # not DS-driven
     if "min_path_length" in row:
         for hand in ("giver", "receiver"):
             assert a[hand]["path_length"] >= row["min_path_length"], (name, hand, a[hand])
@@ -102,11 +107,6 @@ def test_preset_approach(name):
     assert r.success or name == "unreliable_receiver"
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "measured 2.9 cm with the site where case 1 met (the paper's design): the default model "
-    "is nearly isochronous, so the receiver, half as far from its site, arrives when the "
-    "giver does; no placement or receiver delay tried reaches 5 cm with both case-1 paths "
-    ">= 0.3 m (tools/case2_exchange_scan.py; README, 'The approach')"))
 def test_case_2_exchange_lies_away_from_the_receivers_site():
     """Fig. 8: in case 2 the giver catches the receiver on its way to its site."""
     a = _run("mixed").summary()["approach"]
@@ -201,3 +201,34 @@ def test_three_case_figures(tmp_path):
     # Fig. 7 draws the hand frames, Fig. 8 does not
     assert len(figs["fig7_paths_frames"].get_axes()[0].collections) > len(
         figs["fig8_paths"].get_axes()[0].collections)
+
+
+def test_minimum_jerk_site_reach_follows_the_demonstration_law():
+    """The receiver's reach of cases 2-3: T = 1.58 s + 1.02 s/m x the distance, the
+    reference halfway at T/2 moving at 1.875 x distance / T, a start delay holds it."""
+    from pydrake.systems.analysis import Simulator
+
+    from handover_drake.systems.site_reach import MinimumJerkSiteReach
+
+    start = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+    site = np.array([0.4, 0.0, 0.0, np.cos(0.25), 0.0, 0.0, np.sin(0.25)])  # 0.5 rad about z
+    for scale, clock in ((1.0, 1.0), (1.0, 0.0), (0.5, 1.0)):
+        system = MinimumJerkSiteReach(site, period=0.01, speed_scale=scale)
+        context = system.CreateDefaultContext()
+        system.GetInputPort("hand_pose").FixValue(context, start)
+        system.GetInputPort("speed_scale").FixValue(context, [clock])
+        sim = Simulator(system, context)
+        sim.Initialize()
+        T = system.duration(context)
+        assert T == pytest.approx((1.58 + 1.02 * 0.4) / scale)
+        sim.AdvanceTo(T / 2)
+        ref = system.GetOutputPort("reference").Eval(context)
+        V = system.GetOutputPort("twist").Eval(context)
+        if clock == 0.0:  # held at the start
+            np.testing.assert_allclose(ref, start, atol=1e-12)
+            np.testing.assert_allclose(V, 0.0, atol=1e-12)
+            continue
+        assert ref[0] == pytest.approx(0.2, abs=4e-3)  # the clock ticks every 10 ms
+        # feed-forward 1.875 d / T plus the pull of 5/s toward the reference
+        assert V[0] == pytest.approx(1.875 * 0.4 / T + 5.0 * ref[0], rel=0.02)
+        assert V[5] == pytest.approx(1.875 * 0.5 / T + 5.0 * 0.25, rel=0.02)

@@ -45,6 +45,7 @@ copyreg.pickle(MultibodyPlantConfig, _reduce_plant_config)
 
 TARGET_CASES = ("moving", "mixed", "fixed")
 RECEIVER_BEHAVIOURS = ("arm_ds", "fixed_site", "replay", "scripted")
+SITE_REACHES = ("ds", "minimum_jerk")
 CONTACT_MODELS = ("point", "hydroelastic_with_fallback", "hydroelastic")
 CONTACT_APPROXIMATIONS = ("sap", "tamsi", "similar", "lagged")
 
@@ -95,6 +96,12 @@ class ReceiverConfig:
         default_factory=lambda: [34.38, 23.18, 15.05, -113.19, 66.53, -75.51, -25.73]
     )
     speed_scale: float = 1.0
+    #: ``fixed_site`` (Table 2, cases 2-3): how the receiver reaches its site: ``ds`` (the
+    #: learned DS) or ``minimum_jerk`` (the default model's demonstration of that reach: a
+    #: minimum-jerk reach lasting ``site_reach_duration`` s, or with 0 the demonstrations'
+    #: speed law T = 1.58 s + 1.02 s/m x the distance; README, "The approach").
+    site_reach: str = "ds"
+    site_reach_duration: float = 0.0
     #: Fingers close once the giver's hand is this close to the receiver's target (m).
     reach_tolerance: float = 0.02
     #: Contact force on the pads that ends the closing (N).
@@ -423,6 +430,15 @@ def validate(s: Scenario) -> Scenario:
             f"target_case {s.target_case!r} has the receiver going to the exchange site; "
             "set receiver.behaviour: fixed_site"
         )
+    if s.receiver.site_reach not in SITE_REACHES:
+        raise ScenarioError(
+            f"receiver.site_reach {s.receiver.site_reach!r} unknown; use one of {SITE_REACHES}"
+        )
+    if s.receiver.site_reach != "ds" and b != "fixed_site":
+        raise ScenarioError(
+            f"receiver.site_reach {s.receiver.site_reach!r} is how a fixed_site receiver "
+            f"reaches its site; receiver.behaviour {b!r} has no site to reach (use 'ds')"
+        )
 
     if s.mirroring not in MIRRORING_MODES:
         raise ScenarioError(f"mirroring {s.mirroring!r} unknown; use one of {MIRRORING_MODES}")
@@ -505,6 +521,7 @@ def validate(s: Scenario) -> Scenario:
         "receiver.pull_delay": s.receiver.pull_delay,
         "receiver.pull_ramp_time": s.receiver.pull_ramp_time,
         "receiver.pull_timeout": s.receiver.pull_timeout,
+        "receiver.site_reach_duration": s.receiver.site_reach_duration,
         "receiver.dwell_time": s.receiver.dwell_time,
         "receiver.grasp_confirm_time": s.receiver.grasp_confirm_time,
         "receiver.closed_width": s.receiver.closed_width,

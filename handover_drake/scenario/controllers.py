@@ -88,7 +88,8 @@ from handover_drake.systems.perception import (
     AddHandPerception,
     LatencySlowdown,
 )
-from handover_drake.systems.poses import pose_from_vector
+from handover_drake.systems.poses import pose_from_vector, pose_vector
+from handover_drake.systems.site_reach import AddMinimumJerkSiteReach
 
 #: Sample period of the logs, s (also that of the receiver's wrist load, which is logged).
 LOG_PERIOD = 0.01
@@ -469,8 +470,22 @@ def _make_receiver_controller(scenario, pose_ds, arm: ArmConstants, is_arm: bool
         receiver_filter = AddVelocityFilter(
             builder, dt, s.velocity_filter_time_constant, "receiver_velocity_filter"
         )
+        approach_source = receiver_ds
+        if s.receiver.behaviour == "fixed_site" and s.receiver.site_reach == "minimum_jerk":
+            # Cases 2-3: the receiver reaches its site as the default model's demonstration
+            # of that reach does (minimum jerk, the demonstrations' speed law), irrespective
+            # of the giver; README, "The approach".
+            r = s.receiver
+            approach_source = AddMinimumJerkSiteReach(
+                builder, pose_vector(X_W_site_hand @ receiver_offset), dt,
+                name="receiver_site_reach",
+                duration=r.site_reach_duration if r.site_reach_duration > 0 else None,
+                speed_scale=r.speed_scale,
+            )
+            builder.ConnectInput("hand_pose", approach_source.GetInputPort("hand_pose"))
+            systems["receiver_site_reach"] = approach_source
         builder.Connect(
-            receiver_ds.GetOutputPort("twist"), receiver_filter.GetInputPort("twist_desired")
+            approach_source.GetOutputPort("twist"), receiver_filter.GetInputPort("twist_desired")
         )
         builder.Connect(
             receiver_filter.GetOutputPort("twist_command"),
@@ -510,9 +525,10 @@ def _make_receiver_controller(scenario, pose_ds, arm: ArmConstants, is_arm: bool
         builder.ExportOutput(source.GetOutputPort("twist"), "twist_command")
         systems.update(receiver_hand_source=source, receiver_mount=mount)
         q0 = mount_coordinates(pose_from_vector(source.pose_at(0.0)))
+    # a start-delay fault holds whatever drives the approach (its speed_scale input)
     faults = add_receiver_faults(
         builder, s, grasp_logic=grasp_logic, receiver_gripper=receiver_gripper,
-        receiver_ds=receiver_ds, receiver_ik=receiver_ik,
+        receiver_ds=systems.get("receiver_site_reach", receiver_ds), receiver_ik=receiver_ik,
     )
     for name in ("joint_grasp", "motion_scale", "phase"):
         builder.ExportOutput(grasp_logic.GetOutputPort(name), name)

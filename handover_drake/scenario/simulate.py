@@ -282,8 +282,10 @@ def simulate(scenario="moving", model=None, meshcat=None, duration=None) -> Hand
         "real_time_factor": round(sim_time / wall, 3) if wall > 0 else None,
         "time_step": s.plant.time_step,
     }
-    approach = approach_summary(s, logs, events, hd.systems["giver_ds"].pose_ds,
-                                hd.systems["receiver_ds"].pose_ds)
+    # a receiver reaching its site on the demonstration's profile has no DS figures
+    receiver_ds = (None if "receiver_site_reach" in hd.systems
+                   else hd.systems["receiver_ds"].pose_ds)
+    approach = approach_summary(s, logs, events, hd.systems["giver_ds"].pose_ds, receiver_ds)
     return HandoverResult(s, logs, events, exchange, receiver_exchange, outcome, timing,
                           rounded(approach))
 

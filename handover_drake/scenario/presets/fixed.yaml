@@ -7,11 +7,17 @@ description: "Table 2 case 3: both hands go to the final exchange site"
 target_case: fixed
 object: cylinder_300g
 receiver:
-  pull_speed: 0.03
+  # 0.04 m/s as in moving: with the receiver's demonstration reach 0.03 m/s gave a
+  # transfer of 0.43 s (overshoot 0.35 W)
+  pull_speed: 0.04
   behaviour: fixed_site
+  # the reach of the default model's demonstrations (README, "The approach")
+  site_reach: minimum_jerk
+  # with 2 cm the giver's hand passes the still-moving receiver's at 2.2 cm in case 2
+  reach_tolerance: 0.025
 exchange_site:
   xyz: [0.7398, 0.0093, 0.8240]
   rpy_deg: [91.07, 7.89, 76.78]
 duration: 8.0
 release:
-  zero_crossing_threshold: 0.3
+  zero_crossing_threshold: 0.2

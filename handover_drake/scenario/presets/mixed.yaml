@@ -7,6 +7,12 @@ target_case: mixed
 object: cylinder_300g
 receiver:
   behaviour: fixed_site
+  # the reach of the default model's demonstrations (README, "The approach")
+  site_reach: minimum_jerk
+  # with 2 cm the giver's hand passes the still-moving receiver's at 2.2 cm in case 2
+  reach_tolerance: 0.025
+  # 0.04 m/s as in moving: with the default 0.05 the giver's overshoot was 0.36 W
+  pull_speed: 0.04
 exchange_site:
   xyz: [0.7398, 0.0093, 0.8240]
   rpy_deg: [91.07, 7.89, 76.78]
