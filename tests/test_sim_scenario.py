@@ -57,6 +57,8 @@ def test_table2_cases_start_alike_and_share_the_exchange_site():
         assert s.giver.q0_deg == cases["moving"].giver.q0_deg
         assert s.receiver.q0_deg == cases["moving"].receiver.q0_deg
         assert s.object == cases["moving"].object
+    # Cases 2 and 3 share the receiver: it reaches the site the same way in both
+    assert cases["mixed"].receiver == cases["fixed"].receiver
     # Cases 2 and 3 go to one site (that it is where case 1 met is checked on the
     # simulation, test_sim_end_to_end.py).
     assert cases["mixed"].exchange_site == cases["fixed"].exchange_site
@@ -123,6 +125,11 @@ def test_yaml_round_trip(tmp_path):
         ("receiver: {behaviour: scripted}", "scripted_poses"),
         ("receiver: {replay_rotation_scale: 2.0}", "replay_rotation_scale"),
         ("max_hand_speed: 0", "max_hand_speed"),
+        ("target_case: mixed\nreceiver: {behaviour: fixed_site, site_reach: teleport}",
+         "site_reach 'teleport' unknown"),
+        ("receiver: {site_reach: minimum_jerk}", "behaviour 'arm_ds' has no site to reach"),
+        ("target_case: fixed\nreceiver: {behaviour: fixed_site, site_reach_duration: -1}",
+         "site_reach_duration must be zero or positive"),
         ("object_mass: -0.3", r"object_mass must be a mass in kg.*got -0.3"),
         ("object_mass: 50", r"7.0 \(the LWR4\+ payload\)"),
         ("target_case: fixed\nreceiver: {behaviour: fixed_site}\n"

@@ -1,5 +1,8 @@
 """How far from the receiver's site case 2 meets, for scene variations, without the plant.
 
+It models the DS receiver (``receiver.site_reach: ds``), which the shipped presets no
+longer use in cases 2-3 (README, "The approach": with it no variation reached 5 cm).
+
 A kinematic model of the two hands of Table 2's cases 1 and 2: both driven by the shipped
 default model's pose DS (as in the simulation: the giver toward the receiver's hand with
 the grasp offset; the receiver toward the giver's hand in case 1 and toward the site in

@@ -23,6 +23,7 @@ gripper mass, gravity, finger positions) are numbers. Each controller is a ``Dia
 ``receiver_controller`` (an arm receiver, ``arm_ds`` / ``fixed_site``)::
 
     hand_pose, giver_hand_pose (or receiver_exchange_site) -> receiver_ds
+        (or, with receiver.site_reach minimum_jerk, hand_pose -> receiver_site_reach)
         -> receiver_velocity_filter -> receiver_grasp_logic.twist_approach
     hand_pose, giver_hand_pose -> receiver_grasp_target -> receiver_grasp_logic
     gripper.force, gripper.width -> receiver_grasp_logic -> receiver_gripper_command

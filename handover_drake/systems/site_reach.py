@@ -29,13 +29,11 @@ from handover_drake.systems.poses import checked_pose_vector
 TRACKING_GAINS = (5.0, 5.0)
 
 
-def minimum_jerk(tau):
-    """The minimum-jerk phase s(τ) = 10τ³ − 15τ⁴ + 6τ⁵ and its rate ds/dτ, τ clipped to
-    [0, 1] (Flash and Hogan 1985; the shape of the synthetic demonstrations)."""
+def minimum_jerk_rate(tau) -> np.ndarray:
+    """ds/dτ = 30 τ² (1 − τ)² of the minimum-jerk phase
+    (:func:`handover_drake.geometry.minimum_jerk`), τ clipped to [0, 1]."""
     tau = np.clip(np.asarray(tau, float), 0.0, 1.0)
-    s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
-    ds = 30.0 * tau**2 * (1.0 - tau) ** 2
-    return s, ds
+    return 30.0 * tau**2 * (1.0 - tau) ** 2
 
 
 def reach_duration(distance: float, law=KTH_MOVING_DURATION_LAW) -> float:
@@ -56,7 +54,8 @@ class MinimumJerkSiteReach(LeafSystem):
         v = ṡ Δp + k_v (p_ref − p),   ω = ṡ R_0 r + k_ω log(R_ref R⁻¹)
 
     with Δp = p_D − p_0, r = log(R_0ᵀ R_D) (the rotation vector from the start to the
-    site, start frame) and s(t / T) the minimum-jerk phase (:func:`minimum_jerk`).
+    site, start frame) and s(t / T) the minimum-jerk phase
+    (:func:`handover_drake.geometry.minimum_jerk`).
 
     Input ports:
         hand_pose (7): X_WH of the driven hand, world frame, ``[x, y, z, qw, qx, qy, qz]``, m.
@@ -116,7 +115,7 @@ class MinimumJerkSiteReach(LeafSystem):
     def _reference(self, context):
         x = context.get_discrete_state_vector().CopyToVector()
         p0, Q0, elapsed, T = x[:3], x[3:7], x[7], x[8]
-        s, ds = minimum_jerk(elapsed / T)
+        s, ds = geo.minimum_jerk(elapsed / T), minimum_jerk_rate(elapsed / T)
         r = geo.quaternion_to_axis_angle(
             geo.quaternion_product(geo.quaternion_inverse(Q0), self._site[3:]))
         p_ref = p0 + s * (self._site[:3] - p0)
