@@ -13,7 +13,12 @@ runs' hand and object paths; per sweep episode the outcome, the joint-grasp and 
 times and the exchange position. The criteria of a 2 ms default: the same outcomes, events
 within 20 ms, paths within 5 mm.
 
+``impedance``: every preset with the receiver's Cartesian impedance linearised every
+``impedance_period`` s against the exact law at every plant step (period 0): outcome,
+events and paths compared as for ``step``, with the same criteria.
+
     .venv/bin/python benchmarks/bench_rates.py sensing [--periods 0.001 0.005 0.01]
+    .venv/bin/python benchmarks/bench_rates.py impedance [--periods 0.005 0.01]
     .venv/bin/python benchmarks/bench_rates.py step [--episodes 200 --jobs 2] [--json FILE]
 """
 
@@ -206,11 +211,43 @@ def step(args) -> dict:
     return {"presets": presets, "sweep": sweep, "criteria_hold": holds}
 
 
+def impedance(args) -> dict:
+    from handover_drake.scenario.simulate import simulate
+
+    presets = {}
+    for preset in args.presets:
+        c0 = time.process_time()
+        exact = simulate(with_settings(preset, impedance_period=0.0))
+        cpu = {"0": time.process_time() - c0}
+        presets[preset] = {}
+        for period in args.periods:
+            c0 = time.process_time()
+            run = simulate(with_settings(preset, impedance_period=period))
+            cpu[f"{period:g}"] = time.process_time() - c0
+            row = compare_runs(exact, run)
+            row["cpu_s"] = cpu[f"{period:g}"]
+            row["cpu_exact_s"] = cpu["0"]
+            presets[preset][f"{period:g}"] = row
+            print(f"{preset:<20} impedance every {period * 1e3:g} ms: outcome {row['outcome'][0]}"
+                  f" / {row['outcome'][1]}; events Δ ≤ {row['max_event_difference_s'] * 1e3:.1f}"
+                  f" ms; paths Δ ≤ {row['max_path_difference_m'] * 1e3:.2f} mm; CPU "
+                  f"{cpu['0']:.1f} / {row['cpu_s']:.1f} s", flush=True)
+    holds = {f"{p:g}": all(r[f"{p:g}"]["same_outcome"]
+                           and r[f"{p:g}"]["max_event_difference_s"] <= STEP_EVENT_TOLERANCE
+                           and r[f"{p:g}"]["max_path_difference_m"] <= STEP_PATH_TOLERANCE
+                           for r in presets.values()) for p in args.periods}
+    print("periods meeting the criteria on every preset: "
+          + (", ".join(f"{float(p) * 1e3:g} ms" for p, ok in holds.items() if ok) or "none"))
+    return {"presets": presets, "criteria_hold": holds}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="what", required=True)
     p = sub.add_parser("sensing", help="release time against the wrist-sensing period")
     p.add_argument("--periods", type=float, nargs="+", default=[0.002, 0.005, 0.01, 0.02])
+    p = sub.add_parser("impedance", help="the linearised impedance against the exact law")
+    p.add_argument("--periods", type=float, nargs="+", default=[0.005, 0.01])
     p = sub.add_parser("step", help="every preset and a fault sweep at 1 ms and 2 ms")
     p.add_argument("--episodes", type=int, default=200, help="sweep episodes (0: none)")
     p.add_argument("--jobs", type=int, default=2)
@@ -225,7 +262,7 @@ def main(argv=None) -> int:
     from handover_drake.ds.gmr import one_blas_thread
 
     with one_blas_thread():
-        figures = sensing(args) if args.what == "sensing" else step(args)
+        figures = {"sensing": sensing, "impedance": impedance, "step": step}[args.what](args)
     if args.json:
         from handover_drake.fileio import write_json
 

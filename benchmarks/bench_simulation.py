@@ -19,6 +19,9 @@ repeat are same-run ratios. Printed: medians and interquartile ranges over ``--r
 - ``handover_sensing_Xms``: the full diagram at 1 ms with the wrist sensing (load estimate,
   joint-grasp cue, release logic) every X ms instead of the scenario's
   ``sensing_period`` (``--sensing-period``, default 2 ms): the cost of that rate.
+- ``handover_impedance_Xms``: the full diagram at 1 ms with the receiver's Cartesian
+  impedance linearised every X ms instead of every ``impedance_period``
+  (``--impedance-period``, default 0: the exact law at every plant step).
 
 Then one more run of the handover, with every Python system's callbacks (output
 calculations and updates) timed exclusively (time in a callback minus the time of the
@@ -321,6 +324,9 @@ def main(argv=None) -> int:
     parser.add_argument("--json", metavar="FILE", help="write the figures as JSON")
     parser.add_argument("--sensing-period", type=float, nargs="*", default=[0.002],
                         help="also run the handover at these wrist-sensing periods (s)")
+    parser.add_argument("--impedance-period", type=float, nargs="*", default=[0.0],
+                        help="also run the handover with the receiver's impedance linearised "
+                             "at these periods (s; 0: the exact law every plant step)")
     parser.add_argument("--sweep-episodes", type=int, default=4,
                         help="randomised episodes of the sweep throughput (0: skip it)")
     args = parser.parse_args(argv)
@@ -352,6 +358,12 @@ def main(argv=None) -> int:
             other.sensing_period = period
             factories[f"handover_sensing_{period * 1e3:g}ms"] = (
                 lambda other=other: _handover_simulator(other))
+        for period in args.impedance_period:
+            other = copy.deepcopy(at_1ms)
+            other.impedance_period = period
+            label = f"{period * 1e3:g}ms" if period > 0 else "exact"
+            factories[f"handover_impedance_{label}"] = (
+                lambda other=other: _handover_simulator(other))
         runs = [run_interleaved(factories, duration, args.slice, rng)
                 for _ in range(args.repeats)]
         systems = per_system_cost(at_1ms, duration, args.slice, rng)
@@ -367,6 +379,10 @@ def main(argv=None) -> int:
         "overhead_1ms_by_sensing_period": {
             name.removeprefix("handover_sensing_"): _stats([r[name] / r["baseline"] for r in runs])
             for name in factories if name.startswith("handover_sensing_")},
+        "overhead_1ms_by_impedance_period": {
+            name.removeprefix("handover_impedance_"): _stats([r[name] / r["baseline"]
+                                                              for r in runs])
+            for name in factories if name.startswith("handover_impedance_")},
     }
     print(f"handover simulation benchmark: scenario {scenario.name}, {duration:.2f} s simulated "
           f"({'succeeded' if reference.success else 'FAILED'}, release "
@@ -375,7 +391,7 @@ def main(argv=None) -> int:
           "median [IQR] of CPU time")
     for name in factories:
         s = figures["cpu_s"][name]
-        print(f"  {name:<18} CPU {s['median']:7.2f} s [{s['iqr']:.2f}]   real-time factor "
+        print(f"  {name:<24} CPU {s['median']:7.2f} s [{s['iqr']:.2f}]   real-time factor "
               f"{duration / s['median']:5.2f}")
     for key, label in (("overhead_1ms", "overhead_1ms (handover / baseline)"),
                        ("floor_1ms", "physics floor (replayed / baseline)"),
@@ -384,6 +400,9 @@ def main(argv=None) -> int:
         print(f"{label:<46}{s['median']:6.3f}  [IQR {s['iqr']:.3f}]")
     for period, st in figures["overhead_1ms_by_sensing_period"].items():
         print(f"{'overhead_1ms at ' + period + ' wrist sensing':<46}{st['median']:6.3f}  "
+              f"[IQR {st['iqr']:.3f}]")
+    for period, st in figures["overhead_1ms_by_impedance_period"].items():
+        print(f"{'overhead_1ms, impedance ' + period:<46}{st['median']:6.3f}  "
               f"[IQR {st['iqr']:.3f}]")
     print("per-system in-simulation cost (exclusive CPU of the callbacks, % of the baseline):")
     for name, row in systems["systems"].items():

@@ -116,6 +116,8 @@ def test_yaml_round_trip(tmp_path):
         ("plant: {time_step: -0.001}", "positive"),
         ("time_step: 0.002", r"moved into the plant's settings.*plant: \{time_step"),
         ("control_period: 0.0001", "at least the plant time_step"),
+        ("impedance_period: 0.0005", r"impedance_period 0.0005 s must be 0 \(the exact law"),
+        ("impedance_period: -1", "impedance_period"),
         ("plant: {contact_model: magic}", "contact_model 'magic' unknown"),
         ("contact_model: point", "plant: {contact_model"),
         ("release: {transfer_fraction: 1.5}", "transfer_fraction"),

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from handover_drake.models import models_dir
@@ -32,7 +34,18 @@ STIFFNESS = [300.0, 300.0, 300.0, 20.0, 20.0, 20.0]
 FLANGE_TO_GRASP = 0.16
 
 
-def run(duration=1.5, external_force=None, feedforward=None, q_desired=Q0, free=None):
+def run(duration=1.5, **kwargs):
+    """The arm's grasp point, plant, plant context and arm after ``duration`` s."""
+    sim, plant, arm, _ = simulator(**kwargs)
+    ctx = plant.GetMyMutableContextFromRoot(sim.get_mutable_context())
+    sim.AdvanceTo(duration)
+    grasp_plant = plant.GetFrameByName("tool0", arm)
+    X_WF = grasp_plant.CalcPoseInWorld(ctx)
+    return X_WF.multiply(np.array([0.0, 0.0, FLANGE_TO_GRASP])), plant, ctx, arm
+
+
+def simulator(external_force=None, feedforward=None, q_desired=Q0, free=None,
+              update_period=0.0):
     """The arm (gravity on, no plant PD) with its gripper, under the controller."""
     builder = DiagramBuilder()
     plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3), builder)
@@ -46,7 +59,7 @@ def run(duration=1.5, external_force=None, feedforward=None, q_desired=Q0, free=
     ctrl = builder.AddSystem(CartesianImpedanceController(
         cplant, grasp, STIFFNESS, damping_ratio=1.0,
         nullspace_stiffness=np.full(7, 5.0), nullspace_damping=np.full(7, 1.0),
-        free_stiffness=[1000.0] * 3 + [50.0] * 3))
+        free_stiffness=[1000.0] * 3 + [50.0] * 3, update_period=update_period))
     builder.Connect(plant.get_state_output_port(arm), ctrl.GetInputPort("state"))
     desired = builder.AddSystem(ConstantVectorSource(np.concatenate([q_desired, np.zeros(7)])))
     builder.Connect(desired.get_output_port(), ctrl.GetInputPort("state_desired"))
@@ -72,10 +85,7 @@ def run(duration=1.5, external_force=None, feedforward=None, q_desired=Q0, free=
     ctx = plant.GetMyMutableContextFromRoot(sim.get_mutable_context())
     plant.SetPositions(ctx, arm, Q0)
     plant.SetPositions(ctx, gripper, [0.09, 0.09])
-    sim.AdvanceTo(duration)
-    grasp_plant = plant.GetFrameByName("tool0", arm)
-    X_WF = grasp_plant.CalcPoseInWorld(ctx)
-    return X_WF.multiply(np.array([0.0, 0.0, FLANGE_TO_GRASP])), plant, ctx, arm
+    return sim, plant, arm, ctrl
 
 
 def reference_point(q):
@@ -85,16 +95,18 @@ def reference_point(q):
     return grasp.CalcPoseInWorld(c).translation()
 
 
-def test_gravity_is_compensated_by_the_controller_and_the_hand_holds_its_pose():
-    p, plant, ctx, arm = run()
+@pytest.mark.parametrize("update_period", [0.0, 0.01])
+def test_gravity_is_compensated_by_the_controller_and_the_hand_holds_its_pose(update_period):
+    p, plant, ctx, arm = run(update_period=update_period)
     assert np.linalg.norm(p - reference_point(Q0)) < 1e-3
     assert np.abs(plant.GetVelocities(ctx, arm)).max() < 1e-3
     assert np.linalg.norm(plant.gravity_field().gravity_vector()) > 9.0  # gravity on
 
 
-def test_the_hand_yields_to_a_force_by_the_cartesian_stiffness():
+@pytest.mark.parametrize("update_period", [0.0, 0.01])
+def test_the_hand_yields_to_a_force_by_the_cartesian_stiffness(update_period):
     f = np.array([0.0, 4.0, 9.0])  # N at the grasp point
-    p, *_ = run(external_force=f, duration=2.0)
+    p, *_ = run(external_force=f, duration=2.0, update_period=update_period)
     d = p - reference_point(Q0)
     np.testing.assert_allclose(d, f / np.array(STIFFNESS[:3]), atol=0.1 * np.linalg.norm(f) / 300)
 
@@ -135,3 +147,137 @@ def test_nullspace_torque_is_the_pseudo_inverse_projection_also_at_a_singular_ja
     y = rng.normal(size=7)
     want = (np.eye(7) - np.linalg.pinv(J) @ J).T @ y
     np.testing.assert_allclose(ctrl.nullspace_torque(J, y), want, atol=1e-10)
+
+
+def _controller(update_period=0.01):
+    cplant, grasp = control_model(X_WB, FLANGE_TO_GRASP)
+    return CartesianImpedanceController(
+        cplant, grasp, STIFFNESS, damping_ratio=1.0, nullspace_stiffness=np.full(7, 5.0),
+        nullspace_damping=np.full(7, 1.0), free_stiffness=[1000.0] * 3 + [50.0] * 3,
+        update_period=update_period)
+
+
+def _second_order(errors, steps):
+    """The error falls as the step squared: each halving of the step quarters it."""
+    ratios = [a / b for a, b in itertools.pairwise(errors)]
+    assert all(3.5 < r < 4.5 for r in ratios), (errors, steps, ratios)
+
+
+def test_the_linearised_law_is_exact_at_its_point_and_second_order_around_it():
+    ctrl = _controller()
+    rng = np.random.default_rng(3)
+    steps = [1e-2, 5e-3, 2.5e-3]
+    # At the linearisation point: the exact law, for any velocities and gains.
+    x_bar = np.concatenate([Q0, 0.3 * rng.normal(size=7)])
+    xd_bar = np.concatenate([Q0 + 0.05 * rng.normal(size=7), 0.3 * rng.normal(size=7)])
+    law = ctrl.linearised_law(x_bar, xd_bar)
+    for free in (0.0, 0.4, 1.0):
+        np.testing.assert_allclose(ctrl.linear_torques(law, x_bar, xd_bar, free=free),
+                                   ctrl.torques(x_bar, xd_bar, free=free), atol=1e-9)
+    # The reference moves away from its point (the measured arm at its own, moving): the
+    # pose error's and the reference twist's first order are the law's.
+    xd_bar[7:] = 0.0
+    law = ctrl.linearised_law(x_bar, xd_bar)
+    d = rng.normal(size=7)
+    errors = []
+    for h in steps:
+        xd = xd_bar.copy()
+        xd[:7] += h * d
+        errors.append(np.abs(ctrl.linear_torques(law, x_bar, xd) - ctrl.torques(x_bar, xd)).max())
+    _second_order(errors, steps)
+    # The arm moves away from its point (at rest, on its reference): the pose error, the
+    # Jacobian, the null-space projector and the gravity forces to first order.
+    x_bar = np.concatenate([Q0, np.zeros(7)])
+    law = ctrl.linearised_law(x_bar, x_bar)
+    errors, changes = [], []
+    for h in steps:
+        x = x_bar.copy()
+        x[:7] += h * d
+        exact = ctrl.torques(x, x_bar, free=1.0)
+        errors.append(np.abs(ctrl.linear_torques(law, x, x_bar, free=1.0) - exact).max())
+        changes.append(np.abs(exact - ctrl.torques(x_bar, x_bar, free=1.0)).max())
+    _second_order(errors, steps)
+    assert errors[0] < 0.01 * changes[0]  # 0.01 rad away: 1 % of the torque's change
+
+
+def test_the_linearised_pose_error_is_second_order_around_its_point():
+    """Hand and reference apart (position and orientation), both moving away."""
+    ctrl = _controller()
+    rng = np.random.default_rng(5)
+    plant, grasp = ctrl._plant, ctrl._frame
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, plant.gripper_instance, plant.finger_positions)
+
+    def exact(q, q_d):
+        poses = []
+        for qq in (q, q_d):
+            plant.SetPositions(ctx, plant.arm_instance, qq)
+            poses.append(grasp.CalcPoseInWorld(ctx))
+        return ctrl.pose_error(*poses)
+
+    q_bar, qd_bar = Q0, Q0 + 0.2 * rng.normal(size=7)
+    law = ctrl.linearised_law(np.concatenate([q_bar, np.zeros(7)]),
+                              np.concatenate([qd_bar, np.zeros(7)]))
+    e_bar = exact(q_bar, qd_bar)
+    assert np.linalg.norm(e_bar[3:]) > 0.1  # an orientation error of several degrees
+    np.testing.assert_allclose(ctrl.linear_pose_error(law, q_bar, qd_bar), e_bar, atol=1e-12)
+    steps = [1e-2, 5e-3, 2.5e-3]
+    for moving in ("arm", "reference"):
+        d = rng.normal(size=7)
+        errors = []
+        for h in steps:
+            q, q_d = (q_bar + h * d, qd_bar) if moving == "arm" else (q_bar, qd_bar + h * d)
+            errors.append(np.abs(ctrl.linear_pose_error(law, q, q_d) - exact(q, q_d)).max())
+        _second_order(errors, steps)
+
+
+def test_the_linearised_gravity_forces_are_the_models():
+    ctrl = _controller()
+    q = Q0 + 0.1
+    g, G = ctrl.gravity_linearisation(q)
+    plant = ctrl._plant
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, plant.gripper_instance, plant.finger_positions)
+    cols = ctrl._cols
+
+    def gravity(qq):
+        plant.SetPositions(ctx, plant.arm_instance, qq)
+        return plant.CalcGravityGeneralizedForces(ctx)[cols]
+
+    np.testing.assert_allclose(g, gravity(q), atol=1e-12)
+    h = 1e-5
+    central = np.column_stack([(gravity(q + h * e) - gravity(q - h * e)) / (2 * h)
+                               for e in np.eye(7)])
+    np.testing.assert_allclose(G, central, atol=1e-4)
+    assert np.abs(G).max() > 1.0  # gravity's torques do change with the arm's pose
+
+
+def test_the_stored_law_is_updated_every_period_in_a_simulation():
+    """The stored law is the linearisation at the arm's state of the last update instant
+    (Drake's discrete plant has taken its step of that instant first), held in between."""
+    q_desired = Q0 + 0.05
+    desired = np.concatenate([q_desired, np.zeros(7)])
+    sim, plant, arm, ctrl = simulator(q_desired=q_desired, update_period=0.01)
+    root = sim.get_mutable_context()
+    ctx, cctx = plant.GetMyContextFromRoot(root), ctrl.GetMyContextFromRoot(root)
+
+    def law():
+        return cctx.get_discrete_state_vector().value().copy()
+
+    sim.AdvanceTo(0.0205)
+    x_update = plant.GetPositionsAndVelocities(ctx, arm)
+    np.testing.assert_allclose(law(), ctrl.linearised_law(x_update, desired), atol=1e-9)
+    held = law()
+    sim.AdvanceTo(0.0295)
+    x_later = plant.GetPositionsAndVelocities(ctx, arm)
+    assert np.abs(x_later - x_update).max() > 1e-4  # the arm moves toward its reference
+    np.testing.assert_array_equal(law(), held)
+    sim.AdvanceTo(0.0305)
+    x_update = plant.GetPositionsAndVelocities(ctx, arm)
+    assert np.abs(law() - held).max() > 1e-6
+    np.testing.assert_allclose(law(), ctrl.linearised_law(x_update, desired), atol=1e-9)
+
+
+def test_the_update_period_is_checked():
+    with pytest.raises(HandoverError, match="update_period"):
+        _controller(update_period=-0.01)

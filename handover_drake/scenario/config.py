@@ -297,6 +297,10 @@ class Scenario:
     #: grippers) and of the wrist sensing (load estimate, release logic), s.
     control_period: float = 0.01
     sensing_period: float = 0.005
+    #: The receiver arm's Cartesian impedance is linearised at the measured state every
+    #: ``impedance_period`` s and its affine law evaluated at every plant step in between
+    #: (:mod:`handover_drake.systems.impedance`); 0 evaluates the exact law at every step.
+    impedance_period: float = 0.01
     release: ReleaseConfig = dataclasses.field(default_factory=ReleaseConfig)
     #: Injected faults (wrist sensor, perception, receiver); the defaults mean none.
     faults: FaultConfig = dataclasses.field(default_factory=FaultConfig)
@@ -495,6 +499,12 @@ def validate(s: Scenario) -> Scenario:
             raise ScenarioError(
                 f"{name} {period} s must be at least the plant time_step {s.plant.time_step} s"
             )
+    if not (math.isfinite(s.impedance_period)
+            and (s.impedance_period == 0 or s.impedance_period >= s.plant.time_step)):
+        raise ScenarioError(
+            f"impedance_period {s.impedance_period} s must be 0 (the exact law at every plant "
+            f"step) or at least the plant time_step {s.plant.time_step} s"
+        )
     nonneg = {
         "velocity_filter_time_constant": s.velocity_filter_time_constant,
         "release.debounce_time": s.release.debounce_time,

@@ -19,6 +19,22 @@ arm's actuators **without** ``drake:controller_gains`` — with gains in the mod
 desired-state input unconnected, a discrete SAP plant ignores the actuation input (the
 arm falls). :func:`torque_controlled_arm_urdf` gives the shipped LWR4+ model without them.
 
+**Multi-rate evaluation** (``update_period`` > 0), as torque-controlled arms run their
+Cartesian impedance: a discrete update every ``update_period`` s linearises the law at the
+measured state ``q̄`` and the reference ``q̄_d`` of that instant — the grasp frame's pose
+and Jacobian ``J̄`` at ``q̄``, the reference's pose and Jacobian ``J̄_d`` at ``q̄_d``, the
+null-space projector ``N̄``, the gravity forces ``τ_g(q̄)`` and their derivative ``G`` —
+and stores the affine law (:meth:`CartesianImpedanceController.linearised_law`); at every
+plant step the output evaluates only (:meth:`CartesianImpedanceController.linear_torques`)::
+
+    e = e(q̄, q̄_d) + A (q − q̄) + B (q_d − q̄_d)          (the pose error to first order)
+    τ = J̄ᵀ [K e + D (J̄_d v_d − J̄ v) + F_ff] + N̄ᵀ [K_n (q_d − q) − D_n v] − τ_g(q̄) − G (q − q̄)
+
+with ``A = −[J̄_v; (η̄ I − ε̂̄) J̄_ω]``, ``B = [J̄_d,v; (η̄ I + ε̂̄) J̄_d,ω]`` for the error
+quaternion ``ΔQ̄ = (η̄, ε̄)`` at the linearisation point (the world-frame rotations
+``δθ = J_ω δq`` enter ``ΔQ = δQ ΔQ̄ δQ_d⁻¹``). Its error is second order in how far the
+arm moved since the update. ``update_period = 0`` evaluates the exact law at every step.
+
 Wrenches are ``[torque; force]`` (Drake's SpatialForce order), twists ``[v; ω]`` (the
 paper's order), both in the world frame at the grasp frame's origin.
 """
@@ -37,7 +53,7 @@ from pydrake.systems.framework import LeafSystem
 from scipy.linalg.lapack import dposv
 
 from handover_drake.errors import HandoverError
-from handover_drake.geometry import quaternion_error
+from handover_drake.geometry import quaternion_error, skew
 from handover_drake.models import models_dir
 
 _GAINS = re.compile(r"<drake:controller_gains[^>]*/>")
@@ -92,6 +108,12 @@ class CartesianImpedanceController(LeafSystem):
             ``hand_inertia`` (kg·m²).
         nullspace_stiffness (n, N·m/rad), nullspace_damping (n, N·m·s/rad).
         free_stiffness (6, optional): K while ``holding`` is 0 (default: ``stiffness``).
+        update_period (s): 0 evaluates the exact law whenever the actuation is read; > 0
+            linearises it every ``update_period`` s (also at initialisation) and evaluates
+            the stored affine law in between (module docstring).
+
+    State (``update_period`` > 0): the affine law, one discrete vector
+    (:meth:`linearised_law`), computed at initialisation and every ``update_period``.
 
     Input ports:
         state (2n): the arm's measured ``[q; v]`` (rad, rad/s).
@@ -110,7 +132,8 @@ class CartesianImpedanceController(LeafSystem):
 
     def __init__(self, control_plant, grasp_frame, stiffness, damping_ratio: float = 1.0,
                  hand_mass: float = 3.0, hand_inertia: float = 0.05,
-                 nullspace_stiffness=None, nullspace_damping=None, free_stiffness=None):
+                 nullspace_stiffness=None, nullspace_damping=None, free_stiffness=None,
+                 update_period: float = 0.0):
         super().__init__()
         self._plant = control_plant
         self._arm = control_plant.arm_instance
@@ -155,8 +178,25 @@ class CartesianImpedanceController(LeafSystem):
         self._desired = self.DeclareVectorInputPort("state_desired", 2 * n)
         self._wrench = self.DeclareVectorInputPort("wrench_feedforward", 6)
         self._holding = self.DeclareVectorInputPort("holding", 1)
-        self.DeclareVectorOutputPort("actuation", n, self._calc_actuation)
-        self.DeclareVectorOutputPort("hand_pose_error", 6, self._calc_error)
+        if not (math.isfinite(update_period) and update_period >= 0):
+            raise HandoverError(f"update_period must be ≥ 0 s; got {update_period}")
+        self.update_period = float(update_period)
+        # The packed affine law in z = [q; v; q_d; v_d] (see linearised_law): τ = b + M z
+        # with the compliant gains (b_c, M_c) and with the free-motion gains (b_f, M_f), J̄ᵀ
+        # (n×6, for the feed-forward wrench) and the pose error e = c + A q + B q_d.
+        sizes = [n, 4 * n * n, n, 4 * n * n, 6 * n, 6, 6 * n, 6 * n]
+        self._law_slices = np.cumsum([0, *sizes])
+        self._law_shapes = [(n,), (n, 4 * n), (n,), (n, 4 * n), (n, 6), (6,), (6, n), (6, n)]
+        if self.update_period > 0:
+            self._ctx_gravity = self._ctx.Clone()  # the gravity's difference quotients
+            self._law = self.DeclareDiscreteState(int(self._law_slices[-1]))
+            self.DeclarePeriodicDiscreteUpdateEvent(self.update_period, 0.0, self._update_law)
+            self.DeclareInitializationDiscreteUpdateEvent(self._update_law)
+            self.DeclareVectorOutputPort("actuation", n, self._calc_actuation_linear)
+            self.DeclareVectorOutputPort("hand_pose_error", 6, self._calc_error_linear)
+        else:
+            self.DeclareVectorOutputPort("actuation", n, self._calc_actuation)
+            self.DeclareVectorOutputPort("hand_pose_error", 6, self._calc_error)
 
     def _kinematics(self, context, x):
         """(X_WG, J (6×n, rows [v; ω]), twist [v; ω]) of the grasp frame at the arm state
@@ -193,6 +233,13 @@ class CartesianImpedanceController(LeafSystem):
             return y - np.linalg.pinv(J) @ (J @ y)
         return y - J.T @ x
 
+    @staticmethod
+    def _pseudo_inverse(J) -> np.ndarray:
+        """``J⁺ = Jᵀ (J Jᵀ)⁻¹`` by a Cholesky solve; the SVD pseudo-inverse where ``J Jᵀ`` is
+        not positive definite (a singular arm), as in :meth:`nullspace_torque`."""
+        _, x, info = dposv(J @ J.T, J.copy())
+        return np.linalg.pinv(J) if info != 0 else x.T
+
     def torques(self, state, desired, wrench=None, free: float = 0.0) -> np.ndarray:
         """The joint torques for measured ``state`` and reference ``desired`` (2n each);
         ``free`` in [0, 1] blends from the compliant gains (0) to the free-motion ones (1)."""
@@ -212,6 +259,107 @@ class CartesianImpedanceController(LeafSystem):
             tau += self.nullspace_torque(J, self.Kn * (x_d[:n] - x[:n]) - self.Dn * x[n:])
         tau -= self._plant.CalcGravityGeneralizedForces(self._ctx)[self._cols]
         return np.minimum(np.maximum(tau, -self.effort_limits), self.effort_limits)
+
+    def gravity_linearisation(self, q, step: float = 1e-6):
+        """``(τ_g(q), ∂τ_g/∂q)`` of the arm (and gripper) model at arm positions ``q``:
+        ``CalcGravityGeneralizedForces`` and its forward difference quotients (``step``
+        rad; the error is of order ``step`` times the second derivative, ~1e-5 N·m/rad,
+        and automatic differentiation costs 5 times as much)."""
+        p, ctx, cols = self._plant, self._ctx_gravity, self._cols
+        q = np.asarray(q, float)
+        p.SetPositions(ctx, self._arm, q)
+        g0 = p.CalcGravityGeneralizedForces(ctx)[cols]
+        G = np.empty((self._n, self._n))
+        for j in range(self._n):
+            qj = q.copy()
+            qj[j] += step
+            p.SetPositions(ctx, self._arm, qj)
+            G[:, j] = (p.CalcGravityGeneralizedForces(ctx)[cols] - g0) / step
+        return g0, G
+
+    def linearised_law(self, state, desired) -> np.ndarray:
+        """The affine law linearised at the measured ``state`` ``[q̄; v̄]`` and the reference
+        ``desired`` ``[q̄_d; v̄_d]`` (module docstring), packed in one vector.
+
+        With ``z = [q; v; q_d; v_d]`` the torque is ``τ = b + M z`` for given gains,
+        ``M = J̄ᵀ (K [A 0 B 0] + D [0 −J̄ 0 J̄_d]) + N̄ᵀ [−K_n −D_n K_n 0] − [G 0 0 0]`` and
+        ``b = J̄ᵀ K c − g`` (``c = e(q̄, q̄_d) − A q̄ − B q̄_d``, ``g = τ_g(q̄) − G q̄``);
+        ``τ`` is linear in the gains, so the blend between the compliant and the
+        free-motion gains is the blend of their two torques.
+        """
+        n = self._n
+        x = np.asarray(state, float)
+        x_d = np.asarray(desired, float)
+        q, q_d = x[:n], x_d[:n]
+        X_d, J_d, _ = self._kinematics(self._ctx_desired, x_d)
+        X, J, _ = self._kinematics(self._ctx, x)
+        dQ = quaternion_error(self._quaternion(X), self._quaternion(X_d))
+        eta, E = dQ[0], skew(dQ[1:])
+        e0 = np.concatenate([X_d.translation() - X.translation(), -2.0 * dQ[1:]])
+        A = -np.vstack([J[:3], (eta * np.eye(3) - E) @ J[3:]])
+        B = np.vstack([J_d[:3], (eta * np.eye(3) + E) @ J_d[3:]])
+        c = e0 - A @ q - B @ q_d
+        g0, G = self.gravity_linearisation(q)
+        g = g0 - G @ q
+        JT = J.T
+        if self._has_nullspace:
+            Nt = np.eye(n) - self._pseudo_inverse(J) @ J
+            N_K, N_D = Nt * self.Kn, Nt * self.Dn  # N̄ᵀ diag(K_n), N̄ᵀ diag(D_n)
+        else:
+            N_K = N_D = np.zeros((n, n))
+        parts = []
+        for K, D in ((self.K, self.D), (self.K_free, self.D_free)):
+            M = np.empty((n, 4 * n))
+            M[:, :n] = JT @ (K[:, None] * A) - N_K - G
+            M[:, n:2 * n] = -JT @ (D[:, None] * J) - N_D
+            M[:, 2 * n:3 * n] = JT @ (K[:, None] * B) + N_K
+            M[:, 3 * n:] = JT @ (D[:, None] * J_d)
+            parts += [JT @ (K * c) - g, M]
+        return np.concatenate([p.ravel() for p in (*parts, J.T, c, A, B)])
+
+    def _unpack(self, law):
+        s = self._law_slices
+        return [law[s[i]:s[i + 1]].reshape(shape) for i, shape in enumerate(self._law_shapes)]
+
+    def linear_torques(self, law, state, desired, wrench=None, free: float = 0.0) -> np.ndarray:
+        """The joint torques of the stored affine ``law`` (:meth:`linearised_law`) at
+        measured ``state`` and reference ``desired``; ``free`` as in :meth:`torques`."""
+        n, s = self._n, self._law_slices
+        z = np.concatenate([state, desired])
+        u = min(max(float(free), 0.0), 1.0)
+        if u < 1.0:
+            tau = law[:n] + law[s[1]:s[2]].reshape(n, 4 * n) @ z
+        if u > 0.0:
+            tau_free = law[s[2]:s[3]] + law[s[3]:s[4]].reshape(n, 4 * n) @ z
+            tau = tau_free if u == 1.0 else tau + u * (tau_free - tau)
+        if wrench is not None:
+            JT = law[s[4]:s[5]].reshape(n, 6)
+            tau += JT @ np.concatenate([wrench[3:], wrench[:3]])
+        return np.minimum(np.maximum(tau, -self.effort_limits), self.effort_limits)
+
+    def linear_pose_error(self, law, q, q_d) -> np.ndarray:
+        """``e = c + A q + B q_d``: the hand's pose error ``[p_d − p; −e_o]`` (as
+        :meth:`pose_error`) to first order about the ``law``'s point, at arm positions
+        ``q`` and reference positions ``q_d``."""
+        *_, c, A, B = self._unpack(law)
+        return c + A @ q + B @ q_d
+
+    def _update_law(self, context, discrete_state):
+        discrete_state.set_value(self.linearised_law(self._state.Eval(context),
+                                                     self._desired.Eval(context)))
+
+    def _calc_actuation_linear(self, context, output):
+        w = self._wrench.Eval(context) if self._wrench.HasValue(context) else None
+        holding = self._holding.Eval(context)[0] if self._holding.HasValue(context) else 1.0
+        output.SetFromVector(self.linear_torques(
+            context.get_discrete_state_vector().value(), self._state.Eval(context),
+            self._desired.Eval(context), w, 1.0 - holding))
+
+    def _calc_error_linear(self, context, output):
+        n = self._n
+        output.SetFromVector(self.linear_pose_error(
+            context.get_discrete_state_vector().value(), self._state.Eval(context)[:n],
+            self._desired.Eval(context)[:n]))
 
     def _calc_actuation(self, context, output):
         w = self._wrench.Eval(context) if self._wrench.HasValue(context) else None
