@@ -170,31 +170,10 @@ def test_plant_poses_match_frame_pose_sources_with_one_kinematics_pass_per_state
             plant.SetFreeBodyPose(pc, body, RigidTransform(RollPitchYaw(rpy), p))
         for name, source in sources.items():
             expected = source.get_output_port().Eval(source.GetMyContextFromRoot(ctx))
-            np.testing.assert_allclose(poses.GetOutputPort(name).Eval(poses_ctx), expected,
-                                       rtol=0, atol=1e-15)  # float arithmetic: rounding
+            assert np.array_equal(poses.GetOutputPort(name).Eval(poses_ctx), expected)
         assert len(calls) == trial + 1  # both ports read, one pass for this state
     with pytest.raises(HandoverError, match="at least one frame"):
         AddPlantPoses(DiagramBuilder(), plant, {})
-
-
-def test_rotation_quaternions_are_drakes_on_the_hemisphere_qw_positive():
-    from pydrake.math import RotationMatrix
-
-    from handover_drake.systems.poses import rotation_quaternions
-
-    rng = np.random.default_rng(4)
-    rotations = [RotationMatrix(RollPitchYaw(rng.uniform(-np.pi, np.pi, 3)))
-                 for _ in range(500)]
-    # Each branch: near the identity, and half turns about x, y, z (qw = 0).
-    rotations += [RotationMatrix(), RotationMatrix.MakeXRotation(np.pi),
-                  RotationMatrix.MakeYRotation(np.pi - 1e-9), RotationMatrix.MakeZRotation(np.pi)]
-    got = np.array(rotation_quaternions(np.array([R.matrix() for R in rotations])))
-    want = np.array([R.ToQuaternion().wxyz() for R in rotations])
-    want[want[:, 0] < 0] *= -1.0
-    half = np.abs(want[:, 0]) < 1e-12  # qw = 0: q and -q are the same rotation
-    np.testing.assert_allclose(got[~half], want[~half], atol=1e-15)
-    np.testing.assert_allclose(np.abs(got[half]), np.abs(want[half]), atol=1e-12)
-    assert set(np.argmax(np.abs(got), axis=1)) == {0, 1, 2, 3}  # every branch taken
 
 
 def test_compose_pose_is_the_rigid_transform_product():

@@ -122,30 +122,6 @@ def AddFramePoseSource(
     return system
 
 
-def rotation_quaternions(R) -> list[tuple[float, float, float, float]]:
-    """Unit quaternions ``(qw, qx, qy, qz)`` (``qw ≥ 0``) of rotation matrices ``(n, 3, 3)``
-    in float arithmetic (a handful of poses in a control loop): 4 q_k times the quaternion
-    from the largest of ``4 qw², 4 qx², 4 qy², 4 qz²``, normalised (exact to rounding)."""
-    out = []
-    for (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) in np.asarray(R, float).tolist():
-        tw, tx = 1.0 + r00 + r11 + r22, 1.0 + r00 - r11 - r22
-        ty, tz = 1.0 - r00 + r11 - r22, 1.0 - r00 - r11 + r22
-        m = max(tw, tx, ty, tz)
-        if m == tw:
-            q = (tw, r21 - r12, r02 - r20, r10 - r01)
-        elif m == tx:
-            q = (r21 - r12, tx, r10 + r01, r02 + r20)
-        elif m == ty:
-            q = (r02 - r20, r10 + r01, ty, r21 + r12)
-        else:
-            q = (r10 - r01, r02 + r20, r21 + r12, tz)
-        k = 1.0 / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-        if q[0] < 0.0:
-            k = -k
-        out.append((q[0] * k, q[1] * k, q[2] * k, q[3] * k))
-    return out
-
-
 class PlantPoses(LeafSystem):
     """The world poses of several plant frames, from one forward-kinematics pass per state.
 
@@ -178,9 +154,6 @@ class PlantPoses(LeafSystem):
             if X_FP is not None:
                 X_BP = X_BP @ X_FP
             self._targets.append((name, frame.body(), X_BP))
-        self._bodies = [body for _, body, _ in self._targets]
-        self._p_BP = np.array([X.translation() for _, _, X in self._targets])
-        self._R_BP = np.array([X.rotation().matrix() for _, _, X in self._targets])
         self._state = self.DeclareVectorInputPort(
             "plant_state", plant.num_positions() + plant.num_velocities()
         )
@@ -203,11 +176,9 @@ class PlantPoses(LeafSystem):
     def _calc_poses(self, context, value):
         plant, pc = self._plant, self._plant_context
         plant.SetPositionsAndVelocities(pc, self._state.Eval(context))
-        M = np.array([plant.EvalBodyPoseInWorld(pc, body).GetAsMatrix34()
-                      for body in self._bodies])  # X_WB, (n, 3, 4)
         poses = value.get_mutable_value()
-        poses[:, :3] = M[:, :, 3] + np.einsum("nij,nj->ni", M[:, :, :3], self._p_BP)
-        poses[:, 3:] = rotation_quaternions(M[:, :, :3] @ self._R_BP)
+        for i, (_, body, X_BP) in enumerate(self._targets):
+            poses[i] = pose_vector(plant.EvalBodyPoseInWorld(pc, body) @ X_BP)
 
 
 def AddPlantPoses(builder, plant, frames: dict, name: str = "poses") -> PlantPoses:
