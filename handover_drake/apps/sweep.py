@@ -332,13 +332,16 @@ def classify_outcome(success, dropped, released, in_giver, released_early,
 
 
 def simulate_episode(scenario, inputs: dict, model=None) -> dict:
-    """One episode on the real contact simulation (:func:`handover_drake.scenario.simulate`)."""
+    """One episode on the real contact simulation (:func:`handover_drake.scenario.simulate`),
+    ended once its outcome is physically settled (``stop_when_settled``: the object lying
+    free on the floor, or held by the receiver's fingers only with both arms at rest at
+    their start; ``benchmarks/bench_settle.py`` shows the same outcomes as running on)."""
     s = apply_inputs(scenario, inputs)
     drake_log = logging.getLogger("drake")  # keep per-plant warnings off the progress bar
     level = drake_log.level
     drake_log.setLevel(logging.ERROR)
     try:
-        result = simulate(s, model=model)
+        result = simulate(s, model=model, stop_when_settled=True)
     finally:
         drake_log.setLevel(level)
     return episode_row(result)

@@ -27,6 +27,7 @@ from handover_drake.scenario.approach import approach_summary, rounded
 from handover_drake.scenario.builder import CONTACT_GROUPS, build_handover, split_log
 from handover_drake.scenario.config import Scenario, load_scenario, validate
 from handover_drake.scenario.guard import dexterity, dexterity_warnings
+from handover_drake.scenario.settle import SettledMonitor
 from handover_drake.scenario.station import add_control_arm, set_initial_state
 from handover_drake.systems.receiver import ReceiverPhase
 from handover_drake.systems.release import ReleasePhase
@@ -199,13 +200,17 @@ def _as_scenario(scenario) -> Scenario:
     )
 
 
-def simulate(scenario="moving", model=None, meshcat=None, duration=None) -> HandoverResult:
+def simulate(scenario="moving", model=None, meshcat=None, duration=None,
+             stop_when_settled: bool = False) -> HandoverResult:
     """Simulate one handover of ``scenario`` (a Scenario, preset name or YAML path).
 
     ``model``: the pose DS (a path, a GMRDynamicalSystem, or None for the shipped default).
     ``meshcat``: record the run for replay when given. ``duration`` overrides the
     scenario's. The run stops early once the giver has retreated for a second (or the
-    transfer timed out, or the receiver missed the object).
+    transfer timed out, or the receiver missed the object). ``stop_when_settled`` also
+    ends it once its outcome is physically settled (:mod:`handover_drake.scenario.settle`:
+    the object held by the receiver's fingers only with both arms at rest at their start,
+    or lying on the floor; ``timing["settled"]`` says which).
     """
     s = _as_scenario(scenario)
     duration = s.duration if duration is None else check_duration(duration)
@@ -226,6 +231,10 @@ def simulate(scenario="moving", model=None, meshcat=None, duration=None) -> Hand
     if meshcat is not None:
         _start_recording(hd.diagram)
     simulator.Initialize()
+    monitor = None
+    if stop_when_settled:
+        monitor = SettledMonitor(hd, root)
+        simulator.set_monitor(monitor)
     t_start = time.perf_counter()
     t = 0.0
     while t < duration - 1e-9:
@@ -234,6 +243,8 @@ def simulate(scenario="moving", model=None, meshcat=None, duration=None) -> Hand
             simulator.AdvanceTo(t)
         except RuntimeError as exc:
             raise ScenarioError(f"the simulation failed at t = {t:.2f} s: {exc}") from None
+        if monitor is not None and monitor.reason is not None:
+            break
         ev = release.events(release_ctx)
         phase = release.phase(release_ctx)
         rev = grasp_logic.events(grasp_ctx)
@@ -281,6 +292,7 @@ def simulate(scenario="moving", model=None, meshcat=None, duration=None) -> Hand
         "build_s": round(t_start - t_build, 3),
         "real_time_factor": round(sim_time / wall, 3) if wall > 0 else None,
         "time_step": s.plant.time_step,
+        "settled": None if monitor is None else monitor.reason,
     }
     approach = approach_summary(s, logs, events, hd.systems["giver_ds"].pose_ds,
                                 hd.systems["receiver_ds"].pose_ds)
