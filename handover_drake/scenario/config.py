@@ -294,7 +294,9 @@ class Scenario:
         time_step=1e-3, contact_model="point", discrete_contact_approximation="sap"
     ))
     #: Periods of the controllers (DS, twist filter, differential IK, receiver logic,
-    #: grippers) and of the wrist sensing (load estimate, release logic), s.
+    #: grippers) and of the wrist sensing (load estimate, joint-grasp cue, release logic), s
+    #: (README "Rates": 2 ms would keep every release within 10 ms of 1 kHz sensing but
+    #: takes mixed's giver overshoot above 0.3 of the weight).
     control_period: float = 0.01
     sensing_period: float = 0.005
     #: The receiver arm's Cartesian impedance is linearised at the measured state every
