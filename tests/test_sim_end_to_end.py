@@ -37,6 +37,12 @@ def moving():
 #: (issue 12 item 2), for every preset.
 MAX_OVERSHOOT = 0.3
 
+#: Every joint of both arms stays this far from its limit over a whole moving run, deg (the
+#: receiver starts 6.8° from its a4 limit; its compliant arm overshoots a stopping reference
+#: by up to about 2°). Before the retreat kept its joint-limit margin the receiver's a4 came
+#: to 0.26° from its limit and the giver's to 1.01°.
+LIMIT_CLEARANCE_DEG = 4.0
+
 
 def _check_success(result):
     o, ev = result.outcome, result.events
@@ -61,6 +67,12 @@ def _check_success(result):
     assert o["failure_reason"] is None and not o["touched_floor"]
     assert 0.1 <= o["transfer_time_s"] <= 0.4, o
     assert o["giver_overshoot_fraction"] <= MAX_OVERSHOOT, o
+    # No arm came near a singularity or onto a joint limit (scenario/guard.py).
+    assert not o["warnings"], o["dexterity"]
+    # The open giver fingers slid off the object as the giver withdrew: once they have
+    # opened (0.1 s) neither they nor the palm touch it again (contact results).
+    after = logs["t"] > result.events["release"] + 0.1
+    assert np.all(logs["contact_forces"][after, :3] == 0.0)
     # Both arms retract to their start configurations (the receiver with the object).
     s = result.scenario
     # (2.5 s after the retreat began; the giver of pose_changes is still 5° away then)
@@ -75,6 +87,24 @@ def _check_success(result):
 
 def test_moving_target_handover_succeeds(moving):
     _check_success(moving)
+
+
+def test_both_arms_stay_clear_of_their_joint_limits_through_the_retreat(moving):
+    """Measured from the logged joints of both arms, the whole run: the closest any joint
+    comes to its limit (the receiver's compliant arm included, whose real joints lag and
+    overshoot its IK's reference)."""
+    from handover_drake.scenario.station import add_control_arm, pose_from_config
+
+    s = moving.scenario
+    for who, arm in (("giver", s.giver), ("receiver", s.receiver)):
+        plant, _ = add_control_arm(pose_from_config(arm.base_xyz, arm.base_rpy_deg))
+        q = moving.logs[f"{who}_joints"][:, :7]
+        margin = np.minimum(q - plant.GetPositionLowerLimits(),
+                            plant.GetPositionUpperLimits() - q)
+        assert np.degrees(margin.min()) > LIMIT_CLEARANCE_DEG, (who, np.degrees(margin.min()))
+        # Retracted: the arm moved at all after the release (the check is not vacuous).
+        after = moving.logs["t"] > moving.events["retract"]
+        assert np.ptp(q[after], axis=0).max() > np.radians(5.0), who
 
 
 def test_moving_target_exchange_site_was_told_to_neither_arm(moving):

@@ -15,7 +15,12 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 from handover_drake.errors import HandoverError, ScenarioError
 from handover_drake.scenario import station as st
 from handover_drake.scenario.config import Scenario
-from handover_drake.systems.ik import DifferentialIK
+from handover_drake.systems.ik import (
+    LIMIT_DAMPING_TIME,
+    RETRACT_LIMIT_MARGIN,
+    DifferentialIK,
+    retreat_velocity_bounds,
+)
 from handover_drake.systems.load_estimator import AddWristLoadEstimator, AddWristWrenchSensor
 
 G = 9.81
@@ -234,6 +239,76 @@ def test_differential_ik_retreat_returns_to_the_initial_configuration():
     assert np.linalg.norm(moved - q0) > 0.05
     sim.AdvanceTo(5.0)
     assert ik.GetOutputPort("position_desired").Eval(ctx) == pytest.approx(q0, abs=1e-3)
+
+
+def test_retreat_velocity_bounds_damp_joints_toward_a_band_inside_the_limits():
+    lo, hi, vmax = np.full(3, -2.0), np.full(3, 2.0), np.full(3, 1.0)
+    q0 = np.array([0.0, 0.0, -1.97])
+    q = np.array([-1.5, -1.95, -1.5])
+    v_lo, v_hi = retreat_velocity_bounds(q, lo, hi, q0, vmax, margin=0.1, damping_time=0.5)
+    # Outside the band: toward its edge (-1.9) at most distance / damping time.
+    assert v_lo[0] == pytest.approx((-1.9 + 1.5) / 0.5)
+    # Inside the band already (the approach left it there): only the limit itself binds.
+    assert v_lo[1] == pytest.approx((-2.0 + 1.95) / 0.5)
+    # The retreat's goal lies inside the band: the band opens to let it get there.
+    assert v_lo[2] == pytest.approx((-1.97 + 1.5) / 0.5)
+    v_lo, _ = retreat_velocity_bounds(q, lo, hi, q0, vmax, margin=0.1, damping_time=0.25)
+    assert v_lo[2] == -vmax[2]  # -1.88 rad/s: the speed limit binds
+    assert np.all(v_hi == vmax)  # far from the upper limits: only the speed limit
+    # At the band's edge a joint may only move away from its limit.
+    v_lo, v_hi = retreat_velocity_bounds([-1.9], [-2.0], [2.0], [0.0], [1.0], margin=0.1)
+    assert v_lo[0] == 0.0 and v_hi[0] == 1.0
+
+
+def _retreat(q0, **kwargs):
+    """Run a retreat from ``q0`` at once (withdraw for up to 3 s, then return): the logged
+    reference ``(t, q, v)`` and the hand's withdraw distance along its start −z, m."""
+    plant, grasp = st.add_control_arm(RigidTransform([0, 0, 0.6]))
+    builder = DiagramBuilder()
+    ik = builder.AddSystem(DifferentialIK(plant, grasp, 0.01, q0, withdraw_time=3.0, **kwargs))
+    for port, value in (("twist_command", np.zeros(6)), ("retract", np.ones(1))):
+        src = builder.AddSystem(ConstantVectorSource(value))
+        builder.Connect(src.get_output_port(), ik.GetInputPort(port))
+    log = LogVectorOutput(ik.GetOutputPort("state_desired"), builder, 0.01)
+    sim = Simulator(builder.Build())
+    sim.AdvanceTo(5.0)
+    data = log.FindLog(sim.get_context())
+    t, x = data.sample_times(), data.data().T
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, q0)
+    X0 = grasp.CalcPoseInWorld(ctx)
+    back = []
+    for q in x[:, :7]:
+        plant.SetPositions(ctx, q)
+        back.append(-(grasp.CalcPoseInWorld(ctx).translation() - X0.translation())
+                    @ X0.rotation().matrix()[:, 2])
+    return plant, t, x[:, :7], x[:, 7:], np.array(back)
+
+
+def test_differential_ik_retreat_comes_to_rest_clear_of_the_joint_limits():
+    # The giver's joints when its retreat begins in the moving preset: its withdraw bends
+    # the elbow (a4, -98°) toward its -120° limit.
+    q0 = np.radians([29.7, 55.5, -30.8, -98.1, -152.8, 51.5, 1.7])
+    plant, t, q, v, back = _retreat(q0)
+    lo, hi = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
+    qp_margin = 0.02  # the QP's own (differential_ik_parameters)
+    margin = np.minimum(q - lo, hi - q)
+    assert margin.min() >= qp_margin + RETRACT_LIMIT_MARGIN - 1e-9
+    # The velocity damper: a4 approaches its retreat limit at most distance / damping time.
+    band = lo[3] + qp_margin + RETRACT_LIMIT_MARGIN
+    # (the velocity logged at a step was chosen at the reference one step before)
+    assert np.all(-v[1:, 3] <= (q[:-1, 3] - band) / LIMIT_DAMPING_TIME + 1e-9)
+    # The hand withdrew far enough for open fingers to clear a 4.4 cm-radius object, the
+    # withdraw turned into the joint-space return long before its 3 s (once the limit had
+    # slowed it), and the reference is back at the start.
+    assert back.max() > 0.06
+    assert t[np.argmax(back)] < 1.5
+    assert q[-1] == pytest.approx(q0, abs=1e-3)
+    # Without the band (margin 0, an abrupt damper) the same withdraw runs a4 up to the QP's
+    # 1.15° margin: the configuration does test the limit.
+    plant, _, q, _, back = _retreat(q0, retract_limit_margin=0.0, limit_damping_time=1e-3)
+    assert np.degrees(np.minimum(q - lo, hi - q).min()) < 1.2
+    assert back.max() > 0.12
 
 
 def test_differential_ik_reference_moves_every_integration_step_along_the_held_velocity():

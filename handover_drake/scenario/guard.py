@@ -36,8 +36,10 @@ from handover_drake.systems.impedance import add_torque_controlled_arm
 #: configuration); with the receiver's base at [1.85, 0.25] m both elbows straighten
 #: (q4 → 0) and w falls to 0.
 MANIPULABILITY_THRESHOLD = 0.02
-#: A joint this close to its limit (rad) counts as at the limit (the moving preset's giver
-#: elbow comes within 1.0° of its limit while it withdraws).
+#: A joint this close to its limit (rad) counts as at the limit. In the presets every joint
+#: stays at least 4.0° from its limit while the arms retract (their retreat keeps a band
+#: inside the limits, systems/ik.py); the closest is the giver's wrist (a5) on its approach
+#: in replay_human and pose_changes, 1.1° (the IK's 1.15° margin).
 JOINT_LIMIT_MARGIN = math.radians(0.5)
 #: The smallest elbow bend (|q4|) accepted for a meeting configuration, rad.
 ELBOW_MARGIN = math.radians(20.0)

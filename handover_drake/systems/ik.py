@@ -12,6 +12,12 @@ so the hand moves along the commanded twist (scaled down when a limit binds), th
 position and velocity limits are never exceeded, and the null space is pulled gently
 toward the initial configuration. Commanded twists are first scaled down (direction kept)
 to optional hand speed limits, as for a robot working next to people.
+
+The retreat after a handover is the robot's own motion, not a DS's, and keeps well inside
+the joint limits, as a robot's software limits do: its references stay
+``retract_limit_margin`` from the limits (:func:`retreat_velocity_bounds`, a velocity
+damper that slows a joint to rest at that margin), so that a compliant arm's tracking
+error cannot carry its real joints onto the hard limit.
 """
 
 from __future__ import annotations
@@ -36,6 +42,46 @@ STATUS_CODES = {
     DifferentialInverseKinematicsStatus.kNoSolutionFound: 1,
     DifferentialInverseKinematicsStatus.kStuck: 2,
 }
+
+
+#: How far inside the QP's limits the retreat keeps its joint references, rad (5°, so 6.15°
+#: from the joint limits, as a robot's software limits keep a few degrees from its hard
+#: stops). Measured with the QP's 1.15° margin alone: the compliant receiver's real elbow
+#: (a4; Cartesian impedance around the IK's reference) overshot its reference by up to
+#: 3.4° as the reference stopped against that margin, and reached its limit (mixed, fixed,
+#: heavy_cylinder); the stiff giver's came to 1.0° from it (moving). With this band and
+#: damper the receiver's real a4 stays at least 4.0° from its limit (heavy_cylinder, 1 kg;
+#: 5.2° with 300 g), the giver's joints 8.3° (README, "The haptic phase").
+RETRACT_LIMIT_MARGIN = math.radians(5.0)
+#: The velocity damper's time constant, s: a joint at a distance d from its retreat limit
+#: moves toward it at most d / this, so its reference slows over a few tenths of a second
+#: (several times the compliant arm's 0.07 s lag) and comes to rest there.
+LIMIT_DAMPING_TIME = 0.4
+#: The withdraw turns into the joint-space return once a joint limit has slowed the hand
+#: to below this fraction of the withdraw speed.
+WITHDRAW_STALL_FRACTION = 0.25
+
+
+def retreat_velocity_bounds(q, q_lower, q_upper, q0, v_max, margin: float = RETRACT_LIMIT_MARGIN,
+                            damping_time: float = LIMIT_DAMPING_TIME):
+    """``(v_lo, v_hi)`` (rad/s): the joint velocities a retreat allows at the reference ``q``.
+
+    ``[q_lower, q_upper]`` are the limits the QP keeps (the joint limits tightened by its
+    position margin). A joint outside the band ``margin`` inside them is kept out of it; a
+    joint already inside that band (where the approach left it) keeps only the QP's limits;
+    either limit is widened where needed to hold ``q0``, the retreat's goal. A joint at a
+    distance ``d`` from its limit moves toward it at most ``d / damping_time`` (a velocity
+    damper: it comes to rest at the limit instead of stopping against it), and no joint
+    faster than ``v_max``.
+    """
+    q, q0 = np.asarray(q, float), np.asarray(q0, float)
+    q_lower, q_upper = np.asarray(q_lower, float), np.asarray(q_upper, float)
+    lo = np.where(q >= q_lower + margin, q_lower + margin, q_lower)
+    hi = np.where(q <= q_upper - margin, q_upper - margin, q_upper)
+    lo, hi = np.minimum(lo, q0), np.maximum(hi, q0)
+    v_max = np.asarray(v_max, float)
+    return (np.clip((lo - q) / damping_time, -v_max, 0.0),
+            np.clip((hi - q) / damping_time, 0.0, v_max))
 
 
 def differential_ik_parameters(
@@ -78,7 +124,12 @@ class DifferentialIKSolver(LeafSystem):
     ``withdraw_time`` (the open fingers slide off the object instead of sweeping across
     it), then the velocity returns the reference to ``q0`` in joint space (velocity
     ``(q0 - q) / retract_time_constant``, clipped to the velocity limits, with at most
-    ``retract_acceleration`` rad/s²).
+    ``retract_acceleration`` rad/s²). Throughout the retreat the joint velocities are
+    bounded by :func:`retreat_velocity_bounds` (``retract_limit_margin``,
+    ``limit_damping_time``): the references slow to rest ``retract_limit_margin`` from
+    the joint limits. The withdraw turns into the return early once such a bound has
+    slowed the hand below ``WITHDRAW_STALL_FRACTION`` of ``withdraw_speed`` (or the QP
+    finds no solution): the arm then returns in joint space instead of pressing on.
 
     Input ports:
         twist_command (6): V_WE = [v; ω] of frame E's origin, world frame, m/s and rad/s.
@@ -102,6 +153,8 @@ class DifferentialIKSolver(LeafSystem):
         retract_acceleration: float = 3.0,
         withdraw_speed: float = 0.15,
         withdraw_time: float = 0.8,
+        retract_limit_margin: float = RETRACT_LIMIT_MARGIN,
+        limit_damping_time: float = LIMIT_DAMPING_TIME,
         max_hand_speed: float = math.inf,
         max_hand_rotation_speed: float = math.inf,
         integration_step: float | None = None,
@@ -129,6 +182,12 @@ class DifferentialIKSolver(LeafSystem):
         self._retract_dv = float(retract_acceleration) * self._dt
         self._withdraw_speed = float(withdraw_speed)
         self._withdraw_time = float(withdraw_time)
+        if not (retract_limit_margin >= 0 and limit_damping_time > 0):
+            raise HandoverError(
+                f"retract_limit_margin must be >= 0 rad and limit_damping_time > 0 s; got "
+                f"{retract_limit_margin}, {limit_damping_time}")
+        self._retract_margin = float(retract_limit_margin)
+        self._limit_tau = float(limit_damping_time)
         #: Step of the integrator this solver's velocities feed, s (default ``time_step``).
         self.integration_step = float(time_step if integration_step is None
                                       else integration_step)
@@ -138,9 +197,10 @@ class DifferentialIKSolver(LeafSystem):
         self._twist = self.DeclareVectorInputPort("twist_command", 6)
         self._retract = self.DeclareVectorInputPort("retract", 1)
         self._position = self.DeclareVectorInputPort("position", n)
-        # State: v of the last step; its status and the time the retreat began (NaN before).
+        # State: v of the last step; its status, the time the retreat began and the time its
+        # joint-space return began (NaN before).
         velocity = self.DeclareDiscreteState(BasicVector(np.zeros(n)))
-        self.DeclareDiscreteState(BasicVector(np.array([0.0, np.nan])))
+        self.DeclareDiscreteState(BasicVector(np.array([0.0, np.nan, np.nan])))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
         self.DeclareStateOutputPort("velocity", velocity)
         self.DeclareVectorOutputPort(
@@ -200,30 +260,65 @@ class DifferentialIKSolver(LeafSystem):
         v[blocked] = 0.0
         return v
 
+    def retreat_bounds(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """This arm's :func:`retreat_velocity_bounds` at the reference ``q``."""
+        return retreat_velocity_bounds(q, *self._qlim, self._q0, self._vmax,
+                                       self._retract_margin, self._limit_tau)
+
+    def withdraw_velocities(self, q, v) -> tuple[np.ndarray, bool]:
+        """One withdraw step at the reference ``q``: the QP's joint velocities for frame E
+        moving along its own −z at ``withdraw_speed``, within the retreat bounds, and
+        whether the withdraw goes on (False once those bounds, or no solution, have slowed
+        the hand below ``WITHDRAW_STALL_FRACTION`` of the withdraw speed)."""
+        self._plant.SetPositions(self._plant_context, q)
+        R_WE = self._frame_E.CalcPoseInWorld(self._plant_context).rotation().matrix()
+        V = np.concatenate([-self._withdraw_speed * R_WE[:, 2], np.zeros(3)])
+        limits = self._params.get_joint_velocity_limits()
+        self._params.set_joint_velocity_limits(self.retreat_bounds(q))
+        try:
+            self._plant.SetVelocities(self._plant_context, v)
+            result = DoDifferentialInverseKinematics(
+                self._plant, self._plant_context, twist_to_spatial_velocity(V).get_coeffs(),
+                self._frame_E, self._params,
+            )
+        finally:
+            self._params.set_joint_velocity_limits(limits)
+        if result.joint_velocities is None or STATUS_CODES.get(result.status, 1) != 0:
+            return np.zeros(self._n), False
+        v_next = np.asarray(result.joint_velocities, dtype=float).reshape(-1)
+        J = self._plant.CalcJacobianTranslationalVelocity(
+            self._plant_context, JacobianWrtVariable.kV, self._frame_E, np.zeros(3),
+            self._plant.world_frame(), self._plant.world_frame(),
+        )
+        along = float(J @ v_next @ V[:3]) / self._withdraw_speed  # hand speed along −z
+        return v_next, along >= WITHDRAW_STALL_FRACTION * self._withdraw_speed
+
     def _update(self, context, discrete_state):
         t = context.get_time()
         v = context.get_discrete_state(0).value()
-        t_retract = context.get_discrete_state(1).GetAtIndex(1)
+        _, t_retract, t_return = context.get_discrete_state(1).value()
         q = self._position.Eval(context)
         retract = self._retract.HasValue(context) and self._retract.Eval(context)[0] >= 0.5
+        code = 0
         if retract:
             if np.isnan(t_retract):
                 t_retract = t
-            if t - t_retract < self._withdraw_time:
-                self._plant.SetPositions(self._plant_context, q)
-                R_WE = self._frame_E.CalcPoseInWorld(self._plant_context).rotation().matrix()
-                V = np.concatenate([-self._withdraw_speed * R_WE[:, 2], np.zeros(3)])
-                v_next, code = self.joint_velocities(q, v, V)
-            else:
+            if np.isnan(t_return) and t - t_retract >= self._withdraw_time:
+                t_return = t
+            if np.isnan(t_return):
+                v_next, going_on = self.withdraw_velocities(q, v)
+                if not going_on:
+                    t_return = t
+            if not np.isnan(t_return):
                 v_goal = np.clip((self._q0 - q) / self._retract_tau, -self._vmax, self._vmax)
                 v_next = v + np.clip(v_goal - v, -self._retract_dv, self._retract_dv)
-                code = 0
+            v_next = np.clip(v_next, *self.retreat_bounds(q))
         else:
             V = self._twist.Eval(context)
             v_next, code = self.joint_velocities(q, v, V)
         v_next = np.clip(v_next, (self._qlim[0] - q) / self._dt, (self._qlim[1] - q) / self._dt)
         discrete_state.get_mutable_vector(0).SetFromVector(v_next)
-        discrete_state.get_mutable_vector(1).SetFromVector([float(code), t_retract])
+        discrete_state.get_mutable_vector(1).SetFromVector([float(code), t_retract, t_return])
 
     def _calc_status(self, context, output):
         output.SetAtIndex(0, context.get_discrete_state(1).GetAtIndex(0))
