@@ -248,8 +248,8 @@ def test_retreat_velocity_bounds_damp_joints_toward_a_band_inside_the_limits():
     v_lo, v_hi = retreat_velocity_bounds(q, lo, hi, q0, vmax, margin=0.1, damping_time=0.5)
     # Outside the band: toward its edge (-1.9) at most distance / damping time.
     assert v_lo[0] == pytest.approx((-1.9 + 1.5) / 0.5)
-    # Inside the band already (the approach left it there): only the limit itself binds.
-    assert v_lo[1] == pytest.approx((-2.0 + 1.95) / 0.5)
+    # Inside the band already (the approach left it there): only the QP's own limits bind.
+    assert v_lo[1] == -vmax[1]
     # The retreat's goal lies inside the band: the band opens to let it get there.
     assert v_lo[2] == pytest.approx((-1.97 + 1.5) / 0.5)
     v_lo, _ = retreat_velocity_bounds(q, lo, hi, q0, vmax, margin=0.1, damping_time=0.25)

@@ -37,7 +37,7 @@ from handover_drake.systems.impedance import add_torque_controlled_arm
 #: (q4 → 0) and w falls to 0.
 MANIPULABILITY_THRESHOLD = 0.02
 #: A joint this close to its limit (rad) counts as at the limit. In the presets every joint
-#: stays at least 4.0° from its limit while the arms retract (their retreat keeps a band
+#: stays at least 3.4° from its limit while the arms retract (their retreat keeps a band
 #: inside the limits, systems/ik.py); the closest is the giver's wrist (a5) on its approach
 #: in replay_human and pose_changes, 1.1° (the IK's 1.15° margin).
 JOINT_LIMIT_MARGIN = math.radians(0.5)

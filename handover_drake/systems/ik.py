@@ -50,16 +50,19 @@ STATUS_CODES = {
 #: (a4; Cartesian impedance around the IK's reference) overshot its reference by up to
 #: 3.4° as the reference stopped against that margin, and reached its limit (mixed, fixed,
 #: heavy_cylinder); the stiff giver's came to 1.0° from it (moving). With this band and
-#: damper the receiver's real a4 stays at least 4.0° from its limit (heavy_cylinder, 1 kg;
-#: 5.2° with 300 g), the giver's joints 8.3° (README, "The haptic phase").
+#: damper the receiver's real a4 stays at least 3.5° from its limit (heavy_cylinder, 1 kg;
+#: 4.9° with 300 g), the giver's joints 8.2° (README, "The haptic phase").
 RETRACT_LIMIT_MARGIN = math.radians(5.0)
 #: The velocity damper's time constant, s: a joint at a distance d from its retreat limit
 #: moves toward it at most d / this, so its reference slows over a few tenths of a second
 #: (several times the compliant arm's 0.07 s lag) and comes to rest there.
 LIMIT_DAMPING_TIME = 0.4
 #: The withdraw turns into the joint-space return once a joint limit has slowed the hand
-#: to below this fraction of the withdraw speed.
+#: to below this fraction of the withdraw speed, but not before the hand has withdrawn
+#: ``WITHDRAW_CLEARANCE`` (m) along its start −z: open fingers then clear the objects (4.4 cm
+#: radius, 0.5 cm finger pads) before the return can move them sideways.
 WITHDRAW_STALL_FRACTION = 0.25
+WITHDRAW_CLEARANCE = 0.06
 
 
 def retreat_velocity_bounds(q, q_lower, q_upper, q0, v_max, margin: float = RETRACT_LIMIT_MARGIN,
@@ -67,21 +70,20 @@ def retreat_velocity_bounds(q, q_lower, q_upper, q0, v_max, margin: float = RETR
     """``(v_lo, v_hi)`` (rad/s): the joint velocities a retreat allows at the reference ``q``.
 
     ``[q_lower, q_upper]`` are the limits the QP keeps (the joint limits tightened by its
-    position margin). A joint outside the band ``margin`` inside them is kept out of it; a
-    joint already inside that band (where the approach left it) keeps only the QP's limits;
-    either limit is widened where needed to hold ``q0``, the retreat's goal. A joint at a
-    distance ``d`` from its limit moves toward it at most ``d / damping_time`` (a velocity
-    damper: it comes to rest at the limit instead of stopping against it), and no joint
-    faster than ``v_max``.
+    position margin). A joint outside the band ``margin`` inside them is kept out of it,
+    the band's edge widened where needed to hold ``q0`` (the retreat's goal): at a distance
+    ``d`` from that edge it moves toward it at most ``d / damping_time`` (a velocity damper:
+    it comes to rest there instead of stopping against it). A joint already inside the band
+    (where the approach left it) keeps only the QP's own limits, as on the approach. No
+    joint moves faster than ``v_max``.
     """
     q, q0 = np.asarray(q, float), np.asarray(q0, float)
     q_lower, q_upper = np.asarray(q_lower, float), np.asarray(q_upper, float)
-    lo = np.where(q >= q_lower + margin, q_lower + margin, q_lower)
-    hi = np.where(q <= q_upper - margin, q_upper - margin, q_upper)
-    lo, hi = np.minimum(lo, q0), np.maximum(hi, q0)
+    lo, hi = np.minimum(q_lower + margin, q0), np.maximum(q_upper - margin, q0)
     v_max = np.asarray(v_max, float)
-    return (np.clip((lo - q) / damping_time, -v_max, 0.0),
-            np.clip((hi - q) / damping_time, 0.0, v_max))
+    v_lo = np.where(q >= lo, np.clip((lo - q) / damping_time, -v_max, 0.0), -v_max)
+    v_hi = np.where(q <= hi, np.clip((hi - q) / damping_time, 0.0, v_max), v_max)
+    return v_lo, v_hi
 
 
 def differential_ik_parameters(
@@ -129,7 +131,8 @@ class DifferentialIKSolver(LeafSystem):
     ``limit_damping_time``): the references slow to rest ``retract_limit_margin`` from
     the joint limits. The withdraw turns into the return early once such a bound has
     slowed the hand below ``WITHDRAW_STALL_FRACTION`` of ``withdraw_speed`` (or the QP
-    finds no solution): the arm then returns in joint space instead of pressing on.
+    finds no solution) after it has withdrawn ``WITHDRAW_CLEARANCE``: the arm then
+    returns in joint space instead of pressing on.
 
     Input ports:
         twist_command (6): V_WE = [v; ω] of frame E's origin, world frame, m/s and rad/s.
@@ -197,10 +200,12 @@ class DifferentialIKSolver(LeafSystem):
         self._twist = self.DeclareVectorInputPort("twist_command", 6)
         self._retract = self.DeclareVectorInputPort("retract", 1)
         self._position = self.DeclareVectorInputPort("position", n)
-        # State: v of the last step; its status, the time the retreat began and the time its
-        # joint-space return began (NaN before).
+        # State: v of the last step; its status, the time the retreat began, the time its
+        # joint-space return began (NaN before), frame E's position and z axis when the
+        # retreat began (world).
         velocity = self.DeclareDiscreteState(BasicVector(np.zeros(n)))
-        self.DeclareDiscreteState(BasicVector(np.array([0.0, np.nan, np.nan])))
+        self.DeclareDiscreteState(BasicVector(np.concatenate([[0.0, np.nan, np.nan],
+                                                              np.zeros(6)])))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
         self.DeclareStateOutputPort("velocity", velocity)
         self.DeclareVectorOutputPort(
@@ -265,13 +270,17 @@ class DifferentialIKSolver(LeafSystem):
         return retreat_velocity_bounds(q, *self._qlim, self._q0, self._vmax,
                                        self._retract_margin, self._limit_tau)
 
-    def withdraw_velocities(self, q, v) -> tuple[np.ndarray, bool]:
+    def withdraw_velocities(self, q, v, start) -> tuple[np.ndarray, bool]:
         """One withdraw step at the reference ``q``: the QP's joint velocities for frame E
         moving along its own −z at ``withdraw_speed``, within the retreat bounds, and
         whether the withdraw goes on (False once those bounds, or no solution, have slowed
-        the hand below ``WITHDRAW_STALL_FRACTION`` of the withdraw speed)."""
+        the hand below ``WITHDRAW_STALL_FRACTION`` of the withdraw speed, after it has
+        withdrawn ``WITHDRAW_CLEARANCE`` along the −z of ``start`` = frame E's position
+        and z axis when the retreat began)."""
         self._plant.SetPositions(self._plant_context, q)
-        R_WE = self._frame_E.CalcPoseInWorld(self._plant_context).rotation().matrix()
+        X_WE = self._frame_E.CalcPoseInWorld(self._plant_context)
+        R_WE = X_WE.rotation().matrix()
+        clear = float(-(X_WE.translation() - start[:3]) @ start[3:]) >= WITHDRAW_CLEARANCE
         V = np.concatenate([-self._withdraw_speed * R_WE[:, 2], np.zeros(3)])
         limits = self._params.get_joint_velocity_limits()
         self._params.set_joint_velocity_limits(self.retreat_bounds(q))
@@ -284,29 +293,33 @@ class DifferentialIKSolver(LeafSystem):
         finally:
             self._params.set_joint_velocity_limits(limits)
         if result.joint_velocities is None or STATUS_CODES.get(result.status, 1) != 0:
-            return np.zeros(self._n), False
+            return np.zeros(self._n), not clear
         v_next = np.asarray(result.joint_velocities, dtype=float).reshape(-1)
         J = self._plant.CalcJacobianTranslationalVelocity(
             self._plant_context, JacobianWrtVariable.kV, self._frame_E, np.zeros(3),
             self._plant.world_frame(), self._plant.world_frame(),
         )
         along = float(J @ v_next @ V[:3]) / self._withdraw_speed  # hand speed along −z
-        return v_next, along >= WITHDRAW_STALL_FRACTION * self._withdraw_speed
+        return v_next, not clear or along >= WITHDRAW_STALL_FRACTION * self._withdraw_speed
 
     def _update(self, context, discrete_state):
         t = context.get_time()
         v = context.get_discrete_state(0).value()
-        _, t_retract, t_return = context.get_discrete_state(1).value()
+        state = context.get_discrete_state(1).value().copy()
+        t_retract, t_return, start = state[1], state[2], state[3:]
         q = self._position.Eval(context)
         retract = self._retract.HasValue(context) and self._retract.Eval(context)[0] >= 0.5
         code = 0
         if retract:
             if np.isnan(t_retract):
                 t_retract = t
+                self._plant.SetPositions(self._plant_context, q)
+                X_WE = self._frame_E.CalcPoseInWorld(self._plant_context)
+                start = np.concatenate([X_WE.translation(), X_WE.rotation().matrix()[:, 2]])
             if np.isnan(t_return) and t - t_retract >= self._withdraw_time:
                 t_return = t
             if np.isnan(t_return):
-                v_next, going_on = self.withdraw_velocities(q, v)
+                v_next, going_on = self.withdraw_velocities(q, v, start)
                 if not going_on:
                     t_return = t
             if not np.isnan(t_return):
@@ -318,7 +331,8 @@ class DifferentialIKSolver(LeafSystem):
             v_next, code = self.joint_velocities(q, v, V)
         v_next = np.clip(v_next, (self._qlim[0] - q) / self._dt, (self._qlim[1] - q) / self._dt)
         discrete_state.get_mutable_vector(0).SetFromVector(v_next)
-        discrete_state.get_mutable_vector(1).SetFromVector([float(code), t_retract, t_return])
+        discrete_state.get_mutable_vector(1).SetFromVector(
+            np.concatenate([[float(code), t_retract, t_return], start]))
 
     def _calc_status(self, context, output):
         output.SetAtIndex(0, context.get_discrete_state(1).GetAtIndex(0))
