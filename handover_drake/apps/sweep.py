@@ -312,6 +312,21 @@ def apply_inputs(scenario, inputs: dict):
     return s
 
 
+def episode_scenario(scenario, index: int, seed: int = 0,
+                     randomize: Randomization | None = None):
+    """Episode ``index`` of a sweep of ``scenario`` (a Scenario or preset name) with
+    ``seed``, rebuilt alone: ``(its scenario, its inputs)``, exactly as :func:`run_sweep`
+    draws and applies them (the default :class:`Randomization` unless given, the fault
+    kinds the scenario supports). ``simulate(scenario)`` then runs that episode."""
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    r = _check_randomization(Randomization() if randomize is None else randomize)
+    supported = supported_fault_kinds(scenario)
+    r = dataclasses.replace(r, faults=tuple(f for f in r.faults if f in supported))
+    inputs = episode_inputs(r, seed, index)
+    return apply_inputs(scenario, inputs), inputs
+
+
 # ---------------------------------------------------------------------------
 # Episode functions
 # ---------------------------------------------------------------------------

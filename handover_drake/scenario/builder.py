@@ -69,7 +69,7 @@ GIVER_WIRES = (
 )
 RECEIVER_WIRES = (
     ("receiver.hand_pose", "hand_pose"),
-    ("giver.hand_pose", "giver_hand_pose"),
+    ("object_pose", "object_pose"),  # the receiver's eyes on the object
     ("receiver.gripper.force", "gripper.force"),
     ("receiver.gripper.width", "gripper.width"),
     ("receiver.wrist_wrench", "wrist_wrench"),

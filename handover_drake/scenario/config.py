@@ -133,6 +133,10 @@ class ReceiverConfig:
     grasp_confirm_time: float = 0.01
     closed_width: float = 0.005
     close_timeout: float = 2.0
+    #: A missed grasp is tried again ``retry_after`` s later (the fingers open again
+    #: meanwhile; negative: never), up to ``retries`` times.
+    retry_after: float = 1.0
+    retries: int = 2
     #: Finger speeds of the receiver's gripper, m/s per finger.
     finger_closing_speed: float = 0.1
     finger_opening_speed: float = 0.1
@@ -178,6 +182,8 @@ class ReceiverConfig:
             "pulls": self.pulls if pulls is None else pulls,
             "pull_ramp_time": self.pull_ramp_time,
             "retract_after": self.retract_after,
+            "retry_after": self.retry_after,
+            "retries": self.retries,
         }
 
 
@@ -484,6 +490,13 @@ def validate(s: Scenario) -> Scenario:
                     ("receiver.finger_contact_clearance", s.receiver.finger_contact_clearance)):
         if not (math.isfinite(v) and v >= 0):
             raise ScenarioError(f"{name} must be a number >= 0; got {v}")
+    if not math.isfinite(s.receiver.retry_after):
+        raise ScenarioError(f"receiver.retry_after must be finite (negative: never retry); got "
+                            f"{s.receiver.retry_after}")
+    if (isinstance(s.receiver.retries, bool) or not isinstance(s.receiver.retries, int)
+            or s.receiver.retries < 0):
+        raise ScenarioError(f"receiver.retries must be a whole number >= 0; got "
+                            f"{s.receiver.retries!r}")
     if s.plant.time_step > 5e-3:
         raise ScenarioError(
             f"plant.time_step {s.plant.time_step} s is too coarse for the grasp contact; use "

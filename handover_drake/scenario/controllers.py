@@ -22,9 +22,11 @@ gripper mass, gravity, finger positions) are numbers. Each controller is a ``Dia
 
 ``receiver_controller`` (an arm receiver, ``arm_ds`` / ``fixed_site``)::
 
-    hand_pose, giver_hand_pose (or receiver_exchange_site) -> receiver_ds
+    object_pose -> receiver_camera -> receiver_seen_giver_hand (the giver's hand as a
+        nominal grip on the seen object puts it)
+    hand_pose, seen giver hand (or receiver_exchange_site) -> receiver_ds
         -> receiver_velocity_filter -> receiver_grasp_logic.twist_approach
-    hand_pose, giver_hand_pose -> receiver_grasp_target -> receiver_grasp_logic
+    hand_pose, seen giver hand -> receiver_grasp_target -> receiver_grasp_logic
     gripper.force, gripper.width -> receiver_grasp_logic -> receiver_gripper_command
     receiver_grasp_logic.twist -> receiver_diff_ik -> desired_state
 
@@ -33,7 +35,7 @@ gripper mass, gravity, finger positions) are numbers. Each controller is a ``Dia
 logic's pull -> ``receiver_hand_mount_reference`` -> desired_state (12), with the same
 grasp logic and gripper command.
 
-    receiver inputs: hand_pose (7), giver_hand_pose (7), gripper.force (1),
+    receiver inputs: hand_pose (7), object_pose (7), gripper.force (1),
         gripper.width (1), wrist_wrench (6)
     receiver outputs: desired_state (14 arm / 12 mount), gripper.desired_state (4),
         joint_grasp (1), motion_scale (1), twist_command (6), load (1), phase (1)
@@ -88,7 +90,7 @@ from handover_drake.systems.perception import (
     AddHandPerception,
     LatencySlowdown,
 )
-from handover_drake.systems.poses import pose_from_vector
+from handover_drake.systems.poses import PoseOffset, pose_from_vector
 
 #: Sample period of the logs, s (also that of the receiver's wrist load, which is logged).
 LOG_PERIOD = 0.01
@@ -147,6 +149,13 @@ def hand_target_offset(separation: float, giver: bool) -> RigidTransform:
     """
     dy = -separation if giver else separation
     return RigidTransform(RotationMatrix.MakeYRotation(np.pi), [0.0, dy, 0.0])
+
+
+def giver_hand_in_object(scenario) -> RigidTransform:
+    """X_OH: the giver's hand frame H in the object's frame O for the scenario's nominal
+    grip (``giver.grip_below_centre`` below the object's centre)."""
+    X_GO = st.object_in_grasp(scenario.giver.grip_below_centre)
+    return X_GO.inverse() @ st.GIVER_HAND_IN_GRASP
 
 
 def load_pose_ds(model, scenario, speed_scale: float):
@@ -416,19 +425,25 @@ def _make_receiver_controller(scenario, pose_ds, arm: ArmConstants, is_arm: bool
         builder, pose_ds, receiver_offset, name="receiver_grasp_target"
     )
     builder.ConnectInput("hand_pose", grasp_target.GetInputPort("hand_pose"))
-    # The receiver sees the giver's hand through its own camera.
+    # The receiver looks at the object it is to take, through its own camera, and reaches
+    # for its free part: the giver's hand as a nominal grip on the seen object puts it. (Aimed
+    # at the giver's hand itself, a receiver closed 1.5-3 cm short of an object that a
+    # finger had knocked deeper into the giver's grip, and missed or dropped it.)
     f = s.faults
     camera = AddHandPerception(builder, None, dt, "receiver_camera", f.perception, seed=f.seed,
                                stream=RECEIVER_CAMERA)
-    builder.ExportInput(camera.GetInputPort("pose"), "giver_hand_pose")
-    builder.Connect(camera.GetOutputPort("pose"), grasp_target.GetInputPort("target_pose"))
-    systems["receiver_camera"] = camera
+    builder.ExportInput(camera.GetInputPort("pose"), "object_pose")
+    seen_hand = builder.AddNamedSystem("receiver_seen_giver_hand",
+                                       PoseOffset(giver_hand_in_object(s)))
+    builder.Connect(camera.GetOutputPort("pose"), seen_hand.GetInputPort("pose"))
+    builder.Connect(seen_hand.GetOutputPort("pose"), grasp_target.GetInputPort("target_pose"))
+    systems.update(receiver_camera=camera, receiver_seen_giver_hand=seen_hand)
     if s.receiver.behaviour == "fixed_site":
         rsite = AddHandTarget(builder, FixedSiteTarget(X_W_site_hand), "receiver_exchange_site")
         builder.Connect(rsite.GetOutputPort("pose"), receiver_ds.GetInputPort("target_pose"))
         systems["receiver_exchange_site"] = rsite
     else:
-        builder.Connect(camera.GetOutputPort("pose"), receiver_ds.GetInputPort("target_pose"))
+        builder.Connect(seen_hand.GetOutputPort("pose"), receiver_ds.GetInputPort("target_pose"))
     pulls, pull_speed = receiver_pull_settings(s)
     grasp_logic = AddReceiverGraspLogic(
         builder, dt, name="receiver_grasp_logic",

@@ -28,7 +28,6 @@ from handover_drake.scenario.builder import CONTACT_GROUPS, build_handover, spli
 from handover_drake.scenario.config import Scenario, load_scenario, validate
 from handover_drake.scenario.guard import dexterity, dexterity_warnings
 from handover_drake.scenario.station import add_control_arm, set_initial_state
-from handover_drake.systems.receiver import ReceiverPhase
 from handover_drake.systems.release import ReleasePhase
 
 #: Simulated time after the retreat begins (or after a time-out) before stopping early, s:
@@ -248,7 +247,7 @@ def simulate(scenario="moving", model=None, meshcat=None, duration=None) -> Hand
         if phase == ReleasePhase.TIMED_OUT and t - ev["timeout"] >= AFTER_RETREAT:
             break
         rev = grasp_logic.events(grasp_ctx)
-        if grasp_logic.phase(grasp_ctx) == ReceiverPhase.MISSED and t - rev["missed"] >= 1.0:
+        if grasp_logic.machine_at(grasp_ctx).gave_up and t - rev["missed"] >= 1.0:
             break
     wall = time.perf_counter() - t_start
     if meshcat is not None:

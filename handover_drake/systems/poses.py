@@ -85,6 +85,33 @@ def pose_from_vector(x) -> RigidTransform:
     return RigidTransform(Quaternion(a[3:]), a[:3])
 
 
+class PoseOffset(LeafSystem):
+    """A pose composed with a constant offset: ``X_WD = X_WT · X_TD``.
+
+    E.g. the receiver's view of the object turned into the giver's hand pose that a
+    nominal grip on the seen object implies (``X_TD`` = the giver's hand in the object's
+    frame).
+
+    Input ports:
+        pose (7): X_WT, world, ``[x, y, z, qw, qx, qy, qz]``, m.
+
+    Output ports:
+        pose (7): X_WD, world, same layout.
+    """
+
+    def __init__(self, X_TD: RigidTransform):
+        super().__init__()
+        X_TD = RigidTransform(X_TD)
+        self._p = X_TD.translation().tolist()
+        self._q = X_TD.rotation().ToQuaternion().wxyz().tolist()
+        self._in = self.DeclareVectorInputPort("pose", 7)
+        self.DeclareVectorOutputPort("pose", 7, self._calc)
+
+    def _calc(self, context, output):
+        x = checked_pose_vector(self._in.Eval(context))
+        output.SetFromVector(compose_pose(x, self._p, self._q))
+
+
 class FramePoseSource(LeafSystem):
     """The world pose of one frame of a plant (or of a frame P fixed to it) as a 7-vector.
 

@@ -295,7 +295,7 @@ RECEIVER_EVENTS = ("close", "grasp", "pull_start", "pull_end", "missed")
 
 _R_FIELDS = (
     "phase", "near_since", "force_since", "start_x", "start_y", "start_z",
-    *(f"t_{e}" for e in RECEIVER_EVENTS),
+    *(f"t_{e}" for e in RECEIVER_EVENTS), "misses",
 )
 _R = {name: i for i, name in enumerate(_R_FIELDS)}
 
@@ -327,7 +327,10 @@ class ReceiverGraspStateMachine:
     then holds. The pull's speed ramps up and down over ``pull_ramp_time`` (s;
     :func:`~handover_drake.systems.pull.trapezoid_pull`), so a compliant arm's force on
     the object still held by the giver grows smoothly. With ``pulls`` false it closes but
-    never pulls.
+    never pulls. A missed grasp is tried again, as a person whose fingers closed on nothing
+    reaches again: ``retry_after`` (s) after the miss (its fingers open again meanwhile) it
+    is back in the approach, up to ``retries`` times (``retry_after < 0``: never); the
+    ``missed`` event is the last miss, and :attr:`gave_up` says that no retry is left.
 
     The state is a flat float vector (:meth:`to_vector` / :meth:`from_vector`) so that a
     Drake system can keep it in its discrete state.
@@ -338,7 +341,8 @@ class ReceiverGraspStateMachine:
         grasp_force_threshold: float, grasp_confirm_time: float, closed_width: float,
         close_timeout: float, pull_delay: float, pull_direction, pull_speed: float,
         pull_distance: float, pull_timeout: float | None, pulls: bool,
-        pull_ramp_time: float, retract_after: float,
+        pull_ramp_time: float, retract_after: float, retry_after: float = -1.0,
+        retries: int = 0,
     ):
         positive = {
             "position_tolerance": position_tolerance,
@@ -386,6 +390,13 @@ class ReceiverGraspStateMachine:
             if pull_timeout is None else float(pull_timeout)
         )
         self.pulls = bool(pulls)
+        if not math.isfinite(retry_after):
+            raise HandoverError(f"retry_after must be finite (negative: never); got "
+                                f"{retry_after}")
+        if isinstance(retries, bool) or int(retries) != retries or retries < 0:
+            raise HandoverError(f"retries must be a whole number ≥ 0; got {retries}")
+        self.retry_after = float(retry_after)
+        self.retries = int(retries)
         self._x = self.initial_vector()
 
     # -- state ----------------------------------------------------------------
@@ -394,6 +405,7 @@ class ReceiverGraspStateMachine:
     def initial_vector() -> np.ndarray:
         x0 = np.full(len(_R_FIELDS), np.nan)
         x0[_R["phase"]] = float(ReceiverPhase.APPROACH)
+        x0[_R["misses"]] = 0.0
         return x0
 
     def to_vector(self) -> np.ndarray:
@@ -461,6 +473,12 @@ class ReceiverGraspStateMachine:
                 if width_closed or t - x[_R["t_close"]] >= self.close_timeout - eps:
                     phase = ReceiverPhase.MISSED
                     x[_R["t_missed"]] = t
+                    x[_R["misses"]] += 1.0
+        elif phase == ReceiverPhase.MISSED:
+            if not self.gave_up and t - x[_R["t_missed"]] >= self.retry_after - eps:
+                phase = ReceiverPhase.APPROACH  # reach again
+                x[_R["near_since"]] = np.nan
+                x[_R["force_since"]] = np.nan
         elif phase == ReceiverPhase.GRASPED:
             if self.pulls and t - x[_R["t_grasp"]] >= self.pull_delay - eps:
                 phase = ReceiverPhase.PULLING
@@ -477,6 +495,17 @@ class ReceiverGraspStateMachine:
                 phase = ReceiverPhase.HOLDING
                 x[_R["t_pull_end"]] = t
         x[_R["phase"]] = float(phase)
+
+    @property
+    def misses(self) -> int:
+        """How many grasps were missed so far."""
+        return int(self._x[_R["misses"]])
+
+    @property
+    def gave_up(self) -> bool:
+        """Missed, with no retry left (or none allowed)."""
+        return self.phase == ReceiverPhase.MISSED and (
+            self.retry_after < 0.0 or self.misses > self.retries)
 
     # -- outputs --------------------------------------------------------------
 
@@ -552,7 +581,7 @@ class ReceiverGraspLogic(LeafSystem):
         event_times (5): times in s of close, grasp, pull_start, pull_end,
             missed (NaN until they happen).
         retract (1): 1 once the pull ended ``retract_after`` s ago (for the arm's IK).
-        state (11): the state machine's state vector (a copy of the discrete state;
+        state (12): the state machine's state vector (a copy of the discrete state;
             entry :attr:`PHASE_INDEX` is the phase), for logging.
     """
 
