@@ -271,6 +271,53 @@ def test_closing_on_nothing_is_a_missed_grasp():
     assert timeout.phase == ReceiverPhase.MISSED
 
 
+def test_a_missed_grasp_is_tried_again_after_the_fingers_reopened():
+    """Closed on nothing: the fingers open, ``retry_after`` later the receiver approaches
+    again (and moves: its twist is the approach's again), closes when near, and grasps;
+    after ``retries`` misses it gives up and stays open."""
+    r = Receiver(closed_width=0.005, retry_after=0.5, retries=1)
+    r.set(close=1.0, width=0.05)
+    r.advance(0.05)
+    r.set(close=0.0, width=0.002)  # fingers met: nothing between them
+    r.advance(0.02)
+    assert r.phase == ReceiverPhase.MISSED and r.out("grip") == 0.0
+    assert r.out("twist") == pytest.approx(np.zeros(6))  # it stays while its fingers open
+    r.set(width=0.18)
+    r.advance(0.4)
+    assert r.phase == ReceiverPhase.MISSED
+    r.advance(0.12)
+    assert r.phase == ReceiverPhase.APPROACH and r.out("grip") == 0.0
+    assert r.out("twist") == pytest.approx(APPROACH_TWIST)
+    r.set(hand=TARGET)  # at its target: closes again ...
+    r.advance(0.02)
+    assert r.phase == ReceiverPhase.CLOSING
+    r.set(width=0.002)  # ... on nothing again: no retry left
+    r.advance(0.02)
+    assert r.phase == ReceiverPhase.MISSED and r.logic.machine_at(r.ctx).gave_up
+    r.set(width=0.18)
+    r.advance(2.0)
+    assert r.phase == ReceiverPhase.MISSED and r.logic.machine_at(r.ctx).misses == 2
+    retried = Receiver(closed_width=0.005, retry_after=0.5, retries=1)
+    retried.set(close=1.0, width=0.002)
+    retried.advance(0.05)
+    retried.set(close=0.0, width=0.18)
+    retried.advance(0.55)
+    retried.set(hand=TARGET, width=0.05)
+    retried.advance(0.02)
+    retried.set(force=10.0)
+    retried.advance(0.05)
+    assert retried.phase in (ReceiverPhase.GRASPED, ReceiverPhase.PULLING)
+    assert retried.out("joint_grasp") == 1.0
+    never = Receiver(closed_width=0.005, retry_after=-1.0)
+    never.set(close=1.0, width=0.002)
+    never.advance(0.05)
+    never.set(close=0.0)
+    never.advance(3.0)
+    assert never.phase == ReceiverPhase.MISSED and never.logic.machine_at(never.ctx).gave_up
+    with pytest.raises(HandoverError, match="retries"):
+        Receiver(retries=-1)
+
+
 def test_pull_stops_at_the_time_out_when_held_back():
     r = Receiver(pull_speed=0.1, pull_distance=0.05, pull_timeout=0.4, pull_delay=0.0)
     r.set(close=1.0, force=10.0)
@@ -292,7 +339,7 @@ def test_grasp_logic_ports_and_errors():
     }
     assert outputs == {"grip": 1, "joint_grasp": 1, "phase": 1, "motion_scale": 1,
                        "pull_twist": 6, "pull_offset": 3, "twist": 6, "event_times": 5,
-                       "retract": 1, "state": 11}
+                       "retract": 1, "state": 12}
     with pytest.raises(HandoverError, match="pull_direction"):
         ReceiverGraspLogic(DT, **grasp(pull_direction=(0.0, 0.0, 0.0)))
     with pytest.raises(HandoverError, match="grasp_force_threshold"):
