@@ -516,10 +516,6 @@ def test_small_fault_sweep_the_giver_never_drops_the_object(small_fault_sweep):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "open defect, seen in the README's sweep: a receiver 1.6 s late (episode 7) starts "
-    "when the giver already holds the object at its hand, its elbow within 1 degree of its "
-    "joint limit; it closes 2 cm beside the object and misses (the run ends 'incomplete')"))
 def test_small_fault_sweep_meets_the_release_and_handover_goals(small_fault_sweep):
     """No release before the receiver holds the object (contact results), and every
     episode whose receiver cooperates handed over."""
