@@ -456,12 +456,12 @@ def test_fault_systems_are_wired_between_the_signals_and_their_consumers():
     seen_pose = sys_["giver_joint_grasp"].GetInputPort("other_hand_pose").Eval(
         ctx["giver_joint_grasp"])
     assert 1e-4 < np.linalg.norm(seen_pose[:3] - true_pose[:3]) < 0.1
-    # Perception faults reach the receiver too: its camera sees the giver's hand noisily.
+    # Perception faults reach the receiver too: its camera sees the object noisily.
     receiver = hd.systems["receiver_controller"]
     cam = receiver.GetSubsystemByName("receiver_camera")
     station = hd.systems["station"]
     seen = cam.GetOutputPort("pose").Eval(cam.GetMyContextFromRoot(root))
-    true = station.GetOutputPort("giver.hand_pose").Eval(ctx["station"])
+    true = station.GetOutputPort("object_pose").Eval(ctx["station"])
     assert 1e-4 < np.linalg.norm(seen[:3] - true[:3]) < 0.1
 
 
