@@ -155,6 +155,18 @@ def test_receiver_lets_go_mid_transfer_and_grasps_again():
     assert _grip_faults_output(never, 30.0, 1.0, 1.0) == 0.0
 
 
+def test_receiver_that_lets_go_holds_its_hand_still_until_it_grasps_again():
+    system = ReceiverGripFaults(lets_go_after=0.05, regrasp_after=0.5)
+    V = np.array([0.0, 0.0, 0.04, 0.0, 0.0, 0.1])
+    for t, expected in [(1.04, V), (1.05, 0.0 * V), (1.54, 0.0 * V), (1.55, V)]:
+        context = system.CreateDefaultContext()
+        context.SetTime(t)
+        system.GetInputPort("grip").FixValue(context, [1.0])
+        system.GetInputPort("event_times").FixValue(context, [0.8, 1.0, 1.1, np.nan, np.nan])
+        system.GetInputPort("twist").FixValue(context, V)
+        np.testing.assert_array_equal(system.GetOutputPort("twist").Eval(context), expected)
+
+
 def test_receiver_early_pull_adds_a_pull_only_while_closing():
     system = ReceiverEarlyPull(pull_speed=0.2, pull_direction=[0.0, 0.0, 2.0])
     context = system.CreateDefaultContext()
@@ -320,6 +332,14 @@ def check_fault_episode(kind, row, result, base_row, base):
         apart = width[(t > grasp + 0.05) & (t < grasp + 0.55)]
         assert apart.max() > at_grasp + 0.01  # the fingers really opened
         assert row["release_time"] > grasp + 0.05 + 0.5  # the giver waited for the regrasp
+        # The open hand does not go on pulling (it rises 4.7 mm as its spring relaxes;
+        # pulling on while open: 13 mm) and so closes on the object again; then it pulls
+        # again (the object rises).
+        z = logs["receiver_pose"][:, 2]
+        open_ = (t > grasp + 0.05) & (t < grasp + 0.55)
+        assert z[open_].max() - z[np.searchsorted(t, grasp + 0.05)] < 0.008
+        oz = logs["object_pose"][:, 2]
+        assert oz[-1] - oz[np.searchsorted(t, grasp + 0.55)] > 0.01
     elif kind == "receiver_jerks_away":  # pulled six times as fast: a hard yank
         # (the giver's wrist is pulled up to 2.6 times as far below zero by the time it has
         # released, -1.32 N against -0.51 N: the release waits for a settled grasp)

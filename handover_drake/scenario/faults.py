@@ -263,6 +263,15 @@ def add_receiver_faults(
         builder.Connect(grasp_logic.GetOutputPort("phase"), system.GetInputPort("phase"))
         builder.Connect(system.GetOutputPort("twist"), consumer)
         added["receiver_early_pull"] = system
+    if "receiver_grip_faults" in added and receiver_ik is not None:
+        # The hand that let go stays still until it grasps again (then pulls on).
+        lets_go = added["receiver_grip_faults"]
+        source = (added["receiver_early_pull"].GetOutputPort("twist")
+                  if "receiver_early_pull" in added else grasp_logic.GetOutputPort("twist"))
+        consumer = receiver_ik.GetInputPort("twist_command")
+        builder.Disconnect(source, consumer)
+        builder.Connect(source, lets_go.GetInputPort("twist"))
+        builder.Connect(lets_go.GetOutputPort("twist"), consumer)
     return added
 
 

@@ -161,20 +161,25 @@ class ReceiverStartDelay(LeafSystem):
 
 
 class ReceiverGripFaults(LeafSystem):
-    """A receiver that lets go again mid-transfer: its grip command forced open for a while.
+    """A receiver that lets go again mid-transfer: its grip command forced open for a while,
+    and its hand still meanwhile; then it closes its fingers and pulls again.
 
     ``grip_out = 0`` for ``t ∈ [t_g + lets_go_after, t_g + lets_go_after + regrasp_after)``
     (for ever after ``t_g + lets_go_after`` if ``regrasp_after < 0``), with ``t_g`` the
-    time of the receiver's grasp; otherwise ``grip_out = grip_in``. The receiver's own
-    logic does not know: it still reports its joint grasp, so only the giver's wrist
-    load tells the giver that the load came back.
+    time of the receiver's grasp; otherwise ``grip_out = grip_in``. In that window the
+    hand's twist is zero (an open hand does not go on pulling: it stays at the object and
+    so closes on it again), otherwise ``twist_out = twist_in``; the rest of the pull
+    follows the regrasp. The receiver's own logic does not know: it still reports its
+    joint grasp, so only the giver's wrist load tells the giver that the load came back.
 
     Input ports:
         grip (1): the receiver's grasp logic ``grip`` (1 close, 0 open).
         event_times (5): its ``event_times`` (close, grasp, pull_start, pull_end, missed; s).
+        twist (6, optional): the hand's twist command [v; ω], world, m/s, rad/s.
 
     Output ports:
         grip (1): the command for the receiver's gripper.
+        twist (6): the twist command passed on (zero while letting go).
     """
 
     def __init__(self, lets_go_after: float, regrasp_after: float = 0.5):
@@ -185,7 +190,9 @@ class ReceiverGripFaults(LeafSystem):
             raise ScenarioError(f"receiver regrasp_after must be finite; got {regrasp_after}")
         self._grip = self.DeclareVectorInputPort("grip", 1)
         self._events = self.DeclareVectorInputPort("event_times", 5)
+        self._twist = self.DeclareVectorInputPort("twist", 6)
         self.DeclareVectorOutputPort("grip", 1, self._calc_grip)
+        self.DeclareVectorOutputPort("twist", 6, self._calc_twist)
 
     def letting_go(self, t: float, t_grasp: float) -> bool:
         """Whether the fingers are forced open at time ``t`` for a grasp at ``t_grasp``."""
@@ -200,6 +207,13 @@ class ReceiverGripFaults(LeafSystem):
         t_grasp = float(self._events.Eval(context)[1])
         grip = float(self._grip.Eval(context)[0])
         output.SetAtIndex(0, 0.0 if self.letting_go(context.get_time(), t_grasp) else grip)
+
+    def _calc_twist(self, context, output):
+        t_grasp = float(self._events.Eval(context)[1])
+        if not self._twist.HasValue(context) or self.letting_go(context.get_time(), t_grasp):
+            output.SetFromVector(np.zeros(6))
+        else:
+            output.SetFromVector(self._twist.Eval(context))
 
 
 class ReceiverEarlyPull(LeafSystem):
