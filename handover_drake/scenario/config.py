@@ -308,10 +308,10 @@ class Scenario:
     ))
     #: Periods of the controllers (DS, twist filter, differential IK, receiver logic,
     #: grippers) and of the wrist sensing (load estimate, joint-grasp cue, release logic), s
-    #: (README "Rates": 2 ms would keep every release within 10 ms of 1 kHz sensing but
-    #: takes mixed's giver overshoot above 0.3 of the weight).
+    #: (README "Rates": 4 ms is the longest period keeping every preset's release within
+    #: 10 ms of 1 kHz sensing).
     control_period: float = 0.01
-    sensing_period: float = 0.005
+    sensing_period: float = 0.004
     #: The receiver arm's Cartesian impedance is linearised at the measured state every
     #: ``impedance_period`` s and its affine law evaluated at every plant step in between
     #: (:mod:`handover_drake.systems.impedance`); 0 evaluates the exact law at every step.
