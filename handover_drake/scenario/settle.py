@@ -15,7 +15,7 @@ break, either
 Once held this way nothing changes any more (both arms rest where they started, the
 object rests in the receiver's fingers), and once on the floor the outcome is a drop
 whatever follows; so ending there gives the outcome of running to the end (shown on
-fault-sweep episodes in ``benchmarks/bench_sweep.py --settle``). A giver that keeps the
+fault-sweep episodes by ``benchmarks/bench_settle.py``). A giver that keeps the
 object is not ended here: its outcome (*kept*) also depends on its time-out.
 """
 
