@@ -398,12 +398,10 @@ def main(argv=None) -> int:
                        ("rtf_default", "rtf_default (handover at the default step)")):
         s = figures[key]
         print(f"{label:<46}{s['median']:6.3f}  [IQR {s['iqr']:.3f}]")
-    for period, st in figures["overhead_1ms_by_sensing_period"].items():
-        print(f"{'overhead_1ms at ' + period + ' wrist sensing':<46}{st['median']:6.3f}  "
-              f"[IQR {st['iqr']:.3f}]")
-    for period, st in figures["overhead_1ms_by_impedance_period"].items():
-        print(f"{'overhead_1ms, impedance ' + period:<46}{st['median']:6.3f}  "
-              f"[IQR {st['iqr']:.3f}]")
+    for key, label in (("overhead_1ms_by_sensing_period", "overhead_1ms at {} wrist sensing"),
+                       ("overhead_1ms_by_impedance_period", "overhead_1ms, impedance {}")):
+        for period, st in figures[key].items():
+            print(f"{label.format(period):<46}{st['median']:6.3f}  [IQR {st['iqr']:.3f}]")
     print("per-system in-simulation cost (exclusive CPU of the callbacks, % of the baseline):")
     for name, row in systems["systems"].items():
         print(f"  {name:<34}{row['percent_of_baseline']:7.2f} %  {row['us_per_call']:7.1f} µs"

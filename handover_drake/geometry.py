@@ -490,6 +490,12 @@ def minimum_jerk(tau) -> np.ndarray:
     return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
 
 
+def minimum_jerk_rate(tau) -> np.ndarray:
+    """ds/dτ = 30 τ² (1 − τ)² of :func:`minimum_jerk`, τ clipped to [0, 1]."""
+    tau = np.clip(np.asarray(tau, float), 0.0, 1.0)
+    return 30.0 * tau**2 * (1.0 - tau) ** 2
+
+
 def moving_average(x, window: int) -> np.ndarray:
     """Centred moving average along the first axis (section 4.1), same length as ``x``.
 

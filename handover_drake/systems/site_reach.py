@@ -29,13 +29,6 @@ from handover_drake.systems.poses import checked_pose_vector
 TRACKING_GAINS = (5.0, 5.0)
 
 
-def minimum_jerk_rate(tau) -> np.ndarray:
-    """ds/dτ = 30 τ² (1 − τ)² of the minimum-jerk phase
-    (:func:`handover_drake.geometry.minimum_jerk`), τ clipped to [0, 1]."""
-    tau = np.clip(np.asarray(tau, float), 0.0, 1.0)
-    return 30.0 * tau**2 * (1.0 - tau) ** 2
-
-
 def reach_duration(distance: float, law=KTH_MOVING_DURATION_LAW) -> float:
     """T = a + b · d (s) of a reach over ``distance`` (m) with ``law`` = (a, b)."""
     a, b = law
@@ -99,12 +92,15 @@ class MinimumJerkSiteReach(LeafSystem):
         discrete_state.get_mutable_vector().SetFromVector(np.r_[x0, 0.0, T / self._scale])
         return EventStatus.Succeeded()
 
+    def _clock_rate(self, context) -> float:
+        """The reach clock's rate: the ``speed_scale`` input, ≥ 0 (unconnected: 1)."""
+        if self._speed_scale.HasValue(context):
+            return max(0.0, float(self._speed_scale.Eval(context)[0]))
+        return 1.0
+
     def _advance(self, context, discrete_state):
         x = context.get_discrete_state_vector().CopyToVector()
-        rate = 1.0
-        if self._speed_scale.HasValue(context):
-            rate = max(0.0, float(self._speed_scale.Eval(context)[0]))
-        x[7] = min(x[7] + rate * self._period, x[8])
+        x[7] = min(x[7] + self._clock_rate(context) * self._period, x[8])
         discrete_state.get_mutable_vector().SetFromVector(x)
         return EventStatus.Succeeded()
 
@@ -115,15 +111,12 @@ class MinimumJerkSiteReach(LeafSystem):
     def _reference(self, context):
         x = context.get_discrete_state_vector().CopyToVector()
         p0, Q0, elapsed, T = x[:3], x[3:7], x[7], x[8]
-        s, ds = geo.minimum_jerk(elapsed / T), minimum_jerk_rate(elapsed / T)
+        s, ds = geo.minimum_jerk(elapsed / T), geo.minimum_jerk_rate(elapsed / T)
         r = geo.quaternion_to_axis_angle(
             geo.quaternion_product(geo.quaternion_inverse(Q0), self._site[3:]))
         p_ref = p0 + s * (self._site[:3] - p0)
         Q_ref = geo.quaternion_product(Q0, geo.axis_angle_to_quaternion(s * r))
-        rate = 1.0
-        if self._speed_scale.HasValue(context):
-            rate = max(0.0, float(self._speed_scale.Eval(context)[0]))
-        s_dot = rate * float(ds) / T if elapsed < T else 0.0
+        s_dot = self._clock_rate(context) * float(ds) / T if elapsed < T else 0.0
         v_ref = s_dot * (self._site[:3] - p0)
         w_ref = s_dot * (geo.quaternion_to_rotation_matrix(Q0) @ r)
         return p_ref, Q_ref, v_ref, w_ref
