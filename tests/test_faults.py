@@ -366,7 +366,7 @@ FAULTS = {
     "load_noise": (0.3, 2.5, "handed_over"),
     "load_bias_drift": (1.0, 2.5, "handed_over"),  # N/s: +2 N, 2/3 of the weight, by 2 s
     "perception_delay": (0.2, 3.0, "handed_over"),
-    "perception_noise": (0.01, 2.5, "handed_over"),
+    "perception_noise": (0.01, 2.7, "handed_over"),
     "perception_dropout": (1.0, 2.7, "handed_over"),
     "receiver_never_pulls": (0.0, 3.1, "kept"),
     "receiver_pulls_before_closed": (0.0, 2.5, "handed_over"),
@@ -543,3 +543,41 @@ def test_small_fault_sweep_meets_the_release_and_handover_goals(small_fault_swee
     assert s["released_early_count"] == 0
     coop = s["cooperative"]["handed_over"]
     assert coop["count"] == coop["of"] > 0
+
+
+def test_a_receiver_letting_go_as_the_giver_loosens_is_caught_by_the_light_hold():
+    """Fault-sweep episode 146 (seed 0, the 0.1 kg cuboid): the receiver lets go 36 ms after
+    its grasp, just as the giver's load has crossed zero. The giver loosens to its light
+    hold; the object sinks back into it, the wrist load returns, the giver grips firmly
+    again and hands the object over once the receiver has grasped again. Judged from the
+    contact results: the object never touches the floor, the giver's fingers pressed only
+    lightly while loosened, and at the end only the receiver's fingers hold it."""
+    from handover_drake.apps.sweep import episode_row, episode_scenario
+    from handover_drake.scenario.builder import CONTACT_GROUPS
+    from handover_drake.scenario.simulate import simulate
+
+    s, inputs = episode_scenario("moving", 146, 0)
+    assert inputs["fault"] == "receiver_lets_go" and inputs["object"] == "cuboid_100g"
+    result = simulate(s)
+    L, ev = result.logs, result.events
+    t = L["t"]
+    c = {g: L["contact_forces"][:, i] for i, g in enumerate(CONTACT_GROUPS)}
+    assert c["floor"].max() < 0.1  # never dropped
+    giver = np.minimum(c["giver_left_finger"], c["giver_right_finger"])
+    receiver = np.minimum(c["receiver_left_finger"], c["receiver_right_finger"])
+    # the giver's finger targets left the firm grip, then came back to it: a regrip
+    q_ref = L["giver_gripper_reference"][:, 0]
+    firm = q_ref <= q_ref[0] + 1e-4
+    first = t[np.argmax(~firm)]
+    assert first < ev["regrip"] < ev["release"]
+    assert firm[(t > ev["regrip"] + 0.3) & (t < ev["release"])].all()
+    # while loosened the giver pressed lightly (the hold for 1 N of weight), the receiver not
+    # at all by the end of it: the object was in the giver's light hold alone
+    during = (t > first + 0.02) & (t <= ev["regrip"])
+    assert 0.3 < np.median(giver[during]) < 3.0
+    assert receiver[(t > ev["regrip"] - 0.02) & (t <= ev["regrip"])].max() < 1.0
+    # gripped firmly again until the final release
+    assert giver[(t > ev["regrip"] + 0.2) & (t < ev["release"])].min() > 20.0
+    row = episode_row(result)
+    assert row["outcome"] == "handed_over", row
+    assert result.outcome["released_after_joint_grasp"]

@@ -127,6 +127,19 @@ def test_release_checks_look_at_the_instant_of_the_opening():
     assert not out["released_after_joint_grasp"]
 
 
+def test_the_opening_is_the_last_departure_from_the_firm_grip():
+    """A grip that loosened and closed firmly again did not let go (the giver felt the load
+    come back); the opening is the departure after which it never closes again."""
+    t = np.arange(0.0, 3.0, 0.01)
+    grip = np.ones_like(t)
+    assert math.isnan(opening_time(t, grip))  # held throughout
+    grip[(t >= 1.2) & (t < 1.3)] = 0.0  # loosened, then gripped again
+    assert math.isnan(opening_time(t, grip))
+    grip[t >= 2.0] = 0.0
+    assert opening_time(t, grip) == pytest.approx(2.0)
+    assert math.isnan(opening_time(t, np.zeros_like(t)))  # never held
+
+
 def test_transfer_time_and_overshoot_of_a_linear_ramp():
     t = np.arange(0, 1.0, 0.001)
     w = 2.0

@@ -74,8 +74,10 @@ def test_controllers_hold_no_plant_and_run_without_a_station():
     ctx = giver.diagram.CreateDefaultContext()
     hand = np.array([0.55, 0.05, 0.66, 1.0, 0.0, 0.0, 0.0])
     fixed = {"hand_pose": hand, "receiver_hand_pose": pose_vector(st.pose_from_config(
-        [0.9, 0.0, 1.0], [0, 0, 0])), "wrist_wrench": [0, 0, 0, 0, 0, 9.0]}
-    # What a robot has, and nothing else: its hand (joints), its wrist, its camera's view.
+        [0.9, 0.0, 1.0], [0, 0, 0])), "wrist_wrench": [0, 0, 0, 0, 0, 9.0],
+        "gripper.state": np.r_[station.finger_positions(True), 0.0, 0.0]}
+    # What a robot has, and nothing else: its hand (joints, its fingers), its wrist, its
+    # camera's view.
     assert {giver.diagram.get_input_port(i).get_name()
             for i in range(giver.diagram.num_input_ports())} == set(fixed)
     for port, value in fixed.items():

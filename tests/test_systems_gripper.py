@@ -32,8 +32,8 @@ HALF_WIDTH = 0.03  # the box is 6 cm across the closing axis
 OPEN, CLOSED = 0.06, 0.0  # finger targets: distance of each pad from the mid-plane, m
 
 
-def build(with_object=True, closing_speed=0.2):
-    builder = DiagramBuilder()
+def gripper_plant(builder, with_object=True):
+    """A two-finger gripper (PD p = 4000 N/m, 40 N effort) above a 6 cm box on a table."""
     plant, _ = AddMultibodyPlant(
         MultibodyPlantConfig(time_step=1e-3, discrete_contact_approximation="sap"), builder
     )
@@ -67,6 +67,12 @@ def build(with_object=True, closing_speed=0.2):
     plant.Finalize()
     if with_object:
         plant.SetDefaultFloatingBaseBodyPose(obj, RigidTransform([0.0, 0.0, 0.1 + 1e-4]))
+    return plant, gripper
+
+
+def build(with_object=True, closing_speed=0.2):
+    builder = DiagramBuilder()
+    plant, gripper = gripper_plant(builder, with_object)
     command = AddGripperCommand(builder, plant, gripper, [OPEN, OPEN], [CLOSED, CLOSED],
                                 closing_speed=closing_speed, opening_speed=closing_speed,
                                 time_step=1e-3, initially_closed=False)
@@ -208,3 +214,44 @@ def test_two_speed_closing_follows_the_seen_object():
     assert x[0] == pytest.approx(0.06 - 0.1 * 0.01, abs=1e-6)  # slowed at 0.06 (0.06 s)
     assert x[1] == pytest.approx(0.09 - 0.5 * 0.07, abs=1e-6)  # still fast
     assert x[2:] == pytest.approx([-0.1, -0.5])
+
+
+def test_light_hold_squeezes_with_the_hold_force_and_grips_again():
+    """The release's light hold on the real PD gripper: closed firmly (the 40 N effort
+    limit), then grip 0.5 with a 5 N hold force squeezes the box with about 5 N; grip 1
+    again closes firmly; 0 opens."""
+    builder = DiagramBuilder()
+    plant, gripper = gripper_plant(builder)
+    command = AddGripperCommand(builder, plant, gripper, [OPEN, OPEN], [CLOSED, CLOSED],
+                                closing_speed=0.2, opening_speed=0.5, time_step=1e-3,
+                                initially_closed=True, finger_stiffness=4000.0)
+    builder.Connect(plant.get_state_output_port(gripper), command.GetInputPort("finger_state"))
+    hold = builder.AddSystem(ConstantVectorSource([5.0]))
+    builder.Connect(hold.get_output_port(), command.GetInputPort("hold_force"))
+    sensor = AddFingerSensor(builder, plant, gripper)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    ctx = simulator.get_mutable_context()
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(ctx), gripper,
+                       [HALF_WIDTH, HALF_WIDTH])
+    grip = command.GetInputPort("grip")
+    cmd_ctx = command.GetMyMutableContextFromRoot(ctx)
+    sensor_ctx = sensor.GetMyContextFromRoot(ctx)
+
+    def force_after(value, t):
+        grip.FixValue(cmd_ctx, [value])
+        simulator.AdvanceTo(t)
+        return float(sensor.GetOutputPort("finger_force").Eval(sensor_ctx)[0])
+
+    assert force_after(1.0, 0.3) == pytest.approx(40.0, rel=0.1)
+    targets = command.GetOutputPort("desired_state").Eval(cmd_ctx)
+    assert force_after(0.5, 0.5) == pytest.approx(5.0, rel=0.2)
+    targets = command.GetOutputPort("desired_state").Eval(cmd_ctx)
+    q = plant.GetPositions(plant.GetMyContextFromRoot(ctx), gripper)
+    np.testing.assert_allclose(q - targets[:2], 5.0 / 4000.0, atol=3e-4)  # F / k inside
+    np.testing.assert_array_equal(targets[2:], 0.0)  # held at rest
+    assert force_after(1.0, 0.8) == pytest.approx(40.0, rel=0.1)
+    assert force_after(0.0, 1.1) < 0.1
+    with pytest.raises(HandoverError, match="finger_stiffness"):
+        GripperCommand([0.07], [0.0], closing_speed=0.1, opening_speed=0.1, time_step=1e-3,
+                       initially_closed=True, finger_stiffness=0.0)

@@ -64,8 +64,9 @@ def test_release_after_joint_grasp_and_zero_crossing(rng):
     ev = m.events
     assert ev["joint_grasp"] == pytest.approx(1.0)
     assert ev["joint_grasp"] < ev["load_transfer"] < ev["zero_crossing"] < ev["release"]
-    # Released only once the load stayed at or below -threshold for the debounce time.
-    i_rel = int(np.argmax(out[:, 0] == 0.0))
+    # Released (the grip loosened) only once the load stayed at or below -threshold for
+    # the debounce time.
+    i_rel = int(np.argmax(out[:, 0] < 1.0))
     assert t[i_rel] == pytest.approx(ev["release"])
     window = (t > ev["release"] - 0.02 - 1e-9) & (t <= ev["release"])
     assert np.all(load[window] <= -0.1)
@@ -111,7 +112,7 @@ def test_finger_closing_spikes_do_not_release(rng):
 
 
 def test_short_dips_shorter_than_debounce_are_ignored():
-    m = machine(debounce_time=0.02)
+    m = machine(debounce_time=0.02, loosen_time=0.0)  # the load comes back: no light hold
     t = np.arange(0.0, 1.0, DT)
     load = np.full(t.size, W)
     load[300:315] = -1.0  # 15 ms below the threshold, then carried again
@@ -147,7 +148,7 @@ def test_timed_out_giver_releases_when_the_receiver_takes_the_load_late():
     assert ev["zero_crossing"] == pytest.approx(2.5, abs=DT)
     assert ev["release"] == pytest.approx(2.52, abs=1.5 * DT)
     i = np.searchsorted(t, ev["release"])
-    assert np.all(out[:i, 0] == 1.0) and np.all(out[i + 1:, 0] == 0.0)
+    assert np.all(out[:i, 0] == 1.0) and np.all(out[i + 1:, 0] < 1.0) and out[-1, 0] == 0.0
     # the retraction comes after the release's deceleration (the time-out's was cancelled),
     # and the deceleration starts from the speed the giver had then: no jump
     assert ev["retract"] == pytest.approx(ev["release"] + 0.3, abs=1.5 * DT)
@@ -280,7 +281,8 @@ def test_release_logic_ports_and_load_valid():
         "load", "joint_grasp", "load_valid", "settled",
     ]
     names = [logic.get_output_port(i).get_name() for i in range(logic.num_output_ports())]
-    assert names == ["grip", "phase", "motion_scale", "retract", "event_times", "state"]
+    assert names == ["grip", "phase", "motion_scale", "retract", "hold_force", "event_times",
+                     "state"]
     for i in range(logic.num_output_ports()):
         assert not logic.HasDirectFeedthrough(0, i) and not logic.HasDirectFeedthrough(1, i)
     ctx = logic.CreateDefaultContext()
@@ -307,3 +309,71 @@ def test_no_release_while_the_receivers_grasp_is_unsettled():
         m.step(ti, li, 1.0 if ti >= 1.0 else 0.0, True, si)
     assert m.events["zero_crossing"] == pytest.approx(1.2, abs=DT)
     assert m.events["release"] == pytest.approx(1.3, abs=1.5 * DT)
+
+
+def test_the_release_loosens_to_a_light_hold_then_opens(rng):
+    """The release's two steps: the light hold for ``loosen_time``, then open."""
+    m = machine(release_threshold=0.1, debounce_time=0.02, loosen_time=0.1,
+                hold_force_per_weight=0.6, min_hold_force=1.0, object_weight=W)
+    t, load, grasp = handover_signal(rng)
+    out = run(m, t, load, grasp)
+    ev = m.events
+    i_rel = int(np.searchsorted(t, ev["release"]))
+    assert np.all(out[:i_rel, 0] == 1.0)
+    light = (t >= ev["release"] - 1e-9) & (t < ev["release"] + 0.1 - 1e-9)
+    assert np.all(out[light, 0] == 0.5)
+    assert np.all(out[t >= ev["release"] + 0.1, 0] == 0.0)
+    assert m.outputs(t[-1]).hold_force == pytest.approx(0.6 * W)
+    assert machine(object_weight=0.5, min_hold_force=1.0).outputs(0.0).hold_force == 1.0
+    assert math.isnan(ev["regrip"])
+    # loosen_time 0 opens at once, as a one-step release
+    m0 = machine(release_threshold=0.1, debounce_time=0.02, loosen_time=0.0)
+    out0 = run(m0, t, load, grasp)
+    assert set(np.unique(out0[:, 0])) == {0.0, 1.0}
+
+
+def test_a_load_back_while_loosened_grips_firmly_again():
+    """The receiver lets go as the giver loosens: the object sinks back into the light hold,
+    the wrist load returns, the giver grips again and releases on the next transfer."""
+    m = machine(release_threshold=0.1, debounce_time=0.02, loosen_time=0.1,
+                object_weight=W, deceleration_time=0.3)
+    t = np.arange(0.0, 3.0, DT)
+    load = np.where(t < 1.2, W, -0.5)  # the receiver takes it all ...
+    load[(t >= 1.26) & (t < 2.0)] = W  # ... and lets go: the weight is back on the giver
+    out = run(m, t, load, (t >= 1.0).astype(float))
+    ev = m.events
+    assert ev["regrip"] == pytest.approx(1.28, abs=1.5 * DT)  # load back for the debounce
+    i = int(np.searchsorted(t, ev["regrip"]))
+    assert out[i, 0] == 1.0 and out[i, 1] == ReleasePhase.JOINT_GRASP
+    assert np.all(out[(t > ev["regrip"]) & (t < 2.0), 0] == 1.0)  # held firmly meanwhile
+    assert np.all(out[(t > ev["regrip"]) & (t < 2.0), 2] == 1.0)  # and moving on
+    # the events describe the release that happened: the second one
+    assert ev["release"] == pytest.approx(2.02, abs=1.5 * DT)
+    assert ev["zero_crossing"] == pytest.approx(2.0, abs=1.5 * DT)
+    assert out[-1, 0] == 0.0
+
+
+def test_a_short_spike_while_loosened_does_not_grip_again():
+    m = machine(release_threshold=0.1, debounce_time=0.02, loosen_time=0.1, object_weight=W)
+    t = np.arange(0.0, 2.0, DT)
+    load = np.where(t < 1.2, W, -0.5)
+    load[(t >= 1.25) & (t < 1.26)] = 2 * W  # 10 ms: a contact spike, no load back
+    out = run(m, t, load, (t >= 1.0).astype(float))
+    assert math.isnan(m.events["regrip"])
+    assert out[-1, 0] == 0.0 and m.phase == ReleasePhase.RETRACT
+
+
+@pytest.mark.parametrize(
+    "kwargs, word",
+    [
+        ({"loosen_time": 0.5, "deceleration_time": 0.3}, "loosen_time"),
+        ({"loosen_time": -0.1}, "loosen_time"),
+        ({"regrip_fraction": 0.0}, "regrip_fraction"),
+        ({"regrip_fraction": 1.5}, "regrip_fraction"),
+        ({"hold_force_per_weight": float("nan")}, "hold_force_per_weight"),
+        ({"min_hold_force": -1.0}, "min_hold_force"),
+    ],
+)
+def test_bad_loosen_parameters_are_rejected(kwargs, word):
+    with pytest.raises(HandoverError, match=word):
+        machine(**kwargs)

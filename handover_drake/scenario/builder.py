@@ -65,6 +65,7 @@ class HandoverDiagram:
 GIVER_WIRES = (
     ("giver.hand_pose", "hand_pose"),
     ("giver.wrist_wrench", "wrist_wrench"),
+    ("giver.gripper.state", "gripper.state"),
     ("receiver.hand_pose", "receiver_hand_pose"),
 )
 RECEIVER_WIRES = (

@@ -212,6 +212,15 @@ class ReleaseConfig:
     #: Deceleration time after release (s), then the retraction's speed ramp (s).
     stop_time: float = 0.3
     retract_ramp_time: float = 0.5
+    #: The release lets go in two steps: a light hold for ``loosen_time`` s (each finger
+    #: squeezing ``max(min_hold_force, hold_force_per_weight · weight)`` N: with the
+    #: fingers' friction of 1 twice the weight, but no grip against the receiver's pull),
+    #: then open. A load back at ``regrip_fraction`` of the weight meanwhile (the receiver
+    #: let go as the giver opened) grips firmly again. ``loosen_time`` 0 opens at once.
+    loosen_time: float = 0.12
+    hold_force_per_weight: float = 1.0
+    min_hold_force: float = 1.0
+    regrip_fraction: float = 0.5
     #: The object's weight if known (N); 0 = estimated from the wrist load during the
     #: approach, as a running mean of time constant ``weight_time_constant`` (s).
     object_weight: float = 0.0
@@ -266,6 +275,10 @@ class ReleaseConfig:
             "retract_ramp_time": self.retract_ramp_time,
             "object_weight": self.object_weight if self.object_weight > 0 else None,
             "weight_time_constant": self.weight_time_constant,
+            "loosen_time": self.loosen_time,
+            "hold_force_per_weight": self.hold_force_per_weight,
+            "min_hold_force": self.min_hold_force,
+            "regrip_fraction": self.regrip_fraction,
         }
 
 
@@ -552,6 +565,9 @@ def validate(s: Scenario) -> Scenario:
         "receiver.closed_width": s.receiver.closed_width,
         "release.retract_ramp_time": s.release.retract_ramp_time,
         "release.object_weight": s.release.object_weight,
+        "release.loosen_time": s.release.loosen_time,
+        "release.hold_force_per_weight": s.release.hold_force_per_weight,
+        "release.min_hold_force": s.release.min_hold_force,
     }
     for name, v in nonneg.items():
         if not (math.isfinite(v) and v >= 0):
@@ -561,6 +577,13 @@ def validate(s: Scenario) -> Scenario:
             f"giver.grip_below_centre {s.giver.grip_below_centre} m must lie in [0, 0.07] "
             "to grip the object"
         )
+    if s.release.loosen_time > s.release.stop_time:
+        raise ScenarioError(
+            f"release.loosen_time {s.release.loosen_time} s must not exceed release.stop_time "
+            f"{s.release.stop_time} s: the giver opens fully before it retracts")
+    if not 0.0 < s.release.regrip_fraction <= 1.0:
+        raise ScenarioError(
+            f"release.regrip_fraction {s.release.regrip_fraction} must lie in (0, 1]")
     if not 0.0 < s.release.transfer_fraction < 1.0:
         raise ScenarioError(
             f"release.transfer_fraction {s.release.transfer_fraction} must lie in (0, 1)"

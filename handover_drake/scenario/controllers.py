@@ -16,6 +16,7 @@ gripper mass, gravity, finger positions) are numbers. Each controller is a ``Dia
         coordinator's speed_scale) -> giver_ds.speed_scale (slower when the view is late)
 
     inputs: hand_pose (7), receiver_hand_pose (7; not in the fixed case), wrist_wrench (6),
+        gripper.state (4; the fingers' own positions and rates, for the release's light hold),
         joint_grasp (1), receiver_motion_scale (1) (what the giver sees of the receiver)
     outputs: desired_state (14), gripper.desired_state (4), twist_command (6), load (1),
         release_phase (1)
@@ -120,13 +121,20 @@ class ArmConstants:
     finger_open: np.ndarray  #: finger targets of an open grip, m
     finger_closed: np.ndarray  #: finger targets of a force-limited grip on the object, m
     object_half_width: float = 0.0  #: the object's half width between the fingers, m
+    #: The fingers' position-control stiffness, N/m (0: unknown, no light hold).
+    finger_stiffness: float = 0.0
 
     @classmethod
     def of(cls, station: st.Station, who: str) -> ArmConstants:
         """The constants of ``who`` (``giver`` / ``receiver``) of a station."""
         X = station.X_W_giver_base if who == "giver" else station.X_W_receiver_base
+        gripper = station.giver_gripper if who == "giver" else station.receiver_gripper
+        plant = station.plant
+        gains = [plant.get_joint_actuator(i).get_controller_gains().p
+                 for i in plant.GetJointActuatorIndices(gripper)]
         return cls(X, station.gripper_mass, station.gravity, station.finger_positions(False),
-                   station.finger_positions(True), float(station.object_half_width))
+                   station.finger_positions(True), float(station.object_half_width),
+                   float(min(gains)) if gains else 0.0)
 
 
 def grasp_offset(separation: float) -> RigidTransform:
@@ -247,7 +255,7 @@ def _add_arm_ik(builder, s, X_W_base, q0, twist_port, who):
 
 def _add_gripper_command(builder, arm: ArmConstants, name, *, closing_speed, opening_speed,
                          time_step, initially_closed, free_closing_speed: float = 0.0,
-                         contact_clearance: float = 0.0):
+                         contact_clearance: float = 0.0, light_hold: bool = False):
     # Two-speed closing (fast while clear of the object) when the object's width is known.
     two_speed = free_closing_speed > 0.0 and arm.object_half_width > 0.0
     system = builder.AddSystem(GripperCommand(
@@ -256,8 +264,11 @@ def _add_gripper_command(builder, arm: ArmConstants, name, *, closing_speed, ope
         free_closing_speed=free_closing_speed if two_speed else None,
         contact_positions=np.full_like(arm.finger_open, arm.object_half_width
                                        + contact_clearance) if two_speed else None,
+        finger_stiffness=arm.finger_stiffness if light_hold else None,
     ))
     system.set_name(name)
+    if light_hold:  # the fingers' own sensing: where they are when the light hold begins
+        builder.ExportInput(system.GetInputPort("finger_state"), "gripper.state")
     builder.ExportOutput(system.GetOutputPort("desired_state"), "gripper.desired_state")
     return system
 
@@ -329,8 +340,12 @@ def MakeGiverController(scenario, pose_ds, arm: ArmConstants, *,
     giver_gripper = _add_gripper_command(
         builder, arm, "giver_gripper_command", closing_speed=s.giver.finger_closing_speed,
         opening_speed=s.giver.finger_opening_speed, time_step=dt, initially_closed=True,
+        light_hold=s.release.loosen_time > 0.0 and arm.finger_stiffness > 0.0,
     )
     builder.Connect(release.GetOutputPort("grip"), giver_gripper.GetInputPort("grip"))
+    if giver_gripper.HasInputPort("hold_force"):
+        builder.Connect(release.GetOutputPort("hold_force"),
+                        giver_gripper.GetInputPort("hold_force"))
     # What the giver sees of the receiver: its hand through a camera (the paper's vision),
     # and from that and its own wrist, its joint-grasp cue.
     f = s.faults

@@ -51,17 +51,19 @@ FAILURE_REASONS = (
 
 
 def opening_time(t, grip_command) -> float:
-    """When the giver's gripper was first commanded open after holding, s (NaN if never).
+    """When the giver's gripper last let go of its firm grip for good, s (NaN if never).
 
-    ``grip_command`` is the command sent to the giver's gripper (1 close, 0 open).
+    ``grip_command`` is 1 while the giver's gripper is commanded to its firm grip and 0
+    once it loosens or opens. A grip that loosened and closed firmly again (the giver felt
+    the load come back) did not let go: the opening is the last departure from the firm
+    grip after which it never closes again.
     """
     t, g = np.asarray(t, float), np.asarray(grip_command, float).ravel()
     closed = g >= 0.5
     if not closed.any():
         return math.nan
-    first_closed = int(np.argmax(closed))
-    opened = np.flatnonzero(~closed[first_closed:])
-    return float(t[first_closed + opened[0]]) if opened.size else math.nan
+    last_closed = int(np.flatnonzero(closed)[-1])
+    return float(t[last_closed + 1]) if last_closed + 1 < len(t) else math.nan
 
 
 def _sample(t, values, t_event):

@@ -277,6 +277,7 @@ def simulate(scenario="moving", model=None, meshcat=None, duration=None,
         "retract": rel_ev["retract"],
         "pull_start": rec_ev["pull_start"],
         "timeout": rel_ev["timeout"],
+        "regrip": rel_ev["regrip"],
         "missed": rec_ev["missed"],
     }
     exchange = _sample_at(logs, "giver_pose", events["joint_grasp"])

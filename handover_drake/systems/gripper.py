@@ -32,8 +32,21 @@ class GripperCommand(LeafSystem):
     mid-plane toward the first finger): the first finger's contact position moves out by it,
     the second's in (seen by the hand's own eyes, :class:`ClosingAxisOffset`).
 
+    **Light hold** (``finger_stiffness`` given: the fingers' PD stiffness, N/m): a grip in
+    ``[0.25, 0.75)`` (:data:`~handover_drake.systems.release.GRIP_LIGHT`) squeezes with
+    ``hold_force`` N per finger: at every update the targets step to
+    ``hold_force / finger_stiffness`` inside where the fingers are (their own sensing,
+    ``finger_state``), at rest (a target moving out at the opening speed would drag the
+    fingers off the object), so the PD presses with that force whatever the contact's own
+    compliance (targets latched at the firm grip's sunk-in positions would press harder
+    as the contact relaxes). Without ``finger_stiffness``
+    a grip of 0.5 or more closes.
+
     Input ports:
-        grip (1): 1 close, 0 open (threshold 0.5).
+        grip (1): 1 close, 0 open (threshold 0.5; with a light hold: ≥ 0.75 close, ≥ 0.25
+            the light hold, else open).
+        finger_state (2n, light hold only): the fingers' positions and rates, m, m/s.
+        hold_force (1, light hold only): the light hold's squeeze per finger, N.
 
     Output ports:
         desired_state (2n): ``[q_d; v_d]`` for the plant's
@@ -52,6 +65,7 @@ class GripperCommand(LeafSystem):
         initially_closed: bool,
         free_closing_speed: float | None = None,
         contact_positions=None,
+        finger_stiffness: float | None = None,
     ):
         super().__init__()
         q_open = np.asarray(open_positions, dtype=float).ravel()
@@ -90,13 +104,39 @@ class GripperCommand(LeafSystem):
         # State: the finger targets and their current rates.
         x0 = np.concatenate([q_closed if initially_closed else q_open, np.zeros(n)])
         self._state = self.DeclareDiscreteState(BasicVector(x0))
+        self._stiffness = None
+        if finger_stiffness is not None:
+            if not (math.isfinite(finger_stiffness) and finger_stiffness > 0.0):
+                raise HandoverError(
+                    f"finger_stiffness must be a positive stiffness in N/m; got {finger_stiffness}")
+            self._stiffness = float(finger_stiffness)
+            self._finger_state = self.DeclareVectorInputPort("finger_state", 2 * n)
+            self._hold_force = self.DeclareVectorInputPort("hold_force", 1)
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
         self.DeclareStateOutputPort("desired_state", self._state)
 
+    def _light_hold_goal(self, context):
+        """The light hold's targets, or None outside a light hold."""
+        g = self._grip.Eval(context)[0]
+        if not 0.25 <= g < 0.75:
+            return None
+        n = self._q_open.size
+        q = self._finger_state.Eval(context)[:n]
+        depth = max(float(self._hold_force.Eval(context)[0]), 0.0) / self._stiffness
+        return np.maximum(q - depth, np.minimum(self._q_closed, self._q_open))
+
     def _update(self, context, discrete_state):
         n = self._q_open.size
-        q = context.get_discrete_state_vector().value()[:n]
-        closing = self._grip.Eval(context)[0] >= 0.5
+        q = context.get_discrete_state(self._state).value()[:n]
+        grip = self._grip.Eval(context)[0]
+        closing = grip >= 0.5
+        light = None if self._stiffness is None else self._light_hold_goal(context)
+        if self._stiffness is not None:
+            closing = grip >= 0.75
+        if light is not None:
+            discrete_state.get_mutable_vector(int(self._state)).SetFromVector(
+                np.concatenate([light, np.zeros(n)]))
+            return
         goal = self._q_closed if closing else self._q_open
         max_step = np.full(n, self._speeds[int(closing)] * self.time_step)
         if closing and self._free is not None:
@@ -109,7 +149,7 @@ class GripperCommand(LeafSystem):
             fast = speed * self.time_step
             max_step = np.where(clear > 0.0, np.minimum(fast, clear + max_step), max_step)
         step = np.clip(goal - q, -max_step, max_step)
-        discrete_state.get_mutable_vector().SetFromVector(
+        discrete_state.get_mutable_vector(int(self._state)).SetFromVector(
             np.concatenate([q + step, step / self.time_step])
         )
 

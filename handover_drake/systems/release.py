@@ -4,8 +4,14 @@ Receiver-initiated: the giver holds the object until (a) its joint-grasp cue is 
 giver's own: the perceived receiver hand on the object's free part, confirmed by the
 wrist, :mod:`handover_drake.systems.joint_grasp`) and then (b) its own wrist load estimate
 along gravity has crossed zero beyond a threshold, i.e. the receiver carries the
-whole weight and pulls. Only then does it open the grip, decelerate to rest and
-retract to its initial pose. Before a joint grasp the detector is not armed, so
+whole weight and pulls. Only then does it let go, decelerate to rest and
+retract to its initial pose. It lets go in two steps, feeling for the load's return: first
+it loosens to a light hold (``hold_force`` per finger, in proportion to the object's
+weight: enough to carry the weight alone, too little to hold on against the receiver's
+pull) for ``loosen_time``; if its wrist load comes back to ``regrip_fraction`` of the
+weight meanwhile (the receiver let go as the giver opened: the object sank back into the
+giver's light hold), it grips firmly again and waits for the next transfer as before the
+release. Otherwise it opens fully. Before a joint grasp the detector is not armed, so
 disturbances of the approach (arm inertia, the receiver's fingers closing) can
 never open the grip; the crossing must last a debounce time, so short contact
 spikes cannot either. A crossing also waits while the receiver's grasp still pushes the
@@ -20,7 +26,8 @@ giver retracts with the object (the coordinator holds the retraction back while 
 receiver's hand is still seen on the object).
 
 Phases (the ``phase`` output): 0 approach, 1 joint grasp, 2 load transfer,
-3 released (decelerating), 4 retract, 5 timed out (keeps the object, retracts).
+3 released (loosened, then open; decelerating), 4 retract, 5 timed out (keeps the object,
+retracts).
 """
 
 from __future__ import annotations
@@ -48,12 +55,17 @@ class ReleasePhase(IntEnum):
 
 
 #: Event names, in the order of the ``event_times`` port (NaN until they happen).
-RELEASE_EVENTS = ("joint_grasp", "load_transfer", "zero_crossing", "release", "retract", "timeout")
+RELEASE_EVENTS = ("joint_grasp", "load_transfer", "zero_crossing", "release", "retract", "timeout",
+                  "regrip")
+
+#: Values of the ``grip`` output: a firm grip, the light hold of the release's first step,
+#: open (:class:`~handover_drake.systems.gripper.GripperCommand` reads the bands between).
+GRIP_FIRM, GRIP_LIGHT, GRIP_OPEN = 1.0, 0.5, 0.0
 
 # Layout of the state vector: the phase, the running quantities, the events.
 _STATE_FIELDS = (
     "phase", "last_t", "weight", "weight_samples", "armed_at", "relieved_since",
-    "zero_since", "below_since", "release_scale",
+    "zero_since", "below_since", "release_scale", "returned_since", "loosened",
     *(f"t_{name}" for name in RELEASE_EVENTS),
 )
 _IDX = {name: i for i, name in enumerate(_STATE_FIELDS)}
@@ -63,10 +75,11 @@ _IDX = {name: i for i, name in enumerate(_STATE_FIELDS)}
 class ReleaseOutputs:
     """What the state machine commands at one instant."""
 
-    grip: float  #: 1 keep the grip closed, 0 open it
+    grip: float  #: :data:`GRIP_FIRM`, :data:`GRIP_LIGHT` (loosened) or :data:`GRIP_OPEN`
     phase: int  #: a :class:`ReleasePhase`
     motion_scale: float  #: factor on the giver's approach twist, in [0, 1]
     retract: float  #: 1 when the giver should head back to its initial pose
+    hold_force: float  #: the light hold's squeeze per finger, N
 
 
 class ReleaseStateMachine:
@@ -89,6 +102,12 @@ class ReleaseStateMachine:
         object_weight: the object's weight if known (``None``: unknown); then it is estimated
             as the running mean of the load during the approach, with time
             constant ``weight_time_constant``.
+        loosen_time: the release's first step: the grip loosened to the light hold this
+            long before it opens (0: open at once).
+        hold_force_per_weight, min_hold_force: the light hold squeezes each finger with
+            ``max(min_hold_force, hold_force_per_weight · weight)`` N.
+        regrip_fraction: while loosened, a load of this fraction of the weight or more
+            for ``debounce_time`` means the object came back: grip firmly again.
 
     Every parameter is required: the scenario's ``ReleaseConfig`` holds their values
     (``ReleaseConfig.machine_parameters()``). The state is a flat float vector
@@ -107,17 +126,30 @@ class ReleaseStateMachine:
         retract_ramp_time: float,
         object_weight: float | None,
         weight_time_constant: float,
+        loosen_time: float,
+        hold_force_per_weight: float,
+        min_hold_force: float,
+        regrip_fraction: float,
     ):
         for name, value in (
             ("release_threshold", release_threshold),
             ("debounce_time", debounce_time),
             ("deceleration_time", deceleration_time),
             ("retract_ramp_time", retract_ramp_time),
+            ("loosen_time", loosen_time),
+            ("hold_force_per_weight", hold_force_per_weight),
+            ("min_hold_force", min_hold_force),
         ):
             if not (math.isfinite(value) and value >= 0.0):
                 raise HandoverError(f"{name} must be a finite value ≥ 0; got {value}")
         if not (math.isfinite(transfer_timeout) and transfer_timeout > 0.0):
             raise HandoverError(f"transfer_timeout must be > 0 s; got {transfer_timeout}")
+        if loosen_time > deceleration_time:
+            raise HandoverError(
+                f"loosen_time {loosen_time} s must not exceed the deceleration time "
+                f"{deceleration_time} s (the giver opens before it retracts)")
+        if not (0.0 < regrip_fraction <= 1.0):
+            raise HandoverError(f"regrip_fraction must lie in (0, 1]; got {regrip_fraction}")
         if not (0.0 < transfer_fraction < 1.0):
             raise HandoverError(f"transfer_fraction must lie in (0, 1); got {transfer_fraction}")
         if object_weight is not None and not (math.isfinite(object_weight) and object_weight > 0):
@@ -136,6 +168,10 @@ class ReleaseStateMachine:
         self.retract_ramp_time = float(retract_ramp_time)
         self.object_weight = None if object_weight is None else float(object_weight)
         self.weight_time_constant = float(weight_time_constant)
+        self.loosen_time = float(loosen_time)
+        self.hold_force_per_weight = float(hold_force_per_weight)
+        self.min_hold_force = float(min_hold_force)
+        self.regrip_fraction = float(regrip_fraction)
         self._x = self.initial_vector()
 
     # -- state ----------------------------------------------------------------
@@ -145,6 +181,7 @@ class ReleaseStateMachine:
         x[_IDX["phase"]] = float(ReleasePhase.APPROACH)
         x[_IDX["weight_samples"]] = 0.0
         x[_IDX["release_scale"]] = 1.0
+        x[_IDX["loosened"]] = 0.0
         if self.object_weight is not None:
             x[_IDX["weight"]] = self.object_weight
         return x
@@ -206,6 +243,38 @@ class ReleaseStateMachine:
     def _release(self, t: float) -> None:
         self._event("zero_crossing", self._get("zero_since"))
         self._stop(ReleasePhase.RELEASED, "release", t)
+        self._set("loosened", 1.0 if self.loosen_time > 0.0 else 0.0)
+        self._set("returned_since", math.nan)
+
+    def _regrip(self, t: float, grasped: bool) -> None:
+        """The load came back while loosened: grip firmly, wait for a transfer again."""
+        self._event("regrip", t)
+        for name in ("t_release", "t_zero_crossing", "t_load_transfer", "relieved_since",
+                     "zero_since", "below_since", "returned_since"):
+            self._set(name, math.nan)
+        self._set("loosened", 0.0)
+        self._set("release_scale", 1.0)
+        self._set("armed_at", t)
+        self._set("phase", float(ReleasePhase.JOINT_GRASP if grasped else ReleasePhase.APPROACH))
+
+    def _feel_for_return(self, t: float, load: float, valid: bool, grasped: bool) -> bool:
+        """While loosened: True (and grip again) once the load has come back; opens fully
+        after ``loosen_time``."""
+        if t - self._get("t_release") >= self.loosen_time - 1e-9:
+            self._set("loosened", 0.0)
+            return False
+        if not valid:
+            return False
+        w = self._get("weight")
+        if math.isfinite(w) and load >= self.regrip_fraction * w:
+            if math.isnan(self._get("returned_since")):
+                self._set("returned_since", t)
+            if t - self._get("returned_since") >= self.debounce_time - 1e-9:
+                self._regrip(t, grasped)
+                return True
+        else:
+            self._set("returned_since", math.nan)
+        return False
 
     def step(self, t: float, load: float, joint_grasp: float, load_valid: bool = True,
              settled: float = 1.0) -> None:
@@ -290,6 +359,9 @@ class ReleaseStateMachine:
                 self._release(t)
                 return
 
+        if (phase == ReleasePhase.RELEASED and self._get("loosened") >= 0.5
+                and self._feel_for_return(t, load, valid, grasped)):
+            return
         stopped_at = self._get("t_release") if phase == ReleasePhase.RELEASED else math.nan
         if phase == ReleasePhase.TIMED_OUT:
             stopped_at = self._get("t_timeout")
@@ -316,9 +388,18 @@ class ReleaseStateMachine:
             scale = 1.0
         else:
             scale = min(1.0, max(0.0, (t - retract_at) / self.retract_ramp_time))
-        grip = 0.0 if phase in (ReleasePhase.RELEASED, ReleasePhase.RETRACT) else 1.0
+        grip = GRIP_OPEN if phase in (ReleasePhase.RELEASED, ReleasePhase.RETRACT) else GRIP_FIRM
+        if phase == ReleasePhase.RELEASED and self._get("loosened") >= 0.5:
+            grip = GRIP_LIGHT
         retract = 1.0 if math.isfinite(retract_at) else 0.0
-        return ReleaseOutputs(grip=grip, phase=int(phase), motion_scale=scale, retract=retract)
+        return ReleaseOutputs(grip=grip, phase=int(phase), motion_scale=scale, retract=retract,
+                              hold_force=self.hold_force())
+
+    def hold_force(self) -> float:
+        """The light hold's squeeze per finger for the weight known now, N."""
+        w = self._get("weight")
+        w = w if math.isfinite(w) else 0.0
+        return max(self.min_hold_force, self.hold_force_per_weight * w)
 
 
 class ReleaseLogic(LeafSystem):
@@ -338,7 +419,9 @@ class ReleaseLogic(LeafSystem):
             sideways (``JointGraspDetection.settled``); no release then. Unconnected: 1.
 
     Output ports:
-        grip (1): 1 keep the giver's grip closed, 0 open it.
+        grip (1): :data:`GRIP_FIRM` (1) keep the giver's grip closed, :data:`GRIP_LIGHT`
+            (0.5) loosen it to the light hold, :data:`GRIP_OPEN` (0) open it.
+        hold_force (1): the light hold's squeeze per finger, N.
         phase (1): 0 approach, 1 joint grasp, 2 load transfer, 3 released,
             4 retract, 5 timed out keeping the object.
         motion_scale (1): factor on the giver's approach twist; 1, ramping to 0
@@ -346,7 +429,7 @@ class ReleaseLogic(LeafSystem):
         retract (1): 1 when the giver should go back to its initial pose.
         event_times (6): times in s of joint_grasp, load_transfer,
             zero_crossing, release, retract, timeout (NaN until they happen).
-        state (14): the state machine's state vector (a copy of the discrete state, no
+        state (18): the state machine's state vector (a copy of the discrete state, no
             Python in between; entry :attr:`PHASE_INDEX` is the phase), for logging.
 
     All outputs depend only on the state and the time (no direct feedthrough).
@@ -370,7 +453,7 @@ class ReleaseLogic(LeafSystem):
         deps = {self.time_ticket(), self.xd_ticket()}
         # grip, phase and retract follow from the state alone: computed once per update;
         # motion_scale ramps with time.
-        for name in ("grip", "phase", "motion_scale", "retract"):
+        for name in ("grip", "phase", "motion_scale", "retract", "hold_force"):
             self.DeclareVectorOutputPort(
                 name, 1, self._output(name),
                 prerequisites_of_calc=deps if name == "motion_scale" else {self.xd_ticket()})
