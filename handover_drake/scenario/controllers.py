@@ -9,17 +9,20 @@ gripper mass, gravity, finger positions) are numbers. Each controller is a ``Dia
     hand_pose, receiver_hand_pose (or giver_exchange_site) -> giver_ds
         -> giver_velocity_filter -> giver_diff_ik -> desired_state
     wrist_wrench -> giver_wrist_load -> release_logic -> giver_gripper_command
-        -> gripper.desired_state
-    release_logic + joint_grasp, receiver_motion_scale -> giver_coordinator
-        -> giver_ds.speed_scale (halt at the joint grasp), giver_diff_ik.retract
+        -> gripper.desired_state (gripper.state: the light hold of the release's first step)
+    receiver_hand_pose -> giver_camera -> giver_joint_grasp (+ hand_pose, wrist_wrench)
+        -> release_logic, giver_coordinator, giver_exchange_target -> giver_ds.target_pose
+    release_logic -> giver_coordinator -> giver_ds.speed_scale (decelerate after release),
+        giver_diff_ik.retract
     giver_camera.age -> giver_latency_slowdown -> giver_latency_speed (x the
         coordinator's speed_scale) -> giver_ds.speed_scale (slower when the view is late)
 
-    inputs: hand_pose (7), receiver_hand_pose (7; not in the fixed case), wrist_wrench (6),
-        gripper.state (4; the fingers' own positions and rates, for the release's light hold),
-        joint_grasp (1), receiver_motion_scale (1) (what the giver sees of the receiver)
-    outputs: desired_state (14), gripper.desired_state (4), twist_command (6), load (1),
-        release_phase (1)
+    inputs: hand_pose (7), receiver_hand_pose (7; not in the fixed case; the camera's
+        subject), wrist_wrench (6), gripper.state (4; the fingers' own positions and rates),
+        and with ``joint_grasp_input`` (hardware) joint_grasp (1), with
+        ``speed_scale_input`` speed_scale (1)
+    outputs: desired_state (14), gripper.desired_state (4), joint_grasp (1),
+        twist_command (6), load (1), release_phase (1), load_state, release_state
 
 ``receiver_controller`` (an arm receiver, ``arm_ds`` / ``fixed_site``)::
 
