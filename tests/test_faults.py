@@ -548,10 +548,12 @@ def test_small_fault_sweep_meets_the_release_and_handover_goals(small_fault_swee
 def test_a_receiver_letting_go_as_the_giver_loosens_is_caught_by_the_light_hold():
     """Fault-sweep episode 146 (seed 0, the 0.1 kg cuboid): the receiver lets go 36 ms after
     its grasp, just as the giver's load has crossed zero. The giver loosens to its light
-    hold; the object sinks back into it, the wrist load returns, the giver grips firmly
-    again and hands the object over once the receiver has grasped again. Judged from the
-    contact results: the object never touches the floor, the giver's fingers pressed only
-    lightly while loosened, and at the end only the receiver's fingers hold it."""
+    hold, whose squeeze follows its wrist load; the object, no longer held by the receiver,
+    slides a few millimetres down through the giver's fingers, the wrist load returns, the
+    squeeze grows, the giver grips firmly again and hands the object over once the receiver
+    has grasped again. Judged from the plant: the object never touches the floor and slips
+    less than 1 cm, the giver's fingers pressed only lightly while loosened, and at the end
+    only the receiver's fingers hold it."""
     from handover_drake.apps.sweep import episode_row, episode_scenario
     from handover_drake.scenario.builder import CONTACT_GROUPS
     from handover_drake.scenario.simulate import simulate
@@ -571,11 +573,17 @@ def test_a_receiver_letting_go_as_the_giver_loosens_is_caught_by_the_light_hold(
     first = t[np.argmax(~firm)]
     assert first < ev["regrip"] < ev["release"]
     assert firm[(t > ev["regrip"] + 0.3) & (t < ev["release"])].all()
-    # while loosened the giver pressed lightly (the hold for 1 N of weight), the receiver not
-    # at all by the end of it: the object was in the giver's light hold alone
+    # while loosened the giver's fingers pressed lightly, the receiver's not at all by the
+    # end of it: the object was in the giver's light hold alone, and stayed there
     during = (t > first + 0.02) & (t <= ev["regrip"])
-    assert 0.3 < np.median(giver[during]) < 3.0
+    assert giver[during].max() < 5.0
     assert receiver[(t > ev["regrip"] - 0.02) & (t <= ev["regrip"])].max() < 1.0
+    # caught: the object slid a few millimetres down through the light hold, then stopped
+    rel = L["object_pose"][:, :3] - L["giver_pose"][:, :3]
+    caught = (t >= first - 0.01) & (t <= ev["regrip"] + 0.2)
+    slip = np.linalg.norm(rel[caught] - rel[caught][0], axis=1)
+    assert 0.001 < slip.max() < 0.01
+    assert slip[-1] - slip[np.searchsorted(t[caught], ev["regrip"] + 0.05)] < 0.001
     # gripped firmly again until the final release
     assert giver[(t > ev["regrip"] + 0.2) & (t < ev["release"])].min() > 20.0
     row = episode_row(result)

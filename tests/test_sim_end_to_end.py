@@ -69,18 +69,19 @@ def _check_success(result):
     assert o["giver_overshoot_fraction"] <= MAX_OVERSHOOT, o
     # No arm came near a singularity or onto a joint limit (scenario/guard.py).
     assert not o["warnings"], o["dexterity"]
-    # While loosened the giver's fingers pressed lightly (the light hold: about its hold
-    # force for the object's weight, well below the firm grip); the open fingers slid off
-    # the object as the giver withdrew: once they have opened (0.1 s after the light hold)
-    # neither they nor the palm touch it again (contact results).
+    # While loosened the giver's fingers barely pressed (the light hold follows the giver's
+    # load, at or below zero while the receiver carries the object and pulls), and the load
+    # went no further below zero than before the loosening: the receiver pulled the object
+    # out of them without a fight. The open fingers slid off the object as the giver
+    # withdrew: once they have opened (0.1 s after the light hold) neither they nor the
+    # palm touch it again (contact results).
     rc = result.scenario.release
     t_open = result.events["release"] + rc.loosen_time
     light = (logs["t"] > result.events["release"] + 0.03) & (logs["t"] < t_open)
     firm = logs["t"] < result.events["joint_grasp"]
-    hold = max(rc.min_hold_force, rc.hold_force_per_weight * weight)
     pressed = np.median(logs["contact_forces"][light, :2])
-    assert 0.5 * hold < pressed < 1.6 * hold + 0.5
-    assert pressed < 0.5 * np.median(logs["contact_forces"][firm, :2])
+    assert pressed < 0.1 * np.median(logs["contact_forces"][firm, :2])
+    assert o["giver_overshoot_while_loosened_N"] <= o["giver_overshoot_N"] + 0.05 * weight, o
     after = logs["t"] > t_open + 0.1
     assert np.all(logs["contact_forces"][after, :3] == 0.0)
     # Both arms retract to their start configurations (the receiver with the object).

@@ -293,8 +293,10 @@ def test_release_logic_ports_and_load_valid():
     sim.AdvanceTo(0.2)
     assert logic.GetOutputPort("grip").Eval(ctx)[0] == 1.0  # invalid loads cannot release
     logic.GetInputPort("load_valid").FixValue(ctx, [1.0])
-    sim.AdvanceTo(0.4)
-    assert logic.GetOutputPort("grip").Eval(ctx)[0] == 0.0
+    sim.AdvanceTo(0.3)
+    assert logic.GetOutputPort("grip").Eval(ctx)[0] == 0.5  # the light hold ...
+    sim.AdvanceTo(0.5)
+    assert logic.GetOutputPort("grip").Eval(ctx)[0] == 0.0  # ... then open
     assert logic.GetOutputPort("phase").Eval(ctx)[0] == ReleasePhase.RELEASED
 
 
@@ -314,7 +316,7 @@ def test_no_release_while_the_receivers_grasp_is_unsettled():
 def test_the_release_loosens_to_a_light_hold_then_opens(rng):
     """The release's two steps: the light hold for ``loosen_time``, then open."""
     m = machine(release_threshold=0.1, debounce_time=0.02, loosen_time=0.1,
-                hold_force_per_weight=0.6, min_hold_force=1.0, object_weight=W)
+                hold_force_per_load=2.0, min_hold_force=0.1, object_weight=W)
     t, load, grasp = handover_signal(rng)
     out = run(m, t, load, grasp)
     ev = m.events
@@ -323,8 +325,11 @@ def test_the_release_loosens_to_a_light_hold_then_opens(rng):
     light = (t >= ev["release"] - 1e-9) & (t < ev["release"] + 0.1 - 1e-9)
     assert np.all(out[light, 0] == 0.5)
     assert np.all(out[t >= ev["release"] + 0.1, 0] == 0.0)
-    assert m.outputs(t[-1]).hold_force == pytest.approx(0.6 * W)
-    assert machine(object_weight=0.5, min_hold_force=1.0).outputs(0.0).hold_force == 1.0
+    # the squeeze follows the load: the least while the receiver carries it and pulls ...
+    assert m.outputs(t[-1]).hold_force == pytest.approx(0.1)
+    # ... and twice the load per finger while the wrist carries some
+    m.step(t[-1] + DT, 0.4 * W, 1.0)
+    assert m.outputs(t[-1] + DT).hold_force == pytest.approx(0.8 * W)
     assert math.isnan(ev["regrip"])
     # loosen_time 0 opens at once, as a one-step release
     m0 = machine(release_threshold=0.1, debounce_time=0.02, loosen_time=0.0)
@@ -370,7 +375,7 @@ def test_a_short_spike_while_loosened_does_not_grip_again():
         ({"loosen_time": -0.1}, "loosen_time"),
         ({"regrip_fraction": 0.0}, "regrip_fraction"),
         ({"regrip_fraction": 1.5}, "regrip_fraction"),
-        ({"hold_force_per_weight": float("nan")}, "hold_force_per_weight"),
+        ({"hold_force_per_load": float("nan")}, "hold_force_per_load"),
         ({"min_hold_force": -1.0}, "min_hold_force"),
     ],
 )

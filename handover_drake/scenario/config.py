@@ -212,14 +212,16 @@ class ReleaseConfig:
     #: Deceleration time after release (s), then the retraction's speed ramp (s).
     stop_time: float = 0.3
     retract_ramp_time: float = 0.5
-    #: The release lets go in two steps: a light hold for ``loosen_time`` s (each finger
-    #: squeezing ``max(min_hold_force, hold_force_per_weight · weight)`` N: with the
-    #: fingers' friction of 1 twice the weight, but no grip against the receiver's pull),
-    #: then open. A load back at ``regrip_fraction`` of the weight meanwhile (the receiver
-    #: let go as the giver opened) grips firmly again. ``loosen_time`` 0 opens at once.
-    loosen_time: float = 0.12
-    hold_force_per_weight: float = 1.0
-    min_hold_force: float = 1.0
+    #: The release lets go in two steps: a light hold for ``loosen_time`` s, then open. In
+    #: the light hold each finger squeezes ``max(min_hold_force, hold_force_per_load ·
+    #: load)`` N with the giver's wrist load (the grip force follows the load force: next to
+    #: nothing while the receiver carries the object and pulls, growing as the object sinks
+    #: back into the hand). A load back at ``regrip_fraction`` of the weight meanwhile (the
+    #: receiver let go as the giver opened) grips firmly again. ``loosen_time`` 0 opens at
+    #: once.
+    loosen_time: float = 0.2
+    hold_force_per_load: float = 2.0
+    min_hold_force: float = 0.1
     regrip_fraction: float = 0.5
     #: The object's weight if known (N); 0 = estimated from the wrist load during the
     #: approach, as a running mean of time constant ``weight_time_constant`` (s).
@@ -276,7 +278,7 @@ class ReleaseConfig:
             "object_weight": self.object_weight if self.object_weight > 0 else None,
             "weight_time_constant": self.weight_time_constant,
             "loosen_time": self.loosen_time,
-            "hold_force_per_weight": self.hold_force_per_weight,
+            "hold_force_per_load": self.hold_force_per_load,
             "min_hold_force": self.min_hold_force,
             "regrip_fraction": self.regrip_fraction,
         }
@@ -566,7 +568,7 @@ def validate(s: Scenario) -> Scenario:
         "release.retract_ramp_time": s.release.retract_ramp_time,
         "release.object_weight": s.release.object_weight,
         "release.loosen_time": s.release.loosen_time,
-        "release.hold_force_per_weight": s.release.hold_force_per_weight,
+        "release.hold_force_per_load": s.release.hold_force_per_load,
         "release.min_hold_force": s.release.min_hold_force,
     }
     for name, v in nonneg.items():

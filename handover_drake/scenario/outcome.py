@@ -66,6 +66,31 @@ def opening_time(t, grip_command) -> float:
     return float(t[last_closed + 1]) if last_closed + 1 < len(t) else math.nan
 
 
+def fully_open_time(t, finger_targets, finger_positions, t_open: float,
+                    inside: float = 5e-4) -> float:
+    """When the giver's grip opened fully, at or after ``t_open``, s (NaN if never): the
+    first sample whose finger targets are no longer ``inside`` (m) or more inside the
+    fingers (a light hold keeps them ``hold_force / k`` ≥ 1 mm inside, a firm grip far
+    inside). ``finger_targets``, ``finger_positions``: ``(T, n)``, m."""
+    if not math.isfinite(t_open):
+        return math.nan
+    t = np.asarray(t, float)
+    out = np.all(np.asarray(finger_targets, float) > np.asarray(finger_positions, float)
+                 - inside, axis=1)
+    later = np.flatnonzero(out & (t >= t_open - 1e-9))
+    return float(t[later[0]]) if later.size else math.nan
+
+
+def loosened_overshoot(t, giver_load, t_open: float, t_full: float) -> float | None:
+    """How far the giver's load went below zero while its grip was loosened
+    (``[t_open, t_full]``), N; None without a light hold."""
+    if not (math.isfinite(t_open) and math.isfinite(t_full)) or t_full <= t_open:
+        return None
+    t = np.asarray(t, float)
+    g = np.asarray(giver_load, float).ravel()[(t >= t_open - 1e-9) & (t <= t_full + 1e-9)]
+    return round(max(0.0, -float(np.min(g))), 4) if g.size else None
+
+
 def _sample(t, values, t_event):
     i = int(np.clip(np.searchsorted(t, t_event - 1e-9), 0, len(t) - 1))
     return values[i]

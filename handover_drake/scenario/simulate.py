@@ -349,6 +349,11 @@ def _outcome(logs, events, weight: float, s, hd) -> dict:
     t_grasp = oc.first_grasp_time(t, contacts, grasp_threshold)
     out.update(oc.transfer_figures(t, logs["giver_load"], logs["receiver_load"], weight,
                                    t_grasp if math.isfinite(t_grasp) else 0.0, t_open))
+    n = logs["giver_fingers"].shape[1] if len(t) else 0
+    t_full = oc.fully_open_time(t, logs["giver_gripper_reference"][:, :n],
+                                logs["giver_fingers"][:, :n], t_open) if n else math.nan
+    out["giver_overshoot_while_loosened_N"] = oc.loosened_overshoot(
+        t, logs["giver_load"], t_open, t_full)
     obj = logs["object_pose"][:, :3]
     out.update({
         "dropped": out["touched_floor"],

@@ -6,12 +6,15 @@ wrist, :mod:`handover_drake.systems.joint_grasp`) and then (b) its own wrist loa
 along gravity has crossed zero beyond a threshold, i.e. the receiver carries the
 whole weight and pulls. Only then does it let go, decelerate to rest and
 retract to its initial pose. It lets go in two steps, feeling for the load's return: first
-it loosens to a light hold (``hold_force`` per finger, in proportion to the object's
-weight: enough to carry the weight alone, too little to hold on against the receiver's
-pull) for ``loosen_time``; if its wrist load comes back to ``regrip_fraction`` of the
-weight meanwhile (the receiver let go as the giver opened: the object sank back into the
-giver's light hold), it grips firmly again and waits for the next transfer as before the
-release. Otherwise it opens fully. Before a joint grasp the detector is not armed, so
+it loosens to a light hold for ``loosen_time``: each finger squeezes in proportion to the
+load its wrist carries (``hold_force_per_load``, at least ``min_hold_force``), as a
+person's grip force follows the load force. While the receiver carries the object and
+pulls, the giver's load is at or below zero and its fingers barely touch (the receiver
+pulls the object out of them without a fight); if the receiver lets go meanwhile, the
+object starts to slide down through the fingers, the wrist feels it, and the squeeze
+grows with the load until the object is caught. Once the load is back at
+``regrip_fraction`` of the weight, the giver grips firmly again and waits for the next
+transfer as before the release. Otherwise it opens fully. Before a joint grasp the detector is not armed, so
 disturbances of the approach (arm inertia, the receiver's fingers closing) can
 never open the grip; the crossing must last a debounce time, so short contact
 spikes cannot either. A crossing also waits while the receiver's grasp still pushes the
@@ -65,7 +68,7 @@ GRIP_FIRM, GRIP_LIGHT, GRIP_OPEN = 1.0, 0.5, 0.0
 # Layout of the state vector: the phase, the running quantities, the events.
 _STATE_FIELDS = (
     "phase", "last_t", "weight", "weight_samples", "armed_at", "relieved_since",
-    "zero_since", "below_since", "release_scale", "returned_since", "loosened",
+    "zero_since", "below_since", "release_scale", "returned_since", "loosened", "last_load",
     *(f"t_{name}" for name in RELEASE_EVENTS),
 )
 _IDX = {name: i for i, name in enumerate(_STATE_FIELDS)}
@@ -104,8 +107,8 @@ class ReleaseStateMachine:
             constant ``weight_time_constant``.
         loosen_time: the release's first step: the grip loosened to the light hold this
             long before it opens (0: open at once).
-        hold_force_per_weight, min_hold_force: the light hold squeezes each finger with
-            ``max(min_hold_force, hold_force_per_weight · weight)`` N.
+        hold_force_per_load, min_hold_force: the light hold squeezes each finger with
+            ``max(min_hold_force, hold_force_per_load · load)`` N (the last valid load).
         regrip_fraction: while loosened, a load of this fraction of the weight or more
             for ``debounce_time`` means the object came back: grip firmly again.
 
@@ -127,7 +130,7 @@ class ReleaseStateMachine:
         object_weight: float | None,
         weight_time_constant: float,
         loosen_time: float,
-        hold_force_per_weight: float,
+        hold_force_per_load: float,
         min_hold_force: float,
         regrip_fraction: float,
     ):
@@ -137,7 +140,7 @@ class ReleaseStateMachine:
             ("deceleration_time", deceleration_time),
             ("retract_ramp_time", retract_ramp_time),
             ("loosen_time", loosen_time),
-            ("hold_force_per_weight", hold_force_per_weight),
+            ("hold_force_per_load", hold_force_per_load),
             ("min_hold_force", min_hold_force),
         ):
             if not (math.isfinite(value) and value >= 0.0):
@@ -169,7 +172,7 @@ class ReleaseStateMachine:
         self.object_weight = None if object_weight is None else float(object_weight)
         self.weight_time_constant = float(weight_time_constant)
         self.loosen_time = float(loosen_time)
-        self.hold_force_per_weight = float(hold_force_per_weight)
+        self.hold_force_per_load = float(hold_force_per_load)
         self.min_hold_force = float(min_hold_force)
         self.regrip_fraction = float(regrip_fraction)
         self._x = self.initial_vector()
@@ -288,6 +291,8 @@ class ReleaseStateMachine:
         ready = settled >= 0.5
         phase = self.phase
         valid = bool(load_valid) and math.isfinite(load)
+        if valid:
+            self._set("last_load", load)
         grasped = joint_grasp >= 0.5
         last_t = self._get("last_t")
         dt = t - last_t if math.isfinite(last_t) else 0.0
@@ -396,10 +401,10 @@ class ReleaseStateMachine:
                               hold_force=self.hold_force())
 
     def hold_force(self) -> float:
-        """The light hold's squeeze per finger for the weight known now, N."""
-        w = self._get("weight")
-        w = w if math.isfinite(w) else 0.0
-        return max(self.min_hold_force, self.hold_force_per_weight * w)
+        """The light hold's squeeze per finger for the last load measured, N."""
+        load = self._get("last_load")
+        load = load if math.isfinite(load) else 0.0
+        return max(self.min_hold_force, self.hold_force_per_load * load)
 
 
 class ReleaseLogic(LeafSystem):
