@@ -14,9 +14,9 @@ pulls the object out of them without a fight); if the receiver lets go meanwhile
 object starts to slide down through the fingers, the wrist feels it, and the squeeze
 grows with the load until the object is caught. Once the load is back at
 ``regrip_fraction`` of the weight, the giver grips firmly again and waits for the next
-transfer as before the release. Otherwise it opens fully. Before a joint grasp the detector is not armed, so
-disturbances of the approach (arm inertia, the receiver's fingers closing) can
-never open the grip; the crossing must last a debounce time, so short contact
+transfer as before the release. Otherwise it opens fully. Before a joint grasp the
+detector is not armed, so disturbances of the approach (arm inertia, the receiver's
+fingers closing) can never open the grip; the crossing must last a debounce time, so short contact
 spikes cannot either. A crossing also waits while the receiver's grasp still pushes the
 object sideways in the giver's grip (the optional ``settled`` input: one finger has
 touched, the other not yet). If no transfer happens within a time-out after the joint
