@@ -270,7 +270,7 @@ def _add_gripper_command(builder, arm: ArmConstants, name, *, closing_speed, ope
         finger_stiffness=arm.finger_stiffness if light_hold else None,
     ))
     system.set_name(name)
-    if light_hold:  # the fingers' own sensing: where they are when the light hold begins
+    if light_hold:  # the fingers' own sensing: the light hold squeezes from where they are
         builder.ExportInput(system.GetInputPort("finger_state"), "gripper.state")
     builder.ExportOutput(system.GetOutputPort("desired_state"), "gripper.desired_state")
     return system

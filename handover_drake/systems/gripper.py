@@ -129,10 +129,8 @@ class GripperCommand(LeafSystem):
         n = self._q_open.size
         q = context.get_discrete_state(self._state).value()[:n]
         grip = self._grip.Eval(context)[0]
-        closing = grip >= 0.5
+        closing = grip >= (0.5 if self._stiffness is None else 0.75)
         light = None if self._stiffness is None else self._light_hold_goal(context)
-        if self._stiffness is not None:
-            closing = grip >= 0.75
         if light is not None:
             discrete_state.get_mutable_vector(int(self._state)).SetFromVector(
                 np.concatenate([light, np.zeros(n)]))

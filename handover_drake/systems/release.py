@@ -417,7 +417,8 @@ class ReleaseLogic(LeafSystem):
     Input ports:
         load (1): the giver's wrist load along gravity, N (positive = supporting),
             e.g. :class:`~handover_drake.systems.WristLoadEstimator` ``load``.
-        joint_grasp (1): 1 when the receiver's fingers hold the object, else 0.
+        joint_grasp (1): the giver's joint-grasp cue: 1 while it sees (and feels) the
+            receiver's hand holding the object's free part, else 0.
         load_valid (1, optional): 0 while the load is no measurement yet (the
             estimator's ``load_valid``); unconnected means always valid.
         settled (1, optional): 0 while the receiver's grasp still changes the wrist force
@@ -434,7 +435,7 @@ class ReleaseLogic(LeafSystem):
         retract (1): 1 when the giver should go back to its initial pose.
         event_times (6): times in s of joint_grasp, load_transfer,
             zero_crossing, release, retract, timeout (NaN until they happen).
-        state (18): the state machine's state vector (a copy of the discrete state, no
+        state (19): the state machine's state vector (a copy of the discrete state, no
             Python in between; entry :attr:`PHASE_INDEX` is the phase), for logging.
 
     All outputs depend only on the state and the time (no direct feedthrough).
