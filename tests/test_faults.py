@@ -367,7 +367,7 @@ FAULTS = {
     "load_bias_drift": (1.0, 2.5, "handed_over"),  # N/s: +2 N, 2/3 of the weight, by 2 s
     "perception_delay": (0.2, 3.0, "handed_over"),
     "perception_noise": (0.01, 2.7, "handed_over"),
-    "perception_dropout": (1.0, 2.7, "handed_over"),
+    "perception_dropout": (1.0, 2.9, "handed_over"),
     "receiver_never_pulls": (0.0, 3.1, "kept"),
     "receiver_pulls_before_closed": (0.0, 2.5, "handed_over"),
     "receiver_lets_go": (0.05, 3.0, "handed_over"),

@@ -111,8 +111,11 @@ def build(pulls=True, transfer_timeout=1.0):
     })
     giver_cmd = AddGripperCommand(builder, plant, g_grip, [0.06, 0.06], [0.0, 0.0],
                                   closing_speed=0.2, opening_speed=0.2, time_step=1e-3,
-                                  initially_closed=True)
+                                  initially_closed=True, finger_stiffness=4000.0)
     builder.Connect(release.GetOutputPort("grip"), giver_cmd.GetInputPort("grip"))
+    # the release's light hold squeezes from where the giver's fingers are, with the load
+    builder.Connect(plant.get_state_output_port(g_grip), giver_cmd.GetInputPort("finger_state"))
+    builder.Connect(release.GetOutputPort("hold_force"), giver_cmd.GetInputPort("hold_force"))
 
     # Receiver: at its target from the start; closes after a dwell, then lifts 3 cm.
     logic = builder.AddSystem(ReceiverGraspLogic(1e-3, **{

@@ -382,3 +382,16 @@ def test_a_short_spike_while_loosened_does_not_grip_again():
 def test_bad_loosen_parameters_are_rejected(kwargs, word):
     with pytest.raises(HandoverError, match=word):
         machine(**kwargs)
+
+
+def test_no_regrip_against_a_weight_estimate_dragged_below_zero():
+    """A receiver that pulled while the giver could not see it (the weight estimate of the
+    approach went negative): its still-negative load while loosened is no load back."""
+    m = machine(release_threshold=0.1, debounce_time=0.02, loosen_time=0.1)
+    t = np.arange(0.0, 2.0, DT)
+    load = np.where(t < 0.5, W, -4.0)  # pulled from 0.5 s, before any joint grasp
+    load[t >= 1.26] = -1.0  # less pull while loosened, still below zero
+    run(m, t, load, (t >= 1.2).astype(float))
+    assert m.weight < 0.0
+    assert math.isnan(m.events["regrip"])
+    assert m.phase == ReleasePhase.RETRACT

@@ -269,7 +269,8 @@ class ReleaseStateMachine:
         if not valid:
             return False
         w = self._get("weight")
-        if math.isfinite(w) and load >= self.regrip_fraction * w:
+        # (a weight estimate the receiver's early pull dragged to zero or below is none)
+        if math.isfinite(w) and w > 0.0 and load >= self.regrip_fraction * w:
             if math.isnan(self._get("returned_since")):
                 self._set("returned_since", t)
             if t - self._get("returned_since") >= self.debounce_time - 1e-9:
