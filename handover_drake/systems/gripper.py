@@ -115,10 +115,10 @@ class GripperCommand(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
         self.DeclareStateOutputPort("desired_state", self._state)
 
-    def _light_hold_goal(self, context):
-        """The light hold's targets, or None outside a light hold."""
-        g = self._grip.Eval(context)[0]
-        if not 0.25 <= g < 0.75:
+    def _light_hold_goal(self, context, grip: float):
+        """The light hold's targets for the grip command ``grip``, or None outside a light
+        hold."""
+        if not 0.25 <= grip < 0.75:
             return None
         n = self._q_open.size
         q = self._finger_state.Eval(context)[:n]
@@ -130,7 +130,7 @@ class GripperCommand(LeafSystem):
         q = context.get_discrete_state(self._state).value()[:n]
         grip = self._grip.Eval(context)[0]
         closing = grip >= (0.5 if self._stiffness is None else 0.75)
-        light = None if self._stiffness is None else self._light_hold_goal(context)
+        light = None if self._stiffness is None else self._light_hold_goal(context, grip)
         if light is not None:
             discrete_state.get_mutable_vector(int(self._state)).SetFromVector(
                 np.concatenate([light, np.zeros(n)]))
