@@ -18,7 +18,9 @@ from handover_drake.scenario.config import Scenario
 from handover_drake.systems.ik import (
     LIMIT_DAMPING_TIME,
     RETRACT_LIMIT_MARGIN,
+    WITHDRAW_CLEARANCE,
     DifferentialIK,
+    DifferentialIKSolver,
     retreat_velocity_bounds,
 )
 from handover_drake.systems.load_estimator import AddWristLoadEstimator, AddWristWrenchSensor
@@ -309,6 +311,35 @@ def test_differential_ik_retreat_comes_to_rest_clear_of_the_joint_limits():
     plant, _, q, _, back = _retreat(q0, retract_limit_margin=0.0, limit_damping_time=1e-3)
     assert np.degrees(np.minimum(q - lo, hi - q).min()) < 1.2
     assert back.max() > 0.12
+
+
+def test_a_stalled_withdraw_goes_on_until_the_hand_has_withdrawn_6_cm():
+    """The withdraw's clearance rule alone (``withdraw_velocities``): with the elbow (a4)
+    on its retreat band the QP cannot move the hand along its -z; the withdraw still goes
+    on while the hand is less than ``WITHDRAW_CLEARANCE`` back from where the retreat began
+    (open fingers clear the object first), and turns into the return once it is farther."""
+    plant, grasp = st.add_control_arm(RigidTransform([0, 0, 0.6]))
+    q0 = np.radians([29.7, 55.5, -30.8, -98.1, -152.8, 51.5, 1.7])
+    solver = DifferentialIKSolver(plant, grasp, 0.01, q0)
+    ctx = plant.CreateDefaultContext()
+
+    def step(a4, withdrawn):
+        q = q0.copy()
+        q[3] = a4
+        plant.SetPositions(ctx, q)
+        X = grasp.CalcPoseInWorld(ctx)
+        z = X.rotation().matrix()[:, 2]
+        start = np.concatenate([X.translation() + withdrawn * z, z])  # began `withdrawn` ago
+        return solver.withdraw_velocities(q, np.zeros(7), start)
+
+    band = plant.GetPositionLowerLimits()[3] + 0.02 + RETRACT_LIMIT_MARGIN
+    for withdrawn in (0.0, WITHDRAW_CLEARANCE - 0.002):
+        v, goes_on = step(band, withdrawn)
+        assert np.abs(v).max() < 1e-6 and goes_on  # stalled, but not yet clear
+    v, goes_on = step(band, WITHDRAW_CLEARANCE + 0.002)
+    assert not goes_on  # stalled and clear: the return begins
+    v, goes_on = step(q0[3], WITHDRAW_CLEARANCE + 0.01)  # free to withdraw: it goes on
+    assert goes_on and np.abs(v).max() > 0.1
 
 
 def test_differential_ik_reference_moves_every_integration_step_along_the_held_velocity():
