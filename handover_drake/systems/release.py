@@ -249,16 +249,23 @@ class ReleaseStateMachine:
         self._set("loosened", 1.0 if self.loosen_time > 0.0 else 0.0)
         self._set("returned_since", math.nan)
 
+    def _arm(self, t: float) -> None:
+        """Enter the joint-grasp phase at ``t``: the time-out and the load's trackers anew."""
+        self._set("phase", float(ReleasePhase.JOINT_GRASP))
+        self._set("armed_at", t)
+        for name in ("relieved_since", "zero_since", "below_since"):
+            self._set(name, math.nan)
+
     def _regrip(self, t: float, grasped: bool) -> None:
         """The load came back while loosened: grip firmly, wait for a transfer again."""
         self._event("regrip", t)
-        for name in ("t_release", "t_zero_crossing", "t_load_transfer", "relieved_since",
-                     "zero_since", "below_since", "returned_since"):
+        for name in ("t_release", "t_zero_crossing", "t_load_transfer", "returned_since"):
             self._set(name, math.nan)
         self._set("loosened", 0.0)
         self._set("release_scale", 1.0)
-        self._set("armed_at", t)
-        self._set("phase", float(ReleasePhase.JOINT_GRASP if grasped else ReleasePhase.APPROACH))
+        self._arm(t)
+        if not grasped:
+            self._set("phase", float(ReleasePhase.APPROACH))
 
     def _feel_for_return(self, t: float, load: float, valid: bool, grasped: bool) -> bool:
         """While loosened: True (and grip again) once the load has come back; opens fully
@@ -311,11 +318,7 @@ class ReleaseStateMachine:
                 self._set("weight", w)
                 self._set("weight_samples", n + 1)
             if grasped:
-                self._set("phase", float(ReleasePhase.JOINT_GRASP))
-                self._set("armed_at", t)
-                self._set("relieved_since", math.nan)
-                self._set("zero_since", math.nan)
-                self._set("below_since", math.nan)
+                self._arm(t)
                 self._event("joint_grasp", t)
                 phase = ReleasePhase.JOINT_GRASP
             else:
