@@ -126,6 +126,15 @@ class ReceiverConfig:
     free_stiffness: float = 1000.0
     free_rotation_stiffness: float = 50.0
     damping_ratio: float = 1.0
+    #: The part of that damping the plant integrates implicitly, as viscous damping of the
+    #: arm's joints a1..a7 (N·m·s/rad, added to the model's 0.5); the impedance leaves it
+    #: out of its explicit law, so the arm's total damping is the same. The default is the
+    #: diagonal of the free-motion law's joint damping (JᵀDJ + null space) at the start
+    #: configuration on the wrist joints a5-a7, whose inertias (0.02, 0.02, 0.0013 kg·m²)
+    #: are too small for that damping explicit at a 2 ms step (a7 oscillated at ±15
+    #: rad/s); README, "Rates".
+    joint_damping: list[float] = dataclasses.field(
+        default_factory=lambda: [0.0, 0.0, 0.0, 0.0, 9.0, 9.4, 3.2])
     retract_after: float = 0.5
     #: The pull's speed ramps up (and down at its end) over this time (s): with the
     #: compliant receiver the force on the still-held object grows as stiffness x speed.
@@ -456,6 +465,13 @@ def validate(s: Scenario) -> Scenario:
         raise ScenarioError(
             f"target_case {s.target_case!r} has the receiver going to the exchange site; "
             "set receiver.behaviour: fixed_site"
+        )
+    d = s.receiver.joint_damping
+    if not (isinstance(d, (list, tuple)) and len(d) == 7
+            and all(isinstance(x, (int, float)) and math.isfinite(x) and x >= 0 for x in d)):
+        raise ScenarioError(
+            f"receiver.joint_damping must be 7 non-negative numbers (N·m·s/rad, one per arm "
+            f"joint a1..a7); got {d!r}"
         )
     if s.receiver.site_reach not in SITE_REACHES:
         raise ScenarioError(

@@ -536,7 +536,7 @@ def _make_receiver_controller(scenario, pose_ds, arm: ArmConstants, is_arm: bool
             damping_ratio=r.damping_ratio,
             nullspace_stiffness=np.full(7, 5.0), nullspace_damping=np.full(7, 1.0),
             free_stiffness=[r.free_stiffness] * 3 + [r.free_rotation_stiffness] * 3,
-            update_period=s.impedance_period,
+            update_period=s.impedance_period, plant_damping=r.joint_damping,
         ))
         builder.ExportInput(impedance.GetInputPort("state"), "state_estimated")
         builder.Connect(receiver_ik.GetOutputPort("state_desired"),

@@ -210,7 +210,8 @@ def add_plant(builder: DiagramBuilder, scenario) -> Station:
     giver_arm = _add_arm(plant, plant, "giver", X_WG)
     receiver_is_arm = scenario.receiver.behaviour in ("arm_ds", "fixed_site")
     if receiver_is_arm:
-        receiver_arm = add_torque_controlled_arm(plant, X_WR, "receiver")
+        receiver_arm = add_torque_controlled_arm(plant, X_WR, "receiver",
+                                                 scenario.receiver.joint_damping)
     else:
         parser = Parser(plant, "receiver")
         add_package(parser)

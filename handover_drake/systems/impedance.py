@@ -19,6 +19,15 @@ arm's actuators **without** ``drake:controller_gains`` — with gains in the mod
 desired-state input unconnected, a discrete SAP plant ignores the actuation input (the
 arm falls). :func:`torque_controlled_arm_urdf` gives the shipped LWR4+ model without them.
 
+**Damping the plant integrates** (``plant_damping``): an arm joint of small inertia (the
+LWR4+'s a7 turns 0.0013 kg·m² about the tool axis) under the law's joint damping
+``JᵀDJ + N̄ᵀD_n`` of a few N·m·s/rad is stable with that damping explicit at a 1 ms plant
+step but not at 2 ms. A discrete plant integrates its joints' viscous damping implicitly;
+with ``plant_damping`` the arm's joints carry that much more damping in the plant
+(:func:`add_torque_controlled_arm`) and the controller adds ``plant_damping · v`` back to
+its output, so that the total law is unchanged (up to the effort limits, which clip the
+controller's part only).
+
 **Multi-rate evaluation** (``update_period`` > 0), as torque-controlled arms run their
 Cartesian impedance: a discrete update every ``update_period`` s linearises the law at the
 measured state ``q̄`` and the reference ``q̄_d`` of that instant — the grasp frame's pose
@@ -68,14 +77,26 @@ def torque_controlled_arm_urdf() -> str:
     return stripped
 
 
-def add_torque_controlled_arm(plant, X_WB: RigidTransform, name: str = "receiver"):
-    """Add the LWR4+ without plant-internal PD to ``plant`` (welded at ``X_WB``)."""
+def add_torque_controlled_arm(plant, X_WB: RigidTransform, name: str = "receiver",
+                              joint_damping=None):
+    """Add the LWR4+ without plant-internal PD to ``plant`` (welded at ``X_WB``), its
+    revolute joints' viscous damping raised by ``joint_damping`` (n, N·m·s/rad) above the
+    model's own."""
     parser = Parser(plant, name)
     pm = parser.package_map()
     if not pm.Contains("handover_drake_models"):
         pm.AddPackageXml(str(models_dir() / "package.xml"))
     (arm,) = parser.AddModelsFromString(torque_controlled_arm_urdf(), "urdf")
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm), X_WB)
+    if joint_damping is not None:
+        joints = [plant.get_joint(j) for j in plant.GetJointIndices(arm)
+                  if plant.get_joint(j).num_velocities() == 1]
+        d = np.asarray(joint_damping, float)
+        if d.shape != (len(joints),) or not np.all(np.isfinite(d)) or np.any(d < 0):
+            raise HandoverError(f"joint_damping must be {len(joints)} non-negative values "
+                                f"(N·m·s/rad); got {joint_damping}")
+        for joint, value in zip(joints, d, strict=True):
+            joint.set_default_damping(joint.default_damping() + float(value))
     return arm
 
 
@@ -111,6 +132,9 @@ class CartesianImpedanceController(LeafSystem):
         update_period (s): 0 evaluates the exact law whenever the actuation is read; > 0
             linearises it every ``update_period`` s (also at initialisation) and evaluates
             the stored affine law in between (module docstring).
+        plant_damping (n, N·m·s/rad, optional): the joint damping the plant adds to the
+            arm's joints (``joint_damping`` of :func:`add_torque_controlled_arm`), added
+            back here (module docstring; default none).
 
     State (``update_period`` > 0): the affine law, one discrete vector
     (:meth:`linearised_law`), computed at initialisation and every ``update_period``.
@@ -133,7 +157,7 @@ class CartesianImpedanceController(LeafSystem):
     def __init__(self, control_plant, grasp_frame, stiffness, damping_ratio: float = 1.0,
                  hand_mass: float = 3.0, hand_inertia: float = 0.05,
                  nullspace_stiffness=None, nullspace_damping=None, free_stiffness=None,
-                 update_period: float = 0.0):
+                 update_period: float = 0.0, plant_damping=None):
         super().__init__()
         self._plant = control_plant
         self._arm = control_plant.arm_instance
@@ -172,6 +196,12 @@ class CartesianImpedanceController(LeafSystem):
         self._rows_v_w = np.ix_([3, 4, 5, 0, 1, 2], np.arange(self._cols.start, self._cols.stop))
         self._origin, self._world = np.zeros(3), control_plant.world_frame()
         self._has_nullspace = bool(np.any(self.Kn) or np.any(self.Dn))
+        self.plant_damping = np.zeros(n) if plant_damping is None else np.asarray(
+            plant_damping, float)
+        if (self.plant_damping.shape != (n,) or not np.all(np.isfinite(self.plant_damping))
+                or np.any(self.plant_damping < 0)):
+            raise HandoverError(f"plant_damping must be {n} non-negative values (N·m·s/rad); "
+                                f"got {plant_damping}")
         # A second context for the reference state's kinematics (see _kinematics).
         self._ctx_desired = self._ctx.Clone()
         self._state = self.DeclareVectorInputPort("state", 2 * n)
@@ -258,6 +288,7 @@ class CartesianImpedanceController(LeafSystem):
         if self._has_nullspace:
             tau += self.nullspace_torque(J, self.Kn * (x_d[:n] - x[:n]) - self.Dn * x[n:])
         tau -= self._plant.CalcGravityGeneralizedForces(self._ctx)[self._cols]
+        tau += self.plant_damping * x[n:]
         return np.minimum(np.maximum(tau, -self.effort_limits), self.effort_limits)
 
     def gravity_linearisation(self, q, step: float = 1e-6):
@@ -311,7 +342,7 @@ class CartesianImpedanceController(LeafSystem):
         for K, D in ((self.K, self.D), (self.K_free, self.D_free)):
             M = np.empty((n, 4 * n))
             M[:, :n] = JT @ (K[:, None] * A) - N_K - G
-            M[:, n:2 * n] = -JT @ (D[:, None] * J) - N_D
+            M[:, n:2 * n] = -JT @ (D[:, None] * J) - N_D + np.diag(self.plant_damping)
             M[:, 2 * n:3 * n] = JT @ (K[:, None] * B) + N_K
             M[:, 3 * n:] = JT @ (D[:, None] * J_d)
             parts += [JT @ (K * c) - g, M]
