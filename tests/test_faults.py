@@ -546,8 +546,9 @@ def test_small_fault_sweep_meets_the_release_and_handover_goals(small_fault_swee
 
 
 def test_a_receiver_letting_go_as_the_giver_loosens_is_caught_by_the_light_hold():
-    """Fault-sweep episode 146 (seed 0, the 0.1 kg cuboid): the receiver lets go 36 ms after
-    its grasp, just as the giver's load has crossed zero. The giver loosens to its light
+    """Fault-sweep episode 41 (seed 0, the 0.1 kg cuboid; one of the two the one-step
+    release dropped): the receiver lets go 98 ms after its grasp, as the giver's load is
+    crossing zero. The giver loosens to its light
     hold, whose squeeze follows its wrist load; the object, no longer held by the receiver,
     slides a few millimetres down through the giver's fingers, the wrist load returns, the
     squeeze grows, the giver grips firmly again and hands the object over once the receiver
@@ -558,7 +559,7 @@ def test_a_receiver_letting_go_as_the_giver_loosens_is_caught_by_the_light_hold(
     from handover_drake.scenario.builder import CONTACT_GROUPS
     from handover_drake.scenario.simulate import simulate
 
-    s, inputs = episode_scenario("moving", 146, 0)
+    s, inputs = episode_scenario("moving", 41, 0)
     assert inputs["fault"] == "receiver_lets_go" and inputs["object"] == "cuboid_100g"
     result = simulate(s)
     L, ev = result.logs, result.events

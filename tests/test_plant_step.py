@@ -10,6 +10,7 @@ import importlib.util
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 _SPEC = importlib.util.spec_from_file_location(
@@ -20,9 +21,38 @@ _SPEC.loader.exec_module(rates)
 SWEEP_EPISODES = 12
 
 
-def _criteria_hold(row) -> bool:
-    return (row["same_outcome"] and row["max_event_difference_s"] <= rates.STEP_EVENT_TOLERANCE
-            and row["max_path_difference_m"] <= rates.STEP_PATH_TOLERANCE)
+@pytest.mark.parametrize("joint_damping, rings", [
+    ([0.0] * 7, True), (None, False)])  # None: the receiver's default
+def test_at_2ms_the_receivers_wrist_is_stable_with_its_damping_in_the_plant(
+        joint_damping, rings):
+    # The moving preset up to the receiver's grasp at a 2 ms step. With all of the
+    # impedance's damping explicit the wrist joint a7 (0.0013 kg·m²) rings at ±15 rad/s
+    # once the fingers touch the object; with the wrist's share integrated by the plant
+    # (receiver.joint_damping) it turns as at 1 ms (below 1.5 rad/s).
+    from handover_drake.scenario.simulate import simulate
+
+    s = rates.with_settings("moving", time_step=2e-3)
+    if joint_damping is not None:
+        s.receiver.joint_damping = joint_damping
+    r = simulate(s, duration=1.3)
+    t, v = r.logs["t"], r.logs["receiver_joints"][:, 7:]
+    assert r.logs["receiver_fingers"][-1].max() < 0.06  # the fingers closed on the object
+    a7 = np.abs(v[t > 0.95, 6]).max()
+    assert (a7 > 5.0) if rings else (a7 < 1.5), f"a7 turned at up to {a7:.2f} rad/s"
+
+
+def test_a_path_followed_later_within_the_events_tolerance_is_the_same_path():
+    t = np.arange(0.0, 1.0, rates.LOG_PERIOD)
+    def path(delay):  # at rest, then 0.7 m/s along x for 0.5 s, then at rest
+        x = 0.7 * np.clip(t - 0.2 - delay, 0.0, 0.5)
+        return np.stack([x, np.zeros_like(t), np.zeros_like(t)], axis=1)
+
+    a, late = path(0.0), path(0.02)  # the same path 20 ms later
+    assert rates.path_difference(a, late) == pytest.approx(0.014)  # at the same instants
+    assert rates.path_difference(a, late, 0.02) == pytest.approx(0.0, abs=1e-12)
+    assert rates.path_difference(a, late, 0.01) == pytest.approx(0.007)
+    other = late + np.array([0.0, 0.006, 0.0])  # 6 mm aside: another path
+    assert rates.path_difference(a, other, 0.02) == pytest.approx(0.006)
 
 
 @pytest.mark.slow
@@ -40,11 +70,12 @@ def test_the_default_plant_step_is_2ms_only_if_2ms_reproduces_1ms(tmp_path):
                                 2, 0, tmp_path / f"{dt}")[0] for dt in (1e-3, 2e-3)]
     sweep = rates.compare_sweeps(*sweeps)
     assert sweep["episodes"] == SWEEP_EPISODES
-    holds = all(_criteria_hold(r) for r in presets.values()) and not (
+    holds = all(rates.criteria_hold(r) for r in presets.values()) and not (
         sweep["different_outcomes"] or sweep["events_beyond_tolerance"]
         or sweep["exchanges_beyond_tolerance"])
-    failing = {p: (r["outcome"], r["max_event_difference_s"], r["max_path_difference_m"])
-               for p, r in presets.items() if not _criteria_hold(r)}
+    failing = {p: (r["outcome"], r["max_event_difference_s"],
+                   r["max_path_difference_within_event_tolerance_m"])
+               for p, r in presets.items() if not rates.criteria_hold(r)}
     default = load_scenario("moving").plant.time_step
     assert default in (1e-3, 2e-3)
     for preset in rates.PRESETS:  # every preset runs at the one default step

@@ -45,11 +45,13 @@ def run(duration=1.5, **kwargs):
 
 
 def simulator(external_force=None, feedforward=None, q_desired=Q0, free=None,
-              update_period=0.0):
-    """The arm (gravity on, no plant PD) with its gripper, under the controller."""
+              update_period=0.0, time_step=1e-3, plant_damping=None):
+    """The arm (gravity on, no plant PD) with its gripper, under the controller; with
+    ``plant_damping`` that much of the damping in the plant's joints (added back by the
+    controller)."""
     builder = DiagramBuilder()
-    plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=1e-3), builder)
-    arm = add_torque_controlled_arm(plant, X_WB)
+    plant, _ = AddMultibodyPlant(MultibodyPlantConfig(time_step=time_step), builder)
+    arm = add_torque_controlled_arm(plant, X_WB, joint_damping=plant_damping)
     parser = Parser(plant, "gripper")
     parser.package_map().AddPackageXml(str(models_dir() / "package.xml"))
     (gripper,) = parser.AddModels(str(models_dir() / "parallel_gripper.urdf"))
@@ -59,7 +61,8 @@ def simulator(external_force=None, feedforward=None, q_desired=Q0, free=None,
     ctrl = builder.AddSystem(CartesianImpedanceController(
         cplant, grasp, STIFFNESS, damping_ratio=1.0,
         nullspace_stiffness=np.full(7, 5.0), nullspace_damping=np.full(7, 1.0),
-        free_stiffness=[1000.0] * 3 + [50.0] * 3, update_period=update_period))
+        free_stiffness=[1000.0] * 3 + [50.0] * 3, update_period=update_period,
+        plant_damping=plant_damping))
     builder.Connect(plant.get_state_output_port(arm), ctrl.GetInputPort("state"))
     desired = builder.AddSystem(ConstantVectorSource(np.concatenate([q_desired, np.zeros(7)])))
     builder.Connect(desired.get_output_port(), ctrl.GetInputPort("state_desired"))
@@ -123,6 +126,41 @@ def test_a_feedforward_wrench_pushes_the_hand_as_an_external_force_would():
     d = p - reference_point(Q0)
     assert d[2] == pytest.approx(6.0 / 300.0, rel=0.1)
     assert np.linalg.norm(d[:2]) < 2e-3
+
+
+WRIST_DAMPING = [0.0, 0.0, 0.0, 0.0, 9.0, 9.4, 3.2]  # the receiver's default
+
+
+def _wrist_step_response(time_step, plant_damping, duration=0.6, update_period=0.0):
+    """Joint positions and velocities of the arm in free motion (the stiff gains) after a
+    reference step of 0.2 rad on the wrist joints a5..a7, every 10 ms."""
+    q_d = Q0 + np.array([0, 0, 0, 0, 0.2, 0.2, 0.2])
+    sim, plant, arm, _ = simulator(q_desired=q_d, free=0.0, time_step=time_step,
+                                   plant_damping=plant_damping, update_period=update_period)
+    ctx = plant.GetMyMutableContextFromRoot(sim.get_mutable_context())
+    samples = []
+    for t in np.arange(0.01, duration + 1e-9, 0.01):
+        sim.AdvanceTo(t)
+        samples.append(plant.GetPositionsAndVelocities(ctx, arm))
+    return np.array(samples)
+
+
+@pytest.mark.parametrize("update_period", [0.0, 0.01])
+def test_damping_moved_into_the_plant_leaves_the_law_unchanged(update_period):
+    # At a small step, where explicit and implicit damping agree, the arm moves as under
+    # the plain law: the controller adds back what the plant's joints take.
+    plain = _wrist_step_response(2.5e-4, None, 0.3, update_period)
+    split = _wrist_step_response(2.5e-4, WRIST_DAMPING, 0.3, update_period)
+    assert np.abs(plain[-1, :7] - Q0).max() > 0.05  # the arm did move
+    np.testing.assert_allclose(split[:, :7], plain[:, :7], atol=2e-3)
+
+
+def test_the_plant_damping_is_checked():
+    cplant, grasp = control_model(X_WB, FLANGE_TO_GRASP)
+    with pytest.raises(HandoverError, match="plant_damping"):
+        CartesianImpedanceController(cplant, grasp, STIFFNESS, plant_damping=[1.0] * 6)
+    with pytest.raises(HandoverError, match="joint_damping"):
+        simulator(plant_damping=[-1.0] * 7)
 
 
 def test_the_arm_model_without_plant_gains_and_the_checks():
