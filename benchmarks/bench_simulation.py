@@ -19,6 +19,8 @@ repeat are same-run ratios. Printed: medians and interquartile ranges over ``--r
 - ``handover_sensing_Xms``: the full diagram at 1 ms with the wrist sensing (load estimate,
   joint-grasp cue, release logic) every X ms instead of the scenario's
   ``sensing_period`` (``--sensing-period``, default 2 ms): the cost of that rate.
+- ``handover_step_Xms``: the full diagram at a plant step of X ms (``--plant-step``,
+  default 2 ms; README "Rates": not the default): its real-time factor.
 - ``handover_impedance_Xms``: the full diagram at 1 ms with the receiver's Cartesian
   impedance linearised every X ms instead of every ``impedance_period``
   (``--impedance-period``, default 0: the exact law at every plant step).
@@ -324,6 +326,8 @@ def main(argv=None) -> int:
     parser.add_argument("--json", metavar="FILE", help="write the figures as JSON")
     parser.add_argument("--sensing-period", type=float, nargs="*", default=[0.002],
                         help="also run the handover at these wrist-sensing periods (s)")
+    parser.add_argument("--plant-step", type=float, nargs="*", default=[0.002],
+                        help="also run the handover at these plant steps (s)")
     parser.add_argument("--impedance-period", type=float, nargs="*", default=[0.0],
                         help="also run the handover with the receiver's impedance linearised "
                              "at these periods (s; 0: the exact law every plant step)")
@@ -358,6 +362,13 @@ def main(argv=None) -> int:
             other.sensing_period = period
             factories[f"handover_sensing_{period * 1e3:g}ms"] = (
                 lambda other=other: _handover_simulator(other))
+        for step in args.plant_step:  # the same handover at other plant steps
+            if abs(step - 1e-3) < 1e-12 or abs(step - default_step) < 1e-12:
+                continue
+            other = copy.deepcopy(at_1ms)
+            other.plant.time_step = step
+            factories[f"handover_step_{step * 1e3:g}ms"] = (
+                lambda other=other: _handover_simulator(other))
         for period in args.impedance_period:
             other = copy.deepcopy(at_1ms)
             other.impedance_period = period
@@ -379,6 +390,9 @@ def main(argv=None) -> int:
         "overhead_1ms_by_sensing_period": {
             name.removeprefix("handover_sensing_"): _stats([r[name] / r["baseline"] for r in runs])
             for name in factories if name.startswith("handover_sensing_")},
+        "rtf_by_plant_step": {
+            name.removeprefix("handover_step_"): _stats([duration / r[name] for r in runs])
+            for name in factories if name.startswith("handover_step_")},
         "overhead_1ms_by_impedance_period": {
             name.removeprefix("handover_impedance_"): _stats([r[name] / r["baseline"]
                                                               for r in runs])
@@ -398,6 +412,9 @@ def main(argv=None) -> int:
                        ("rtf_default", "rtf_default (handover at the default step)")):
         s = figures[key]
         print(f"{label:<46}{s['median']:6.3f}  [IQR {s['iqr']:.3f}]")
+    for step, st in figures["rtf_by_plant_step"].items():
+        print(f"{'real-time factor at a ' + step + ' plant step':<46}{st['median']:6.3f}  "
+              f"[IQR {st['iqr']:.3f}]")
     for key, label in (("overhead_1ms_by_sensing_period", "overhead_1ms at {} wrist sensing"),
                        ("overhead_1ms_by_impedance_period", "overhead_1ms, impedance {}")):
         for period, st in figures[key].items():
