@@ -235,7 +235,7 @@ def step(args) -> dict:
                               "episodes_per_second": summary["episodes_per_second"],
                               "outcome_counts": summary.get("outcomes")})
             print(f"sweep {args.scenario} at {dt * 1e3:g} ms: {summary['episodes_per_second']}"
-                  f" episodes/s, {summary.get('outcome_counts')}", flush=True)
+                  f" episodes/s, {summary.get('outcomes')}", flush=True)
         sweep = compare_sweeps(*rows)
         sweep["runs"] = summaries
         print(f"sweep: {len(sweep['different_outcomes'])} of {sweep['episodes']} episodes with "

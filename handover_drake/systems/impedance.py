@@ -77,6 +77,14 @@ def torque_controlled_arm_urdf() -> str:
     return stripped
 
 
+def joint_dampings(name: str, values, n: int) -> np.ndarray:
+    """``values`` as ``n`` non-negative joint dampings (N·m·s/rad), or a HandoverError."""
+    d = np.asarray(values, float)
+    if d.shape != (n,) or not np.all(np.isfinite(d)) or np.any(d < 0):
+        raise HandoverError(f"{name} must be {n} non-negative values (N·m·s/rad); got {values}")
+    return d
+
+
 def add_torque_controlled_arm(plant, X_WB: RigidTransform, name: str = "receiver",
                               joint_damping=None):
     """Add the LWR4+ without plant-internal PD to ``plant`` (welded at ``X_WB``), its
@@ -91,10 +99,7 @@ def add_torque_controlled_arm(plant, X_WB: RigidTransform, name: str = "receiver
     if joint_damping is not None:
         joints = [plant.get_joint(j) for j in plant.GetJointIndices(arm)
                   if plant.get_joint(j).num_velocities() == 1]
-        d = np.asarray(joint_damping, float)
-        if d.shape != (len(joints),) or not np.all(np.isfinite(d)) or np.any(d < 0):
-            raise HandoverError(f"joint_damping must be {len(joints)} non-negative values "
-                                f"(N·m·s/rad); got {joint_damping}")
+        d = joint_dampings("joint_damping", joint_damping, len(joints))
         for joint, value in zip(joints, d, strict=True):
             joint.set_default_damping(joint.default_damping() + float(value))
     return arm
@@ -196,12 +201,8 @@ class CartesianImpedanceController(LeafSystem):
         self._rows_v_w = np.ix_([3, 4, 5, 0, 1, 2], np.arange(self._cols.start, self._cols.stop))
         self._origin, self._world = np.zeros(3), control_plant.world_frame()
         self._has_nullspace = bool(np.any(self.Kn) or np.any(self.Dn))
-        self.plant_damping = np.zeros(n) if plant_damping is None else np.asarray(
-            plant_damping, float)
-        if (self.plant_damping.shape != (n,) or not np.all(np.isfinite(self.plant_damping))
-                or np.any(self.plant_damping < 0)):
-            raise HandoverError(f"plant_damping must be {n} non-negative values (N·m·s/rad); "
-                                f"got {plant_damping}")
+        self.plant_damping = (np.zeros(n) if plant_damping is None
+                              else joint_dampings("plant_damping", plant_damping, n))
         # A second context for the reference state's kinematics (see _kinematics).
         self._ctx_desired = self._ctx.Clone()
         self._state = self.DeclareVectorInputPort("state", 2 * n)
