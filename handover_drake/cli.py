@@ -57,6 +57,7 @@ class _Interrupt:
     solver or a Drake system rethrows it as a RuntimeError), so the flag decides."""
 
     seen = False
+    prefix = "handover-drake"  # the running command's, for a late interruption's message
 
     @classmethod
     def handler(cls, signum, frame):
@@ -69,6 +70,18 @@ def _one_line(text: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; its exit status. A Ctrl-C is reported as an interruption (status
+    130) also when it lands while the command is being left: one held back while files were
+    renamed into place is delivered as the command returns, past its own handlers."""
+    _Interrupt.prefix = "handover-drake"
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print(f"{_Interrupt.prefix}: interrupted", file=sys.stderr)
+        return 130
+
+
+def _main(argv: list[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "run", None):
@@ -76,7 +89,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     args.argv = list(sys.argv[1:] if argv is None else argv)
     args.defaults = {a.dest: a.default for a in parser.command_parsers[args.command]._actions}
-    prefix = f"handover-drake {args.command}"
+    prefix = _Interrupt.prefix = f"handover-drake {args.command}"
     in_main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGINT, _Interrupt.handler) if in_main_thread else None
     _Interrupt.seen = False

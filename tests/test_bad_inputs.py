@@ -164,6 +164,24 @@ def test_a_resumed_sweep_summarises_every_row_of_its_table(inputs, capsys):
     capsys.readouterr()
 
 
+def test_a_ctrl_c_landing_as_the_command_is_left_is_an_interruption(monkeypatch, capsys):
+    """A SIGINT held back while files were renamed into place is delivered as the command
+    returns, past its own handlers (here: as the command's log filter is removed)."""
+    import logging
+
+    def interrupted(self, f):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(logging.Logger, "removeFilter", interrupted)
+    try:
+        status = main(["simulate", "--duration", "-1"])
+    except KeyboardInterrupt:
+        pytest.fail("the Ctrl-C escaped main (the process would die of SIGINT, status -2)")
+    assert status == 130
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        "handover-drake simulate: interrupted")
+
+
 def test_an_interrupted_simulation_keeps_the_earlier_run_whole(inputs):
     """SIGINT once the new log is written: the folder still holds the earlier run, all of
     it, with its own log (not the new one) beside its own summary."""
@@ -173,7 +191,8 @@ def test_an_interrupted_simulation_keeps_the_earlier_run_whole(inputs):
     status, _, err = run_process(
         ["simulate", "--scenario", "moving", "--duration", "0.5", "--no-html",
          "--out", str(d / PREVIOUS_RUN)], f"sigint:.{PREVIOUS_RUN}.partial-*/log.npz", d)
-    assert status == 130 and err.strip() == "handover-drake simulate: interrupted"
+    assert status == 130 and err.strip() == "handover-drake simulate: interrupted", (
+        status, err[-3000:])
     assert _snapshot(d / PREVIOUS_RUN) == before
     assert summary["scenario"] == "fixed"
     assert _temporaries(d) == []
