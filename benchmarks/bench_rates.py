@@ -126,6 +126,13 @@ def criteria_hold(row) -> bool:
             and row["max_path_difference_within_event_tolerance_m"] <= STEP_PATH_TOLERANCE)
 
 
+def sweep_criteria_hold(sweep) -> bool:
+    """A :func:`compare_sweeps` result meets the 2 ms criteria: every episode with the same
+    outcome, its events within 20 ms and its exchange within 5 mm."""
+    return not sweep["different_outcomes"] and (
+        sweep["events_beyond_tolerance"] == 0 and sweep["exchanges_beyond_tolerance"] == 0)
+
+
 #: The sensing limit: wrist sensing and the plant both at 1 kHz.
 LIMIT = 1e-3
 
@@ -247,8 +254,7 @@ def step(args) -> dict:
               f"({sweep['exchanges_beyond_tolerance']} beyond 5 mm)")
     holds = all(criteria_hold(r) for r in presets.values())
     if sweep is not None:
-        holds = holds and not sweep["different_outcomes"] and (
-            sweep["events_beyond_tolerance"] == 0 and sweep["exchanges_beyond_tolerance"] == 0)
+        holds = holds and sweep_criteria_hold(sweep)
     print(f"2 ms criteria {'hold' if holds else 'do NOT hold'}")
     return {"presets": presets, "sweep": sweep, "criteria_hold": holds}
 

@@ -70,9 +70,8 @@ def test_the_default_plant_step_is_2ms_only_if_2ms_reproduces_1ms(tmp_path):
                                 2, 0, tmp_path / f"{dt}")[0] for dt in (1e-3, 2e-3)]
     sweep = rates.compare_sweeps(*sweeps)
     assert sweep["episodes"] == SWEEP_EPISODES
-    holds = all(rates.criteria_hold(r) for r in presets.values()) and not (
-        sweep["different_outcomes"] or sweep["events_beyond_tolerance"]
-        or sweep["exchanges_beyond_tolerance"])
+    holds = (all(rates.criteria_hold(r) for r in presets.values())
+             and rates.sweep_criteria_hold(sweep))
     failing = {p: (r["outcome"], r["max_event_difference_s"],
                    r["max_path_difference_within_event_tolerance_m"])
                for p, r in presets.items() if not rates.criteria_hold(r)}
