@@ -22,6 +22,7 @@ from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
 from handover_drake.errors import HandoverError
 from handover_drake.systems.impedance import (
+    AddImpedanceActuation,
     CartesianImpedanceController,
     add_torque_controlled_arm,
     control_model,
@@ -319,3 +320,46 @@ def test_the_stored_law_is_updated_every_period_in_a_simulation():
 def test_the_update_period_is_checked():
     with pytest.raises(HandoverError, match="update_period"):
         _controller(update_period=-0.01)
+
+
+def test_the_cpp_evaluation_of_the_affine_law_is_the_controllers_actuation():
+    """AddImpedanceActuation's C++ systems give the leaf's own ``actuation`` output (the
+    stored law, gains blended by ``holding``, effort limits) on random states."""
+    ctrl = _controller()
+    builder = DiagramBuilder()
+    builder.AddSystem(ctrl)
+    states, torques = AddImpedanceActuation(builder, ctrl, "impedance")
+    builder.ExportInput(ctrl.GetInputPort("state"), "state")
+    builder.ConnectInput("state", states.get_input_port(0))
+    builder.ExportInput(ctrl.GetInputPort("state_desired"), "state_desired")
+    builder.ConnectInput("state_desired", states.get_input_port(1))
+    builder.ExportInput(ctrl.GetInputPort("holding"), "holding")
+    builder.ExportOutput(torques.get_output_port(), "cpp")
+    builder.ExportOutput(ctrl.GetOutputPort("actuation"), "python")
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    cctx = ctrl.GetMyMutableContextFromRoot(context)
+    rng = np.random.default_rng(11)
+    clipped = 0
+    for trial in range(40):
+        x_bar = np.concatenate([Q0 + 0.2 * rng.normal(size=7), rng.normal(size=7)])
+        xd_bar = np.concatenate([Q0 + 0.2 * rng.normal(size=7), rng.normal(size=7)])
+        cctx.get_mutable_discrete_state_vector().SetFromVector(
+            ctrl.linearised_law(x_bar, xd_bar))
+        # Away from the point; every fifth trial far enough to reach the effort limits.
+        scale = 3.0 if trial % 5 == 0 else 0.05
+        x = x_bar + scale * rng.normal(size=14)
+        x_d = xd_bar + scale * rng.normal(size=14)
+        diagram.get_input_port(0).FixValue(context, x)
+        diagram.get_input_port(1).FixValue(context, x_d)
+        diagram.get_input_port(2).FixValue(context, [rng.choice([0.0, 0.3, 1.0])])
+        python = diagram.get_output_port(1).Eval(context)
+        cpp = diagram.get_output_port(0).Eval(context)
+        np.testing.assert_allclose(cpp, python, rtol=1e-12, atol=1e-9)
+        clipped += int(np.any(np.abs(python) >= ctrl.effort_limits))
+    assert clipped >= 4  # the limits were reached, and clipped alike
+
+
+def test_the_cpp_evaluation_needs_a_multi_rate_law():
+    with pytest.raises(HandoverError, match="multi-rate law"):
+        AddImpedanceActuation(DiagramBuilder(), _controller(update_period=0.0), "impedance")

@@ -87,7 +87,11 @@ from handover_drake.systems.coordinator import AddGiverCoordinator, ScaleProduct
 from handover_drake.systems.gripper import ClosingAxisOffset
 from handover_drake.systems.hand_mount import AddHandMountReference, mount_coordinates
 from handover_drake.systems.ik import AddDifferentialIK
-from handover_drake.systems.impedance import CartesianImpedanceController, control_model
+from handover_drake.systems.impedance import (
+    AddImpedanceActuation,
+    CartesianImpedanceController,
+    control_model,
+)
 from handover_drake.systems.joint_grasp import AddJointGraspDetection, ExchangeTargetLatch
 from handover_drake.systems.perception import (
     GIVER_CAMERA,
@@ -543,7 +547,16 @@ def _make_receiver_controller(scenario, pose_ds, arm: ArmConstants, is_arm: bool
                         impedance.GetInputPort("state_desired"))
         builder.Connect(grasp_logic.GetOutputPort("joint_grasp"),
                         impedance.GetInputPort("holding"))
-        builder.ExportOutput(impedance.GetOutputPort("actuation"), "feedforward_torque")
+        if s.impedance_period > 0:
+            # The affine law between linearisations evaluated by C++ systems at every
+            # plant step (systems.impedance.AddImpedanceActuation).
+            states, torques = AddImpedanceActuation(builder, impedance, "receiver_impedance")
+            builder.ConnectInput("state_estimated", states.get_input_port(0))
+            builder.Connect(receiver_ik.GetOutputPort("state_desired"),
+                            states.get_input_port(1))
+            builder.ExportOutput(torques.get_output_port(), "feedforward_torque")
+        else:
+            builder.ExportOutput(impedance.GetOutputPort("actuation"), "feedforward_torque")
         builder.Connect(grasp_logic.GetOutputPort("retract"), receiver_ik.GetInputPort("retract"))
         systems.update(receiver_filter=receiver_filter, receiver_ik=receiver_ik,
                        receiver_impedance=impedance)

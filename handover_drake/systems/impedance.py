@@ -54,11 +54,18 @@ import math
 import re
 
 import numpy as np
+from pydrake.common import RandomDistribution
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import FixedOffsetFrame, JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem
+from pydrake.systems.primitives import (
+    Demultiplexer,
+    LinearTransformDensity,
+    Multiplexer,
+    Saturation,
+)
 from scipy.linalg.lapack import dposv
 
 from handover_drake.errors import HandoverError
@@ -225,6 +232,12 @@ class CartesianImpedanceController(LeafSystem):
             self.DeclareInitializationDiscreteUpdateEvent(self._update_law)
             self.DeclareVectorOutputPort("actuation", n, self._calc_actuation_linear)
             self.DeclareVectorOutputPort("hand_pose_error", 6, self._calc_error_linear)
+            # The stored law with the gains of the ``holding`` input blended in, for
+            # evaluation by C++ systems (AddImpedanceActuation): computed when the law or
+            # ``holding`` changes, not at every plant step.
+            self.DeclareVectorOutputPort(
+                "affine_law", 4 * n * n + n, self._calc_affine_law,
+                prerequisites_of_calc={self.xd_ticket(), self._holding.ticket()})
         else:
             self.DeclareVectorOutputPort("actuation", n, self._calc_actuation)
             self.DeclareVectorOutputPort("hand_pose_error", 6, self._calc_error)
@@ -376,6 +389,23 @@ class CartesianImpedanceController(LeafSystem):
         *_, c, A, B = self._unpack(law)
         return c + A @ q + B @ q_d
 
+    def blended_law(self, law, free: float = 0.0):
+        """``(M, b)``: the stored affine ``law``'s torque ``τ = b + M z`` (before the effort
+        limits, no feed-forward wrench) with the gains blended by ``free`` as in
+        :meth:`linear_torques`."""
+        b_c, M_c, b_f, M_f = self._unpack(law)[:4]
+        u = min(max(float(free), 0.0), 1.0)
+        if u <= 0.0:
+            return M_c, b_c
+        if u >= 1.0:
+            return M_f, b_f
+        return M_c + u * (M_f - M_c), b_c + u * (b_f - b_c)
+
+    def _calc_affine_law(self, context, output):
+        holding = self._holding.Eval(context)[0] if self._holding.HasValue(context) else 1.0
+        M, b = self.blended_law(context.get_discrete_state_vector().value(), 1.0 - holding)
+        output.SetFromVector(np.concatenate([M.ravel(order="F"), b]))
+
     def _update_law(self, context, discrete_state):
         discrete_state.set_value(self.linearised_law(self._state.Eval(context),
                                                      self._desired.Eval(context)))
@@ -404,3 +434,36 @@ class CartesianImpedanceController(LeafSystem):
         X_d, _, _ = self._kinematics(self._ctx_desired, self._desired.Eval(context))
         X, _, _ = self._kinematics(self._ctx, self._state.Eval(context))
         output.SetFromVector(self.pose_error(X, X_d))
+
+
+def AddImpedanceActuation(builder, controller: CartesianImpedanceController, name: str):
+    """The multi-rate ``controller``'s torques at every plant step by Drake's C++ systems.
+
+    Between two linearisations the torque is ``clip(b + M [q; v; q_d; v_d])`` with ``(M,
+    b)`` fixed (the ``affine_law`` output, recomputed only when the law or ``holding``
+    changes): a ``Multiplexer`` stacks the measured and reference states, a
+    ``LinearTransformDensity`` (``w_out = A w_in + b`` with ``A`` an input) applies the
+    law and a ``Saturation`` clips to the effort limits, so the plant's actuation input is
+    evaluated without a Python call. The same numbers as the controller's ``actuation``
+    output (to rounding) for a feed-forward wrench left unconnected (the C++ path takes
+    none). Returns ``(states, torques)``: the multiplexer, whose inputs 0 and 1 the caller
+    connects to the sources of the controller's ``state`` and ``state_desired``, and the
+    saturation, whose output is the actuation.
+    """
+    if controller.update_period <= 0:
+        raise HandoverError(f"{name}: the C++ evaluation needs a multi-rate law "
+                            "(update_period > 0); the exact law is the controller's own "
+                            "actuation output")
+    n = controller._n
+    states = builder.AddNamedSystem(f"{name}_states", Multiplexer([2 * n, 2 * n]))
+    law = builder.AddNamedSystem(f"{name}_law_split", Demultiplexer([4 * n * n, n]))
+    affine = builder.AddNamedSystem(f"{name}_affine", LinearTransformDensity(
+        RandomDistribution.kGaussian, 4 * n, n))  # the distribution is unused here
+    limits = builder.AddNamedSystem(f"{name}_limits", Saturation(
+        -controller.effort_limits, controller.effort_limits))
+    builder.Connect(controller.GetOutputPort("affine_law"), law.get_input_port())
+    builder.Connect(law.get_output_port(0), affine.get_input_port_A())
+    builder.Connect(law.get_output_port(1), affine.get_input_port_b())
+    builder.Connect(states.get_output_port(), affine.get_input_port_w_in())
+    builder.Connect(affine.get_output_port_w_out(), limits.get_input_port())
+    return states, limits
