@@ -136,15 +136,17 @@ def test_frame_pose_source_on_a_plant():
     assert pose_from_vector(x).IsNearlyEqualTo(X_WB @ X_BF, 1e-12)
 
 
-def test_plant_poses_match_frame_pose_sources_with_one_kinematics_pass_per_state():
-    from handover_drake.systems.poses import AddPlantPoses, PlantPoses
+def test_plant_poses_match_frame_pose_sources_with_one_kinematics_pass_per_state(monkeypatch):
+    from handover_drake.systems.poses import AddPlantPoses, PlantPoses, PlantPoseVector
 
     calls = []
+    calc = PlantPoseVector._calc_poses
 
-    class Counted(PlantPoses):
-        def _calc_poses(self, context, value):
-            calls.append(context.get_time())
-            super()._calc_poses(context, value)
+    def counted(self, context, output):
+        calls.append(context.get_time())
+        calc(self, context, output)
+
+    monkeypatch.setattr(PlantPoseVector, "_calc_poses", counted)
 
     plant = MultibodyPlant(0.0)
     inertia = SpatialInertia(1.0, np.zeros(3), UnitInertia.SolidSphere(0.1))
@@ -156,7 +158,7 @@ def test_plant_poses_match_frame_pose_sources_with_one_kinematics_pass_per_state
     builder = DiagramBuilder()
     builder.AddSystem(plant)
     frames = {"hand": (frame, X_FP), "other": (other.body_frame(), None)}
-    poses = builder.AddSystem(Counted(plant, frames))
+    poses = builder.AddSystem(PlantPoses(plant, frames))
     builder.Connect(plant.get_state_output_port(), poses.get_input_port(0))
     sources = {"hand": AddFramePoseSource(builder, plant, frame, "hand_src", X_FP),
                "other": AddFramePoseSource(builder, plant, other.body_frame(), "other_src")}

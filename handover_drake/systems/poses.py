@@ -12,7 +12,8 @@ import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Demultiplexer
 
 from handover_drake.errors import HandoverError
 from handover_drake.geometry import UNIT_QUATERNION_TOLERANCE
@@ -149,24 +150,24 @@ def AddFramePoseSource(
     return system
 
 
-class PlantPoses(LeafSystem):
-    """The world poses of several plant frames, from one forward-kinematics pass per state.
+class PlantPoseVector(LeafSystem):
+    """The world poses of several plant frames, stacked, from one forward-kinematics pass
+    per state (the Python part of :class:`PlantPoses`).
 
-    One system for all the poses a diagram reads (the hands, the wrists, the object): the
-    plant's state is copied into a context of the plant held by this system, whose forward
-    kinematics (Drake's, in C++) is evaluated once per state into a cache entry; every
-    output reads that cache. Only the bodies of ``frames`` are converted to Python (not
-    the list of every body pose that the plant's ``body_poses`` port would give).
+    The plant's state is copied into a context of the plant held by this system, whose
+    forward kinematics (Drake's, in C++) is evaluated once; only the bodies of ``frames``
+    are converted to Python (not the list of every body pose that the plant's
+    ``body_poses`` port would give).
 
-    ``frames``: ``{port name: (frame, X_FP or None)}``; port ``name`` reports the frame P
-    fixed at ``X_FP`` (default identity) in ``frame``.
+    ``frames``: ``{name: (frame, X_FP or None)}``; entry ``name`` reports the frame P fixed
+    at ``X_FP`` (default identity) in ``frame``.
 
     Input ports:
         plant_state: the plant's ``get_state_output_port()`` ``[q; v]``.
 
     Output ports:
-        one per entry of ``frames`` (7): X_WP, ``[x, y, z, qw, qx, qy, qz]`` in the world
-            frame (m, unit quaternion).
+        poses (7 per frame): X_WP of each entry of ``frames`` in order, ``[x, y, z, qw, qx,
+            qy, qz]`` in the world frame (m, unit quaternion); computed once per state.
     """
 
     def __init__(self, plant, frames: dict):
@@ -181,31 +182,51 @@ class PlantPoses(LeafSystem):
             if X_FP is not None:
                 X_BP = X_BP @ X_FP
             self._targets.append((name, frame.body(), X_BP))
+        self.names = [name for name, _, _ in self._targets]
         self._state = self.DeclareVectorInputPort(
             "plant_state", plant.num_positions() + plant.num_velocities()
         )
-        self._poses = self.DeclareCacheEntry(
-            "poses",
-            ValueProducer(
-                allocate=AbstractValue.Make(np.zeros((len(self._targets), 7))).Clone,
-                calc=self._calc_poses,
-            ),
-            prerequisites_of_calc={self._state.ticket()},
-        )
-        for i, (name, _, _) in enumerate(self._targets):
-            self.DeclareVectorOutputPort(
-                name, 7, lambda context, output, i=i: output.SetFromVector(
-                    self._poses.Eval(context)[i]
-                ),
-                prerequisites_of_calc={self._poses.ticket()},
-            )
+        self.DeclareVectorOutputPort("poses", 7 * len(self._targets), self._calc_poses,
+                                     prerequisites_of_calc={self._state.ticket()})
 
-    def _calc_poses(self, context, value):
+    def _calc_poses(self, context, output):
         plant, pc = self._plant, self._plant_context
         plant.SetPositionsAndVelocities(pc, self._state.Eval(context))
-        poses = value.get_mutable_value()
+        poses = output.get_mutable_value()
         for i, (_, body, X_BP) in enumerate(self._targets):
-            poses[i] = pose_vector(plant.EvalBodyPoseInWorld(pc, body) @ X_BP)
+            poses[7 * i:7 * i + 7] = pose_vector(plant.EvalBodyPoseInWorld(pc, body) @ X_BP)
+
+
+class PlantPoses(Diagram):
+    """The world poses of several plant frames, from one forward-kinematics pass per state.
+
+    One system for all the poses a diagram reads (the hands, the wrists, the object): a
+    :class:`PlantPoseVector` (``pose_vector``, one Python evaluation per plant state)
+    split into one port per frame by a C++ ``Demultiplexer`` (``split``), so that the
+    readers of several poses of one state cost a single Python call.
+
+    ``frames``: ``{port name: (frame, X_FP or None)}``; port ``name`` reports the frame P
+    fixed at ``X_FP`` (default identity) in ``frame``.
+
+    Input ports:
+        plant_state: the plant's ``get_state_output_port()`` ``[q; v]``.
+
+    Output ports:
+        one per entry of ``frames`` (7): X_WP, ``[x, y, z, qw, qx, qy, qz]`` in the world
+            frame (m, unit quaternion).
+    """
+
+    def __init__(self, plant, frames: dict):
+        super().__init__()
+        builder = DiagramBuilder()
+        self.pose_vector = builder.AddNamedSystem("pose_vector", PlantPoseVector(plant, frames))
+        names = self.pose_vector.names
+        split = builder.AddNamedSystem("split", Demultiplexer(7 * len(names), 7))
+        builder.Connect(self.pose_vector.get_output_port(), split.get_input_port())
+        builder.ExportInput(self.pose_vector.get_input_port(), "plant_state")
+        for i, name in enumerate(names):
+            builder.ExportOutput(split.get_output_port(i), name)
+        builder.BuildInto(self)
 
 
 def AddPlantPoses(builder, plant, frames: dict, name: str = "poses") -> PlantPoses:
