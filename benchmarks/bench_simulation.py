@@ -21,6 +21,11 @@ repeat are same-run ratios. Printed: medians and interquartile ranges over ``--r
   ``sensing_period`` (``--sensing-period``, default 2 ms): the cost of that rate.
 - ``handover_step_Xms``: the full diagram at a plant step of X ms (``--plant-step``,
   default 2 ms; README "Rates": not the default): its real-time factor.
+- ``handover_live_ports`` (or ``handover_sampled_ports``): the full diagram at 1 ms with
+  the plant's output ports the other way than the scenario has them: computed from the
+  plant's current state (``use_sampled_output_ports: false``; README "Rates": not the
+  default) or sampled at its last step (``true``, Drake's default and the scenarios'; the
+  plant's step is then an unrestricted update).
 - ``handover_impedance_Xms``: the full diagram at 1 ms with the receiver's Cartesian
   impedance linearised every X ms instead of every ``impedance_period``
   (``--impedance-period``, default 0: the exact law at every plant step).
@@ -375,6 +380,11 @@ def main(argv=None) -> int:
             label = f"{period * 1e3:g}ms" if period > 0 else "exact"
             factories[f"handover_impedance_{label}"] = (
                 lambda other=other: _handover_simulator(other))
+        # The plant's output ports the other way (sampled at its last step, or live).
+        other = copy.deepcopy(at_1ms)
+        other.plant.use_sampled_output_ports = not scenario.plant.use_sampled_output_ports
+        ports = "sampled" if other.plant.use_sampled_output_ports else "live"
+        factories[f"handover_{ports}_ports"] = lambda other=other: _handover_simulator(other)
         runs = [run_interleaved(factories, duration, args.slice, rng)
                 for _ in range(args.repeats)]
         systems = per_system_cost(at_1ms, duration, args.slice, rng)
@@ -397,6 +407,8 @@ def main(argv=None) -> int:
             name.removeprefix("handover_impedance_"): _stats([r[name] / r["baseline"]
                                                               for r in runs])
             for name in factories if name.startswith("handover_impedance_")},
+        f"overhead_1ms_{ports}_ports": _stats([r[f"handover_{ports}_ports"] / r["baseline"]
+                                               for r in runs]),
     }
     print(f"handover simulation benchmark: scenario {scenario.name}, {duration:.2f} s simulated "
           f"({'succeeded' if reference.success else 'FAILED'}, release "
@@ -419,6 +431,9 @@ def main(argv=None) -> int:
                        ("overhead_1ms_by_impedance_period", "overhead_1ms, impedance {}")):
         for period, st in figures[key].items():
             print(f"{label.format(period):<46}{st['median']:6.3f}  [IQR {st['iqr']:.3f}]")
+    st = figures[f"overhead_1ms_{ports}_ports"]
+    print(f"{'overhead_1ms, plant outputs ' + ports:<46}{st['median']:6.3f}  "
+          f"[IQR {st['iqr']:.3f}]")
     print("per-system in-simulation cost (exclusive CPU of the callbacks, % of the baseline):")
     for name, row in systems["systems"].items():
         print(f"  {name:<34}{row['percent_of_baseline']:7.2f} %  {row['us_per_call']:7.1f} µs"

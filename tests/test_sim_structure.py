@@ -142,3 +142,42 @@ def test_a_human_receiver_has_its_own_controller_subdiagram():
     assert {"receiver_replayed_hand", "receiver_hand_mount_reference",
             "receiver_grasp_logic"} <= inside and "receiver_diff_ik" not in inside
     assert hd.systems["station"].GetInputPort("receiver.desired_state").size() == 12
+
+
+def test_the_receiver_impedance_runs_no_python_at_the_plant_rate(monkeypatch):
+    """Between linearisations the plant's receiver torques come from C++ systems: in 50 ms
+    of a handover (50 plant steps, 5 linearisations) the impedance's Python actuation is
+    never called and its affine law a handful of times, and the plant receives the same
+    torques as the controller's own Python output gives."""
+    from handover_drake.systems.impedance import CartesianImpedanceController
+
+    calls = {"affine_law": 0, "actuation": 0}
+    affine, actuation = (CartesianImpedanceController._calc_affine_law,
+                         CartesianImpedanceController._calc_actuation_linear)
+
+    def counted_affine(self, context, output):
+        calls["affine_law"] += 1
+        affine(self, context, output)
+
+    def counted_actuation(self, context, output):
+        calls["actuation"] += 1
+        actuation(self, context, output)
+
+    monkeypatch.setattr(CartesianImpedanceController, "_calc_affine_law", counted_affine)
+    monkeypatch.setattr(CartesianImpedanceController, "_calc_actuation_linear",
+                        counted_actuation)
+    hd = build_handover(load_scenario("moving"))
+    simulator = Simulator(hd.diagram)
+    root = simulator.get_mutable_context()
+    st.set_initial_state(hd.station, hd.station.plant.GetMyMutableContextFromRoot(root),
+                         hd.giver_q0, hd.receiver_q0, hd.scenario.giver.grip_below_centre,
+                         hd.scenario.object_mass)
+    simulator.AdvanceTo(0.05)
+    assert calls["actuation"] == 0
+    assert 1 <= calls["affine_law"] <= 10
+    plant, arm = hd.station.plant, hd.station.receiver_arm
+    applied = plant.get_actuation_input_port(arm).Eval(plant.GetMyContextFromRoot(root))
+    imp = hd.systems["receiver_impedance"]
+    python = imp.GetOutputPort("actuation").Eval(imp.GetMyContextFromRoot(root))
+    np.testing.assert_allclose(applied, python, rtol=1e-12, atol=1e-9)
+    assert np.abs(python).max() > 1.0  # real torques (gravity at least), not zeros

@@ -44,6 +44,15 @@ quaternion ``ΔQ̄ = (η̄, ε̄)`` at the linearisation point (the world-frame 
 ``δθ = J_ω δq`` enter ``ΔQ = δQ ΔQ̄ δQ_d⁻¹``). Its error is second order in how far the
 arm moved since the update. ``update_period = 0`` evaluates the exact law at every step.
 
+**No Python at the plant's rate** (:func:`AddImpedanceActuation`): between two updates
+``τ = clip(b + M z)`` with ``z = [q; v; q_d; v_d]`` and ``(M, b)`` fixed, so the
+controller's ``affine_law`` output (``M`` column-major, then ``b``, with the gains of the
+``holding`` input blended in) is recomputed only when the law or ``holding`` changes, and
+Drake's C++ systems (``Multiplexer``, ``LinearTransformDensity``, ``Saturation``) evaluate
+the product and the effort limits at every plant step. The controller's own ``actuation``
+output computes the same torques in Python (and takes the feed-forward wrench, which the
+C++ path does not).
+
 Wrenches are ``[torque; force]`` (Drake's SpatialForce order), twists ``[v; ω]`` (the
 paper's order), both in the world frame at the grasp frame's origin.
 """

@@ -36,8 +36,8 @@ class WristWrenchSensor(LeafSystem):
     ``wrist_wrench = s · [R_WJc τ_Jc; R_WJc f_Jc]`` with ``F_Jc = [τ_Jc; f_Jc]`` the reaction
     force on the joint's child body at the child frame Jc (expressed in Jc) and ``s = +1``
     if the gripper is the joint's child body (``-1`` if it is the parent). Before the
-    discrete plant's first step the reaction forces read exactly zero; so then does this
-    port (an all-zero wrench is no measurement).
+    discrete plant's first step sampled reaction forces (Drake's default) read exactly
+    zero; so then does this port (an all-zero wrench is no measurement).
 
     Input ports:
         reaction_forces: the plant's ``get_reaction_forces_output_port()``.
@@ -116,7 +116,8 @@ class WristLoadEstimator(LeafSystem):
     ``time_step``.
 
     Sampled-port pitfall: a discrete plant's reaction forces read exactly zero before the
-    plant has taken its first step. Such an all-zero sample is not a measurement: it is
+    plant has taken its first step (with sampled output ports, Drake's default and the
+    scenarios'). Such an all-zero sample is not a measurement: it is
     skipped, ``load_valid`` stays 0 and ``load`` stays 0 until the first real sample,
     which initialises the filter (no ramp from zero, so there is never a spurious
     ``-m_gripper g`` reading).
