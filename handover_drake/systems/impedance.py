@@ -463,7 +463,7 @@ def AddImpedanceActuation(builder, controller: CartesianImpedanceController, nam
         raise HandoverError(f"{name}: the C++ evaluation needs a multi-rate law "
                             "(update_period > 0); the exact law is the controller's own "
                             "actuation output")
-    n = controller._n
+    n = controller.effort_limits.size  # the arm's joints
     states = builder.AddNamedSystem(f"{name}_states", Multiplexer([2 * n, 2 * n]))
     law = builder.AddNamedSystem(f"{name}_law_split", Demultiplexer([4 * n * n, n]))
     affine = builder.AddNamedSystem(f"{name}_affine", LinearTransformDensity(
