@@ -379,13 +379,8 @@ class CartesianImpedanceController(LeafSystem):
         """The joint torques of the stored affine ``law`` (:meth:`linearised_law`) at
         measured ``state`` and reference ``desired``; ``free`` as in :meth:`torques`."""
         n, s = self._n, self._law_slices
-        z = np.concatenate([state, desired])
-        u = min(max(float(free), 0.0), 1.0)
-        if u < 1.0:
-            tau = law[:n] + law[s[1]:s[2]].reshape(n, 4 * n) @ z
-        if u > 0.0:
-            tau_free = law[s[2]:s[3]] + law[s[3]:s[4]].reshape(n, 4 * n) @ z
-            tau = tau_free if u == 1.0 else tau + u * (tau_free - tau)
+        M, b = self.blended_law(law, free)
+        tau = b + M @ np.concatenate([state, desired])
         if wrench is not None:
             JT = law[s[4]:s[5]].reshape(n, 6)
             tau += JT @ np.concatenate([wrench[3:], wrench[:3]])
@@ -400,8 +395,8 @@ class CartesianImpedanceController(LeafSystem):
 
     def blended_law(self, law, free: float = 0.0):
         """``(M, b)``: the stored affine ``law``'s torque ``τ = b + M z`` (before the effort
-        limits, no feed-forward wrench) with the gains blended by ``free`` as in
-        :meth:`linear_torques`."""
+        limits, no feed-forward wrench) with the gains blended by ``free`` in [0, 1] from
+        the compliant (0) to the free-motion ones (1), as in :meth:`torques`."""
         b_c, M_c, b_f, M_f = self._unpack(law)[:4]
         u = min(max(float(free), 0.0), 1.0)
         if u <= 0.0:
