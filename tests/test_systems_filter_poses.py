@@ -174,6 +174,10 @@ def test_plant_poses_match_frame_pose_sources_with_one_kinematics_pass_per_state
             expected = source.get_output_port().Eval(source.GetMyContextFromRoot(ctx))
             assert np.array_equal(poses.GetOutputPort(name).Eval(poses_ctx), expected)
         assert len(calls) == trial + 1  # both ports read, one pass for this state
+        ctx.SetTime(ctx.get_time() + 0.01)  # a later instant, the same plant state
+        for name in sources:
+            poses.GetOutputPort(name).Eval(poses_ctx)
+        assert len(calls) == trial + 1  # no new pass: the poses depend on the state only
     with pytest.raises(HandoverError, match="at least one frame"):
         AddPlantPoses(DiagramBuilder(), plant, {})
 
