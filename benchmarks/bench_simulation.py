@@ -20,7 +20,8 @@ repeat are same-run ratios. Printed: medians and interquartile ranges over ``--r
   joint-grasp cue, release logic) every X ms instead of the scenario's
   ``sensing_period`` (``--sensing-period``, default 2 ms): the cost of that rate.
 - ``handover_step_Xms``: the full diagram at a plant step of X ms (``--plant-step``,
-  default 2 ms; README "Rates": not the default): its real-time factor.
+  default 2 ms; README "Rates": not the default): its real-time factor; and
+  ``replayed_step_Xms``, the physics floor at that step.
 - ``handover_live_ports`` (or ``handover_sampled_ports``): the full diagram at 1 ms with
   the plant's output ports the other way than the scenario has them: computed from the
   plant's current state (``use_sampled_output_ports: false``; README "Rates": not the
@@ -42,7 +43,11 @@ episodes per CPU second (diagram build, simulation and outcome included).
 ``--json FILE`` writes ``overhead_1ms`` (handover / baseline at 1 ms), ``rtf_default``
 (simulated / CPU seconds of the handover at the default step), ``physics_floor_1ms``
 (replayed / baseline), each with its median and IQR under ``figures``, the per-system
-costs, ``sweep_episodes_per_cpu_s`` and the run's settings.
+costs, ``sweep_episodes_per_cpu_s`` and the run's settings. The physics floor also bounds
+the goals: ``rtf_floor_1ms`` (replayed's real-time factor) is the real-time factor the
+handover would have if its controllers cost nothing, and ``sweep_bound_episodes_per_cpu_s``
+the sweep throughput then (the sweep's figure divided by the replay's share of the
+handover's CPU time, an estimate: it assumes the sweep's episodes are like the handover).
 
     python benchmarks/bench_simulation.py [--repeats 3] [--slice 0.05] [--json FILE]
 """
@@ -367,13 +372,16 @@ def main(argv=None) -> int:
             other.sensing_period = period
             factories[f"handover_sensing_{period * 1e3:g}ms"] = (
                 lambda other=other: _handover_simulator(other))
-        for step in args.plant_step:  # the same handover at other plant steps
-            if abs(step - 1e-3) < 1e-12 or abs(step - default_step) < 1e-12:
+        for step in args.plant_step:  # the same handover and its replay at other plant steps
+            if abs(step - 1e-3) < 1e-12:
                 continue
             other = copy.deepcopy(at_1ms)
             other.plant.time_step = step
-            factories[f"handover_step_{step * 1e3:g}ms"] = (
-                lambda other=other: _handover_simulator(other))
+            if abs(step - default_step) > 1e-12:
+                factories[f"handover_step_{step * 1e3:g}ms"] = (
+                    lambda other=other: _handover_simulator(other))
+            factories[f"replayed_step_{step * 1e3:g}ms"] = (
+                lambda other=other: _replayed_simulator(other, reference.logs))
         for period in args.impedance_period:
             other = copy.deepcopy(at_1ms)
             other.impedance_period = period
@@ -396,6 +404,14 @@ def main(argv=None) -> int:
         "floor_1ms": _stats([r["replayed"] / r["baseline"] for r in runs]),
         "rtf_default": _stats([duration / r[default_key] for r in runs]),
         "rtf_baseline_1ms": _stats([duration / r["baseline"] for r in runs]),
+        # Upper bounds of the goals with controllers that cost nothing: the replayed
+        # references' real-time factor, and the sweep scaled by the replay's CPU share.
+        "rtf_floor_by_plant_step": {"1ms": _stats([duration / r["replayed"] for r in runs]),
+                                    **{name.removeprefix("replayed_step_"):
+                                       _stats([duration / r[name] for r in runs])
+                                       for name in factories
+                                       if name.startswith("replayed_step_")}},
+        "replayed_share_1ms": _stats([r["replayed"] / r["handover"] for r in runs]),
         "cpu_s": {name: _stats([r[name] for r in runs]) for name in factories},
         "overhead_1ms_by_sensing_period": {
             name.removeprefix("handover_sensing_"): _stats([r[name] / r["baseline"] for r in runs])
@@ -424,6 +440,9 @@ def main(argv=None) -> int:
                        ("rtf_default", "rtf_default (handover at the default step)")):
         s = figures[key]
         print(f"{label:<46}{s['median']:6.3f}  [IQR {s['iqr']:.3f}]")
+    for step, st in figures["rtf_floor_by_plant_step"].items():
+        print(f"{'physics floor real-time factor, ' + step + ' step':<46}{st['median']:6.3f}  "
+              f"[IQR {st['iqr']:.3f}]  (the bound of rtf with free controllers)")
     for step, st in figures["rtf_by_plant_step"].items():
         print(f"{'real-time factor at a ' + step + ' plant step':<46}{st['median']:6.3f}  "
               f"[IQR {st['iqr']:.3f}]")
@@ -442,9 +461,13 @@ def main(argv=None) -> int:
           f" the rest (plant, C++ systems, framework): "
           f"{systems['rest_percent_of_baseline']:.1f} % (instrumented overhead "
           f"{systems['instrumented_overhead']:.2f})")
+    sweep_bound = None
     if sweep is not None:
+        sweep_bound = sweep["episodes_per_cpu_s"] / figures["replayed_share_1ms"]["median"]
         print(f"sweep throughput: {sweep['episodes_per_cpu_s']:.3f} episodes per CPU second "
-              f"({sweep['episodes']} randomised episodes, {', '.join(sweep['outcomes'])})")
+              f"({sweep['episodes']} randomised episodes, {', '.join(sweep['outcomes'])}); "
+              f"with free controllers about {sweep_bound:.3f} (the sweep over the replay's "
+              "share of the handover's CPU)")
     if args.json:
         from handover_drake.fileio import write_json
 
@@ -456,6 +479,8 @@ def main(argv=None) -> int:
             "rtf_default": figures["rtf_default"]["median"],
             "physics_floor_1ms": figures["floor_1ms"]["median"],
             "sweep_episodes_per_cpu_s": sweep["episodes_per_cpu_s"] if sweep else None,
+            "rtf_floor_1ms": figures["rtf_floor_by_plant_step"]["1ms"]["median"],
+            "sweep_bound_episodes_per_cpu_s": sweep_bound,
             "figures": figures, "per_system": systems, "sweep": sweep,
             "python": sys.version.split()[0],
         })

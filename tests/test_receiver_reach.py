@@ -147,3 +147,32 @@ def test_a_receiver_that_grasped_at_a_stale_view_reaches_again():
     assert width[t <= ev["missed"] + 0.01].min() < 0.005
     assert width[(t > ev["missed"]) & (t < ev["receiver_close"])].max() > 0.15
     assert row["outcome"] == "handed_over", row
+
+
+def alternating_steps(velocities, threshold: float = 0.2) -> int:
+    """Control steps whose change of a joint's held velocity reverses the previous step's,
+    both larger than ``threshold`` (rad/s): a reference chattering between two branches."""
+    dv = np.diff(np.asarray(velocities, float), axis=0)
+    flips = (dv[1:] * dv[:-1] < 0) & (np.abs(dv[1:]) > threshold) & (np.abs(dv[:-1]) > threshold)
+    return int(flips.any(axis=1).sum())
+
+
+@pytest.mark.slow
+def test_with_joint_acceleration_limits_the_second_reach_does_not_chatter_and_hands_over():
+    """Episode 159 of the sweep as drawn (the receiver's camera blind for 0.97 s): its second
+    reach brings the receiver's elbow nearly straight, where the QP's solutions alternate
+    between two branches every step (the held velocities jump by up to 4 rad/s, one step
+    forth and the next back) and the hand stalls 4.5 cm from the object until the giver
+    times out. With ``max_joint_acceleration`` (20 rad/s², the hardware's) the reference
+    moves smoothly and the object is handed over (judged from the contact results)."""
+    from handover_drake.apps.sweep import episode_row, episode_scenario
+    from handover_drake.scenario.simulate import simulate
+
+    s, inputs = episode_scenario("moving", 159, 0)
+    assert inputs["fault"] == "perception_dropout"
+    s.max_joint_acceleration = 20.0
+    result = simulate(s)
+    v = result.logs["receiver_reference"][:, 7:]
+    assert alternating_steps(v) == 0
+    assert np.abs(np.diff(v, axis=0)).max() <= 20.0 * s.control_period + 1e-3
+    assert episode_row(result)["outcome"] == "handed_over"

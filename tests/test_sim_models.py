@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from handover_drake.models import models_dir, package_url
@@ -21,6 +23,7 @@ from handover_drake.systems.ik import (
     WITHDRAW_CLEARANCE,
     DifferentialIK,
     DifferentialIKSolver,
+    differential_ik_parameters,
     retreat_velocity_bounds,
 )
 from handover_drake.systems.load_estimator import AddWristLoadEstimator, AddWristWrenchSensor
@@ -168,11 +171,12 @@ def test_mount_coordinates_round_trip():
 # --- differential IK -----------------------------------------------------------------
 
 
-def _run_ik(V, duration, q0_deg=(0, 40, 0, -80, 0, 50, 0), dt=0.01):
+def _run_ik(V, duration, q0_deg=(0, 40, 0, -80, 0, 50, 0), dt=0.01, velocities=None,
+            **kwargs):
     plant, grasp = st.add_control_arm(RigidTransform([0, 0, 0.6]))
     q0 = np.radians(q0_deg)
     builder = DiagramBuilder()
-    ik = builder.AddSystem(DifferentialIK(plant, grasp, dt, q0))
+    ik = builder.AddSystem(DifferentialIK(plant, grasp, dt, q0, **kwargs))
     src = builder.AddSystem(ConstantVectorSource(np.asarray(V, float)))
     builder.Connect(src.get_output_port(), ik.GetInputPort("twist_command"))
     sim = Simulator(builder.Build())
@@ -185,6 +189,8 @@ def _run_ik(V, duration, q0_deg=(0, 40, 0, -80, 0, 50, 0), dt=0.01):
     for t in np.arange(dt, duration + 1e-9, dt) + 0.5 * dt:
         sim.AdvanceTo(t)
         qs.append(ik.GetOutputPort("position_desired").Eval(ik_ctx).copy())
+        if velocities is not None:  # the held velocities of the step
+            velocities.append(ik.GetOutputPort("state_desired").Eval(ik_ctx)[7:].copy())
     plant.SetPositions(ctx, qs[-1])
     return plant, start, grasp.CalcPoseInWorld(ctx), np.array(qs), ik, ik_ctx
 
@@ -208,6 +214,68 @@ def test_differential_ik_honours_position_and_velocity_limits():
     speeds = np.abs(np.diff(qs, axis=0)) / 0.01
     assert np.all(speeds <= plant.GetVelocityUpperLimits() + 1e-6)
     assert np.linalg.norm(end.translation()) < 0.6 + 1.2  # it stopped at the reach limit
+
+
+def test_differential_ik_acceleration_limit_bounds_every_change_of_the_held_velocity():
+    """From rest, a fast twist: with ``max_joint_acceleration`` every joint's held velocity
+    changes by at most a·Δt per control step (0.2 rad/s at 20 rad/s² and 10 ms) and the
+    hand still moves along the commanded direction; without it the first step jumps."""
+    V = [0.4, 0.0, -0.2, 0.0, 0.0, 0.0]
+    jumps = {}
+    for a in (math.inf, 20.0):
+        kwargs = {} if math.isinf(a) else {"max_joint_acceleration": a}
+        v = []  # sampled after the steps at 0 and 10 ms from rest, then after every step
+        _, start, end, _, _, _ = _run_ik(V, 0.6, velocities=v, **kwargs)
+        jumps[a] = max(np.abs(v[0]).max() / 2, np.abs(np.diff(np.array(v), axis=0)).max())
+        moved = end.translation() - start.translation()
+        assert moved / np.linalg.norm(moved) == pytest.approx(
+            np.array(V[:3]) / np.linalg.norm(V[:3]), abs=0.02)
+    assert jumps[20.0] <= 20.0 * 0.01 + 1e-4
+    assert jumps[math.inf] > 2 * 20.0 * 0.01
+
+
+def test_with_an_acceleration_limit_the_joints_brake_before_their_position_limits():
+    """Far beyond the arm's reach and fast: the references run into joint limits. With
+    ``max_joint_acceleration`` they slow down early enough (:meth:`braking_bounds`) to
+    stop there within the acceleration limit, never jumping to a stop."""
+    a, dt = 20.0, 0.01
+    v = []
+    plant, _, _, qs, _, _ = _run_ik([1.5, 0.0, 0.0, 0.0, 2.0, 0.0], 2.0, velocities=v,
+                                    max_joint_acceleration=a)
+    lo, hi = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
+    assert np.all(qs >= lo - 1e-9) and np.all(qs <= hi + 1e-9)
+    at_limit = (qs <= lo + 0.03) | (qs >= hi - 0.03)  # the QP keeps a 0.02 rad margin
+    assert at_limit[-1].any()  # it did run into a limit
+    assert np.abs(np.diff(np.array(v), axis=0)).max() <= a * dt + 1e-4
+
+
+def test_the_damped_least_squares_fallback_keeps_the_acceleration_limit():
+    """The arm stretched straight up cannot move its hand further up: the QP is stuck and
+    the step falls back to damped least squares; with the limit that fallback moves the held
+    velocity by at most a·Δt (here from 0.5 rad/s on a2 toward the fallback's ~0)."""
+    plant, grasp = st.add_control_arm(RigidTransform([0, 0, 0.6]))
+    q = np.zeros(7)
+    v = np.array([0, 0.5, 0, 0, 0, 0, 0])
+    up = np.array([0, 0, 0.3, 0, 0, 0])
+    changes = {}
+    for a in (math.inf, 20.0):
+        solver = DifferentialIKSolver(plant, grasp, 0.01, q, max_joint_acceleration=a)
+        v_next, code = solver.joint_velocities(q, v, up)
+        assert code != 0  # no QP solution: the fallback
+        changes[a] = np.abs(v_next - v).max()
+    assert changes[20.0] <= 20.0 * 0.01 + 1e-12
+    assert changes[math.inf] > 2 * 20.0 * 0.01
+
+
+def test_differential_ik_acceleration_limit_needs_a_positive_value_and_no_parameters():
+    plant, grasp = st.add_control_arm(RigidTransform())
+    q0 = np.radians([0, 40, 0, -80, 0, 50, 0])
+    for bad in (0.0, -5.0, math.nan):
+        with pytest.raises(HandoverError, match="max_joint_acceleration must be positive"):
+            DifferentialIKSolver(plant, grasp, 0.01, q0, max_joint_acceleration=bad)
+    params = differential_ik_parameters(plant, 0.01, q0)
+    with pytest.raises(HandoverError, match="set_joint_acceleration_limits"):
+        DifferentialIKSolver(plant, grasp, 0.01, q0, params, max_joint_acceleration=20.0)
 
 
 def test_differential_ik_rejects_bad_initial_configurations():

@@ -131,6 +131,7 @@ def test_yaml_round_trip(tmp_path):
         ("receiver: {behaviour: scripted}", "scripted_poses"),
         ("receiver: {replay_rotation_scale: 2.0}", "replay_rotation_scale"),
         ("max_hand_speed: 0", "max_hand_speed"),
+        ("max_joint_acceleration: -20", "max_joint_acceleration must be zero or positive"),
         ("target_case: mixed\nreceiver: {behaviour: fixed_site, site_reach: teleport}",
          "site_reach 'teleport' unknown"),
         ("receiver: {site_reach: minimum_jerk}", "behaviour 'arm_ds' has no site to reach"),

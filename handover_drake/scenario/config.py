@@ -326,6 +326,11 @@ class Scenario:
     #: 1 m/s: real human reaches peak at 0.38-1.01 m/s (5-95 %, the 888 STL KTH reaches).
     max_hand_speed: float = 1.0
     max_hand_rotation_speed: float = 2.0
+    #: Joint acceleration limit of both arms' differential IK (rad/s², every joint; the QP
+    #: keeps each held velocity within this times the control period of the last one, as
+    #: a real arm's command limits do: the hardware's ``max_joint_acceleration`` is 20).
+    #: 0: none, the QP's joint position and velocity limits only (README "Rates").
+    max_joint_acceleration: float = 0.0
     #: The plant (Drake's own settings): time step 1 ms, point contact, SAP.
     plant: MultibodyPlantConfig = dataclasses.field(default_factory=lambda: MultibodyPlantConfig(
         time_step=1e-3, contact_model="point", discrete_contact_approximation="sap"
@@ -568,6 +573,7 @@ def validate(s: Scenario) -> Scenario:
             f"step) or at least the plant time_step {s.plant.time_step} s"
         )
     nonneg = {
+        "max_joint_acceleration": s.max_joint_acceleration,
         "velocity_filter_time_constant": s.velocity_filter_time_constant,
         "release.debounce_time": s.release.debounce_time,
         "release.load_time_constant": s.release.load_time_constant,

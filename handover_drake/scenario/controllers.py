@@ -53,6 +53,7 @@ Faults of ``scenario.faults`` are spliced into the controllers
 from __future__ import annotations
 
 import dataclasses
+import math
 from pathlib import Path
 
 import numpy as np
@@ -254,6 +255,7 @@ def _add_arm_ik(builder, s, X_W_base, q0, twist_port, who):
         builder, control_plant, control_grasp, s.control_period, q0, name=f"{who}_diff_ik",
         max_hand_speed=s.max_hand_speed, max_hand_rotation_speed=s.max_hand_rotation_speed,
         integration_step=s.plant.time_step,
+        max_joint_acceleration=s.max_joint_acceleration or math.inf,
     )
     builder.Connect(twist_port, ik.GetInputPort("twist_command"))
     builder.ExportOutput(ik.GetOutputPort("state_desired"), "desired_state")

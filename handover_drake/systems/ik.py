@@ -35,6 +35,7 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Leaf
 from pydrake.systems.primitives import AffineSystem, Demultiplexer
 
 from handover_drake.errors import HandoverError
+from handover_drake.systems.command_limits import braking_velocity_bound
 from handover_drake.systems.conversions import twist_to_spatial_velocity
 
 STATUS_CODES = {
@@ -126,7 +127,15 @@ class DifferentialIKSolver(LeafSystem):
     ``withdraw_time`` (the open fingers slide off the object instead of sweeping across
     it), then the velocity returns the reference to ``q0`` in joint space (velocity
     ``(q0 - q) / retract_time_constant``, clipped to the velocity limits, with at most
-    ``retract_acceleration`` rad/s²). Throughout the retreat the joint velocities are
+    ``retract_acceleration`` rad/s²). With a finite ``max_joint_acceleration`` (rad/s², every
+    joint) the QP also keeps ``|v_next - v| ≤ max_joint_acceleration Δt`` (Drake's joint
+    acceleration limits, from the held ``v``): a commanded twist is then followed at the
+    speed those allow, in its direction, and the damped least-squares fallback moves from
+    ``v`` by at most as much (without it, the QP's solutions at a straight elbow can
+    alternate between two branches every step); and each joint's velocity is then also
+    bounded so that, braking at that limit, it still stops within the position limits
+    (:meth:`braking_bounds`). The position limits still come first.
+    Throughout the retreat the joint velocities are
     bounded by :func:`retreat_velocity_bounds` (``retract_limit_margin``,
     ``limit_damping_time``): the references slow to rest ``retract_limit_margin`` from
     the joint limits. The withdraw turns into the return early once such a bound has
@@ -161,6 +170,7 @@ class DifferentialIKSolver(LeafSystem):
         max_hand_speed: float = math.inf,
         max_hand_rotation_speed: float = math.inf,
         integration_step: float | None = None,
+        max_joint_acceleration: float = math.inf,
     ):
         super().__init__()
         if not time_step > 0:
@@ -178,7 +188,22 @@ class DifferentialIKSolver(LeafSystem):
         self._n = n
         self._q0 = q0
         self._dt = float(time_step)
+        a_max = float(max_joint_acceleration)
+        if not a_max > 0:
+            raise HandoverError(
+                f"max_joint_acceleration must be positive rad/s² (inf: none); got {a_max}")
+        if parameters is not None and math.isfinite(a_max):
+            raise HandoverError(
+                "pass either DifferentialInverseKinematicsParameters or max_joint_acceleration, "
+                "not both: set the limits with parameters.set_joint_acceleration_limits")
         self._params = parameters or differential_ik_parameters(control_plant, time_step, q0)
+        if math.isfinite(a_max):
+            nv = control_plant.num_velocities()
+            self._params.set_joint_acceleration_limits((np.full(nv, -a_max), np.full(nv, a_max)))
+        limits = self._params.get_joint_acceleration_limits()
+        #: Per-step bound of the held velocities' change, rad/s (None: no acceleration limit).
+        self._dv_bounds = None if limits is None else (limits[0] * time_step,
+                                                      limits[1] * time_step)
         self._vmax = self._params.get_joint_velocity_limits()[1]
         self._qlim = self._params.get_joint_position_limits()
         self._retract_tau = float(retract_time_constant)
@@ -232,14 +257,35 @@ class DifferentialIKSolver(LeafSystem):
         V = self.limit_twist(V)
         self._plant.SetPositions(self._plant_context, q)
         self._plant.SetVelocities(self._plant_context, v)
-        result = DoDifferentialInverseKinematics(
-            self._plant, self._plant_context, twist_to_spatial_velocity(V).get_coeffs(),
-            self._frame_E, self._params,
-        )
+        limits = self._params.get_joint_velocity_limits()
+        braking = None if self._dv_bounds is None else self.braking_bounds(q)
+        if braking is not None:
+            self._params.set_joint_velocity_limits(braking)
+        try:
+            result = DoDifferentialInverseKinematics(
+                self._plant, self._plant_context, twist_to_spatial_velocity(V).get_coeffs(),
+                self._frame_E, self._params,
+            )
+        finally:
+            self._params.set_joint_velocity_limits(limits)
         code = STATUS_CODES.get(result.status, 1)
         if result.joint_velocities is not None and code == 0:
             return np.asarray(result.joint_velocities, dtype=float).reshape(-1), code
-        return self.damped_least_squares(V), code
+        v_dls = self.damped_least_squares(V)
+        if braking is not None:
+            v = np.asarray(v, dtype=float)
+            v_dls = np.clip(v + np.clip(v_dls - v, *self._dv_bounds), *braking)
+        return v_dls, code
+
+    def braking_bounds(self, q) -> tuple[np.ndarray, np.ndarray]:
+        """With an acceleration limit: the velocity limits at ``q`` tightened so that each
+        joint, braking at that limit, still stops inside the QP's position limits
+        (:func:`~handover_drake.systems.command_limits.braking_velocity_bound`)."""
+        a_max = self._dv_bounds[1] / self._dt
+        q = np.asarray(q, dtype=float)
+        hi = np.minimum(self._vmax, braking_velocity_bound(self._qlim[1] - q, a_max, self._dt))
+        lo = np.maximum(-self._vmax, -braking_velocity_bound(q - self._qlim[0], a_max, self._dt))
+        return lo, hi
 
     def damped_least_squares(self, V, damping: float = 0.05) -> np.ndarray:
         """Fallback where the QP is stuck (a singular or limit-bound direction): the damped
