@@ -256,29 +256,6 @@ def test_memq_handover_completes_with_limited_commands_from_the_measured_start(s
     assert rel.phase(rel.GetMyContextFromRoot(run.loop.context)) >= 3  # released
 
 
-def test_the_giver_ik_plans_within_the_command_limiters_acceleration(scenario):
-    """The hardware giver's differential IK takes the limiter's ``max_joint_acceleration``
-    (20 rad/s²): its held joint velocities change by at most a·T per 10 ms control step,
-    so the limiter need not clip joint by joint (which would bend the hand's path). Without
-    it the held velocities change by up to 0.25 rad/s in one step here (25 rad/s²)."""
-    from handover_drake.hardware.inprocess import start_in_process
-
-    run = start_in_process(scenario)
-    giver = run.loop.controller.diagram.GetSubsystemByName("giver_controller")
-    port = giver.GetOutputPort("desired_state")
-    velocities = []
-
-    def on_step(r):
-        ctx = giver.GetMyContextFromRoot(r.loop.context)
-        velocities.append(port.Eval(ctx)[7:].copy())
-
-    run.advance_to(2.0, on_step)
-    v = np.array(velocities)
-    assert np.abs(v).max() > 0.3  # it did move
-    a_max = _config().max_joint_acceleration
-    assert np.abs(np.diff(v, axis=0)).max() <= a_max * scenario.control_period + 1e-4
-
-
 def _config():
     from handover_drake.hardware.station import HardwareConfig
 

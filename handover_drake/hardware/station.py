@@ -340,16 +340,12 @@ def build_hardware_controller(lcm, scenario, calibration, q_measured, model=None
     # integrates its velocities at that period (not the simulated plant's 1 ms: five
     # simulator steps per command for a reference nobody reads in between). Likewise the
     # wrist data change once per status: the load estimate and the release logic (the
-    # scenario's sensing period) run at the command period. The differential IK plans
-    # within the command limiter's acceleration limit (unless the scenario sets its own):
-    # its QP then slows the hand along the commanded direction where the limiter would
-    # clip each joint on its own.
+    # scenario's sensing period) run at the command period.
     controller_plant = copy.copy(scenario.plant)
     controller_plant.time_step = config.command_period
     s = dataclasses.replace(
         scenario, plant=controller_plant, sensing_period=config.command_period,
-        giver=dataclasses.replace(scenario.giver, q0_deg=[float(v) for v in np.degrees(q0)]),
-        max_joint_acceleration=scenario.max_joint_acceleration or config.max_joint_acceleration)
+        giver=dataclasses.replace(scenario.giver, q0_deg=[float(v) for v in np.degrees(q0)]))
     station = hw.diagram
     out = station.GetOutputPort
     _, half_width, _ = st.OBJECTS[s.object]
