@@ -267,7 +267,8 @@ class DifferentialIKSolver(LeafSystem):
                 self._frame_E, self._params,
             )
         finally:
-            self._params.set_joint_velocity_limits(limits)
+            if braking is not None:
+                self._params.set_joint_velocity_limits(limits)
         code = STATUS_CODES.get(result.status, 1)
         if result.joint_velocities is not None and code == 0:
             return np.asarray(result.joint_velocities, dtype=float).reshape(-1), code
