@@ -410,6 +410,29 @@ def test_a_stalled_withdraw_goes_on_until_the_hand_has_withdrawn_6_cm():
     assert goes_on and np.abs(v).max() > 0.1
 
 
+def test_a_stalled_withdraw_slows_at_the_acceleration_limit_instead_of_stopping_dead():
+    """The stalled withdraw above from a held 0.5 rad/s on a2: without a limit it returns
+    zero velocities (a 0.5 rad/s jump in one step); with ``max_joint_acceleration`` it
+    changes by at most a·Δt (0.2 rad/s at 20 rad/s²)."""
+    plant, grasp = st.add_control_arm(RigidTransform([0, 0, 0.6]))
+    q = np.radians([29.7, 55.5, -30.8, -98.1, -152.8, 51.5, 1.7])
+    q[3] = plant.GetPositionLowerLimits()[3] + 0.02 + RETRACT_LIMIT_MARGIN
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, q)
+    X = grasp.CalcPoseInWorld(ctx)
+    z = X.rotation().matrix()[:, 2]
+    start = np.concatenate([X.translation(), z])
+    v = np.array([0, 0.5, 0, 0, 0, 0, 0])
+    change = {}
+    for a in (math.inf, 20.0):
+        solver = DifferentialIKSolver(plant, grasp, 0.01, q, max_joint_acceleration=a)
+        v_next, goes_on = solver.withdraw_velocities(q, v, start)
+        assert goes_on  # not yet clear
+        change[a] = np.abs(v_next - v).max()
+    assert change[math.inf] == pytest.approx(0.5)
+    assert change[20.0] <= 20.0 * 0.01 + 1e-4
+
+
 def test_differential_ik_reference_moves_every_integration_step_along_the_held_velocity():
     # Control every 10 ms, reference integrated every 1 ms. What a system sampling at 1 kHz
     # reads (a logger, as the plant: the values before that instant's updates) is the

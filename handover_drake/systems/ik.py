@@ -257,9 +257,9 @@ class DifferentialIKSolver(LeafSystem):
         V = self.limit_twist(V)
         self._plant.SetPositions(self._plant_context, q)
         self._plant.SetVelocities(self._plant_context, v)
-        limits = self._params.get_joint_velocity_limits()
         braking = None if self._dv_bounds is None else self.braking_bounds(q)
         if braking is not None:
+            limits = self._params.get_joint_velocity_limits()
             self._params.set_joint_velocity_limits(braking)
         try:
             result = DoDifferentialInverseKinematics(
@@ -323,7 +323,8 @@ class DifferentialIKSolver(LeafSystem):
         whether the withdraw goes on (False once those bounds, or no solution, have slowed
         the hand below ``WITHDRAW_STALL_FRACTION`` of the withdraw speed, after it has
         withdrawn ``WITHDRAW_CLEARANCE`` along the −z of ``start`` = frame E's position
-        and z axis when the retreat began)."""
+        and z axis when the retreat began). Without a solution the velocities are zero (with
+        an acceleration limit: ``v`` slowed toward zero at that limit)."""
         self._plant.SetPositions(self._plant_context, q)
         X_WE = self._frame_E.CalcPoseInWorld(self._plant_context)
         R_WE = X_WE.rotation().matrix()
@@ -340,7 +341,10 @@ class DifferentialIKSolver(LeafSystem):
         finally:
             self._params.set_joint_velocity_limits(limits)
         if result.joint_velocities is None or STATUS_CODES.get(result.status, 1) != 0:
-            return np.zeros(self._n), not clear
+            if self._dv_bounds is None:
+                return np.zeros(self._n), not clear
+            v = np.asarray(v, dtype=float)  # to rest, at the acceleration limit
+            return v + np.clip(-v, *self._dv_bounds), not clear
         v_next = np.asarray(result.joint_velocities, dtype=float).reshape(-1)
         J = self._plant.CalcJacobianTranslationalVelocity(
             self._plant_context, JacobianWrtVariable.kV, self._frame_E, np.zeros(3),
