@@ -274,9 +274,13 @@ class DifferentialIKSolver(LeafSystem):
             return np.asarray(result.joint_velocities, dtype=float).reshape(-1), code
         v_dls = self.damped_least_squares(V)
         if braking is not None:
-            v = np.asarray(v, dtype=float)
-            v_dls = np.clip(v + np.clip(v_dls - v, *self._dv_bounds), *braking)
+            v_dls = np.clip(self._limited_change(v, v_dls), *braking)
         return v_dls, code
+
+    def _limited_change(self, v, v_target) -> np.ndarray:
+        """``v_target``, or as close to it as the acceleration limit allows from ``v``."""
+        v = np.asarray(v, dtype=float)
+        return v + np.clip(v_target - v, *self._dv_bounds)
 
     def braking_bounds(self, q) -> tuple[np.ndarray, np.ndarray]:
         """With an acceleration limit: the velocity limits at ``q`` tightened so that each
@@ -343,8 +347,7 @@ class DifferentialIKSolver(LeafSystem):
         if result.joint_velocities is None or STATUS_CODES.get(result.status, 1) != 0:
             if self._dv_bounds is None:
                 return np.zeros(self._n), not clear
-            v = np.asarray(v, dtype=float)  # to rest, at the acceleration limit
-            return v + np.clip(-v, *self._dv_bounds), not clear
+            return self._limited_change(v, np.zeros(self._n)), not clear
         v_next = np.asarray(result.joint_velocities, dtype=float).reshape(-1)
         J = self._plant.CalcJacobianTranslationalVelocity(
             self._plant_context, JacobianWrtVariable.kV, self._frame_E, np.zeros(3),
