@@ -405,9 +405,14 @@ class CartesianImpedanceController(LeafSystem):
             return M_f, b_f
         return M_c + u * (M_f - M_c), b_c + u * (b_f - b_c)
 
-    def _calc_affine_law(self, context, output):
+    def _free_motion(self, context) -> float:
+        """The free-motion gains' share, ``1 - holding`` (``holding`` unconnected: 1)."""
         holding = self._holding.Eval(context)[0] if self._holding.HasValue(context) else 1.0
-        M, b = self.blended_law(context.get_discrete_state_vector().value(), 1.0 - holding)
+        return 1.0 - holding
+
+    def _calc_affine_law(self, context, output):
+        M, b = self.blended_law(context.get_discrete_state_vector().value(),
+                                self._free_motion(context))
         output.SetFromVector(np.concatenate([M.ravel(order="F"), b]))
 
     def _update_law(self, context, discrete_state):
@@ -416,10 +421,9 @@ class CartesianImpedanceController(LeafSystem):
 
     def _calc_actuation_linear(self, context, output):
         w = self._wrench.Eval(context) if self._wrench.HasValue(context) else None
-        holding = self._holding.Eval(context)[0] if self._holding.HasValue(context) else 1.0
         output.SetFromVector(self.linear_torques(
             context.get_discrete_state_vector().value(), self._state.Eval(context),
-            self._desired.Eval(context), w, 1.0 - holding))
+            self._desired.Eval(context), w, self._free_motion(context)))
 
     def _calc_error_linear(self, context, output):
         n = self._n
@@ -429,8 +433,7 @@ class CartesianImpedanceController(LeafSystem):
 
     def _calc_actuation(self, context, output):
         w = self._wrench.Eval(context) if self._wrench.HasValue(context) else None
-        holding = self._holding.Eval(context)[0] if self._holding.HasValue(context) else 1.0
-        free = 1.0 - holding
+        free = self._free_motion(context)
         output.SetFromVector(self.torques(self._state.Eval(context), self._desired.Eval(context),
                                           w, free))
 
