@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from tolerances import assert_same_bits
 
 from handover_drake import geometry
 from handover_drake.data import MIN_SAMPLES, QUATERNION_TOLERANCE, Demonstration
@@ -27,7 +28,8 @@ def test_valid_demonstration_properties():
     assert d.target_quaternions().shape == (20, 4)
     pos_only = make(Q=None, target_Q=None)
     assert pos_only.dim == 3
-    np.testing.assert_array_equal(pos_only.target_rotations()[0], np.eye(3))
+    assert_same_bits(pos_only.target_rotations()[0], np.eye(3),
+        why="a position-only demonstration's target rotation is the identity, set by construction")
 
 
 def test_nan_row_is_rejected_naming_file_and_sample():

@@ -8,6 +8,7 @@ import shutil
 import numpy as np
 import pytest
 import scipy.io
+from tolerances import assert_same_bits
 
 from handover_drake import geometry
 from handover_drake.data import load_demonstrations
@@ -196,8 +197,10 @@ def test_plain_kth_copy_loads_as_the_compressed_one(tmp_path, kth_folder, plain_
     assert plain.source.endswith("giver_RHand_pose_saved.csv")
     assert packed.source.endswith("giver_RHand_pose_saved.csv.gz")
     for key in ("t", "p", "Q", "target_p", "target_Q"):
-        np.testing.assert_array_equal(getattr(plain, key), getattr(packed, key))
-    np.testing.assert_array_equal(plain.meta["receiver_Q"], packed.meta["receiver_Q"])
+        assert_same_bits(getattr(plain, key), getattr(packed, key),
+                         why="the same text read from the plain and the gzip file")
+    assert_same_bits(plain.meta["receiver_Q"], packed.meta["receiver_Q"],
+                     why="the same text read from the plain and the gzip file")
 
 
 def test_plain_stl_copy_loads_as_the_compressed_one(tmp_path, repo_data, plain_copy):
@@ -210,9 +213,10 @@ def test_plain_stl_copy_loads_as_the_compressed_one(tmp_path, repo_data, plain_c
     for a, b in zip(plain, packed, strict=True):
         assert a.source.endswith(".csv") and b.source == a.source.replace(
             str(tmp_path), str(repo_data)) + ".gz"
-        np.testing.assert_array_equal(a.t, b.t)
-        np.testing.assert_array_equal(a.p, b.p)
-        np.testing.assert_array_equal(a.target_p, b.target_p)
+        assert_same_bits(a.t, b.t, why="the same text read from the plain and the gzip file")
+        assert_same_bits(a.p, b.p, why="the same text read from the plain and the gzip file")
+        assert_same_bits(a.target_p, b.target_p,
+                         why="the same text read from the plain and the gzip file")
 
 
 def test_plain_csv_format_reads_gzip_files_too(tmp_path):
@@ -224,8 +228,8 @@ def test_plain_csv_format_reads_gzip_files_too(tmp_path):
     with open(f, "rb") as src, gzip.open(tmp_path / "packed" / "d.csv.gz", "wb") as dst:
         shutil.copyfileobj(src, dst)
     (packed,) = load_demonstrations(tmp_path / "packed", "csv")
-    np.testing.assert_array_equal(plain.p, packed.p)
-    np.testing.assert_array_equal(plain.Q, packed.Q)
+    assert_same_bits(plain.p, packed.p, why="the same text read from the plain and the gzip file")
+    assert_same_bits(plain.Q, packed.Q, why="the same text read from the plain and the gzip file")
     write_csv(packed, tmp_path / "again.csv")  # and round trips through the writer
     (again,) = load_demonstrations(tmp_path / "again.csv", "csv")
     np.testing.assert_allclose(again.p, plain.p, atol=1e-9)

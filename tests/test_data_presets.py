@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from tolerances import assert_same_bits
 
 from handover_drake.data import demonstration_state, load_demonstrations
 from handover_drake.data.loaders import HAND_POSE_KEYS, read_hand_poses
@@ -57,7 +58,8 @@ def test_shipped_model_is_the_default_preset(trained):
                                    atol=1e-12, err_msg=name)
     np.testing.assert_allclose(shipped.gains, model.gains, rtol=1e-4, atol=1e-6)
     again = load_model(out)
-    np.testing.assert_array_equal(again.gains, model.gains)
+    assert_same_bits(again.gains, model.gains,
+                     why="the gains written to the model file and read back")
 
 
 def test_default_model_rollouts_converge_and_follow_the_demonstrations():

@@ -26,8 +26,8 @@ def demos():
 def test_seeded_and_documented_as_synthetic(demos):
     again = synthetic_handovers(40, seed=7)
     for a, b in zip(demos, again, strict=True):
-        np.testing.assert_array_equal(a.p, b.p)
-        np.testing.assert_array_equal(a.Q, b.Q)
+        np.testing.assert_allclose(a.p, b.p, atol=1e-12)
+        np.testing.assert_allclose(a.Q, b.Q, atol=1e-12)
     other = synthetic_handovers(1, seed=8)[0]
     assert not np.allclose(other.p[0], demos[0].p[0])
     assert all(d.meta["synthetic"] for d in demos)

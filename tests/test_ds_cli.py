@@ -7,6 +7,7 @@ import shutil
 
 import numpy as np
 import pytest
+from tolerances import assert_within_ulp
 
 from handover_drake.apps.experiments import moving_target_inputs
 from handover_drake.cli import main
@@ -33,7 +34,9 @@ def test_train_on_npz_writes_model_and_summary(tmp_path, pairs, capsys):
     model = load_model(out)
     summary = json.loads(out.with_suffix(".json").read_text())
     assert summary["n_components"] == 3 == model.n_components
-    assert summary["stability_margin"] == model.stability_margin() <= -1e-3
+    # the summary's margin and the loaded model's are computed apart, by LAPACK
+    assert_within_ulp(summary["stability_margin"], model.stability_margin())
+    assert model.stability_margin() <= -1e-3
     assert summary["objective"] == pytest.approx(model.info["objective"])
     assert summary["solver"] == "Clarabel" and summary["solve_time"] > 0
     # the file holds the model the library learns from these pairs with these settings
@@ -133,7 +136,7 @@ def test_train_preset_default(tmp_path, capsys):
     model = load_model(out)
     summary = json.loads(out.with_suffix(".json").read_text())
     assert summary["preset"] == "default" and model.is_stable
-    assert summary["stability_margin"] == model.stability_margin()
+    assert_within_ulp(summary["stability_margin"], model.stability_margin())
 
 
 def test_train_on_stl_validates_against_the_recorded_receivers_velocity(tmp_path, repo_data):
@@ -153,7 +156,7 @@ def test_train_on_stl_validates_against_the_recorded_receivers_velocity(tmp_path
     selection = json.loads(out.with_suffix(".json").read_text())["selection"]
     ts = load_training_set(folder, "stl", half_space=False)
     X, Y, ids, groups, U = moving_target_inputs(ts.demos_train, 5)
-    np.testing.assert_array_equal(X, ts.X_train)
+    assert_within_ulp(X, ts.X_train)
     fit = dict(n_components=2, metric="identity", gating="joint", seed=0,
                mirror_symmetric=False, demo_ids=ids, groups=groups)
     moving = fit_stable_ds(X, Y, target_velocity=U, **fit).info["selection"]

@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
+from tolerances import assert_same_bits
 
 from handover_drake.ds import GMRDynamicalSystem
 from handover_drake.errors import HandoverError, ModelError
@@ -61,7 +62,7 @@ def test_responsibilities_far_from_every_gaussian_are_finite_and_correct(rng, ra
          .logpdf(X) for k in range(5)], axis=1)
     np.testing.assert_allclose(h, np.exp(logp - logsumexp(logp, axis=1, keepdims=True)),
                                rtol=1e-9, atol=1e-12)
-    np.testing.assert_array_equal(h.argmax(axis=1), logp.argmax(axis=1))
+    assert_same_bits(h.argmax(axis=1), logp.argmax(axis=1), why="integer labels")
     V = model.predict(X)
     assert np.all(np.isfinite(V))
     # Far away f̂ is the weighted linear field: Ẇ = ξᵀ f̂(ξ) < 0 still.
@@ -90,7 +91,8 @@ def test_fast_single_state_path_equals_batch_path(x):
 
 def test_stable_model_has_the_attractor_at_zero(rng):
     model = random_model(rng)
-    np.testing.assert_array_equal(model.predict(np.zeros((1, 6))), 0.0)
+    assert_same_bits(model.predict(np.zeros((1, 6))), 0.0,
+                     why="b^k = 0, so f(0) = Σ h^k A^k 0 is exactly 0")
     assert model.is_stable
     assert model.stability_margin() == pytest.approx(-0.5)
     assert not random_model(rng, offsets=True).is_stable

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from tolerances import assert_same_bits
 
 from handover_drake.ds import (
     check_lyapunov_decrease,
@@ -44,7 +45,7 @@ def test_known_stable_linear_system_is_recovered(rng):
     model = fit_stable_ds(X, Y, n_components=3, seed=1)
     for k in range(3):
         np.testing.assert_allclose(model.gains[k], A, atol=0.02)
-    np.testing.assert_array_equal(model.offsets, 0.0)
+    assert_same_bits(model.offsets, 0.0, why="the learner sets b^k = 0 by construction")
     assert model.stability_margin() <= -1e-3
     assert model.info["rmse"] < 0.02 * np.sqrt(d) * 1.5
     assert model.info["certified"] and model.info["solver"] == "Clarabel"
@@ -104,7 +105,7 @@ def test_seds_objective_is_no_worse_than_sdp(rng):
     assert seds.info["seds"]["improved"]  # the full SEDS moves the Gaussians on this field
     assert seds.info["objective"] < 0.9 * sdp.info["objective"]
     assert seds.stability_margin() <= -1e-3
-    np.testing.assert_array_equal(seds.offsets, 0.0)
+    assert_same_bits(seds.offsets, 0.0, why="the learner sets b^k = 0 by construction")
     assert seds_objective(seds, X, Y) == pytest.approx(seds.info["objective"])
     ipopt = fit_stable_ds(X, Y, n_components=3, method="seds", solver="IPOPT", max_iterations=100)
     assert ipopt.info["objective"] <= sdp.info["objective"]

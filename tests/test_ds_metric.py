@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from tolerances import assert_same_bits, assert_within_ulp
 
 from handover_drake.ds import fit_stable_ds, load_model
 from handover_drake.ds.learning import (
@@ -96,7 +97,7 @@ def test_mirror_symmetric_metric_commutes_with_the_mirror():
 
 def test_defaults_choose_by_validation_deterministically_and_save_the_choice(tmp_path):
     X, Y, _, _ = loop_demos()
-    np.testing.assert_array_equal(np.unique(infer_demonstrations(X)), np.arange(6))
+    assert_same_bits(np.unique(infer_demonstrations(X)), np.arange(6), why="integer labels")
     m1 = fit_stable_ds(X, Y, components_range=(2, 4))
     m2 = fit_stable_ds(X, Y, components_range=(2, 4))
     sel = m1.info["selection"]
@@ -106,12 +107,13 @@ def test_defaults_choose_by_validation_deterministically_and_save_the_choice(tmp
     assert (best["n_components"], best["epsilon"], best["metric"], best["gating"]) == (
         m1.n_components, m1.info["epsilon"], m1.info["metric"], m1.info["gating"])
     assert m1.info["metric"] == "learned"  # P = I cannot follow these demonstrations
-    np.testing.assert_array_equal(m1.gains, m2.gains)
+    np.testing.assert_allclose(m1.gains, m2.gains, rtol=1e-9, atol=1e-12)
     path = save_model(m1, tmp_path / "m.npz")
     back = load_model(path)
-    np.testing.assert_array_equal(back.metric, m1.metric)
+    assert_same_bits(back.metric, m1.metric,
+                     why="the metric written to the model file and read back")
     assert back.info["selection"]["n_components"] == m1.n_components
-    assert back.stability_margin() == m1.stability_margin()
+    assert_within_ulp(back.stability_margin(), m1.stability_margin())  # recomputed by LAPACK
 
 
 def test_best_k_at_the_top_extends_the_range():

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from tolerances import assert_same_bits
 
 from handover_drake import geometry as g
 from handover_drake.ds import PoseDS, load_model, rollout
@@ -35,8 +36,8 @@ def random_states(rng, n):
 
 def test_reflection_is_orthogonal_involutive_and_is_the_mirrored_pose_state(rng):
     M = np.diag(mirror_signs(6))
-    np.testing.assert_array_equal(M @ M, np.eye(6))
-    np.testing.assert_array_equal(M, M.T)
+    assert_same_bits(M @ M, np.eye(6), why="products and sums of 0 and ±1 are exact")
+    assert_same_bits(M, M.T, why="a diagonal matrix is its transpose")
     p, Q = rng.normal(size=(50, 3)), rng.normal(size=(50, 4))
     Q /= np.linalg.norm(Q, axis=1, keepdims=True)
     xi = g.pose_error(p, Q, np.zeros(3), Q_ID)
@@ -160,7 +161,11 @@ def test_mirror_signs_are_the_reflections_of_eq_12_to_16():
     applied to states and twists as sign patterns: the same numbers either way."""
     rng = np.random.default_rng(3)
     xi = rng.normal(size=(50, 6))
-    np.testing.assert_array_equal(xi * mirror_signs(6), g.mirror_state(xi))
-    np.testing.assert_array_equal(xi * mirror_signs(6), g.mirror_twist(xi))
-    np.testing.assert_array_equal(xi[:, :3] * mirror_signs(3), g.reflect_polar(xi[:, :3]))
-    np.testing.assert_array_equal(xi[:, :2] * mirror_signs(2), -xi[:, :2] * [1, -1])
+    assert_same_bits(xi * mirror_signs(6), g.mirror_state(xi),
+                     why="a sign flip (multiplication by ±1) is exact")
+    assert_same_bits(xi * mirror_signs(6), g.mirror_twist(xi),
+                     why="a sign flip (multiplication by ±1) is exact")
+    assert_same_bits(xi[:, :3] * mirror_signs(3), g.reflect_polar(xi[:, :3]),
+                     why="a sign flip (multiplication by ±1) is exact")
+    assert_same_bits(xi[:, :2] * mirror_signs(2), -xi[:, :2] * [1, -1],
+                     why="a sign flip (multiplication by ±1) is exact")

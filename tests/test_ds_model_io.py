@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 from scipy.io import loadmat, savemat
+from tolerances import assert_same_bits, assert_within_ulp
 
 from handover_drake.ds import (
     GMRDynamicalSystem,
@@ -35,12 +36,16 @@ def test_save_load_predict_is_bit_identical(model, tmp_path, rng):
     model.save(path)
     loaded = load_model(path)
     for name in ARRAY_SHAPES:
-        np.testing.assert_array_equal(getattr(loaded, name), getattr(model, name))
+        assert_same_bits(getattr(loaded, name), getattr(model, name),
+                         why="the arrays written to the model file and read back")
     X = rng.normal(size=(1000, 6)) * 3
-    np.testing.assert_array_equal(loaded.predict(X), model.predict(X))
-    np.testing.assert_array_equal(loaded.predict_one(X[5]), model.predict_one(X[5]))
+    assert_same_bits(loaded.predict(X), model.predict(X),
+                     why="the same code on the bits read back from the file")
+    assert_same_bits(loaded.predict_one(X[5]), model.predict_one(X[5]),
+                     why="the same code on the bits read back from the file")
     assert loaded.info["method"] == "sdp" and loaded.info["n_components"] == 3
-    assert loaded.stability_margin() == model.stability_margin()
+    # the margin is recomputed by LAPACK from the bits read back
+    assert_within_ulp(loaded.stability_margin(), model.stability_margin())
     with np.load(path) as z:
         header = json.loads(str(z["header"][()]))
     assert header["format_version"] == FORMAT_VERSION and header["dim"] == 6
@@ -54,7 +59,8 @@ def test_uncertified_model_round_trips_too(tmp_path, rng):
     gmr = fit_unconstrained_gmr(X, X @ np.array([[0.3, 1], [0, 0.2]]) + 1.0, 2)
     gmr.save(tmp_path / "gmr.npz")
     loaded = load_model(tmp_path / "gmr.npz")
-    np.testing.assert_array_equal(loaded.predict(X), gmr.predict(X))
+    assert_same_bits(loaded.predict(X), gmr.predict(X),
+                     why="the same code on the bits read back from the file")
     assert not loaded.is_stable
 
 
@@ -136,14 +142,17 @@ def test_seds_mat_round_trip_is_exact(model, tmp_path, rng):
     assert content["Sigma"].shape == (2 * d, 2 * d, K)
     back = import_seds_mat(path)
     for name in ARRAY_SHAPES:
-        np.testing.assert_array_equal(getattr(back, name), getattr(model, name))
+        assert_same_bits(getattr(back, name), getattr(model, name),
+                         why="the arrays written to the .mat file and read back")
     X = rng.normal(size=(100, 6))
-    np.testing.assert_array_equal(back.predict(X), model.predict(X))
+    assert_same_bits(back.predict(X), model.predict(X),
+                     why="the same code on the bits read back from the file")
     # And file -> model -> file keeps Priors, Mu, Sigma exactly.
     export_seds_mat(back, tmp_path / "again.mat")
     again = loadmat(tmp_path / "again.mat")
     for key in ("Priors", "Mu", "Sigma"):
-        np.testing.assert_array_equal(again[key], content[key])
+        assert_same_bits(again[key], content[key],
+                         why="Priors, Mu and Sigma read from one file and written to the next")
 
 
 def test_toolbox_file_without_extras_gives_the_toolbox_gmr(model, tmp_path, rng):
@@ -154,13 +163,13 @@ def test_toolbox_file_without_extras_gives_the_toolbox_gmr(model, tmp_path, rng)
             {"Priors": model.priors[None], "Mu": model.joint_means().T, "Sigma": Sigma})
     imported = import_seds_mat(tmp_path / "toolbox.mat")
     assert imported.n_components == K and imported.is_stable
-    np.testing.assert_array_equal(imported.offsets, 0.0)
+    assert_same_bits(imported.offsets, 0.0, why="offsets that vanish to rounding are set to 0")
     np.testing.assert_allclose(imported.gains, model.gains, rtol=1e-10, atol=1e-12)
     X = rng.normal(size=(100, 6))
     np.testing.assert_allclose(imported.predict(X), model.predict(X), rtol=1e-9, atol=1e-12)
     export_seds_mat(imported, tmp_path / "out.mat")
     out = loadmat(tmp_path / "out.mat")
-    np.testing.assert_array_equal(out["Sigma"], Sigma)
+    assert_same_bits(out["Sigma"], Sigma, why="Sigma read from the file and written back")
 
 
 def test_bad_mat_files_are_rejected(tmp_path):
@@ -183,7 +192,8 @@ def test_seds_mat_round_trip_of_a_gmr_with_offsets(tmp_path, rng):
     back = import_seds_mat(tmp_path / "gmr.mat")
     assert np.abs(back.offsets).max() > 0.1 and not back.is_stable
     for name in ARRAY_SHAPES:
-        np.testing.assert_array_equal(getattr(back, name), getattr(gmr, name))
+        assert_same_bits(getattr(back, name), getattr(gmr, name),
+                         why="the arrays written to the .mat file and read back")
 
 
 def test_format_1_file_without_a_metric_reads_as_identity(model, tmp_path):
@@ -195,7 +205,8 @@ def test_format_1_file_without_a_metric_reads_as_identity(model, tmp_path):
     model.save(tmp_path / "m.npz")
     _rewrite(tmp_path / "m.npz", tmp_path / "v1.npz", as_version_1)
     back = load_model(tmp_path / "v1.npz")
-    np.testing.assert_array_equal(back.metric, np.eye(6))
+    assert_same_bits(back.metric, np.eye(6),
+                     why="a format-1 file's metric is the identity by construction")
     # a current-format file must carry its metric
     _rewrite(tmp_path / "m.npz", tmp_path / "v2.npz", lambda c, h: c.pop("metric"))
     with pytest.raises(ModelError, match="lacks the array"):

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from tolerances import assert_same_bits, assert_within_ulp
 
 from handover_drake import geometry as g
 from handover_drake.ds import (
@@ -126,7 +127,7 @@ def test_position_only_model(rng):
     model = fit_stable_ds(X, -X, n_components=2)
     ds = PoseDS(model)
     v, w = ds.twist(np.array([0.3, -0.2, 0.1]), random_quaternions(rng, 1)[0], np.zeros(3), Q_ID)
-    np.testing.assert_array_equal(w, 0.0)
+    assert_same_bits(w, 0.0, why="a position-only model commands no rotation: ω is set to 0")
     np.testing.assert_allclose(v, -np.array([0.3, -0.2, 0.1]) * np.array([1, 1, 1]), atol=0.05)
     r = rollout(ds, np.array([0.5, 0.5, 0.5]), Q_ID, (np.zeros(3), Q_ID), duration=10.0)
     assert np.linalg.norm(r.p[-1]) < 1e-3
@@ -254,6 +255,6 @@ def test_one_pose_state_at_a_half_turn_takes_the_batch_paths_sign():
     for eps in ([0.0, 0.6, -0.8], [-0.6, 0.0, 0.8], [0.0, 0.0, -1.0]):
         Q = np.array([0.0, *eps])
         _, xi = target_frame_state_one(np.zeros(3), Q, np.zeros(3), Q_ID)
-        np.testing.assert_array_equal(xi, g.target_frame_state(np.zeros((1, 3)), Q[None],
+        assert_within_ulp(xi, g.target_frame_state(np.zeros((1, 3)), Q[None],
                                                                np.zeros(3), Q_ID)[0])
         assert next(c for c in xi[3:] if c != 0.0) > 0.0

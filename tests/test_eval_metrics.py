@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from tolerances import assert_same_bits
 
 from handover_drake.errors import HandoverError
 from handover_drake.evaluation import (
@@ -110,7 +111,7 @@ def test_dtw_aligns_a_time_stretched_copy_with_zero_cost():
     idx = np.repeat(np.arange(20), [1 + (k % 3 == 0) for k in range(20)])
     al = align_poses(p, Q, p[idx], Q[idx])
     assert al.distance == pytest.approx(0.0, abs=1e-12)
-    np.testing.assert_array_equal(idx[al.index2], al.index1)
+    assert_same_bits(idx[al.index2], al.index1, why="integer indices")
 
 
 def test_dtw_of_two_sample_swap_takes_the_cheap_path():

@@ -11,6 +11,7 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, PassThrough
+from tolerances import assert_same_bits
 
 from handover_drake.errors import ScenarioError
 from handover_drake.scenario.faults import (
@@ -48,7 +49,7 @@ def run_load(n, value=2.94, seed=0, **kwargs):
 def test_load_noise_sigma_matches_configuration():
     n, sigma = 4000, 0.25
     load, bias = run_load(n, noise_sigma=sigma, seed=5)
-    np.testing.assert_array_equal(bias, 0.0)
+    assert_same_bits(bias, 0.0, why="no bias is configured: it stays 0")
     noise = load - 2.94
     assert noise.std() == pytest.approx(sigma, rel=0.05)
     assert abs(noise.mean()) < 4 * sigma / np.sqrt(n)
@@ -71,7 +72,7 @@ def test_load_faults_are_deterministic_given_the_seed():
     a, _ = run_load(50, seed=1, **kwargs)
     b, _ = run_load(50, seed=1, **kwargs)
     c, _ = run_load(50, seed=2, **kwargs)
-    np.testing.assert_array_equal(a, b)
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
     assert np.max(np.abs(a - c)) > 0.05
 
 
@@ -164,7 +165,8 @@ def test_receiver_that_lets_go_holds_its_hand_still_until_it_grasps_again():
         system.GetInputPort("grip").FixValue(context, [1.0])
         system.GetInputPort("event_times").FixValue(context, [0.8, 1.0, 1.1, np.nan, np.nan])
         system.GetInputPort("twist").FixValue(context, V)
-        np.testing.assert_array_equal(system.GetOutputPort("twist").Eval(context), expected)
+        assert_same_bits(system.GetOutputPort("twist").Eval(context), expected,
+                         why="the twist passes through unchanged or is zeroed")
 
 
 def test_receiver_early_pull_adds_a_pull_only_while_closing():

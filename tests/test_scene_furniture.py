@@ -93,13 +93,23 @@ def test_a_dropped_object_comes_to_rest_on_the_table_top():
                                   "heavy_cylinder", "replay_human", "pose_changes",
                                   "unreliable_receiver"])
 def test_no_preset_run_touches_the_furniture(name, monkeypatch):
-    """Every preset's run is the same, to the bit, with and without the pedestals and the
-    table: nothing in them comes near the furniture."""
+    """Every preset's run is the same with and without the pedestals and the table: nothing
+    in them comes near the furniture. Two different plants (other bodies, other geometry
+    indices) sum their contact problems in other orders, so "the same" is within the golden
+    logs' tolerances (tests/golden/regenerate.py): paths within a micrometre, loads within a
+    millinewton, events within one plant step, the same outcome."""
     from handover_drake.scenario.simulate import simulate
 
     with_furniture = simulate(name)
     monkeypatch.setattr(st, "add_pedestals_and_table", lambda *a, **k: {})
     without = simulate(name)
-    for key in ("giver_pose", "receiver_pose", "object_pose", "giver_load", "receiver_load"):
-        np.testing.assert_array_equal(with_furniture.logs[key], without.logs[key])
-    assert with_furniture.events == pytest.approx(without.events, nan_ok=True)
+    for key in ("giver_pose", "receiver_pose", "object_pose"):
+        np.testing.assert_allclose(with_furniture.logs[key], without.logs[key], rtol=0,
+                                   atol=1e-6, err_msg=key)
+    for key in ("giver_load", "receiver_load"):
+        np.testing.assert_allclose(with_furniture.logs[key], without.logs[key], rtol=0,
+                                   atol=1e-3, err_msg=key)
+    step = with_furniture.scenario.plant.time_step
+    assert with_furniture.events == pytest.approx(without.events, abs=step, nan_ok=True)
+    assert with_furniture.outcome["success"] == without.outcome["success"]
+    assert with_furniture.outcome.get("failure_reason") == without.outcome.get("failure_reason")

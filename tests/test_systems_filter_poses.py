@@ -11,6 +11,7 @@ from pydrake.multibody.tree import FixedOffsetFrame, SpatialInertia, UnitInertia
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+from tolerances import assert_within_ulp
 
 from handover_drake.errors import HandoverError
 from handover_drake.geometry import rotation_matrix_to_quaternion
@@ -172,7 +173,8 @@ def test_plant_poses_match_frame_pose_sources_with_one_kinematics_pass_per_state
             plant.SetFreeBodyPose(pc, body, RigidTransform(RollPitchYaw(rpy), p))
         for name, source in sources.items():
             expected = source.get_output_port().Eval(source.GetMyContextFromRoot(ctx))
-            assert np.array_equal(poses.GetOutputPort(name).Eval(poses_ctx), expected)
+            # two code paths composing the same transforms: a few ULP of a unit pose
+            assert_within_ulp(poses.GetOutputPort(name).Eval(poses_ctx), expected, scale=4.0)
         assert len(calls) == trial + 1  # both ports read, one pass for this state
         ctx.SetTime(ctx.get_time() + 0.01)  # a later instant, the same plant state
         for name in sources:

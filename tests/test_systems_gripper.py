@@ -16,6 +16,7 @@ from pydrake.multibody.tree import PdControllerGains, PrismaticJoint, SpatialIne
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+from tolerances import assert_same_bits
 
 from handover_drake.errors import HandoverError
 from handover_drake.scenario.config import ReceiverConfig
@@ -249,7 +250,7 @@ def test_light_hold_squeezes_with_the_hold_force_and_grips_again():
     targets = command.GetOutputPort("desired_state").Eval(cmd_ctx)
     q = plant.GetPositions(plant.GetMyContextFromRoot(ctx), gripper)
     np.testing.assert_allclose(q - targets[:2], 5.0 / 4000.0, atol=3e-4)  # F / k inside
-    np.testing.assert_array_equal(targets[2:], 0.0)  # held at rest
+    assert_same_bits(targets[2:], 0.0, why="held at rest: the rates are set to 0")  # held at rest
     assert force_after(1.0, 0.8) == pytest.approx(40.0, rel=0.1)
     assert force_after(0.0, 1.1) < 0.1
     with pytest.raises(HandoverError, match="finger_stiffness"):

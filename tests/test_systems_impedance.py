@@ -19,6 +19,7 @@ from pydrake.multibody.plant import (
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
+from tolerances import assert_same_bits
 
 from handover_drake.errors import HandoverError
 from handover_drake.systems.impedance import (
@@ -310,7 +311,8 @@ def test_the_stored_law_is_updated_every_period_in_a_simulation():
     sim.AdvanceTo(0.0295)
     x_later = plant.GetPositionsAndVelocities(ctx, arm)
     assert np.abs(x_later - x_update).max() > 1e-4  # the arm moves toward its reference
-    np.testing.assert_array_equal(law(), held)
+    assert_same_bits(law(), held,
+                     why="the law held in the discrete state between updates is a copy")
     sim.AdvanceTo(0.0305)
     x_update = plant.GetPositionsAndVelocities(ctx, arm)
     assert np.abs(law() - held).max() > 1e-6

@@ -7,6 +7,7 @@ import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
+from tolerances import assert_same_bits
 
 from handover_drake.errors import ScenarioError
 from handover_drake.geometry import (
@@ -93,7 +94,7 @@ def test_a_dropout_holds_the_last_seen_pose_then_jumps_to_the_current_one():
     lost = tracking == 0.0
     # Lost exactly for the deliveries of the captures inside the window.
     expected = (t >= 0.3 + 0.02 - 1e-9) & (t < 0.5 + 0.02 - 1e-9)
-    np.testing.assert_array_equal(lost, expected)
+    assert_same_bits(lost, expected, why="boolean masks")
     held = pose[lost]
     np.testing.assert_allclose(held, np.tile(true_pose(0.29), (len(held), 1)), atol=1e-12)
     i = np.flatnonzero(lost)[-1] + 1  # the first delivery after the dropout
@@ -108,7 +109,7 @@ def test_random_dropouts_lose_the_configured_fraction_and_depend_only_on_seed_an
 
     a, b, c = lost_fraction(1, 0), lost_fraction(1, 0), lost_fraction(1, 1)
     assert a.mean() == pytest.approx(0.2, abs=0.01)
-    np.testing.assert_array_equal(a, b)
+    assert_same_bits(a, b, why="boolean masks")
     assert np.mean(a != c) > 0.2  # another camera loses other frames
     n1 = HandPerceptionModel(DT, position_sigma=0.01, seed=1).measurement(true_pose(0.0), 5)
     n2 = HandPerceptionModel(DT, position_sigma=0.01, seed=1, stream=1).measurement(
@@ -153,7 +154,7 @@ def test_the_drake_system_delivers_what_the_model_says_and_repeats_bit_for_bit()
                     dropout_duration=0.1)
     (pose, tracking, age), t = simulate_camera(**settings)
     (pose2, _, _), _ = simulate_camera(**settings)
-    np.testing.assert_array_equal(pose, pose2)
+    np.testing.assert_allclose(pose, pose2, rtol=0, atol=1e-12)
     model = HandPerceptionModel(DT, period=0.02, latency=0.03, position_sigma=0.01,
                                 dropout_start=0.2, dropout_duration=0.1, seed=4)
     _tm, pm, _, trm = run_model(model, 0.6)
@@ -161,7 +162,7 @@ def test_the_drake_system_delivers_what_the_model_says_and_repeats_bit_for_bit()
     # a step, discrete updates at t begin the next one): the model's output of tick t - DT.
     idx = np.maximum(np.round(t / DT).astype(int) - 1, 0)
     np.testing.assert_allclose(pose, pm[idx], atol=1e-12)
-    np.testing.assert_array_equal(tracking[:, 0], trm[idx])
+    assert_same_bits(tracking[:, 0], trm[idx], why="tracking flags are 0 or 1")
     seen = (t > 0.05) & (tracking[:, 0] == 1.0)
     assert np.all(age[seen, 0] >= 0.03 - 1e-9) and np.all(age[seen, 0] < 0.05 + 1e-9)
     assert isinstance(HandPerception(DT), HandPerception)

@@ -3,9 +3,10 @@
 The toolbox stores a Gaussian mixture over the joint data ``[ξ; V]`` as ``Priors``
 (1×K), ``Mu`` (2d×K) and ``Sigma`` (2d×2d×K); its GMR gives ``A^k = Σ_Vξ^k (Σ_ξ^k)⁻¹``
 and ``b^k = μ_V^k - A^k μ_ξ^k``. :func:`export_seds_mat` writes exactly those three
-variables (plus ``A``, the gains as d×d×K, and ``handover_drake_header``, a JSON
-string, which the toolbox ignores, and ``att``, the target, when the model has one) so a
-round trip through the file is exact; :func:`import_seds_mat` reads a toolbox file with or
+variables (plus ``A``, the gains as d×d×K, ``b``, the offsets as d×K, ``P``, the metric,
+and ``handover_drake_header``, a JSON string, which the toolbox ignores, and ``att``, the
+target, when the model has one) so a round trip through the file gives back the stored
+numbers themselves; :func:`import_seds_mat` reads a toolbox file with or
 without the extras, wrapped in a struct or not, and drops components of zero prior.
 """
 
@@ -40,6 +41,7 @@ def export_seds_mat(model: GMRDynamicalSystem, path) -> Path:
         "Mu": model.joint_means().T,
         "Sigma": np.transpose(model.joint_covariances(), (1, 2, 0)),
         "A": np.transpose(model.gains, (1, 2, 0)),
+        "b": model.offsets.T,
         "P": model.metric,  # the Lyapunov metric the gains are certified in (I by default)
         "handover_drake_header": json.dumps(header),
     }
@@ -79,8 +81,10 @@ def import_seds_mat(path, frame: str = "target") -> GMRDynamicalSystem:
     """Read a SEDS toolbox ``.mat`` model (``Priors`` 1×K or K×1, ``Mu`` 2d×K, ``Sigma``
     2d×2d×K), also when wrapped in a MATLAB struct (``structGMM``).
 
-    Gains are ``Σ_Vξ Σ_ξ⁻¹`` (or the file's ``A`` when it agrees with that); offsets
-    ``b = μ_V - A μ_ξ`` are kept unless they vanish to rounding (a SEDS model: ``b = 0``).
+    Gains are ``Σ_Vξ Σ_ξ⁻¹`` and offsets ``b = μ_V - A μ_ξ`` (or the file's own ``A`` and
+    ``b``, as this package writes them, when they agree with those: then the numbers read
+    are the numbers written); offsets are kept unless they vanish to rounding (a SEDS
+    model: ``b = 0``).
     Components of zero prior (at most :data:`ZERO_PRIOR` of the largest; SEDS solves
     produce them) are dropped and the others renormalised; ``info["dropped_components"]``
     lists them and ``info["notes"]`` says so.
@@ -141,15 +145,14 @@ def import_seds_mat(path, frame: str = "target") -> GMRDynamicalSystem:
         notes.append(
             f"dropped {len(dropped)} of {K} components of zero prior (indices {dropped}, "
             f"priors {[float(priors[k]) for k in dropped]}); the others were renormalised")
-    A_file = None
-    if "A" in var:
-        A_file = np.asarray(var["A"], dtype=float)
-        if A_file.ndim == 2 and K == 1:
-            A_file = A_file[:, :, None]
-        A_file = np.transpose(A_file, (2, 0, 1)) if A_file.shape == (d, d, K) else None
-    priors, Mu, Sigma = priors[keep] / priors[keep].sum(), Mu[:, keep], Sigma[:, :, keep]
+    A_file = _stored_gains(var, d, K)
+    b_file = _stored_offsets(var, d, K)
+    if dropped:  # renormalise only then: the priors read are otherwise those written
+        priors, Mu, Sigma = priors[keep] / priors[keep].sum(), Mu[:, keep], Sigma[:, :, keep]
     if A_file is not None:
         A_file = A_file[keep]
+    if b_file is not None:
+        b_file = b_file[keep]
     sig = np.transpose(Sigma, (2, 0, 1))
     mu = Mu.T
     cov, cross, cov_v = sig[:, :d, :d], sig[:, d:, :d], sig[:, d:, d:]
@@ -164,6 +167,8 @@ def import_seds_mat(path, frame: str = "target") -> GMRDynamicalSystem:
     mu_x, mu_v = mu[:, :d], mu[:, d:]
     offsets = regression_offsets(gains, mu_x, mu_v)
     tol = 1e-9 * max(1.0, float(np.abs(mu_v).max()), float(np.abs(mu_x).max()))
+    if b_file is not None and np.abs(b_file - offsets).max() <= tol:
+        offsets = b_file
     if np.abs(offsets).max() <= tol:
         offsets = np.zeros_like(offsets)
     info = {"method": "seds_mat", "source": str(path)}
@@ -211,6 +216,26 @@ def import_seds_mat(path, frame: str = "target") -> GMRDynamicalSystem:
         metric=metric,
         info=info,
     )
+
+
+def _stored_gains(var: dict, d: int, K: int):
+    """The file's own gains ``A`` (d×d×K) as (K, d, d), or None if absent or misshapen."""
+    if "A" not in var:
+        return None
+    A = np.asarray(var["A"], dtype=float)
+    if A.ndim == 2 and K == 1:
+        A = A[:, :, None]
+    return np.transpose(A, (2, 0, 1)) if A.shape == (d, d, K) else None
+
+
+def _stored_offsets(var: dict, d: int, K: int):
+    """The file's own offsets ``b`` (d×K) as (K, d), or None if absent or misshapen."""
+    if "b" not in var:
+        return None
+    b = np.asarray(var["b"], dtype=float)
+    if b.ndim == 1 and K == 1:
+        b = b[:, None]
+    return b.T.copy() if b.shape == (d, K) else None
 
 
 def _import_lpv_ds(path: Path, var: dict, frame: str) -> GMRDynamicalSystem:
