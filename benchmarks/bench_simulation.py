@@ -76,7 +76,7 @@ def _handover_simulator(scenario, model=None):
     simulator = Simulator(hd.diagram)
     root = simulator.get_mutable_context()
     set_initial_state(hd.station, hd.station.plant.GetMyMutableContextFromRoot(root),
-                      hd.giver_q0, hd.receiver_q0, scenario.giver.grip_below_centre,
+                      hd.giver.q0, hd.receiver.q0, scenario.giver.grip_below_centre,
                       scenario.object_mass)
     simulator.Initialize()
     return simulator
@@ -88,10 +88,10 @@ def _baseline_simulator(scenario):
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from handover_drake.scenario import station as st
+    from handover_drake.scenario.station import add_plant, set_initial_state
 
     builder = DiagramBuilder()
-    station = st.add_plant(builder, scenario)
+    station = add_plant(builder, scenario)
     plant = station.plant
     qg = np.radians(scenario.giver.q0_deg)
     qr = np.radians(scenario.receiver.q0_deg)
@@ -109,7 +109,7 @@ def _baseline_simulator(scenario):
             _hold_receiver_arm(builder, station, src.get_output_port(), qr)
     simulator = Simulator(builder.Build())
     pc = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
-    st.set_initial_state(station, pc, qg, qr, scenario.giver.grip_below_centre,
+    set_initial_state(station, pc, qg, qr, scenario.giver.grip_below_centre,
                          scenario.object_mass)
     simulator.Initialize()
     return simulator
@@ -130,7 +130,7 @@ def _hold_receiver_arm(builder, station, desired_port, q_gravity):
     from pydrake.systems.controllers import PidController
     from pydrake.systems.primitives import Adder, ConstantVectorSource
 
-    from handover_drake.scenario.station import FLANGE_TO_GRASP
+    from handover_drake.scenario.frames import FLANGE_TO_GRASP
     from handover_drake.systems.impedance import control_model
 
     plant = station.plant
@@ -158,10 +158,10 @@ def _replayed_simulator(scenario, logs):
     from pydrake.systems.primitives import TrajectorySource
     from pydrake.trajectories import PiecewisePolynomial
 
-    from handover_drake.scenario import station as st
+    from handover_drake.scenario.station import add_plant, set_initial_state
 
     builder = DiagramBuilder()
-    station = st.add_plant(builder, scenario)
+    station = add_plant(builder, scenario)
     plant = station.plant
     t = logs["t"]
     for instance, key in (
@@ -180,7 +180,7 @@ def _replayed_simulator(scenario, logs):
     simulator = Simulator(builder.Build())
     pc = plant.GetMyMutableContextFromRoot(simulator.get_mutable_context())
     n_r = plant.num_positions(station.receiver_arm)
-    st.set_initial_state(station, pc, logs["giver_reference"][0, :7],
+    set_initial_state(station, pc, logs["giver_reference"][0, :7],
                          logs["receiver_reference"][0, :n_r], scenario.giver.grip_below_centre,
                          scenario.object_mass)
     simulator.Initialize()

@@ -43,6 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Human-like robot-to-human object handovers on Drake "
         "(stable pose DS learned by stable GMR or SEDS, mirroring, moving targets, haptic "
         "release).",
+        epilog="exit status: 0 success (or, for simulate, the outcome the scenario expects); "
+        "1 bad input, one line on stderr; 2 a malformed command line; 3 simulate ran but the "
+        "handover did not do what the scenario expects (the verdict FAILED); 130 interrupted.",
     )
     parser.add_argument("--version", action="version", version=f"handover-drake {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -761,9 +764,11 @@ def _run_simulate(args):
     # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.fileio import output_folder, write_json
     from handover_drake.scenario.config import load_scenario
+    from handover_drake.scenario.preflight import preflight
     from handover_drake.scenario.simulate import check_pose_model, simulate
 
     scenario = load_scenario(args.scenario)
+    preflight(scenario)
     _check_number("--duration", args.duration, minimum=0, strict_minimum=True, unit="seconds")
     model = check_pose_model(_check_model_argument("--model", args.model))
     out = Path(args.out)
@@ -791,21 +796,49 @@ def _run_simulate(args):
         summary["files"] = {k: str(out / v) for k, v in names.items()}
         summary["command"] = _command_line(args)
         write_json(stage / "summary.json", summary)
+    _print_simulation(scenario, summary, out)
+    return EXIT_NOT_AS_EXPECTED if summary["verdict"]["status"] == "failed" else 0
+
+
+#: Exit status of ``simulate`` when the handover did not do what the scenario expects (the
+#: verdict FAILED); 0 is success or the expected outcome, 1 bad input, 2 a malformed command
+#: line, 130 an interruption.
+EXIT_NOT_AS_EXPECTED = 3
+
+
+def _when(t) -> str:
+    """An event time for the console: seconds, or "never" for one that did not happen."""
+    return "never" if t is None else f"{t} s"
+
+
+def _print_simulation(scenario, summary: dict, out: Path) -> None:
+    """``simulate``'s console summary: the verdict, the events, where the exchange was, the
+    warnings, the timing and the files."""
     ev, o, v = summary["events"], summary["outcome"], summary["verdict"]
     word = {"success": "SUCCESS", "expected": "AS EXPECTED", "failed": "FAILED"}[v["status"]]
     print(f"{scenario.name}: {word}: {v['reason']} ({scenario.target_case} target, "
           f"{scenario.receiver.behaviour} receiver, {scenario.object})")
-    print(f"  joint grasp {ev['joint_grasp']} s, load zero crossing {ev['zero_crossing']} s, "
-          f"release {ev['release']} s, retreat {ev['retract']} s")
+    released = ""
+    if o["released"]:
+        released = (" (after the load transfer)" if o["released_after_load_transfer"]
+                    else " (before the receiver carried the load)")
+    print(f"  joint grasp {_when(ev['joint_grasp'])}, load zero crossing "
+          f"{_when(ev['zero_crossing'])}, release {_when(ev['release'])}{released}, "
+          f"retreat {_when(ev['retract'])}")
     where = (f"exchange at {summary['exchange_position']} m" if summary["exchange_position"]
              else f"no exchange (closest hand distance {o['min_hand_distance_m']} m)")
     print(f"  {where}; dropped {o['dropped']}, in receiver's grip "
           f"{o['object_in_receiver_grip']}, in giver's grip {o['object_in_giver_grip']}")
+    for warning in o.get("warnings", []):
+        print(f"  warning: {warning}")
+    outside = (summary.get("approach") or {}).get("outside_domain")
+    if outside:
+        print(f"  warning: {100 * outside:.0f} % of a hand's approach lay outside the states the "
+              "model was trained on (approach.outside_domain in summary.json)")
     t = summary["timing"]
     print(f"  {t['simulated_s']} s simulated in {t['wall_s']} s (real-time factor "
           f"{t['real_time_factor']})")
     print(f"wrote {out / 'summary.json'}, " + ", ".join(summary["files"].values()))
-    return 0
 
 
 def _add_diagram(sub):

@@ -129,12 +129,16 @@ CASES: list[Case] = [
     Case("a folder as the model", f"simulate --model {{d}}/empty_dir --out {{d}}/s {_SIM}",
          "{d}/empty_dir is a folder; give a model file", absent="s"),
     Case("empty model file", f"simulate --model {{d}}/empty.npz --out {{d}}/s {_SIM}",
-         "empty.npz is corrupt or truncated", absent="s"),
+         "empty.npz is not a handover_drake model: a model is an .npz archive (a zip file) "
+         "written by `handover-drake train` or model.save(), and this file is empty",
+         absent="s"),
     Case("truncated model file",
          f"simulate --model {{d}}/truncated_model.npz --out {{d}}/s {_SIM}",
          "truncated_model.npz is corrupt or truncated", absent="s"),
     Case("a text file as the model", f"simulate --model {{d}}/text.npz --out {{d}}/s {_SIM}",
-         "text.npz is corrupt or truncated", absent="s"),
+         "text.npz is not a handover_drake model: a model is an .npz archive (a zip file) "
+         "written by `handover-drake train` or model.save(), and this file is text",
+         absent="s"),
     Case("training data as the model", f"simulate --model {{d}}/good.npz --out {{d}}/s {_SIM}",
          "good.npz is not a handover_drake model (no header)", absent="s"),
     Case("a data set (.npy) as the model", "evaluate --model {d}/demos.npy --out {d}/e",
@@ -169,9 +173,17 @@ CASES: list[Case] = [
          "scenario {d}/duplicate.yaml, line 3, column 1: the key 'duration' is given twice "
          "(first on line 1); keep one", absent="s"),
     Case("YAML field of the wrong type", "simulate --scenario {d}/wrong_type.yaml --out {d}/s",
-         "could not convert string to float: 'fast'", absent="s"),
+         "wrong_type.yaml, line 1: duration must be a number; got 'fast'", absent="s"),
     Case("unknown YAML key", "simulate --scenario {d}/unknown_key.yaml --out {d}/s",
-         "The fields ['durration'] were unknown to the schema. Check key names", absent="s"),
+         "unknown_key.yaml, line 1: unknown key 'durration'; did you mean 'duration'?",
+         absent="s"),
+    Case("unknown nested YAML key", "simulate --scenario {d}/unknown_nested_key.yaml --out {d}/s",
+         "unknown_nested_key.yaml, line 2: unknown key 'receiver.speed_scal'; did you mean "
+         "'speed_scale'?", absent="s"),
+    Case("nested YAML value of the wrong type",
+         "simulate --scenario {d}/wrong_nested_type.yaml --out {d}/s",
+         "wrong_nested_type.yaml, line 1: receiver.speed_scale must be a number; got 'fast'",
+         absent="s"),
     Case("empty scenario file", "simulate --scenario {d}/empty.yaml --out {d}/s",
          "empty.yaml is empty", absent="s"),
     Case("negative duration in YAML",
@@ -434,6 +446,8 @@ def make_inputs(d: Path) -> None:
         "duplicate.yaml": "duration: 3.0\nobject: cylinder_300g\nduration: 4.0\n",
         "wrong_type.yaml": "duration: fast\n",
         "unknown_key.yaml": "durration: 3.0\n",
+        "unknown_nested_key.yaml": "target_case: moving\nreceiver: {speed_scal: 0.5}\n",
+        "wrong_nested_type.yaml": "receiver: {speed_scale: fast}\n",
         "negative_duration.yaml": "duration: -1.0\n",
         "empty.yaml": "",
         "unknown_object.yaml": "object: anvil_50kg\n",
@@ -454,7 +468,7 @@ def make_inputs(d: Path) -> None:
     # An earlier simulation run (cases that must leave it as it was) and sweeps to resume.
     quiet = ["--no-html", "--no-plots"]
     assert main(["simulate", "--scenario", "fixed", "--duration", "0.3", *quiet,
-                 "--out", str(d / PREVIOUS_RUN)]) == 0
+                 "--out", str(d / PREVIOUS_RUN)]) == 3  # complete, too short to hand over
     kin = ["--episode", "kinematic", "--model", str(d / "model6.npz")]
     for name in ("sweep", "sweep_binary", "sweep_json"):
         assert main(["sweep", "--episodes", "2", "--out", str(d / name), *kin]) == 0

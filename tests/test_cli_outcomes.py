@@ -7,7 +7,8 @@ import json
 import subprocess
 import sys
 
-from handover_drake.cli import main
+from handover_drake.cli import EXIT_NOT_AS_EXPECTED, _print_simulation, main
+from handover_drake.scenario.config import load_scenario
 
 
 def test_a_receiver_that_never_pulls_is_kept_as_expected(tmp_path, capsys):
@@ -26,10 +27,10 @@ def test_a_receiver_that_never_pulls_is_kept_as_expected(tmp_path, capsys):
     assert not s["outcome"]["dropped"] and not s["success"]
 
 
-def test_a_failed_run_names_its_reason_and_no_server_is_announced(tmp_path, capsys):
+def test_a_failed_run_names_its_reason_exits_3_and_no_server_is_announced(tmp_path, capsys):
     out = tmp_path / "short"
     assert main(["simulate", "--scenario", "fixed", "--duration", "0.3", "--no-html",
-                 "--no-plots", "--out", str(out)]) == 0
+                 "--no-plots", "--out", str(out)]) == EXIT_NOT_AS_EXPECTED == 3
     std = capsys.readouterr()
     s = json.loads((out / "summary.json").read_text())
     gap = s["outcome"]["min_hand_distance_m"]
@@ -38,6 +39,25 @@ def test_a_failed_run_names_its_reason_and_no_server_is_announced(tmp_path, caps
     assert s["verdict"]["status"] == "failed" and s["verdict"]["reason"].startswith(reason)
     assert std.out.startswith(f"fixed: FAILED: {reason}")
     assert "Meshcat" not in std.out + std.err
+    # events that did not happen read "never", not "None s"
+    assert "joint grasp never, load zero crossing never, release never, retreat never" \
+        in std.out and "None" not in std.out
+
+
+def test_the_console_shows_every_warning_of_the_summary(tmp_path, capsys):
+    out = tmp_path / "short"
+    main(["simulate", "--scenario", "fixed", "--duration", "0.3", "--no-html", "--no-plots",
+          "--out", str(out)])
+    capsys.readouterr()
+    summary = json.loads((out / "summary.json").read_text())
+    summary["outcome"]["warnings"] = ["giver arm near a singularity", "receiver arm at a limit"]
+    summary["approach"]["outside_domain"] = 1.0
+    _print_simulation(load_scenario("fixed"), summary, out)
+    lines = capsys.readouterr().out.splitlines()
+    assert "  warning: giver arm near a singularity" in lines
+    assert "  warning: receiver arm at a limit" in lines
+    assert any(line.startswith("  warning: 100 % of a hand's approach lay outside")
+               for line in lines)
 
 
 def test_the_replay_server_is_said_as_what_it_is(tmp_path):
@@ -47,7 +67,7 @@ def test_the_replay_server_is_said_as_what_it_is(tmp_path):
         [sys.executable, "-m", "handover_drake.cli", "simulate", "--scenario", "fixed",
          "--duration", "0.2", "--no-plots", "--out", str(out)],
         capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
+    assert proc.returncode == 3, proc.stderr  # 0.2 s is too short to hand over
     assert proc.stdout.splitlines()[0] == (
         "recording the replay through a local Meshcat server (it stops when the command "
         "ends; replay.html plays without it)")

@@ -81,8 +81,11 @@ def test_corrupt_truncated_future_or_altered_files_are_rejected(model, tmp_path)
     with pytest.raises(ModelError, match="corrupt or truncated"):
         load_model(tmp_path / "trunc.npz")
     (tmp_path / "junk.npz").write_bytes(b"not a model at all")
-    with pytest.raises(ModelError, match="corrupt or truncated"):
+    with pytest.raises(ModelError, match=r"not a handover_drake model.*this file is text"):
         load_model(tmp_path / "junk.npz")
+    (tmp_path / "bytes.npz").write_bytes(bytes(range(128, 256)))
+    with pytest.raises(ModelError, match=r"not a handover_drake model.*binary data"):
+        load_model(tmp_path / "bytes.npz")
     with pytest.raises(ModelError, match="not found"):
         load_model(tmp_path / "missing.npz")
 
@@ -211,3 +214,22 @@ def test_format_1_file_without_a_metric_reads_as_identity(model, tmp_path):
     _rewrite(tmp_path / "m.npz", tmp_path / "v2.npz", lambda c, h: c.pop("metric"))
     with pytest.raises(ModelError, match="lacks the array"):
         load_model(tmp_path / "v2.npz")
+
+
+def test_a_round_trip_through_a_mat_keeps_the_selection_epsilon_and_certificate(tmp_path):
+    X = np.random.default_rng(0).normal(size=(400, 2))
+    model = fit_stable_ds(X, -X, n_components=2, epsilon=0.05, metric="identity",
+                          gating="joint")
+    export_seds_mat(model, tmp_path / "m.mat")
+    back = import_seds_mat(tmp_path / "m.mat")
+    for key in ("selection", "epsilon", "certificate", "method", "n_components"):
+        assert json.dumps(back.info[key], sort_keys=True) == json.dumps(
+            json.loads(json.dumps(model.info[key], default=float)), sort_keys=True), key
+    assert any("read back from the file's handover_drake_header" in n for n in back.info["notes"])
+    # a toolbox's own file says what it lacks
+    savemat(tmp_path / "toolbox.mat", {"Priors": model.priors[None],
+                                       "Mu": model.joint_means().T,
+                                       "Sigma": np.transpose(model.joint_covariances(), (1, 2, 0))})
+    plain = import_seds_mat(tmp_path / "toolbox.mat")
+    assert "selection" not in plain.info
+    assert any("selection, ε and certificate are not in it" in n for n in plain.info["notes"])

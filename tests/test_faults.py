@@ -464,11 +464,11 @@ def test_fault_systems_are_wired_between_the_signals_and_their_consumers():
     simulator = Simulator(hd.diagram)
     root = simulator.get_mutable_context()
     simulator.AdvanceTo(0.05)
-    giver = hd.systems["giver_controller"]
+    giver = hd.giver.diagram
     sys_ = {n: giver.GetSubsystemByName(n) for n in (
         "giver_wrist_load", "load_sensor_faults", "release_logic", "giver_camera",
         "giver_joint_grasp")}
-    sys_["station"] = hd.systems["station"]
+    sys_["station"] = hd.station.diagram
     ctx = {n: s.GetMyContextFromRoot(root) for n, s in sys_.items()}
     true_load = sys_["giver_wrist_load"].GetOutputPort("load").Eval(ctx["giver_wrist_load"])[0]
     seen_load = sys_["release_logic"].GetInputPort("load").Eval(ctx["release_logic"])[0]
@@ -479,9 +479,9 @@ def test_fault_systems_are_wired_between_the_signals_and_their_consumers():
         ctx["giver_joint_grasp"])
     assert 1e-4 < np.linalg.norm(seen_pose[:3] - true_pose[:3]) < 0.1
     # Perception faults reach the receiver too: its camera sees the object noisily.
-    receiver = hd.systems["receiver_controller"]
+    receiver = hd.receiver.diagram
     cam = receiver.GetSubsystemByName("receiver_camera")
-    station = hd.systems["station"]
+    station = hd.station.diagram
     seen = cam.GetOutputPort("pose").Eval(cam.GetMyContextFromRoot(root))
     true = station.GetOutputPort("object_pose").Eval(ctx["station"])
     assert 1e-4 < np.linalg.norm(seen[:3] - true[:3]) < 0.1
@@ -504,7 +504,7 @@ def test_faults_in_scenario_yaml_are_checked():
     # In the fixed case too the giver's joint-grasp cue and the receiver see through the
     # faulty cameras.
     hd = build_handover(fixed)
-    cam = hd.systems["giver_controller"].GetSubsystemByName("giver_camera")
+    cam = hd.giver.diagram.GetSubsystemByName("giver_camera")
     assert cam.model.latency == pytest.approx(0.1)
 
 

@@ -82,10 +82,10 @@ def assert_equal_3d(fig):
     axes = [ax for ax in fig.axes if isinstance(ax, Axes3D)]
     assert axes
     for ax in axes:
-        spans = [np.ptp(lim) for lim in (ax.get_xlim(), ax.get_ylim(), ax.get_zlim())]
-        assert spans == pytest.approx([spans[0]] * 3, rel=1e-6), spans
-        box = ax.get_box_aspect()
-        assert box == pytest.approx([box[0]] * 3, rel=1e-6)
+        spans = np.array([np.ptp(lim) for lim in (ax.get_xlim(), ax.get_ylim(), ax.get_zlim())])
+        box = np.asarray(ax.get_box_aspect(), float)
+        metres_per_box_unit = spans / box
+        assert metres_per_box_unit == pytest.approx([metres_per_box_unit[0]] * 3, rel=1e-6)
 
 
 def _lines_by_label(fig) -> dict[str, list]:
@@ -285,3 +285,27 @@ def test_simulation_cases_side_by_side_are_in_the_style(handover):
     for label, role in (("giver's hand", "giver"), ("receiver's hand", "receiver"),
                         ("object", "object")):
         assert {line.get_color() for line in lines[label]} == {ROLE_COLOURS[role]}
+
+
+def test_a_3d_box_fits_its_data_on_every_axis():
+    """Equal scale, and the box as long as the data on each axis (a path 0.6 m long and
+    0.02 m high gets a flat box, not a cube it fills a sliver of)."""
+    fig = style.new_figure()
+    ax = style.axes_3d(fig)
+    x = np.linspace(0.0, 0.6, 50)
+    pts = np.stack([x, 0.1 * x, 0.8 + 0.02 * np.sin(9 * x)], axis=1)
+    style.set_equal_3d(ax, pts, margin=0.08, min_aspect=0.3)
+    spans = np.array([np.ptp(lim) for lim in (ax.get_xlim(), ax.get_ylim(), ax.get_zlim())])
+    assert spans[0] == pytest.approx(0.6 * 1.08, rel=1e-9)  # x: the data and the margin
+    assert spans[2] == pytest.approx(0.3 * 0.6 * 1.08, rel=1e-9)  # z: clamped flat
+    box = np.asarray(ax.get_box_aspect(), float)
+    assert box / box.max() == pytest.approx(spans / spans.max(), rel=1e-9)
+
+
+def test_every_event_a_simulation_reports_has_a_line_and_a_legend_entry(handover):
+    fig = style.new_figure()
+    ax = fig.add_subplot(111)
+    style.mark_events(ax, {name: 1.0 for name in handover.events})
+    labels = {line.get_label() for line in ax.get_lines()}
+    assert set(handover.events) <= set(style.EVENT_STYLES)
+    assert labels == {style.EVENT_STYLES[name][0] for name in handover.events}

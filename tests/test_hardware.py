@@ -26,6 +26,8 @@ from handover_drake.hardware.calibration import (
 )
 from handover_drake.hardware.systems import wrench_from_joint_torques
 from handover_drake.scenario import load_scenario
+from handover_drake.scenario.objects import OBJECTS
+from handover_drake.scenario.station import FINGER_SQUEEZE, add_control_arm
 from handover_drake.systems.command_limits import limit_step
 from handover_drake.systems.watchdog import POSE_STALE, STATUS_STALE, Watchdog
 
@@ -158,9 +160,8 @@ def test_watchdog_decelerates_on_a_stale_pose_and_holds_on_a_stale_status():
 
 
 def test_wrist_wrench_from_joint_torques_inverts_the_hand_jacobian():
-    from handover_drake.scenario import station as st
 
-    plant, grasp = st.add_control_arm(RigidTransform([0, 0, 0.6]))
+    plant, grasp = add_control_arm(RigidTransform([0, 0, 0.6]))
     ctx = plant.CreateDefaultContext()
     plant.SetPositions(ctx, np.radians([43.8, 76.0, -27.4, -112.0, -133.1, 73.8, 22.1]))
     from pydrake.multibody.tree import JacobianWrtVariable
@@ -252,7 +253,7 @@ def test_memq_handover_completes_with_limited_commands_from_the_measured_start(s
     assert np.all(q >= q_min - 1e-9) and np.all(q <= q_max + 1e-9)
     assert np.max(np.abs(v) - v_max) <= 1e-6
     assert np.max(np.abs(np.diff(v, axis=0)) - a_max * dt) <= 1e-6
-    rel = run.loop.controller.systems["release"]
+    rel = run.loop.controller.release
     assert rel.phase(rel.GetMyContextFromRoot(run.loop.context)) >= 3  # released
 
 
@@ -348,10 +349,9 @@ def test_stop_in_the_haptic_phase_keeps_the_gripper_closed(scenario):
     """A stop once the giver perceives the joint grasp: the person still pulls, the release
     logic would let go, but the gripper is kept closed (judged from the simulation)."""
     from handover_drake.hardware.inprocess import start_in_process
-    from handover_drake.scenario import station as st
 
     run = start_in_process(scenario)
-    grasp = run.loop.controller.systems["joint_grasp"]
+    grasp = run.loop.controller.joint_grasp
     gctx = grasp.GetMyContextFromRoot(run.loop.context)
     while grasp.GetOutputPort("joint_grasp").Eval(gctx)[0] < 0.5:
         assert run.loop.time < 4.0, "the giver never perceived the joint grasp"
@@ -362,8 +362,8 @@ def test_stop_in_the_haptic_phase_keeps_the_gripper_closed(scenario):
     widths = []
     run.advance_to(run.loop.time + 2.5, lambda r: widths.append(station.GetOutputPort(
         "giver.gripper.width_commanded").Eval(sctx)[0]))
-    _, half_width, _ = st.OBJECTS[scenario.object]
-    assert max(widths) <= 2 * (half_width - st.FINGER_SQUEEZE) + 1e-9
+    half_width = OBJECTS[scenario.object].half_width
+    assert max(widths) <= 2 * (half_width - FINGER_SQUEEZE) + 1e-9
     outcome = run.outcome()
     assert not outcome["giver_open"] and outcome["object_to_giver_grasp_m"] < 0.07, outcome
     assert outcome["object_above_floor"]
@@ -389,7 +389,7 @@ def test_the_tracked_hand_goes_through_the_calibration_file(scenario, tmp_path):
     i = int(np.searchsorted(run.player.t, (frame - 1) / MOCAP_RATE))  # the frame's hand, world
     assert frame > 20 and np.allclose(perceived[:3], run.player.p[i], atol=1e-9)
     assert abs(abs(float(perceived[3:] @ run.player.Q[i])) - 1.0) < 1e-9
-    hand = run.mock.systems["receiver_hand"]  # the person's hand in the mock's simulation
+    hand = run.mock.receiver_hand  # the person's hand in the mock's simulation
     true = hand.get_output_port().Eval(hand.GetMyContextFromRoot(run.mock_simulator.get_context()))
     assert np.linalg.norm(perceived[:3] - true[:3]) < 0.03, (perceived, true)
 
@@ -436,7 +436,7 @@ def test_memq_handover_with_a_wrist_ft_sensor_whose_force_the_load_estimate_foll
 
     run.lcm.Subscribe("TEST_WRIST_FT_RAW", relay)
     station = run.loop.controller.station.diagram
-    load = run.loop.controller.systems["load"]
+    load = run.loop.controller.giver.load_estimator
     rows = []
 
     def on_step(r):
@@ -628,14 +628,14 @@ def test_live_giver_follows_the_hand_set_by_the_meshcat_sliders(scenario):
     meshcat = StartMeshcat()
     run = start_live(scenario, meshcat)
     player = run.player
-    ds = run.loop.controller.systems["ds"]
+    ds = run.loop.controller.giver.ds
 
     def target():  # the giver's DS target: the slider hand with the grasp offset
         return ds.GetOutputPort("target").Eval(ds.GetMyContextFromRoot(run.loop.context))[:3]
 
     def giver():
-        return run.mock.systems["giver_hand"].get_output_port().Eval(
-            run.mock.systems["giver_hand"].GetMyContextFromRoot(run.mock_simulator.get_context())
+        return run.mock.giver_hand.get_output_port().Eval(
+            run.mock.giver_hand.GetMyContextFromRoot(run.mock_simulator.get_context())
         )[:3]
 
     from handover_drake.hardware.mock_mocap import replay_hand_poses

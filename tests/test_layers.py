@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import ast
 import functools
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -37,6 +39,24 @@ RANKS = {
     "apps": 7,
     "cli": 8,
 }
+
+#: Inside ``scenario``: the settings and their plant-free checks, below the station and the
+#: wiring, below the controllers' parts, below the two controllers, below the builder, below
+#: the simulation and what judges a run, below the replay. A module may import modules of a
+#: lower sub-rank only (or of its own, for modules of one job split in two).
+SCENARIO_RANKS = {
+    "__init__": 0, "config": 0, "checks": 0, "faults": 0, "frames": 0, "objects": 0,
+    "yaml_text": 0, "presets": 0,
+    "wiring": 1, "graphviz": 1, "outcome": 1,
+    "station": 2, "dexterity": 2, "preflight": 2,
+    "controller_parts": 3, "fault_injection": 3,
+    "giver_controller": 4, "receiver_controller": 4,
+    "builder": 5,
+    "simulate": 6, "approach": 6, "settle": 6, "plots": 6,
+    "replay": 7,
+}
+#: The settings layer: loading a scenario imports none of these (no system, no diagram).
+SYSTEM_PACKAGES = ("handover_drake.systems", "pydrake.systems")
 
 #: A function-level import must follow a comment starting with this, saying why it is lazy.
 LAZY_MARK = "# lazy import:"
@@ -122,6 +142,51 @@ def upward_imports(modules: dict[str, Path], ranks: dict[str, int]) -> list[str]
                 bad.append(f"{path.relative_to(REPO) if path.is_relative_to(REPO) else path}"
                            f":{line}: {module} (rank {ranks[src]}) imports {target} (rank "
                            f"{ranks[dst]}), {kind}")
+    return bad
+
+
+def scenario_module(module: str) -> str | None:
+    """The name of a module of ``scenario`` inside it (``__init__`` for the package)."""
+    parts = module.split(".")
+    if len(parts) < 2 or parts[1] != "scenario":
+        return None
+    return parts[2] if len(parts) > 2 else "__init__"
+
+
+def scenario_upward_imports(modules: dict[str, Path], ranks: dict[str, int]) -> list[str]:
+    """Imports inside ``scenario`` of a module of a higher sub-rank (``SCENARIO_RANKS``),
+    and modules of ``scenario`` without a sub-rank."""
+    bad = []
+    for module, path in modules.items():
+        src = scenario_module(module)
+        if src is None:
+            continue
+        if src not in ranks:
+            bad.append(f"{module} has no sub-rank; add it to SCENARIO_RANKS")
+            continue
+        for target, line, _ in imports_of(module, path, modules):
+            dst = scenario_module(target)
+            if dst is None or dst == src or dst not in ranks:
+                continue
+            if ranks[dst] > ranks[src]:
+                bad.append(f"{module}:{line} (sub-rank {ranks[src]}) imports {target} "
+                           f"(sub-rank {ranks[dst]})")
+    return bad
+
+
+def settings_import_systems(modules: dict[str, Path], ranks: dict[str, int]) -> list[str]:
+    """Imports of a system package (:data:`SYSTEM_PACKAGES`) by a module of the settings
+    layer (sub-rank 0 of ``scenario``), read from every ``import`` statement."""
+    bad = []
+    for module, path in modules.items():
+        if ranks.get(scenario_module(module)) != 0:
+            continue
+        for node in ast.walk(_parse(path)):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            for name in names:
+                if any(name == p or name.startswith(p + ".") for p in SYSTEM_PACKAGES):
+                    bad.append(f"{module}:{node.lineno} imports {name}")
     return bad
 
 
@@ -215,6 +280,34 @@ def test_imports_point_down_only():
     assert not bad, "upward or sideways imports:\n" + "\n".join(bad)
 
 
+def test_scenario_modules_import_down_their_sub_ranks_only():
+    bad = scenario_upward_imports(_repository_modules(), SCENARIO_RANKS)
+    assert not bad, "upward imports inside scenario:\n" + "\n".join(bad)
+
+
+def test_the_settings_import_no_system():
+    bad = settings_import_systems(_repository_modules(), SCENARIO_RANKS)
+    assert not bad, "the scenario's settings import systems:\n" + "\n".join(bad)
+
+
+def test_loading_a_scenario_builds_nothing():
+    """In a fresh interpreter, loading and checking every preset imports no module of the
+    package's systems, station, controllers or builder."""
+    code = (
+        "import sys\n"
+        "from handover_drake.scenario.config import load_scenario, preset_names\n"
+        "for name in preset_names():\n"
+        "    load_scenario(name)\n"
+        "heavy = ('handover_drake.systems',) + tuple('handover_drake.scenario.' + m for m in\n"
+        "    ('station', 'builder', 'giver_controller', 'receiver_controller', 'preflight'))\n"
+        "print(sorted(m for m in sys.modules if m.startswith(heavy)))\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=REPO, timeout=120)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "[]", f"loading a scenario imported {run.stdout.strip()}"
+
+
 def test_no_import_cycles():
     cycles = import_cycles(_repository_modules())
     assert not cycles, "modules importing each other: " + "; ".join(" <-> ".join(c)
@@ -261,6 +354,24 @@ def test_checker_flags_a_sibling_and_an_unranked_layer(tiny):
     bad = upward_imports(modules, RANKS)
     assert any("a sibling layer" in b for b in bad)
     assert any("extra has no rank" in b for b in bad)
+
+
+def test_checker_flags_the_old_chain_from_the_settings_to_the_diagram(tiny):
+    """The chain config -> guard -> builder -> controllers -> systems that loading a
+    scenario used to walk."""
+    modules = tiny({
+        "systems/__init__.py": "",
+        "scenario/config.py": "from handover_drake.scenario.preflight import check\n",
+        "scenario/preflight.py": "from handover_drake.scenario.builder import grasp_offset\n",
+        "scenario/builder.py": "from handover_drake.scenario import giver_controller\n",
+        "scenario/giver_controller.py": "from handover_drake.systems import x\n",
+        "scenario/checks.py": "from pydrake.systems.framework import LeafSystem\n",
+    })
+    up = scenario_upward_imports(modules, SCENARIO_RANKS)
+    assert len(up) == 2 and "scenario.config:1 (sub-rank 0)" in up[0] \
+        and "scenario.preflight:1 (sub-rank 2) imports handover_drake.scenario.builder" in up[1]
+    assert settings_import_systems(modules, SCENARIO_RANKS) == [
+        "handover_drake.scenario.checks:1 imports pydrake.systems.framework"]
 
 
 def test_checker_finds_a_cycle_through_relative_and_lazy_imports(tiny):

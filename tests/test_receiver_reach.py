@@ -18,13 +18,13 @@ from pydrake.systems.analysis import Simulator
 
 from handover_drake.scenario.builder import CONTACT_GROUPS, build_handover, split_log
 from handover_drake.scenario.config import load_scenario
-from handover_drake.scenario.controllers import giver_hand_in_object
-from handover_drake.scenario.outcome import first_grasp_time
-from handover_drake.scenario.station import (
+from handover_drake.scenario.frames import (
     GIVER_HAND_IN_GRASP,
+    giver_hand_in_object,
     object_in_grasp,
-    set_initial_state,
 )
+from handover_drake.scenario.outcome import first_grasp_time
+from handover_drake.scenario.station import set_initial_state
 from handover_drake.systems.poses import PoseOffset, pose_from_vector, pose_vector
 
 #: How far the object starts deeper in the giver's grip than its nominal grip, m (along
@@ -62,14 +62,14 @@ def _knocked_in_run(duration: float):
     simulator = Simulator(hd.diagram)
     root = simulator.get_mutable_context()
     pc = plant.GetMyMutableContextFromRoot(root)
-    set_initial_state(hd.station, pc, hd.giver_q0, hd.receiver_q0, s.giver.grip_below_centre,
+    set_initial_state(hd.station, pc, hd.giver.q0, hd.receiver.q0, s.giver.grip_below_centre,
                       s.object_mass)
     X_WG = hd.station.giver_grasp.CalcPoseInWorld(pc)
     X_GO = RigidTransform([0.0, 0.0, -KNOCKED_IN]) @ object_in_grasp(s.giver.grip_below_centre)
     plant.SetFreeBodyPose(pc, hd.station.object_body, X_WG @ X_GO)
     simulator.Initialize()
     simulator.AdvanceTo(duration)
-    log = hd.loggers["signals"].FindLog(root)
+    log = hd.log.FindLog(root)
     logs = split_log(log.data().T.copy(), hd.log_layout, log.sample_times().copy())
     return logs, s.receiver.grip_force_threshold
 

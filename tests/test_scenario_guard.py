@@ -9,13 +9,10 @@ import pytest
 
 from handover_drake.errors import ScenarioError
 from handover_drake.scenario import load_scenario
-from handover_drake.scenario.guard import (
-    check_hands_can_meet,
-    dexterity,
-    dexterity_warnings,
-    manipulability,
-)
-from handover_drake.scenario.station import add_control_arm, pose_from_config
+from handover_drake.scenario.dexterity import dexterity, dexterity_warnings, manipulability
+from handover_drake.scenario.frames import pose_from_config
+from handover_drake.scenario.preflight import check_hands_can_meet
+from handover_drake.scenario.station import add_control_arm
 
 DATA = Path(__file__).parent / "data"
 

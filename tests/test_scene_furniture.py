@@ -9,8 +9,11 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 
 from handover_drake import geometry as geo
-from handover_drake.scenario import station as st
+from handover_drake.scenario import station
 from handover_drake.scenario.config import load_scenario
+from handover_drake.scenario.frames import pose_from_config
+from handover_drake.scenario.objects import OBJECTS
+from handover_drake.scenario.station import PEDESTAL_HEIGHT, add_plant
 
 #: Height of the table top's upper face above the floor (models/table.sdf), m.
 TABLE_TOP = 0.45
@@ -19,7 +22,7 @@ TABLE_TOP = 0.45
 def _station(name):
     s = load_scenario(name)
     builder = DiagramBuilder()
-    return s, st.add_plant(builder, s)
+    return s, add_plant(builder, s)
 
 
 def _pose(plant, frame):
@@ -32,14 +35,14 @@ def test_pedestals_stand_under_the_arm_bases_and_the_table_between_them():
     for who, arm, cfg in (("giver", station.giver_arm, s.giver),
                           ("receiver", station.receiver_arm, s.receiver)):
         X_base = _pose(plant, plant.GetFrameByName("base", arm))
-        expected = st.pose_from_config(cfg.base_xyz, cfg.base_rpy_deg)
+        expected = pose_from_config(cfg.base_xyz, cfg.base_rpy_deg)
         assert X_base.IsNearlyEqualTo(expected, 1e-12)  # the arm did not move
         ped = plant.GetModelInstanceByName(f"{who}::pedestal")
         body = plant.GetBodyByName("pedestal", ped)
         assert plant.IsAnchored(body)
         X_top = _pose(plant, body.body_frame())
         assert X_top.translation() == pytest.approx(X_base.translation())
-        assert X_top.translation()[2] == pytest.approx(st.PEDESTAL_HEIGHT)
+        assert X_top.translation()[2] == pytest.approx(PEDESTAL_HEIGHT)
     table = plant.GetBodyByName("table", plant.GetModelInstanceByName("table"))
     assert plant.IsAnchored(table)
     X_table = _pose(plant, table.body_frame())
@@ -57,7 +60,7 @@ def test_furniture_adds_no_degrees_of_freedom_and_the_exchange_passes_above_the_
     # 7 + 7 arm joints, 2 + 2 fingers, 7 for the free object: nothing else moves
     assert plant.num_positions() == 25
     site = np.asarray(s.exchange_site.xyz)
-    _, half_length = st.OBJECTS[s.object][1:]
+    half_length = OBJECTS[s.object].half_length
     assert site[2] - half_length - 0.1 > TABLE_TOP  # a held object clears the table
 
 
@@ -80,7 +83,7 @@ def test_a_dropped_object_comes_to_rest_on_the_table_top():
     result = simulate(s, duration=2.0)
     assert result.outcome["dropped"]
     pose = result.logs["object_pose"][-1]
-    _, radius, half_length = st.OBJECTS[s.object]
+    radius, half_length = OBJECTS[s.object].half_width, OBJECTS[s.object].half_length
     axis = geo.quaternion_to_rotation_matrix(pose[3:][None])[0][:, 2]  # the cylinder's axis
     c = abs(axis[2])
     lowest = pose[2] - (c * half_length + np.sqrt(max(1.0 - c * c, 0.0)) * radius)
@@ -101,7 +104,7 @@ def test_no_preset_run_touches_the_furniture(name, monkeypatch):
     from handover_drake.scenario.simulate import simulate
 
     with_furniture = simulate(name)
-    monkeypatch.setattr(st, "add_pedestals_and_table", lambda *a, **k: {})
+    monkeypatch.setattr(station, "add_pedestals_and_table", lambda *a, **k: {})
     without = simulate(name)
     for key in ("giver_pose", "receiver_pose", "object_pose"):
         np.testing.assert_allclose(with_furniture.logs[key], without.logs[key], rtol=0,

@@ -21,7 +21,7 @@ def _simulator(place_object=None):
     root = sim.get_mutable_context()
     plant = hd.station.plant
     pc = plant.GetMyMutableContextFromRoot(root)
-    set_initial_state(hd.station, pc, hd.giver_q0, hd.receiver_q0, s.giver.grip_below_centre,
+    set_initial_state(hd.station, pc, hd.giver.q0, hd.receiver.q0, s.giver.grip_below_centre,
                       s.object_mass)
     if place_object is not None:
         plant.SetFreeBodyPose(pc, hd.station.object_body, place_object)

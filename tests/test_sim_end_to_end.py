@@ -9,13 +9,9 @@ import numpy as np
 import pytest
 
 from handover_drake.cli import main
-from handover_drake.scenario.builder import (
-    all_systems,
-    build_handover,
-    diagram_svg,
-    hand_target_offset,
-)
+from handover_drake.scenario.builder import all_systems, build_handover, diagram_svg
 from handover_drake.scenario.config import load_scenario
+from handover_drake.scenario.frames import hand_target_offset
 from handover_drake.scenario.simulate import simulate
 from handover_drake.systems.poses import pose_from_vector
 
@@ -67,7 +63,7 @@ def _check_success(result):
     assert o["failure_reason"] is None and not o["touched_floor"]
     assert 0.1 <= o["transfer_time_s"] <= 0.4, o
     assert o["giver_overshoot_fraction"] <= MAX_OVERSHOOT, o
-    # No arm came near a singularity or onto a joint limit (scenario/guard.py).
+    # No arm came near a singularity or onto a joint limit (scenario/dexterity.py).
     assert not o["warnings"], o["dexterity"]
     # While loosened the giver's fingers barely pressed (the light hold follows the giver's
     # load, at or below zero while the receiver carries the object and pulls), and the load
@@ -104,7 +100,8 @@ def test_both_arms_stay_clear_of_their_joint_limits_through_the_retreat(moving):
     """Measured from the logged joints of both arms, the whole run: the closest any joint
     comes to its limit (the receiver's compliant arm included, whose real joints lag and
     overshoot its IK's reference)."""
-    from handover_drake.scenario.station import add_control_arm, pose_from_config
+    from handover_drake.scenario.frames import pose_from_config
+    from handover_drake.scenario.station import add_control_arm
 
     s = moving.scenario
     for who, arm in (("giver", s.giver), ("receiver", s.receiver)):
@@ -142,7 +139,7 @@ def test_cases_2_and_3_go_to_where_case_1_met(moving):
     first simulation case"; the mixed and fixed presets hold the simulated one."""
     from pydrake.math import RotationMatrix
 
-    from handover_drake.scenario.station import pose_from_config
+    from handover_drake.scenario.frames import pose_from_config
 
     met = pose_from_vector(moving.exchange_pose)
     for name in ("mixed", "fixed"):
@@ -258,7 +255,7 @@ def test_cli_simulate_reports_user_errors(tmp_path, capsys):
     bad = tmp_path / "bad.yaml"
     bad.write_text("duration: soon\n")
     assert main(["simulate", "--scenario", str(bad), "--out", str(tmp_path)]) == 1
-    assert "malformed" in capsys.readouterr().err
+    assert "duration must be a number; got 'soon'" in capsys.readouterr().err
     assert main(["simulate", "--model", str(tmp_path / "none.npz"), "--no-html",
                  "--out", str(tmp_path)]) == 1
     assert "none.npz" in capsys.readouterr().err

@@ -15,8 +15,15 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from handover_drake.errors import HandoverError, ScenarioError
-from handover_drake.scenario import station as st
 from handover_drake.scenario.config import Scenario
+from handover_drake.scenario.frames import object_in_grasp, pose_from_config
+from handover_drake.scenario.station import (
+    add_control_arm,
+    add_package,
+    add_plant,
+    set_initial_state,
+)
+from handover_drake.systems.hand_mount import R_NOMINAL_RECEIVER, mount_coordinates
 from handover_drake.systems.ik import (
     LIMIT_DAMPING_TIME,
     RETRACT_LIMIT_MARGIN,
@@ -34,13 +41,13 @@ G = 9.81
 def test_models_resolve_through_the_package_path_offline():
     plant = MultibodyPlant(1e-3)
     parser = Parser(plant)
-    st.add_package(parser)
+    add_package(parser)
     assert (models_dir() / "package.xml").is_file()
     names = ["lwr4.urdf", "parallel_gripper.urdf", "floating_hand_mount.urdf",
              "cylinder_300g.sdf", "cuboid_100g.sdf", "cylinder_1kg.sdf"]
     for i, name in enumerate(names):
         p = Parser(plant, f"m{i}")
-        st.add_package(p)
+        add_package(p)
         p.AddModels(url=package_url(name))
     plant.Finalize()
     masses = {plant.GetModelInstanceName(plant.GetBodyByName("object", m).model_instance()):
@@ -53,7 +60,7 @@ def test_models_resolve_through_the_package_path_offline():
 def test_lwr4_kinematics_limits_and_pd():
     plant = MultibodyPlant(1e-3)
     parser = Parser(plant)
-    st.add_package(parser)
+    add_package(parser)
     (arm,) = parser.AddModels(url=package_url("lwr4.urdf"))
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm))
     plant.Finalize()
@@ -97,7 +104,7 @@ def held_bottle():
     """The giver holds the 0.3 kg bottle still for 1 s, then sweeps its arm for 2 s."""
     s = Scenario()
     builder = DiagramBuilder()
-    station = st.add_plant(builder, s)
+    station = add_plant(builder, s)
     plant = station.plant
     qg, qr = np.radians(s.giver.q0_deg), np.radians(s.receiver.q0_deg)
     sweep = builder.AddSystem(_JointSweep(qg))
@@ -119,8 +126,8 @@ def held_bottle():
     sim = Simulator(builder.Build())
     root = sim.get_mutable_context()
     pc = plant.GetMyMutableContextFromRoot(root)
-    st.set_initial_state(station, pc, qg, qr, s.giver.grip_below_centre)
-    X_GO = st.object_in_grasp(s.giver.grip_below_centre)
+    set_initial_state(station, pc, qg, qr, s.giver.grip_below_centre)
+    X_GO = object_in_grasp(s.giver.grip_below_centre)
     out = {"load_still": None, "slip": [], "tilt": [], "hand_travel": 0.0}
     start = station.giver_grasp.CalcPoseInWorld(pc).translation()
     for t in np.arange(0.1, 3.01, 0.1):
@@ -152,20 +159,20 @@ def test_unknown_object_is_a_scenario_error():
     s = Scenario()
     s.object = "teapot"
     with pytest.raises(ScenarioError, match="unknown object"):
-        st.add_plant(DiagramBuilder(), s)
+        add_plant(DiagramBuilder(), s)
 
 
 def test_mount_coordinates_round_trip():
-    X = st.pose_from_config([0.7, 0.1, 0.9], [80.0, 75.0, -100.0])
-    q = st.mount_coordinates(X)
-    R0 = st.R_NOMINAL_RECEIVER
+    X = pose_from_config([0.7, 0.1, 0.9], [80.0, 75.0, -100.0])
+    q = mount_coordinates(X)
+    R0 = R_NOMINAL_RECEIVER
     from pydrake.math import RollPitchYaw
 
     R = RollPitchYaw(q[5], q[4], q[3]).ToRotationMatrix() @ R0
     assert R.matrix() == pytest.approx(X.rotation().matrix(), abs=1e-9)
     assert q[:3] == pytest.approx([0.7, 0.1, 0.9])
     # The nominal receiver orientation is far from the mount's gimbal lock.
-    assert abs(st.mount_coordinates(RigidTransform(R0, [0, 0, 1]))[4]) < 1e-9
+    assert abs(mount_coordinates(RigidTransform(R0, [0, 0, 1]))[4]) < 1e-9
 
 
 # --- differential IK -----------------------------------------------------------------
@@ -173,7 +180,7 @@ def test_mount_coordinates_round_trip():
 
 def _run_ik(V, duration, q0_deg=(0, 40, 0, -80, 0, 50, 0), dt=0.01, velocities=None,
             **kwargs):
-    plant, grasp = st.add_control_arm(RigidTransform([0, 0, 0.6]))
+    plant, grasp = add_control_arm(RigidTransform([0, 0, 0.6]))
     q0 = np.radians(q0_deg)
     builder = DiagramBuilder()
     ik = builder.AddSystem(DifferentialIK(plant, grasp, dt, q0, **kwargs))
@@ -253,7 +260,7 @@ def test_the_damped_least_squares_fallback_keeps_the_acceleration_limit():
     """The arm stretched straight up cannot move its hand further up: the QP is stuck and
     the step falls back to damped least squares; with the limit that fallback moves the held
     velocity by at most a·Δt (here from 0.5 rad/s on a2 toward the fallback's ~0)."""
-    plant, grasp = st.add_control_arm(RigidTransform([0, 0, 0.6]))
+    plant, grasp = add_control_arm(RigidTransform([0, 0, 0.6]))
     q = np.zeros(7)
     v = np.array([0, 0.5, 0, 0, 0, 0, 0])
     up = np.array([0, 0, 0.3, 0, 0, 0])
@@ -268,7 +275,7 @@ def test_the_damped_least_squares_fallback_keeps_the_acceleration_limit():
 
 
 def test_differential_ik_acceleration_limit_needs_a_positive_value_and_no_parameters():
-    plant, grasp = st.add_control_arm(RigidTransform())
+    plant, grasp = add_control_arm(RigidTransform())
     q0 = np.radians([0, 40, 0, -80, 0, 50, 0])
     for bad in (0.0, -5.0, math.nan):
         with pytest.raises(HandoverError, match="max_joint_acceleration must be positive"):
@@ -279,7 +286,7 @@ def test_differential_ik_acceleration_limit_needs_a_positive_value_and_no_parame
 
 
 def test_differential_ik_rejects_bad_initial_configurations():
-    plant, grasp = st.add_control_arm(RigidTransform())
+    plant, grasp = add_control_arm(RigidTransform())
     with pytest.raises(HandoverError, match="joint limits"):
         DifferentialIK(plant, grasp, 0.01, np.radians([0, 130, 0, 0, 0, 0, 0]))
     with pytest.raises(HandoverError, match="7 finite"):
@@ -287,7 +294,7 @@ def test_differential_ik_rejects_bad_initial_configurations():
 
 
 def test_differential_ik_retreat_returns_to_the_initial_configuration():
-    plant, grasp = st.add_control_arm(RigidTransform([0, 0, 0.6]))
+    plant, grasp = add_control_arm(RigidTransform([0, 0, 0.6]))
     q0 = np.radians([0, 40, 0, -80, 0, 50, 0])
     builder = DiagramBuilder()
     ik = builder.AddSystem(DifferentialIK(plant, grasp, 0.01, q0, withdraw_time=0.3))
@@ -333,7 +340,7 @@ def test_retreat_velocity_bounds_damp_joints_toward_a_band_inside_the_limits():
 def _retreat(q0, **kwargs):
     """Run a retreat from ``q0`` at once (withdraw for up to 3 s, then return): the logged
     reference ``(t, q, v)`` and the hand's withdraw distance along its start −z, m."""
-    plant, grasp = st.add_control_arm(RigidTransform([0, 0, 0.6]))
+    plant, grasp = add_control_arm(RigidTransform([0, 0, 0.6]))
     builder = DiagramBuilder()
     ik = builder.AddSystem(DifferentialIK(plant, grasp, 0.01, q0, withdraw_time=3.0, **kwargs))
     for port, value in (("twist_command", np.zeros(6)), ("retract", np.ones(1))):
@@ -386,7 +393,7 @@ def test_a_stalled_withdraw_goes_on_until_the_hand_has_withdrawn_6_cm():
     on its retreat band the QP cannot move the hand along its -z; the withdraw still goes
     on while the hand is less than ``WITHDRAW_CLEARANCE`` back from where the retreat began
     (open fingers clear the object first), and turns into the return once it is farther."""
-    plant, grasp = st.add_control_arm(RigidTransform([0, 0, 0.6]))
+    plant, grasp = add_control_arm(RigidTransform([0, 0, 0.6]))
     q0 = np.radians([29.7, 55.5, -30.8, -98.1, -152.8, 51.5, 1.7])
     solver = DifferentialIKSolver(plant, grasp, 0.01, q0)
     ctx = plant.CreateDefaultContext()
@@ -414,7 +421,7 @@ def test_a_stalled_withdraw_slows_at_the_acceleration_limit_instead_of_stopping_
     """The stalled withdraw above from a held 0.5 rad/s on a2: without a limit it returns
     zero velocities (a 0.5 rad/s jump in one step); with ``max_joint_acceleration`` it
     changes by at most a·Δt (0.2 rad/s at 20 rad/s²)."""
-    plant, grasp = st.add_control_arm(RigidTransform([0, 0, 0.6]))
+    plant, grasp = add_control_arm(RigidTransform([0, 0, 0.6]))
     q = np.radians([29.7, 55.5, -30.8, -98.1, -152.8, 51.5, 1.7])
     q[3] = plant.GetPositionLowerLimits()[3] + 0.02 + RETRACT_LIMIT_MARGIN
     ctx = plant.CreateDefaultContext()
@@ -438,7 +445,7 @@ def test_differential_ik_reference_moves_every_integration_step_along_the_held_v
     # reads (a logger, as the plant: the values before that instant's updates) is the
     # linear interpolation q_k + v_k (t - t_k) of the references q_k at the control steps
     # t_k, q_{k+1} = q_k + v_k Δt, v_k the velocity held from t_k on.
-    plant, grasp = st.add_control_arm(RigidTransform([0, 0, 0.6]))
+    plant, grasp = add_control_arm(RigidTransform([0, 0, 0.6]))
     q0 = np.radians([0, 40, 0, -80, 0, 50, 0])
     builder = DiagramBuilder()
     ik = builder.AddSystem(DifferentialIK(plant, grasp, 0.01, q0, integration_step=1e-3))

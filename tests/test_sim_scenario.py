@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from handover_drake.errors import ScenarioError
-from handover_drake.scenario.builder import grasp_offset, replay_poses
 from handover_drake.scenario.config import (
     Scenario,
     load_scenario,
@@ -17,7 +16,8 @@ from handover_drake.scenario.config import (
     scenario_to_yaml,
     validate,
 )
-from handover_drake.scenario.station import pose_from_config
+from handover_drake.scenario.frames import grasp_offset, pose_from_config
+from handover_drake.scenario.receiver_controller import replay_poses
 
 PRESETS = {
     "moving", "mixed", "fixed", "light_cuboid", "heavy_cylinder", "replay_human",
@@ -104,8 +104,14 @@ def test_yaml_round_trip(tmp_path):
 @pytest.mark.parametrize(
     "text, message",
     [
-        ("target_cas: moving", "unknown to the schema"),
-        ("duration: soon", "malformed"),
+        ("target_cas: moving", "unknown key 'target_cas'; did you mean 'target_case'"),
+        ("duration: soon", "duration must be a number; got 'soon'"),
+        ("release: {timeuot: 2}", "line 1: unknown key 'release.timeuot'; did you mean "
+                                  "'timeout'"),
+        ("faults: {load_sensor: {noise: 1}}", "unknown key 'faults.load_sensor.noise'"),
+        ("giver: {base_xyz: 0.5}", r"giver.base_xyz must be a list \(\[...\]\)"),
+        ("receiver: {scripted_poses: [{xyz: [1, 2, 3], rpy: [0, 0, 0]}]}",
+         r"unknown key 'receiver.scripted_poses\[0\].rpy'; did you mean 'rpy_deg'"),
         ("receiver: {pulls: maybe}", "pulls"),
         ("target_case: sideways", "target_case 'sideways' unknown"),
         ("receiver: {behaviour: telepathic}", "behaviour 'telepathic' unknown"),
@@ -144,7 +150,7 @@ def test_yaml_round_trip(tmp_path):
          r"is 2.\d\d m from the giver's shoulder, beyond the LWR4\+ reach of 1.03 m"),
         ("target_case: mixed\nreceiver: {behaviour: fixed_site, base_xyz: [3.0, 0, 0.6]}",
          r"from the receiver's shoulder, beyond the LWR4\+ reach"),
-        ("- 1", "dict"),
+        ("- 1", "the scenario must be a mapping \\(key: value, ...\\); got a list"),
         ("", "empty"),
     ],
 )
@@ -178,21 +184,24 @@ def test_grasp_offset_is_symmetric_and_faces_the_hands():
 def test_hand_frames_follow_the_paper_and_match_the_grasp_offset():
     """The DS sees hands in the paper's frame H (section 3, Fig. 1): z out of the palm,
     y up; the targets in H are the grasp-frame offset seen from the hand frames."""
-    from handover_drake.scenario import station as st
-    from handover_drake.scenario.builder import hand_target_offset
+    from handover_drake.scenario.frames import (
+        GIVER_HAND_IN_GRASP,
+        RECEIVER_HAND_IN_GRASP,
+        hand_target_offset,
+    )
 
     # Grasp frames (columns x, y, z) of a giver approaching along world +x with its grasp x
     # up, and of a receiver approaching along world -x with its grasp x down.
     giver_R_WG = np.array([[0, 0, 1], [0, -1, 0], [1, 0, 0]], float)
     receiver_R_WG = np.array([[0, 0, -1], [0, -1, 0], [-1, 0, 0]], float)
-    pairs = ((giver_R_WG, st.GIVER_HAND_IN_GRASP), (receiver_R_WG, st.RECEIVER_HAND_IN_GRASP))
+    pairs = ((giver_R_WG, GIVER_HAND_IN_GRASP), (receiver_R_WG, RECEIVER_HAND_IN_GRASP))
     for R_WG, C in pairs:
         R_WH = R_WG @ C.rotation().matrix()
         assert R_WH[:, 1] == pytest.approx([0, 0, 1])  # y up
         assert R_WH[:, 2] == pytest.approx(R_WG[:, 2])  # z = approach, out of the palm
     for giver, C_T, C_D in (
-        (True, st.RECEIVER_HAND_IN_GRASP, st.GIVER_HAND_IN_GRASP),
-        (False, st.GIVER_HAND_IN_GRASP, st.RECEIVER_HAND_IN_GRASP),
+        (True, RECEIVER_HAND_IN_GRASP, GIVER_HAND_IN_GRASP),
+        (False, GIVER_HAND_IN_GRASP, RECEIVER_HAND_IN_GRASP),
     ):
         X = C_T.inverse() @ grasp_offset(0.1) @ C_D
         assert X.GetAsMatrix4() == pytest.approx(

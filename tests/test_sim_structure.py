@@ -11,10 +11,12 @@ from pydrake.geometry import SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.analysis import Simulator
 
-from handover_drake.scenario import station as st
 from handover_drake.scenario.builder import all_systems, build_handover
 from handover_drake.scenario.config import load_scenario, scenario_from_yaml
-from handover_drake.scenario.controllers import ArmConstants, MakeGiverController, load_pose_ds
+from handover_drake.scenario.controller_parts import ArmConstants, load_pose_ds
+from handover_drake.scenario.frames import pose_from_config
+from handover_drake.scenario.giver_controller import MakeGiverController
+from handover_drake.scenario.station import MakeStation, set_initial_state
 from handover_drake.systems import pose_vector
 
 LEAVES = ("plant", "scene_graph", "giver_ds", "release_logic", "giver_diff_ik",
@@ -38,7 +40,7 @@ def _names(system, kind):
 
 
 def test_station_exports_the_documented_ports(moving):
-    station = moving.systems["station"]
+    station = moving.station.diagram
     for kind in ("inputs", "outputs"):
         expected = [f"{arm}.{p}" for arm in ("giver", "receiver") for p in ARM_PORTS[kind]]
         if kind == "outputs":
@@ -65,15 +67,15 @@ def test_depth_one_shows_station_and_controllers_depth_two_their_insides(moving)
 def test_controllers_hold_no_plant_and_run_without_a_station():
     s = load_scenario("moving")
     hd = build_handover(s)
-    for name in ("giver_controller", "receiver_controller"):
-        inside = all_systems(hd.systems[name])
+    for controller in (hd.giver, hd.receiver):
+        inside = all_systems(controller.diagram)
         assert not [x for x in inside if isinstance(x, MultibodyPlant | SceneGraph)]
     # The giver's controller alone, its inputs fixed as a hardware station would give them.
-    station = st.MakeStation(s)
+    station = MakeStation(s)
     giver = MakeGiverController(s, load_pose_ds(None, s, 1.0), ArmConstants.of(station, "giver"))
     ctx = giver.diagram.CreateDefaultContext()
     hand = np.array([0.55, 0.05, 0.66, 1.0, 0.0, 0.0, 0.0])
-    fixed = {"hand_pose": hand, "receiver_hand_pose": pose_vector(st.pose_from_config(
+    fixed = {"hand_pose": hand, "receiver_hand_pose": pose_vector(pose_from_config(
         [0.9, 0.0, 1.0], [0, 0, 0])), "wrist_wrench": [0, 0, 0, 0, 0, 9.0],
         "gripper.state": np.r_[station.finger_positions(True), 0.0, 0.0]}
     # What a robot has, and nothing else: its hand (joints, its fingers), its wrist, its
@@ -114,34 +116,34 @@ def test_every_logic_tunable_comes_from_the_scenario():
         "giver: {finger_opening_speed: 0.8}\n"
     )
     hd = build_handover(s)
-    cue = hd.systems["giver_joint_grasp"].detector
+    cue = hd.giver.joint_grasp.detector
     assert (cue.region_radius, cue.dwell_time, cue.force_threshold, cue.vision_only_after) == (
         s.release.joint_grasp_distance, s.release.joint_grasp_dwell_time,
         s.release.joint_grasp_force, s.release.joint_grasp_vision_after)
-    imp = hd.systems["receiver_impedance"]
+    imp = hd.receiver.arm.impedance
     assert imp.K[0] == s.receiver.stiffness and imp.K_free[0] == s.receiver.free_stiffness
-    release = hd.systems["release"]._machine
+    release = hd.giver.release._machine
     assert (release.transfer_fraction, release.retract_ramp_time, release.object_weight,
             release.weight_time_constant) == (0.35, 0.7, 2.5, 0.4)
     assert (release.release_threshold, release.debounce_time) == (0.5, 0.03)  # config's
-    grasp = hd.systems["grasp_logic"].machine
+    grasp = hd.receiver.grasp_logic.machine
     assert (grasp.orientation_tolerance, grasp.close_timeout, grasp.dwell_time,
             grasp.grasp_confirm_time, grasp.closed_width, grasp.pull_delay,
             grasp.pull_timeout) == (0.2, 1.5, 0.05, 0.02, 0.004, 0.2, 2.0)
     assert grasp.pull_direction == pytest.approx([0, 0, 1])
     assert (grasp.pull_speed, grasp.pull_distance) == (0.05, 0.08)  # config's
-    assert hd.systems["receiver_gripper"]._speeds == (0.1, 0.15)
-    assert hd.systems["giver_gripper"]._speeds == (0.8, 0.2)
+    assert hd.receiver.gripper._speeds == (0.1, 0.15)
+    assert hd.giver.gripper._speeds == (0.8, 0.2)
 
 
 def test_a_human_receiver_has_its_own_controller_subdiagram():
     hd = build_handover(load_scenario("replay_human"))
     top = {s.get_name() for s in hd.diagram.GetSystems()}
     assert {"station", "giver_controller", "receiver_hand_controller"} <= top
-    inside = {s.get_name() for s in hd.systems["receiver_controller"].GetSystems()}
+    inside = {s.get_name() for s in hd.receiver.diagram.GetSystems()}
     assert {"receiver_replayed_hand", "receiver_hand_mount_reference",
             "receiver_grasp_logic"} <= inside and "receiver_diff_ik" not in inside
-    assert hd.systems["station"].GetInputPort("receiver.desired_state").size() == 12
+    assert hd.station.diagram.GetInputPort("receiver.desired_state").size() == 12
 
 
 def test_the_receiver_impedance_runs_no_python_at_the_plant_rate(monkeypatch):
@@ -169,15 +171,15 @@ def test_the_receiver_impedance_runs_no_python_at_the_plant_rate(monkeypatch):
     hd = build_handover(load_scenario("moving"))
     simulator = Simulator(hd.diagram)
     root = simulator.get_mutable_context()
-    st.set_initial_state(hd.station, hd.station.plant.GetMyMutableContextFromRoot(root),
-                         hd.giver_q0, hd.receiver_q0, hd.scenario.giver.grip_below_centre,
+    set_initial_state(hd.station, hd.station.plant.GetMyMutableContextFromRoot(root),
+                         hd.giver.q0, hd.receiver.q0, hd.scenario.giver.grip_below_centre,
                          hd.scenario.object_mass)
     simulator.AdvanceTo(0.05)
     assert calls["actuation"] == 0
     assert 1 <= calls["affine_law"] <= 10
     plant, arm = hd.station.plant, hd.station.receiver_arm
     applied = plant.get_actuation_input_port(arm).Eval(plant.GetMyContextFromRoot(root))
-    imp = hd.systems["receiver_impedance"]
+    imp = hd.receiver.arm.impedance
     python = imp.GetOutputPort("actuation").Eval(imp.GetMyContextFromRoot(root))
     np.testing.assert_allclose(applied, python, rtol=1e-12, atol=1e-9)
     assert np.abs(python).max() > 1.0  # real torques (gravity at least), not zeros

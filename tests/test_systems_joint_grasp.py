@@ -17,7 +17,7 @@ from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from handover_drake.errors import HandoverError
-from handover_drake.scenario.builder import hand_target_offset
+from handover_drake.scenario.frames import hand_target_offset
 from handover_drake.systems.joint_grasp import (
     AddJointGraspDetection,
     JointGraspDetector,

@@ -207,8 +207,8 @@ def test_the_giver_slows_down_behind_its_own_late_camera():
     scenario = load_scenario("moving")
     scenario.faults = FaultConfig(perception=PerceptionFaultConfig(delay=0.15))
     hd = build_handover(scenario)
-    giver = hd.systems["giver_controller"]
-    receiver = hd.systems["receiver_controller"]
+    giver = hd.giver.diagram
+    receiver = hd.receiver.diagram
     assert giver.GetSubsystemByName("giver_camera").model.latency == pytest.approx(0.15)
     assert receiver.GetSubsystemByName("receiver_camera").model.latency == pytest.approx(0.15)
     simulator = Simulator(hd.diagram)

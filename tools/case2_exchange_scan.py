@@ -25,7 +25,8 @@ import numpy as np
 
 from handover_drake import geometry as geo
 from handover_drake.scenario import load_scenario
-from handover_drake.scenario.controllers import hand_target_offset, load_pose_ds
+from handover_drake.scenario.controller_parts import load_pose_ds
+from handover_drake.scenario.frames import hand_target_offset
 from handover_drake.scenario.simulate import simulate
 from handover_drake.systems.poses import pose_from_vector, pose_vector
 

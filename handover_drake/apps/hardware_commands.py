@@ -114,7 +114,7 @@ def _run_hardware(args):
         reason = loop.run_realtime(args.duration, should_stop=lambda: sigint.requested,
                                    log=lambda m: print(m, flush=True),
                                    log_period=args.log_period)
-    rel = controller.systems["release"]
+    rel = controller.release
     events = rel.events(rel.GetMyContextFromRoot(loop.context))
     summary = {
         "command": "hardware", "lcm_url": args.lcm_url, "scenario": scenario.name,

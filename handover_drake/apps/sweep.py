@@ -60,6 +60,7 @@ from handover_drake.geometry import (
 from handover_drake.resources import default_model_path
 from handover_drake.scenario.config import Scenario, load_scenario, scenario_to_yaml
 from handover_drake.scenario.faults import FaultConfig
+from handover_drake.scenario.preflight import preflight
 from handover_drake.scenario.simulate import check_pose_model, simulate
 
 #: Seconds to wait for a Dask scheduler to answer.
@@ -749,6 +750,7 @@ def run_sweep(
         raise HandoverError("a sweep needs an output folder (out=...)")
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
+    preflight(scenario)  # before any episode: a scenario that cannot run fails once
     if randomize is True:
         randomize = Randomization()
     elif randomize in (False, None):

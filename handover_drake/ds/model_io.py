@@ -80,6 +80,19 @@ def check_model_file(path) -> Path:
     return path
 
 
+def _describe(path: Path) -> str:
+    """What a file that is not a zip archive looks like: empty, text, or other bytes (a
+    NumPy ``.npy`` array is named by :func:`check_model_file` already)."""
+    head = path.read_bytes()[:512]
+    if not head:
+        return "empty"
+    try:
+        head.decode("utf-8")
+    except UnicodeDecodeError:
+        return "binary data of another kind"
+    return "text"
+
+
 def load_model(path) -> GMRDynamicalSystem:
     """Read a model written by :func:`save_model` (``.npz``) or a SEDS toolbox ``.mat``
     (:func:`~handover_drake.ds.seds_mat.import_seds_mat`); raise :class:`ModelError` if it
@@ -87,6 +100,12 @@ def load_model(path) -> GMRDynamicalSystem:
     path = check_model_file(path)
     if path.suffix.lower() == ".mat":
         return import_seds_mat(path)
+    if not path.read_bytes()[:4] == b"PK\x03\x04":  # not even the start of a zip archive
+        raise ModelError(
+            f"{path} is not a handover_drake model: a model is an .npz archive (a zip file) "
+            f"written by `handover-drake train` or model.save(), and this file is "
+            f"{_describe(path)}; give such a model, or a SEDS toolbox .mat"
+        )
     try:
         with np.load(path, allow_pickle=False) as z:
             names = set(z.files)

@@ -19,8 +19,9 @@ import numpy as np
 from scipy.io import loadmat, savemat
 
 from handover_drake.ds.gmr import GMRDynamicalSystem, regression_gains, regression_offsets
+from handover_drake.ds.model_format import model_header
 from handover_drake.errors import ModelError
-from handover_drake.fileio import atomic_path
+from handover_drake.fileio import atomic_path, json_default
 
 #: Relative tolerance for ``A`` in a file agreeing with ``Σ_Vξ Σ_ξ⁻¹``.
 _GAIN_RTOL = 1e-8
@@ -29,13 +30,9 @@ _GAIN_RTOL = 1e-8
 def export_seds_mat(model: GMRDynamicalSystem, path) -> Path:
     """Write ``model`` as a SEDS toolbox ``.mat`` (``Priors``, ``Mu``, ``Sigma``), atomically."""
     path = Path(path)
-    header = {
-        "format": "handover_drake.seds_mat",
-        "dim": model.dim,
-        "n_components": model.n_components,
-        "method": model.info.get("method"),
-        "stability_margin": model.stability_margin(),
-    }
+    # The model's whole header, its information (selection, ε, certificate) included, so a
+    # round trip through the .mat keeps what the .npz holds.
+    header = {**model_header(model), "format": "handover_drake.seds_mat"}
     content = {
         "Priors": model.priors[None, :],
         "Mu": model.joint_means().T,
@@ -43,7 +40,7 @@ def export_seds_mat(model: GMRDynamicalSystem, path) -> Path:
         "A": np.transpose(model.gains, (1, 2, 0)),
         "b": model.offsets.T,
         "P": model.metric,  # the Lyapunov metric the gains are certified in (I by default)
-        "handover_drake_header": json.dumps(header),
+        "handover_drake_header": json.dumps(header, default=json_default, allow_nan=True),
     }
     target = model.info.get("target")
     if target is not None and len(target) == model.dim:
@@ -190,14 +187,17 @@ def import_seds_mat(path, frame: str = "target") -> GMRDynamicalSystem:
                          "ξ = x - att")
     if dropped:
         info["dropped_components"] = dropped
+    header = _header(content)
+    if header.get("info"):
+        info = {**header["info"], **{k: v for k, v in info.items() if k != "method"}}
+        notes.append("the model's information (selection, ε, certificate) read back from the "
+                     "file's handover_drake_header")
+    else:
+        notes.append("a file without a handover_drake_header: the model's selection, ε and "
+                     "certificate are not in it (only Priors, Mu, Sigma and what is beside them)")
+    info["method"] = header.get("method") or info.get("method", "seds_mat")
     if notes:
         info["notes"] = notes
-    if "handover_drake_header" in content:
-        try:
-            header = json.loads(str(np.asarray(content["handover_drake_header"]).reshape(-1)[0]))
-            info["method"] = header.get("method") or "seds_mat"
-        except (ValueError, IndexError):
-            pass
     metric = None
     if "P" in content:
         metric = np.asarray(content["P"], dtype=float)
@@ -216,6 +216,17 @@ def import_seds_mat(path, frame: str = "target") -> GMRDynamicalSystem:
         metric=metric,
         info=info,
     )
+
+
+def _header(content: dict) -> dict:
+    """The file's ``handover_drake_header`` (JSON), or ``{}`` if it has none or a broken one."""
+    if "handover_drake_header" not in content:
+        return {}
+    try:
+        header = json.loads(str(np.asarray(content["handover_drake_header"]).reshape(-1)[0]))
+    except (ValueError, IndexError):
+        return {}
+    return header if isinstance(header, dict) else {}
 
 
 def _stored_gains(var: dict, d: int, K: int):

@@ -69,10 +69,16 @@ EXCHANGE_MARKER = dict(marker="*", s=180, color=TARGET_COLOUR, edgecolors="black
 #: Event lines of a simulated handover: (label, colour, line style); none is a role colour.
 EVENT_STYLES = {
     "receiver_close": ("receiver closes its fingers", "#7f7f7f", (0, (1, 1.5))),
+    "receiver_grasp": ("receiver's grip confirmed", "#dbdb8d", (0, (1, 1))),
     "joint_grasp": ("joint grasp (both hold)", "#9467bd", (0, (5, 2))),
+    "pull_start": ("receiver starts to pull", "#c7c7c7", (0, (4, 1, 1, 1))),
+    "load_transfer": ("load transfer begins", "#c49c94", (0, (2, 1))),
     "zero_crossing": ("giver's load crosses zero", "#8c564b", (0, (3, 1, 1, 1))),
     "release": ("giver releases", "#000000", "-"),
     "retract": ("giver retreats", "#17becf", (0, (6, 2, 1, 2))),
+    "regrip": ("giver grips again (the load came back)", "#e377c2", (0, (2, 2))),
+    "timeout": ("giver times out (keeps the object)", "#bcbd22", (0, (8, 2))),
+    "missed": ("receiver misses the object", "#7f7f7f", (0, (1, 3))),
 }
 
 #: PNG resolution of every saved figure (dots per inch).
@@ -111,20 +117,25 @@ def axes_3d(fig: Figure, pos=111, title: str = "", units: str = "m",
     return ax
 
 
-def set_equal_3d(ax, points, margin: float = 0.08, min_half_range: float = 0.05) -> None:
-    """Equal scale on x, y and z: one cube around ``points`` ((N, 3), any number of arrays
-    stacked), ``margin`` of the half range added on every side, and a cubic box."""
+def set_equal_3d(ax, points, margin: float = 0.08, min_half_range: float = 0.05,
+                 min_aspect: float = 0.3) -> None:
+    """Equal scale on x, y and z around ``points`` ((N, 3), any number of arrays stacked):
+    each axis spans its own data with ``margin`` of the half range on every side (at
+    least ``min_aspect`` of the largest span, so a flat path keeps some depth), and the
+    box's sides are in the ratio of those spans, so the data fill the box and a metre is
+    as long on every axis."""
     P = np.asarray(points, float).reshape(-1, 3)
     P = P[np.all(np.isfinite(P), axis=1)]
     if len(P) == 0:
         return
     lo, hi = P.min(axis=0), P.max(axis=0)
     c = (lo + hi) / 2
-    r = max(float(np.max(hi - lo)) / 2, min_half_range) * (1 + margin)
-    ax.set_xlim(c[0] - r, c[0] + r)
-    ax.set_ylim(c[1] - r, c[1] + r)
-    ax.set_zlim(c[2] - r, c[2] + r)
-    ax.set_box_aspect((1, 1, 1))
+    largest = max(float(np.max(hi - lo)) / 2, min_half_range)
+    r = np.maximum((hi - lo) / 2, min_aspect * largest) * (1 + margin)
+    ax.set_xlim(c[0] - r[0], c[0] + r[0])
+    ax.set_ylim(c[1] - r[1], c[1] + r[1])
+    ax.set_zlim(c[2] - r[2], c[2] + r[2])
+    ax.set_box_aspect(tuple(r / r.max()), zoom=1.1)
     # four ticks per axis at most, so labels of neighbouring ticks never collide
     for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
         axis.set_major_locator(MaxNLocator(4))

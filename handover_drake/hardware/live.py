@@ -21,7 +21,7 @@ from handover_drake.hardware.calibration import DEFAULT_CALIBRATION
 from handover_drake.hardware.inprocess import start_in_process
 from handover_drake.hardware.mock_robot import first_person_hand_pose
 from handover_drake.hardware.systems import make_mocap_frame
-from handover_drake.scenario import station as st
+from handover_drake.scenario.frames import pose_from_config
 
 #: Slider names, ranges and steps: (name, min, max, step).
 SLIDERS = (
@@ -36,7 +36,7 @@ class SliderMocap:
 
     def __init__(self, meshcat, scenario, calibration, X_WH0: RigidTransform):
         self.meshcat = meshcat
-        X_WB = st.pose_from_config(scenario.giver.base_xyz, scenario.giver.base_rpy_deg)
+        X_WB = pose_from_config(scenario.giver.base_xyz, scenario.giver.base_rpy_deg)
         self._X_MW = (X_WB @ calibration.X_BM).inverse()
         self.body = calibration.hand_body
         self.frame_number = 0

@@ -16,8 +16,13 @@ import numpy as np
 
 from handover_drake.hardware import channels as ch
 from handover_drake.hardware.systems import make_mocap_frame
-from handover_drake.scenario import station as st
-from handover_drake.scenario.controllers import grasp_offset, replay_poses
+from handover_drake.scenario.frames import (
+    GIVER_HAND_IN_GRASP,
+    RECEIVER_HAND_IN_GRASP,
+    grasp_offset,
+    pose_from_config,
+)
+from handover_drake.scenario.receiver_controller import replay_poses
 from handover_drake.systems.poses import pose_from_vector, pose_vector
 
 #: Publishing rate of the mock mocap (the KTH recording's frame rate), Hz.
@@ -27,17 +32,17 @@ MOCAP_RATE = 120.0
 def replay_hand_poses(scenario, recording=None):
     """``(t, p, Q)``: the receiver's hand frame H in the world along the recording."""
     s = scenario
-    X_W_site_hand = st.pose_from_config(s.exchange_site.xyz, s.exchange_site.rpy_deg)
-    X_W_exchange = X_W_site_hand @ st.GIVER_HAND_IN_GRASP.inverse() @ grasp_offset(
+    X_W_site_hand = pose_from_config(s.exchange_site.xyz, s.exchange_site.rpy_deg)
+    X_W_exchange = X_W_site_hand @ GIVER_HAND_IN_GRASP.inverse() @ grasp_offset(
         s.grasp_separation)
-    X_WG = st.pose_from_config(s.giver.base_xyz, s.giver.base_rpy_deg)
-    X_WR = st.pose_from_config(s.receiver.base_xyz, s.receiver.base_rpy_deg)
+    X_WG = pose_from_config(s.giver.base_xyz, s.giver.base_rpy_deg)
+    X_WR = pose_from_config(s.receiver.base_xyz, s.receiver.base_rpy_deg)
     t, p, Q = replay_poses(
         recording or s.receiver.replay_file or None, X_W_exchange,
         X_WR.translation() - X_WG.translation(), s.receiver.replay_start_frame,
         s.receiver.replay_rotation_scale,
     )
-    X_GH = st.RECEIVER_HAND_IN_GRASP
+    X_GH = RECEIVER_HAND_IN_GRASP
     hands = [pose_vector(pose_from_vector(np.concatenate([pi, qi])) @ X_GH)
              for pi, qi in zip(p, Q, strict=True)]
     H = np.array(hands)
@@ -53,7 +58,7 @@ class MocapPlayer:
 
     def __init__(self, scenario, calibration, recording=None, dropouts=()):
         self.t, self.p, self.Q = replay_hand_poses(scenario, recording)
-        X_WB = st.pose_from_config(scenario.giver.base_xyz, scenario.giver.base_rpy_deg)
+        X_WB = pose_from_config(scenario.giver.base_xyz, scenario.giver.base_rpy_deg)
         self._X_MW = (X_WB @ calibration.X_BM).inverse()
         self.body = calibration.hand_body
         self.dropouts = [(float(a), float(b)) for a, b in dropouts]

@@ -71,9 +71,23 @@ from handover_drake.hardware.systems import (
     WsgWidthToFingerTargets,
 )
 from handover_drake.models import models_dir, package_url
-from handover_drake.scenario import station as st
-from handover_drake.scenario.controllers import hand_target_offset, load_pose_ds
+from handover_drake.scenario.controller_parts import load_pose_ds
 from handover_drake.scenario.faults import receiver_pull_settings
+from handover_drake.scenario.frames import (
+    GIVER_HAND_IN_GRASP,
+    RECEIVER_HAND_IN_GRASP,
+    hand_target_offset,
+    pose_from_config,
+)
+from handover_drake.scenario.objects import OBJECTS
+from handover_drake.scenario.station import (
+    FLOOR_SIZE,
+    FLOOR_THICKNESS,
+    Station,
+    _mount_to_palm,
+    add_package,
+    set_initial_state,
+)
 from handover_drake.systems import (
     AddDSVelocitySource,
     AddFingerSensor,
@@ -104,7 +118,7 @@ def arm_urdf_without_pd() -> str:
 
 def _add_torque_arm(plant, prefix: str, X_WB: RigidTransform):
     parser = Parser(plant, prefix)
-    st.add_package(parser)
+    add_package(parser)
     (arm,) = parser.AddModelsFromString(arm_urdf_without_pd(), "urdf")
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm), X_WB)
     return arm
@@ -134,7 +148,7 @@ class PersonHandMount(LeafSystem):
 
     def __init__(self):
         super().__init__()
-        self._X_HG = st.RECEIVER_HAND_IN_GRASP.inverse()
+        self._X_HG = RECEIVER_HAND_IN_GRASP.inverse()
         self._hand = self.DeclareVectorInputPort("hand_pose", 7)
         self._disp = self.DeclareVectorInputPort("displacement", 3)
         self.DeclareVectorOutputPort("pose", 7, self._calc)
@@ -151,16 +165,24 @@ class MockRobot:
     """The mock robot's diagram and what its outcome is judged from."""
 
     diagram: object
-    station: st.Station
+    station: Station
     scenario: object
-    systems: dict
     loggers: dict
     giver_q0: np.ndarray
     receiver_q0: np.ndarray
+    driver: object  #: the robot's joint driver (the arm's command and status)
+    command_receiver: object
+    status_sender: object
+    grasp_logic: object  #: the person's grasp logic
+    person_hand: object  #: the person's hand target (from the mocap frames)
+    giver_hand: object  #: the robot hand's pose (the plant's), for the outcome
+    object_pose: object
+    receiver_hand: object  #: the person's hand pose in the plant
+    wrist_ft: object | None  #: the F/T sensor's publisher, or None without one
 
     def set_initial_state(self, context) -> None:
         plant = self.station.plant
-        st.set_initial_state(
+        set_initial_state(
             self.station, plant.GetMyMutableContextFromRoot(context), self.giver_q0,
             self.receiver_q0, self.scenario.giver.grip_below_centre, self.scenario.object_mass,
         )
@@ -184,41 +206,41 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None,
     builder.AddSystem(LcmInterfaceSystem(lcm)).set_name("lcm_interface")
     plant, scene_graph = AddMultibodyPlant(s.plant, builder)
     plant.set_name("plant")
-    X_WG = st.pose_from_config(s.giver.base_xyz, s.giver.base_rpy_deg)
+    X_WG = pose_from_config(s.giver.base_xyz, s.giver.base_rpy_deg)
     giver_arm = _add_torque_arm(plant, "giver", X_WG)
     parser = Parser(plant, "receiver")
-    st.add_package(parser)
+    add_package(parser)
     (mount,) = parser.AddModels(url=package_url("floating_hand_mount.urdf"))
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("mount_base", mount))
     grippers, welds = [], []
     for prefix, arm, X_FP in (("giver", giver_arm, RigidTransform()),
-                              ("receiver", mount, st._mount_to_palm())):
+                              ("receiver", mount, _mount_to_palm())):
         parser = Parser(plant, prefix)
-        st.add_package(parser)
+        add_package(parser)
         (gripper,) = parser.AddModels(url=package_url("parallel_gripper.urdf"))
         welds.append(plant.WeldFrames(plant.GetFrameByName("tool0", arm),
                                       plant.GetFrameByName("palm", gripper), X_FP))
         grippers.append(gripper)
-    file, half_width, _ = st.OBJECTS[s.object]
+    file, half_width = OBJECTS[s.object].file, OBJECTS[s.object].half_width
     parser = Parser(plant)
-    st.add_package(parser)
+    add_package(parser)
     (obj,) = parser.AddModels(url=package_url(file))
     plant.RegisterCollisionGeometry(
-        plant.world_body(), RigidTransform([0.0, 0.0, -st.FLOOR_THICKNESS / 2]),
-        Box(st.FLOOR_SIZE, st.FLOOR_SIZE, st.FLOOR_THICKNESS), "floor",
+        plant.world_body(), RigidTransform([0.0, 0.0, -FLOOR_THICKNESS / 2]),
+        Box(FLOOR_SIZE, FLOOR_SIZE, FLOOR_THICKNESS), "floor",
         CoulombFriction(0.8, 0.6),
     )
     plant.set_gravity_enabled(mount, False)  # the person's arm carries itself
     plant.Finalize()
     gripper_mass = sum(plant.get_body(b).default_mass() for b in plant.GetBodyIndices(grippers[0]))
-    station = st.Station(
+    station = Station(
         plant=plant, scene_graph=scene_graph, giver_arm=giver_arm, giver_gripper=grippers[0],
         receiver_arm=mount, receiver_gripper=grippers[1], object_instance=obj,
         object_body=plant.GetBodyByName("object", obj), giver_weld=welds[0],
         receiver_weld=welds[1], giver_grasp=plant.GetFrameByName("grasp", grippers[0]),
         receiver_grasp=plant.GetFrameByName("grasp", grippers[1]), receiver_is_arm=False,
         object_name=s.object, object_half_width=half_width, gripper_mass=float(gripper_mass),
-        X_W_giver_base=X_WG, X_W_receiver_base=st.pose_from_config(
+        X_W_giver_base=X_WG, X_W_receiver_base=pose_from_config(
             s.receiver.base_xyz, s.receiver.base_rpy_deg),
     )
 
@@ -314,9 +336,9 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None,
                     plant.get_desired_state_input_port(mount))
 
     giver_hand = AddFramePoseSource(builder, plant, station.giver_grasp, "giver_hand_pose",
-                                    st.GIVER_HAND_IN_GRASP)
+                                    GIVER_HAND_IN_GRASP)
     receiver_hand = AddFramePoseSource(builder, plant, station.receiver_grasp,
-                                       "receiver_hand_pose", st.RECEIVER_HAND_IN_GRASP)
+                                       "receiver_hand_pose", RECEIVER_HAND_IN_GRASP)
     object_pose = AddFramePoseSource(builder, plant, station.object_body.body_frame(),
                                      "object_pose")
     pose_ds = load_pose_ds(None, s, s.receiver.speed_scale)
@@ -372,13 +394,12 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None,
     diagram = builder.Build()
     diagram.set_name("mock_robot")
     return MockRobot(
-        diagram=diagram, station=station, scenario=s,
-        systems={"driver": driver, "command_receiver": command_rx, "status_sender": status_tx,
-                 "grasp_logic": grasp_logic, "person_hand": person_hand,
-                 "giver_hand": giver_hand, "object_pose": object_pose,
-                 "receiver_hand": receiver_hand, "wrist_ft": ft},
-        loggers=loggers, giver_q0=np.radians(s.giver.q0_deg),
-        receiver_q0=mount_coordinates(first_hand @ st.RECEIVER_HAND_IN_GRASP.inverse()),
+        diagram=diagram, station=station, scenario=s, loggers=loggers,
+        driver=driver, command_receiver=command_rx, status_sender=status_tx,
+        grasp_logic=grasp_logic, person_hand=person_hand, giver_hand=giver_hand,
+        object_pose=object_pose, receiver_hand=receiver_hand, wrist_ft=ft,
+        giver_q0=np.radians(s.giver.q0_deg),
+        receiver_q0=mount_coordinates(first_hand @ RECEIVER_HAND_IN_GRASP.inverse()),
     )
 
 
@@ -395,7 +416,7 @@ def handover_outcome(mock: MockRobot, context) -> dict:
     q_g = plant.GetPositions(pc, mock.station.giver_gripper)
     d_receiver = float(np.linalg.norm(X_WO.translation() - X_WRg.translation()))
     d_giver = float(np.linalg.norm(X_WO.translation() - X_WGg.translation()))
-    _, _, half_length = st.OBJECTS[mock.station.object_name]
+    half_length = OBJECTS[mock.station.object_name].half_length
     in_receiver = d_receiver < half_length + 0.02 and bool(np.all(q_r <= w + 1e-3))
     giver_open = bool(np.all(q_g > w + 5e-3))
     above_floor = float(X_WO.translation()[2]) > 0.2

@@ -29,7 +29,7 @@ position) and the :class:`~handover_drake.systems.watchdog.Watchdog` (stale hand
 status: decelerate and hold; ``stop``: the same for good with the gripper kept closed).
 
 :func:`build_hardware_controller` connects the simulation's giver controller subdiagram
-(:func:`~handover_drake.scenario.controllers.MakeGiverController`) to it by port name;
+(:func:`~handover_drake.scenario.giver_controller.MakeGiverController`) to it by port name;
 :class:`HardwareControllerLoop` runs it, one cycle per robot status, publishing the command
 right after the status is read.
 """
@@ -74,13 +74,12 @@ from handover_drake.hardware.systems import (
     WsgStateToFingerState,
     gripper_tool_load,
 )
-from handover_drake.scenario import station as st
-from handover_drake.scenario.controllers import (
-    ArmConstants,
-    MakeGiverController,
-    hand_target_offset,
-    load_pose_ds,
-)
+from handover_drake.scenario.controller_parts import ArmConstants, load_pose_ds
+from handover_drake.scenario.frames import GIVER_HAND_IN_GRASP, hand_target_offset, pose_from_config
+from handover_drake.scenario.giver_controller import GiverController, MakeGiverController
+from handover_drake.scenario.objects import OBJECTS
+from handover_drake.scenario.station import FINGER_OPEN, FINGER_SQUEEZE, add_control_arm
+from handover_drake.scenario.wiring import connect_inputs, connect_outputs
 from handover_drake.systems.command_limits import CommandLimiter
 from handover_drake.systems.release import ReleasePhase
 from handover_drake.systems.watchdog import Watchdog
@@ -177,8 +176,8 @@ def add_hardware_station(builder, lcm, scenario, calibration,
     dt = config.command_period
     b = DiagramBuilder()
     b.AddSystem(LcmInterfaceSystem(lcm)).set_name("lcm_interface")
-    X_WB = st.pose_from_config(s.giver.base_xyz, s.giver.base_rpy_deg)
-    control_plant, control_grasp = st.add_control_arm(X_WB)
+    X_WB = pose_from_config(s.giver.base_xyz, s.giver.base_rpy_deg)
+    control_plant, control_grasp = add_control_arm(X_WB)
 
     status_sub = b.AddSystem(LcmSubscriberSystem.Make(ch.IIWA_STATUS, lcmt_iiwa_status, lcm,
                                                       use_cpp_serializer=True))
@@ -192,7 +191,7 @@ def add_hardware_station(builder, lcm, scenario, calibration,
     b.Connect(status.GetOutputPort("velocity_estimated"), state.get_input_port(1))
     b.ExportOutput(state.get_output_port(), "giver.state_estimated")
 
-    hand = b.AddSystem(ArmFramePose(control_plant, control_grasp, st.GIVER_HAND_IN_GRASP))
+    hand = b.AddSystem(ArmFramePose(control_plant, control_grasp, GIVER_HAND_IN_GRASP))
     hand.set_name("giver_hand_kinematics")
     b.Connect(status.GetOutputPort("position_measured"), hand.GetInputPort("position_measured"))
     b.ExportOutput(hand.GetOutputPort("pose"), "giver.hand_pose")
@@ -263,7 +262,7 @@ def add_hardware_station(builder, lcm, scenario, calibration,
     b.Connect(watchdog.GetOutputPort("hold"), limiter.GetInputPort("hold"))
     b.ExportOutput(limiter.GetOutputPort("position_command"), "giver.position_commanded")
     commanded_hand = b.AddSystem(ArmFramePose(control_plant, control_grasp,
-                                              st.GIVER_HAND_IN_GRASP))
+                                              GIVER_HAND_IN_GRASP))
     commanded_hand.set_name("giver_commanded_hand_kinematics")
     b.Connect(limiter.GetOutputPort("position_command"),
               commanded_hand.GetInputPort("position_measured"))
@@ -273,8 +272,8 @@ def add_hardware_station(builder, lcm, scenario, calibration,
     b.Connect(limiter.GetOutputPort("position_command"), publisher.GetInputPort("position"))
     b.Connect(status.GetOutputPort("time_measured"), publisher.GetInputPort("time"))
 
-    _, half_width, _ = st.OBJECTS[s.object]
-    closed_width = 2.0 * max(half_width - st.FINGER_SQUEEZE, 0.0)
+    half_width = OBJECTS[s.object].half_width
+    closed_width = 2.0 * max(half_width - FINGER_SQUEEZE, 0.0)
     width = b.AddSystem(FingerTargetsToWsgWidth(closed_width))
     width.set_name("wsg_width_command")
     b.ExportInput(width.GetInputPort("desired_state"), "giver.gripper.desired_state")
@@ -299,14 +298,22 @@ class HardwareController:
     station: HardwareStation
     scenario: object
     q_start: np.ndarray
-    systems: dict
+    #: The simulation's giver controller (its ``diagram`` is a subsystem of ``diagram``).
+    giver: GiverController
+    #: The perceived joint grasp that replaces the giver's own detection on the robot.
+    joint_grasp: PerceivedJointGrasp
     loggers: dict
+
+    @property
+    def release(self):
+        """The giver's release logic."""
+        return self.giver.release
 
 
 def build_hardware_controller(lcm, scenario, calibration, q_measured, model=None,
                               config: HardwareConfig | None = None) -> HardwareController:
     """The giver's controller subdiagram of the simulation
-    (:func:`~handover_drake.scenario.controllers.MakeGiverController`) on the LCM hardware
+    (:func:`~handover_drake.scenario.giver_controller.MakeGiverController`) on the LCM hardware
     station, connected by the same port names, plus what a real giver needs besides:
 
     - its DS closed on ``giver.hand_pose_commanded`` (forward kinematics of the limited
@@ -348,34 +355,32 @@ def build_hardware_controller(lcm, scenario, calibration, q_measured, model=None
         giver=dataclasses.replace(scenario.giver, q0_deg=[float(v) for v in np.degrees(q0)]))
     station = hw.diagram
     out = station.GetOutputPort
-    _, half_width, _ = st.OBJECTS[s.object]
-    closed = np.full(2, max(half_width - st.FINGER_SQUEEZE, 0.0))
+    half_width = OBJECTS[s.object].half_width
+    closed = np.full(2, max(half_width - FINGER_SQUEEZE, 0.0))
     tool_mass, _ = gripper_tool_load()
     arm = ArmConstants(hw.X_W_giver_base, tool_mass, np.array([0.0, 0.0, -9.81]),
-                       np.full(2, st.FINGER_OPEN), closed)
+                       np.full(2, FINGER_OPEN), closed)
     ctrl = MakeGiverController(s, load_pose_ds(model, s, s.giver.speed_scale), arm,
                                speed_scale_input=True, joint_grasp_input=True)
     giver = builder.AddSystem(ctrl.diagram)
-    builder.Connect(out("giver.hand_pose_commanded"), giver.GetInputPort("hand_pose"))
-    builder.Connect(out("receiver.hand_pose"), giver.GetInputPort("receiver_hand_pose"))
-    builder.Connect(out("giver.wrist_wrench"), giver.GetInputPort("wrist_wrench"))
-    builder.Connect(giver.GetOutputPort("desired_state"),
-                    station.GetInputPort("giver.desired_state"))
-    builder.Connect(giver.GetOutputPort("gripper.desired_state"),
-                    station.GetInputPort("giver.gripper.desired_state"))
-
+    hand_sources = {"hand_pose": out("giver.hand_pose_commanded"),
+                    "receiver_hand_pose": out("receiver.hand_pose"),
+                    "wrist_wrench": out("giver.wrist_wrench")}
     grasp = builder.AddSystem(PerceivedJointGrasp(
         s.control_period, hand_target_offset(s.grasp_separation, True),
         config.grasp_reach_distance, config.grasp_dwell_time))
     grasp.set_name("perceived_joint_grasp")
     builder.Connect(out("giver.hand_pose"), grasp.GetInputPort("hand_pose"))
     builder.Connect(out("receiver.hand_pose"), grasp.GetInputPort("receiver_hand_pose"))
-    builder.Connect(grasp.GetOutputPort("joint_grasp"), giver.GetInputPort("joint_grasp"))
     scale = builder.AddSystem(ScaleProduct())
     scale.set_name("receiver_motion_scale_and_watchdog")
     builder.Connect(grasp.GetOutputPort("receiver_motion_scale"), scale.GetInputPort("a"))
     builder.Connect(out("safety.motion_scale"), scale.GetInputPort("b"))
-    builder.Connect(scale.GetOutputPort("product"), giver.GetInputPort("speed_scale"))
+    connect_inputs(builder, {**hand_sources, "joint_grasp": grasp.GetOutputPort("joint_grasp"),
+                             "speed_scale": scale.GetOutputPort("product")}, giver, ctrl.inputs)
+    connect_outputs(builder, giver, {
+        "desired_state": station.GetInputPort("giver.desired_state"),
+        "gripper.desired_state": station.GetInputPort("giver.gripper.desired_state")})
     builder.ExportInput(station.GetInputPort("stop"), "stop")
 
     period = 0.01
@@ -394,14 +399,9 @@ def build_hardware_controller(lcm, scenario, calibration, q_measured, model=None
         logger.set_name(f"log_{name}")
     diagram = builder.Build()
     diagram.set_name("hardware_handover")
-    c = ctrl.systems
     return HardwareController(
-        diagram=diagram, station=hw, scenario=s, q_start=q_measured,
-        systems={"controller": giver, "ds": c["giver_ds"], "filter": c["giver_filter"],
-                 "ik": c["giver_ik"], "load": c["giver_load"], "release": c["release"],
-                 "joint_grasp": grasp, "coordinator": c["giver_coordinator"],
-                 "gripper": c["giver_gripper"]},
-        loggers=loggers,
+        diagram=diagram, station=hw, scenario=s, q_start=q_measured, giver=ctrl,
+        joint_grasp=grasp, loggers=loggers,
     )
 
 
@@ -573,7 +573,7 @@ class HardwareControllerLoop:
             lim.GetMyContextFromRoot(self.context)).copy()
 
     def release_phase(self) -> int:
-        rel = self.controller.systems["release"]
+        rel = self.controller.release
         return int(rel.phase(rel.GetMyContextFromRoot(self.context)))
 
     def run_realtime(self, duration: float | None = None, should_stop=lambda: False,
@@ -642,7 +642,7 @@ class HardwareControllerLoop:
 
     def handover_done(self) -> bool:
         """Released (or timed out) and the retreat has ended near the start position."""
-        rel = self.controller.systems["release"]
+        rel = self.controller.release
         rctx = rel.GetMyContextFromRoot(self.context)
         ev = rel.events(rctx)
         if not math.isfinite(ev["retract"]):

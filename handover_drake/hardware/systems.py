@@ -26,7 +26,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from handover_drake.errors import HandoverError
 from handover_drake.hardware.lcmtypes import mocap_frame_t
 from handover_drake.models import package_url
-from handover_drake.scenario import station as st
+from handover_drake.scenario.station import add_package
 from handover_drake.systems.coordinator import ScaleProduct  # noqa: F401 (hardware.station imports it here)
 from handover_drake.systems.poses import pose_from_vector, pose_vector
 
@@ -143,7 +143,7 @@ def gripper_tool_load() -> tuple[float, np.ndarray]:
     load a KUKA controller is configured with (then its external torques exclude it)."""
     plant = MultibodyPlant(0.0)
     parser = Parser(plant)
-    st.add_package(parser)
+    add_package(parser)
     (gripper,) = parser.AddModels(url=package_url("parallel_gripper.urdf"))
     palm = plant.GetFrameByName("palm", gripper)
     plant.WeldFrames(plant.world_frame(), palm)

@@ -42,8 +42,7 @@ import numpy as np
 from handover_drake import geometry as geo
 from handover_drake.ds import rollout
 from handover_drake.ds.pose_ds import outside_domain
-from handover_drake.scenario.builder import hand_target_offset
-from handover_drake.scenario.station import pose_from_config
+from handover_drake.scenario.frames import hand_target_offset, pose_from_config
 from handover_drake.systems.poses import pose_from_vector, pose_vector
 
 #: The centred moving average applied to speeds, s (5 samples at the 10 ms log rate).

@@ -3,161 +3,185 @@
 As Drake users build theirs (RussTedrake/manipulation's ``MakeHardwareStation``):
 :func:`~handover_drake.scenario.station.MakeStation` gives the station subdiagram (plant,
 scene graph, arms, grippers, object, sensors) with named ports;
-:func:`~handover_drake.scenario.controllers.MakeGiverController` and
-:func:`~handover_drake.scenario.controllers.MakeReceiverController` give one controller
-subdiagram per arm; :func:`build_handover` adds the three, connects the controllers to
-the station's ports (never to each other: the giver sees the receiver through its camera
-and its wrist only), and adds the loggers. Every system is named; ``diagram --depth 1``
-draws the three boxes, ``--depth 2`` their insides.
+:func:`~handover_drake.scenario.giver_controller.MakeGiverController` and
+:func:`~handover_drake.scenario.receiver_controller.MakeReceiverController` give one
+controller subdiagram per arm; :func:`build_handover` runs the scenario's pre-flight, adds
+the three, wires each controller's declared inputs and outputs to the station's ports by
+the tables below (never to each other: the giver sees the receiver through its camera and
+its wrist only), adds the loggers and audits the result: any input port left unconnected
+that its system does not declare optional is an error
+(:func:`~handover_drake.scenario.wiring.check_inputs_wired`). Every system is named;
+``diagram --depth 1`` draws the three boxes, ``--depth 2`` their insides.
 """
 
 from __future__ import annotations
 
 import dataclasses
 
-import numpy as np
 from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput, Multiplexer
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer, VectorLogSink
 
-from handover_drake.scenario import station as st
-from handover_drake.scenario.controllers import (  # noqa: F401  (re-exported)
-    KTH_GRASP_FRAME,
-    LOG_PERIOD,
-    ArmConstants,
-    MakeGiverController,
-    MakeReceiverController,
-    grasp_offset,
-    hand_target_offset,
-    load_pose_ds,
-    replay_poses,
-)
+from handover_drake.errors import HandoverError
+from handover_drake.scenario.controller_parts import LOG_PERIOD, ArmConstants, load_pose_ds
+from handover_drake.scenario.giver_controller import GiverController, MakeGiverController
 from handover_drake.scenario.graphviz import LOG_MULTIPLEXER_NAME
 from handover_drake.scenario.graphviz import diagram_to_svg as render_diagram
+from handover_drake.scenario.preflight import preflight
+from handover_drake.scenario.receiver_controller import (
+    MakeReceiverController,
+    ReceiverController,
+)
+from handover_drake.scenario.station import AddStation, Station
+from handover_drake.scenario.wiring import (
+    check_inputs_wired,
+    connect_inputs,
+    connect_outputs,
+    input_port,
+    output_port,
+)
 from handover_drake.systems.contacts import ObjectContactForces
-from handover_drake.systems.coordinator import GiverCoordinator
 from handover_drake.systems.load_estimator import WristLoadEstimator
 from handover_drake.systems.receiver import ReceiverGraspLogic
 from handover_drake.systems.release import ReleaseLogic
 
+#: The station output each controller input reads, per arm (the simulated station; a
+#: hardware station has its own table, :mod:`handover_drake.hardware.station`).
+STATION_SOURCES = {
+    "giver": {
+        "hand_pose": "giver.hand_pose",
+        "wrist_wrench": "giver.wrist_wrench",
+        "gripper.state": "giver.gripper.state",
+        "receiver_hand_pose": "receiver.hand_pose",  # what the giver's camera looks at
+    },
+    "receiver": {
+        "hand_pose": "receiver.hand_pose",
+        "object_pose": "object_pose",  # what the receiver's camera looks at
+        "gripper.force": "receiver.gripper.force",
+        "gripper.width": "receiver.gripper.width",
+        "wrist_wrench": "receiver.wrist_wrench",
+        "state_estimated": "receiver.state_estimated",
+    },
+}
+#: The station input each controller output drives, per arm (only those the controller has:
+#: a floating hand has no ``feedforward_torque``).
+STATION_SINKS = {
+    "giver": {"desired_state": "giver.desired_state",
+              "gripper.desired_state": "giver.gripper.desired_state"},
+    "receiver": {"desired_state": "receiver.desired_state",
+                 "gripper.desired_state": "receiver.gripper.desired_state",
+                 "feedforward_torque": "receiver.feedforward_torque"},
+}
+
 
 @dataclasses.dataclass
 class HandoverDiagram:
-    """The built diagram and the systems whose outputs and states make up the result.
+    """The built diagram and the systems whose outputs and states make up the result."""
 
-    ``systems`` holds the controllers' systems by role (``release``, ``grasp_logic``,
-    ``giver_ds``, ...), plus ``station``, ``giver_controller`` and ``receiver_controller``
-    (the subdiagrams).
-    """
-
-    diagram: object
-    station: st.Station
+    diagram: Diagram
+    station: Station
     scenario: object
-    giver_q0: np.ndarray
-    receiver_q0: np.ndarray
-    systems: dict
-    loggers: dict
-    #: The logged signals' names and sizes, in the order of the log's columns.
-    log_layout: tuple = ()
+    giver: GiverController
+    receiver: ReceiverController
+    contact_forces: ObjectContactForces
+    #: The one log of every signal, and its layout: the logged signals' names and sizes, in
+    #: the order of the log's columns.
+    log: VectorLogSink
+    log_layout: tuple
 
 
-#: Wires between the station and the controllers: (station port, controller port).
-GIVER_WIRES = (
-    ("giver.hand_pose", "hand_pose"),
-    ("giver.wrist_wrench", "wrist_wrench"),
-    ("giver.gripper.state", "gripper.state"),
-    ("receiver.hand_pose", "receiver_hand_pose"),
-)
-RECEIVER_WIRES = (
-    ("receiver.hand_pose", "hand_pose"),
-    ("object_pose", "object_pose"),  # the receiver's eyes on the object
-    ("receiver.gripper.force", "gripper.force"),
-    ("receiver.gripper.width", "gripper.width"),
-    ("receiver.wrist_wrench", "wrist_wrench"),
-)
-
-
-def _connect(builder, source, source_port: str, sink, sink_port: str) -> None:
-    if sink.HasInputPort(sink_port):
-        builder.Connect(source.GetOutputPort(source_port), sink.GetInputPort(sink_port))
+def wire_controller(builder, station: Station, controller, who: str) -> None:
+    """Wire ``controller``'s declared inputs from the station's outputs and its outputs to
+    the station's inputs (:data:`STATION_SOURCES`, :data:`STATION_SINKS`); a port missing
+    on either side is an error naming it."""
+    sources = {}
+    for port in controller.inputs.required:
+        if port not in STATION_SOURCES[who]:
+            raise HandoverError(
+                f"{controller.diagram.get_name()} needs its input {port!r}, which no station "
+                "port feeds (scenario/builder.py STATION_SOURCES)")
+        sources[port] = output_port(station.diagram, STATION_SOURCES[who][port])
+    connect_inputs(builder, sources, controller.diagram, controller.inputs)
+    sinks = {port: input_port(station.diagram, name) for port, name in STATION_SINKS[who].items()
+             if controller.diagram.HasOutputPort(port)}
+    connect_outputs(builder, controller.diagram, sinks)
 
 
 def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
-    """Build the diagram of ``scenario`` with the pose DS ``model`` (path, model or None)."""
-    s = scenario
+    """Build the diagram of ``scenario`` with the pose DS ``model`` (path, model or None),
+    after its pre-flight (:func:`~handover_drake.scenario.preflight.preflight`)."""
+    preflight(scenario)
     builder = DiagramBuilder()
-    station = st.AddStation(builder, s)
-    giver_pose_ds = load_pose_ds(model, s, s.giver.speed_scale)
-    receiver_pose_ds = load_pose_ds(giver_pose_ds.model, s, s.receiver.speed_scale)
-    giver = MakeGiverController(s, giver_pose_ds, ArmConstants.of(station, "giver"))
-    receiver = MakeReceiverController(s, receiver_pose_ds, ArmConstants.of(station, "receiver"))
-    sd, gd, rd = station.diagram, builder.AddSystem(giver.diagram), builder.AddSystem(
-        receiver.diagram)
-
-    for who, controller, wires in (("giver", gd, GIVER_WIRES), ("receiver", rd, RECEIVER_WIRES)):
-        for station_port, controller_port in wires:
-            _connect(builder, sd, station_port, controller, controller_port)
-        for port in ("desired_state", "gripper.desired_state"):
-            builder.Connect(controller.GetOutputPort(port), sd.GetInputPort(f"{who}.{port}"))
+    station = AddStation(builder, scenario)
+    giver_pose_ds = load_pose_ds(model, scenario, scenario.giver.speed_scale)
+    receiver_pose_ds = load_pose_ds(giver_pose_ds.model, scenario, scenario.receiver.speed_scale)
+    giver = MakeGiverController(scenario, giver_pose_ds, ArmConstants.of(station, "giver"))
+    receiver = MakeReceiverController(scenario, receiver_pose_ds,
+                                      ArmConstants.of(station, "receiver"))
+    builder.AddSystem(giver.diagram)
+    builder.AddSystem(receiver.diagram)
     # No wire from the receiver's controller reaches the giver's: the giver sees the
     # receiver only through the station's hand pose (its camera) and its own wrist.
-    if rd.HasInputPort("state_estimated"):  # the compliant arm receiver's torques
-        builder.Connect(sd.GetOutputPort("receiver.state_estimated"),
-                        rd.GetInputPort("state_estimated"))
-        builder.Connect(rd.GetOutputPort("feedforward_torque"),
-                        sd.GetInputPort("receiver.feedforward_torque"))
-
+    wire_controller(builder, station, giver, "giver")
+    wire_controller(builder, station, receiver, "receiver")
     if meshcat is not None:
         params = MeshcatVisualizerParams()
         params.role = Role.kIllustration
         params.publish_period = 1.0 / 30.0
-        vis = MeshcatVisualizer.AddToBuilder(
-            builder, sd.GetOutputPort("query_object"), meshcat, params
+        visualizer = MeshcatVisualizer.AddToBuilder(
+            builder, station.diagram.GetOutputPort("query_object"), meshcat, params
         )
-        vis.set_name("meshcat_visualizer")
+        visualizer.set_name("meshcat_visualizer")
+    contacts = _add_contact_forces(builder, station)
+    log, layout = _add_log(builder, station, giver, receiver, contacts)
+    diagram = builder.Build()
+    diagram.set_name(f"handover_{scenario.name}")
+    check_inputs_wired(diagram, {"station": station.inputs, "giver_controller": giver.inputs,
+                                 receiver.diagram.get_name(): receiver.inputs})
+    return HandoverDiagram(
+        diagram=diagram, station=station, scenario=scenario, giver=giver, receiver=receiver,
+        contact_forces=contacts, log=log, log_layout=layout,
+    )
 
-    contacts = _add_contact_forces(builder, station, sd)
-    # The pose system's outputs, the plant's states and the controllers' state vectors
-    # (the load estimates and the phases are read from those: :data:`LOG_STATE_FIELDS`).
+
+def _add_log(builder, station: Station, giver: GiverController,
+             receiver: ReceiverController, contacts):
+    """One log of every signal: the station's poses and states, the controllers' commands
+    and state vectors (the load estimates and phases are read from those:
+    :data:`LOG_STATE_FIELDS`), gathered by a Multiplexer (C++) into one log sink. Returns
+    ``(log sink, layout)``."""
+    station_out, giver_out = station.diagram.GetOutputPort, giver.diagram.GetOutputPort
+    receiver_out = receiver.diagram.GetOutputPort
     logged = {
-        "giver_pose": sd.GetOutputPort("giver.hand_pose"),
-        "receiver_pose": sd.GetOutputPort("receiver.hand_pose"),
-        "object_pose": sd.GetOutputPort("object_pose"),
-        "giver_twist_command": gd.GetOutputPort("twist_command"),
-        "receiver_twist_command": rd.GetOutputPort("twist_command"),
-        "giver_load_state": gd.GetOutputPort("load_state"),
-        "receiver_load_state": rd.GetOutputPort("load_state"),
-        "giver_fingers": sd.GetOutputPort("giver.gripper.state"),
-        "receiver_fingers": sd.GetOutputPort("receiver.gripper.state"),
-        "release_state": gd.GetOutputPort("release_state"),
-        "receiver_grasp_state": rd.GetOutputPort("grasp_state"),
+        "giver_pose": station_out("giver.hand_pose"),
+        "receiver_pose": station_out("receiver.hand_pose"),
+        "object_pose": station_out("object_pose"),
+        "giver_twist_command": giver_out("twist_command"),
+        "receiver_twist_command": receiver_out("twist_command"),
+        "giver_load_state": giver_out("load_state"),
+        "receiver_load_state": receiver_out("load_state"),
+        "giver_fingers": station_out("giver.gripper.state"),
+        "receiver_fingers": station_out("receiver.gripper.state"),
+        "release_state": giver_out("release_state"),
+        "receiver_grasp_state": receiver_out("grasp_state"),
         # The joint-level commands (desired states of the arms and grippers).
-        "giver_reference": gd.GetOutputPort("desired_state"),
-        "receiver_reference": rd.GetOutputPort("desired_state"),
-        "giver_gripper_reference": gd.GetOutputPort("gripper.desired_state"),
-        "receiver_gripper_reference": rd.GetOutputPort("gripper.desired_state"),
+        "giver_reference": giver_out("desired_state"),
+        "receiver_reference": receiver_out("desired_state"),
+        "giver_gripper_reference": giver_out("gripper.desired_state"),
+        "receiver_gripper_reference": receiver_out("gripper.desired_state"),
         # The measured joint states of the arms (the receiver's: its arm's or its mount's).
-        "giver_joints": sd.GetOutputPort("giver.state_estimated"),
-        "receiver_joints": sd.GetOutputPort("receiver.state_estimated"),
-        "giver_joint_grasp": gd.GetOutputPort("joint_grasp"),
+        "giver_joints": station_out("giver.state_estimated"),
+        "receiver_joints": station_out("receiver.state_estimated"),
+        "giver_joint_grasp": giver_out("joint_grasp"),
         "contact_forces": contacts.GetOutputPort("forces"),
     }
-    # One log of every signal: a Multiplexer (C++) into one log sink.
     layout = tuple((name, port.size()) for name, port in logged.items())
     mux = builder.AddNamedSystem(LOG_MULTIPLEXER, Multiplexer([n for _, n in layout]))
     for i, port in enumerate(logged.values()):
         builder.Connect(port, mux.get_input_port(i))
-    logger = LogVectorOutput(mux.get_output_port(), builder, LOG_PERIOD)
-    logger.set_name("log_signals")
-    loggers = {"signals": logger}
-    systems = {**giver.systems, **receiver.systems,
-               "station": sd, "giver_controller": gd, "receiver_controller": rd}
-    diagram = builder.Build()
-    diagram.set_name(f"handover_{s.name}")
-    return HandoverDiagram(
-        diagram=diagram, station=station, scenario=s, giver_q0=giver.q0,
-        receiver_q0=receiver.q0, systems=systems, loggers=loggers, log_layout=layout,
-    )
+    log = LogVectorOutput(mux.get_output_port(), builder, LOG_PERIOD)
+    log.set_name("log_signals")
+    return log, layout
 
 
 #: Name of the Multiplexer that gathers the logged signals (hidden in the drawings with
@@ -194,7 +218,7 @@ CONTACT_GROUPS = ("giver_left_finger", "giver_right_finger", "giver_palm",
                   "receiver_left_finger", "receiver_right_finger", "receiver_palm", "floor")
 
 
-def _add_contact_forces(builder, station, sd):
+def _add_contact_forces(builder, station: Station):
     plant = station.plant
     groups = {}
     for who, gripper in (("giver", station.giver_gripper), ("receiver", station.receiver_gripper)):
@@ -209,7 +233,8 @@ def _add_contact_forces(builder, station, sd):
     system = builder.AddNamedSystem(
         "object_contact_forces", ObjectContactForces(plant, station.object_body, groups,
                                                      LOG_PERIOD))
-    builder.Connect(sd.GetOutputPort("contact_results"), system.GetInputPort("contact_results"))
+    builder.Connect(station.diagram.GetOutputPort("contact_results"),
+                    system.GetInputPort("contact_results"))
     return system
 
 
@@ -234,7 +259,4 @@ def diagram_to_svg(diagram, max_depth: int = 1) -> str:
     return render_diagram(diagram, max_depth=max_depth, with_loggers=True)
 
 
-__all__ = [
-    "GiverCoordinator", "HandoverDiagram", "all_systems", "build_handover", "diagram_svg",
-    "diagram_to_svg", "grasp_offset", "hand_target_offset", "load_pose_ds", "replay_poses",
-]
+__all__ = ["HandoverDiagram", "all_systems", "build_handover", "diagram_svg", "diagram_to_svg"]

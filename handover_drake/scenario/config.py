@@ -4,7 +4,9 @@ A scenario says who targets what (the paper's Table 2 cases), how the receiver b
 which object is handed over, the speed scales, the initial arm configurations, the plant's
 time step and contact model, the release thresholds and how long to simulate. Presets ship
 in ``handover_drake/scenario/presets/*.yaml``; :func:`load_scenario` takes a preset name or a
-file. Unknown keys and wrong types raise :class:`~handover_drake.errors.ScenarioError`.
+file. Unknown keys and wrong types raise :class:`~handover_drake.errors.ScenarioError`, and so
+do values the checks of :mod:`handover_drake.scenario.checks` reject. Loading builds nothing:
+no plant, no system (the checks that need one are the pre-flight of a simulation).
 
 Poses in the files are positions in metres and roll-pitch-yaw angles in degrees (Drake's
 convention, ``R = Rz(yaw) Ry(pitch) Rx(roll)``), in the world frame (z up).
@@ -14,22 +16,16 @@ convention, ``R = Rz(yaw) Ry(pitch) Rx(roll)``), in the world frame (z up).
 # field types as real types, not strings.
 import copyreg
 import dataclasses
-import math
-import zipfile
 from importlib.resources import files
 from pathlib import Path
 
-import numpy as np
 from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 
-from handover_drake.data.loaders import RECEIVER_REPLAY_KEYS
-from handover_drake.ds.mirroring import MIRRORING_MODES
 from handover_drake.errors import ScenarioError
-from handover_drake.scenario.faults import FaultConfig, check_fault_config
-from handover_drake.scenario.guard import check_hands_can_meet
-from handover_drake.scenario.station import OBJECTS, pose_from_config
-from handover_drake.scenario.yaml_text import check_yaml, read_yaml_text
+from handover_drake.scenario.checks import validate
+from handover_drake.scenario.faults import FaultConfig
+from handover_drake.scenario.yaml_text import check_schema, check_yaml, read_yaml_text
 
 
 def _plant_config(fields: dict) -> MultibodyPlantConfig:
@@ -42,13 +38,6 @@ def _reduce_plant_config(config: MultibodyPlantConfig):
 
 
 copyreg.pickle(MultibodyPlantConfig, _reduce_plant_config)
-
-TARGET_CASES = ("moving", "mixed", "fixed")
-RECEIVER_BEHAVIOURS = ("arm_ds", "fixed_site", "replay", "scripted")
-SITE_REACHES = ("ds", "minimum_jerk")
-CONTACT_MODELS = ("point", "hydroelastic_with_fallback", "hydroelastic")
-CONTACT_APPROXIMATIONS = ("sap", "tamsi", "similar", "lagged")
-
 
 @dataclasses.dataclass
 class PoseConfig:
@@ -64,9 +53,8 @@ class GiverConfig:
 
     base_xyz: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.6])
     base_rpy_deg: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
-    #: Holds the object upright low in front and to the side, hand at (0.52, 0.25,
-    #: 0.68) m turned 15° about the vertical (0.75 m from the receiver's start: each hand
-    #: travels about 0.37 m in the moving case).
+    #: Holds the object upright low in front and to the side, the hand turned about the
+    #: vertical, so that in the moving case both hands travel about as far.
     q0_deg: list[float] = dataclasses.field(
         default_factory=lambda: [58.32, 68.27, -12.77, -104.49, -110.36, 76.2, -2.97]
     )
@@ -90,16 +78,16 @@ class ReceiverConfig:
     behaviour: str = "arm_ds"
     base_xyz: list[float] = dataclasses.field(default_factory=lambda: [1.5, 0.0, 0.6])
     base_rpy_deg: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 180.0])
-    #: Hand raised at (0.98, -0.25, 1.00) m, turned 15° and rolled 17° away from facing
-    #: the giver.
+    #: The hand raised, turned and rolled away from facing the giver (so the DS has an
+    #: orientation to correct as well as a distance).
     q0_deg: list[float] = dataclasses.field(
         default_factory=lambda: [34.38, 23.18, 15.05, -113.19, 66.53, -75.51, -25.73]
     )
     speed_scale: float = 1.0
     #: ``fixed_site`` (Table 2, cases 2-3): how the receiver reaches its site: ``ds`` (the
     #: learned DS) or ``minimum_jerk`` (the default model's demonstration of that reach: a
-    #: minimum-jerk reach lasting ``site_reach_duration`` s, or with 0 the demonstrations'
-    #: speed law T = 1.58 s + 1.02 s/m x the distance; README, "The approach").
+    #: minimum-jerk reach lasting ``site_reach_duration`` s, or with 0 the duration the
+    #: demonstrations' speed law gives for the distance, ``systems.site_reach``).
     site_reach: str = "ds"
     site_reach_duration: float = 0.0
     #: Fingers close once the giver's hand is this close to the receiver's target (m).
@@ -107,8 +95,8 @@ class ReceiverConfig:
     #: Contact force on the pads that ends the closing (N).
     grip_force_threshold: float = 5.0
     #: Upward pull after the grasp (m and m/s); ``pulls: false`` never pulls. A gentle
-    #: lift, as people take a load: faster pulls make the stiff arms fight (with 0.15 m/s
-    #: the giver's wrist read -29 N before its fingers were open, with 0.05 m/s -5 N).
+    #: lift, as people take a load: a fast pull makes the two arms fight over the object
+    #: before the giver's fingers are open.
     pulls: bool = True
     pull_distance: float = 0.08
     pull_speed: float = 0.05
@@ -130,9 +118,8 @@ class ReceiverConfig:
     #: arm's joints a1..a7 (N·m·s/rad, added to the model's 0.5); the impedance leaves it
     #: out of its explicit law, so the arm's total damping is the same. The default is the
     #: diagonal of the free-motion law's joint damping (JᵀDJ + null space) at the start
-    #: configuration on the wrist joints a5-a7, whose inertias (0.02, 0.02, 0.0013 kg·m²)
-    #: are too small for that damping explicit at a 2 ms step (a7 oscillated at ±15
-    #: rad/s); README, "Rates".
+    #: configuration on the wrist joints a5-a7, whose small inertias make that damping
+    #: unstable when applied explicitly once per plant step.
     joint_damping: list[float] = dataclasses.field(
         default_factory=lambda: [0.0, 0.0, 0.0, 0.0, 9.0, 9.4, 3.2])
     retract_after: float = 0.5
@@ -158,10 +145,9 @@ class ReceiverConfig:
     finger_opening_speed: float = 0.1
     #: Closing fingers move at ``finger_free_closing_speed`` (m/s) while they are more than
     #: ``finger_contact_clearance`` (m) from the object's surface, then at
-    #: ``finger_closing_speed``: a hand's grip closes fast and slows just before touching.
-    #: From fully open the fingers then reach the object in 0.13 s instead of 0.46 s, so the
-    #: moment of the grasp follows the approach, not the fingers (a receiver at half speed
-    #: joins the grasp >= 30 % later, README). 0 closes at ``finger_closing_speed`` all the way.
+    #: ``finger_closing_speed``: a hand's grip closes fast and slows just before touching,
+    #: so the moment of the grasp follows the approach, not the fingers. 0 closes at
+    #: ``finger_closing_speed`` all the way.
     finger_free_closing_speed: float = 0.5
     finger_contact_clearance: float = 0.005
     #: ``replay``: recording (npz with t, taker_p, taker_Q, ...); empty = the shipped sample.
@@ -322,14 +308,14 @@ class Scenario:
     mirroring: str = "smooth"
     #: Time constant of the twist filter (section 7), s.
     velocity_filter_time_constant: float = 0.03
-    #: Hand speed limits of both arms (m/s, rad/s): commanded twists are scaled down to them.
-    #: 1 m/s: real human reaches peak at 0.38-1.01 m/s (5-95 %, the 888 STL KTH reaches).
+    #: Hand speed limits of both arms (m/s, rad/s): commanded twists are scaled down to them
+    #: (the linear limit at the fast end of the recorded human reaches' peak speeds).
     max_hand_speed: float = 1.0
     max_hand_rotation_speed: float = 2.0
     #: Joint acceleration limit of both arms' differential IK (rad/s², every joint; the QP
     #: keeps each held velocity within this times the control period of the last one, as
     #: a real arm's command limits do: the hardware's ``max_joint_acceleration`` is 20).
-    #: 0: none, the QP's joint position and velocity limits only (README "Rates").
+    #: 0: none, the QP's joint position and velocity limits only.
     max_joint_acceleration: float = 0.0
     #: The plant (Drake's own settings): time step 1 ms, point contact, SAP.
     plant: MultibodyPlantConfig = dataclasses.field(default_factory=lambda: MultibodyPlantConfig(
@@ -337,8 +323,8 @@ class Scenario:
     ))
     #: Periods of the controllers (DS, twist filter, differential IK, receiver logic,
     #: grippers) and of the wrist sensing (load estimate, joint-grasp cue, release logic), s
-    #: (README "Rates": 4 ms is the longest period keeping every preset's release within
-    #: 10 ms of 1 kHz sensing).
+    #: (the sensing is faster: the release acts on the wrist load within milliseconds; the
+    #: docs' design decisions say how the rates were chosen).
     control_period: float = 0.01
     sensing_period: float = 0.004
     #: The receiver arm's Cartesian impedance is linearised at the measured state every
@@ -349,303 +335,6 @@ class Scenario:
     #: Injected faults (wrist sensor, perception, receiver); the defaults mean none.
     faults: FaultConfig = dataclasses.field(default_factory=FaultConfig)
     duration: float = 8.0
-
-
-def _check_vector(value, n, name):
-    if len(value) != n or not all(math.isfinite(v) for v in value):
-        raise ScenarioError(f"{name} must be a list of {n} finite numbers; got {value}")
-
-
-#: LWR4+ geometry (models/lwr4.urdf): the shoulder (joint a2) above the base, and the
-#: farthest a grasp frame can be from it (upper arm 0.40 + forearm 0.39 + wrist 0.078 +
-#: gripper 0.16 m, all stretched).
-SHOULDER_HEIGHT = 0.31
-ARM_REACH = 0.40 + 0.39 + 0.078 + 0.16
-#: The KUKA LWR4+'s rated payload (kg).
-MAX_PAYLOAD = 7.0
-
-
-def _check_reach(s: Scenario) -> None:
-    """Both arms can reach the exchange site of cases 2 and 3 (giver's hand there, the
-    receiver's ``grasp_separation`` above it)."""
-    site = np.asarray(s.exchange_site.xyz, float)
-    for who, arm, lift in (("giver", s.giver, 0.0), ("receiver", s.receiver, s.grasp_separation)):
-        X_WB = pose_from_config(arm.base_xyz, arm.base_rpy_deg)
-        shoulder = X_WB.multiply(np.array([0.0, 0.0, SHOULDER_HEIGHT]))
-        dist = float(np.linalg.norm(site + np.array([0.0, 0.0, lift]) - shoulder))
-        if dist > ARM_REACH:
-            raise ScenarioError(
-                f"exchange_site.xyz {[round(float(x), 3) for x in site]} is {dist:.2f} m from "
-                f"the {who}'s shoulder, beyond the LWR4+ reach of {ARM_REACH:.2f} m; move the "
-                f"site or {who}.base_xyz closer"
-            )
-
-
-#: The exchange site (the giver's grasp frame) must be this high above the floor (z = 0),
-#: m: the tallest object (0.2 m, gripped 5 cm below its centre) then clears the floor.
-MIN_SITE_HEIGHT = 0.2
-#: Two arm bases closer than this (m, horizontally) stand in each other: the LWR4+ base
-#: is 0.16 m across (models/lwr4.urdf), so two need 0.32 m, plus room for the links.
-MIN_BASE_SEPARATION = 0.4
-
-
-def _check_floor_and_bases(s: Scenario) -> None:
-    """Poses the world allows: exchange site and scripted hand poses above the floor,
-    bases above it and at least :data:`MIN_BASE_SEPARATION` apart."""
-    sites = [("exchange_site.xyz", s.exchange_site.xyz)] if s.target_case != "moving" else []
-    if s.receiver.behaviour == "scripted":
-        sites += [(f"receiver.scripted_poses[{i}].xyz", p.xyz)
-                  for i, p in enumerate(s.receiver.scripted_poses)]
-    for name, xyz in sites:
-        if xyz[2] < MIN_SITE_HEIGHT:
-            raise ScenarioError(
-                f"{name} {list(xyz)} is {xyz[2]:.2f} m above the floor (z = 0); the object "
-                f"must clear it: put the site at z >= {MIN_SITE_HEIGHT} m"
-            )
-    for who in ("giver", "receiver"):
-        z = getattr(s, who).base_xyz[2]
-        if z < 0.0:
-            raise ScenarioError(f"{who}.base_xyz {getattr(s, who).base_xyz} is below the "
-                                "floor (z < 0); give z >= 0")
-    gap = float(np.linalg.norm(np.subtract(s.giver.base_xyz, s.receiver.base_xyz)[:2]))
-    if gap < MIN_BASE_SEPARATION:
-        raise ScenarioError(
-            f"the arm bases at giver.base_xyz {s.giver.base_xyz} and receiver.base_xyz "
-            f"{s.receiver.base_xyz} are {gap:.2f} m apart; the arms would stand in each "
-            f"other: place them at least {MIN_BASE_SEPARATION} m apart"
-        )
-
-
-#: Arrays a recorded receiver (``receiver.replay_file``) must hold.
-REPLAY_ARRAYS = RECEIVER_REPLAY_KEYS
-
-
-def _check_replay_file(s: Scenario) -> None:
-    """A ``replay`` receiver's file exists and is a recording (an ``.npz`` with
-    :data:`REPLAY_ARRAYS`), not a model or another archive."""
-    path = s.receiver.replay_file
-    if s.receiver.behaviour != "replay" or not path:
-        return
-    if not Path(path).is_file():
-        raise ScenarioError(f"receiver.replay_file {path!r} does not exist")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            names = set(getattr(z, "files", ()))
-            is_archive = hasattr(z, "files")
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile):
-        is_archive, names = False, set()
-    if not is_archive:
-        raise ScenarioError(
-            f"receiver.replay_file {path!r} is not an .npz recording; give an npz with arrays "
-            f"{list(REPLAY_ARRAYS)} (handover_drake.data.loaders writes one)"
-        )
-    if "header" in names and "priors" in names:
-        raise ScenarioError(
-            f"receiver.replay_file {path!r} is a handover_drake model, not a recorded "
-            f"receiver; give an npz with arrays {list(REPLAY_ARRAYS)}"
-        )
-    missing = [k for k in REPLAY_ARRAYS if k not in names]
-    if missing:
-        raise ScenarioError(
-            f"receiver.replay_file {path!r} lacks the array(s) {missing} of a recorded "
-            f"receiver (it has {sorted(names)}); give an npz with {list(REPLAY_ARRAYS)}"
-        )
-
-
-def validate(s: Scenario) -> Scenario:
-    """Raise :class:`ScenarioError` if ``s`` is inconsistent or physically impossible."""
-    if s.target_case not in TARGET_CASES:
-        raise ScenarioError(f"target_case {s.target_case!r} unknown; use one of {TARGET_CASES}")
-    b = s.receiver.behaviour
-    if b not in RECEIVER_BEHAVIOURS:
-        raise ScenarioError(
-            f"receiver.behaviour {b!r} unknown; use one of {RECEIVER_BEHAVIOURS}"
-        )
-    if s.target_case == "moving" and b == "fixed_site":
-        raise ScenarioError(
-            "target_case 'moving' needs a receiver that targets the giver's hand "
-            "(arm_ds, replay or scripted); a fixed_site receiver is case 'mixed' or 'fixed'"
-        )
-    if s.target_case in ("mixed", "fixed") and b != "fixed_site":
-        raise ScenarioError(
-            f"target_case {s.target_case!r} has the receiver going to the exchange site; "
-            "set receiver.behaviour: fixed_site"
-        )
-    d = s.receiver.joint_damping
-    if not (isinstance(d, (list, tuple)) and len(d) == 7
-            and all(isinstance(x, (int, float)) and math.isfinite(x) and x >= 0 for x in d)):
-        raise ScenarioError(
-            f"receiver.joint_damping must be 7 non-negative numbers (N·m·s/rad, one per arm "
-            f"joint a1..a7); got {d!r}"
-        )
-    if s.receiver.site_reach not in SITE_REACHES:
-        raise ScenarioError(
-            f"receiver.site_reach {s.receiver.site_reach!r} unknown; use one of {SITE_REACHES}"
-        )
-    if s.receiver.site_reach != "ds" and b != "fixed_site":
-        raise ScenarioError(
-            f"receiver.site_reach {s.receiver.site_reach!r} is how a fixed_site receiver "
-            f"reaches its site; receiver.behaviour {b!r} has no site to reach (use 'ds')"
-        )
-
-    if s.mirroring not in MIRRORING_MODES:
-        raise ScenarioError(f"mirroring {s.mirroring!r} unknown; use one of {MIRRORING_MODES}")
-    if s.object not in OBJECTS:
-        raise ScenarioError(f"object {s.object!r} unknown; use one of {sorted(OBJECTS)}")
-    if s.plant.contact_model not in CONTACT_MODELS:
-        raise ScenarioError(
-            f"plant.contact_model {s.plant.contact_model!r} unknown; use one of {CONTACT_MODELS}"
-        )
-    if s.plant.discrete_contact_approximation not in CONTACT_APPROXIMATIONS:
-        raise ScenarioError(
-            "plant.discrete_contact_approximation "
-            f"{s.plant.discrete_contact_approximation!r} unknown; "
-            f"use one of {CONTACT_APPROXIMATIONS}"
-        )
-    for name, v, n in (
-        ("giver.base_xyz", s.giver.base_xyz, 3),
-        ("giver.base_rpy_deg", s.giver.base_rpy_deg, 3),
-        ("giver.q0_deg", s.giver.q0_deg, 7),
-        ("receiver.base_xyz", s.receiver.base_xyz, 3),
-        ("receiver.base_rpy_deg", s.receiver.base_rpy_deg, 3),
-        ("receiver.q0_deg", s.receiver.q0_deg, 7),
-        ("exchange_site.xyz", s.exchange_site.xyz, 3),
-        ("exchange_site.rpy_deg", s.exchange_site.rpy_deg, 3),
-    ):
-        _check_vector(v, n, name)
-    limits = (170, 120, 170, 120, 170, 120, 170)
-    for who, q in (("giver", s.giver.q0_deg), ("receiver", s.receiver.q0_deg)):
-        for i, (qi, lim) in enumerate(zip(q, limits, strict=True)):
-            if abs(qi) > lim:
-                raise ScenarioError(
-                    f"{who}.q0_deg[{i}] = {qi} is outside the LWR4+ joint limit ±{lim}°"
-                )
-    positive = {
-        "plant.time_step": s.plant.time_step,
-        "duration": s.duration,
-        "giver.speed_scale": s.giver.speed_scale,
-        "receiver.speed_scale": s.receiver.speed_scale,
-        "receiver.replay_speed": s.receiver.replay_speed,
-        "receiver.grip_force_threshold": s.receiver.grip_force_threshold,
-        "receiver.reach_tolerance": s.receiver.reach_tolerance,
-        "release.zero_crossing_threshold": s.release.zero_crossing_threshold,
-        "receiver.orientation_tolerance": s.receiver.orientation_tolerance,
-        "receiver.close_timeout": s.receiver.close_timeout,
-        "receiver.finger_closing_speed": s.receiver.finger_closing_speed,
-        "receiver.finger_opening_speed": s.receiver.finger_opening_speed,
-        "giver.finger_closing_speed": s.giver.finger_closing_speed,
-        "giver.finger_opening_speed": s.giver.finger_opening_speed,
-        "release.weight_time_constant": s.release.weight_time_constant,
-        "release.timeout": s.release.timeout,
-        "grasp_separation": s.grasp_separation,
-        "max_hand_speed": s.max_hand_speed,
-        "max_hand_rotation_speed": s.max_hand_rotation_speed,
-    }
-    for name, v in positive.items():
-        if not (math.isfinite(v) and v > 0):
-            raise ScenarioError(f"{name} must be a positive number; got {v}")
-    for name, v in (("receiver.finger_free_closing_speed", s.receiver.finger_free_closing_speed),
-                    ("receiver.finger_contact_clearance", s.receiver.finger_contact_clearance)):
-        if not (math.isfinite(v) and v >= 0):
-            raise ScenarioError(f"{name} must be a number >= 0; got {v}")
-    if not math.isfinite(s.receiver.retry_after):
-        raise ScenarioError(f"receiver.retry_after must be finite (negative: never retry); got "
-                            f"{s.receiver.retry_after}")
-    if (isinstance(s.receiver.retries, bool) or not isinstance(s.receiver.retries, int)
-            or s.receiver.retries < 0):
-        raise ScenarioError(f"receiver.retries must be a whole number >= 0; got "
-                            f"{s.receiver.retries!r}")
-    if s.plant.time_step > 5e-3:
-        raise ScenarioError(
-            f"plant.time_step {s.plant.time_step} s is too coarse for the grasp contact; use "
-            "at most 5e-3"
-        )
-    for name in ("control_period", "sensing_period"):
-        period = getattr(s, name)
-        if not (math.isfinite(period) and period >= s.plant.time_step):
-            raise ScenarioError(
-                f"{name} {period} s must be at least the plant time_step {s.plant.time_step} s"
-            )
-    if not (math.isfinite(s.impedance_period)
-            and (s.impedance_period == 0 or s.impedance_period >= s.plant.time_step)):
-        raise ScenarioError(
-            f"impedance_period {s.impedance_period} s must be 0 (the exact law at every plant "
-            f"step) or at least the plant time_step {s.plant.time_step} s"
-        )
-    nonneg = {
-        "max_joint_acceleration": s.max_joint_acceleration,
-        "velocity_filter_time_constant": s.velocity_filter_time_constant,
-        "release.debounce_time": s.release.debounce_time,
-        "release.load_time_constant": s.release.load_time_constant,
-        "release.stop_time": s.release.stop_time,
-        "receiver.pull_distance": s.receiver.pull_distance,
-        "receiver.pull_speed": s.receiver.pull_speed,
-        "receiver.pull_delay": s.receiver.pull_delay,
-        "receiver.pull_ramp_time": s.receiver.pull_ramp_time,
-        "receiver.pull_timeout": s.receiver.pull_timeout,
-        "receiver.site_reach_duration": s.receiver.site_reach_duration,
-        "receiver.dwell_time": s.receiver.dwell_time,
-        "receiver.grasp_confirm_time": s.receiver.grasp_confirm_time,
-        "receiver.closed_width": s.receiver.closed_width,
-        "release.retract_ramp_time": s.release.retract_ramp_time,
-        "release.object_weight": s.release.object_weight,
-        "release.loosen_time": s.release.loosen_time,
-        "release.hold_force_per_load": s.release.hold_force_per_load,
-        "release.min_hold_force": s.release.min_hold_force,
-    }
-    for name, v in nonneg.items():
-        if not (math.isfinite(v) and v >= 0):
-            raise ScenarioError(f"{name} must be zero or positive; got {v}")
-    if not 0.0 <= s.giver.grip_below_centre <= 0.07:
-        raise ScenarioError(
-            f"giver.grip_below_centre {s.giver.grip_below_centre} m must lie in [0, 0.07] "
-            "to grip the object"
-        )
-    if s.release.loosen_time > s.release.stop_time:
-        raise ScenarioError(
-            f"release.loosen_time {s.release.loosen_time} s must not exceed release.stop_time "
-            f"{s.release.stop_time} s: the giver opens fully before it retracts")
-    if not 0.0 < s.release.regrip_fraction <= 1.0:
-        raise ScenarioError(
-            f"release.regrip_fraction {s.release.regrip_fraction} must lie in (0, 1]")
-    if not 0.0 < s.release.transfer_fraction < 1.0:
-        raise ScenarioError(
-            f"release.transfer_fraction {s.release.transfer_fraction} must lie in (0, 1)"
-        )
-    _check_vector(s.receiver.pull_direction, 3, "receiver.pull_direction")
-    if float(np.linalg.norm(s.receiver.pull_direction)) < 1e-9:
-        raise ScenarioError("receiver.pull_direction must be a non-zero vector (world frame)")
-    if b == "scripted":
-        if len(s.receiver.scripted_poses) != len(s.receiver.scripted_times) or not (
-            s.receiver.scripted_poses
-        ):
-            raise ScenarioError(
-                "a scripted receiver needs as many receiver.scripted_poses as "
-                "receiver.scripted_times (at least one)"
-            )
-        if any(b2 <= a for a, b2 in zip(s.receiver.scripted_times, s.receiver.scripted_times[1:],
-                                         strict=False)):
-            raise ScenarioError("receiver.scripted_times must be strictly increasing")
-        for i, p in enumerate(s.receiver.scripted_poses):
-            _check_vector(p.xyz, 3, f"receiver.scripted_poses[{i}].xyz")
-            _check_vector(p.rpy_deg, 3, f"receiver.scripted_poses[{i}].rpy_deg")
-    if not (math.isfinite(s.object_mass) and 0.0 <= s.object_mass <= MAX_PAYLOAD):
-        raise ScenarioError(
-            f"object_mass must be a mass in kg, 0 < m <= {MAX_PAYLOAD} (the LWR4+ payload), or 0 "
-            f"for the object model's own; got {s.object_mass}"
-        )
-    _check_floor_and_bases(s)
-    if s.target_case in ("mixed", "fixed"):
-        _check_reach(s)
-    if s.target_case in ("moving", "mixed"):
-        check_hands_can_meet(s)
-    check_fault_config(s.faults)
-    if not 0.0 <= s.receiver.replay_rotation_scale <= 1.0:
-        raise ScenarioError(
-            f"receiver.replay_rotation_scale {s.receiver.replay_rotation_scale} must lie in [0, 1]"
-        )
-    _check_replay_file(s)
-    return s
 
 
 def preset_names() -> list[str]:
@@ -709,6 +398,7 @@ def scenario_from_yaml(text: str, source: str = "<string>") -> Scenario:
         raise ScenarioError(f"scenario {source} is empty")
     check_yaml(text, source)
     _reject_moved_fields(text, source)
+    check_schema(text, Scenario, source)
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)
     except (RuntimeError, AssertionError, TypeError, ValueError) as exc:

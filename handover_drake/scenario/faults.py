@@ -21,8 +21,8 @@ All defaults mean "no fault", so ``FaultConfig()`` is a healthy handover.
   ``lets_go_after`` and ``pulls_before_closed`` are small systems around it
   (``ReceiverStartDelay``, ``ReceiverGripFaults``, ``ReceiverEarlyPull``).
 
-:func:`add_giver_faults` and :func:`add_receiver_faults` insert them into the giver's and
-the receiver's controllers.
+:mod:`handover_drake.scenario.fault_injection` inserts them into the giver's and the
+receiver's controllers; this module is the settings alone (no system).
 
 :func:`check_fault_config` rejects settings that cannot be simulated (negative
 σ, a dropout of negative length, ...) with a :class:`ScenarioError`.
@@ -33,12 +33,6 @@ import math
 from dataclasses import dataclass, field, fields
 
 from handover_drake.errors import ScenarioError
-from handover_drake.systems.faults import (
-    AddLoadSensorFaults,
-    ReceiverEarlyPull,
-    ReceiverGripFaults,
-    ReceiverStartDelay,
-)
 
 
 @dataclass
@@ -188,91 +182,6 @@ def check_fault_config(config: FaultConfig) -> FaultConfig:
             "a receiver that does not pull"
         )
     return config
-
-
-def add_giver_faults(builder, scenario, *, giver_load, release, giver_ds) -> dict:
-    """Insert the giver-side fault systems of ``scenario.faults`` into the giver's controller.
-
-    Call once its connections are made. ``load_sensor`` faults replace the wire
-    ``giver_wrist_load.load -> release_logic.load``. ``perception`` faults are the settings
-    of both controllers' cameras (``HandPerception``), not systems of their own. A fault
-    that cannot be realised in this scenario raises :class:`ScenarioError`. Returns the
-    added systems by name.
-    """
-    f = check_fault_config(scenario.faults)
-    added: dict = {}
-    if f.load_sensor.is_active():
-        added["load_sensor_faults"] = AddLoadSensorFaults(
-            builder, giver_load.GetOutputPort("load"), release.GetInputPort("load"),
-            config=f.load_sensor, period=scenario.sensing_period, seed=f.seed,
-        )
-    return added
-
-
-def add_receiver_faults(
-    builder, scenario, *, grasp_logic, receiver_gripper, receiver_ds, receiver_ik=None
-) -> dict:
-    """Insert the receiver-side fault systems of ``scenario.faults`` into its controller.
-
-    Call once its connections are made: each fault system replaces the wire it sits on
-    (``builder.Disconnect`` then two ``Connect``). ``receiver_ik`` is the arm receiver's
-    ``receiver_diff_ik`` (None for a floating hand). ``never_pulls`` and
-    ``pull_speed_scale`` are not handled here: they are parameters of the receiver's grasp
-    logic (see :func:`receiver_pull_settings`). A fault that cannot be realised in this
-    scenario raises :class:`ScenarioError` rather than being ignored. Returns the added
-    systems by name.
-    """
-    f = check_fault_config(scenario.faults)
-    added: dict = {}
-    r = f.receiver
-    if r.start_delay > 0.0:
-        if receiver_ik is None:
-            raise ScenarioError(
-                f"faults.receiver.start_delay needs an arm receiver; receiver.behaviour "
-                f"{scenario.receiver.behaviour!r} follows a recording or a script"
-            )
-        system = builder.AddNamedSystem("receiver_start_delay", ReceiverStartDelay(r.start_delay))
-        builder.Connect(system.get_output_port(), receiver_ds.GetInputPort("speed_scale"))
-        added["receiver_start_delay"] = system
-    if r.lets_go_after >= 0.0:
-        system = builder.AddNamedSystem(
-            "receiver_grip_faults", ReceiverGripFaults(r.lets_go_after, r.regrasp_after)
-        )
-        grip, consumer = grasp_logic.GetOutputPort("grip"), receiver_gripper.GetInputPort("grip")
-        builder.Disconnect(grip, consumer)
-        builder.Connect(grip, system.GetInputPort("grip"))
-        builder.Connect(
-            grasp_logic.GetOutputPort("event_times"), system.GetInputPort("event_times")
-        )
-        builder.Connect(system.GetOutputPort("grip"), consumer)
-        added["receiver_grip_faults"] = system
-    if r.pulls_before_closed:
-        if receiver_ik is None:
-            raise ScenarioError(
-                "faults.receiver.pulls_before_closed needs an arm receiver; receiver.behaviour "
-                f"{scenario.receiver.behaviour!r} follows a recording or a script"
-            )
-        system = builder.AddNamedSystem(
-            "receiver_early_pull",
-            ReceiverEarlyPull(receiver_pull_settings(scenario)[1], grasp_logic.pull_direction),
-        )
-        twist, consumer = grasp_logic.GetOutputPort("twist"), receiver_ik.GetInputPort(
-            "twist_command")
-        builder.Disconnect(twist, consumer)
-        builder.Connect(twist, system.GetInputPort("twist"))
-        builder.Connect(grasp_logic.GetOutputPort("phase"), system.GetInputPort("phase"))
-        builder.Connect(system.GetOutputPort("twist"), consumer)
-        added["receiver_early_pull"] = system
-    if "receiver_grip_faults" in added and receiver_ik is not None:
-        # The hand that let go stays still until it grasps again (then pulls on).
-        lets_go = added["receiver_grip_faults"]
-        source = (added["receiver_early_pull"].GetOutputPort("twist")
-                  if "receiver_early_pull" in added else grasp_logic.GetOutputPort("twist"))
-        consumer = receiver_ik.GetInputPort("twist_command")
-        builder.Disconnect(source, consumer)
-        builder.Connect(source, lets_go.GetInputPort("twist"))
-        builder.Connect(lets_go.GetOutputPort("twist"), consumer)
-    return added
 
 
 def receiver_pull_settings(scenario) -> tuple[bool, float]:

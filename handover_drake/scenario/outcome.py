@@ -173,7 +173,7 @@ def judge(t, contacts: dict, giver_load, receiver_load, weight: float, t_open: f
     :data:`FLOOR`, others ignored) to ``(T,)`` contact force magnitudes on the object, N.
     ``t_open``: :func:`opening_time` of the giver's gripper command. ``arm_flags``: e.g.
     ``{"giver": {"near_singularity": bool, "at_joint_limit": bool}, "receiver": {...}}``
-    from :mod:`handover_drake.scenario.guard`, reported with ``hands_never_met``.
+    from :mod:`handover_drake.scenario.dexterity`, reported with ``hands_never_met``.
     """
     t = np.asarray(t, float)
     missing = [k for k in (*GIVER_GROUPS, *RECEIVER_FINGERS, FLOOR) if k not in contacts]

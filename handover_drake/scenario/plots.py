@@ -32,7 +32,7 @@ from handover_drake.evaluation.style import (
     START_MARKER,
     TARGET_COLOUR,
 )
-from handover_drake.scenario.builder import hand_target_offset
+from handover_drake.scenario.frames import hand_target_offset
 
 HANDS = (("giver", GIVER_COLOUR, "giver's hand (robot)"),
          ("receiver", RECEIVER_COLOUR, "receiver's hand"))

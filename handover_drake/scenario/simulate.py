@@ -25,8 +25,9 @@ from handover_drake.fileio import atomic_path
 from handover_drake.scenario import outcome as oc
 from handover_drake.scenario.approach import approach_summary, rounded
 from handover_drake.scenario.builder import CONTACT_GROUPS, build_handover, split_log
-from handover_drake.scenario.config import Scenario, load_scenario, validate
-from handover_drake.scenario.guard import dexterity, dexterity_warnings
+from handover_drake.scenario.checks import validate
+from handover_drake.scenario.config import Scenario, load_scenario
+from handover_drake.scenario.dexterity import dexterity, dexterity_warnings
 from handover_drake.scenario.settle import SettledMonitor
 from handover_drake.scenario.station import add_control_arm, set_initial_state
 from handover_drake.systems.release import ReleasePhase
@@ -220,11 +221,11 @@ def simulate(scenario="moving", model=None, meshcat=None, duration=None,
     simulator = Simulator(hd.diagram)
     root = simulator.get_mutable_context()
     set_initial_state(
-        station, plant.GetMyMutableContextFromRoot(root), hd.giver_q0, hd.receiver_q0,
+        station, plant.GetMyMutableContextFromRoot(root), hd.giver.q0, hd.receiver.q0,
         s.giver.grip_below_centre, s.object_mass,
     )
-    release = hd.systems["release"]
-    grasp_logic = hd.systems["grasp_logic"]
+    release = hd.giver.release
+    grasp_logic = hd.receiver.grasp_logic
     release_ctx = release.GetMyContextFromRoot(root)
     grasp_ctx = grasp_logic.GetMyContextFromRoot(root)
     if meshcat is not None:
@@ -295,15 +296,14 @@ def simulate(scenario="moving", model=None, meshcat=None, duration=None,
         "settled": None if monitor is None else monitor.reason,
     }
     # a receiver reaching its site on the demonstration's profile has no DS figures
-    receiver_ds = (None if "receiver_site_reach" in hd.systems
-                   else hd.systems["receiver_ds"].pose_ds)
-    approach = approach_summary(s, logs, events, hd.systems["giver_ds"].pose_ds, receiver_ds)
+    receiver_ds = None if hd.receiver.site_reach is not None else hd.receiver.ds.pose_ds
+    approach = approach_summary(s, logs, events, hd.giver.ds.pose_ds, receiver_ds)
     return HandoverResult(s, logs, events, exchange, receiver_exchange, outcome, timing,
                           rounded(approach))
 
 
 def _collect_logs(hd, root) -> dict:
-    log = hd.loggers["signals"].FindLog(root)
+    log = hd.log.FindLog(root)
     logs = split_log(log.data().T.copy(), hd.log_layout, log.sample_times().copy())
     n = len(logs["t"])
     for k in ("giver_fingers", "receiver_fingers"):

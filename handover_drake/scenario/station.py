@@ -35,17 +35,19 @@ docstring):
 - simulation only: ``object_pose``, ``contact_results``, ``body_poses``, ``query_object``.
 
 A hardware station exports the same names, so the controllers of
-:mod:`handover_drake.scenario.controllers` connect to either. :func:`add_plant` adds the
+:mod:`~handover_drake.scenario.giver_controller` and
+:mod:`~handover_drake.scenario.receiver_controller` connect to either. :func:`add_plant` adds the
 plant and scene graph alone to a builder (for tests that wire the plant directly).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import logging
 
 import numpy as np
-from pydrake.geometry import Box
-from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.geometry import Box, IllustrationProperties, Rgba, RoleAssign
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
     AddMultibodyPlant,
@@ -56,7 +58,17 @@ from pydrake.multibody.tree import FixedOffsetFrame
 from pydrake.systems.framework import DiagramBuilder
 
 from handover_drake.errors import ScenarioError
+from handover_drake.evaluation.style import ROLE_COLOURS
 from handover_drake.models import models_dir, package_url
+from handover_drake.scenario.frames import (
+    FLANGE_TO_GRASP,
+    GIVER_HAND_IN_GRASP,
+    RECEIVER_HAND_IN_GRASP,
+    object_in_grasp,
+    pose_from_config,
+)
+from handover_drake.scenario.objects import OBJECTS
+from handover_drake.scenario.wiring import ControllerInputs
 from handover_drake.systems.gripper import AddFingerSensor
 from handover_drake.systems.hand_mount import (  # noqa: F401  (re-exported)
     R_NOMINAL_RECEIVER,
@@ -67,26 +79,6 @@ from handover_drake.systems.impedance import add_torque_controlled_arm
 from handover_drake.systems.load_estimator import AddWristWrenchSensor
 from handover_drake.systems.poses import AddPlantPoses
 
-#: Models of the paper's objects: (file, half width across the closing axis in m,
-#: half length along the object's axis in m).
-OBJECTS = {
-    "cylinder_300g": ("cylinder_300g.sdf", 0.044, 0.11),
-    "cuboid_100g": ("cuboid_100g.sdf", 0.03, 0.08),
-    "cylinder_1kg": ("cylinder_1kg.sdf", 0.044, 0.11),
-}
-
-#: The objects' model masses (kg, as in their SDF files): what the giver weighs before
-#: the approach (its wrist load at rest over g).
-OBJECT_MASSES = {"cylinder_300g": 0.3, "cuboid_100g": 0.1, "cylinder_1kg": 1.0}
-
-
-def held_mass(scenario) -> float:
-    """The mass of the object the giver holds, kg (the scenario's ``object_mass`` if set)."""
-    return float(scenario.object_mass or OBJECT_MASSES[scenario.object])
-
-
-#: Distance from the flange (gripper palm frame) to the grasp frame between the pads, m.
-FLANGE_TO_GRASP = 0.16
 #: Finger opening when open (pad distance from the grasp frame's x-z plane), m.
 FINGER_OPEN = 0.09
 #: How far inside the object's surface a closed finger is commanded, m: with the finger PD
@@ -97,31 +89,11 @@ ARM_JOINTS = 7
 FLOOR_SIZE = 6.0
 FLOOR_THICKNESS = 0.5
 
-#: The hand frame H of the paper (section 3, Fig. 1) in each gripper's grasp frame G.
-#: H's z is out of the palm (G's approach axis z), its y points up and x completes the
-#: right-handed frame; the pose DS sees hands (and learns from demonstrations) in H.
-#: The giver grips with G's x up, the receiver with G's x down, so H = G·Rz(∓90°).
-GIVER_HAND_IN_GRASP = RigidTransform(RotationMatrix.MakeZRotation(-np.pi / 2))
-RECEIVER_HAND_IN_GRASP = RigidTransform(RotationMatrix.MakeZRotation(np.pi / 2))
-
-
 def add_package(parser: Parser) -> None:
     """Register ``package://handover_drake_models`` with the parser (no network)."""
     pm = parser.package_map()
     if not pm.Contains("handover_drake_models"):
         pm.AddPackageXml(str(models_dir() / "package.xml"))
-
-
-def pose_from_config(xyz, rpy_deg) -> RigidTransform:
-    """Pose of a position (m) and roll-pitch-yaw angles (degrees, Drake's convention)."""
-    rpy = RollPitchYaw(np.radians(np.asarray(rpy_deg, float)))
-    return RigidTransform(rpy, np.asarray(xyz, float))
-
-
-def object_in_grasp(grip_below_centre: float) -> RigidTransform:
-    """X_GO: the object's frame in a grasp frame that holds it ``grip_below_centre`` m below
-    its centre (the grasp frame's x points up, along the object's long axis, its z)."""
-    return RigidTransform(RotationMatrix.MakeYRotation(np.pi / 2), [grip_below_centre, 0.0, 0.0])
 
 
 @dataclasses.dataclass
@@ -153,6 +125,8 @@ class Station:
     X_W_receiver_base: RigidTransform
     #: The station subdiagram (:func:`MakeStation`); None for a bare :func:`add_plant`.
     diagram: object = None
+    #: The station diagram's inputs: which must be wired (:func:`MakeStation`).
+    inputs: ControllerInputs | None = None
 
     @property
     def gravity(self) -> np.ndarray:
@@ -185,6 +159,45 @@ def add_control_arm(X_WB: RigidTransform, time_step: float = 0.0) -> tuple:
     )
     plant.Finalize()
     return plant, grasp
+
+
+#: The arm models' accent colour (KUKA orange), recoloured in the role's colour.
+ACCENT_RGBA = (1.0, 0.45, 0.0)
+
+
+def colour_by_role(plant, scene_graph, instances: dict) -> None:
+    """Give the replay the figures' colour key (:data:`~handover_drake.evaluation.style
+    .ROLE_COLOURS`): each arm's accent links and the whole object in its role's colour.
+    Illustration only: proximity geometry (contact) is untouched. SceneGraph warns that a
+    visualizer already initialised would not see the change; none exists yet while the
+    station is built, so that warning is held back here."""
+    drake_log = logging.getLogger("drake")
+    level = drake_log.level
+    drake_log.setLevel(logging.ERROR)
+    try:
+        _recolour(plant, scene_graph, instances)
+    finally:
+        drake_log.setLevel(level)
+
+
+def _recolour(plant, scene_graph, instances: dict) -> None:
+    inspector = scene_graph.model_inspector()
+    for role, role_instances in instances.items():
+        rgb = tuple(int(ROLE_COLOURS[role][i:i + 2], 16) / 255.0 for i in (1, 3, 5))
+        for instance in role_instances:
+            for body_index in plant.GetBodyIndices(instance):
+                for geometry in plant.GetVisualGeometriesForBody(plant.get_body(body_index)):
+                    props = inspector.GetIllustrationProperties(geometry)
+                    if props is None or not props.HasProperty("phong", "diffuse"):
+                        continue
+                    diffuse = props.GetProperty("phong", "diffuse")
+                    accent = np.allclose([diffuse.r(), diffuse.g(), diffuse.b()], ACCENT_RGBA)
+                    if role != "object" and not accent:
+                        continue
+                    new = IllustrationProperties(props)
+                    new.UpdateProperty("phong", "diffuse", Rgba(*rgb, diffuse.a()))
+                    scene_graph.AssignRole(plant.get_source_id(), geometry, new,
+                                           RoleAssign.kReplace)
 
 
 def _fixed_frame(name, parent, xyz):
@@ -230,7 +243,8 @@ def add_plant(builder: DiagramBuilder, scenario) -> Station:
         grippers.append(gripper)
         welds.append(weld)
 
-    file, half_width, _ = OBJECTS[scenario.object]
+    model = OBJECTS[scenario.object]
+    file, half_width = model.file, model.half_width
     parser = Parser(plant)
     add_package(parser)
     (obj,) = parser.AddModels(url=package_url(file))
@@ -245,6 +259,8 @@ def add_plant(builder: DiagramBuilder, scenario) -> Station:
     plant.set_gravity_enabled(giver_arm, False)
     plant.set_gravity_enabled(receiver_arm, receiver_is_arm)  # compensated by its controller
     plant.Finalize()
+    colour_by_role(plant, scene_graph, {"giver": [giver_arm], "receiver": [receiver_arm],
+                                        "object": [obj]})
 
     gripper_mass = sum(
         plant.get_body(b).default_mass() for b in plant.GetBodyIndices(grippers[0])
@@ -386,8 +402,8 @@ def MakeStation(scenario) -> Station:
     ===============================  =====  ====================================================
     in  ``ARM.desired_state``        14/12  joint PD target ``[q_d; v_d]`` (rad, rad/s); the
                                             floating mount's ``[x y z yaw pitch roll]`` + rates
-    in  ``ARM.feedforward_torque``   7      added to the joint PD's torque (N·m); arms only,
-                                            unconnected = 0
+    in  ``ARM.feedforward_torque``   7      added to the joint PD's torque (N·m); arms only;
+                                            the giver's may stay unwired (0)
     in  ``ARM.gripper.desired_state`` 4     finger targets and rates ``[q; v]`` (m, m/s)
     out ``ARM.state_estimated``      14/12  measured ``[q; v]`` of the arm (or mount)
     out ``ARM.wrist_wrench``         6      ``[torque; force]`` on the gripper at the wrist
@@ -403,8 +419,9 @@ def MakeStation(scenario) -> Station:
         ``query_object``
     ===============================  =====  ====================================================
 
-    A hardware station (LCM) exports the same ports, so the controllers of
-    :mod:`handover_drake.scenario.controllers` connect to either.
+    A hardware station (LCM) exports the same ports, so the controllers
+    (:mod:`~handover_drake.scenario.giver_controller`,
+    :mod:`~handover_drake.scenario.receiver_controller`) connect to either.
     """
     builder = DiagramBuilder()
     station = add_plant(builder, scenario)
@@ -428,7 +445,17 @@ def MakeStation(scenario) -> Station:
     diagram = builder.Build()
     diagram.set_name("station")
     station.diagram = diagram
+    exported = [diagram.get_input_port(i).get_name() for i in range(diagram.num_input_ports())]
+    station.inputs = ControllerInputs(
+        tuple(n for n in exported if n not in STATION_OPTIONAL_INPUTS),
+        {n: why for n, why in STATION_OPTIONAL_INPUTS.items() if n in exported})
     return station
+
+
+#: Station inputs a handover may leave unwired, and what the station does then.
+STATION_OPTIONAL_INPUTS = {
+    "giver.feedforward_torque": "0 N·m: the stiff position-controlled giver adds none",
+}
 
 
 def AddStation(builder: DiagramBuilder, scenario) -> Station:

@@ -20,6 +20,7 @@ limit wins. With ``hold`` the asked-for velocity is zero: the command decelerate
 from __future__ import annotations
 
 import math
+from typing import ClassVar
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -76,6 +77,9 @@ class CommandLimiter(LeafSystem):
         position_command (n): the limited command, rad (for ``IIWA_COMMAND``).
         velocity_command (n): its rate, rad/s.
     """
+
+    #: Inputs that may stay unconnected, and what the system does then.
+    OPTIONAL_INPUTS: ClassVar[dict[str, str]] = {"hold": "0: follow the commands"}
 
     def __init__(self, q_min, q_max, v_max, a_max, time_step: float = 0.005, q_initial=None,
                  offset: float = 0.0):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
@@ -40,6 +42,12 @@ class DSVelocitySource(LeafSystem):
             (eq. 3, Algorithm 1 steps 1-4, before any mirroring), m and unitless.
         target (7): the DS target pose X_WD in use, world frame.
     """
+
+    #: Inputs that may stay unconnected, and what the system does then.
+    OPTIONAL_INPUTS: ClassVar[dict[str, str]] = {
+        "speed_scale": "1: the DS's own speed",
+        "retract": "0: approach the target",
+    }
 
     def __init__(self, pose_ds, target_offset=None, retract_pose=None):
         super().__init__()

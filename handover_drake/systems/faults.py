@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import ClassVar
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -181,6 +182,11 @@ class ReceiverGripFaults(LeafSystem):
         grip (1): the command for the receiver's gripper.
         twist (6): the twist command passed on (zero while letting go).
     """
+
+    #: Inputs that may stay unconnected, and what the system does then.
+    OPTIONAL_INPUTS: ClassVar[dict[str, str]] = {
+        "twist": "no twist passed on (a floating hand's twist is its own)",
+    }
 
     def __init__(self, lets_go_after: float, regrasp_after: float = 0.5):
         super().__init__()

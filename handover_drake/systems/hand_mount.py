@@ -6,6 +6,8 @@ z, y, x; a recorded or scripted human hand drives it through :class:`HandMountRe
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
@@ -42,6 +44,9 @@ class HandMountReference(LeafSystem):
     Output ports:
         state_desired (12): the mount's ``[x, y, z, yaw, pitch, roll]`` and their rates.
     """
+
+    #: Inputs that may stay unconnected, and what the system does then.
+    OPTIONAL_INPUTS: ClassVar[dict[str, str]] = {"twist": "0: the reference's rate is zero"}
 
     def __init__(self):
         super().__init__()

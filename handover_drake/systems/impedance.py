@@ -61,6 +61,7 @@ from __future__ import annotations
 
 import math
 import re
+from typing import ClassVar
 
 import numpy as np
 from pydrake.common import RandomDistribution
@@ -174,6 +175,12 @@ class CartesianImpedanceController(LeafSystem):
         actuation (n): joint torques for the plant's actuation input, N·m.
         hand_pose_error (6): ``[x_d − x; e_o]`` of the hand, m and unitless.
     """
+
+    #: Inputs that may stay unconnected, and what the system does then.
+    OPTIONAL_INPUTS: ClassVar[dict[str, str]] = {
+        "wrench_feedforward": "0: no feedforward wrench",
+        "holding": "0: free-motion gains",
+    }
 
     def __init__(self, control_plant, grasp_frame, stiffness, damping_ratio: float = 1.0,
                  hand_mass: float = 3.0, hand_inertia: float = 0.05,

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 from enum import IntEnum
+from typing import ClassVar
 
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
@@ -346,6 +347,12 @@ class JointGraspDetection(LeafSystem):
         settled (1): 1 when the horizontal wrist force has been steady for ``settle_time``
             (see the module docstring), for the release logic.
     """
+
+    #: Inputs that may stay unconnected, and what the system does then.
+    OPTIONAL_INPUTS: ClassVar[dict[str, str]] = {
+        "tracking": "1: always tracking",
+        "wrist_wrench": "no force signature: vision alone",
+    }
 
     def __init__(self, time_step: float, **parameters):
         super().__init__()

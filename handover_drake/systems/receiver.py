@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import math
 from enum import IntEnum
+from typing import ClassVar
 
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
@@ -57,6 +58,9 @@ class _HandTargetSource(LeafSystem):
         twist (6): its rate V = [v; ω], world frame, m/s and rad/s (the
             displacement's rate is not included).
     """
+
+    #: Inputs that may stay unconnected, and what the system does then.
+    OPTIONAL_INPUTS: ClassVar[dict[str, str]] = {"displacement": "0: the target pose itself"}
 
     def __init__(self):
         super().__init__()
@@ -584,6 +588,13 @@ class ReceiverGraspLogic(LeafSystem):
         state (12): the state machine's state vector (a copy of the discrete state;
             entry :attr:`PHASE_INDEX` is the phase), for logging.
     """
+
+    #: Inputs that may stay unconnected, and what the system does then.
+    OPTIONAL_INPUTS: ClassVar[dict[str, str]] = {
+        "finger_width": "no width check",
+        "close": "0: close at the target only",
+        "twist_approach": "0: a pose-driven hand approaches on its own",
+    }
 
     #: Where the ``state`` output holds the phase.
     PHASE_INDEX = _R["phase"]

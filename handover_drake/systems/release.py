@@ -38,6 +38,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum
+from typing import ClassVar
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -444,6 +445,12 @@ class ReleaseLogic(LeafSystem):
 
     All outputs depend only on the state and the time (no direct feedthrough).
     """
+
+    #: Inputs that may stay unconnected, and what the system does then.
+    OPTIONAL_INPUTS: ClassVar[dict[str, str]] = {
+        "load_valid": "1: every load is a measurement",
+        "settled": "1: the grasp never pushes the object",
+    }
 
     #: Where the ``state`` output holds the phase.
     PHASE_INDEX = _IDX["phase"]

@@ -16,6 +16,7 @@ reaches), irrespective of the giver's motion (the paper's case 2 assumption).
 from __future__ import annotations
 
 import math
+from typing import ClassVar
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
@@ -59,6 +60,9 @@ class MinimumJerkSiteReach(LeafSystem):
         twist (6): desired V = [v; ω] of the hand, world frame, m/s and rad/s.
         reference (7): the reference pose X_W,ref now, world frame.
     """
+
+    #: Inputs that may stay unconnected, and what the system does then.
+    OPTIONAL_INPUTS: ClassVar[dict[str, str]] = {"speed_scale": "1: the reach's own clock"}
 
     def __init__(self, X_WD, period: float, duration: float | None = None,
                  speed_scale: float = 1.0, law=KTH_MOVING_DURATION_LAW,

@@ -25,6 +25,7 @@ A stream that has never delivered a sample counts as infinitely old.
 from __future__ import annotations
 
 import math
+from typing import ClassVar
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
@@ -60,6 +61,9 @@ class Watchdog(LeafSystem):
         counts (2, or 3 with ``max_wrench_age``): new status, pose (and F/T) samples seen so
             far (for the message rates).
     """
+
+    #: Inputs that may stay unconnected, and what the system does then.
+    OPTIONAL_INPUTS: ClassVar[dict[str, str]] = {"stop": "0: never stop"}
 
     def __init__(self, time_step: float = 0.005, max_pose_age: float = 0.1,
                  max_status_age: float = 0.05, deceleration_time: float = 0.3,

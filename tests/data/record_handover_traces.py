@@ -42,8 +42,7 @@ def record(name, scenario, duration, out_dir=HERE):
         hd = hb.build_handover(scenario)
     finally:
         hb.LOG_PERIOD = period
-    sd, gd, rd = (hd.systems[k] for k in ("station", "giver_controller",
-                                          "receiver_controller"))
+    sd, gd, rd = hd.station.diagram, hd.giver.diagram, hd.receiver.diagram
     ports = {
         "giver_pose": sd.GetOutputPort("giver.hand_pose"),
         "receiver_pose": sd.GetOutputPort("receiver.hand_pose"),
@@ -51,7 +50,7 @@ def record(name, scenario, duration, out_dir=HERE):
         "giver_load": gd.GetOutputPort("load"),
         "receiver_load": rd.GetOutputPort("load"),
         "receiver_phase": rd.GetOutputPort("phase"),
-        "giver_grip": hd.systems["release"].GetOutputPort("grip"),
+        "giver_grip": hd.giver.release.GetOutputPort("grip"),
         "giver_q": sd.GetOutputPort("giver.state_estimated"),
         "receiver_q": sd.GetOutputPort("receiver.state_estimated"),
         "contact_forces": hd.diagram.GetSubsystemByName("object_contact_forces")
@@ -59,8 +58,8 @@ def record(name, scenario, duration, out_dir=HERE):
     }
     sim = Simulator(hd.diagram)
     root = sim.get_mutable_context()
-    set_initial_state(hd.station, hd.station.plant.GetMyMutableContextFromRoot(root), hd.giver_q0,
-                      hd.receiver_q0, scenario.giver.grip_below_centre, scenario.object_mass)
+    set_initial_state(hd.station, hd.station.plant.GetMyMutableContextFromRoot(root), hd.giver.q0,
+                      hd.receiver.q0, scenario.giver.grip_below_centre, scenario.object_mass)
     rows = {k: [] for k in ports}
     times = []
     sim.Initialize()
@@ -74,8 +73,8 @@ def record(name, scenario, duration, out_dir=HERE):
     out = {"t": np.array(times), **{k: np.array(v) for k, v in rows.items()}}
     for k in ("giver_q", "receiver_q"):
         out[k] = out[k][:, :7]
-    rel = hd.systems["release"].events(hd.systems["release"].GetMyContextFromRoot(root))
-    rec = hd.systems["grasp_logic"].events(hd.systems["grasp_logic"].GetMyContextFromRoot(root))
+    rel = hd.giver.release.events(hd.giver.release.GetMyContextFromRoot(root))
+    rec = hd.receiver.grasp_logic.events(hd.receiver.grasp_logic.GetMyContextFromRoot(root))
     for k, v in {**{f"release_{a}": b for a, b in rel.items()},
                  **{f"receiver_{a}": b for a, b in rec.items()}}.items():
         out[f"event_{k}"] = np.float64(v)
