@@ -114,21 +114,21 @@ def test_every_logic_tunable_comes_from_the_scenario():
         "giver: {finger_opening_speed: 0.8}\n"
     )
     hd = build_handover(s)
-    cue = hd.systems["giver_joint_grasp"].detector
+    cue = hd.systems["giver_joint_grasp"].parameters
     assert (cue.region_radius, cue.dwell_time, cue.force_threshold, cue.vision_only_after) == (
         s.release.joint_grasp_distance, s.release.joint_grasp_dwell_time,
         s.release.joint_grasp_force, s.release.joint_grasp_vision_after)
     imp = hd.systems["receiver_impedance"]
     assert imp.K[0] == s.receiver.stiffness and imp.K_free[0] == s.receiver.free_stiffness
-    release = hd.systems["release"]._machine
+    release = hd.systems["release"].parameters
     assert (release.transfer_fraction, release.retract_ramp_time, release.object_weight,
             release.weight_time_constant) == (0.35, 0.7, 2.5, 0.4)
     assert (release.release_threshold, release.debounce_time) == (0.5, 0.03)  # config's
-    grasp = hd.systems["grasp_logic"].machine
+    grasp = hd.systems["grasp_logic"].parameters
     assert (grasp.orientation_tolerance, grasp.close_timeout, grasp.dwell_time,
             grasp.grasp_confirm_time, grasp.closed_width, grasp.pull_delay,
             grasp.pull_timeout) == (0.2, 1.5, 0.05, 0.02, 0.004, 0.2, 2.0)
-    assert grasp.pull_direction == pytest.approx([0, 0, 1])
+    assert grasp.pull_unit == pytest.approx([0, 0, 1])
     assert (grasp.pull_speed, grasp.pull_distance) == (0.05, 0.08)  # config's
     assert hd.systems["receiver_gripper"]._speeds == (0.1, 0.15)
     assert hd.systems["giver_gripper"]._speeds == (0.8, 0.2)

@@ -3,6 +3,8 @@ closing on a box with point contact, and ReceiverGraspLogic reading its force.""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pydrake.geometry import Box
@@ -78,10 +80,10 @@ def build(with_object=True, closing_speed=0.2):
                                 closing_speed=closing_speed, opening_speed=closing_speed,
                                 time_step=1e-3, initially_closed=False)
     sensor = AddFingerSensor(builder, plant, gripper)
-    logic = builder.AddSystem(ReceiverGraspLogic(1e-3, **{
-        **ReceiverConfig().grasp_parameters(), "grasp_force_threshold": 5.0, "pulls": False,
-        "closed_width": 0.005,
-    }))
+    logic = builder.AddSystem(ReceiverGraspLogic(1e-3, dataclasses.replace(
+        ReceiverConfig().grasp_parameters(), grasp_force_threshold=5.0, pulls=False,
+        closed_width=0.005,
+    )))
     builder.Connect(logic.GetOutputPort("grip"), command.GetInputPort("grip"))
     builder.Connect(sensor.GetOutputPort("finger_force"), logic.GetInputPort("finger_force"))
     builder.Connect(sensor.GetOutputPort("finger_width"), logic.GetInputPort("finger_width"))

@@ -5,6 +5,7 @@ plant of two grippers on vertical sliders (no arms)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -105,10 +106,10 @@ def build(pulls=True, transfer_timeout=1.0):
     load = AddWristLoadEstimator(builder, wrench.get_output_port(), gripper_mass=gripper_mass,
                                  gravity=plant.gravity_field().gravity_vector(),
                                  time_constant=0.005, time_step=1e-3)
-    release = AddReleaseLogic(builder, load, 1e-3, **{
-        **ReleaseConfig().machine_parameters(), "release_threshold": 0.1,
-        "debounce_time": 0.01, "transfer_timeout": transfer_timeout, "deceleration_time": 0.2,
-    })
+    release = AddReleaseLogic(builder, load, 1e-3, dataclasses.replace(
+        ReleaseConfig().machine_parameters(), release_threshold=0.1,
+        debounce_time=0.01, transfer_timeout=transfer_timeout, deceleration_time=0.2,
+    ))
     giver_cmd = AddGripperCommand(builder, plant, g_grip, [0.06, 0.06], [0.0, 0.0],
                                   closing_speed=0.2, opening_speed=0.2, time_step=1e-3,
                                   initially_closed=True, finger_stiffness=4000.0)
@@ -118,10 +119,10 @@ def build(pulls=True, transfer_timeout=1.0):
     builder.Connect(release.GetOutputPort("hold_force"), giver_cmd.GetInputPort("hold_force"))
 
     # Receiver: at its target from the start; closes after a dwell, then lifts 3 cm.
-    logic = builder.AddSystem(ReceiverGraspLogic(1e-3, **{
-        **ReceiverConfig().grasp_parameters(), "dwell_time": 0.2, "grasp_force_threshold": 5.0,
-        "pull_delay": 0.05, "pull_speed": 0.1, "pull_distance": 0.03, "pulls": pulls,
-    }))
+    logic = builder.AddSystem(ReceiverGraspLogic(1e-3, dataclasses.replace(
+        ReceiverConfig().grasp_parameters(), dwell_time=0.2, grasp_force_threshold=5.0,
+        pull_delay=0.05, pull_speed=0.1, pull_distance=0.03, pulls=pulls,
+    )))
     hand = AddFramePoseSource(builder, plant, r_palm.body_frame())
     builder.Connect(hand.get_output_port(), logic.GetInputPort("hand_pose"))
     builder.Connect(hand.get_output_port(), logic.GetInputPort("target_pose"))

@@ -7,6 +7,7 @@ on the object, every 5 ms. The contact forces are the ground truth the detector 
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -19,16 +20,20 @@ from pydrake.trajectories import PiecewisePolynomial
 from handover_drake.errors import HandoverError
 from handover_drake.scenario.builder import hand_target_offset
 from handover_drake.systems.joint_grasp import (
+    JOINT_GRASP_EVENTS,
     AddJointGraspDetection,
+    JointGraspDetection,
     JointGraspDetector,
+    JointGraspParameters,
     JointGraspPhase,
 )
 from handover_drake.systems.perception import HandPerceptionModel
 
 DATA = Path(__file__).parent / "data"
-SETTINGS = dict(region_radius=0.04, orientation_tolerance=0.35, dwell_time=0.2,
-                exit_radius=0.08, exit_time=0.1, force_signature=True, force_threshold=1.0,
-                force_confirm_time=0.02, vision_only_after=1.5)
+SETTINGS = JointGraspParameters(
+    region_radius=0.04, orientation_tolerance=0.35, dwell_time=0.2, exit_radius=0.08,
+    exit_time=0.1, force_signature=True, force_threshold=1.0, force_confirm_time=0.02,
+    vision_only_after=1.5)
 
 
 def trace(name):
@@ -36,8 +41,10 @@ def trace(name):
         return {k: d[k].astype(float) if d[k].dtype == np.float32 else d[k] for k in d.files}
 
 
-def detector(**overrides):
-    return JointGraspDetector(hand_target_offset(0.10, giver=False), **{**SETTINGS, **overrides})
+def detector(inertial_mass=0.0, **overrides):
+    """The detector with SETTINGS (``overrides`` replacing some) at the scene's offset."""
+    return JointGraspDetector(dataclasses.replace(SETTINGS, **overrides),
+                              hand_target_offset(0.10, giver=False), inertial_mass)
 
 
 def first_finger_contact(tr, both=False):
@@ -135,10 +142,16 @@ def test_perception_latency_delays_the_cue_by_the_latency():
 
 
 @pytest.mark.parametrize("bad", [dict(region_radius=0.0), dict(exit_radius=0.01),
-                                 dict(dwell_time=-1.0), dict(vision_only_after=float("nan"))])
+                                 dict(dwell_time=-1.0), dict(vision_only_after=float("nan")),
+                                 dict(force_threshold=float("inf")), dict(inertial_mass=-1.0)])
 def test_impossible_settings_are_rejected(bad):
     with pytest.raises(HandoverError, match="joint-grasp"):
         detector(**bad)
+
+
+def test_the_detector_takes_its_parameters_as_a_dataclass():
+    with pytest.raises(HandoverError, match="JointGraspParameters"):
+        JointGraspDetector(dataclasses.asdict(SETTINGS), hand_target_offset(0.10, giver=False))
 
 
 def test_the_drake_system_replays_the_trace_like_the_state_machine():
@@ -152,8 +165,7 @@ def test_the_drake_system_replays_the_trace_like_the_state_machine():
             t - 1e-6, data[keep].T)))
 
     builder = DiagramBuilder()
-    det = AddJointGraspDetection(builder, 0.005, X_HR=hand_target_offset(0.10, giver=False),
-                                 **SETTINGS)
+    det = AddJointGraspDetection(builder, 0.005, SETTINGS, hand_target_offset(0.10, giver=False))
     for port, key in (("hand_pose", "giver_pose"), ("other_hand_pose", "receiver_pose"),
                       ("wrist_wrench", "giver_wrench")):
         builder.Connect(source(tr[key]).get_output_port(), det.GetInputPort(port))
@@ -279,3 +291,36 @@ def test_the_grasp_is_unsettled_while_one_receiver_finger_pushes_the_object():
                 wrist_force=tr["giver_wrench"][:, 3:])
     i = np.searchsorted(tr["t"], t_touch + 0.01)
     assert det.settled_of(X[i], tr["t"][i]) == 0.0
+
+
+def test_two_contexts_of_one_detection_advance_apart():
+    """Each context holds its own state: advanced in turn, the receiver hand held at the
+    object's free part gives the joint grasp, the one beside it never does."""
+    from pydrake.math import RigidTransform
+
+    from handover_drake.systems.poses import pose_vector
+
+    X_HR = hand_target_offset(0.10, giver=False)
+    system = JointGraspDetection(0.005, dataclasses.replace(SETTINGS, force_signature=False),
+                                 X_HR)
+    hand = RigidTransform([0.6, 0.0, 0.8])
+    held, beside = system.CreateDefaultContext(), system.CreateDefaultContext()
+    sims = []
+    for ctx, other in ((held, hand @ X_HR), (beside, RigidTransform([0.6, 0.3, 0.8]))):
+        system.GetInputPort("hand_pose").FixValue(ctx, pose_vector(hand))
+        system.GetInputPort("other_hand_pose").FixValue(ctx, pose_vector(other))
+        sims.append(Simulator(system, ctx))
+    for k in range(1, 41):  # interleaved: each context's updates between the other's
+        for sim in sims:
+            sim.AdvanceTo(k * 0.01)
+    assert system.phase(held) == JointGraspPhase.JOINT_GRASP
+    assert system.phase(beside) == JointGraspPhase.SEARCHING
+    assert system.GetOutputPort("joint_grasp").Eval(held)[0] == 1.0
+    assert system.GetOutputPort("joint_grasp").Eval(beside)[0] == 0.0
+    ev = system.events(held)
+    # event times are sample times: within rounding of the periodic event times
+    assert ev["joint_grasp"] == pytest.approx(ev["entered"] + 0.2, abs=1e-9)
+    assert np.all(np.isnan(system.GetOutputPort("event_times").Eval(beside)))
+    assert system.GetOutputPort("event_times").Eval(held)[
+        JOINT_GRASP_EVENTS.index("joint_grasp")] == ev["joint_grasp"]  # the same bits
+    assert system.GetOutputPort("region_distance").Eval(held)[0] == pytest.approx(0.0, abs=1e-9)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 
@@ -18,6 +19,7 @@ from handover_drake.systems import (
     RECEIVER_EVENTS,
     FixedSiteTarget,
     ReceiverGraspLogic,
+    ReceiverGraspParameters,
     ReceiverGraspStateMachine,
     ReceiverPhase,
     ReplayedHandTarget,
@@ -30,9 +32,9 @@ from handover_drake.systems import (
 DT = 1e-3
 
 
-def grasp(**overrides) -> dict:
+def grasp(**overrides) -> ReceiverGraspParameters:
     """The scenario's grasp-logic parameters (ReceiverConfig defaults) with ``overrides``."""
-    return {**ReceiverConfig().grasp_parameters(), **overrides}
+    return dataclasses.replace(ReceiverConfig().grasp_parameters(), **overrides)
 
 
 def pose_at(source, t, displacement=None):
@@ -155,7 +157,7 @@ class Receiver:
     """ReceiverGraspLogic alone in a Simulator, its inputs set by hand."""
 
     def __init__(self, **kwargs):
-        self.logic = ReceiverGraspLogic(DT, **grasp(**kwargs))
+        self.logic = ReceiverGraspLogic(DT, grasp(**kwargs))
         self.ctx = self.logic.CreateDefaultContext()
         self.sim = Simulator(self.logic, self.ctx)
         self.set(hand=RigidTransform([0.3, 0.0, 1.0]), force=0.0)
@@ -329,7 +331,7 @@ def test_pull_stops_at_the_time_out_when_held_back():
 
 
 def test_grasp_logic_ports_and_errors():
-    logic = ReceiverGraspLogic(DT, **grasp())
+    logic = ReceiverGraspLogic(DT, grasp())
     inputs = [logic.get_input_port(i).get_name() for i in range(logic.num_input_ports())]
     assert inputs == ["hand_pose", "target_pose", "finger_force", "finger_width", "close",
                       "twist_approach"]
@@ -340,19 +342,26 @@ def test_grasp_logic_ports_and_errors():
     assert outputs == {"grip": 1, "joint_grasp": 1, "phase": 1, "motion_scale": 1,
                        "pull_twist": 6, "pull_offset": 3, "twist": 6, "event_times": 5,
                        "retract": 1, "state": 12}
-    with pytest.raises(HandoverError, match="pull_direction"):
-        ReceiverGraspLogic(DT, **grasp(pull_direction=(0.0, 0.0, 0.0)))
-    with pytest.raises(HandoverError, match="grasp_force_threshold"):
-        ReceiverGraspLogic(DT, **grasp(grasp_force_threshold=0.0))
-    with pytest.raises(HandoverError, match="pull_delay"):
-        ReceiverGraspLogic(DT, **grasp(pull_delay=-1.0))
+    for bad, word in (({"pull_direction": (0.0, 0.0, 0.0)}, "pull_direction"),
+                      ({"pull_direction": (0.0, 1.0)}, "pull_direction"),
+                      ({"grasp_force_threshold": 0.0}, "grasp_force_threshold"),
+                      ({"pull_delay": -1.0}, "pull_delay"),
+                      ({"pull_timeout": 0.0}, "pull_timeout"),
+                      ({"retract_after": float("nan")}, "retract_after"),
+                      ({"retries": 1.5}, "retries")):
+        with pytest.raises(HandoverError, match=word):
+            grasp(**bad)
+    with pytest.raises(HandoverError, match="ReceiverGraspParameters"):
+        ReceiverGraspLogic(DT, dataclasses.asdict(grasp()))
+    with pytest.raises(HandoverError, match="time_step"):
+        ReceiverGraspLogic(0.0, grasp())
 
 
 # -- the grasp state machine without Drake ---------------------------------------------
 
 
 def test_state_machine_closes_grasps_pulls_and_holds_without_drake():
-    m = ReceiverGraspStateMachine(**grasp(pull_speed=0.1, pull_distance=0.05,
+    m = ReceiverGraspStateMachine(grasp(pull_speed=0.1, pull_distance=0.05,
                                           pull_ramp_time=0.0))
     target = pose_vector(TARGET)
     far = pose_vector(RigidTransform(TARGET.rotation(), [0.3, 0.0, 1.0]))
@@ -382,13 +391,14 @@ def test_state_machine_closes_grasps_pulls_and_holds_without_drake():
     m.step(t_grasp + 0.6, hand_pose=lifted, target_pose=untouched, finger_force=8.0)
     assert m.phase == ReceiverPhase.HOLDING and m.joint_grasp == 1.0
     assert m.pulled(t_grasp + 5.0) == pytest.approx(0.05)  # frozen at the pull's end
-    other = ReceiverGraspStateMachine(**grasp())
-    other.from_vector(m.to_vector())
+    other = ReceiverGraspStateMachine(grasp(), m.state)
     assert other.phase == m.phase and other.events == pytest.approx(m.events, nan_ok=True)
+    with pytest.raises(HandoverError, match="12 entries"):
+        ReceiverGraspStateMachine(grasp(), m.state[:3])
 
 
 def test_state_machine_misses_when_the_fingers_close_on_nothing():
-    m = ReceiverGraspStateMachine(**grasp())
+    m = ReceiverGraspStateMachine(grasp())
     far = pose_vector(RigidTransform([0.3, 0.0, 1.0]))
     m.step(0.0, hand_pose=far, target_pose=pose_vector(TARGET), finger_force=0.0, close=True)
     m.step(0.01, hand_pose=None, target_pose=None, finger_force=0.0, finger_width=0.05)
@@ -399,7 +409,7 @@ def test_state_machine_misses_when_the_fingers_close_on_nothing():
 
 def test_drake_grasp_logic_is_the_state_machine_sample_for_sample():
     r = Receiver(pull_speed=0.1, pull_distance=0.05)
-    m = ReceiverGraspStateMachine(**grasp(pull_speed=0.1, pull_distance=0.05,
+    m = ReceiverGraspStateMachine(grasp(pull_speed=0.1, pull_distance=0.05,
                                           pull_ramp_time=0.0))
     near = RigidTransform(TARGET.rotation(), TARGET.translation() + np.array([0.005, 0, 0]))
     # (end time, hand, finger force): far, then near (closing), then squeezing.
@@ -417,7 +427,7 @@ def test_drake_grasp_logic_is_the_state_machine_sample_for_sample():
 
 
 def test_a_compliant_hand_that_sags_ends_its_pull_with_the_command_and_then_retracts():
-    m = ReceiverGraspStateMachine(**grasp(pull_speed=0.1, pull_distance=0.05,
+    m = ReceiverGraspStateMachine(grasp(pull_speed=0.1, pull_distance=0.05,
                                           pull_ramp_time=0.1, retract_after=0.5))
     hand = np.r_[0.9, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0]
     m.step(0.0, hand_pose=hand, target_pose=hand, finger_force=0.0, close=True)
@@ -433,3 +443,34 @@ def test_a_compliant_hand_that_sags_ends_its_pull_with_the_command_and_then_retr
     assert m.phase == ReceiverPhase.HOLDING and t_end - m.events["pull_start"] == pytest.approx(
         0.05 / 0.1 + 0.1, abs=0.011)  # the commanded pull's duration, not its time-out
     assert m.retract(t_end + 0.49) == 0.0 and m.retract(t_end + 0.5) == 1.0
+
+
+def test_two_contexts_of_one_grasp_logic_advance_apart():
+    """Each context holds its own state: advanced in turn, the receiver at its target closes,
+    grasps and pulls, the far one keeps approaching; a machine read from one context stays
+    that context's after the other is read."""
+    logic = ReceiverGraspLogic(DT, grasp(pull_delay=0.0, pull_ramp_time=0.0, pull_speed=0.1,
+                                         pull_distance=0.05))
+    at_target, far = logic.CreateDefaultContext(), logic.CreateDefaultContext()
+    sims = []
+    for ctx, hand in ((at_target, TARGET), (far, RigidTransform([0.3, 0.0, 1.0]))):
+        logic.GetInputPort("hand_pose").FixValue(ctx, pose_vector(hand))
+        logic.GetInputPort("target_pose").FixValue(ctx, pose_vector(TARGET))
+        logic.GetInputPort("finger_force").FixValue(ctx, [10.0])
+        logic.GetInputPort("twist_approach").FixValue(ctx, APPROACH_TWIST)
+        sims.append(Simulator(logic, ctx))
+    for k in range(1, 11):  # interleaved: each context's updates between the other's
+        for sim in sims:
+            sim.AdvanceTo(k * 0.01)
+    pulling, approaching = logic.machine_at(at_target), logic.machine_at(far)
+    assert pulling.phase == ReceiverPhase.PULLING and approaching.phase == ReceiverPhase.APPROACH
+    assert logic.phase(at_target) == ReceiverPhase.PULLING
+    assert logic.phase(far) == ReceiverPhase.APPROACH
+    ev = logic.events(at_target)
+    assert ev["close"] < ev["grasp"] <= ev["pull_start"] and math.isnan(ev["pull_end"])
+    assert all(math.isnan(v) for v in logic.events(far).values())
+    out = logic.GetOutputPort
+    assert out("joint_grasp").Eval(at_target)[0] == 1.0 and out("joint_grasp").Eval(far)[0] == 0.0
+    assert out("twist").Eval(at_target) == pytest.approx([0.0, 0.0, 0.1, 0.0, 0.0, 0.0])
+    assert out("twist").Eval(far) == pytest.approx(APPROACH_TWIST)
+    assert out("state").Eval(far)[ReceiverGraspLogic.PHASE_INDEX] == ReceiverPhase.APPROACH

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -17,21 +18,23 @@ from handover_drake.systems import (
     RELEASE_EVENTS,
     AddReleaseLogic,
     ReleaseLogic,
+    ReleaseParameters,
     ReleasePhase,
     ReleaseStateMachine,
 )
+from handover_drake.systems.release import GRIP_FIRM, GRIP_OPEN, RELEASE_STATE
 
 DT = 1e-3
 W = 0.3 * 9.81  # the 0.3 kg bottle
 
 
-def params(**overrides) -> dict:
+def params(**overrides) -> ReleaseParameters:
     """The scenario's release parameters (ReleaseConfig defaults) with ``overrides``."""
-    return {**ReleaseConfig().machine_parameters(), **overrides}
+    return dataclasses.replace(ReleaseConfig().machine_parameters(), **overrides)
 
 
 def machine(**overrides) -> ReleaseStateMachine:
-    return ReleaseStateMachine(**params(**overrides))
+    return ReleaseStateMachine(params(**overrides))
 
 
 def run(machine, t, load, grasp):
@@ -213,11 +216,17 @@ def test_state_vector_round_trip(rng):
     m = machine()
     t, load, grasp = handover_signal(rng, duration=1.45)
     run(m, t, load, grasp)
-    other = machine()
-    other.from_vector(m.to_vector())
+    x = m.state
+    other = ReleaseStateMachine(m.parameters, x)
     assert other.phase == m.phase and other.events == pytest.approx(m.events, nan_ok=True)
-    with pytest.raises(HandoverError, match="entries"):
-        other.from_vector(np.zeros(3))
+    assert np.array_equal(other.state, x, equal_nan=True)  # copied bits
+    other.step(t[-1] + DT, -3.0, 1.0)  # the machine keeps a copy: the vector is unchanged
+    assert x[RELEASE_STATE.index("last_t")] == t[-1] and other.state[
+        RELEASE_STATE.index("last_t")] == t[-1] + DT
+    with pytest.raises(HandoverError, match="19 entries"):
+        ReleaseStateMachine(m.parameters, np.zeros(3))
+    with pytest.raises(HandoverError, match="ReleaseParameters"):
+        ReleaseStateMachine(dataclasses.asdict(m.parameters))
 
 
 @pytest.mark.parametrize(
@@ -233,9 +242,9 @@ def test_state_vector_round_trip(rng):
 )
 def test_bad_parameters_are_rejected(kwargs, word):
     with pytest.raises(HandoverError, match=word):
-        machine(**kwargs)
-    with pytest.raises(HandoverError, match=word):
-        ReleaseLogic(DT, **params(**kwargs))
+        params(**kwargs)
+    with pytest.raises(HandoverError, match="ReleaseParameters"):
+        ReleaseLogic(DT, dataclasses.asdict(params()))
 
 
 def test_release_logic_in_a_diagram(rng):
@@ -247,8 +256,7 @@ def test_release_logic_in_a_diagram(rng):
     grasp_src = builder.AddSystem(
         TrajectorySource(PiecewisePolynomial.ZeroOrderHold(t, grasp[None, :]))
     )
-    logic = AddReleaseLogic(builder, None, DT,
-                            **params(debounce_time=0.02, deceleration_time=0.3))
+    logic = AddReleaseLogic(builder, None, DT, params(debounce_time=0.02, deceleration_time=0.3))
     assert logic.get_name() == "release_logic"
     builder.Connect(load_src.get_output_port(), logic.GetInputPort("load"))
     builder.Connect(grasp_src.get_output_port(), logic.GetInputPort("joint_grasp"))
@@ -276,7 +284,7 @@ def test_release_logic_in_a_diagram(rng):
 
 
 def test_release_logic_ports_and_load_valid():
-    logic = ReleaseLogic(DT, **params())
+    logic = ReleaseLogic(DT, params())
     assert [logic.get_input_port(i).get_name() for i in range(logic.num_input_ports())] == [
         "load", "joint_grasp", "load_valid", "settled",
     ]
@@ -395,3 +403,35 @@ def test_no_regrip_against_a_weight_estimate_dragged_below_zero():
     assert m.weight < 0.0
     assert math.isnan(m.events["regrip"])
     assert m.phase == ReleasePhase.RETRACT
+
+
+def test_two_contexts_of_one_release_logic_advance_apart():
+    """Each context holds its own state: advanced in turn, one reaches the joint grasp and
+    releases, the other never sees a grasp; a machine read from one context stays that
+    context's after the other is read."""
+    logic = ReleaseLogic(DT, params(release_threshold=0.1, debounce_time=0.02, loosen_time=0.0))
+    grasped, alone = logic.CreateDefaultContext(), logic.CreateDefaultContext()
+    sims = []
+    for ctx, cue in ((grasped, 1.0), (alone, 0.0)):
+        logic.GetInputPort("load").FixValue(ctx, [-1.0])  # the receiver carries and pulls
+        logic.GetInputPort("joint_grasp").FixValue(ctx, [cue])
+        sims.append(Simulator(logic, ctx))
+    for k in range(1, 11):  # interleaved: each context's updates between the other's
+        for sim in sims:
+            sim.AdvanceTo(k * 0.01)
+    held, other = logic.machine_at(grasped), logic.machine_at(alone)
+    assert held.phase == ReleasePhase.RELEASED and other.phase == ReleasePhase.APPROACH
+    assert logic.phase(grasped) == ReleasePhase.RELEASED
+    assert logic.phase(alone) == ReleasePhase.APPROACH
+    ev = logic.events(grasped)
+    # event times are sample times: compared within rounding of the periodic event times
+    assert ev["joint_grasp"] == pytest.approx(0.0, abs=1e-9)
+    assert ev["release"] == pytest.approx(0.02, abs=1e-9)
+    assert all(math.isnan(v) for v in logic.events(alone).values())
+    assert logic.GetOutputPort("grip").Eval(grasped)[0] == GRIP_OPEN
+    assert logic.GetOutputPort("grip").Eval(alone)[0] == GRIP_FIRM
+    assert np.all(np.isnan(logic.GetOutputPort("event_times").Eval(alone)))
+    released = logic.GetOutputPort("event_times").Eval(grasped)[RELEASE_EVENTS.index("release")]
+    assert released == pytest.approx(0.02, abs=1e-9)
+    state = logic.GetOutputPort("state").Eval(grasped)
+    assert state[ReleaseLogic.PHASE_INDEX] == ReleasePhase.RELEASED

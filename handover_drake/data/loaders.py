@@ -521,7 +521,7 @@ def read_hand_poses(path, keys=HAND_POSE_KEYS) -> dict:
     floats; every hand with both ``_p`` and ``_Q`` among them is validated (shapes,
     finiteness, unit quaternions). Raises :class:`DataError` for a missing or unreadable
     file or a missing array. The one reader of these files (the replayed receiver of the
-    scenario and :class:`~handover_drake.systems.receiver.ReplayedHandTarget` use it)."""
+    scenario and :class:`~handover_drake.systems.hand_targets.ReplayedHandTarget` use it)."""
     path = Path(path)
     if not path.is_file():
         raise DataError(f"hand-pose file {path} not found; give an .npz with arrays "

@@ -328,8 +328,8 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None,
     builder.Connect(giver_hand.get_output_port(), grasp_target.GetInputPort("target_pose"))
     pulls, pull_speed = receiver_pull_settings(s)
     grasp_logic = AddReceiverGraspLogic(
-        builder, s.control_period, name="person_grasp_logic",
-        **s.receiver.grasp_parameters(pulls, pull_speed),
+        builder, s.control_period, s.receiver.grasp_parameters(pulls, pull_speed),
+        name="person_grasp_logic",
     )
     builder.Connect(receiver_hand.get_output_port(), grasp_logic.GetInputPort("hand_pose"))
     builder.Connect(grasp_target.GetOutputPort("target"), grasp_logic.GetInputPort("target_pose"))

@@ -28,6 +28,7 @@ from handover_drake.hardware.lcmtypes import mocap_frame_t
 from handover_drake.models import package_url
 from handover_drake.scenario import station as st
 from handover_drake.systems.coordinator import ScaleProduct  # noqa: F401 (hardware.station imports it here)
+from handover_drake.systems.named_state import Field, StateLayout
 from handover_drake.systems.poses import pose_from_vector, pose_vector
 
 
@@ -316,6 +317,14 @@ class WristWrenchToForceTorque(LeafSystem):
         output.set_value(msg)
 
 
+#: The state of :class:`PerceivedJointGrasp`: since when the giver's hand has been within
+#: reach of its target (s; NaN while not), 1 while the grasp counts as joint, the distance
+#: at the last update (m; inf before one).
+PERCEIVED_GRASP_STATE = StateLayout("perceived joint-grasp state", (
+    "near_since", Field("joint_grasp", initial=0.0), Field("distance", initial=math.inf),
+))
+
+
 class PerceivedJointGrasp(LeafSystem):
     """The joint grasp as the giver perceives it: the receiver's hand held at the object.
 
@@ -336,8 +345,12 @@ class PerceivedJointGrasp(LeafSystem):
             ``target_offset`` (X_TD of the giver's DS) it gives the target.
 
     Output ports:
-        joint_grasp (1), receiver_motion_scale (1): for the giver controller.
-        distance (1): |p_hand - p_target|, m.
+        joint_grasp (1): 1 while the grasp counts as joint, else 0 (the giver controller's
+            ``joint_grasp``).
+        receiver_motion_scale (1): 0 while it does (the giver halts), else 1.
+        distance (1): |p_hand - p_target| at the last update, m.
+
+    The discrete state is laid out as :data:`PERCEIVED_GRASP_STATE`.
     """
 
     def __init__(self, time_step: float, target_offset: RigidTransform,
@@ -357,8 +370,7 @@ class PerceivedJointGrasp(LeafSystem):
         self._X_TD = RigidTransform(target_offset)
         self._hand = self.DeclareVectorInputPort("hand_pose", 7)
         self._target = self.DeclareVectorInputPort("receiver_hand_pose", 7)
-        # State: near since (NaN), joint grasp, distance.
-        self.DeclareDiscreteState(BasicVector(np.array([np.nan, 0.0, np.inf])))
+        self.DeclareDiscreteState(BasicVector(PERCEIVED_GRASP_STATE.initial()))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
         deps = {self.xd_ticket()}
         self.DeclareVectorOutputPort("joint_grasp", 1, self._calc_grasp,
@@ -368,29 +380,33 @@ class PerceivedJointGrasp(LeafSystem):
         self.DeclareVectorOutputPort("distance", 1, self._calc_distance,
                                      prerequisites_of_calc=deps)
 
+    @staticmethod
+    def _state(context):
+        return PERCEIVED_GRASP_STATE.copy(context.get_discrete_state_vector().value())
+
     def _update(self, context, discrete_state):
         t = context.get_time()
-        x = context.get_discrete_state_vector().value().copy()
+        s = self._state(context)
         p_target = (pose_from_vector(self._target.Eval(context)) @ self._X_TD).translation()
         d = float(np.linalg.norm(self._hand.Eval(context)[:3] - p_target))
-        x[2] = d
-        if d > self.release_distance or (x[1] < 0.5 and d > self.reach_distance):
-            x[0], x[1] = np.nan, 0.0
-        elif math.isnan(x[0]):
-            x[0] = t
-        if not math.isnan(x[0]) and t - x[0] >= self.dwell_time - 1e-9:
-            x[1] = 1.0
-        discrete_state.get_mutable_vector().SetFromVector(x)
+        s["distance"] = d
+        if d > self.release_distance or (s["joint_grasp"] < 0.5 and d > self.reach_distance):
+            s.clear("near_since")
+            s["joint_grasp"] = 0.0
+        else:
+            s.set_once("near_since", t)
+        if s.is_set("near_since") and t - s["near_since"] >= self.dwell_time - 1e-9:
+            s["joint_grasp"] = 1.0
+        discrete_state.get_mutable_vector().SetFromVector(s.vector)
 
     def _calc_grasp(self, context, output):
-        output.SetAtIndex(0, context.get_discrete_state_vector().GetAtIndex(1))
+        output.SetAtIndex(0, self._state(context)["joint_grasp"])
 
     def _calc_scale(self, context, output):
-        grasped = context.get_discrete_state_vector().GetAtIndex(1) >= 0.5
-        output.SetAtIndex(0, 0.0 if grasped else 1.0)
+        output.SetAtIndex(0, 0.0 if self._state(context)["joint_grasp"] >= 0.5 else 1.0)
 
     def _calc_distance(self, context, output):
-        output.SetAtIndex(0, context.get_discrete_state_vector().GetAtIndex(2))
+        output.SetAtIndex(0, self._state(context)["distance"])
 
 
 class FingerTargetsToWsgWidth(LeafSystem):
@@ -447,7 +463,7 @@ class FingerStateToWsgState(LeafSystem):
         state (4): the gripper instance's state, m and m/s.
 
     Output ports:
-        state (2): width (m) and its rate (m/s), for SchunkWsgStatusSender.
+        wsg_state (2): width (m) and its rate (m/s), for SchunkWsgStatusSender.
     """
 
     def __init__(self):

@@ -37,7 +37,7 @@ from handover_drake.scenario.graphviz import diagram_to_svg as render_diagram
 from handover_drake.systems.contacts import ObjectContactForces
 from handover_drake.systems.coordinator import GiverCoordinator
 from handover_drake.systems.load_estimator import WristLoadEstimator
-from handover_drake.systems.receiver import ReceiverGraspLogic
+from handover_drake.systems.receiver_grasp import ReceiverGraspLogic
 from handover_drake.systems.release import ReleaseLogic
 
 

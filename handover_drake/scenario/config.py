@@ -30,6 +30,9 @@ from handover_drake.scenario.faults import FaultConfig, check_fault_config
 from handover_drake.scenario.guard import check_hands_can_meet
 from handover_drake.scenario.station import OBJECTS, pose_from_config
 from handover_drake.scenario.yaml_text import check_yaml, read_yaml_text
+from handover_drake.systems.joint_grasp import JointGraspParameters
+from handover_drake.systems.receiver_grasp import ReceiverGraspParameters
+from handover_drake.systems.release import ReleaseParameters
 
 
 def _plant_config(fields: dict) -> MultibodyPlantConfig:
@@ -179,28 +182,28 @@ class ReceiverConfig:
     scripted_times: list[float] = dataclasses.field(default_factory=list)
 
     def grasp_parameters(self, pulls: bool | None = None, pull_speed: float | None = None
-                         ) -> dict:
-        """Parameters of :class:`~handover_drake.systems.ReceiverGraspStateMachine`
+                         ) -> ReceiverGraspParameters:
+        """The :class:`~handover_drake.systems.ReceiverGraspParameters` of this receiver
         (``pulls`` and ``pull_speed`` replaced when given, e.g. with faults applied)."""
-        return {
-            "position_tolerance": self.reach_tolerance,
-            "orientation_tolerance": self.orientation_tolerance,
-            "dwell_time": self.dwell_time,
-            "grasp_force_threshold": self.grip_force_threshold,
-            "grasp_confirm_time": self.grasp_confirm_time,
-            "closed_width": self.closed_width,
-            "close_timeout": self.close_timeout,
-            "pull_delay": self.pull_delay,
-            "pull_direction": tuple(self.pull_direction),
-            "pull_speed": self.pull_speed if pull_speed is None else pull_speed,
-            "pull_distance": max(self.pull_distance, 1e-6),
-            "pull_timeout": self.pull_timeout if self.pull_timeout > 0 else None,
-            "pulls": self.pulls if pulls is None else pulls,
-            "pull_ramp_time": self.pull_ramp_time,
-            "retract_after": self.retract_after,
-            "retry_after": self.retry_after,
-            "retries": self.retries,
-        }
+        return ReceiverGraspParameters(
+            position_tolerance=self.reach_tolerance,
+            orientation_tolerance=self.orientation_tolerance,
+            dwell_time=self.dwell_time,
+            grasp_force_threshold=self.grip_force_threshold,
+            grasp_confirm_time=self.grasp_confirm_time,
+            closed_width=self.closed_width,
+            close_timeout=self.close_timeout,
+            pull_delay=self.pull_delay,
+            pull_direction=tuple(self.pull_direction),
+            pull_speed=self.pull_speed if pull_speed is None else pull_speed,
+            pull_distance=max(self.pull_distance, 1e-6),
+            pull_timeout=self.pull_timeout if self.pull_timeout > 0 else None,
+            pulls=self.pulls if pulls is None else pulls,
+            pull_ramp_time=self.pull_ramp_time,
+            retract_after=self.retract_after,
+            retry_after=self.retry_after,
+            retries=self.retries,
+        )
 
 
 @dataclasses.dataclass
@@ -259,38 +262,38 @@ class ReleaseConfig:
     exchange_adaptation_time: float = 0.1
     grasp_settle_time: float = 0.08
 
-    def joint_grasp_parameters(self) -> dict:
-        """Parameters of :class:`~handover_drake.systems.joint_grasp.JointGraspDetector`
-        (without ``X_HR`` and ``inertial_mass``)."""
-        return {
-            "region_radius": self.joint_grasp_distance,
-            "orientation_tolerance": self.joint_grasp_angle,
-            "dwell_time": self.joint_grasp_dwell_time,
-            "exit_radius": self.joint_grasp_exit_distance,
-            "exit_time": self.joint_grasp_exit_time,
-            "force_signature": self.joint_grasp_force > 0,
-            "force_threshold": max(self.joint_grasp_force, 1e-9),
-            "force_confirm_time": self.joint_grasp_force_time,
-            "vision_only_after": self.joint_grasp_vision_after,
-            "settle_time": self.grasp_settle_time,
-        }
+    def joint_grasp_parameters(self) -> JointGraspParameters:
+        """The :class:`~handover_drake.systems.joint_grasp.JointGraspParameters` of the
+        giver's joint-grasp cue (its hand offset and carried mass come from the scene)."""
+        return JointGraspParameters(
+            region_radius=self.joint_grasp_distance,
+            orientation_tolerance=self.joint_grasp_angle,
+            dwell_time=self.joint_grasp_dwell_time,
+            exit_radius=self.joint_grasp_exit_distance,
+            exit_time=self.joint_grasp_exit_time,
+            force_signature=self.joint_grasp_force > 0,
+            force_threshold=max(self.joint_grasp_force, 1e-9),
+            force_confirm_time=self.joint_grasp_force_time,
+            vision_only_after=self.joint_grasp_vision_after,
+            settle_time=self.grasp_settle_time,
+        )
 
-    def machine_parameters(self) -> dict:
-        """Parameters of :class:`~handover_drake.systems.ReleaseStateMachine`."""
-        return {
-            "release_threshold": self.zero_crossing_threshold,
-            "debounce_time": self.debounce_time,
-            "transfer_fraction": self.transfer_fraction,
-            "transfer_timeout": self.timeout,
-            "deceleration_time": self.stop_time,
-            "retract_ramp_time": self.retract_ramp_time,
-            "object_weight": self.object_weight if self.object_weight > 0 else None,
-            "weight_time_constant": self.weight_time_constant,
-            "loosen_time": self.loosen_time,
-            "hold_force_per_load": self.hold_force_per_load,
-            "min_hold_force": self.min_hold_force,
-            "regrip_fraction": self.regrip_fraction,
-        }
+    def machine_parameters(self) -> ReleaseParameters:
+        """The :class:`~handover_drake.systems.ReleaseParameters` of the giver's release."""
+        return ReleaseParameters(
+            release_threshold=self.zero_crossing_threshold,
+            debounce_time=self.debounce_time,
+            transfer_fraction=self.transfer_fraction,
+            transfer_timeout=self.timeout,
+            deceleration_time=self.stop_time,
+            retract_ramp_time=self.retract_ramp_time,
+            object_weight=self.object_weight if self.object_weight > 0 else None,
+            weight_time_constant=self.weight_time_constant,
+            loosen_time=self.loosen_time,
+            hold_force_per_load=self.hold_force_per_load,
+            min_hold_force=self.min_hold_force,
+            regrip_fraction=self.regrip_fraction,
+        )
 
 
 @dataclasses.dataclass

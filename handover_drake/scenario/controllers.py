@@ -326,7 +326,7 @@ def MakeGiverController(scenario, pose_ds, arm: ArmConstants, *,
     )
     builder.ExportInput(giver_load.GetInputPort("wrist_wrench"), "wrist_wrench")
     release = AddReleaseLogic(
-        builder, giver_load, ts, name="release_logic", **s.release.machine_parameters()
+        builder, giver_load, ts, s.release.machine_parameters(), name="release_logic"
     )
     gate = AddGiverCoordinator(builder, "giver_coordinator")
     for name in ("motion_scale", "retract", "grip"):
@@ -368,9 +368,10 @@ def MakeGiverController(scenario, pose_ds, arm: ArmConstants, *,
         cue_out = cue.get_output_port()
     else:
         cue = AddJointGraspDetection(
-            builder, ts, "giver_joint_grasp", X_HR=hand_target_offset(s.grasp_separation, False),
+            builder, ts, s.release.joint_grasp_parameters(),
+            hand_target_offset(s.grasp_separation, False),
             inertial_mass=arm.gripper_mass + st.held_mass(s), gravity=arm.gravity,
-            **s.release.joint_grasp_parameters(),
+            name="giver_joint_grasp",
         )
         builder.ConnectInput("hand_pose", cue.GetInputPort("hand_pose"))
         builder.Connect(camera.GetOutputPort("pose"), cue.GetInputPort("other_hand_pose"))
@@ -472,8 +473,8 @@ def _make_receiver_controller(scenario, pose_ds, arm: ArmConstants, is_arm: bool
         builder.Connect(seen_hand.GetOutputPort("pose"), receiver_ds.GetInputPort("target_pose"))
     pulls, pull_speed = receiver_pull_settings(s)
     grasp_logic = AddReceiverGraspLogic(
-        builder, dt, name="receiver_grasp_logic",
-        **s.receiver.grasp_parameters(pulls=pulls, pull_speed=pull_speed),
+        builder, dt, s.receiver.grasp_parameters(pulls=pulls, pull_speed=pull_speed),
+        name="receiver_grasp_logic",
     )
     builder.ConnectInput("hand_pose", grasp_logic.GetInputPort("hand_pose"))
     builder.ExportInput(grasp_logic.GetInputPort("finger_force"), "gripper.force")

@@ -21,6 +21,14 @@ from handover_drake.systems.hand_mount import (
     HandMountReference,
     mount_coordinates,
 )
+from handover_drake.systems.hand_targets import (
+    AddHandTarget,
+    FixedSiteTarget,
+    HandTargetSource,
+    ReplayedHandTarget,
+    ScriptedTarget,
+    figure18_pose_changes,
+)
 from handover_drake.systems.load_estimator import (
     AddWristLoadEstimator,
     AddWristWrenchSensor,
@@ -36,23 +44,20 @@ from handover_drake.systems.poses import (
     pose_from_vector,
     pose_vector,
 )
-from handover_drake.systems.receiver import (
+from handover_drake.systems.receiver_grasp import (
     RECEIVER_EVENTS,
-    AddHandTarget,
     AddReceiverGraspLogic,
-    FixedSiteTarget,
     ReceiverGraspLogic,
+    ReceiverGraspParameters,
     ReceiverGraspStateMachine,
     ReceiverPhase,
-    ReplayedHandTarget,
-    ScriptedTarget,
-    figure18_pose_changes,
 )
 from handover_drake.systems.release import (
     RELEASE_EVENTS,
     AddReleaseLogic,
     ReleaseLogic,
     ReleaseOutputs,
+    ReleaseParameters,
     ReleasePhase,
     ReleaseStateMachine,
 )
@@ -85,12 +90,15 @@ __all__ = [
     "GiverCoordinator",
     "GripperCommand",
     "HandMountReference",
+    "HandTargetSource",
     "PlantPoses",
     "ReceiverGraspLogic",
+    "ReceiverGraspParameters",
     "ReceiverGraspStateMachine",
     "ReceiverPhase",
     "ReleaseLogic",
     "ReleaseOutputs",
+    "ReleaseParameters",
     "ReleasePhase",
     "ReleaseStateMachine",
     "ReplayedHandTarget",

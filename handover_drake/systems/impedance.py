@@ -173,6 +173,10 @@ class CartesianImpedanceController(LeafSystem):
     Output ports:
         actuation (n): joint torques for the plant's actuation input, N·m.
         hand_pose_error (6): ``[x_d − x; e_o]`` of the hand, m and unitless.
+        affine_law (4n² + n, only with ``update_period`` > 0): the stored law ``(M, b)``
+            of ``τ = b + M [q; v; q_d; v_d]`` (``M`` column-major, then ``b``; N·m per rad
+            and per rad/s, N·m), the ``holding`` gains blended in
+            (:func:`AddImpedanceActuation`).
     """
 
     def __init__(self, control_plant, grasp_frame, stiffness, damping_ratio: float = 1.0,

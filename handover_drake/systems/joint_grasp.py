@@ -38,6 +38,7 @@ Python (tested on recorded traces); :class:`JointGraspDetection` is its LeafSyst
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from enum import IntEnum
 
 import numpy as np
@@ -47,6 +48,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from handover_drake.errors import HandoverError
 from handover_drake.geometry import rotation_angle
+from handover_drake.systems.named_state import Field, StateLayout, phase_field
+from handover_drake.systems.parameters import checked, nonnegative, positive, store
 from handover_drake.systems.poses import (
     checked_pose_vector,
     compose_pose,
@@ -56,8 +59,9 @@ from handover_drake.systems.poses import (
 from handover_drake.systems.velocity_filter import lag_coefficient
 
 #: Time constant (s) of the low-pass on the horizontal wrist force that ``settled`` watches:
-#: a finger's push (a step of several N lasting tens of ms) passes, the hand's own jitter
-#: (a noisy perceived target makes the giver's command jitter) does not.
+#: long enough to pass over the jitter of the giver's own command (which follows a noisy
+#: perceived target), short enough that a finger's push of several newtons lasting a few
+#: tens of milliseconds comes through.
 SETTLE_FILTER_TIME = 0.02
 
 
@@ -74,85 +78,101 @@ class JointGraspPhase(IntEnum):
 #: first occurrence is kept).
 JOINT_GRASP_EVENTS = ("entered", "settled", "signature", "joint_grasp", "withdrawn")
 
-_FIELDS = ("phase", "since", "out_since", "sig_since", "ref_x", "ref_y", "ref_z",
-           *(f"t_{e}" for e in JOINT_GRASP_EVENTS),
-           # the last two samples of the hand position and the last wrist force, for the
-           # inertia-compensated force: p1 (newest), p2, their times, f1
-           "p1_x", "p1_y", "p1_z", "p2_x", "p2_y", "p2_z", "t1", "t2", "f1_x", "f1_y", "f1_z",
-           # the horizontal force at its last change of ``force_threshold`` and that time
-           "set_x", "set_y", "set_z", "t_set",
-           # that force low-passed (the hand's own jitter filtered out) and its last time
-           "lp_x", "lp_y", "lp_z", "t_lp")
-_I = {name: i for i, name in enumerate(_FIELDS)}
+#: The state of :class:`JointGraspDetector` (the discrete state of
+#: :class:`JointGraspDetection`; world frame, m, s, N). The phase and since when it has
+#: lasted; since when the perceived hand has been beyond the exit radius; since when the
+#: wrist force has differed from its reference by the threshold; that reference (the
+#: horizontal force when the dwell ended); each event's time (``t_entered`` ...). For the
+#: inertia-compensated force, the last two samples of the giver's hand position and their
+#: times and the last wrist force. For ``settled``: the low-passed horizontal force at its
+#: last change of ``force_threshold`` and the time of that change, and that force
+#: low-passed with the time of its last sample. "Not yet" is NaN.
+JOINT_GRASP_STATE = StateLayout("joint-grasp state", (
+    phase_field("phase", JointGraspPhase, JointGraspPhase.SEARCHING),
+    "since", "out_since", "signature_since", Field("reference_force", size=3),
+    *(f"t_{e}" for e in JOINT_GRASP_EVENTS),
+    Field("hand_position", size=3), Field("previous_hand_position", size=3),
+    "hand_time", "previous_hand_time", Field("wrist_force", size=3),
+    Field("settle_reference", size=3), "force_changed_at",
+    Field("filtered_force", size=3), "filtered_at",
+))
+
+#: Slack on the time comparisons (s): a condition held for its duration up to rounding of
+#: the sample times counts as held.
+_TIME_SLACK = 1e-9
+
+_WHAT = "joint-grasp"
 
 
-def _positive(name, value, allow_zero=True):
-    value = float(value)
-    if not math.isfinite(value) or value < 0.0 or (not allow_zero and value == 0.0):
-        kind = "non-negative" if allow_zero else "positive"
-        raise HandoverError(f"joint-grasp {name} must be a finite {kind} number; got {value}")
-    return value
+@dataclass(frozen=True)
+class JointGraspParameters:
+    """Settings of :class:`JointGraspDetector` (m, rad, s, N); the scenario's
+    ``ReleaseConfig.joint_grasp_parameters()`` makes them from a scenario.
+
+    Every value is checked when the parameters are made (a
+    :class:`~handover_drake.errors.HandoverError` names the first bad one).
+    """
+
+    #: The grasp region: a ball of this radius around the expected receiver hand ...
+    region_radius: float
+    #: ... and this tolerance on the perceived hand's orientation.
+    orientation_tolerance: float
+    #: Time inside the region before the hand counts as settled.
+    dwell_time: float
+    #: How far (at least ``region_radius``) and how long the hand must be away to withdraw
+    #: a joint grasp.
+    exit_radius: float
+    exit_time: float
+    #: Require the wrist-force signature of the fingers closing: a change of the
+    #: horizontal force of ``force_threshold`` lasting ``force_confirm_time``.
+    force_signature: bool
+    force_threshold: float
+    force_confirm_time: float
+    #: After this long settled without a signature, confirm anyway; ``inf`` never.
+    vision_only_after: float
+    #: The horizontal force must not have changed by ``force_threshold`` for this long for
+    #: ``settled`` (0: always settled).
+    settle_time: float = 0.0
+
+    def __post_init__(self):
+        for name in ("region_radius", "orientation_tolerance", "exit_radius",
+                     "force_threshold"):
+            store(self, name, positive(_WHAT, name, getattr(self, name)))
+        for name in ("dwell_time", "exit_time", "force_confirm_time", "settle_time"):
+            store(self, name, nonnegative(_WHAT, name, getattr(self, name), "s"))
+        if self.exit_radius < self.region_radius:
+            raise HandoverError(
+                f"joint-grasp exit_radius {self.exit_radius} m must be at least region_radius "
+                f"{self.region_radius} m")
+        v = float(self.vision_only_after)
+        if math.isnan(v) or v < 0.0:
+            raise HandoverError(f"joint-grasp vision_only_after must be ≥ 0 s (inf: never); "
+                                f"got {v}")
+        store(self, "vision_only_after", v)
+        store(self, "force_signature", bool(self.force_signature))
 
 
 class JointGraspDetector:
     """Pure state machine of the giver's joint-grasp cue (see the module docstring).
 
-    Parameters (m, rad, s, N):
+    It holds no state: :meth:`step` maps a state vector (:data:`JOINT_GRASP_STATE`) and a
+    sample to the next state vector.
+
+    Parameters:
+        parameters: the :class:`JointGraspParameters`.
         X_HR: the expected receiver hand pose in the giver's hand frame (a RigidTransform).
-        region_radius, orientation_tolerance: the grasp region.
-        exit_radius, exit_time: how far and how long the hand must be away to withdraw
-            a joint grasp (``exit_radius`` ≥ ``region_radius``).
-        dwell_time: time inside the region before the hand counts as settled.
-        force_signature: require the wrist-force signature of the fingers closing.
-        force_threshold, force_confirm_time: its size and duration.
-        vision_only_after: after this long settled without a signature, confirm anyway;
-            ``inf`` never.
         inertial_mass: the mass the wrist accelerates (gripper and held object), kg; its
             inertial force is removed from the wrist force (0: no compensation).
-        gravity: the gravity vector (world), to take the horizontal force.
-        settle_time: the horizontal force must not have changed by ``force_threshold`` for
-            this long for ``settled`` (0: always settled).
+        gravity: the gravity vector (world, m/s²), to take the horizontal force.
     """
 
-    def __init__(
-        self,
-        X_HR,
-        region_radius: float,
-        orientation_tolerance: float,
-        dwell_time: float,
-        exit_radius: float,
-        exit_time: float,
-        force_signature: bool,
-        force_threshold: float,
-        force_confirm_time: float,
-        vision_only_after: float,
-        inertial_mass: float = 0.0,
-        gravity=(0.0, 0.0, -9.81),
-        settle_time: float = 0.0,
-    ):
+    def __init__(self, parameters: JointGraspParameters, X_HR, inertial_mass: float = 0.0,
+                 gravity=(0.0, 0.0, -9.81)):
+        self.parameters = checked(parameters, JointGraspParameters, "JointGraspDetector")
         self.X_HR = RigidTransform(X_HR)
         offset = pose_vector(self.X_HR)
         self._p_HR, self._q_HR = offset[:3].tolist(), offset[3:].tolist()
-        self.region_radius = _positive("region_radius", region_radius, allow_zero=False)
-        self.orientation_tolerance = _positive("orientation_tolerance", orientation_tolerance,
-                                               allow_zero=False)
-        self.dwell_time = _positive("dwell_time", dwell_time)
-        self.exit_radius = _positive("exit_radius", exit_radius, allow_zero=False)
-        if self.exit_radius < self.region_radius:
-            raise HandoverError(
-                f"joint-grasp exit_radius {exit_radius} m must be at least region_radius "
-                f"{region_radius} m"
-            )
-        self.exit_time = _positive("exit_time", exit_time)
-        self.force_signature = bool(force_signature)
-        self.force_threshold = _positive("force_threshold", force_threshold, allow_zero=False)
-        self.force_confirm_time = _positive("force_confirm_time", force_confirm_time)
-        v = float(vision_only_after)
-        if math.isnan(v) or v < 0.0:
-            raise HandoverError(f"joint-grasp vision_only_after must be ≥ 0 s; got {v}")
-        self.vision_only_after = v
-        self.inertial_mass = _positive("inertial_mass", inertial_mass)
-        self.settle_time = _positive("settle_time", settle_time)
+        self.inertial_mass = nonnegative(_WHAT, "inertial_mass", inertial_mass, "kg")
         g = np.asarray(gravity, float)
         if g.shape != (3,) or not np.linalg.norm(g) > 0.0:
             raise HandoverError("joint-grasp gravity must be a non-zero 3-vector")
@@ -160,30 +180,31 @@ class JointGraspDetector:
 
     # -- state ----------------------------------------------------------------------
 
-    def initial_state(self) -> np.ndarray:
-        x = np.full(len(_FIELDS), np.nan)
-        x[_I["phase"]] = float(JointGraspPhase.SEARCHING)
-        return x
+    @staticmethod
+    def initial_state() -> np.ndarray:
+        return JOINT_GRASP_STATE.initial()
 
     @staticmethod
     def phase_of(x) -> JointGraspPhase:
-        return JointGraspPhase(int(x[_I["phase"]]))
+        return JOINT_GRASP_STATE.copy(x)["phase"]
 
     @staticmethod
     def events_of(x) -> dict[str, float]:
-        return {e: float(x[_I[f"t_{e}"]]) for e in JOINT_GRASP_EVENTS}
+        s = JOINT_GRASP_STATE.copy(x)
+        return {e: s[f"t_{e}"] for e in JOINT_GRASP_EVENTS}
 
     def settled_of(self, x, t: float) -> float:
         """1 when the horizontal wrist force has not changed by ``force_threshold`` for
         ``settle_time`` before ``t`` (or no force is known), else 0."""
-        t_set = x[_I["t_set"]]
-        if self.settle_time == 0.0 or math.isnan(t_set):
+        s = JOINT_GRASP_STATE.copy(x)
+        settle_time = self.parameters.settle_time
+        if settle_time == 0.0 or not s.is_set("force_changed_at"):
             return 1.0
-        return 1.0 if t - t_set >= self.settle_time - 1e-9 else 0.0
+        return 1.0 if t - s["force_changed_at"] >= settle_time - _TIME_SLACK else 0.0
 
     @staticmethod
     def joint_grasp_of(x) -> float:
-        return 1.0 if int(x[_I["phase"]]) == JointGraspPhase.JOINT_GRASP else 0.0
+        return 1.0 if JointGraspDetector.phase_of(x) == JointGraspPhase.JOINT_GRASP else 0.0
 
     # -- geometry -------------------------------------------------------------------
 
@@ -202,23 +223,39 @@ class JointGraspDetector:
         f = np.asarray(force, float)
         return f - (f @ self._up) * self._up
 
-    def _contact_force(self, x, t, hand_pose, wrist_force):
+    def _contact_force(self, s, t, hand_pose, wrist_force):
         """The horizontal wrist force without the carried mass's inertia, at the previous
         sample (the acceleration is a central difference there); None until three hand
-        positions are known. Updates the position and force history in ``x``."""
+        positions are known. Updates the position and force history in ``s``."""
         p0 = np.asarray(hand_pose[:3], float)
-        p1, p2 = x[_I["p1_x"]:_I["p1_z"] + 1].copy(), x[_I["p2_x"]:_I["p2_z"] + 1].copy()
-        t1, t2 = x[_I["t1"]], x[_I["t2"]]
-        f1 = x[_I["f1_x"]:_I["f1_z"] + 1].copy()
-        x[_I["p2_x"]:_I["p2_z"] + 1], x[_I["t2"]] = p1, t1
-        x[_I["p1_x"]:_I["p1_z"] + 1], x[_I["t1"]] = p0, t
-        x[_I["f1_x"]:_I["f1_z"] + 1] = wrist_force
+        p1, p2 = s["hand_position"], s["previous_hand_position"]
+        t1, t2 = s["hand_time"], s["previous_hand_time"]
+        f1 = s["wrist_force"]
+        s["previous_hand_position"], s["previous_hand_time"] = p1, t1
+        s["hand_position"], s["hand_time"] = p0, t
+        s["wrist_force"] = wrist_force
         if self.inertial_mass == 0.0:
             return self.horizontal(wrist_force)
         if not (math.isfinite(t1) and math.isfinite(t2)) or t - t1 <= 0 or t1 - t2 <= 0:
             return None
         a = ((p0 - p1) / (t - t1) - (p1 - p2) / (t1 - t2)) / (0.5 * (t - t2))
         return self.horizontal(f1 - self.inertial_mass * a)
+
+    def _track_settling(self, s, t, force) -> None:
+        """Low-pass the horizontal contact force and note when it last changed by
+        ``force_threshold`` (for ``settled``)."""
+        if not s.is_set("filtered_force"):
+            lp = np.array(force, float)
+        else:
+            lp = s["filtered_force"]
+            a = 1.0 - math.exp(-max(t - s["filtered_at"], 0.0) / SETTLE_FILTER_TIME)
+            lp = lp + a * (force - lp)
+        s["filtered_force"], s["filtered_at"] = lp, t
+        first = not s.is_set("settle_reference")
+        if first or np.linalg.norm(lp - s["settle_reference"]) >= self.parameters.force_threshold:
+            s["settle_reference"] = lp
+            if not first:  # a change of the horizontal force
+                s["force_changed_at"] = t
 
     # -- dynamics -------------------------------------------------------------------
 
@@ -227,92 +264,87 @@ class JointGraspDetector:
         """The state after the sample at ``t`` (s): the giver's hand pose (7), the perceived
         receiver hand (7), the camera's tracking flag, the wrist force (3, world, N, or None
         when no wrist sensor is connected)."""
-        x = np.array(x, float)
+        s = JOINT_GRASP_STATE.copy(x)
         if tracking < 0.5:
-            return x
-        eps = 1e-9
+            return s.vector
+        p = self.parameters
         sensed = wrist_force is not None
         if sensed:
-            wrist_force = self._contact_force(x, t, hand_pose, np.asarray(wrist_force, float))
+            wrist_force = self._contact_force(s, t, hand_pose, np.asarray(wrist_force, float))
             if wrist_force is not None:
-                lp = x[_I["lp_x"]:_I["lp_z"] + 1]
-                if np.isnan(lp).any():
-                    lp = np.array(wrist_force, float)
-                else:
-                    a = 1.0 - math.exp(-max(t - x[_I["t_lp"]], 0.0) / SETTLE_FILTER_TIME)
-                    lp = lp + a * (wrist_force - lp)
-                x[_I["lp_x"]:_I["lp_z"] + 1], x[_I["t_lp"]] = lp, t
-                ref = x[_I["set_x"]:_I["set_z"] + 1]
-                first = bool(np.isnan(ref).any())
-                if first or np.linalg.norm(lp - ref) >= self.force_threshold:
-                    x[_I["set_x"]:_I["set_z"] + 1] = lp
-                    if not first:  # a change of the horizontal force
-                        x[_I["t_set"]] = t
-        phase = self.phase_of(x)
+                self._track_settling(s, t, wrist_force)
+        phase = s["phase"]
         dist, angle = self.offsets(hand_pose, other_pose)
-        inside = dist <= self.region_radius and angle <= self.orientation_tolerance
-
-        def event(name):
-            if math.isnan(x[_I[f"t_{name}"]]):
-                x[_I[f"t_{name}"]] = t
-
-        def go(p, since=True):
-            x[_I["phase"]] = float(p)
-            if since:
-                x[_I["since"]] = t
-
         if phase == JointGraspPhase.JOINT_GRASP:
-            if dist > self.exit_radius:
-                if math.isnan(x[_I["out_since"]]):
-                    x[_I["out_since"]] = t
-                if t - x[_I["out_since"]] >= self.exit_time - eps:
-                    go(JointGraspPhase.SEARCHING)
-                    event("withdrawn")
-            else:
-                x[_I["out_since"]] = np.nan
-            return x
-        if not inside:
-            go(JointGraspPhase.SEARCHING)
-            return x
+            self._watch_exit(s, t, dist)
+            return s.vector
+        if not (dist <= p.region_radius and angle <= p.orientation_tolerance):
+            self._go(s, t, JointGraspPhase.SEARCHING)
+            return s.vector
         if phase == JointGraspPhase.SEARCHING:
-            go(JointGraspPhase.DWELLING)
-            event("entered")
+            self._go(s, t, JointGraspPhase.DWELLING)
+            s.set_once("t_entered", t)
             phase = JointGraspPhase.DWELLING
         if phase == JointGraspPhase.DWELLING:
-            if t - x[_I["since"]] < self.dwell_time - eps:
-                return x
-            event("settled")
-            use_force = self.force_signature and sensed
-            if use_force and wrist_force is None:
-                return x  # the first samples: no acceleration yet
-            if not use_force:
-                go(JointGraspPhase.JOINT_GRASP)
-                x[_I["out_since"]] = np.nan
-                event("joint_grasp")
-                return x
-            go(JointGraspPhase.CONFIRMING)
-            x[_I["ref_x"] : _I["ref_z"] + 1] = wrist_force
-            x[_I["sig_since"]] = np.nan
-            return x
-        # CONFIRMING
+            self._dwell(s, t, sensed, wrist_force)
+        else:
+            self._confirming(s, t, wrist_force)
+        return s.vector
+
+    @staticmethod
+    def _go(s, t: float, phase: JointGraspPhase) -> None:
+        s["phase"] = phase
+        s["since"] = t
+
+    def _confirm(self, s, t: float) -> None:
+        self._go(s, t, JointGraspPhase.JOINT_GRASP)
+        s.clear("out_since")
+        s.set_once("t_joint_grasp", t)
+
+    def _watch_exit(self, s, t: float, dist: float) -> None:
+        """Joint grasp: withdrawn once the hand has been beyond the exit radius long enough."""
+        p = self.parameters
+        if dist <= p.exit_radius:
+            s.clear("out_since")
+            return
+        s.set_once("out_since", t)
+        if t - s["out_since"] >= p.exit_time - _TIME_SLACK:
+            self._go(s, t, JointGraspPhase.SEARCHING)
+            s.set_once("t_withdrawn", t)
+
+    def _dwell(self, s, t: float, sensed: bool, wrist_force) -> None:
+        """Inside the region: after the dwell, confirm (vision only) or start confirming
+        with the wrist force as the reference."""
+        p = self.parameters
+        if t - s["since"] < p.dwell_time - _TIME_SLACK:
+            return
+        s.set_once("t_settled", t)
+        use_force = p.force_signature and sensed
+        if use_force and wrist_force is None:
+            return  # the first samples: no acceleration yet
+        if not use_force:
+            self._confirm(s, t)
+            return
+        self._go(s, t, JointGraspPhase.CONFIRMING)
+        s["reference_force"] = wrist_force
+        s.clear("signature_since")
+
+    def _confirming(self, s, t: float, wrist_force) -> None:
+        """Settled: confirm on the wrist-force signature, or on vision alone after
+        ``vision_only_after``."""
+        p = self.parameters
         if wrist_force is not None:
-            change = np.linalg.norm(wrist_force - x[_I["ref_x"] : _I["ref_z"] + 1])
-            if change >= self.force_threshold:
-                if math.isnan(x[_I["sig_since"]]):
-                    x[_I["sig_since"]] = t
-                if t - x[_I["sig_since"]] >= self.force_confirm_time - eps:
-                    event("signature")
-                    go(JointGraspPhase.JOINT_GRASP)
-                    x[_I["out_since"]] = np.nan
-                    event("joint_grasp")
-                    return x
+            change = np.linalg.norm(wrist_force - s["reference_force"])
+            if change >= p.force_threshold:
+                s.set_once("signature_since", t)
+                if t - s["signature_since"] >= p.force_confirm_time - _TIME_SLACK:
+                    s.set_once("t_signature", t)
+                    self._confirm(s, t)
+                    return
             else:
-                x[_I["sig_since"]] = np.nan
-        if t - x[_I["since"]] >= self.vision_only_after - eps:
-            go(JointGraspPhase.JOINT_GRASP)
-            x[_I["out_since"]] = np.nan
-            event("joint_grasp")
-        return x
+                s.clear("signature_since")
+        if t - s["since"] >= p.vision_only_after - _TIME_SLACK:
+            self._confirm(s, t)
 
     def run(self, t, hand_pose, other_pose, tracking=None, wrist_force=None) -> np.ndarray:
         """Replay sampled inputs (arrays over time); returns the states ``(T, n)``."""
@@ -329,28 +361,35 @@ class JointGraspDetector:
 
 
 class JointGraspDetection(LeafSystem):
-    """The giver's joint-grasp cue: :class:`JointGraspDetector` updated every ``time_step``.
+    """The giver's joint-grasp cue: :class:`JointGraspDetector` (``parameters``, ``X_HR``,
+    ``inertial_mass``, ``gravity``: see there) updated every ``time_step`` (s).
 
     Input ports:
         hand_pose (7): the giver's own hand pose X_WH (frame H, from its joints), world, m.
-        other_hand_pose (7): the receiver's hand as perceived (e.g. ``HandPerception``).
+        other_hand_pose (7): the receiver's hand as perceived (e.g. ``HandPerception``),
+            world, m.
         tracking (1, optional): the camera's tracking flag (unconnected: 1).
         wrist_wrench (6, optional): the giver's wrist wrench [torque; force], world, N·m
             and N (unconnected: no force signature; the vision cue alone confirms).
 
     Output ports:
         joint_grasp (1): 1 while the giver believes the receiver holds the object too.
-        phase (1): 0 searching, 1 dwelling, 2 confirming, 3 joint grasp.
+        phase (1): 0 searching, 1 dwelling, 2 confirming, 3 joint grasp
+            (:class:`JointGraspPhase`).
         region_distance (1): the perceived hand's distance from the region's centre, m.
-        event_times (5): times in s of entered, settled, signature, joint_grasp, withdrawn.
+        event_times (5): times in s of entered, settled, signature, joint_grasp, withdrawn
+            (NaN until they happen).
         settled (1): 1 when the horizontal wrist force has been steady for ``settle_time``
             (see the module docstring), for the release logic.
+
+    The discrete state is laid out as :data:`JOINT_GRASP_STATE`.
     """
 
-    def __init__(self, time_step: float, **parameters):
+    def __init__(self, time_step: float, parameters: JointGraspParameters, X_HR,
+                 inertial_mass: float = 0.0, gravity=(0.0, 0.0, -9.81)):
         super().__init__()
-        self.time_step = _positive("time_step", time_step, allow_zero=False)
-        self.detector = JointGraspDetector(**parameters)
+        self.time_step = positive(_WHAT, "time_step", time_step, "s")
+        self.detector = JointGraspDetector(parameters, X_HR, inertial_mass, gravity)
         self._hand = self.DeclareVectorInputPort("hand_pose", 7)
         self._other = self.DeclareVectorInputPort("other_hand_pose", 7)
         self._tracking = self.DeclareVectorInputPort("tracking", 1)
@@ -364,7 +403,7 @@ class JointGraspDetection(LeafSystem):
             prerequisites_of_calc=deps,
         )
         self.DeclareVectorOutputPort(
-            "phase", 1, lambda c, o: o.SetAtIndex(0, float(self._x(c)[_I["phase"]])),
+            "phase", 1, lambda c, o: o.SetAtIndex(0, float(self.phase(c))),
             prerequisites_of_calc=deps,
         )
         self.DeclareVectorOutputPort(
@@ -380,9 +419,13 @@ class JointGraspDetection(LeafSystem):
         self.DeclareVectorOutputPort(
             "event_times", len(JOINT_GRASP_EVENTS),
             lambda c, o: o.SetFromVector(
-                np.array(list(self.detector.events_of(self._x(c)).values()))),
+                np.array([self.events(c)[e] for e in JOINT_GRASP_EVENTS])),
             prerequisites_of_calc=deps,
         )
+
+    @property
+    def parameters(self) -> JointGraspParameters:
+        return self.detector.parameters
 
     @staticmethod
     def _x(context):
@@ -402,10 +445,12 @@ class JointGraspDetection(LeafSystem):
         discrete_state.get_mutable_vector().SetFromVector(x)
 
 
-def AddJointGraspDetection(builder, time_step: float, name: str = "giver_joint_grasp",
-                           **parameters) -> JointGraspDetection:
+def AddJointGraspDetection(builder, time_step: float, parameters: JointGraspParameters, X_HR,
+                           *, inertial_mass: float = 0.0, gravity=(0.0, 0.0, -9.81),
+                           name: str = "giver_joint_grasp") -> JointGraspDetection:
     """Add a :class:`JointGraspDetection` (ports left to the caller) and return it."""
-    return builder.AddNamedSystem(name, JointGraspDetection(time_step, **parameters))
+    return builder.AddNamedSystem(
+        name, JointGraspDetection(time_step, parameters, X_HR, inertial_mass, gravity))
 
 
 def latched_offset(X_WT, X_WH, X_TD) -> RigidTransform:
@@ -451,8 +496,8 @@ class ExchangeTargetLatch(LeafSystem):
     def __init__(self, X_TD, time_step: float, adaptation_time: float = 0.1):
         super().__init__()
         self._X_TD = RigidTransform(X_TD)
-        self._alpha = lag_coefficient(float(time_step), _positive(
-            "adaptation_time", adaptation_time, allow_zero=False))
+        self._alpha = lag_coefficient(float(time_step), positive(
+            "exchange target", "adaptation_time", adaptation_time, "s"))
         self._other = self.DeclareVectorInputPort("other_hand_pose", 7)
         self._hand = self.DeclareVectorInputPort("hand_pose", 7)
         self._jg = self.DeclareVectorInputPort("joint_grasp", 1)

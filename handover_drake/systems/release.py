@@ -43,6 +43,8 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from handover_drake.errors import HandoverError
+from handover_drake.systems.named_state import Field, StateLayout, phase_field
+from handover_drake.systems.parameters import checked, nonnegative, positive, store
 from handover_drake.systems.velocity_filter import lag_coefficient
 
 
@@ -65,13 +67,99 @@ RELEASE_EVENTS = ("joint_grasp", "load_transfer", "zero_crossing", "release", "r
 #: open (:class:`~handover_drake.systems.gripper.GripperCommand` reads the bands between).
 GRIP_FIRM, GRIP_LIGHT, GRIP_OPEN = 1.0, 0.5, 0.0
 
-# Layout of the state vector: the phase, the running quantities, the events.
-_STATE_FIELDS = (
-    "phase", "last_t", "weight", "weight_samples", "armed_at", "relieved_since",
-    "zero_since", "below_since", "release_scale", "returned_since", "loosened", "last_load",
+#: The state of :class:`ReleaseStateMachine` (the ``state`` port of :class:`ReleaseLogic`):
+#: the phase; the last sample's time; the object weight used (N; unknown until estimated)
+#: and how many samples its estimate has seen; when the joint grasp armed the release; since
+#: when the load has been relieved by the transfer fraction, at or below zero, at or below
+#: the release threshold; the factor on the deceleration of a late release; since when the
+#: load has been back while loosened; 1 while loosened to the light hold; the last valid
+#: load (N); then each event's time (``t_joint_grasp`` ...). Times in s; "not yet" is NaN.
+RELEASE_STATE = StateLayout("release state", (
+    phase_field("phase", ReleasePhase, ReleasePhase.APPROACH),
+    "last_t", "weight", Field("weight_samples", initial=0.0), "armed_at", "relieved_since",
+    "zero_since", "below_since", Field("release_scale", initial=1.0),
+    "returned_since", Field("loosened", initial=0.0), "last_load",
     *(f"t_{name}" for name in RELEASE_EVENTS),
-)
-_IDX = {name: i for i, name in enumerate(_STATE_FIELDS)}
+))
+
+#: Slack on the time comparisons (s): a condition held for its duration up to rounding
+#: of the sample times counts as held.
+_TIME_SLACK = 1e-9
+
+
+@dataclass(frozen=True)
+class ReleaseParameters:
+    """Parameters of :class:`ReleaseStateMachine` (times in s, forces in N); the scenario's
+    ``ReleaseConfig.machine_parameters()`` makes them from a scenario.
+
+    Every value is checked when the parameters are made (a
+    :class:`~handover_drake.errors.HandoverError` names the first bad one).
+    """
+
+    #: The load must fall to ``-release_threshold`` or below (zero crossed "beyond a
+    #: threshold") to count toward release ...
+    release_threshold: float
+    #: ... and stay there this long without interruption.
+    debounce_time: float
+    #: The load-transfer phase begins once the load has fallen by this fraction of the
+    #: object weight after the joint grasp (for ``debounce_time``; the event time is when
+    #: the fall began).
+    transfer_fraction: float
+    #: Without release this long after the joint grasp, the giver keeps the object and
+    #: retracts (phase 5); a zero crossing while the joint grasp still lasts releases it
+    #: then (a late transfer).
+    transfer_timeout: float
+    #: After release (or time-out) ``motion_scale`` ramps linearly from 1 to 0 over this
+    #: time; then retraction begins.
+    deceleration_time: float
+    #: During retraction ``motion_scale`` ramps back from 0 to 1 over this time.
+    retract_ramp_time: float
+    #: The object's weight if known (``None``: unknown; then it is estimated as the running
+    #: mean of the load during the approach, with time constant ``weight_time_constant``).
+    object_weight: float | None
+    weight_time_constant: float
+    #: The release's first step: the grip loosened to the light hold this long before it
+    #: opens (0: open at once).
+    loosen_time: float
+    #: The light hold squeezes each finger with ``max(min_hold_force, hold_force_per_load ·
+    #: load)`` N (the last valid load).
+    hold_force_per_load: float
+    min_hold_force: float
+    #: While loosened, a load of this fraction of the weight or more for ``debounce_time``
+    #: means the object came back: grip firmly again.
+    regrip_fraction: float
+
+    def __post_init__(self):
+        what = "release"
+        for name in ("release_threshold", "debounce_time", "deceleration_time",
+                     "retract_ramp_time", "loosen_time", "hold_force_per_load",
+                     "min_hold_force"):
+            store(self, name, nonnegative(what, name, getattr(self, name)))
+        for name in ("transfer_timeout", "weight_time_constant"):
+            store(self, name, positive(what, name, getattr(self, name), "s"))
+        if self.loosen_time > self.deceleration_time:
+            raise HandoverError(
+                f"release loosen_time {self.loosen_time} s must not exceed the deceleration "
+                f"time {self.deceleration_time} s (the giver opens before it retracts)")
+        regrip = nonnegative(what, "regrip_fraction", self.regrip_fraction)
+        if not 0.0 < regrip <= 1.0:
+            raise HandoverError(f"release regrip_fraction must lie in (0, 1]; got {regrip}")
+        store(self, "regrip_fraction", regrip)
+        fraction = nonnegative(what, "transfer_fraction", self.transfer_fraction)
+        if not 0.0 < fraction < 1.0:
+            raise HandoverError(f"release transfer_fraction must lie in (0, 1); got {fraction}")
+        store(self, "transfer_fraction", fraction)
+        if self.object_weight is not None:
+            store(self, "object_weight", positive(what, "object_weight", self.object_weight,
+                                                  "a weight in N"))
+
+
+def initial_release_state(parameters: ReleaseParameters) -> np.ndarray:
+    """The state vector before the first sample (:data:`RELEASE_STATE`)."""
+    state = RELEASE_STATE.view(RELEASE_STATE.initial())
+    if parameters.object_weight is not None:
+        state["weight"] = parameters.object_weight
+    return state.vector
 
 
 @dataclass(frozen=True)
@@ -86,206 +174,41 @@ class ReleaseOutputs:
 
 
 class ReleaseStateMachine:
-    """Pure-Python release logic; feed it samples with :meth:`step`.
+    """Pure-Python release logic in one state; feed it samples with :meth:`step`.
 
-    Parameters (times in s, forces in N):
-        release_threshold: the load must fall to ``-release_threshold`` or below
-            (zero crossed "beyond a threshold") to count toward release.
-        debounce_time: ... and stay there this long without interruption.
-        transfer_fraction: the load-transfer phase begins once the load has
-            fallen by this fraction of the object weight after the joint grasp
-            (for ``debounce_time``; the event time is when the fall began).
-        transfer_timeout: without release this long after the joint grasp, the
-            giver keeps the object and retracts (phase 5); a zero crossing while the
-            joint grasp still lasts releases it then (a late transfer).
-        deceleration_time: after release (or time-out) ``motion_scale`` ramps
-            linearly from 1 to 0 over this time; then retraction begins.
-        retract_ramp_time: during retraction ``motion_scale`` ramps back from 0
-            to 1 over this time.
-        object_weight: the object's weight if known (``None``: unknown); then it is estimated
-            as the running mean of the load during the approach, with time
-            constant ``weight_time_constant``.
-        loosen_time: the release's first step: the grip loosened to the light hold this
-            long before it opens (0: open at once).
-        hold_force_per_load, min_hold_force: the light hold squeezes each finger with
-            ``max(min_hold_force, hold_force_per_load · load)`` N (the last valid load).
-        regrip_fraction: while loosened, a load of this fraction of the weight or more
-            for ``debounce_time`` means the object came back: grip firmly again.
-
-    Every parameter is required: the scenario's ``ReleaseConfig`` holds their values
-    (``ReleaseConfig.machine_parameters()``). The state is a flat float vector
-    (:meth:`to_vector` / :meth:`from_vector`) so that a Drake system can keep it in its
-    discrete state.
+    ``parameters``: a :class:`ReleaseParameters`. ``state``: a vector of
+    :data:`RELEASE_STATE` to start from (copied; default: before the first sample). The
+    machine owns its state: a Drake system makes one per context read
+    (:meth:`ReleaseLogic.machine_at`), so two contexts never share one.
     """
 
-    def __init__(
-        self,
-        *,
-        release_threshold: float,
-        debounce_time: float,
-        transfer_fraction: float,
-        transfer_timeout: float,
-        deceleration_time: float,
-        retract_ramp_time: float,
-        object_weight: float | None,
-        weight_time_constant: float,
-        loosen_time: float,
-        hold_force_per_load: float,
-        min_hold_force: float,
-        regrip_fraction: float,
-    ):
-        for name, value in (
-            ("release_threshold", release_threshold),
-            ("debounce_time", debounce_time),
-            ("deceleration_time", deceleration_time),
-            ("retract_ramp_time", retract_ramp_time),
-            ("loosen_time", loosen_time),
-            ("hold_force_per_load", hold_force_per_load),
-            ("min_hold_force", min_hold_force),
-        ):
-            if not (math.isfinite(value) and value >= 0.0):
-                raise HandoverError(f"{name} must be a finite value ≥ 0; got {value}")
-        if not (math.isfinite(transfer_timeout) and transfer_timeout > 0.0):
-            raise HandoverError(f"transfer_timeout must be > 0 s; got {transfer_timeout}")
-        if loosen_time > deceleration_time:
-            raise HandoverError(
-                f"loosen_time {loosen_time} s must not exceed the deceleration time "
-                f"{deceleration_time} s (the giver opens before it retracts)")
-        if not (0.0 < regrip_fraction <= 1.0):
-            raise HandoverError(f"regrip_fraction must lie in (0, 1]; got {regrip_fraction}")
-        if not (0.0 < transfer_fraction < 1.0):
-            raise HandoverError(f"transfer_fraction must lie in (0, 1); got {transfer_fraction}")
-        if object_weight is not None and not (math.isfinite(object_weight) and object_weight > 0):
-            raise HandoverError(
-                f"object_weight must be a positive weight in N; got {object_weight}"
-            )
-        if not (math.isfinite(weight_time_constant) and weight_time_constant > 0.0):
-            raise HandoverError(
-                f"weight_time_constant must be > 0 s; got {weight_time_constant}"
-            )
-        self.release_threshold = float(release_threshold)
-        self.debounce_time = float(debounce_time)
-        self.transfer_fraction = float(transfer_fraction)
-        self.transfer_timeout = float(transfer_timeout)
-        self.deceleration_time = float(deceleration_time)
-        self.retract_ramp_time = float(retract_ramp_time)
-        self.object_weight = None if object_weight is None else float(object_weight)
-        self.weight_time_constant = float(weight_time_constant)
-        self.loosen_time = float(loosen_time)
-        self.hold_force_per_load = float(hold_force_per_load)
-        self.min_hold_force = float(min_hold_force)
-        self.regrip_fraction = float(regrip_fraction)
-        self._x = self.initial_vector()
+    def __init__(self, parameters: ReleaseParameters, state=None):
+        self.parameters = checked(parameters, ReleaseParameters, "ReleaseStateMachine")
+        self._state = RELEASE_STATE.copy(
+            initial_release_state(parameters) if state is None else state)
 
     # -- state ----------------------------------------------------------------
 
-    def initial_vector(self) -> np.ndarray:
-        x = np.full(len(_STATE_FIELDS), np.nan)
-        x[_IDX["phase"]] = float(ReleasePhase.APPROACH)
-        x[_IDX["weight_samples"]] = 0.0
-        x[_IDX["release_scale"]] = 1.0
-        x[_IDX["loosened"]] = 0.0
-        if self.object_weight is not None:
-            x[_IDX["weight"]] = self.object_weight
-        return x
-
-    def to_vector(self) -> np.ndarray:
-        return self._x.copy()
-
-    def from_vector(self, x) -> None:
-        x = np.asarray(x, dtype=float)
-        if x.shape != (len(_STATE_FIELDS),):
-            raise HandoverError(f"release state must have {len(_STATE_FIELDS)} entries")
-        self._x = x.copy()
+    @property
+    def state(self) -> np.ndarray:
+        """A copy of the state vector (:data:`RELEASE_STATE`)."""
+        return self._state.copy()
 
     @property
     def phase(self) -> ReleasePhase:
-        return ReleasePhase(int(self._x[_IDX["phase"]]))
+        return self._state["phase"]
 
     @property
     def weight(self) -> float:
         """The object weight used (given, or estimated during the approach), N; NaN if unknown."""
-        return float(self._x[_IDX["weight"]])
+        return self._state["weight"]
 
     @property
     def events(self) -> dict[str, float]:
         """Event times in s (``NaN`` for events that have not happened)."""
-        return {name: float(self._x[_IDX[f"t_{name}"]]) for name in RELEASE_EVENTS}
+        return {name: self._state[f"t_{name}"] for name in RELEASE_EVENTS}
 
     # -- dynamics -------------------------------------------------------------
-
-    def _set(self, name, value):
-        self._x[_IDX[name]] = value
-
-    def _get(self, name) -> float:
-        return float(self._x[_IDX[name]])
-
-    def _event(self, name, t):
-        if math.isnan(self._get(f"t_{name}")):
-            self._set(f"t_{name}", t)
-
-    def _stop(self, phase: ReleasePhase, event: str, t: float):
-        self._set("phase", float(phase))
-        self._event(event, t)
-
-    def _zero_crossed(self, t: float, load: float) -> bool:
-        """Track the load's zero crossing; True once it has stayed at ``-release_threshold``
-        or below for ``debounce_time``."""
-        if load <= 0.0:
-            if math.isnan(self._get("zero_since")):
-                self._set("zero_since", t)
-        else:
-            self._set("zero_since", math.nan)
-        if load <= -self.release_threshold:
-            if math.isnan(self._get("below_since")):
-                self._set("below_since", t)
-            return t - self._get("below_since") >= self.debounce_time - 1e-9
-        self._set("below_since", math.nan)
-        return False
-
-    def _release(self, t: float) -> None:
-        self._event("zero_crossing", self._get("zero_since"))
-        self._stop(ReleasePhase.RELEASED, "release", t)
-        self._set("loosened", 1.0 if self.loosen_time > 0.0 else 0.0)
-        self._set("returned_since", math.nan)
-
-    def _arm(self, t: float) -> None:
-        """Enter the joint-grasp phase at ``t``: the time-out and the load's trackers anew."""
-        self._set("phase", float(ReleasePhase.JOINT_GRASP))
-        self._set("armed_at", t)
-        for name in ("relieved_since", "zero_since", "below_since"):
-            self._set(name, math.nan)
-
-    def _regrip(self, t: float, grasped: bool) -> None:
-        """The load came back while loosened: grip firmly, wait for a transfer again."""
-        self._event("regrip", t)
-        for name in ("t_release", "t_zero_crossing", "t_load_transfer", "returned_since"):
-            self._set(name, math.nan)
-        self._set("loosened", 0.0)
-        self._set("release_scale", 1.0)
-        self._arm(t)
-        if not grasped:
-            self._set("phase", float(ReleasePhase.APPROACH))
-
-    def _feel_for_return(self, t: float, load: float, valid: bool, grasped: bool) -> bool:
-        """While loosened: True (and grip again) once the load has come back; opens fully
-        after ``loosen_time``."""
-        if t - self._get("t_release") >= self.loosen_time - 1e-9:
-            self._set("loosened", 0.0)
-            return False
-        if not valid:
-            return False
-        w = self._get("weight")
-        # (a weight estimate the receiver's early pull dragged to zero or below is none)
-        if math.isfinite(w) and w > 0.0 and load >= self.regrip_fraction * w:
-            if math.isnan(self._get("returned_since")):
-                self._set("returned_since", t)
-            if t - self._get("returned_since") >= self.debounce_time - 1e-9:
-                self._regrip(t, grasped)
-                return True
-        else:
-            self._set("returned_since", math.nan)
-        return False
 
     def step(self, t: float, load: float, joint_grasp: float, load_valid: bool = True,
              settled: float = 1.0) -> None:
@@ -296,127 +219,209 @@ class ReleaseStateMachine:
         receiver's grasp still changing the giver's wrist force sideways) a zero crossing
         does not release yet; it does once settled if the load is still below the threshold.
         """
+        s = self._state
         ready = settled >= 0.5
-        phase = self.phase
+        phase = s["phase"]
         valid = bool(load_valid) and math.isfinite(load)
         if valid:
-            self._set("last_load", load)
+            s["last_load"] = load
         grasped = joint_grasp >= 0.5
-        last_t = self._get("last_t")
-        dt = t - last_t if math.isfinite(last_t) else 0.0
-        self._set("last_t", t)
-
+        dt = t - s["last_t"] if s.is_set("last_t") else 0.0
+        s["last_t"] = t
         if phase == ReleasePhase.APPROACH:
-            if valid and self.object_weight is None:
-                n = self._get("weight_samples")
-                w = self._get("weight")
-                if n == 0 or math.isnan(w):
-                    w = load
-                else:
-                    if dt > 0.0:
-                        w += lag_coefficient(dt, self.weight_time_constant) * (load - w)
-                self._set("weight", w)
-                self._set("weight_samples", n + 1)
-            if grasped:
-                self._arm(t)
-                self._event("joint_grasp", t)
-                phase = ReleasePhase.JOINT_GRASP
-            else:
-                return
-
-        if phase in (ReleasePhase.JOINT_GRASP, ReleasePhase.LOAD_TRANSFER):
-            if not grasped:  # the receiver let go before taking the load: disarm
-                self._set("phase", float(ReleasePhase.APPROACH))
-                return
-            if valid:
-                w = self._get("weight")
-                relieved = load <= 0.0 or (
-                    math.isfinite(w) and load <= (1.0 - self.transfer_fraction) * w
-                )
-                if relieved:
-                    if math.isnan(self._get("relieved_since")):
-                        self._set("relieved_since", t)
-                else:
-                    self._set("relieved_since", math.nan)
-                since = self._get("relieved_since")
-                if (
-                    phase == ReleasePhase.JOINT_GRASP
-                    and relieved
-                    and t - since >= self.debounce_time - 1e-9
-                ):
-                    phase = ReleasePhase.LOAD_TRANSFER
-                    self._set("phase", float(phase))
-                    self._event("load_transfer", since)
-                if self._zero_crossed(t, load) and ready:
-                    self._release(t)
-                    return
-            if t - self._get("armed_at") >= self.transfer_timeout - 1e-9:
-                self._stop(ReleasePhase.TIMED_OUT, "timeout", t)
-                self._set("zero_since", math.nan)
-                self._set("below_since", math.nan)
-            return
-
-        if phase == ReleasePhase.TIMED_OUT:
-            # A late transfer: the receiver still grasps (the cue) and now takes the load.
+            self._estimate_weight(dt, load, valid)
             if not grasped:
-                self._set("zero_since", math.nan)
-                self._set("below_since", math.nan)
-            elif valid and self._zero_crossed(t, load) and ready:
-                # The deceleration after release starts from the speed the giver has now.
-                self._set("release_scale", self.outputs(t).motion_scale)
-                self._set("t_retract", math.nan)  # the retraction is re-timed from here
-                self._release(t)
                 return
-
-        if (phase == ReleasePhase.RELEASED and self._get("loosened") >= 0.5
+            self._arm(t)
+            s.set_once("t_joint_grasp", t)
+            phase = ReleasePhase.JOINT_GRASP
+        if phase in (ReleasePhase.JOINT_GRASP, ReleasePhase.LOAD_TRANSFER):
+            self._armed(t, load, valid, grasped, ready)
+            return
+        if phase == ReleasePhase.TIMED_OUT and self._late_transfer(t, load, valid, grasped,
+                                                                   ready):
+            return
+        if (phase == ReleasePhase.RELEASED and s["loosened"] >= 0.5
                 and self._feel_for_return(t, load, valid, grasped)):
             return
-        stopped_at = self._get("t_release") if phase == ReleasePhase.RELEASED else math.nan
-        if phase == ReleasePhase.TIMED_OUT:
-            stopped_at = self._get("t_timeout")
-        if math.isfinite(stopped_at) and t - stopped_at >= self.deceleration_time - 1e-9:
-            self._event("retract", t)
+        self._decelerate(t, phase)
+
+    def _estimate_weight(self, dt: float, load: float, valid: bool) -> None:
+        """During the approach: the weight as the running mean of the valid loads (unless
+        it is given)."""
+        s, p = self._state, self.parameters
+        if not valid or p.object_weight is not None:
+            return
+        n = s["weight_samples"]
+        w = s["weight"]
+        if n == 0 or not s.is_set("weight"):
+            w = load
+        elif dt > 0.0:
+            w += lag_coefficient(dt, p.weight_time_constant) * (load - w)
+        s["weight"] = w
+        s["weight_samples"] = n + 1
+
+    def _arm(self, t: float) -> None:
+        """Enter the joint-grasp phase at ``t``: the time-out and the load's trackers anew."""
+        s = self._state
+        s["phase"] = ReleasePhase.JOINT_GRASP
+        s["armed_at"] = t
+        s.clear("relieved_since", "zero_since", "below_since")
+
+    def _armed(self, t: float, load: float, valid: bool, grasped: bool, ready: bool) -> None:
+        """Joint grasp or load transfer: watch the load fall and cross zero; disarm when the
+        receiver lets go, time out when nothing happens."""
+        s, p = self._state, self.parameters
+        if not grasped:  # the receiver let go before taking the load: disarm
+            s["phase"] = ReleasePhase.APPROACH
+            return
+        if valid:
+            w = s["weight"]
+            relieved = load <= 0.0 or (
+                math.isfinite(w) and load <= (1.0 - p.transfer_fraction) * w)
+            if relieved:
+                s.set_once("relieved_since", t)
+            else:
+                s.clear("relieved_since")
+            since = s["relieved_since"]
+            if (s["phase"] == ReleasePhase.JOINT_GRASP and relieved
+                    and t - since >= p.debounce_time - _TIME_SLACK):
+                s["phase"] = ReleasePhase.LOAD_TRANSFER
+                s.set_once("t_load_transfer", since)
+            if self._zero_crossed(t, load) and ready:
+                self._release(t)
+                return
+        if t - s["armed_at"] >= p.transfer_timeout - _TIME_SLACK:
+            s["phase"] = ReleasePhase.TIMED_OUT
+            s.set_once("t_timeout", t)
+            s.clear("zero_since", "below_since")
+
+    def _late_transfer(self, t: float, load: float, valid: bool, grasped: bool,
+                       ready: bool) -> bool:
+        """Timed out: True (and released) when the receiver still grasps (the cue) and now
+        takes the load."""
+        s = self._state
+        if not grasped:
+            s.clear("zero_since", "below_since")
+            return False
+        if not (valid and self._zero_crossed(t, load) and ready):
+            return False
+        # The deceleration after release starts from the speed the giver has now.
+        s["release_scale"] = self.outputs(t).motion_scale
+        s.clear("t_retract")  # the retraction is re-timed from here
+        self._release(t)
+        return True
+
+    def _decelerate(self, t: float, phase: ReleasePhase) -> None:
+        """After a release or a time-out: retract once the deceleration time has passed."""
+        s, p = self._state, self.parameters
+        if phase == ReleasePhase.RELEASED:
+            stopped = "t_release"
+        elif phase == ReleasePhase.TIMED_OUT:
+            stopped = "t_timeout"
+        else:
+            return
+        if s.is_set(stopped) and t - s[stopped] >= p.deceleration_time - _TIME_SLACK:
+            s.set_once("t_retract", t)
             if phase == ReleasePhase.RELEASED:
-                self._set("phase", float(ReleasePhase.RETRACT))
+                s["phase"] = ReleasePhase.RETRACT
+
+    def _zero_crossed(self, t: float, load: float) -> bool:
+        """Track the load's zero crossing; True once it has stayed at ``-release_threshold``
+        or below for ``debounce_time``."""
+        s, p = self._state, self.parameters
+        if load <= 0.0:
+            s.set_once("zero_since", t)
+        else:
+            s.clear("zero_since")
+        if load <= -p.release_threshold:
+            s.set_once("below_since", t)
+            return t - s["below_since"] >= p.debounce_time - _TIME_SLACK
+        s.clear("below_since")
+        return False
+
+    def _release(self, t: float) -> None:
+        s = self._state
+        s.set_once("t_zero_crossing", s["zero_since"])
+        s["phase"] = ReleasePhase.RELEASED
+        s.set_once("t_release", t)
+        s["loosened"] = 1.0 if self.parameters.loosen_time > 0.0 else 0.0
+        s.clear("returned_since")
+
+    def _regrip(self, t: float, grasped: bool) -> None:
+        """The load came back while loosened: grip firmly, wait for a transfer again."""
+        s = self._state
+        s.set_once("t_regrip", t)
+        s.clear("t_release", "t_zero_crossing", "t_load_transfer", "returned_since")
+        s["loosened"] = 0.0
+        s["release_scale"] = 1.0
+        self._arm(t)
+        if not grasped:
+            s["phase"] = ReleasePhase.APPROACH
+
+    def _feel_for_return(self, t: float, load: float, valid: bool, grasped: bool) -> bool:
+        """While loosened: True (and grip again) once the load has come back; opens fully
+        after ``loosen_time``."""
+        s, p = self._state, self.parameters
+        if t - s["t_release"] >= p.loosen_time - _TIME_SLACK:
+            s["loosened"] = 0.0
+            return False
+        if not valid:
+            return False
+        w = s["weight"]
+        # (a weight estimate the receiver's early pull dragged to zero or below is none)
+        if math.isfinite(w) and w > 0.0 and load >= p.regrip_fraction * w:
+            s.set_once("returned_since", t)
+            if t - s["returned_since"] >= p.debounce_time - _TIME_SLACK:
+                self._regrip(t, grasped)
+                return True
+        else:
+            s.clear("returned_since")
+        return False
+
+    # -- outputs --------------------------------------------------------------
 
     def outputs(self, t: float) -> ReleaseOutputs:
         """The commands at time ``t`` [s] for the current state."""
-        phase = self.phase
-        stopped_at = self._get("t_timeout" if phase == ReleasePhase.TIMED_OUT else "t_release")
-        retract_at = self._get("t_retract")
-        if math.isnan(stopped_at):
-            scale = 1.0
-        elif math.isnan(retract_at):
-            if self.deceleration_time == 0.0:
+        s = self._state
+        phase = s["phase"]
+        grip = GRIP_OPEN if phase in (ReleasePhase.RELEASED, ReleasePhase.RETRACT) else GRIP_FIRM
+        if phase == ReleasePhase.RELEASED and s["loosened"] >= 0.5:
+            grip = GRIP_LIGHT
+        return ReleaseOutputs(grip=grip, phase=int(phase), motion_scale=self._motion_scale(t),
+                              retract=1.0 if s.is_set("t_retract") else 0.0,
+                              hold_force=self.hold_force())
+
+    def _motion_scale(self, t: float) -> float:
+        """1 until a release or time-out; then down to 0 over the deceleration time, and back
+        to 1 over the retraction's ramp."""
+        s, p = self._state, self.parameters
+        phase = s["phase"]
+        stopped = "t_timeout" if phase == ReleasePhase.TIMED_OUT else "t_release"
+        if not s.is_set(stopped):
+            return 1.0
+        if not s.is_set("t_retract"):
+            if p.deceleration_time == 0.0:
                 scale = 0.0
             else:
-                scale = min(1.0, max(0.0, 1.0 - (t - stopped_at) / self.deceleration_time))
+                scale = min(1.0, max(0.0, 1.0 - (t - s[stopped]) / p.deceleration_time))
             if phase == ReleasePhase.RELEASED:  # below 1 after a late release (time-out)
-                scale *= self._get("release_scale")
-        elif self.retract_ramp_time == 0.0:
-            scale = 1.0
-        else:
-            scale = min(1.0, max(0.0, (t - retract_at) / self.retract_ramp_time))
-        grip = GRIP_OPEN if phase in (ReleasePhase.RELEASED, ReleasePhase.RETRACT) else GRIP_FIRM
-        if phase == ReleasePhase.RELEASED and self._get("loosened") >= 0.5:
-            grip = GRIP_LIGHT
-        retract = 1.0 if math.isfinite(retract_at) else 0.0
-        return ReleaseOutputs(grip=grip, phase=int(phase), motion_scale=scale, retract=retract,
-                              hold_force=self.hold_force())
+                scale *= s["release_scale"]
+            return scale
+        if p.retract_ramp_time == 0.0:
+            return 1.0
+        return min(1.0, max(0.0, (t - s["t_retract"]) / p.retract_ramp_time))
 
     def hold_force(self) -> float:
         """The light hold's squeeze per finger for the last load measured, N."""
-        load = self._get("last_load")
-        load = load if math.isfinite(load) else 0.0
-        return max(self.min_hold_force, self.hold_force_per_load * load)
+        s, p = self._state, self.parameters
+        load = s["last_load"] if s.is_set("last_load") else 0.0
+        return max(p.min_hold_force, p.hold_force_per_load * load)
 
 
 class ReleaseLogic(LeafSystem):
-    #: Where the ``state`` output holds the phase.
-    PHASE_INDEX = _IDX["phase"]
-
-    """Drake wrapper of :class:`ReleaseStateMachine`, updated every ``time_step``
-    (``parameters``: those of the state machine, all required).
+    """Drake wrapper of :class:`ReleaseStateMachine`, updated every ``time_step`` (s) with
+    ``parameters`` (a :class:`ReleaseParameters`).
 
     Input ports:
         load (1): the giver's wrist load along gravity, N (positive = supporting),
@@ -433,32 +438,30 @@ class ReleaseLogic(LeafSystem):
             (0.5) loosen it to the light hold, :data:`GRIP_OPEN` (0) open it.
         hold_force (1): the light hold's squeeze per finger, N.
         phase (1): 0 approach, 1 joint grasp, 2 load transfer, 3 released,
-            4 retract, 5 timed out keeping the object.
+            4 retract, 5 timed out keeping the object (:class:`ReleasePhase`).
         motion_scale (1): factor on the giver's approach twist; 1, ramping to 0
             after release or time-out, back to 1 once retracting.
         retract (1): 1 when the giver should go back to its initial pose.
-        event_times (6): times in s of joint_grasp, load_transfer,
-            zero_crossing, release, retract, timeout (NaN until they happen).
-        state (19): the state machine's state vector (a copy of the discrete state, no
+        event_times (7): times in s of joint_grasp, load_transfer, zero_crossing,
+            release, retract, timeout, regrip (NaN until they happen).
+        state (19): the discrete state, laid out as :data:`RELEASE_STATE` (a copy, no
             Python in between; entry :attr:`PHASE_INDEX` is the phase), for logging.
 
     All outputs depend only on the state and the time (no direct feedthrough).
     """
 
     #: Where the ``state`` output holds the phase.
-    PHASE_INDEX = _IDX["phase"]
+    PHASE_INDEX = RELEASE_STATE.index("phase")
 
-    def __init__(self, time_step: float, **parameters):
+    def __init__(self, time_step: float, parameters: ReleaseParameters):
         super().__init__()
-        if not (time_step > 0.0 and math.isfinite(time_step)):
-            raise HandoverError(f"time_step must be a positive number of seconds; got {time_step}")
-        self.time_step = float(time_step)
-        self._machine = ReleaseStateMachine(**parameters)
+        self.time_step = positive("ReleaseLogic", "time_step", time_step, "s")
+        self.parameters = checked(parameters, ReleaseParameters, "ReleaseLogic")
         self._load = self.DeclareVectorInputPort("load", 1)
         self._joint_grasp = self.DeclareVectorInputPort("joint_grasp", 1)
         self._load_valid = self.DeclareVectorInputPort("load_valid", 1)
         self._settled = self.DeclareVectorInputPort("settled", 1)
-        state = self.DeclareDiscreteState(BasicVector(self._machine.initial_vector()))
+        state = self.DeclareDiscreteState(BasicVector(initial_release_state(parameters)))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
         deps = {self.time_ticket(), self.xd_ticket()}
         # grip, phase and retract follow from the state alone: computed once per update;
@@ -472,19 +475,20 @@ class ReleaseLogic(LeafSystem):
         )
         self.DeclareStateOutputPort("state", state)
 
-    def _machine_at(self, context) -> ReleaseStateMachine:
-        self._machine.from_vector(context.get_discrete_state_vector().value())
-        return self._machine
+    def machine_at(self, context) -> ReleaseStateMachine:
+        """A state machine in the state of ``context`` (its own copy: stepping it leaves the
+        context unchanged)."""
+        return ReleaseStateMachine(self.parameters, context.get_discrete_state_vector().value())
 
     def events(self, context) -> dict[str, float]:
         """Event times (s) recorded in ``context``; NaN for events that did not happen."""
-        return self._machine_at(context).events
+        return self.machine_at(context).events
 
     def phase(self, context) -> ReleasePhase:
-        return self._machine_at(context).phase
+        return self.machine_at(context).phase
 
     def _update(self, context, discrete_state):
-        machine = self._machine_at(context)
+        machine = self.machine_at(context)
         valid = True
         if self._load_valid.HasValue(context):
             valid = self._load_valid.Eval(context)[0] >= 0.5
@@ -496,30 +500,25 @@ class ReleaseLogic(LeafSystem):
             valid,
             float(settled),
         )
-        discrete_state.get_mutable_vector().SetFromVector(machine.to_vector())
+        discrete_state.get_mutable_vector().SetFromVector(machine.state)
 
     def _output(self, name):
         def calc(context, output):
-            out = self._machine_at(context).outputs(context.get_time())
+            out = self.machine_at(context).outputs(context.get_time())
             output.SetAtIndex(0, float(getattr(out, name)))
 
         return calc
 
     def _calc_events(self, context, output):
-        events = self._machine_at(context).events
+        events = self.machine_at(context).events
         output.SetFromVector(np.array([events[name] for name in RELEASE_EVENTS]))
 
 
-def AddReleaseLogic(
-    builder,
-    load_estimator,
-    time_step: float,
-    name: str = "release_logic",
-    **parameters,
-) -> ReleaseLogic:
+def AddReleaseLogic(builder, load_estimator, time_step: float, parameters: ReleaseParameters,
+                    name: str = "release_logic") -> ReleaseLogic:
     """Add a :class:`ReleaseLogic`; if ``load_estimator`` is not None, wire its ``load``
     and ``load_valid`` outputs in. ``joint_grasp`` is left for the caller to connect."""
-    system = builder.AddSystem(ReleaseLogic(time_step, **parameters))
+    system = builder.AddSystem(ReleaseLogic(time_step, parameters))
     system.set_name(name)
     if load_estimator is not None:
         builder.Connect(load_estimator.GetOutputPort("load"), system.GetInputPort("load"))

@@ -26,17 +26,24 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from handover_drake.errors import HandoverError
+from handover_drake.systems.named_state import Field, StateLayout
 
 #: ``fault`` output bits.
 POSE_STALE, STATUS_STALE, STOPPED, WRENCH_STALE = 1, 2, 4, 8
 
-# State layout.
-(_LAST_STATUS, _STATUS_AT, _LAST_POSE, _POSE_AT, _SCALE, _STOPPED, _N_STATUS, _N_POSE,
- _LAST_WRENCH, _WRENCH_AT, _N_WRENCH) = range(11)
+#: The watchdog's state: per stream (status, pose, wrench) the last stamp seen (NaN before
+#: one), the time it changed (-inf before: a stream that never delivered is infinitely
+#: old) and how many new samples came; the motion scale; 1 once stopped.
+WATCHDOG_STATE = StateLayout("watchdog state", (
+    "last_status", Field("status_at", initial=-math.inf),
+    "last_pose", Field("pose_at", initial=-math.inf),
+    Field("motion_scale", initial=0.0), Field("stopped", initial=0.0),
+    Field("status_count", initial=0.0), Field("pose_count", initial=0.0),
+    "last_wrench", Field("wrench_at", initial=-math.inf), Field("wrench_count", initial=0.0),
+))
 
 
 class Watchdog(LeafSystem):
@@ -89,9 +96,7 @@ class Watchdog(LeafSystem):
         self._stop = self.DeclareVectorInputPort("stop", 1)
         self._wrench = (None if self.max_wrench_age is None
                         else self.DeclareVectorInputPort("wrench_stamp", 1))
-        x0 = np.array([np.nan, -np.inf, np.nan, -np.inf, 0.0, 0.0, 0.0, 0.0,
-                       np.nan, -np.inf, 0.0])
-        self.DeclareDiscreteState(BasicVector(x0))
+        self.DeclareDiscreteState(BasicVector(WATCHDOG_STATE.initial()))
         self.DeclarePeriodicDiscreteUpdateEvent(self.time_step, self.offset, self._update)
         deps = {self.xd_ticket(), self.time_ticket()}
         for name, calc in (("motion_scale", self._calc_scale), ("hold", self._calc_hold),
@@ -108,50 +113,53 @@ class Watchdog(LeafSystem):
 
     def ages(self, x, t: float) -> tuple[float, float]:
         """(status age, pose age) in s at time ``t`` for the state ``x``."""
-        return t - x[_STATUS_AT], t - x[_POSE_AT]
+        s = WATCHDOG_STATE.copy(x)
+        return t - s["status_at"], t - s["pose_at"]
 
     def fault_bits(self, x, t: float) -> int:
-        status_age, pose_age = self.ages(x, t)
+        s = WATCHDOG_STATE.copy(x)
         bits = 0
-        if pose_age > self.max_pose_age:
+        if t - s["pose_at"] > self.max_pose_age:
             bits |= POSE_STALE
-        if status_age > self.max_status_age:
+        if t - s["status_at"] > self.max_status_age:
             bits |= STATUS_STALE
-        if x[_STOPPED] >= 0.5:
+        if s["stopped"] >= 0.5:
             bits |= STOPPED
-        if self.max_wrench_age is not None and t - x[_WRENCH_AT] > self.max_wrench_age:
+        if self.max_wrench_age is not None and t - s["wrench_at"] > self.max_wrench_age:
             bits |= WRENCH_STALE
         return bits
 
+    @staticmethod
+    def _note(s, stream: str, stamp: float, t: float) -> None:
+        """A stamp of ``stream`` that differs from its last one is a new sample at ``t``."""
+        if math.isfinite(stamp) and stamp != s[f"last_{stream}"]:
+            s[f"last_{stream}"], s[f"{stream}_at"] = stamp, t
+            s[f"{stream}_count"] = s[f"{stream}_count"] + 1
+
     def _update(self, context, discrete_state):
         t = context.get_time()
-        x = context.get_discrete_state_vector().value().copy()
-        s = float(self._status.Eval(context)[0])
-        p = float(self._pose.Eval(context)[0])
-        if math.isfinite(s) and s != x[_LAST_STATUS]:
-            x[_LAST_STATUS], x[_STATUS_AT] = s, t
-            x[_N_STATUS] += 1
-        if math.isfinite(p) and p != x[_LAST_POSE]:
-            x[_LAST_POSE], x[_POSE_AT] = p, t
-            x[_N_POSE] += 1
+        s = WATCHDOG_STATE.copy(context.get_discrete_state_vector().value())
+        self._note(s, "status", float(self._status.Eval(context)[0]), t)
+        self._note(s, "pose", float(self._pose.Eval(context)[0]), t)
         if self._wrench is not None:
-            w = float(self._wrench.Eval(context)[0])
-            if math.isfinite(w) and w != x[_LAST_WRENCH]:
-                x[_LAST_WRENCH], x[_WRENCH_AT] = w, t
-                x[_N_WRENCH] += 1
+            self._note(s, "wrench", float(self._wrench.Eval(context)[0]), t)
         if self._stop.HasValue(context) and self._stop.Eval(context)[0] >= 0.5:
-            x[_STOPPED] = 1.0
-        if self.fault_bits(x, t):
-            x[_SCALE] = max(0.0, x[_SCALE] - self.time_step / self.deceleration_time)
+            s["stopped"] = 1.0
+        scale = s["motion_scale"]
+        if self.fault_bits(s.vector, t):
+            s["motion_scale"] = max(0.0, scale - self.time_step / self.deceleration_time)
         else:
-            x[_SCALE] = min(1.0, x[_SCALE] + self.time_step / self.resume_time)
-        discrete_state.get_mutable_vector().SetFromVector(x)
+            s["motion_scale"] = min(1.0, scale + self.time_step / self.resume_time)
+        discrete_state.get_mutable_vector().SetFromVector(s.vector)
+
+    def _state(self, context):
+        return WATCHDOG_STATE.copy(context.get_discrete_state_vector().value())
 
     def _x(self, context):
         return context.get_discrete_state_vector().value()
 
     def _calc_scale(self, context, output):
-        output.SetAtIndex(0, float(self._x(context)[_SCALE]))
+        output.SetAtIndex(0, self._state(context)["motion_scale"])
 
     def _calc_hold(self, context, output):
         bits = self.fault_bits(self._x(context), context.get_time())
@@ -171,16 +179,21 @@ class Watchdog(LeafSystem):
         output.SetAtIndex(0, float(self.fault_bits(self._x(context), context.get_time())))
 
     def _calc_wage(self, context, output):
-        output.SetAtIndex(0, context.get_time() - self._x(context)[_WRENCH_AT])
+        output.SetAtIndex(0, context.get_time() - self._state(context)["wrench_at"])
 
     def _calc_counts(self, context, output):
-        x = self._x(context)
-        output.SetFromVector([x[_N_STATUS], x[_N_POSE]] + (
-            [] if self._wrench is None else [x[_N_WRENCH]]))
+        s = self._state(context)
+        output.SetFromVector([s["status_count"], s["pose_count"]] + (
+            [] if self._wrench is None else [s["wrench_count"]]))
 
 
-def AddWatchdog(builder, name: str = "watchdog", **parameters) -> Watchdog:
-    """Add a :class:`Watchdog` (ports left unconnected) and return it."""
-    system = builder.AddSystem(Watchdog(**parameters))
+def AddWatchdog(builder, time_step: float = 0.005, max_pose_age: float = 0.1,
+                max_status_age: float = 0.05, deceleration_time: float = 0.3,
+                resume_time: float = 0.5, offset: float = 0.0,
+                max_wrench_age: float | None = None, name: str = "watchdog") -> Watchdog:
+    """Add a :class:`Watchdog` (its parameters: see there; ports left unconnected) and
+    return it."""
+    system = builder.AddSystem(Watchdog(time_step, max_pose_age, max_status_age,
+                                        deceleration_time, resume_time, offset, max_wrench_age))
     system.set_name(name)
     return system
