@@ -60,6 +60,12 @@ def make_mocap_frame(utime: int, frame_number: int, bodies: dict) -> mocap_frame
     return msg
 
 
+#: The state of :class:`MocapHandPose`: the last tracked pose X_WH (7, world, m) and the
+#: number of the frame it came in (NaN before one).
+MOCAP_POSE_STATE = StateLayout("mocap hand pose state", (Field("pose", size=7),
+                                                         "frame_number"))
+
+
 class MocapHandPose(LeafSystem):
     """A tracked body's pose from mocap frames, in the world frame: X_WH = X_WM · X_MH.
 
@@ -82,8 +88,9 @@ class MocapHandPose(LeafSystem):
         self._body = str(body)
         self._frame = self.DeclareAbstractInputPort("mocap_frame", AbstractValue.Make(
             mocap_frame_t()))
-        x0 = np.concatenate([pose_vector(initial_pose or RigidTransform()), [np.nan]])
-        self.DeclareDiscreteState(BasicVector(x0))
+        x0 = MOCAP_POSE_STATE.view(MOCAP_POSE_STATE.initial())
+        x0["pose"] = pose_vector(initial_pose or RigidTransform())
+        self.DeclareDiscreteState(BasicVector(x0.vector))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
         self.DeclareVectorOutputPort("pose", 7, self._calc_pose,
                                      prerequisites_of_calc={self.xd_ticket()})
@@ -95,14 +102,19 @@ class MocapHandPose(LeafSystem):
         found = mocap_body_pose(msg, self._body) if msg.num_bodies else None
         if found is None or not found[1]:
             return
-        x = np.concatenate([pose_vector(self._X_WM @ found[0]), [float(msg.frame_number)]])
-        discrete_state.get_mutable_vector().SetFromVector(x)
+        s = MOCAP_POSE_STATE.copy(context.get_discrete_state_vector().value())
+        s["pose"], s["frame_number"] = pose_vector(self._X_WM @ found[0]), msg.frame_number
+        discrete_state.get_mutable_vector().SetFromVector(s.vector)
+
+    @staticmethod
+    def _state(context):
+        return MOCAP_POSE_STATE.copy(context.get_discrete_state_vector().value())
 
     def _calc_pose(self, context, output):
-        output.SetFromVector(context.get_discrete_state_vector().value()[:7])
+        output.SetFromVector(self._state(context)["pose"])
 
     def _calc_stamp(self, context, output):
-        output.SetAtIndex(0, context.get_discrete_state_vector().GetAtIndex(7))
+        output.SetAtIndex(0, self._state(context)["frame_number"])
 
 
 class ArmFramePose(LeafSystem):
