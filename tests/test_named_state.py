@@ -7,6 +7,7 @@ from enum import IntEnum
 
 import numpy as np
 import pytest
+from tolerances import assert_same_bits
 
 from handover_drake.errors import HandoverError
 from handover_drake.systems.joint_grasp import JOINT_GRASP_STATE
@@ -44,7 +45,7 @@ def test_a_view_reads_and_writes_by_name_in_place():
     s["position"] = [1.0, 2.0, 3.0]
     got = s["position"]
     got[0] = 9.0  # a copy: the state is written only through the view
-    assert np.array_equal(x[2:5], [1.0, 2.0, 3.0])
+    assert_same_bits(x[2:5], [1.0, 2.0, 3.0], why="the view writes the values given")
     s["count"] = s["count"] + 1
     assert x[5] == 1.0
     copied = LAYOUT.copy(x)

@@ -11,6 +11,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
+from tolerances import assert_same_bits
 
 from handover_drake.errors import HandoverError
 from handover_drake.scenario.config import ReleaseConfig
@@ -219,7 +220,7 @@ def test_state_vector_round_trip(rng):
     x = m.state
     other = ReleaseStateMachine(m.parameters, x)
     assert other.phase == m.phase and other.events == pytest.approx(m.events, nan_ok=True)
-    assert np.array_equal(other.state, x, equal_nan=True)  # copied bits
+    assert_same_bits(other.state, x, why="the machine starts from a copy of the vector")
     other.step(t[-1] + DT, -3.0, 1.0)  # the machine keeps a copy: the vector is unchanged
     assert x[RELEASE_STATE.index("last_t")] == t[-1] and other.state[
         RELEASE_STATE.index("last_t")] == t[-1] + DT
