@@ -28,6 +28,7 @@ from handover_drake.systems import (
     ReceiverPhase,
     pose_vector,
 )
+from handover_drake.systems.receiver_grasp import ReceiverGraspParameters
 
 HALF_WIDTH = 0.03  # the box is 6 cm across the closing axis
 OPEN, CLOSED = 0.06, 0.0  # finger targets: distance of each pad from the mid-plane, m
@@ -78,10 +79,10 @@ def build(with_object=True, closing_speed=0.2):
                                 closing_speed=closing_speed, opening_speed=closing_speed,
                                 time_step=1e-3, initially_closed=False)
     sensor = AddFingerSensor(builder, plant, gripper)
-    logic = builder.AddSystem(ReceiverGraspLogic(1e-3, **{
-        **ReceiverConfig().grasp_parameters(), "grasp_force_threshold": 5.0, "pulls": False,
-        "closed_width": 0.005,
-    }))
+    logic = builder.AddSystem(ReceiverGraspLogic(1e-3, ReceiverGraspParameters(**dict(
+        ReceiverConfig().grasp_parameters(), grasp_force_threshold=5.0, pulls=False,
+        closed_width=0.005,
+    ))))
     builder.Connect(logic.GetOutputPort("grip"), command.GetInputPort("grip"))
     builder.Connect(sensor.GetOutputPort("finger_force"), logic.GetInputPort("finger_force"))
     builder.Connect(sensor.GetOutputPort("finger_width"), logic.GetInputPort("finger_width"))

@@ -98,6 +98,7 @@ from handover_drake.systems import (
 )
 from handover_drake.systems.hand_mount import HandMountReference, mount_coordinates
 from handover_drake.systems.poses import pose_from_vector, pose_vector
+from handover_drake.systems.receiver_grasp import ReceiverGraspParameters
 
 #: Status and gripper-status periods of the mock robot, s (a KUKA FRI / iiwa driver runs at
 #: 200 Hz; a WSG reports at tens of Hz).
@@ -350,8 +351,9 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None,
     builder.Connect(giver_hand.get_output_port(), grasp_target.GetInputPort("target_pose"))
     pulls, pull_speed = receiver_pull_settings(s)
     grasp_logic = AddReceiverGraspLogic(
-        builder, s.control_period, name="person_grasp_logic",
-        **s.receiver.grasp_parameters(pulls, pull_speed),
+        builder, s.control_period,
+        ReceiverGraspParameters(**s.receiver.grasp_parameters(pulls, pull_speed)),
+        name="person_grasp_logic",
     )
     builder.Connect(receiver_hand.get_output_port(), grasp_logic.GetInputPort("hand_pose"))
     builder.Connect(grasp_target.GetOutputPort("target"), grasp_logic.GetInputPort("target_pose"))

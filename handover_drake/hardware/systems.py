@@ -28,6 +28,7 @@ from handover_drake.hardware.lcmtypes import mocap_frame_t
 from handover_drake.models import package_url
 from handover_drake.scenario.station import add_package
 from handover_drake.systems.coordinator import ScaleProduct  # noqa: F401 (hardware.station imports it here)
+from handover_drake.systems.named_state import Field, StateLayout
 from handover_drake.systems.poses import pose_from_vector, pose_vector
 
 
@@ -59,6 +60,12 @@ def make_mocap_frame(utime: int, frame_number: int, bodies: dict) -> mocap_frame
     return msg
 
 
+#: The state of :class:`MocapHandPose`: the last tracked pose X_WH (7, world, m) and the
+#: number of the frame it came in (NaN before one).
+MOCAP_POSE_STATE = StateLayout("mocap hand pose state", (Field("pose", size=7),
+                                                         "frame_number"))
+
+
 class MocapHandPose(LeafSystem):
     """A tracked body's pose from mocap frames, in the world frame: X_WH = X_WM · X_MH.
 
@@ -81,8 +88,9 @@ class MocapHandPose(LeafSystem):
         self._body = str(body)
         self._frame = self.DeclareAbstractInputPort("mocap_frame", AbstractValue.Make(
             mocap_frame_t()))
-        x0 = np.concatenate([pose_vector(initial_pose or RigidTransform()), [np.nan]])
-        self.DeclareDiscreteState(BasicVector(x0))
+        x0 = MOCAP_POSE_STATE.view(MOCAP_POSE_STATE.initial())
+        x0["pose"] = pose_vector(initial_pose or RigidTransform())
+        self.DeclareDiscreteState(BasicVector(x0.vector))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
         self.DeclareVectorOutputPort("pose", 7, self._calc_pose,
                                      prerequisites_of_calc={self.xd_ticket()})
@@ -94,14 +102,19 @@ class MocapHandPose(LeafSystem):
         found = mocap_body_pose(msg, self._body) if msg.num_bodies else None
         if found is None or not found[1]:
             return
-        x = np.concatenate([pose_vector(self._X_WM @ found[0]), [float(msg.frame_number)]])
-        discrete_state.get_mutable_vector().SetFromVector(x)
+        s = MOCAP_POSE_STATE.copy(context.get_discrete_state_vector().value())
+        s["pose"], s["frame_number"] = pose_vector(self._X_WM @ found[0]), msg.frame_number
+        discrete_state.get_mutable_vector().SetFromVector(s.vector)
+
+    @staticmethod
+    def _state(context):
+        return MOCAP_POSE_STATE.copy(context.get_discrete_state_vector().value())
 
     def _calc_pose(self, context, output):
-        output.SetFromVector(context.get_discrete_state_vector().value()[:7])
+        output.SetFromVector(self._state(context)["pose"])
 
     def _calc_stamp(self, context, output):
-        output.SetAtIndex(0, context.get_discrete_state_vector().GetAtIndex(7))
+        output.SetAtIndex(0, self._state(context)["frame_number"])
 
 
 class ArmFramePose(LeafSystem):
@@ -316,6 +329,14 @@ class WristWrenchToForceTorque(LeafSystem):
         output.set_value(msg)
 
 
+#: The state of :class:`PerceivedJointGrasp`: since when the giver's hand has been within
+#: reach of its target (s; NaN while not), 1 while the grasp counts as joint, the distance
+#: at the last update (m; inf before one).
+PERCEIVED_GRASP_STATE = StateLayout("perceived joint-grasp state", (
+    "near_since", Field("joint_grasp", initial=0.0), Field("distance", initial=math.inf),
+))
+
+
 class PerceivedJointGrasp(LeafSystem):
     """The joint grasp as the giver perceives it: the receiver's hand held at the object.
 
@@ -336,8 +357,12 @@ class PerceivedJointGrasp(LeafSystem):
             ``target_offset`` (X_TD of the giver's DS) it gives the target.
 
     Output ports:
-        joint_grasp (1), receiver_motion_scale (1): for the giver controller.
-        distance (1): |p_hand - p_target|, m.
+        joint_grasp (1): 1 while the grasp counts as joint, else 0 (the giver controller's
+            ``joint_grasp``).
+        receiver_motion_scale (1): 0 while it does (the giver halts), else 1.
+        distance (1): |p_hand - p_target| at the last update, m.
+
+    The discrete state is laid out as :data:`PERCEIVED_GRASP_STATE`.
     """
 
     def __init__(self, time_step: float, target_offset: RigidTransform,
@@ -357,8 +382,7 @@ class PerceivedJointGrasp(LeafSystem):
         self._X_TD = RigidTransform(target_offset)
         self._hand = self.DeclareVectorInputPort("hand_pose", 7)
         self._target = self.DeclareVectorInputPort("receiver_hand_pose", 7)
-        # State: near since (NaN), joint grasp, distance.
-        self.DeclareDiscreteState(BasicVector(np.array([np.nan, 0.0, np.inf])))
+        self.DeclareDiscreteState(BasicVector(PERCEIVED_GRASP_STATE.initial()))
         self.DeclarePeriodicDiscreteUpdateEvent(time_step, 0.0, self._update)
         deps = {self.xd_ticket()}
         self.DeclareVectorOutputPort("joint_grasp", 1, self._calc_grasp,
@@ -368,29 +392,33 @@ class PerceivedJointGrasp(LeafSystem):
         self.DeclareVectorOutputPort("distance", 1, self._calc_distance,
                                      prerequisites_of_calc=deps)
 
+    @staticmethod
+    def _state(context):
+        return PERCEIVED_GRASP_STATE.copy(context.get_discrete_state_vector().value())
+
     def _update(self, context, discrete_state):
         t = context.get_time()
-        x = context.get_discrete_state_vector().value().copy()
+        s = self._state(context)
         p_target = (pose_from_vector(self._target.Eval(context)) @ self._X_TD).translation()
         d = float(np.linalg.norm(self._hand.Eval(context)[:3] - p_target))
-        x[2] = d
-        if d > self.release_distance or (x[1] < 0.5 and d > self.reach_distance):
-            x[0], x[1] = np.nan, 0.0
-        elif math.isnan(x[0]):
-            x[0] = t
-        if not math.isnan(x[0]) and t - x[0] >= self.dwell_time - 1e-9:
-            x[1] = 1.0
-        discrete_state.get_mutable_vector().SetFromVector(x)
+        s["distance"] = d
+        if d > self.release_distance or (s["joint_grasp"] < 0.5 and d > self.reach_distance):
+            s.clear("near_since")
+            s["joint_grasp"] = 0.0
+        else:
+            s.set_once("near_since", t)
+        if s.is_set("near_since") and t - s["near_since"] >= self.dwell_time - 1e-9:
+            s["joint_grasp"] = 1.0
+        discrete_state.get_mutable_vector().SetFromVector(s.vector)
 
     def _calc_grasp(self, context, output):
-        output.SetAtIndex(0, context.get_discrete_state_vector().GetAtIndex(1))
+        output.SetAtIndex(0, self._state(context)["joint_grasp"])
 
     def _calc_scale(self, context, output):
-        grasped = context.get_discrete_state_vector().GetAtIndex(1) >= 0.5
-        output.SetAtIndex(0, 0.0 if grasped else 1.0)
+        output.SetAtIndex(0, 0.0 if self._state(context)["joint_grasp"] >= 0.5 else 1.0)
 
     def _calc_distance(self, context, output):
-        output.SetAtIndex(0, context.get_discrete_state_vector().GetAtIndex(2))
+        output.SetAtIndex(0, self._state(context)["distance"])
 
 
 class FingerTargetsToWsgWidth(LeafSystem):
@@ -447,7 +475,7 @@ class FingerStateToWsgState(LeafSystem):
         state (4): the gripper instance's state, m and m/s.
 
     Output ports:
-        state (2): width (m) and its rate (m/s), for SchunkWsgStatusSender.
+        wsg_state (2): width (m) and its rate (m/s), for SchunkWsgStatusSender.
     """
 
     def __init__(self):

@@ -42,7 +42,7 @@ from handover_drake.scenario.wiring import (
 )
 from handover_drake.systems.contacts import ObjectContactForces
 from handover_drake.systems.load_estimator import WristLoadEstimator
-from handover_drake.systems.receiver import ReceiverGraspLogic
+from handover_drake.systems.receiver_grasp import ReceiverGraspLogic
 from handover_drake.systems.release import ReleaseLogic
 
 #: The station output each controller input reads, per arm (the simulated station; a

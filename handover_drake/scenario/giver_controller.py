@@ -55,13 +55,18 @@ from handover_drake.systems import (
 )
 from handover_drake.systems.coordinator import AddGiverCoordinator, GiverCoordinator, ScaleProduct
 from handover_drake.systems.ik import DifferentialIK
-from handover_drake.systems.joint_grasp import AddJointGraspDetection, ExchangeTargetLatch
+from handover_drake.systems.joint_grasp import (
+    AddJointGraspDetection,
+    ExchangeTargetLatch,
+    JointGraspParameters,
+)
 from handover_drake.systems.perception import (
     GIVER_CAMERA,
     AddHandPerception,
     HandPerception,
     LatencySlowdown,
 )
+from handover_drake.systems.release import ReleaseParameters
 
 #: The giver's approach slows to 1 / (1 + h / this) of its DS speed while its view of the
 #: receiver's hand is h seconds late (:class:`LatencySlowdown`), s: a late view makes the
@@ -139,8 +144,8 @@ def MakeGiverController(scenario, pose_ds, arm: ArmConstants, *,
     )
     builder.ExportInput(load_estimator.GetInputPort("wrist_wrench"), "wrist_wrench")
     release = AddReleaseLogic(
-        builder, load_estimator, s.sensing_period, name="release_logic",
-        **s.release.machine_parameters()
+        builder, load_estimator, s.sensing_period,
+        ReleaseParameters(**s.release.machine_parameters()), name="release_logic",
     )
     coordinator = AddGiverCoordinator(builder, "giver_coordinator")
     for name in ("motion_scale", "retract", "grip"):
@@ -231,10 +236,10 @@ def _add_joint_grasp_cue(builder, s, arm: ArmConstants, release, from_input: boo
         builder.ExportInput(cue.get_input_port(), "joint_grasp")
         return camera, cue.get_output_port(), cue
     cue = AddJointGraspDetection(
-        builder, s.sensing_period, "giver_joint_grasp",
-        X_HR=hand_target_offset(s.grasp_separation, False),
+        builder, s.sensing_period, JointGraspParameters(**s.release.joint_grasp_parameters()),
+        hand_target_offset(s.grasp_separation, False),
         inertial_mass=arm.gripper_mass + held_mass(s), gravity=arm.gravity,
-        **s.release.joint_grasp_parameters(),
+        name="giver_joint_grasp",
     )
     builder.ConnectInput("hand_pose", cue.GetInputPort("hand_pose"))
     builder.Connect(camera.GetOutputPort("pose"), cue.GetInputPort("other_hand_pose"))

@@ -83,6 +83,7 @@ from handover_drake.systems.impedance import (
 )
 from handover_drake.systems.perception import RECEIVER_CAMERA, AddHandPerception, HandPerception
 from handover_drake.systems.poses import PoseOffset, pose_from_vector, pose_vector
+from handover_drake.systems.receiver_grasp import ReceiverGraspParameters
 from handover_drake.systems.site_reach import AddMinimumJerkSiteReach, MinimumJerkSiteReach
 
 #: Frame of the shipped KTH sample at which the taker's grip force passes 1 N (the
@@ -227,8 +228,10 @@ def _add_grasp_and_gripper(builder, s, arm: ArmConstants, grasp_target):
     closing-axis offset or None)``."""
     pulls, pull_speed = receiver_pull_settings(s)
     grasp_logic = AddReceiverGraspLogic(
-        builder, s.control_period, name="receiver_grasp_logic",
-        **s.receiver.grasp_parameters(pulls=pulls, pull_speed=pull_speed),
+        builder, s.control_period,
+        ReceiverGraspParameters(**s.receiver.grasp_parameters(pulls=pulls,
+                                                              pull_speed=pull_speed)),
+        name="receiver_grasp_logic",
     )
     builder.ConnectInput("hand_pose", grasp_logic.GetInputPort("hand_pose"))
     builder.ExportInput(grasp_logic.GetInputPort("finger_force"), "gripper.force")
