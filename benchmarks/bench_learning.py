@@ -34,14 +34,10 @@ import numpy as np
 
 from handover_drake import geometry as g
 from handover_drake.ds import GMRDynamicalSystem
-from handover_drake.ds.learning import (
-    _marginal,
-    complete_joint_gaussian,
-    fit_joint_gmm,
-    solve_gains_sdp,
-    solve_seds,
-    velocity_rmse,
-)
+from handover_drake.ds.mixtures import complete_joint_gaussian, fit_joint_gmm, state_marginal
+from handover_drake.ds.pairs import velocity_rmse
+from handover_drake.ds.sdp_gains import solve_gains_sdp
+from handover_drake.ds.seds import solve_seds
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "robottasks"
 TASKS = ("pouring", "openbox", "bottle2shelf", "platestandingtolying")
@@ -122,7 +118,7 @@ def synthetic_pairs(n=40_000, seed=0):
 
 
 def gmr_from_em(gmm, d):
-    priors, mu, cov = _marginal(gmm, d)
+    priors, mu, cov = state_marginal(gmm, d)
     cross = gmm.covariances_[:, d:, :d]
     gains = np.linalg.solve(cov, np.swapaxes(cross, 1, 2)).transpose(0, 2, 1)
     offsets = gmm.means_[:, d:] - np.einsum("kij,kj->ki", gains, mu)
@@ -156,7 +152,7 @@ def bench_learning(X_all, Y_all, Ks, Ns, repeats, seds_repeats, seds_iterations)
                 rec["gmr"]["solve"].append(gmr_time - em)
                 rec["gmr"]["total"].append(gmr_time)
                 rec["gmr"]["rmse"].append(gmr_rmse)
-                priors, mu, cov = _marginal(gmm, d)
+                priors, mu, cov = state_marginal(gmm, d)
                 h = GMRDynamicalSystem(priors, mu, cov, np.zeros((K, d, d))).responsibilities(X)
                 t2 = time.perf_counter()
                 gains, rep_sdp = solve_gains_sdp(h, X, Y, epsilon=1e-3)
@@ -226,7 +222,7 @@ def log_space_reference(model, X):
 
 def bench_evaluation(X, Y, repeats=5):
     gmm = fit_joint_gmm(X[:10_000], Y[:10_000], 8, seed=0)
-    priors, mu, cov = _marginal(gmm, 6)
+    priors, mu, cov = state_marginal(gmm, 6)
     h = GMRDynamicalSystem(priors, mu, cov, np.zeros((8, 6, 6))).responsibilities(X[:10_000])
     gains, _ = solve_gains_sdp(h, X[:10_000], Y[:10_000])
     model = complete_joint_gaussian(priors, mu, cov, gains, X[:10_000], Y[:10_000])

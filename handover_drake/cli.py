@@ -511,8 +511,10 @@ def _add_train(sub):
 
 def _run_train(args):
     # lazy import: the command's stack, loaded when it runs (fast --help)
-    from handover_drake.ds.learning import fit_stable_ds, mirror_into_half_space, velocity_rmse
+    from handover_drake.ds.learning import fit_stable_ds
     from handover_drake.ds.model_io import load_training_pairs, save_any_model
+    from handover_drake.ds.options import FitOptions
+    from handover_drake.ds.pairs import mirror_into_half_space, velocity_rmse
     from handover_drake.fileio import staged_files, write_json
 
     defaults = args.defaults
@@ -585,7 +587,8 @@ def _run_train(args):
         model = fit_stable_ds(X, Y, n_components=components, method=args.method,
                               solver=args.solver, seed=args.seed, epsilon=epsilon,
                               metric=args.metric, gating=args.gating,
-                              mirror_symmetric=bool(args.half_space) or X.shape[1] == 6,
+                              options=FitOptions(mirror_symmetric=bool(args.half_space)
+                                                 or X.shape[1] == 6),
                               **fit_kw)
         model.info.update(source=str(data), half_space=bool(args.half_space), format=fmt)
         info = model.info

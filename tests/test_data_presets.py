@@ -14,7 +14,7 @@ from handover_drake.data.presets import (
     train_preset,
 )
 from handover_drake.ds import PoseDS, load_model, rollout
-from handover_drake.ds.learning import velocity_rmse
+from handover_drake.ds.pairs import velocity_rmse
 from handover_drake.errors import DataError
 from handover_drake.geometry import mirror_state, mirror_twist, target_frame_state
 from handover_drake.resources import default_model_path, resource_path

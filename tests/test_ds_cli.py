@@ -11,8 +11,7 @@ import pytest
 from handover_drake.apps.experiments import moving_target_inputs
 from handover_drake.cli import main
 from handover_drake.data import load_training_set
-from handover_drake.ds import fit_stable_ds, load_model
-from handover_drake.ds.learning import seds_objective
+from handover_drake.ds import FitOptions, fit_stable_ds, load_model, seds_objective
 
 
 @pytest.fixture
@@ -155,7 +154,7 @@ def test_train_on_stl_validates_against_the_recorded_receivers_velocity(tmp_path
     X, Y, ids, groups, U = moving_target_inputs(ts.demos_train, 5)
     np.testing.assert_array_equal(X, ts.X_train)
     fit = dict(n_components=2, metric="identity", gating="joint", seed=0,
-               mirror_symmetric=False, demo_ids=ids, groups=groups)
+               options=FitOptions(mirror_symmetric=False), demo_ids=ids, groups=groups)
     moving = fit_stable_ds(X, Y, target_velocity=U, **fit).info["selection"]
     fixed = fit_stable_ds(X, Y, **fit).info["selection"]
     scores = [r["score"] for r in selection["scores"]]

@@ -6,18 +6,15 @@ import numpy as np
 import pytest
 
 from handover_drake.ds import (
+    FitOptions,
     check_lyapunov_decrease,
     fit_stable_ds,
     fit_unconstrained_gmr,
     seds_objective,
 )
-from handover_drake.ds.learning import (
-    SedsObjective,
-    SedsParametrization,
-    make_solver,
-    solve_gains_sdp,
-    sufficient_statistics,
-)
+from handover_drake.ds.sdp_gains import solve_gains_sdp, sufficient_statistics
+from handover_drake.ds.seds import SedsObjective, SedsParametrization
+from handover_drake.ds.solvers import make_solver
 from handover_drake.errors import DataError, SolverError
 
 
@@ -98,7 +95,8 @@ def test_sdp_gains_are_optimal_for_fixed_responsibilities(rng):
 def test_seds_objective_is_no_worse_than_sdp(rng):
     X, Y = curved_2d_data(rng)
     sdp = fit_stable_ds(X, Y, n_components=3, method="sdp", seed=0)
-    seds = fit_stable_ds(X, Y, n_components=3, method="seds", seed=0, max_iterations=200)
+    seds = fit_stable_ds(X, Y, n_components=3, method="seds", seed=0,
+                         options=FitOptions(max_iterations=200))
     assert seds.info["objective"] <= sdp.info["objective"]
     assert seds.info["seds"]["start_objective"] == pytest.approx(sdp.info["objective"], rel=1e-9)
     assert seds.info["seds"]["improved"]  # the full SEDS moves the Gaussians on this field
@@ -106,7 +104,8 @@ def test_seds_objective_is_no_worse_than_sdp(rng):
     assert seds.stability_margin() <= -1e-3
     np.testing.assert_array_equal(seds.offsets, 0.0)
     assert seds_objective(seds, X, Y) == pytest.approx(seds.info["objective"])
-    ipopt = fit_stable_ds(X, Y, n_components=3, method="seds", solver="IPOPT", max_iterations=100)
+    ipopt = fit_stable_ds(X, Y, n_components=3, method="seds", solver="IPOPT",
+                          options=FitOptions(max_iterations=100))
     assert ipopt.info["objective"] <= sdp.info["objective"]
     assert ipopt.info["solver"] == "Ipopt"
 
@@ -160,7 +159,8 @@ def test_auto_components_by_bic(rng):
         parts.append((Xc, -Xc + s * Xc[:, ::-1]))
     X = np.concatenate([p[0] for p in parts])
     Y = np.concatenate([p[1] for p in parts])
-    model = fit_stable_ds(X, Y, n_components="auto", components_range=(1, 2, 3, 4))
+    model = fit_stable_ds(X, Y, n_components="auto",
+                          options=FitOptions(component_candidates=(1, 2, 3, 4)))
     # Scattered samples, no trajectories to hold out: K falls back to the BIC.
     assert "fallback" in model.info["selection"]
     bic = model.info["selection"]["bic"]

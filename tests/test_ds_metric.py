@@ -6,13 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from handover_drake.ds import fit_stable_ds, load_model
-from handover_drake.ds.learning import (
-    estimate_lyapunov_metric,
-    infer_demonstrations,
-    solve_gains_sdp,
-)
+from handover_drake.ds import FitOptions, fit_stable_ds, load_model
+from handover_drake.ds.demonstrations import infer_demonstrations
+from handover_drake.ds.lyapunov_metric import estimate_lyapunov_metric
 from handover_drake.ds.model_io import save_model
+from handover_drake.ds.sdp_gains import solve_gains_sdp
 from handover_drake.ds.stability import check_certificate, check_lyapunov_decrease
 from handover_drake.errors import ModelError
 
@@ -97,8 +95,8 @@ def test_mirror_symmetric_metric_commutes_with_the_mirror():
 def test_defaults_choose_by_validation_deterministically_and_save_the_choice(tmp_path):
     X, Y, _, _ = loop_demos()
     np.testing.assert_array_equal(np.unique(infer_demonstrations(X)), np.arange(6))
-    m1 = fit_stable_ds(X, Y, components_range=(2, 4))
-    m2 = fit_stable_ds(X, Y, components_range=(2, 4))
+    m1 = fit_stable_ds(X, Y, options=FitOptions(component_candidates=(2, 4)))
+    m2 = fit_stable_ds(X, Y, options=FitOptions(component_candidates=(2, 4)))
     sel = m1.info["selection"]
     assert sel["searched"] == ["n_components", "epsilon", "metric", "gating"]
     assert sel["n_folds"] == 3 and sel["n_demonstrations"] == 6
@@ -116,8 +114,8 @@ def test_defaults_choose_by_validation_deterministically_and_save_the_choice(tmp
 
 def test_best_k_at_the_top_extends_the_range():
     X, Y, _, _ = loop_demos(n=200)
-    m = fit_stable_ds(X, Y, components_range=(1,), epsilon=0.05, metric="learned",
-                      gating="state")
+    m = fit_stable_ds(X, Y, epsilon=0.05, metric="learned", gating="state",
+                      options=FitOptions(component_candidates=(1,)))
     ks = sorted({r["n_components"] for r in m.info["selection"]["scores"]})
     assert ks[0] == 1 and len(ks) >= 2  # K = 1 loses to the extension, which is tried
 
@@ -129,7 +127,7 @@ def test_moving_target_validation_uses_the_recorded_target_velocity():
     U = np.tile(u, (len(X), 1))
     ids = infer_demonstrations(X)
     m = fit_stable_ds(X, Y + U, demo_ids=ids, target_velocity=U, sample_time=dt,
-                      components_range=(2, 4))
+                      options=FitOptions(component_candidates=(2, 4)))
     assert m.info["selection"]["sample_time"] == dt
     with pytest.raises(Exception, match="target_velocity"):
         fit_stable_ds(X, Y, demo_ids=ids, target_velocity=U[:10])

@@ -15,13 +15,14 @@ import pytest
 from handover_drake import geometry as g
 from handover_drake.data import load_demonstrations, training_pairs
 from handover_drake.ds import (
+    FitOptions,
     PoseDS,
     check_lyapunov_decrease,
     fit_stable_ds,
     lyapunov_fixed_target,
     rollout,
 )
-from handover_drake.ds.learning import mirror_into_half_space
+from handover_drake.ds.pairs import mirror_into_half_space
 
 TASKS = ("pouring", "openbox", "bottle2shelf", "platestandingtolying")
 ASSUMED_RATE_HZ = 100.0
@@ -154,10 +155,10 @@ def test_every_task_full_and_mirrored_converge_with_small_steps(repo_data, task,
     X, Y, targets = robottask_pairs(repo_data / "robottasks" / f"{task}.npy")
     rng = np.random.default_rng(5)
     sub = rng.choice(len(X), 3000, replace=False) if method == "seds" else slice(None)
-    kw = {"max_iterations": 100} if method == "seds" else {}
-    full = fit_stable_ds(X[sub], Y[sub], n_components=6, method=method, **kw)
+    options = FitOptions(max_iterations=100)  # SEDS's iterations (sdp has none)
+    full = fit_stable_ds(X[sub], Y[sub], n_components=6, method=method, options=options)
     Xh, Yh = mirror_into_half_space(X, Y)
-    half = fit_stable_ds(Xh[sub], Yh[sub], n_components=4, method=method, **kw)
+    half = fit_stable_ds(Xh[sub], Yh[sub], n_components=4, method=method, options=options)
     p_d, Q_d = targets[0]
     for model, mirroring in ((full, False), (half, True)):
         assert model.stability_margin() <= -1e-3

@@ -309,10 +309,6 @@ def linear_ds(dim: int = 3):
 
 _PAIR = re.compile(r"P(\d+)_S\d+_handover")
 
-#: Row name of this package's stable learner (``method="sdp"``) in the moving-target results.
-STABLE_LABEL = "stable GMR (EM + SDP gains)"
-
-
 def participant_pair(demo) -> str:
     """The participant-pair id ``P<n>`` of an STL KTH handover file (its source name)."""
     m = _PAIR.search(str(demo.source))
@@ -367,7 +363,7 @@ class MovingTargetResult:
         """Per-handover comparison of ``reference`` with every other method on the same
         test handovers: the fraction where the reference's mean aligned position gap (and
         its M1) is smaller, and the mean gap difference (other − reference, m)."""
-        reference = reference or self.info.get("stable_label", STABLE_LABEL)
+        reference = reference or self.info.get("stable_label", METHOD_NAMES["sdp"])
         ref = self.methods[reference].cases
         out = {}
         for name, ev in self.methods.items():
@@ -444,12 +440,12 @@ def moving_target_experiment(
     test = [_with_target_offset(d, offset) for d in test]
     X, Y, ids, groups, U = moving_target_inputs(train, filter_window)
 
-    label = METHOD_NAMES[method] if method != "sdp" else STABLE_LABEL
+    label = METHOD_NAMES[method]
     stable = fit_stable_ds(X, Y, n_components=n_components, method=method, seed=seed,
                            demo_ids=ids, groups=groups, target_velocity=U)
     models = {
         label: stable,
-        "unconstrained GMR": fit_unconstrained_gmr(X, Y, stable.n_components, seed=seed),
+        METHOD_NAMES["gmr"]: fit_unconstrained_gmr(X, Y, stable.n_components, seed=seed),
         "linear DS (V = -xi)": linear_ds(3),
     }
     methods = {
@@ -507,7 +503,7 @@ def moving_target_splits(path, seeds=(0, 1, 2), *, first: MovingTargetResult | N
                 k: v["fraction_reference_gap_smaller"] for k, v in r.paired().items()},
         })
     names = list(splits[0]["gap_m"])
-    ref = r.info.get("stable_label", STABLE_LABEL)
+    ref = r.info.get("stable_label", METHOD_NAMES["sdp"])
     return {
         "splits": splits,
         "mean_gap_m": {n: float(np.mean([s["gap_m"][n] for s in splits])) for n in names},

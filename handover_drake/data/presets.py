@@ -36,9 +36,9 @@ import numpy as np
 
 from handover_drake.data.preprocessing import make_training_set, trim_still
 from handover_drake.data.synthetic import KTH_MOVING_DURATION_LAW, synthetic_handovers
-from handover_drake.ds import PoseDS, fit_stable_ds, rollout
-from handover_drake.ds.learning import velocity_rmse
+from handover_drake.ds import FitOptions, PoseDS, fit_stable_ds, rollout
 from handover_drake.ds.mirroring import mirrored_field
+from handover_drake.ds.pairs import velocity_rmse
 from handover_drake.ds.pose_ds import DOMAIN_INFO_KEY, domain_threshold
 from handover_drake.errors import DataError
 
@@ -133,8 +133,8 @@ def train_preset(name: str = "default", out=None, seed: int = 0):
     t_fit = time.perf_counter()
     model = fit_stable_ds(ts.X_train, ts.Y_train, n_components=cfg["n_components"],
                           method=cfg["method"], solver=cfg["solver"], seed=seed,
-                          epsilon=cfg["epsilon"], reg_covar=cfg["reg_covar"],
-                          ridge=cfg["ridge"], metric=cfg["metric"], gating=cfg["gating"])
+                          epsilon=cfg["epsilon"], metric=cfg["metric"], gating=cfg["gating"],
+                          options=FitOptions(reg_covar=cfg["reg_covar"], ridge=cfg["ridge"]))
     fit_time = time.perf_counter() - t_fit
     # The model's domain: the 1st percentile of the training states' GMM log-density.
     model.info[DOMAIN_INFO_KEY] = domain_threshold(model, ts.X_train)

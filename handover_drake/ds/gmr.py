@@ -85,7 +85,7 @@ def shifted_log_weights(logits, axis: int = -1) -> np.ndarray:
     component with the largest log-density wins, no ``0 / 0``). Every responsibility of the
     package goes through here: :meth:`GMRDynamicalSystem.predict`,
     :meth:`~GMRDynamicalSystem.predict_one`, :func:`log_responsibilities` and the SEDS
-    objective (:class:`handover_drake.ds.learning.SedsObjective`).
+    objective (:class:`handover_drake.ds.seds.SedsObjective`).
     """
     if logits.ndim == 1:  # one state (predict_one): a scalar maximum is quicker
         logits -= logits.max()

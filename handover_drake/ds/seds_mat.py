@@ -75,6 +75,51 @@ def _variables(content: dict) -> dict:
     return top
 
 
+def _seds_arrays(path, var):
+    """``Priors`` (K,), ``Mu`` (2d, K) and ``Sigma`` (2d, 2d, K) of a SEDS toolbox model,
+    checked (shapes, finite, priors non-negative summing to 1); raise ModelError."""
+    try:
+        priors = np.asarray(var["Priors"], dtype=float).reshape(-1)
+        Mu = np.asarray(var["Mu"], dtype=float)
+        Sigma = np.asarray(var["Sigma"], dtype=float)
+    except (TypeError, ValueError):
+        raise ModelError(f"{path}: Priors, Mu and Sigma must be numeric arrays") from None
+    K = priors.size
+    if Sigma.ndim == 2 and K == 1:
+        Sigma = Sigma[:, :, None]
+    if Mu.ndim == 1 and K == 1:
+        Mu = Mu[:, None]
+    if Mu.ndim != 2 or Mu.shape[1] != K or Mu.shape[0] % 2:
+        raise ModelError(f"{path}: Mu must be 2d×K with K = {K}; got {Mu.shape}")
+    D = Mu.shape[0]
+    if Sigma.shape != (D, D, K):
+        raise ModelError(f"{path}: Sigma must be {D}×{D}×{K}; got {Sigma.shape}")
+    if not (np.all(np.isfinite(priors)) and np.all(np.isfinite(Mu)) and np.all(np.isfinite(Sigma))):
+        raise ModelError(f"{path} contains NaN or inf; the model is corrupt")
+    if np.any(priors < 0) or priors.max(initial=0.0) <= 0:
+        raise ModelError(f"{path}: Priors must be non-negative with one positive; got {priors}")
+    if abs(priors.sum() - 1.0) > 1e-6:
+        raise ModelError(f"{path}: Priors sum to {priors.sum():.6g}, not 1")
+    return priors, Mu, Sigma
+
+
+def _at_target(path, att, frame, gains, mu_x, offsets, info, notes):
+    """The means and offsets for the file's target ``att``: kept in the target frame
+    (``ξ = x - att``) or moved into world coordinates; ``info`` and ``notes`` say which."""
+    d = mu_x.shape[1]
+    att_v = np.asarray(att, dtype=float).reshape(-1)
+    if att_v.shape != (d,) or not np.all(np.isfinite(att_v)):
+        raise ModelError(f"{path}: att must be {d} finite numbers (the target); got "
+                         f"shape {np.shape(att)}")
+    info["target"] = att_v.tolist()
+    if frame == "world":
+        notes.append("in world coordinates: predict(x) = the toolbox's GMR(x - att)")
+        return mu_x + att_v, offsets - np.einsum("kij,j->ki", gains, att_v)
+    notes.append(f"target att = {[round(float(v), 6) for v in att_v]}: the state is "
+                 "ξ = x - att")
+    return mu_x, offsets
+
+
 def import_seds_mat(path, frame: str = "target") -> GMRDynamicalSystem:
     """Read a SEDS toolbox ``.mat`` model (``Priors`` 1×K or K×1, ``Mu`` 2d×K, ``Sigma``
     2d×2d×K), also when wrapped in a MATLAB struct (``structGMM``).
@@ -111,29 +156,8 @@ def import_seds_mat(path, frame: str = "target") -> GMRDynamicalSystem:
             f"{path} lacks the SEDS variable(s) {missing}; a SEDS toolbox model has Priors "
             "(1×K), Mu (2d×K) and Sigma (2d×2d×K), at the top level or in one struct"
         )
-    try:
-        priors = np.asarray(var["Priors"], dtype=float).reshape(-1)
-        Mu = np.asarray(var["Mu"], dtype=float)
-        Sigma = np.asarray(var["Sigma"], dtype=float)
-    except (TypeError, ValueError):
-        raise ModelError(f"{path}: Priors, Mu and Sigma must be numeric arrays") from None
-    K = priors.size
-    if Sigma.ndim == 2 and K == 1:
-        Sigma = Sigma[:, :, None]
-    if Mu.ndim == 1 and K == 1:
-        Mu = Mu[:, None]
-    if Mu.ndim != 2 or Mu.shape[1] != K or Mu.shape[0] % 2:
-        raise ModelError(f"{path}: Mu must be 2d×K with K = {K}; got {Mu.shape}")
-    D = Mu.shape[0]
-    d = D // 2
-    if Sigma.shape != (D, D, K):
-        raise ModelError(f"{path}: Sigma must be {D}×{D}×{K}; got {Sigma.shape}")
-    if not (np.all(np.isfinite(priors)) and np.all(np.isfinite(Mu)) and np.all(np.isfinite(Sigma))):
-        raise ModelError(f"{path} contains NaN or inf; the model is corrupt")
-    if np.any(priors < 0) or priors.max(initial=0.0) <= 0:
-        raise ModelError(f"{path}: Priors must be non-negative with one positive; got {priors}")
-    if abs(priors.sum() - 1.0) > 1e-6:
-        raise ModelError(f"{path}: Priors sum to {priors.sum():.6g}, not 1")
+    priors, Mu, Sigma = _seds_arrays(path, var)
+    K, d = priors.size, Mu.shape[0] // 2
     keep = priors > ZERO_PRIOR * priors.max()
     dropped = [int(k) for k in np.flatnonzero(~keep)]
     notes = []
@@ -171,18 +195,7 @@ def import_seds_mat(path, frame: str = "target") -> GMRDynamicalSystem:
         info["struct"] = var["_struct"]
         notes.append(f"read from the struct {var['_struct']!r}")
     if "att" in var:
-        att = np.asarray(var["att"], dtype=float).reshape(-1)
-        if att.shape != (d,) or not np.all(np.isfinite(att)):
-            raise ModelError(f"{path}: att must be {d} finite numbers (the target); got "
-                             f"shape {np.shape(var['att'])}")
-        info["target"] = att.tolist()
-        if frame == "world":
-            offsets = offsets - np.einsum("kij,j->ki", gains, att)
-            mu_x = mu_x + att
-            notes.append("in world coordinates: predict(x) = the toolbox's GMR(x - att)")
-        else:
-            notes.append(f"target att = {[round(float(v), 6) for v in att]}: the state is "
-                         "ξ = x - att")
+        mu_x, offsets = _at_target(path, var["att"], frame, gains, mu_x, offsets, info, notes)
     if dropped:
         info["dropped_components"] = dropped
     if notes:

@@ -89,7 +89,7 @@ def lyapunov_fixed_target(p, Q, p_d, Q_d, metric=None) -> np.ndarray:
     ``Ẇ = ξᵀ f̂(ξ)`` holds. With a learned ``metric`` (a model's ``metric``, 6×6, or its
     3×3 position block ``P_p``) the position term is ``½ p̂ᵀ P_p p̂`` with ``p̂ = R_dᵀ p̃``
     the error in the target frame, and ``Ẇ = ξᵀ D f̂(ξ)`` (see
-    :func:`handover_drake.ds.learning.metric_for_state`). Shape ``(...)``.
+    :func:`handover_drake.ds.lyapunov_metric.metric_for_state`). Shape ``(...)``.
     """
     p = as_vectors(p, "position")
     p_d = as_vectors(p_d, "target position")
@@ -165,3 +165,13 @@ def check_lyapunov_decrease(model, n_samples: int = 10_000, radius: float = 2.0,
         "bound_holds": bool(max_ratio <= margin + 1e-9 * max(1.0, abs(margin))),
         "n_samples": int(n_samples),
     }
+
+
+#: Relative slack by which a solved margin may miss ``-ε`` (the solvers' rounding) and
+#: still meet it: :func:`meets_margin`.
+MARGIN_RTOL = 1e-9
+
+
+def meets_margin(margin: float, epsilon: float) -> bool:
+    """Whether a solved ``margin`` is at most ``-ε``, up to :data:`MARGIN_RTOL` of ε."""
+    return bool(margin <= -epsilon * (1.0 - MARGIN_RTOL))
