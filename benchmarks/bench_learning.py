@@ -59,16 +59,40 @@ def task_pairs(task, data=None):
     return np.concatenate(X), np.concatenate(Y), np.concatenate(ids), targets
 
 
+def reproduction_errors(model, X, ids, dt=0.01, n_points=200):
+    """From each demonstration's first state, ``ξ̇ = f̂(ξ)`` by explicit Euler (``dt``, the
+    recording's 100 Hz) for its duration: the mean position distance along the DTW
+    alignment with the recording (both thinned to ``n_points``) and the final position
+    error, means over the demonstrations (m)."""
+    import dtw as dtw_python
+
+    dtws, finals = [], []
+    for i in np.unique(ids):
+        rec = X[ids == i]
+        out = np.empty_like(rec)
+        out[0] = rec[0]
+        for n in range(1, len(rec)):
+            out[n] = out[n - 1] + dt * model.predict(out[n - 1][None])[0]
+        keep = np.linspace(0, len(rec) - 1, n_points).round().astype(int)
+        cost = np.linalg.norm(out[keep, None, :3] - rec[None, keep, :3], axis=2)
+        r = dtw_python.dtw(cost, step_pattern="symmetric2", keep_internals=False)
+        dtws.append(float(np.mean(cost[r.index1, r.index2])))
+        finals.append(float(np.linalg.norm(out[-1, :3] - rec[-1, :3])))
+    return float(np.mean(dtws)), float(np.mean(finals))
+
+
 def bench_robottasks(data=None, n_starts=1000, seed=0):
     """Every RoboTasks task with the learner's defaults: certified in its metric (and by the
     independent eigenvalue check), 1,000 random starts (±2 m, any orientation) reach
-    ‖ξ‖ ≤ 10⁻³ (rolled out with dt = 0.03 s for up to 150 s)."""
+    ‖ξ‖ ≤ 10⁻³ (rolled out with dt = 0.03 s for up to 150 s); and the reproductions of the
+    demonstrations (:func:`reproduction_errors`)."""
     from handover_drake.ds import PoseDS, fit_stable_ds, rollout
     from handover_drake.ds.stability import check_certificate
 
     rows = []
     print(f"{'task':<22} {'K':>3} {'eps 1/s':>8} {'metric':>8} {'gating':>6} {'train s':>7} "
-          f"{'CPU s':>6} {'margin':>9} {'indep.':>6} {'vel RMSE':>8} {'converged':>10}")
+          f"{'CPU s':>6} {'margin':>9} {'indep.':>6} {'vel RMSE':>8} {'DTW cm':>7} "
+          f"{'final cm':>8} {'converged':>10}")
     for task in TASKS:
         X, Y, ids, targets = task_pairs(task, data)
         t0, c0 = time.perf_counter(), time.process_time()
@@ -83,15 +107,18 @@ def bench_robottasks(data=None, n_starts=1000, seed=0):
         Q0 /= np.linalg.norm(Q0, axis=1, keepdims=True)
         r = rollout(PoseDS(model, mirroring=False), p0, Q0, (p_d, Q_d), dt=0.03,
                     duration=150.0, tol=1e-3)
+        dtw_m, final_m = reproduction_errors(model, X, ids)
         row = {"task": task, "K": model.n_components, "epsilon": model.info["epsilon"],
                "metric": model.info["metric"], "gating": model.info["gating"],
                "train_s": t_fit, "cpu_s": c_fit, "margin": model.stability_margin(),
                "independent_check": bool(cert["passed"]), "rmse": model.info["rmse"],
-               "converged": int(np.sum(r.converged)), "n_starts": n_starts}
+               "converged": int(np.sum(r.converged)), "n_starts": n_starts,
+               "reproduction_dtw_m": dtw_m, "reproduction_final_m": final_m}
         rows.append(row)
         print(f"{task:<22} {row['K']:>3} {row['epsilon']:>8.3g} {row['metric']:>8} "
               f"{row['gating']:>6} {t_fit:>7.2f} {c_fit:>6.2f} {row['margin']:>9.3g} "
               f"{'yes' if cert['passed'] else 'NO':>6} {row['rmse']:>8.4f} "
+              f"{100 * dtw_m:>7.2f} {100 * final_m:>8.3f} "
               f"{row['converged']:>5}/{n_starts}", flush=True)
     return rows
 

@@ -21,6 +21,7 @@ HERE = Path(__file__).resolve().parent
 #: (script, full arguments, quick arguments)
 BENCHMARKS = (
     ("bench_learning.py", [], ["--quick", "--repeats", "3"]),
+    ("bench_scaling.py", ["--json", "out/bench_scaling.json"], ["--quick"]),
     ("bench_moving.py", [], ["--seeds", "0"]),
     ("bench_lasa.py", [], ["--configs", "default"]),
     ("bench_simulation.py", ["--repeats", "3"], ["--repeats", "2"]),

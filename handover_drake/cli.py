@@ -589,7 +589,7 @@ def _run_train(args):
                               metric=args.metric, gating=args.gating,
                               options=FitOptions(mirror_symmetric=bool(args.half_space)
                                                  or X.shape[1] == 6),
-                              **fit_kw)
+                              verbose=sys.stderr.isatty(), **fit_kw)
         model.info.update(source=str(data), half_space=bool(args.half_space), format=fmt)
         info = model.info
         summary.update(

@@ -130,8 +130,9 @@ def test_moving_target_on_real_kth_handovers(repo_data):
     frozen = res.methods["stable DS, target frozen at start"].extra
     moving = stable["mean_aligned_position_gap_m"]
     # following the recorded (moving) taker hand matters: a frozen target ends far from
-    # where the giver's hand ended (the final error), and its path is farther too
-    assert stable["mean_final_position_error_m"] < 0.3 * frozen["mean_final_position_error_m"]
+    # where the giver's hand ended (the final error: more than 2.5 times as far from it as
+    # the DS that follows the hand at the givers' own speed), and its path is farther too
+    assert stable["mean_final_position_error_m"] < 0.4 * frozen["mean_final_position_error_m"]
     assert moving < frozen["mean_aligned_position_gap_m"]
     assert moving < 0.15
     linear = res.methods["linear DS (V = -xi)"].extra

@@ -32,7 +32,7 @@ import numpy as np
 from handover_drake.ds.demonstrations import (
     data_rate,
     demonstration_slices,
-    infer_demonstrations,
+    inferred_demonstrations,
     is_trajectory_ordered,
 )
 from handover_drake.ds.gmr import GMRDynamicalSystem, regression_gains, regression_offsets
@@ -145,19 +145,22 @@ def default_settings(settings: dict, method: str, dim: int) -> dict:
 
 def choose_hyperparameters(X, Y, settings: dict, seed, sdp_solver, options: FitOptions,
                            demo_ids=None, groups=None, target_velocity=None,
-                           sample_time=None) -> dict:
+                           sample_time=None, verbose: bool = False) -> dict:
     """K, ε, the metric and the gating: those given in ``settings``, the others by
     validation (:func:`~handover_drake.ds.selection.select_hyperparameters`) or, with
     fewer than 2 demonstrations of at least 5 pairs to hold out (or unordered pairs
     without ``demo_ids``), by the fallback: K by BIC, ε a fraction of the data's rate,
-    ``P = I`` and joint gating. Returns the selection record (``info["selection"]``)."""
+    ``P = I`` and joint gating. Without ``demo_ids``, ordered pairs are split by
+    :func:`~handover_drake.ds.demonstrations.inferred_demonstrations`, which refuses
+    (DataError: pass ``demo_ids``) when it cannot be sure. Returns the selection record
+    (``info["selection"]``)."""
     searched = [k for k in HYPERPARAMETERS if settings[k] == "auto"]
     if not searched:
         return {"searched": [], **settings}
     ordered = True
     if demo_ids is None:
-        demo_ids = infer_demonstrations(X)
         ordered = is_trajectory_ordered(X)
+        demo_ids = inferred_demonstrations(X, Y) if ordered else np.zeros(len(X), int)
     long_enough = [sl for sl in demonstration_slices(demo_ids) if sl.stop - sl.start >= 5]
     labels = demo_ids if groups is None else np.asarray(groups)
     n_groups = len({labels[sl.start] for sl in long_enough}) if ordered else 0
@@ -165,7 +168,7 @@ def choose_hyperparameters(X, Y, settings: dict, seed, sdp_solver, options: FitO
         selection = select_hyperparameters(
             X, Y, demo_ids=demo_ids, groups=groups, target_velocity=target_velocity,
             sample_time=sample_time, seed=seed, solver=sdp_solver, options=options,
-            **settings)
+            verbose=verbose, **settings)
         selection["searched"] = searched
         return selection
     K, bics = settings["n_components"], None
@@ -246,6 +249,7 @@ def fit_stable_ds(
     target_velocity=None,
     sample_time=None,
     options: FitOptions | None = None,
+    verbose: bool = False,
     **misplaced,
 ) -> GMRDynamicalSystem:
     """Learn a globally asymptotically stable GMR DS (Theorem 1) from pairs ``(ξ_n, V_n)``.
@@ -281,12 +285,17 @@ def fit_stable_ds(
     sample_time : the pairs' sample time in s (default: estimated from the data).
     options : :class:`~handover_drake.ds.options.FitOptions`: the covariance floor, the
         SDP's ridge, solver options, and the validation's candidates and sizes.
+    verbose : show the validation's progress (a tqdm bar on stderr, with the candidate
+        being scored).
 
-    If the pairs form fewer than 2 demonstrations of at least 5 pairs, or (without
-    ``demo_ids``) are not ordered as trajectories
-    (:func:`~handover_drake.ds.demonstrations.is_trajectory_ordered`) - nothing to hold
-    out - ``"auto"`` falls back to K by BIC, ``ε = 0.15 · data_rate``, ``P = I`` and joint
-    gating, and says so in ``info["selection"]``.
+    Without ``demo_ids`` the demonstrations are inferred from the stacked pairs
+    (:func:`~handover_drake.ds.demonstrations.infer_demonstrations`); when the result
+    cannot be trusted (fragments, too many segments) ``"auto"`` is refused with a
+    DataError that says to pass ``demo_ids``. If the pairs form fewer than 2
+    demonstrations of at least 5 pairs, or (without ``demo_ids``) are not ordered as
+    trajectories (:func:`~handover_drake.ds.demonstrations.is_trajectory_ordered`) -
+    nothing to hold out - ``"auto"`` falls back to K by BIC, ``ε = 0.15 · data_rate``,
+    ``P = I`` and joint gating, and says so in ``info["selection"]``.
 
     Returns a model with ``b^k = 0``, ``stability_margin() ≤ -ε`` in its metric (checked
     again by :func:`~handover_drake.ds.stability.check_certificate`), and a complete
@@ -316,9 +325,10 @@ def fit_stable_ds(
     selection = choose_hyperparameters(
         X, Y, default_settings(settings, method, d), seed, sdp_solver, options,
         demo_ids=demo_ids, groups=groups, target_velocity=target_velocity,
-        sample_time=sample_time)
+        sample_time=sample_time, verbose=verbose)
     K, epsilon = int(selection["n_components"]), float(selection["epsilon"])
     metric, gating = selection["metric"], selection["gating"]
+    check_settings(K, method, epsilon, metric, gating)  # what was chosen, too
     X, Y = check_training_data(X, Y, K)
     model, fit_info = fit_with_hyperparameters(X, Y, K, epsilon, metric, gating, method,
                                                solver, sdp_solver, seed, options)

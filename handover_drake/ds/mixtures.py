@@ -22,6 +22,9 @@ GATINGS = ("joint", "state", "direction")
 #: The gatings ``gating="auto"`` chooses among.
 AUTO_GATINGS = ("joint", "state")
 
+#: Pairs per block of the residual covariances of :func:`complete_joint_gaussian`.
+RESIDUAL_BLOCK = 1 << 17
+
 #: Weight of the direction features of ``gating="direction"`` relative to the states' spread.
 DIRECTION_WEIGHT = 1.0
 
@@ -226,7 +229,14 @@ def complete_joint_gaussian(priors, means, covariances, gains, X, Y, floor: floa
     h = tmp.responsibilities(X)
     r = tmp.predict(X) - Y
     w = h.sum(axis=0) + 1e-300
-    R = np.einsum("nk,ni,nj->kij", h, r, r) / w[:, None, None]
+    if len(X) <= RESIDUAL_BLOCK:
+        R = np.einsum("nk,ni,nj->kij", h, r, r)
+    else:  # per component, a product over blocks (einsum's loop is slow at this size)
+        R = np.zeros((len(priors), d, d))
+        for a in range(0, len(X), RESIDUAL_BLOCK):
+            hb, rb = h[a : a + RESIDUAL_BLOCK], r[a : a + RESIDUAL_BLOCK]
+            R += np.stack([(rb * hb[:, k : k + 1]).T @ rb for k in range(len(priors))])
+    R = R / w[:, None, None]
     R = 0.5 * (R + np.swapaxes(R, 1, 2)) + floor * np.eye(d)
     AS = gains @ covariances
     return GMRDynamicalSystem(

@@ -82,6 +82,17 @@ class FitOptions:
                 raise SolverError(f"FitOptions.{name} must be an integer ≥ {least}; got "
                                   f"{value!r}")
 
+        eps = self.epsilon_candidates
+        if eps is not None and not (len(eps) and all(
+                isinstance(e, int | float) and 0.0 < e < float("inf") for e in eps)):
+            raise SolverError(f"FitOptions.epsilon_candidates must be positive numbers (1/s); "
+                              f"got {eps!r}")
+        ks = self.component_candidates
+        if ks is not None and not (len(ks) and all(
+                isinstance(k, int) and not isinstance(k, bool) and k >= 1 for k in ks)):
+            raise SolverError(f"FitOptions.component_candidates must be positive integers; "
+                              f"got {ks!r}")
+
     def mirror_symmetric_for(self, dim: int) -> bool:
         """``mirror_symmetric``, its default resolved for a ``dim``-dimensional state."""
         return bool(dim == 6 if self.mirror_symmetric is None else self.mirror_symmetric)

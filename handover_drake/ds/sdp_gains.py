@@ -24,17 +24,29 @@ from handover_drake.errors import SolverError
 CSDP_MAX_UNKNOWNS = 40
 
 
-def sufficient_statistics(h, X, Y):
+#: Pairs per block of the sufficient statistics: ``Z`` (block × K·d) is built one block at a
+#: time, so memory stays bounded for any number of pairs.
+STATISTICS_BLOCK = 1 << 17
+
+
+def sufficient_statistics(h, X, Y, block: int = STATISTICS_BLOCK):
     """``G = ZᵀZ``, ``C = ZᵀY``, ``c = Σ‖V‖²`` with ``z_n = kron(h_n, ξ_n)``.
 
     With ``a_i`` the i-th rows of all gains side by side, ``f̂_i(ξ_n) = z_nᵀ a_i``
     and eq. 11 is ``J = 1/(2N) Σ_i (a_iᵀ G a_i - 2 a_iᵀ C_i + c_i)``: the program's
-    size does not depend on N.
+    size does not depend on N. ``Z`` is summed over blocks of ``block`` pairs.
     """
     N, d = X.shape
     K = h.shape[1]
-    Z = (h[:, :, None] * X[:, None, :]).reshape(N, K * d)
-    return Z.T @ Z, Z.T @ Y, float(np.sum(Y * Y))
+    G, C = np.zeros((K * d, K * d)), np.zeros((K * d, Y.shape[1]))
+    for a in range(0, N, block):
+        Z = (h[a : a + block, :, None] * X[a : a + block, None, :]).reshape(-1, K * d)
+        if N <= block:  # one block: the products themselves
+            G, C = Z.T @ Z, Z.T @ Y
+        else:
+            G += Z.T @ Z
+            C += Z.T @ Y[a : a + block]
+    return G, C, float(np.sum(Y * Y))
 
 
 def sdp_solver_options(solver_obj, solver_options=None) -> SolverOptions:
@@ -94,6 +106,8 @@ def solve_gains_sdp(
     report dict)``; its ``setup_time`` includes the sufficient statistics.
     """
     t0 = time.perf_counter()
+    if not (np.isfinite(epsilon) and epsilon > 0.0):
+        raise SolverError(f"the margin epsilon must be a positive number (1/s); got {epsilon}")
     N, d = X.shape
     K = h.shape[1]
     with one_blas_thread():  # small products: BLAS threads only cost time here

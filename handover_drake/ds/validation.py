@@ -12,6 +12,10 @@ from handover_drake.ds.demonstrations import data_rate, demonstration_slices
 from handover_drake.ds.gmr import one_blas_thread
 from handover_drake.ds.pairs import evenly_spaced_indices
 
+#: The band around the recorded speed, as a fraction of it, inside which the rollout's
+#: speed is not penalised (:func:`speed_profile_error`).
+SPEED_TOLERANCE = 0.5
+
 
 def dtw_mean_distance(a, b, n_max: int = 80) -> float:
     """Mean Euclidean distance along the DTW alignment of two paths (each thinned to
@@ -28,9 +32,17 @@ def rollout_score(model, trajectories, dt: float, disturbances=None, max_step=No
 
     ``ξ̇ = f̂(ξ) - u(t)`` is integrated by explicit Euler from each trajectory's first state
     for its own duration (``u`` the recorded target velocity in the target frame, per
-    sample, for a moving receiver; zero for a fixed target); the score is the mean of the
-    DTW distance (:func:`dtw_mean_distance`) to the recorded states plus the final error
-    ``‖ξ(T) - ξ_rec(T)‖`` (the tracking error for a moving target).
+    sample, for a moving receiver; zero for a fixed target), sampled at the recording's
+    instants. The score, in state units, is the mean over the trajectories of
+
+    * ``dtw`` - the DTW distance (:func:`dtw_mean_distance`) to the recorded states: the
+      path, whatever its timing;
+    * ``final`` - the final error ``‖ξ(T) - ξ_rec(T)‖`` (the tracking error for a moving
+      target);
+    * ``speed`` - the speed profile's error (:func:`speed_profile_error`): how far the
+      rollout's speed leaves a band around the recorded speed, integrated over time. The
+      demonstrated speed, which neither the path nor the end can see: a DS much faster
+      than the demonstrations follows their path and reaches their end too.
     """
     n = [len(tr) for tr in trajectories]
     M, d, L = len(trajectories), trajectories[0].shape[1], max(n)
@@ -49,11 +61,25 @@ def rollout_score(model, trajectories, dt: float, disturbances=None, max_step=No
                 x = x + h * (model.predict(x) - U[i - 1])
             out[i] = x
     if not np.all(np.isfinite(out)):
-        return {"score": float("inf"), "dtw": float("inf"), "final": float("inf")}
+        return {"score": float("inf"), "dtw": float("inf"), "final": float("inf"),
+                "speed": float("inf")}
     dtws = [dtw_mean_distance(out[: n[j], j], trajectories[j]) for j in range(M)]
     finals = [float(np.linalg.norm(out[n[j] - 1, j] - trajectories[j][-1])) for j in range(M)]
-    return {"score": float(np.mean(dtws) + np.mean(finals)), "dtw": float(np.mean(dtws)),
-            "final": float(np.mean(finals))}
+    speeds = [speed_profile_error(out[: n[j], j], trajectories[j]) for j in range(M)]
+    parts = {"dtw": float(np.mean(dtws)), "final": float(np.mean(finals)),
+             "speed": float(np.mean(speeds))}
+    return {"score": parts["dtw"] + parts["final"] + parts["speed"], **parts}
+
+
+def speed_profile_error(a, b, tolerance: float = SPEED_TOLERANCE) -> float:
+    """``∫ max(0, |s_a - s_b| - tolerance · s_b) dt`` of a path ``a`` against a recording
+    ``b`` sampled at the same instants (``s`` the speeds): the sum over the steps of the
+    part of the step-length difference outside ``±tolerance`` of the recorded step, in the
+    paths' units. The band asks for the demonstrated speed without asking for its timing
+    to the sample (demonstrations of one motion differ in speed)."""
+    sa = np.linalg.norm(np.diff(a, axis=0), axis=1)
+    sb = np.linalg.norm(np.diff(b, axis=0), axis=1)
+    return float(np.sum(np.maximum(0.0, np.abs(sa - sb) - tolerance * sb)))
 
 
 def subsample_trajectory(states, target_velocity, dt: float, max_points: int):
@@ -121,8 +147,8 @@ class HeldOutFolds:
     def score(self, make_model) -> dict:
         """Mean validation score over the folds of the model ``make_model(fold_index, idx)``
         (``idx`` the fold's training pairs), the held-out trajectories of one step rolled
-        out together."""
-        scores = []
+        out together; also the means of its parts (``dtw``, ``final``, ``speed``)."""
+        scores, parts_mean = [], {"dtw": [], "final": [], "speed": []}
         for i, fold in enumerate(self.folds):
             model = make_model(i, fold["train"])
             parts = []
@@ -132,6 +158,10 @@ class HeldOutFolds:
                 dist = (None if fold["disturbances"] is None
                         else [fold["disturbances"][j] for j in sel])
                 r = rollout_score(model, trajs, dtt, dist, self.max_step)
-                parts.append((r["score"], len(sel)))
-            scores.append(sum(a * b for a, b in parts) / sum(b for _, b in parts))
-        return {"score": float(np.mean(scores)), "folds": [float(v) for v in scores]}
+                parts.append((r, len(sel)))
+            n = sum(b for _, b in parts)
+            scores.append(sum(r["score"] * b for r, b in parts) / n)
+            for key, values in parts_mean.items():
+                values.append(sum(r[key] * b for r, b in parts) / n)
+        return {"score": float(np.mean(scores)), "folds": [float(v) for v in scores],
+                **{key: float(np.mean(v)) for key, v in parts_mean.items()}}
