@@ -32,7 +32,7 @@ END_TO_START_RATIO = 0.8
 #: Fewest pairs of a demonstration the inference trusts: a shorter segment is a fragment.
 MIN_DEMONSTRATION_PAIRS = 5
 
-#: Most demonstrations the inference trusts per this many pairs (their mean length).
+#: Shortest mean length (pairs) of the demonstrations the inference trusts.
 MIN_MEAN_DEMONSTRATION_PAIRS = 20
 
 
