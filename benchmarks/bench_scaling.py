@@ -112,7 +112,12 @@ def synthetic_pairs(n_pairs: int, n_demos: int, seed: int = 0):
 
     mean_duration = 1.79  # s, of the default demonstrator's reaches
     rate = max(n_pairs / (n_demos * mean_duration), 5.0)
-    demos = synthetic_handovers(n_demos, seed=seed, rate=rate)
+    # The demonstrator's noise per sample, scaled so that the finite-difference velocities
+    # are as noisy at this rate as at its own 100 Hz (per-sample noise at a higher rate
+    # would make the velocities mostly noise).
+    scale = min(1.0, 100.0 / rate)
+    demos = synthetic_handovers(n_demos, seed=seed, rate=rate, noise_position=5e-4 * scale,
+                                noise_angle=np.deg2rad(0.1) * scale)
     parts = [training_pairs([d]) for d in demos]
     X = np.concatenate([p[0] for p in parts])
     Y = np.concatenate([p[1] for p in parts])

@@ -160,3 +160,16 @@ def test_train_shows_a_progress_bar_on_a_terminal(tmp_path, repo_data, capsys, m
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
     assert main(args) == 0
     assert "validating" in capsys.readouterr().err
+
+
+def test_a_diverging_validation_rollout_scores_inf():
+    """Explicit Euler with a step far beyond a stiff model's range overflows: the
+    candidate scores inf (it loses), the selection does not fail."""
+    from handover_drake.ds.gmr import GMRDynamicalSystem
+    from handover_drake.ds.validation import rollout_score
+
+    stiff = GMRDynamicalSystem([1.0], np.zeros((1, 2)), np.eye(2)[None], -1e3 * np.eye(2)[None])
+    path = np.linspace([1.0, 1.0], [0.0, 0.0], 400)
+    with np.errstate(over="ignore", invalid="ignore"):
+        assert rollout_score(stiff, [path], dt=1.0)["score"] == np.inf
+    assert np.isfinite(rollout_score(stiff, [path], dt=1e-4)["score"])

@@ -55,14 +55,15 @@ def rollout_score(model, trajectories, dt: float, disturbances=None, max_step=No
             U[: len(u), j] = u
     out = np.empty((L, M, d))
     out[0] = x
+    diverged = {"score": float("inf"), "dtw": float("inf"), "final": float("inf"),
+                "speed": float("inf")}
     with one_blas_thread():
         for i in range(1, L):
             for _ in range(sub):
                 x = x + h * (model.predict(x) - U[i - 1])
+                if not np.all(np.isfinite(x)):  # explicit Euler left the model's range
+                    return diverged
             out[i] = x
-    if not np.all(np.isfinite(out)):
-        return {"score": float("inf"), "dtw": float("inf"), "final": float("inf"),
-                "speed": float("inf")}
     dtws = [dtw_mean_distance(out[: n[j], j], trajectories[j]) for j in range(M)]
     finals = [float(np.linalg.norm(out[n[j] - 1, j] - trajectories[j][-1])) for j in range(M)]
     speeds = [speed_profile_error(out[: n[j], j], trajectories[j]) for j in range(M)]
