@@ -36,9 +36,21 @@ def _assert_clean(page, name):
 
 
 def _orange(img):
-    """Pixels of the arms' orange links (KUKA orange, lit and shaded)."""
+    """Pixels of the object (the figures' object orange, lit and shaded)."""
     r, g, b = (img[..., k].astype(int) for k in range(3))
     return (r > 150) & (g > 50) & (g < 0.75 * r) & (b < 0.35 * r)
+
+
+def _giver_blue(img):
+    """Pixels of the giver arm's accent links (the figures' giver blue, lit and shaded)."""
+    r, g, b = (img[..., k].astype(int) for k in range(3))
+    return (b > 90) & (b > 1.25 * g) & (b > 2.0 * r)
+
+
+def _receiver_green(img):
+    """Pixels of the receiver arm's accent links (the figures' receiver green)."""
+    r, g, b = (img[..., k].astype(int) for k in range(3))
+    return (g > 80) & (g > 1.6 * r) & (g > 1.6 * b)
 
 
 def _wood(img):
@@ -78,8 +90,13 @@ def test_replay_renders_offline_with_the_arms_on_pedestals_at_a_table(browser, r
     save_png(img, tmp_path / "replay.png")
     # not blank: many colours, not one background
     assert len(np.unique(img.reshape(-1, 3) // 8, axis=0)) > 200
-    orange, wood, steel = _orange(img), _wood(img), _pedestal(img)
-    assert orange.mean() > 0.01, f"arms cover {orange.mean():.1%} of the view"
+    giver, receiver = _giver_blue(img), _receiver_green(img)
+    wood, steel = _wood(img), _pedestal(img)
+    # each arm in its role's colour, as in the figures' key, and the object in its own
+    for name, mask in (("the giver's arm", giver), ("the receiver's arm", receiver)):
+        assert mask.mean() > 0.004, f"{name} covers {mask.mean():.2%} of the view"
+    assert _orange(img).mean() > 0.0005, "the object is not seen in its orange"
+    orange = giver | receiver  # the arms
     assert wood.mean() > 0.02, f"the table covers {wood.mean():.1%} of the view"
     assert steel.mean() > 0.02, f"the pedestals cover {steel.mean():.1%} of the view"
     # framed on the exchange: the two arms span a good part of the width, the table lies

@@ -493,7 +493,7 @@ def test_faults_in_scenario_yaml_are_checked():
 
     s = scenario_from_yaml("faults: {seed: 2, receiver: {never_pulls: true}}")
     assert s.faults.receiver.never_pulls and s.faults.seed == 2
-    with pytest.raises(ScenarioError, match="unknown to the schema"):
+    with pytest.raises(ScenarioError, match="unknown key 'faults"):
         scenario_from_yaml("faults: {receiver: {never_pull: true}}")
     with pytest.raises(ScenarioError, match="noise_sigma must be at least 0"):
         scenario_from_yaml("faults: {load_sensor: {noise_sigma: -0.1}}")
