@@ -109,7 +109,7 @@ def test_bad_input(case, inputs, capsys, monkeypatch):
     before = _snapshot(d / PREVIOUS_RUN)
     argv = shlex.split(case.argv.format(d=d))
     if case.how == "main":
-        monkeypatch.setattr("handover_drake.apps.sweep.DASK_CONNECT_TIMEOUT", 1.0)
+        monkeypatch.setattr("handover_drake.apps.sweep.executors.DASK_CONNECT_TIMEOUT", 1.0)
         try:
             status = main(argv)
         except SystemExit as exc:  # argparse's usage errors

@@ -244,7 +244,7 @@ def test_sweep_on_a_dask_local_cluster(scenario, model_path, tmp_path):
 
 def test_unreachable_dask_scheduler_is_a_clean_error(scenario, model_path, tmp_path,
                                                      monkeypatch):
-    monkeypatch.setattr("handover_drake.apps.sweep.DASK_CONNECT_TIMEOUT", 1.0)
+    monkeypatch.setattr("handover_drake.apps.sweep.executors.DASK_CONNECT_TIMEOUT", 1.0)
     with pytest.raises(HandoverError, match="cannot connect to the Dask scheduler"):
         kinematic_sweep(scenario, tmp_path, model_path, 1, dask_scheduler="tcp://127.0.0.1:9")
 
