@@ -18,14 +18,13 @@ def run_moving(path, seeds=(0, 1, 2), train_fraction: float = 0.5, filter_window
     former defaults (K = 4, ε = 10⁻³) and take the linear DS ``V = -ξ``; roll each out on
     the test handovers toward the recorded taker hand and report the DTW-aligned
     position error and the final error (cm), and how far below the linear DS they are."""
-    from handover_drake.apps.experiments import (
-        _with_target_offset,
-        evaluate_model,
-        linear_ds,
+    from handover_drake.apps.experiments import evaluate_model, linear_ds
+    from handover_drake.data import load_demonstrations, prepare
+    from handover_drake.data.moving_target import (
         moving_target_inputs,
+        offset_targets,
         split_by_pair,
     )
-    from handover_drake.data import load_demonstrations, prepare
     from handover_drake.ds import PoseDS, fit_stable_ds
 
     demos = [prepare(d) for d in load_demonstrations(path, "stl")]
@@ -36,9 +35,7 @@ def run_moving(path, seeds=(0, 1, 2), train_fraction: float = 0.5, filter_window
           f"{'train s':>7} {'DTW cm':>7} {'final cm':>8} {'DTW vs lin':>10} {'fin vs lin':>10}")
     for seed in seeds:
         train, test, _pairs = split_by_pair(demos, train_fraction, seed)
-        offset = np.mean([d.p[-1] - np.asarray(d.target_p)[-1] for d in train], axis=0)
-        train = [_with_target_offset(d, offset) for d in train]
-        test = [_with_target_offset(d, offset) for d in test]
+        train, test, _offset = offset_targets(train, test)
         X, Y, ids, groups, U = moving_target_inputs(train, filter_window)
         models = {"linear DS (V = -xi)": (linear_ds(3), 0.0)}
         t0 = time.perf_counter()

@@ -20,8 +20,6 @@ import sys
 import threading
 from pathlib import Path
 
-import numpy as np
-
 from handover_drake import __version__
 from handover_drake.apps.hardware_commands import HARDWARE_COMMAND_NAMES, HARDWARE_COMMANDS
 from handover_drake.errors import HandoverError
@@ -104,26 +102,18 @@ def _main(argv: list[str] | None) -> int:
     except KeyboardInterrupt:
         print(f"{prefix}: interrupted", file=sys.stderr)
         return 130
-    except HandoverError as exc:
-        if _Interrupt.seen:
+    except Exception as exc:
+        if _Interrupt.seen:  # whatever a Ctrl-C came back wrapped in
             print(f"{prefix}: interrupted", file=sys.stderr)
             return 130
-        print(f"{prefix}: error: {_one_line(exc)}", file=sys.stderr)
-        return 1
-    except OSError as exc:
-        if _Interrupt.seen:
-            print(f"{prefix}: interrupted", file=sys.stderr)
-            return 130
+        if not isinstance(exc, HandoverError | OSError):
+            raise
         # lazy import: the command's stack, loaded when it runs (fast --help)
         from handover_drake.fileio import os_error_message
 
-        print(f"{prefix}: error: {_one_line(os_error_message(exc))}", file=sys.stderr)
+        message = exc if isinstance(exc, HandoverError) else os_error_message(exc)
+        print(f"{prefix}: error: {_one_line(message)}", file=sys.stderr)
         return 1
-    except Exception:
-        if _Interrupt.seen:
-            print(f"{prefix}: interrupted", file=sys.stderr)
-            return 130
-        raise
     finally:
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
@@ -243,15 +233,15 @@ def _add_evaluate(sub):
 
 
 def _run_evaluate(args):
-    # lazy import: matplotlib takes ~1.5 s to import and only figures need it
+    # lazy import: matplotlib is slow to import and only figures need it
     import matplotlib
 
     matplotlib.use("Agg")
     # lazy import: the command's stack, loaded when it runs (fast --help)
-    from handover_drake.apps import experiments as ex
+    from handover_drake.apps import experiments
     from handover_drake.fileio import output_folder
 
-    d = args.defaults
+    defaults = args.defaults
     _check_path_argument("--data", args.data)
     _check_model_argument("--model", args.model)
     _check_number("--n-train", args.n_train, minimum=1, integer=True)
@@ -260,13 +250,13 @@ def _run_evaluate(args):
     if args.n_components != "auto":
         _check_number("--n-components", args.n_components, minimum=1, integer=True)
     _check_number("--max-test", args.max_test, minimum=1, integer=True)
-    moving_only = _given(args, d, "train_fraction", "n_components", "max_test")
+    moving_only = _given(args, defaults, "train_fraction", "n_components", "max_test")
     if args.experiment != "moving-target":
         _refuse_together(f"--experiment {args.experiment}", moving_only,
                          "those flags set the moving-target experiment")
     if args.experiment == "simulation":
         _refuse_together("--experiment simulation",
-                         _given(args, d, "data", "format", "n_train", "split", "seed"),
+                         _given(args, defaults, "data", "format", "n_train", "split", "seed"),
                          "the simulation cases use the scenario presets, not demonstrations")
         # lazy import: the command's stack, loaded when it runs (fast --help)
         from handover_drake.scenario.simulate import check_pose_model
@@ -274,35 +264,35 @@ def _run_evaluate(args):
         check_pose_model(args.model)
     if args.experiment == "moving-target":
         _refuse_together("--experiment moving-target",
-                         _given(args, d, "model", "format", "n_train", "split"),
+                         _given(args, defaults, "model", "format", "n_train", "split"),
                          "it trains its own models on the STL KTH handovers given by --data")
     if args.experiment == "table1" and args.data is None:
-        _refuse_together("evaluate without --data", _given(args, d, "format", "n_train",
+        _refuse_together("evaluate without --data", _given(args, defaults, "format", "n_train",
                                                            "split"),
                          "they choose how --data is read and split; the synthetic "
                          "demonstrations have a fixed split")
     out = Path(args.out)
     with output_folder(out, _command_line(args)) as stage:
         if args.experiment == "simulation":
-            s = ex.run_simulation_cases(stage, model=args.model)
-            for name, row in s["cases"].items():
+            summary = experiments.run_simulation_cases(stage, model=args.model)
+            for name, row in summary["cases"].items():
                 print(f"  {name:22s} success={row['success']!s:5s} release at "
                       f"{row['release [s]']} s")
-            print(f"{s['n_success']} of {len(s['cases'])} handovers succeeded")
+            print(f"{summary['n_success']} of {len(summary['cases'])} handovers succeeded")
         elif args.experiment == "moving-target":
             if args.data is None:
                 raise HandoverError(
                     "--experiment moving-target needs --data: the STL KTH handovers folder "
                     "(stl_kth_handovers/ or its learning_data/)")
-            s = ex.run_moving_target(args.data, stage, train_fraction=args.train_fraction,
-                                     n_components=args.n_components, seed=args.seed,
-                                     max_test=args.max_test)
-            print(f"moving-target test on {s['info']['n_test']} handovers "
-                  f"(trained on {s['info']['n_train']}):")
-            for name, row in s["methods"].items():
+            summary = experiments.run_moving_target(
+                args.data, stage, train_fraction=args.train_fraction,
+                n_components=args.n_components, seed=args.seed, max_test=args.max_test)
+            print(f"moving-target test on {summary['info']['n_test']} handovers "
+                  f"(trained on {summary['info']['n_train']}):")
+            for name, row in summary["methods"].items():
                 print(f"  {name:34s} M1={row['M1']:.4f} M2={row['M2']:.4f} "
                       f"M3={row['M3']:.4f} gap={row['mean_aligned_position_gap_m'] * 100:.1f} cm")
-            for name, row in s["paired_vs_stable_ds"].items():
+            for name, row in summary["paired_vs_stable_ds"].items():
                 print(f"  stable DS closer than {name}: in "
                       f"{row['fraction_reference_gap_smaller']:.0%} of the test handovers")
         else:
@@ -312,39 +302,27 @@ def _run_evaluate(args):
 
             path = args.model or default_model_path()
             model = load_model(path)
-            train, test, source, split = ex.evaluation_demonstrations(
+            train, test, source, split = experiments.evaluation_demonstrations(
                 args.data, args.format, seed=args.seed, n_train=args.n_train,
                 split=args.split, with_info=True)
-            _check_same_dimension(model, path, train)
-            s = ex.run_evaluation(
+            experiments.check_model_dimension(model, path, train)
+            summary = experiments.run_evaluation(
                 model, train, test, stage, source=f"{source}; model {path}",
                 figure5_skipped=None if split == "half-space" else
                 "the split is random: no side of x̂ = 0 was left untrained")
             print(f"Table 1 on {source} with model {path}:")
-            for name, row in s["table1"].items():
+            for name, row in summary["table1"].items():
                 print(f"  {name:5s} ({row['n_trajectories']:3d}) M1={row['M1']:.4f} "
                       f"M2={row['M2']:.4f} M3={row['M3']:.4f}")
-            if s["figure5"]:
-                for name, row in s["figure5"].items():
+            if summary["figure5"]:
+                for name, row in summary["figure5"].items():
                     print(f"  x̂>0, {name:13s} M1={row['M1']:.4f} M2={row['M2']:.4f} "
                           f"M3={row['M3']:.4f}")
             else:
-                print(f"  Figure 5 (the untrained side x̂ > 0) skipped: {s['figure5_skipped']}")
+                print("  Figure 5 (the untrained side x̂ > 0) skipped: "
+                      f"{summary['figure5_skipped']}")
     print(f"wrote {out}/summary.json")
     return 0
-
-
-def _check_same_dimension(model, path, demos) -> None:
-    # lazy import: the command's stack, loaded when it runs (fast --help)
-    from handover_drake.data import demonstration_state
-
-    if demos:
-        d = demonstration_state(demos[0]).shape[1]
-        if d != model.dim:
-            raise HandoverError(
-                f"the model {path} is {model.dim}-D but the demonstrations are {d}-D; give a "
-                f"model trained on data of this kind (handover-drake train --data ... "
-                f"--format ...)")
 
 
 def _add_validate_mirroring(sub):
@@ -365,12 +343,12 @@ def _add_validate_mirroring(sub):
 
 
 def _run_validate_mirroring(args):
-    # lazy import: matplotlib takes ~1.5 s to import and only figures need it
+    # lazy import: matplotlib is slow to import and only figures need it
     import matplotlib
 
     matplotlib.use("Agg")
     # lazy import: the command's stack, loaded when it runs (fast --help)
-    from handover_drake.apps import experiments as ex
+    from handover_drake.apps.experiments import run_mirroring_validation
     from handover_drake.evaluation.mirroring import synthetic_mirroring_demonstrations
     from handover_drake.fileio import output_folder
 
@@ -403,10 +381,11 @@ def _run_validate_mirroring(args):
             A, B = synthetic_mirroring_demonstrations(
                 args.repetitions, obey=kind == "obey", seed=args.seed)
             source = f"SYNTHETIC ({kind}s mirroring, seed {args.seed})"
-        s = ex.run_mirroring_validation(A, B, stage, source=source)
-    print(f"mirroring test, {source}: {s['inside_fraction']:.1%} of the mirrored distance "
-          f"samples inside the admissible region (the repetitions from P themselves: "
-          f"{s['within_inside_fraction']:.1%}; ratio {s['relative_inside_fraction']:.2f})")
+        summary = run_mirroring_validation(A, B, stage, source=source)
+    print(f"mirroring test, {source}: {summary['inside_fraction']:.1%} of the mirrored "
+          f"distance samples inside the admissible region (the repetitions from P themselves: "
+          f"{summary['within_inside_fraction']:.1%}; ratio "
+          f"{summary['relative_inside_fraction']:.2f})")
     print(f"wrote {out}/summary.json")
     return 0
 
@@ -428,7 +407,7 @@ def _add_report(sub):
 
 
 def _run_report(args):
-    # lazy import: matplotlib takes ~1.5 s to import and only figures need it
+    # lazy import: matplotlib is slow to import and only figures need it
     import matplotlib
 
     matplotlib.use("Agg")
@@ -446,11 +425,11 @@ def _run_report(args):
     _check_number("--moving-splits", args.moving_splits, minimum=1, integer=True)
     out = Path(args.out)
     with output_folder(out, _command_line(args)) as stage:
-        s = build_report(stage, model_path=args.model, kth_path=args.kth, seed=args.seed,
-                         max_test=args.max_test, moving_splits=args.moving_splits,
-                         simulation=not args.no_simulation,
-                         argv=["handover-drake", *args.argv])
-    for name, status in s["sections"].items():
+        summary = build_report(stage, model_path=args.model, kth_path=args.kth, seed=args.seed,
+                               max_test=args.max_test, moving_splits=args.moving_splits,
+                               simulation=not args.no_simulation,
+                               argv=["handover-drake", *args.argv])
+    for name, status in summary["sections"].items():
         print(f"  {name:28s} {status}")
     print(f"wrote {out / 'index.html'}")
     return 0
@@ -511,9 +490,7 @@ def _add_train(sub):
 
 def _run_train(args):
     # lazy import: the command's stack, loaded when it runs (fast --help)
-    from handover_drake.ds.learning import fit_stable_ds, mirror_into_half_space, velocity_rmse
-    from handover_drake.ds.model_io import load_training_pairs, save_any_model
-    from handover_drake.fileio import staged_files, write_json
+    from handover_drake.apps.train import summary_file, train_model, train_preset_model
 
     defaults = args.defaults
     if args.preset is not None:
@@ -521,7 +498,14 @@ def _run_train(args):
                                             "method", "solver", "half_space", "epsilon",
                                             "metric", "gating"),
                          "a preset fixes its data and settings; drop them or drop --preset")
-        return _run_train_preset(args)
+        if args.out is None:
+            raise HandoverError("--preset needs --out MODEL (e.g. handover_drake/resources/"
+                                "default_model.npz)")
+        model, report, summary = train_preset_model(args.preset, args.out, seed=args.seed,
+                                                    command=_command_line(args))
+        _print_preset(args.preset, model, report, summary)
+        print(f"wrote {Path(args.out)} and {summary_file(args.out)}")
+        return 0
     if args.data is None or args.out is None:
         raise HandoverError("train needs --data FILE and --out MODEL (or --preset NAME)")
     _check_path_argument("--data", args.data)
@@ -538,146 +522,31 @@ def _run_train(args):
         except ValueError:
             raise HandoverError(
                 f"--components must be an integer or 'auto'; got {args.components!r}") from None
-    data = Path(args.data)
-    fmt = args.format
-    if fmt is None:
-        if data.suffix.lower() not in (".npz", ".csv"):
-            raise HandoverError(
-                f"cannot tell the format of {data}; pass --format (xy for ξ/V pairs, or kth, "
-                "stl, robottasks, lasa, csv for demonstrations)")
-        fmt = "xy"
-    summary = {"data": str(data), "format": fmt, "half_space": bool(args.half_space)}
-    fit_kw = {}
-    if fmt == "xy":
-        X, Y = load_training_pairs(data)
-        if args.half_space:
-            X, Y = mirror_into_half_space(X, Y)
-        X_test = Y_test = None
-    else:
-        # lazy import: the command's stack, loaded when it runs (fast --help)
-        from handover_drake.data import load_training_set
-
-        # --half-space: train in x̂ < 0; a set with no demonstration there is mirrored into it.
-        ts = load_training_set(data, fmt, half_space="mirror" if args.half_space else False,
-                               seed=args.seed)
-        X, Y, X_test, Y_test = ts.X_train, ts.Y_train, ts.X_test, ts.Y_test
-        summary["data_info"] = ts.info
-        moving = [d for d in ts.demos_train if np.ndim(d.target_p) == 2]
-        if fmt == "stl" and len(moving) == len(ts.demos_train):
-            # Moving receivers: the validation rolls the DS out against the recorded
-            # receiver hand (ξ̇ = V - u), its folds holding out whole participant pairs,
-            # as the moving-target experiment does.
-            # lazy import: the command's stack, loaded when it runs (fast --help)
-            from handover_drake.apps.experiments import moving_target_inputs
-            from handover_drake.data.preprocessing import DEFAULT_FILTER_WINDOW
-
-            X_m, _, ids, groups, U = moving_target_inputs(ts.demos_train, DEFAULT_FILTER_WINDOW)
-            if np.array_equal(X_m, X):  # the same pairs, in the same order
-                fit_kw = {"demo_ids": ids, "groups": groups, "target_velocity": U}
-                summary["validation"] = "rollouts against the recorded receiver's velocity"
-        if ts.info.get("split_note"):
-            print(f"note: {ts.info['split_note']}")
-    epsilon = args.epsilon
-    if epsilon != "auto":
-        _check_epsilon(epsilon, X, Y)
-    summary_path = out.with_suffix(".json")  # beside the model, under its name
-    with staged_files(out, summary_path) as (model_tmp, summary_tmp):
-        model = fit_stable_ds(X, Y, n_components=components, method=args.method,
-                              solver=args.solver, seed=args.seed, epsilon=epsilon,
-                              metric=args.metric, gating=args.gating,
-                              mirror_symmetric=bool(args.half_space) or X.shape[1] == 6,
-                              **fit_kw)
-        model.info.update(source=str(data), half_space=bool(args.half_space), format=fmt)
-        info = model.info
-        summary.update(
-            model=str(args.out), dim=model.dim, n_components=model.n_components,
-            method=info["method"], method_name=info["method_name"], solver=info["solver"],
-            objective=info["objective"], stability_margin=model.stability_margin(),
-            epsilon=info["epsilon"], metric=info["metric"], gating=info["gating"],
-            selection=info["selection"],
-            train_rmse=info["rmse"], solve_time=info["solve_time"],
-            setup_time=info["setup_time"], total_time=info["total_time"],
-            n_train=len(X), command=_command_line(args),
-        )
-        if "bic" in info:
-            summary["bic"] = info["bic"]
-        if X_test is not None:
-            summary["n_test"] = len(X_test)
-            summary["train_rmse"] = velocity_rmse(model, X, Y)["rmse"]
-            summary["test_rmse"] = (
-                velocity_rmse(model, X_test, Y_test,
-                              mirroring="hard" if args.half_space else "off")["rmse"]
-                if len(X_test) else None)
-        save_any_model(model, model_tmp, like=out)
-        write_json(summary_tmp, summary)
+    model, summary = train_model(
+        args.data, args.out, format=args.format, components=components, method=args.method,
+        solver=args.solver, half_space=args.half_space, epsilon=args.epsilon,
+        metric=args.metric, gating=args.gating, seed=args.seed, command=_command_line(args))
+    info = model.info
     print(f"trained {model.dim}-D model, K = {model.n_components}, {info['method_name']} "
           f"({info['solver']}), {info['metric']} metric, {info['gating']} gating, "
-          f"{len(X)} samples")
+          f"{summary['n_train']} samples")
     print(f"  objective (eq. 11) {info['objective']:.6g}, train velocity RMSE "
           f"{summary['train_rmse']:.4g}"
           + (f", test RMSE {summary['test_rmse']:.4g}" if summary.get("test_rmse") else ""))
     print(f"  stability margin (in the metric P) {model.stability_margin():.4g} (≤ -ε = "
           f"{-info['epsilon']:.3g}); solve time {info['solve_time'] * 1e3:.1f} ms "
           f"(set-up {info['setup_time'] * 1e3:.1f} ms, total {info['total_time']:.2f} s)")
-    print(f"wrote {out} and {summary_path}")
+    print(f"wrote {out} and {summary_file(out)}")
     return 0
 
 
-def _run_train_preset(args):
-    # lazy import: the command's stack, loaded when it runs (fast --help)
-    from handover_drake.data.presets import train_preset
-    from handover_drake.fileio import staged_files, write_json
-
-    if args.out is None:
-        raise HandoverError("--preset needs --out MODEL (e.g. handover_drake/resources/"
-                            "default_model.npz)")
-    out = Path(args.out)
-    summary_path = out.with_suffix(".json")  # beside the model, under its name
-    with staged_files(out, summary_path) as (model_tmp, summary_tmp):
-        model, report = train_preset(args.preset, out=None, seed=args.seed)
-        model.save(model_tmp)
-        summary = _preset_summary(args, out, model, report)
-        write_json(summary_tmp, summary)
+def _print_preset(preset, model, report, summary) -> None:
     rmse = "".join(f", {k.replace('_', ' ')} {report[k]:.4g}" for k in ("train_rmse", "test_rmse")
                    if isinstance(report, dict) and isinstance(report.get(k), float))
-    print(f"trained preset {args.preset!r}: {model.dim}-D, K = {model.n_components}, "
+    print(f"trained preset {preset!r}: {model.dim}-D, K = {model.n_components}, "
           f"objective {summary['objective']:.6g}{rmse}, margin "
           f"{summary['stability_margin']:.4g}, solve time "
           f"{(summary['solve_time'] or 0) * 1e3:.1f} ms")
-    print(f"wrote {out} and {summary_path}")
-    return 0
-
-
-def _preset_summary(args, out, model, report) -> dict:
-    return {
-        "preset": args.preset, "model": str(out), "dim": model.dim,
-        "n_components": model.n_components, "method": model.info.get("method"),
-        "solver": model.info.get("solver"), "objective": model.info.get("objective"),
-        "stability_margin": model.stability_margin(),
-        "solve_time": model.info.get("solve_time"), "report": report,
-        "command": _command_line(args),
-    }
-
-
-def _check_epsilon(epsilon: float, X, Y) -> None:
-    """Refuse a stability margin ε (1/s) faster than the data ever converge.
-
-    ``(A + Aᵀ)/2 ⪯ -εI`` forces every state to shrink at a rate of at least ε; the data's
-    own rate scale is ``|V| / |ξ|``. If ε exceeds its 95th percentile the learned DS must
-    move faster than (almost) every demonstration and cannot fit them.
-    """
-    X, Y = np.asarray(X, float), np.asarray(Y, float)
-    nx = np.linalg.norm(X, axis=1)
-    ok = nx > 1e-6 * max(1.0, float(nx.max(initial=0.0)))
-    if not ok.any():
-        return
-    rate = float(np.percentile(np.linalg.norm(Y[ok], axis=1) / nx[ok], 95))
-    if epsilon > rate:
-        raise HandoverError(
-            f"--epsilon {epsilon:g} forces convergence at {epsilon:g}/s or faster, but the "
-            f"data's rate scale |V|/|ξ| is at most {rate:.3g}/s (95th percentile); the "
-            f"model could not fit them. Use an --epsilon well below {rate:.3g}, or 'auto' "
-            f"(the default)")
 
 
 def _add_convert(sub):
@@ -890,22 +759,23 @@ def _run_sweep(args):
     # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.evaluation.statistics import format_rate
 
-    s = result.summary
-    print(f"sweep {s['scenario']}: {s['episodes']} episodes ({s['episodes_this_run']} run now, "
-          f"{s['episodes_per_second']} episodes/s on {s['backend']})")
+    summary = result.summary
+    print(f"sweep {summary['scenario']}: {summary['episodes']} episodes "
+          f"({summary['episodes_this_run']} run now, {summary['episodes_per_second']} "
+          f"episodes/s on {summary['backend']})")
     labels = {"success": "success", "dropped": "dropped", "dropped_by_giver": "dropped by the "
               "giver", "kept": "kept by the giver", "released_early": "released early",
               "error": "errors"}
     for key, label in labels.items():
-        r = s["rates"][key]
-        print(f"  {label:18s} {format_rate(r['count'], r['of'])}")
-    if s["release_time_s"]:
-        r = s["release_time_s"]
-        print(f"  release time median {r['median']:.3f} s (min {r['min']:.3f}, "
-              f"max {r['max']:.3f})")
-    if s["episodes"] > args.episodes:
-        print(f"  note: {result.csv_path} holds {s['episodes']} episodes from an earlier run, "
-              f"more than the {args.episodes} asked for; the summary covers all of them")
+        rate = summary["rates"][key]
+        print(f"  {label:18s} {format_rate(rate['count'], rate['of'])}")
+    if summary["release_time_s"]:
+        release = summary["release_time_s"]
+        print(f"  release time median {release['median']:.3f} s (min {release['min']:.3f}, "
+              f"max {release['max']:.3f})")
+    if summary["episodes"] > args.episodes:
+        print(f"  note: {result.csv_path} holds {summary['episodes']} episodes from an earlier "
+              f"run, more than the {args.episodes} asked for; the summary covers all of them")
     print(f"wrote {result.csv_path} and {result.out / 'summary.json'}")
     return 0
 

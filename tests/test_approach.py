@@ -183,7 +183,7 @@ def test_hand_approach_from_a_minimum_jerk_pose_log():
 
 def test_three_case_figures(tmp_path):
     """Fig. 7-10: one figure per kind with Table 2's three cases as panels, with units."""
-    from handover_drake.apps.experiments import TABLE2_CASES, three_case_figures
+    from handover_drake.apps.experiment_figures import TABLE2_CASES, three_case_figures
     from handover_drake.evaluation.figures import save_figure
 
     figs = three_case_figures([_run(name) for name in TABLE2_CASES])

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from tolerances import assert_within_ulp
 
-from handover_drake.apps.experiments import moving_target_inputs
 from handover_drake.cli import main
 from handover_drake.data import load_training_set
+from handover_drake.data.moving_target import moving_target_inputs
 from handover_drake.ds import fit_stable_ds, load_model
 from handover_drake.ds.learning import seds_objective
 

@@ -11,13 +11,12 @@ from handover_drake.apps.experiments import (
     interpolated_target,
     linear_ds,
     moving_target_experiment,
-    participant_pair,
     rollout_demonstrations,
-    split_by_pair,
     table1,
     untrained_side,
 )
 from handover_drake.data import Demonstration
+from handover_drake.data.moving_target import participant_pair, split_by_pair
 from handover_drake.data.presets import preset_demonstrations
 from handover_drake.ds import PoseDS, load_model
 from handover_drake.errors import DataError, HandoverError

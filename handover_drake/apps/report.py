@@ -189,10 +189,10 @@ def _zoomable_svg(svg: str, caption: str) -> str:
 
 def _section_table1(model, model_label: str, seed: int, cmds: list) -> tuple[str, dict]:
     train, test, source = evaluation_demonstrations(seed=seed)
-    s = run_evaluation(model, train, test, source=source)
-    figs = s.pop("_figures")
+    summary = run_evaluation(model, train, test, source=source)
+    figs = summary.pop("_figures")
     cols = ["M1", "M2", "M3", "n_trajectories", "n_samples", "mean_aligned_position_gap_m"]
-    rows = dict(s["table1"])
+    rows = dict(summary["table1"])
     rows.update({f"paper, {k}": v for k, v in PAPER_TABLE1.items()})
     parts = [
         "<h2>Table 1: accuracy of the learned pose DS (eq. 19-20)</h2>",
@@ -209,19 +209,19 @@ def _section_table1(model, model_label: str, seed: int, cmds: list) -> tuple[str
         _img(figs["paths_train"], "Fig. 4a analogue: training-set paths"),
         _img(figs["paths_test"], "Fig. 4b analogue: test-set paths (x̂ > 0 via mirroring)"),
     ]
-    if s.get("figure5"):
+    if summary.get("figure5"):
         parts += [
             "<h2>Figure 5: the untrained half-space, mirroring off vs on</h2>",
-            f"<p>The {s['figure5']['mirroring_on']['n_trajectories']} test demonstrations "
+            f"<p>The {summary['figure5']['mirroring_on']['n_trajectories']} test demonstrations "
             "that start at x̂ > 0 of the target frame, rolled out without and with Algorithm "
             "1's mirroring.</p>",
-            _table(s["figure5"], cols, first="rollout"),
+            _table(summary["figure5"], cols, first="rollout"),
             _img(figs["figure5"], "Fig. 5 analogue"),
         ]
     cmds.append("handover-drake evaluate" + ("" if model_label.startswith("shipped")
                                              else f" --model {model_label}")
                 + f" --seed {seed} --out out/evaluate")
-    return "\n".join(parts), s
+    return "\n".join(parts), summary
 
 
 def _section_mirroring(seed: int, cmds: list) -> tuple[str, dict]:
@@ -237,10 +237,10 @@ def _section_mirroring(seed: int, cmds: list) -> tuple[str, dict]:
     figs = []
     for mode in ("obey", "violate"):
         A, B = synthetic_mirroring_demonstrations(10, obey=mode == "obey", seed=seed)
-        s = run_mirroring_validation(A, B, source=f"SYNTHETIC, {mode}s mirroring")
-        figs.append(s.pop("_figures")["admissible_region"])
-        s.pop("_result")
-        out[mode] = s
+        summary = run_mirroring_validation(A, B, source=f"SYNTHETIC, {mode}s mirroring")
+        figs.append(summary.pop("_figures")["admissible_region"])
+        summary.pop("_result")
+        out[mode] = summary
         cmds.append(f"handover-drake validate-mirroring --synthetic {mode} --seed {seed} "
                     f"--out out/mirroring-{mode}")
     cols = ["inside_fraction", "within_inside_fraction", "relative_inside_fraction",
@@ -249,20 +249,23 @@ def _section_mirroring(seed: int, cmds: list) -> tuple[str, dict]:
     parts.append("<p class=note>Because the region is mean ± one std, even the within-P "
                  "distance trajectories are only partly inside it (within_inside_fraction); "
                  "the ratio to it is about 1 when mirroring holds.</p>")
-    parts += [_img(f, f"admissible region, data that {m}s mirroring")
-              for f, m in zip(figs, ("obey", "violate"), strict=True)]
+    parts += [_img(fig, f"admissible region, data that {mode}s mirroring")
+              for fig, mode in zip(figs, ("obey", "violate"), strict=True)]
     return "\n".join(parts), out
 
 
 def _section_moving(kth_path, seed: int, max_test, cmds: list, n_splits: int = 3,
                     max_train=None) -> tuple[str, dict]:
-    s = run_moving_target(kth_path, seed=seed, max_test=max_test, max_train=max_train)
-    figs = s.pop("_figures")
-    main_result = s.pop("_result")
-    cmds.append(f"handover-drake evaluate --experiment moving-target --data {kth_path} "
-                f"--seed {seed}" + (f" --max-test {max_test}" if max_test else "")
-                + " --out out/moving-target")
-    info = s["info"]
+    summary = run_moving_target(kth_path, seed=seed, max_test=max_test, max_train=max_train)
+    figs = summary.pop("_figures")
+    main_result = summary.pop("_result")
+
+    def command(split_seed, out):
+        return (f"handover-drake evaluate --experiment moving-target --data {kth_path} --seed "
+                f"{split_seed}" + (f" --max-test {max_test}" if max_test else "") + f" --out {out}")
+
+    cmds.append(command(seed, "out/moving-target"))
+    info = summary["info"]
     cols = ["M1", "M2", "M3", "mean_aligned_position_gap_m", "mean_final_position_error_m",
             "n_trajectories"]
     parts = [
@@ -277,12 +280,12 @@ def _section_moving(kth_path, seed: int, max_test, cmds: list, n_splits: int = 3
         "from the recorded giver start toward the recorded taker hand (interpolated in "
         "time) for the recorded duration, and compared with the recorded giver path by the "
         f"position-only M1-M3 (K = {info['n_components']} Gaussians for both GMR models).</p>",
-        _table(s["methods"], cols, first="method"),
+        _table(summary["methods"], cols, first="method"),
         "<p>Paired, per test handover (same handovers for every method): how often the "
         "stable DS is closer to the recorded giver path than each other method.</p>",
-        _table(s["paired_vs_stable_ds"], ["fraction_reference_gap_smaller",
-                                           "fraction_reference_M1_smaller",
-                                           "mean_gap_difference_m"], first="vs"),
+        _table(summary["paired_vs_stable_ds"], ["fraction_reference_gap_smaller",
+                                                 "fraction_reference_M1_smaller",
+                                                 "mean_gap_difference_m"], first="vs"),
         f"<p class=note>The stable learner is {_esc(info.get('stable_label', 'stable GMR'))} "
         f"(K, ε, metric and gating chosen by validation on held-out participant pairs: "
         f"ε = {info.get('epsilon', float('nan')):.3g} 1/s, {_esc(info.get('metric', '-'))} "
@@ -293,49 +296,47 @@ def _section_moving(kth_path, seed: int, max_test, cmds: list, n_splits: int = 3
     ]
     if n_splits > 1:
         seeds = [seed + k for k in range(n_splits)]
-        rob = moving_target_splits(kth_path, seeds=seeds, first=main_result,
-                                   max_test=max_test, max_train=max_train)
-        s["splits"] = rob
+        robustness = moving_target_splits(kth_path, seeds=seeds, first=main_result,
+                                          max_test=max_test, max_train=max_train)
+        summary["splits"] = robustness
         rows = {}
-        for sp in rob["splits"]:
-            row = {f"gap [m]: {k}": v for k, v in sp["gap_m"].items()}
+        for split in robustness["splits"]:
+            row = {f"gap [m]: {k}": v for k, v in split["gap_m"].items()}
             row.update({f"closer than {k}": v for k, v in
-                        sp["paired_fraction_stable_ds_closer"].items()})
-            rows[f"seed {sp['seed']} (test: not {', '.join(sp['train_pairs'])})"] = row
-        cols_r = list(next(iter(rows.values())))
+                        split["paired_fraction_stable_ds_closer"].items()})
+            rows[f"seed {split['seed']} (test: not {', '.join(split['train_pairs'])})"] = row
         parts += [
             f"<h3>Robustness over {n_splits} participant-pair splits</h3>",
             "<p>Mean aligned position gap per method, and the fraction of test handovers "
             "on which the stable DS is closer than each other method. The stable DS had the "
-            f"smallest mean gap in {rob['stable_ds_best_gap']} of {n_splits} splits.</p>",
-            _table(rows, cols_r, first="split"),
+            f"smallest mean gap in {robustness['stable_ds_best_gap']} of {n_splits} splits.</p>",
+            _table(rows, list(next(iter(rows.values()))), first="split"),
         ]
-        cmds += [f"handover-drake evaluate --experiment moving-target --data {kth_path} "
-                 f"--seed {sd}" + (f" --max-test {max_test}" if max_test else "")
-                 + f" --out out/moving-target-seed{sd}" for sd in seeds[1:]]
+        cmds += [command(other, f"out/moving-target-seed{other}") for other in seeds[1:]]
     parts += [
         _img(figs["moving_target_metrics"], "moving-target comparison"),
         _img(figs["moving_target_paths"], "example test handovers (world frame)"),
     ]
-    return "\n".join(parts), s
+    return "\n".join(parts), summary
 
 
 def _section_simulation(model, max_cases: int, cmds: list) -> tuple[str, dict]:
-    s = run_simulation_cases(model=model, max_cases=max_cases)
-    figs = s.pop("_figures")
+    summary = run_simulation_cases(model=model, max_cases=max_cases)
+    figs = summary.pop("_figures")
     cmds.append("handover-drake evaluate --experiment simulation --out out/simulation")
-    cmds += [f"handover-drake simulate --scenario {n}" for n in s["presets"]]
+    cmds += [f"handover-drake simulate --scenario {n}" for n in summary["presets"]]
     cols = ["description", "target case", "receiver", "success", "release [s]",
             "simulated [s]", "wall [s]"]
     parts = ["<h2>Simulated handovers (Table 2 cases and variations)</h2>",
              "<p>Drake MultibodyPlant with two 7-DoF arms, grippers and the object; the "
              "giver's pose DS (the model above) drives differential IK, the wrist load "
              "along gravity decides the release (section 5).</p>",
-             _table(s["cases"], cols, first="scenario")]
+             _table(summary["cases"], cols, first="scenario")]
     for name, fig in figs.items():
         parts.append(_img(fig, "paths, hand speeds and wrist loads side by side: "
-                          + ", ".join(s["figure_cases"].get(name, [name])), wide=True))
-    first = next((c for c in s["scenarios"] if c.name == "moving"), s["scenarios"][0])
+                          + ", ".join(summary["figure_cases"].get(name, [name])), wide=True))
+    first = next((c for c in summary["scenarios"] if c.name == "moving"),
+                 summary["scenarios"][0])
     svg = _diagram_svg(first, model)
     parts.append(f"<h3>Diagram of '{_esc(first.name)}'</h3>")
     parts.append(_zoomable_svg(svg, "Drake diagram (depth 1, log sinks hidden; "
@@ -343,8 +344,8 @@ def _section_simulation(model, max_cases: int, cmds: list) -> tuple[str, dict]:
                                "to zoom, drag to pan, 'fit' for the whole diagram")
                  if svg.startswith("<") else
                  f"<p class=skip>Diagram SVG skipped: {_esc(svg)}</p>")
-    s.pop("scenarios")
-    return "\n".join(parts), s
+    summary.pop("scenarios")
+    return "\n".join(parts), summary
 
 
 def _diagram_svg(scenario, model) -> str:
@@ -385,13 +386,13 @@ def build_report(out, *, model_path=None, kth_path=None, seed: int = 0, max_test
     body: list[str] = []
     summary: dict = {"model": str(path), "seed": seed}
 
-    def run(name, fn, *a):
-        ts = time.perf_counter()
+    def run(name, section, *arguments):
+        started = time.perf_counter()
         try:
-            h, s = fn(*a)
-            body.append(h)
-            summary[name] = s
-            sections[name] = f"ok ({time.perf_counter() - ts:.1f} s)"
+            section_html, section_summary = section(*arguments)
+            body.append(section_html)
+            summary[name] = section_summary
+            sections[name] = f"ok ({time.perf_counter() - started:.1f} s)"
         except Exception as exc:
             if not isinstance(exc, HandoverError | ImportError | ModuleNotFoundError):
                 detail = traceback.format_exception_only(type(exc), exc)[-1].strip()
