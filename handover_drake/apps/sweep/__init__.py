@@ -16,7 +16,7 @@ Output folder ``out``:
 * ``sweep.json`` — the settings (scenario, seed, randomisation); a resume must match them.
 * ``summary.json`` — success rate, drop count, outcome counts, every outcome's rate with
   its 95 % Wilson confidence interval (``rates``, overall, per fault kind and over the
-  episodes whose receiver cooperates, ``cooperative``: :data:`COOPERATIVE_FAULTS`),
+  episodes whose receiver cooperates, ``cooperative``: ``draws.COOPERATIVE_FAULTS``),
   release-time statistics, episodes per second; written atomically at the end (and
   when interrupted).
 
@@ -24,10 +24,9 @@ An episode function maps ``(scenario, inputs) -> dict`` of :data:`OUTCOME_COLUMN
 :func:`simulate_episode` (the real contact simulation) is the default and
 :func:`kinematic_episode` a fast physics-free one (both hands as pure DS, Theorem 2).
 
-The modules, one job each: :mod:`.draws` (what varies, the episode inputs),
-:mod:`.episodes` (running and classifying one episode), :mod:`.executors` (serial,
-joblib, Dask), :mod:`.store` (the CSV and the resume), :mod:`.summary` (the rates);
-every public name is importable from here.
+Modules: :mod:`.draws` (what varies), :mod:`.episodes` (one episode), :mod:`.executors`
+(serial, joblib, Dask), :mod:`.store` (the files, the resume), :mod:`.summary` (the rates);
+their names that callers use are importable from here.
 """
 
 from __future__ import annotations
@@ -42,47 +41,28 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from handover_drake.apps.sweep import draws, executors, store
 from handover_drake.apps.sweep.draws import (
-    COOPERATIVE_FAULTS,
     FAULT_KINDS,
     NO_RANDOMIZATION,
-    UNCOOPERATIVE_FAULTS,
     Randomization,
     apply_inputs,
-    check_randomization,
     episode_inputs,
     episode_scenario,
     fault_config,
     object_mass,
     supported_fault_kinds,
-    supported_randomization,
 )
 from handover_drake.apps.sweep.episodes import (
     EPISODE_FUNCTIONS,
-    EXCHANGE_POSE_COLUMNS,
-    KINEMATIC_GIVER_START,
-    KINEMATIC_RECEIVER_START,
-    MEET_ANGLE,
-    MEET_DISTANCE,
     OUTCOME_COLUMNS,
-    OUTCOMES,
     classify_outcome,
     episode_row,
     kinematic_episode,
     simulate_episode,
 )
-from handover_drake.apps.sweep.executors import connect_dask, run_episodes
-from handover_drake.apps.sweep.store import (
-    CSV_NAME,
-    SETTINGS_NAME,
-    SUMMARY_NAME,
-    check_resume,
-    csv_cell,
-    open_csv,
-    read_rows,
-    sweep_settings,
-)
-from handover_drake.apps.sweep.summary import RATE_NAMES, outcome_rates, summarize
+from handover_drake.apps.sweep.store import CSV_NAME, read_rows
+from handover_drake.apps.sweep.summary import RATE_NAMES, summarize
 from handover_drake.ds import PoseDS, load_model
 from handover_drake.errors import HandoverError
 from handover_drake.fileio import write_json
@@ -91,13 +71,10 @@ from handover_drake.scenario.config import Scenario, load_scenario
 from handover_drake.scenario.simulate import check_pose_model
 
 __all__ = [
-    "COOPERATIVE_FAULTS", "CSV_NAME", "EPISODE_FUNCTIONS", "EXCHANGE_POSE_COLUMNS", "FAULT_KINDS",
-    "KINEMATIC_GIVER_START", "KINEMATIC_RECEIVER_START", "MEET_ANGLE", "MEET_DISTANCE",
-    "NO_RANDOMIZATION", "OUTCOMES", "OUTCOME_COLUMNS", "RATE_NAMES", "SETTINGS_NAME",
-    "SUMMARY_NAME", "UNCOOPERATIVE_FAULTS", "Randomization", "SweepResult", "apply_inputs",
-    "classify_outcome", "episode_inputs", "episode_row", "episode_scenario", "fault_config",
-    "kinematic_episode", "object_mass", "outcome_rates", "read_rows", "run_sweep",
-    "simulate_episode", "summarize", "supported_fault_kinds",
+    "CSV_NAME", "FAULT_KINDS", "NO_RANDOMIZATION", "OUTCOME_COLUMNS", "RATE_NAMES", "Randomization",
+    "SweepResult", "apply_inputs", "classify_outcome", "episode_inputs", "episode_row",
+    "episode_scenario", "fault_config", "kinematic_episode", "object_mass", "read_rows",
+    "run_sweep", "simulate_episode", "summarize", "supported_fault_kinds",
 ]
 
 
@@ -148,25 +125,25 @@ def run_sweep(
         randomize = Randomization()
     elif randomize in (False, None):
         randomize = NO_RANDOMIZATION
-    randomize = supported_randomization(check_randomization(randomize), scenario)
+    randomize = draws.supported_randomization(draws.check_randomization(randomize), scenario)
     episode_name, episode_fn = _episode_function(episode)
     model = _checked_model(model, episode_name)
 
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise HandoverError(f"--out {out} is a file; give a folder")
-    settings = sweep_settings(scenario, seed, randomize, episode_name, model)
-    check_resume(out, settings)
+    settings = store.sweep_settings(scenario, seed, randomize, episode_name, model)
+    store.check_resume(out, settings)
     columns = list(episode_inputs(randomize, seed, 0)) + list(OUTCOME_COLUMNS)
     csv_path = out / CSV_NAME
     done = {int(r["episode"]) for r in read_rows(csv_path) if r.get("episode", "").isdigit()}
     todo = [i for i in range(int(episodes)) if i not in done]
     tasks = [(episode_fn, scenario, episode_inputs(randomize, seed, i), model) for i in todo]
-    client = connect_dask(dask_scheduler) if dask_scheduler and tasks else None
-    if not (out / SETTINGS_NAME).exists():
-        write_json(out / SETTINGS_NAME, settings)
-    f = open_csv(csv_path, columns)
-    results, backend = run_episodes(tasks, jobs, client, dask_scheduler)
+    client = executors.connect_dask(dask_scheduler) if dask_scheduler and tasks else None
+    if not (out / store.SETTINGS_NAME).exists():
+        write_json(out / store.SETTINGS_NAME, settings)
+    f = store.open_csv(csv_path, columns)
+    results, backend = executors.run_episodes(tasks, jobs, client, dask_scheduler)
 
     writer = csv.writer(f)
     n_new = 0
@@ -176,7 +153,7 @@ def run_sweep(
         with tqdm(total=len(tasks), desc=f"sweep {settings['scenario']}", unit="episode",
                   disable=not progress or not tasks) as bar:
             for row in results:
-                writer.writerow([csv_cell(row.get(c)) for c in columns])
+                writer.writerow([store.csv_cell(row.get(c)) for c in columns])
                 f.flush()
                 n_new += 1
                 bar.update(1)
@@ -195,7 +172,7 @@ def run_sweep(
                             seed=int(seed), backend=backend, jobs=int(jobs),
                             episode_function=episode_name, interrupted=interrupted,
                             episodes_csv=CSV_NAME)
-        write_json(out / SUMMARY_NAME, summary)
+        write_json(out / store.SUMMARY_NAME, summary)
     return SweepResult(out=out, rows=rows, summary=summary)
 
 

@@ -15,15 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
+from handover_drake import geometry
 from handover_drake.apps.sweep.draws import apply_inputs
 from handover_drake.ds import PoseDS, load_model
 from handover_drake.errors import HandoverError
-from handover_drake.geometry import (
-    axis_angle_to_quaternion,
-    integrate_pose,
-    quaternion_product,
-    rotation_angle,
-)
 from handover_drake.resources import default_model_path
 from handover_drake.scenario.simulate import simulate
 
@@ -149,24 +144,24 @@ def kinematic_episode(scenario, inputs: dict, model=None) -> dict:
     turn = {who: np.radians(float(str(inputs[f"{who}_q0_offset_deg"]).split()[0]))
             for who in ("giver", "receiver")}  # about the vertical: the first joint's offset
     p1 = KINEMATIC_GIVER_START[0].copy()
-    Q1 = quaternion_product(axis_angle_to_quaternion([0, 0, turn["giver"]]),
-                            KINEMATIC_GIVER_START[1])
+    Q1 = geometry.quaternion_product(geometry.axis_angle_to_quaternion([0, 0, turn["giver"]]),
+                                     KINEMATIC_GIVER_START[1])
     p2 = KINEMATIC_RECEIVER_START[0] + [inputs["receiver_base_dx"], inputs["receiver_base_dy"], 0]
-    Q2 = quaternion_product(axis_angle_to_quaternion([0, 0, turn["receiver"]]),
-                            KINEMATIC_RECEIVER_START[1])
+    Q2 = geometry.quaternion_product(
+        geometry.axis_angle_to_quaternion([0, 0, turn["receiver"]]), KINEMATIC_RECEIVER_START[1])
     Q1, Q2 = Q1 / np.linalg.norm(Q1), Q2 / np.linalg.norm(Q2)
     dt = 0.01
     met = math.nan
     steps = round(varied.duration / dt)
     for k in range(steps + 1):
-        angle = rotation_angle(Q1, Q2)
+        angle = geometry.rotation_angle(Q1, Q2)
         if np.linalg.norm(p1 - p2) < MEET_DISTANCE and angle < MEET_ANGLE:
             met = k * dt
             break
         V1 = ds(p1, Q1, p2, Q2) * varied.giver.speed_scale
         V2 = ds(p2, Q2, p1, Q1) * varied.receiver.speed_scale
-        p1, Q1 = integrate_pose(p1, Q1, V1, dt)
-        p2, Q2 = integrate_pose(p2, Q2, V2, dt)
+        p1, Q1 = geometry.integrate_pose(p1, Q1, V1, dt)
+        p2, Q2 = geometry.integrate_pose(p2, Q2, V2, dt)
     success = math.isfinite(met)
     row = {
         "outcome": "handed_over" if success else "incomplete",

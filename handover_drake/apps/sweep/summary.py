@@ -64,28 +64,26 @@ def summarize(rows: list[dict], requested: int, new_episodes: int, wall_s: float
     """The ``summary.json`` of a sweep's rows."""
     n = len(rows)
     outcomes = _outcome_counts(rows)
-    successes = sum(_truth(r["success"]) for r in rows)
-    drops = sum(_truth(r["dropped"]) for r in rows)
+    rates = outcome_rates(rows)
+    successes = rates["success"]["count"]
     by_fault: dict[str, dict] = {}
-    for row in rows:
-        counts = by_fault.setdefault(row["fault"], {"episodes": 0, "success": 0, "dropped": 0})
-        counts["episodes"] += 1
-        counts["success"] += int(_truth(row["success"]))
-        counts["dropped"] += int(_truth(row["dropped"]))
-    for fault, counts in by_fault.items():
-        counts["rates"] = outcome_rates([r for r in rows if r["fault"] == fault])
+    for fault in dict.fromkeys(r["fault"] for r in rows):  # in order of first appearance
+        fault_rates = outcome_rates([r for r in rows if r["fault"] == fault])
+        by_fault[fault] = {"episodes": fault_rates["success"]["of"],
+                           "success": fault_rates["success"]["count"],
+                           "dropped": fault_rates["dropped"]["count"], "rates": fault_rates}
     return {
         "episodes": n,
         "episodes_requested": int(requested),
         "complete": set(range(int(requested))) <= {int(r["episode"]) for r in rows},
-        "success_count": int(successes),
+        "success_count": successes,
         "success_rate": successes / n if n else None,
-        "drop_count": int(drops),
+        "drop_count": rates["dropped"]["count"],
         "giver_drop_count": outcomes["dropped"],
         "released_early_count": outcomes["released_early"],
         "error_count": outcomes["error"],
         "outcomes": outcomes,
-        "rates": outcome_rates(rows),
+        "rates": rates,
         "confidence": {"level": CONFIDENCE, "method": CONFIDENCE_METHOD},
         "release_time_s": _release_statistics(rows),
         "by_fault": dict(sorted(by_fault.items())),
