@@ -503,7 +503,13 @@ def _run_train(args):
                                 "default_model.npz)")
         model, report, summary = train_preset_model(args.preset, args.out, seed=args.seed,
                                                     command=_command_line(args))
-        _print_preset(args.preset, model, report, summary)
+        rmse = "".join(f", {k.replace('_', ' ')} {report[k]:.4g}"
+                       for k in ("train_rmse", "test_rmse")
+                       if isinstance(report, dict) and isinstance(report.get(k), float))
+        print(f"trained preset {args.preset!r}: {model.dim}-D, K = {model.n_components}, "
+              f"objective {summary['objective']:.6g}{rmse}, margin "
+              f"{summary['stability_margin']:.4g}, solve time "
+              f"{(summary['solve_time'] or 0) * 1e3:.1f} ms")
         print(f"wrote {Path(args.out)} and {summary_file(args.out)}")
         return 0
     if args.data is None or args.out is None:
@@ -538,15 +544,6 @@ def _run_train(args):
           f"(set-up {info['setup_time'] * 1e3:.1f} ms, total {info['total_time']:.2f} s)")
     print(f"wrote {out} and {summary_file(out)}")
     return 0
-
-
-def _print_preset(preset, model, report, summary) -> None:
-    rmse = "".join(f", {k.replace('_', ' ')} {report[k]:.4g}" for k in ("train_rmse", "test_rmse")
-                   if isinstance(report, dict) and isinstance(report.get(k), float))
-    print(f"trained preset {preset!r}: {model.dim}-D, K = {model.n_components}, "
-          f"objective {summary['objective']:.6g}{rmse}, margin "
-          f"{summary['stability_margin']:.4g}, solve time "
-          f"{(summary['solve_time'] or 0) * 1e3:.1f} ms")
 
 
 def _add_convert(sub):
