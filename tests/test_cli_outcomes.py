@@ -7,8 +7,9 @@ import json
 import subprocess
 import sys
 
-from handover_drake.cli import EXIT_NOT_AS_EXPECTED, _print_simulation, main
+from handover_drake.cli import EXIT_NOT_AS_EXPECTED, main
 from handover_drake.scenario.config import load_scenario
+from handover_drake.scenario.simulate import describe_run
 
 
 def test_a_receiver_that_never_pulls_is_kept_as_expected(tmp_path, capsys):
@@ -52,8 +53,7 @@ def test_the_console_shows_every_warning_of_the_summary(tmp_path, capsys):
     summary = json.loads((out / "summary.json").read_text())
     summary["outcome"]["warnings"] = ["giver arm near a singularity", "receiver arm at a limit"]
     summary["approach"]["outside_domain"] = 1.0
-    _print_simulation(load_scenario("fixed"), summary, out)
-    lines = capsys.readouterr().out.splitlines()
+    lines = describe_run(load_scenario("fixed"), summary)
     assert "  warning: giver arm near a singularity" in lines
     assert "  warning: receiver arm at a limit" in lines
     assert any(line.startswith("  warning: 100 % of a hand's approach lay outside")

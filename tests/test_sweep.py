@@ -27,7 +27,6 @@ from handover_drake.apps.sweep import (
     episode_inputs,
     fault_config,
     kinematic_episode,
-    object_mass,
     read_rows,
     run_sweep,
 )
@@ -110,10 +109,22 @@ def test_fault_kinds_map_to_fault_configs():
         fault_config("gremlins", 0.0, 1)
 
 
-def test_object_masses_come_from_the_models():
-    assert object_mass("cylinder_300g") == pytest.approx(0.3)
-    assert object_mass("cuboid_100g") == pytest.approx(0.1)
-    assert object_mass("cylinder_1kg") == pytest.approx(1.0)
+def test_object_masses_and_sizes_come_from_the_models():
+    """The catalogue read from the SDF files is what the plant simulates (one source)."""
+    from pydrake.systems.framework import DiagramBuilder
+
+    from handover_drake.scenario.config import load_scenario
+    from handover_drake.scenario.objects import OBJECTS
+    from handover_drake.scenario.station import add_plant
+
+    assert {n: OBJECTS[n].mass for n in OBJECTS} == {
+        "cylinder_300g": 0.3, "cuboid_100g": 0.1, "cylinder_1kg": 1.0}
+    for name, model in OBJECTS.items():
+        s = load_scenario("moving")
+        s.object = name
+        station = add_plant(DiagramBuilder(), s)
+        assert station.object_body.default_mass() == model.mass  # parsed from one text
+        assert station.object_half_width == model.half_width
 
 
 def test_sweep_writes_one_row_per_episode_and_a_consistent_summary(scenario, model_path, tmp_path):
@@ -244,7 +255,7 @@ def test_sweep_on_a_dask_local_cluster(scenario, model_path, tmp_path):
 
 def test_unreachable_dask_scheduler_is_a_clean_error(scenario, model_path, tmp_path,
                                                      monkeypatch):
-    monkeypatch.setattr("handover_drake.apps.sweep.DASK_CONNECT_TIMEOUT", 1.0)
+    monkeypatch.setattr("handover_drake.apps.sweep.executors.DASK_CONNECT_TIMEOUT", 1.0)
     with pytest.raises(HandoverError, match="cannot connect to the Dask scheduler"):
         kinematic_sweep(scenario, tmp_path, model_path, 1, dask_scheduler="tcp://127.0.0.1:9")
 

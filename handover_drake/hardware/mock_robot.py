@@ -202,9 +202,35 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None,
     With ``ft_channel`` a wrist F/T sensor at ``X_FS`` in the flange frame (default: the
     flange) publishes on it.
     """
-    s = scenario
     builder = DiagramBuilder()
     builder.AddSystem(LcmInterfaceSystem(lcm)).set_name("lcm_interface")
+    station = _add_mock_plant(builder, scenario)
+    driver, command_rx, status_tx = _add_arm_driver(builder, lcm, station)
+    _add_gripper_messages(builder, lcm, station)
+    ft = _add_wrist_ft(builder, lcm, station, ft_channel, X_FS) if ft_channel else None
+    person = _add_person(builder, lcm, station, scenario, calibration)
+    if meshcat is not None:
+        params = MeshcatVisualizerParams()
+        params.role = Role.kIllustration
+        params.publish_period = 1.0 / 30.0
+        MeshcatVisualizer.AddToBuilder(builder, station.scene_graph, meshcat, params)
+    loggers = _add_loggers(builder, station, driver, person)
+    diagram = builder.Build()
+    diagram.set_name("mock_robot")
+    return MockRobot(
+        diagram=diagram, station=station, scenario=scenario, loggers=loggers,
+        driver=driver, command_receiver=command_rx, status_sender=status_tx,
+        grasp_logic=person["grasp_logic"], person_hand=person["tracked_hand"],
+        giver_hand=person["giver_hand"], object_pose=person["object_pose"],
+        receiver_hand=person["receiver_hand"], wrist_ft=ft,
+        giver_q0=np.radians(scenario.giver.q0_deg),
+        receiver_q0=mount_coordinates(person["first_hand"] @ RECEIVER_HAND_IN_GRASP.inverse()),
+    )
+
+
+def _add_mock_plant(builder, s) -> Station:
+    """The mock robot's plant: the torque-driven arm, the person's floating hand mount, both
+    grippers, the object and the floor."""
     plant, scene_graph = AddMultibodyPlant(s.plant, builder)
     plant.set_name("plant")
     X_WG = pose_from_config(s.giver.base_xyz, s.giver.base_rpy_deg)
@@ -234,7 +260,7 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None,
     plant.set_gravity_enabled(mount, False)  # the person's arm carries itself
     plant.Finalize()
     gripper_mass = sum(plant.get_body(b).default_mass() for b in plant.GetBodyIndices(grippers[0]))
-    station = Station(
+    return Station(
         plant=plant, scene_graph=scene_graph, giver_arm=giver_arm, giver_gripper=grippers[0],
         receiver_arm=mount, receiver_gripper=grippers[1], object_instance=obj,
         object_body=plant.GetBodyByName("object", obj), giver_weld=welds[0],
@@ -245,17 +271,21 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None,
             s.receiver.base_xyz, s.receiver.base_rpy_deg),
     )
 
-    # The arm's driver, with the gripper as its tool load (at the closed finger positions).
+
+def _add_arm_driver(builder, lcm, station: Station):
+    """The arm's driver over the iiwa messages, with the gripper as its tool load (at the
+    closed finger positions). Returns ``(driver, command receiver, status sender)``."""
+    plant = station.plant
     ctx = plant.CreateDefaultContext()
-    plant.SetPositions(ctx, grippers[0], station.finger_positions(True))
-    flange = plant.GetFrameByName("tool0", giver_arm)
-    M_tool = plant.CalcSpatialInertia(ctx, flange, plant.GetBodyIndices(grippers[0]))
-    control_plant = driver_control_plant(X_WG, M_tool)
+    plant.SetPositions(ctx, station.giver_gripper, station.finger_positions(True))
+    flange = plant.GetFrameByName("tool0", station.giver_arm)
+    M_tool = plant.CalcSpatialInertia(ctx, flange, plant.GetBodyIndices(station.giver_gripper))
+    control_plant = driver_control_plant(station.X_W_giver_base, M_tool)
     driver_config = IiwaDriver(control_mode="position_only", lcm_bus="default",
                                desired_kp_gains=np.full(7, DRIVER_KP))
-    driver = SimIiwaDriver.AddToBuilder(builder, plant, giver_arm, driver_config, control_plant)
+    driver = SimIiwaDriver.AddToBuilder(builder, plant, station.giver_arm, driver_config,
+                                        control_plant)
     driver.set_name("sim_iiwa_driver")
-
     command_sub = builder.AddSystem(LcmSubscriberSystem.Make(
         ch.IIWA_COMMAND, lcmt_iiwa_command, lcm, use_cpp_serializer=True))
     command_sub.set_name("iiwa_command_subscriber")
@@ -265,7 +295,6 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None,
     builder.Connect(driver.GetOutputPort("position_measured"),
                     command_rx.GetInputPort("position_measured"))
     builder.Connect(command_rx.GetOutputPort("position"), driver.GetInputPort("position"))
-
     status_tx = builder.AddSystem(IiwaStatusSender(7))
     status_tx.set_name("iiwa_status_sender")
     for name in ("position_commanded", "position_measured", "velocity_estimated",
@@ -276,8 +305,13 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None,
         use_cpp_serializer=True))
     status_pub.set_name("iiwa_status_publisher")
     builder.Connect(status_tx.get_output_port(), status_pub.get_input_port())
+    return driver, command_rx, status_tx
 
-    # The gripper over the WSG messages.
+
+def _add_gripper_messages(builder, lcm, station: Station) -> None:
+    """The robot's gripper over the WSG messages: commands to finger targets, finger states
+    and forces to the status."""
+    plant, gripper = station.plant, station.giver_gripper
     closed = station.finger_positions(True)
     wsg_sub = builder.AddSystem(LcmSubscriberSystem.Make(
         ch.WSG_COMMAND, lcmt_schunk_wsg_command, lcm, use_cpp_serializer=True))
@@ -289,11 +323,11 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None,
     fingers_ref.set_name("wsg_finger_targets")
     builder.Connect(wsg_rx.GetOutputPort("position"), fingers_ref.GetInputPort("position"))
     builder.Connect(fingers_ref.GetOutputPort("desired_state"),
-                    plant.get_desired_state_input_port(grippers[0]))
-    giver_fingers = AddFingerSensor(builder, plant, grippers[0], "giver_finger_sensor")
+                    plant.get_desired_state_input_port(gripper))
+    giver_fingers = AddFingerSensor(builder, plant, gripper, "giver_finger_sensor")
     wsg_state = builder.AddSystem(FingerStateToWsgState())
     wsg_state.set_name("wsg_state")
-    builder.Connect(plant.get_state_output_port(grippers[0]), wsg_state.GetInputPort("state"))
+    builder.Connect(plant.get_state_output_port(gripper), wsg_state.GetInputPort("state"))
     wsg_tx = builder.AddSystem(SchunkWsgStatusSender())
     wsg_tx.set_name("wsg_status_sender")
     builder.Connect(wsg_state.get_output_port(), wsg_tx.get_input_port(0))
@@ -304,38 +338,47 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None,
     wsg_pub.set_name("wsg_status_publisher")
     builder.Connect(wsg_tx.get_output_port(), wsg_pub.get_input_port())
 
-    ft = None
-    if ft_channel:
-        sensor = AddWristWrenchSensor(builder, plant, welds[0],
-                                      plant.GetBodyByName("palm", grippers[0]),
-                                      name="giver_wrist_sensor")
-        ft = builder.AddSystem(WristWrenchToForceTorque(plant, flange, X_FS))
-        ft.set_name("wrist_ft_sensor")
-        builder.Connect(sensor.get_output_port(), ft.GetInputPort("wrist_wrench"))
-        builder.Connect(plant.get_body_poses_output_port(), ft.GetInputPort("body_poses"))
-        ft_pub = builder.AddSystem(LcmPublisherSystem.Make(
-            ft_channel, lcmt_force_torque, lcm, publish_period=FT_PERIOD))
-        ft_pub.set_name("wrist_ft_publisher")
-        builder.Connect(ft.get_output_port(), ft_pub.get_input_port())
 
-    # The person: hand from the mocap channel, grasp logic and pull as in simulation.
-    X_WM = X_WG @ calibration.X_BM
+def _add_wrist_ft(builder, lcm, station: Station, channel: str, X_FS):
+    """A wrist F/T sensor at ``X_FS`` in the flange frame publishing on ``channel``; returns
+    its reading system."""
+    plant = station.plant
+    sensor = AddWristWrenchSensor(builder, plant, station.giver_weld,
+                                  plant.GetBodyByName("palm", station.giver_gripper),
+                                  name="giver_wrist_sensor")
+    flange = plant.GetFrameByName("tool0", station.giver_arm)
+    ft = builder.AddSystem(WristWrenchToForceTorque(plant, flange, X_FS))
+    ft.set_name("wrist_ft_sensor")
+    builder.Connect(sensor.get_output_port(), ft.GetInputPort("wrist_wrench"))
+    builder.Connect(plant.get_body_poses_output_port(), ft.GetInputPort("body_poses"))
+    ft_pub = builder.AddSystem(LcmPublisherSystem.Make(
+        channel, lcmt_force_torque, lcm, publish_period=FT_PERIOD))
+    ft_pub.set_name("wrist_ft_publisher")
+    builder.Connect(ft.get_output_port(), ft_pub.get_input_port())
+    return ft
+
+
+def _add_person(builder, lcm, station: Station, s, calibration) -> dict:
+    """The person: the hand from the mocap channel on the floating mount, and the grasp
+    logic, gripper and pull as in simulation. Returns its systems by role, and the hand's
+    first pose (``first_hand``)."""
+    plant = station.plant
+    X_WM = station.X_W_giver_base @ calibration.X_BM
     first_hand = first_person_hand_pose(s)
     mocap_sub = builder.AddSystem(LcmSubscriberSystem.Make(ch.MOCAP, mocap_frame_t, lcm))
     mocap_sub.set_name("mocap_subscriber")
-    person_hand = builder.AddSystem(MocapHandPose(X_WM, calibration.hand_body, s.plant.time_step,
-                                                  first_hand))
-    person_hand.set_name("person_tracked_hand")
-    builder.Connect(mocap_sub.get_output_port(), person_hand.GetInputPort("mocap_frame"))
+    tracked_hand = builder.AddSystem(MocapHandPose(X_WM, calibration.hand_body,
+                                                   s.plant.time_step, first_hand))
+    tracked_hand.set_name("person_tracked_hand")
+    builder.Connect(mocap_sub.get_output_port(), tracked_hand.GetInputPort("mocap_frame"))
     hand_mount = builder.AddSystem(PersonHandMount())
     hand_mount.set_name("person_hand_mount")
-    builder.Connect(person_hand.GetOutputPort("pose"), hand_mount.GetInputPort("hand_pose"))
+    builder.Connect(tracked_hand.GetOutputPort("pose"), hand_mount.GetInputPort("hand_pose"))
     mount_ref = builder.AddSystem(HandMountReference())
     mount_ref.set_name("person_mount_reference")
     builder.Connect(hand_mount.GetOutputPort("pose"), mount_ref.GetInputPort("pose"))
     builder.Connect(mount_ref.GetOutputPort("state_desired"),
-                    plant.get_desired_state_input_port(mount))
-
+                    plant.get_desired_state_input_port(station.receiver_arm))
     giver_hand = AddFramePoseSource(builder, plant, station.giver_grasp, "giver_hand_pose",
                                     GIVER_HAND_IN_GRASP)
     receiver_hand = AddFramePoseSource(builder, plant, station.receiver_grasp,
@@ -357,13 +400,14 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None,
     )
     builder.Connect(receiver_hand.get_output_port(), grasp_logic.GetInputPort("hand_pose"))
     builder.Connect(grasp_target.GetOutputPort("target"), grasp_logic.GetInputPort("target_pose"))
-    person_fingers = AddFingerSensor(builder, plant, grippers[1], "person_finger_sensor")
+    person_fingers = AddFingerSensor(builder, plant, station.receiver_gripper,
+                                     "person_finger_sensor")
     builder.Connect(person_fingers.GetOutputPort("finger_force"),
                     grasp_logic.GetInputPort("finger_force"))
     builder.Connect(person_fingers.GetOutputPort("finger_width"),
                     grasp_logic.GetInputPort("finger_width"))
     person_gripper = AddGripperCommand(
-        builder, plant, grippers[1], station.finger_positions(False),
+        builder, plant, station.receiver_gripper, station.finger_positions(False),
         station.finger_positions(True), name="person_gripper_command",
         closing_speed=s.receiver.finger_closing_speed,
         opening_speed=s.receiver.finger_opening_speed, initially_closed=False,
@@ -372,37 +416,32 @@ def build_mock_robot(lcm: DrakeLcm, scenario, calibration, meshcat=None,
     builder.Connect(grasp_logic.GetOutputPort("grip"), person_gripper.GetInputPort("grip"))
     builder.Connect(grasp_logic.GetOutputPort("pull_offset"),
                     hand_mount.GetInputPort("displacement"))
+    return {"tracked_hand": tracked_hand, "giver_hand": giver_hand,
+            "receiver_hand": receiver_hand, "object_pose": object_pose,
+            "grasp_logic": grasp_logic, "first_hand": first_hand}
 
-    if meshcat is not None:
-        params = MeshcatVisualizerParams()
-        params.role = Role.kIllustration
-        params.publish_period = 1.0 / 30.0
-        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, params)
 
-    period = 0.01
+def _add_loggers(builder, station: Station, driver, person: dict) -> dict:
+    """The mock robot's logs, every 10 ms: the hands, the object, the arm, the fingers and
+    the person's grasp phase."""
+    plant, period = station.plant, 0.01
     loggers = {
-        "giver_pose": LogVectorOutput(giver_hand.get_output_port(), builder, period),
-        "receiver_pose": LogVectorOutput(receiver_hand.get_output_port(), builder, period),
-        "object_pose": LogVectorOutput(object_pose.get_output_port(), builder, period),
-        "giver_q": LogVectorOutput(driver.GetOutputPort("position_measured"), builder, period),
-        "giver_fingers": LogVectorOutput(plant.get_state_output_port(grippers[0]), builder,
+        "giver_pose": LogVectorOutput(person["giver_hand"].get_output_port(), builder, period),
+        "receiver_pose": LogVectorOutput(person["receiver_hand"].get_output_port(), builder,
                                          period),
-        "receiver_fingers": LogVectorOutput(plant.get_state_output_port(grippers[1]), builder,
-                                            period),
-        "person_phase": LogVectorOutput(grasp_logic.GetOutputPort("phase"), builder, period),
+        "object_pose": LogVectorOutput(person["object_pose"].get_output_port(), builder,
+                                       period),
+        "giver_q": LogVectorOutput(driver.GetOutputPort("position_measured"), builder, period),
+        "giver_fingers": LogVectorOutput(plant.get_state_output_port(station.giver_gripper),
+                                         builder, period),
+        "receiver_fingers": LogVectorOutput(
+            plant.get_state_output_port(station.receiver_gripper), builder, period),
+        "person_phase": LogVectorOutput(person["grasp_logic"].GetOutputPort("phase"), builder,
+                                        period),
     }
     for name, logger in loggers.items():
         logger.set_name(f"log_{name}")
-    diagram = builder.Build()
-    diagram.set_name("mock_robot")
-    return MockRobot(
-        diagram=diagram, station=station, scenario=s, loggers=loggers,
-        driver=driver, command_receiver=command_rx, status_sender=status_tx,
-        grasp_logic=grasp_logic, person_hand=person_hand, giver_hand=giver_hand,
-        object_pose=object_pose, receiver_hand=receiver_hand, wrist_ft=ft,
-        giver_q0=np.radians(s.giver.q0_deg),
-        receiver_q0=mount_coordinates(first_hand @ RECEIVER_HAND_IN_GRASP.inverse()),
-    )
+    return loggers
 
 
 def handover_outcome(mock: MockRobot, context) -> dict:

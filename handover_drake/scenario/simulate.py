@@ -158,6 +158,42 @@ def verdict(s: Scenario, outcome: dict, events: dict) -> dict:
     return {"status": status, "expected": expected, "reason": reason}
 
 
+def _when(t) -> str:
+    """An event time for the console: seconds, or "never" for one that did not happen."""
+    return "never" if t is None else f"{t} s"
+
+
+def describe_run(scenario, summary: dict) -> list[str]:
+    """A run in a few lines for the console (``handover-drake simulate``): the verdict, the
+    events, where the exchange was, every warning of ``summary`` and the timing."""
+    ev, o, v = summary["events"], summary["outcome"], summary["verdict"]
+    word = {"success": "SUCCESS", "expected": "AS EXPECTED", "failed": "FAILED"}[v["status"]]
+    released = ""
+    if o["released"]:
+        released = (" (after the load transfer)" if o["released_after_load_transfer"]
+                    else " (before the receiver carried the load)")
+    where = (f"exchange at {summary['exchange_position']} m" if summary["exchange_position"]
+             else f"no exchange (closest hand distance {o['min_hand_distance_m']} m)")
+    lines = [
+        f"{scenario.name}: {word}: {v['reason']} ({scenario.target_case} target, "
+        f"{scenario.receiver.behaviour} receiver, {scenario.object})",
+        f"  joint grasp {_when(ev['joint_grasp'])}, load zero crossing "
+        f"{_when(ev['zero_crossing'])}, release {_when(ev['release'])}{released}, "
+        f"retreat {_when(ev['retract'])}",
+        f"  {where}; dropped {o['dropped']}, in receiver's grip "
+        f"{o['object_in_receiver_grip']}, in giver's grip {o['object_in_giver_grip']}",
+    ]
+    lines += [f"  warning: {warning}" for warning in o.get("warnings", [])]
+    outside = (summary.get("approach") or {}).get("outside_domain")
+    if outside:
+        lines.append(f"  warning: {100 * outside:.0f} % of a hand's approach lay outside the "
+                     "states the model was trained on (approach.outside_domain in summary.json)")
+    t = summary["timing"]
+    lines.append(f"  {t['simulated_s']} s simulated in {t['wall_s']} s (real-time factor "
+                 f"{t['real_time_factor']})")
+    return lines
+
+
 def check_duration(duration) -> float:
     """``duration`` as a float, or :class:`ScenarioError` unless it is positive and finite."""
     try:
