@@ -192,6 +192,30 @@ def _check_path_argument(flag: str, value):
     return value
 
 
+def _add_topic_options(p):
+    p.add_argument("--topic", default=None,
+                   help="--format mcap: the demonstrating hand's pose topic (default "
+                   "/giver/hand_pose)")
+    p.add_argument("--receiver-topic", default=None,
+                   help="--format mcap: the receiver's hand pose topic, turned into the "
+                   "target (default /receiver/hand_pose)")
+    p.add_argument("--target-topic", default=None,
+                   help="--format mcap: the target pose topic, instead of --receiver-topic")
+
+
+def _topic_options(args, fmt) -> dict:
+    """The ``mcap`` loader's topic options of ``--topic``, ``--receiver-topic`` and
+    ``--target-topic`` (refused with another format)."""
+    given = {k: getattr(args, k) for k in ("topic", "receiver_topic", "target_topic")
+             if getattr(args, k) is not None}
+    if fmt != "mcap":
+        _refuse_together(f"--format {fmt}", [f"--{k.replace('_', '-')}" for k in given],
+                         "topics name what an MCAP recording (--format mcap) holds")
+    elif "receiver_topic" in given and "target_topic" in given:
+        raise HandoverError("give --receiver-topic or --target-topic, not both")
+    return given
+
+
 def _check_model_argument(flag: str, value):
     """A ``--model`` path: exists, is a file, and is a model (checked by loading it)."""
     if value is None:
@@ -217,7 +241,8 @@ def _add_evaluate(sub):
                    help="model file (.npz); default: the shipped default model")
     p.add_argument("--data", default=None,
                    help="demonstrations (file or folder); default: SYNTHETIC handovers")
-    p.add_argument("--format", default=None, help="kth, stl, robottasks, lasa or csv")
+    p.add_argument("--format", default=None, help="kth, stl, robottasks, lasa, csv or mcap")
+    _add_topic_options(p)
     p.add_argument("--experiment", choices=("table1", "moving-target", "simulation"),
                    default="table1",
                    help="table1: roll out the model from every demonstration (fixed targets); "
@@ -266,7 +291,8 @@ def _run_evaluate(args):
                          "those flags set the moving-target experiment")
     if args.experiment == "simulation":
         _refuse_together("--experiment simulation",
-                         _given(args, d, "data", "format", "n_train", "split", "seed"),
+                         _given(args, d, "data", "format", "n_train", "split", "seed",
+                                "topic", "receiver_topic", "target_topic"),
                          "the simulation cases use the scenario presets, not demonstrations")
         # lazy import: the command's stack, loaded when it runs (fast --help)
         from handover_drake.scenario.simulate import check_pose_model
@@ -274,11 +300,13 @@ def _run_evaluate(args):
         check_pose_model(args.model)
     if args.experiment == "moving-target":
         _refuse_together("--experiment moving-target",
-                         _given(args, d, "model", "format", "n_train", "split"),
+                         _given(args, d, "model", "format", "n_train", "split", "topic",
+                                "receiver_topic", "target_topic"),
                          "it trains its own models on the STL KTH handovers given by --data")
     if args.experiment == "table1" and args.data is None:
         _refuse_together("evaluate without --data", _given(args, d, "format", "n_train",
-                                                           "split"),
+                                                           "split", "topic", "receiver_topic",
+                                                           "target_topic"),
                          "they choose how --data is read and split; the synthetic "
                          "demonstrations have a fixed split")
     out = Path(args.out)
@@ -314,7 +342,8 @@ def _run_evaluate(args):
             model = load_model(path)
             train, test, source, split = ex.evaluation_demonstrations(
                 args.data, args.format, seed=args.seed, n_train=args.n_train,
-                split=args.split, with_info=True)
+                split=args.split, with_info=True,
+                loader_options=_topic_options(args, args.format))
             _check_same_dimension(model, path, train)
             s = ex.run_evaluation(
                 model, train, test, stage, source=f"{source}; model {path}",
@@ -493,7 +522,7 @@ def _add_train(sub):
     p.add_argument("--half-space", action="store_true",
                    help="train on the half-space x̂ < 0 (the model is used with mirroring)")
     p.add_argument("--format", default=None,
-                   choices=("xy", "kth", "stl", "robottasks", "lasa", "csv"),
+                   choices=("xy", "kth", "stl", "robottasks", "lasa", "csv", "mcap"),
                    help="xy (default for .npz and .csv): ξ/V pairs; otherwise a "
                    "demonstration format")
     p.add_argument("--epsilon", type=_auto_or_float, default="auto",
@@ -506,6 +535,7 @@ def _add_train(sub):
                    "motion directions (direction), or auto")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--preset", default=None, help="a named recipe, e.g. 'default'")
+    _add_topic_options(p)
     p.set_defaults(run=_run_train)
 
 
@@ -519,7 +549,8 @@ def _run_train(args):
     if args.preset is not None:
         _refuse_together("--preset", _given(args, defaults, "data", "format", "components",
                                             "method", "solver", "half_space", "epsilon",
-                                            "metric", "gating"),
+                                            "metric", "gating", "topic", "receiver_topic",
+                                            "target_topic"),
                          "a preset fixes its data and settings; drop them or drop --preset")
         return _run_train_preset(args)
     if args.data is None or args.out is None:
@@ -544,9 +575,10 @@ def _run_train(args):
         if data.suffix.lower() not in (".npz", ".csv"):
             raise HandoverError(
                 f"cannot tell the format of {data}; pass --format (xy for ξ/V pairs, or kth, "
-                "stl, robottasks, lasa, csv for demonstrations)")
+                "stl, robottasks, lasa, csv, mcap for demonstrations)")
         fmt = "xy"
-    summary = {"data": str(data), "format": fmt, "half_space": bool(args.half_space)}
+    topics = _topic_options(args, fmt)
+    summary = {"data": str(data), "format": fmt, "half_space": bool(args.half_space), **topics}
     fit_kw = {}
     if fmt == "xy":
         X, Y = load_training_pairs(data)
@@ -559,7 +591,7 @@ def _run_train(args):
 
         # --half-space: train in x̂ < 0; a set with no demonstration there is mirrored into it.
         ts = load_training_set(data, fmt, half_space="mirror" if args.half_space else False,
-                               seed=args.seed)
+                               seed=args.seed, **topics)
         X, Y, X_test, Y_test = ts.X_train, ts.Y_train, ts.X_test, ts.Y_test
         summary["data_info"] = ts.info
         moving = [d for d in ts.demos_train if np.ndim(d.target_p) == 2]
@@ -779,7 +811,11 @@ def _run_simulate(args):
         else:
             result = simulate(scenario, model=model, duration=args.duration)
         result.save_log(stage / "log.npz")
-        names = {"log": "log.npz"}
+        # lazy import: the command's stack, loaded when it runs (fast --help)
+        from handover_drake.scenario.recording import write_run_mcap
+
+        write_run_mcap(result, stage / "run.mcap")
+        names = {"log": "log.npz", "mcap": "run.mcap"}
         if args.html:
             names["replay"] = "replay.html"
         if args.plots:
@@ -870,6 +906,8 @@ def _add_sweep(sub):
                    "hands as pure DS, no physics (fast)")
     p.add_argument("--no-randomize", action="store_true",
                    help="run the scenario as it is in every episode")
+    p.add_argument("--record", action="store_true",
+                   help="write each episode's MCAP log to DIR/recordings/episode_NNNNN.mcap")
     p.set_defaults(run=_run_sweep)
 
 
@@ -885,7 +923,7 @@ def _run_sweep(args):
     result = run_sweep(
         args.scenario, args.episodes, jobs=args.jobs, seed=args.seed, out=args.out,
         dask_scheduler=args.dask_scheduler, randomize=not args.no_randomize,
-        episode=args.episode, model=args.model,
+        episode=args.episode, model=args.model, record=args.record,
     )
     # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.evaluation.statistics import format_rate
@@ -906,6 +944,11 @@ def _run_sweep(args):
     if s["episodes"] > args.episodes:
         print(f"  note: {result.csv_path} holds {s['episodes']} episodes from an earlier run, "
               f"more than the {args.episodes} asked for; the summary covers all of them")
+    if "recordings" in s:
+        r = s["recordings"]
+        print(f"  {r['count']} episode logs in {result.out / r['folder']}"
+              + (f"; {len(r['episodes_without_recording'])} finished episodes have none "
+                 "(run before --record)" if r["episodes_without_recording"] else ""))
     print(f"wrote {result.csv_path} and {result.out / 'summary.json'}")
     return 0
 

@@ -29,6 +29,7 @@ RANKS = {
     "resources": 1,
     "models": 1,
     "ds": 2,
+    "logs": 2,
     "data": 3,
     "evaluation": 3,
     "systems": 4,

@@ -806,7 +806,8 @@ def _write(out, summary: dict, figs: dict) -> None:
 
 def evaluation_demonstrations(data=None, format: str | None = None, *, seed: int = 0,
                               n_train: int | None = None, preset: str = "default",
-                              split: str = "auto", with_info: bool = False):
+                              split: str = "auto", with_info: bool = False,
+                              loader_options: dict | None = None):
     """Train/test demonstrations for :func:`run_evaluation` and a description of them.
 
     With ``data`` (a path) and ``format``: :func:`handover_drake.data.load_training_set`
@@ -814,6 +815,7 @@ def evaluation_demonstrations(data=None, format: str | None = None, *, seed: int
     ``split``: ``"auto"`` (that split if a demonstration starts in ``x̂ < 0``, else a seeded
     split of all), ``"half-space"`` or ``"random"``; the description says which).
     ``with_info`` adds a fourth item: the split made (``"half-space"`` or ``"random"``).
+    ``loader_options`` go to the format's loader (e.g. the ``mcap`` format's topics).
     Without: the SYNTHETIC train/test demonstrations of the training preset the shipped
     default model was trained on (:func:`handover_drake.data.presets.preset_demonstrations`:
     25 from ``x̂ < 0`` and 25 from anywhere, as section 4.1).
@@ -823,11 +825,12 @@ def evaluation_demonstrations(data=None, format: str | None = None, *, seed: int
         source = f"SYNTHETIC: preset_demonstrations({preset!r}, seed={seed})"
         return (train, test, source, "half-space") if with_info else (train, test, source)
     if format is None:
-        raise DataError("--data needs --format (kth, stl, robottasks, lasa or csv)")
+        raise DataError("--data needs --format (kth, stl, robottasks, lasa, csv or mcap)")
     choice = {"auto": "auto", "half-space": True, "random": False}
     if split not in choice:
         raise DataError(f"split must be one of {sorted(choice)}; got {split!r}")
-    ts = load_training_set(data, format, seed=seed, n_train=n_train, half_space=choice[split])
+    ts = load_training_set(data, format, seed=seed, n_train=n_train, half_space=choice[split],
+                           **(loader_options or {}))
     source = f"{data} ({format}; {ts.info['split']} split)"
     if ts.info.get("split_note"):
         source += f"; {ts.info['split_note']}"

@@ -114,6 +114,12 @@ def _run_hardware(args):
         reason = loop.run_realtime(args.duration, should_stop=lambda: sigint.requested,
                                    log=lambda m: print(m, flush=True),
                                    log_period=args.log_period)
+    out = Path(args.out)
+    # lazy import: the command's stack, loaded when it runs (fast --help)
+    from handover_drake.hardware.recording import hardware_run_record
+    from handover_drake.logs import write_run_mcap
+
+    write_run_mcap(out / "run.mcap", hardware_run_record(loop, scenario.name))
     rel = controller.systems["release"]
     events = rel.events(rel.GetMyContextFromRoot(loop.context))
     summary = {
@@ -127,14 +133,14 @@ def _run_hardware(args):
         "first_status_q_rad": q0.tolist(),
         "wrist_load_source": config.ft_channel or "joint_torque_external",
         "messages": {c: n for c, n in loop.monitor.counts.items()},
+        "files": {"mcap": str(out / "run.mcap")},
     }
-    out = Path(args.out)
     write_json(out / "summary.json", summary)
     lat = summary["status_to_command_latency"]
     print(f"ended: {reason} at t = {loop.time:.2f} s; release phase {summary['release_phase']}; "
           f"status-to-command latency median {lat['median_ms'] or 0:.3f} ms, p99 "
           f"{lat['p99_ms'] or 0:.2f} ms")
-    print(f"wrote {out / 'summary.json'}")
+    print(f"wrote {out / 'summary.json'} and {out / 'run.mcap'}")
     return 0
 
 
@@ -174,18 +180,27 @@ def _run_mock_robot(args):
           f"reading {ch.IIWA_COMMAND}, {ch.WSG_COMMAND}, {ch.MOCAP}", flush=True)
     start = time.monotonic()
     d0 = hand_distance(mock, sim.get_context())
+    wall_clock = []  # (simulated time, wall time): the MCAP log's wall time alongside
     with SigintStop() as sigint:
         while not sigint.requested:
             t = sim.get_context().get_time() + 0.05
             if args.duration is not None and t > args.duration:
                 break
+            wall_clock.append((sim.get_context().get_time(), time.time()))
             sim.AdvanceTo(t)
     outcome = handover_outcome(mock, sim.get_context())
     outcome["hand_distance_m"] = {"start": d0, "end": hand_distance(mock, sim.get_context())}
     t_sim, wall = sim.get_context().get_time(), time.monotonic() - start
+    out = Path(args.out)
+    # lazy import: the command's stack, loaded when it runs (fast --help)
+    from handover_drake.hardware.recording import mock_robot_record
+    from handover_drake.logs import write_run_mcap
+
+    write_run_mcap(out / "run.mcap", mock_robot_record(mock, sim.get_context(), wall_clock))
     summary = {"command": "mock-robot", "lcm_url": args.lcm_url, "scenario": scenario.name,
-               "simulated_s": t_sim, "wall_s": wall, "outcome": outcome}
-    write_json(Path(args.out) / "summary.json", summary)
+               "simulated_s": t_sim, "wall_s": wall, "outcome": outcome,
+               "files": {"mcap": str(out / "run.mcap")}}
+    write_json(out / "summary.json", summary)
     print(f"simulated {t_sim:.2f} s in {wall:.2f} s; handed over: {outcome['success']} "
           f"(object in the person's grip {outcome['object_in_receiver_grip']}, robot's "
           f"gripper open {outcome['giver_open']})")
@@ -196,7 +211,15 @@ def _add_mock_mocap(sub):
     p = sub.add_parser("mock-mocap", help="play a recorded human hand on the mocap channel")
     _common(p)
     p.add_argument("--recording", default=None,
-                   help="npz with t, taker_p, taker_Q, giver_p (default: the shipped KTH excerpt)")
+                   help="npz with t, taker_p, taker_Q, giver_p (default: the shipped KTH "
+                   "excerpt), or an .mcap file whose --topic is played as recorded")
+    p.add_argument("--topic", default=None,
+                   help="the hand pose topic of an .mcap --recording (default "
+                   "/receiver/hand_pose; foxglove.PoseInFrame, FrameTransform or ROS 2 "
+                   "PoseStamped/TransformStamped)")
+    p.add_argument("--recording-frame", choices=("world", "mocap"), default=None,
+                   help="the frame of the .mcap poses (default: the topic's frame id): world "
+                   "(converted through the calibration) or mocap (published as they are)")
     p.add_argument("--dropout", nargs=2, type=float, action="append", default=[],
                    metavar=("START", "LENGTH"), help="publish nothing from START for LENGTH s")
     p.set_defaults(run=_run_mock_mocap)
@@ -204,15 +227,25 @@ def _add_mock_mocap(sub):
 
 def _run_mock_mocap(args):
     # lazy import: the command's stack, loaded when it runs (fast --help)
-    from handover_drake.hardware.mock_mocap import MOCAP_RATE, MocapPlayer, run_mock_mocap
+    from handover_drake.hardware.mock_mocap import (
+        DEFAULT_MCAP_TOPIC,
+        MOCAP_RATE,
+        MocapPlayer,
+        is_mcap,
+        run_mock_mocap,
+    )
     from handover_drake.hardware.station import SigintStop
     from handover_drake.scenario import load_scenario
 
     if args.recording is not None and not Path(args.recording).is_file():
         raise HandoverError(f"recording {args.recording} not found")
+    if not is_mcap(args.recording) and (args.topic or args.recording_frame):
+        raise HandoverError("--topic and --recording-frame choose what an .mcap --recording "
+                            "plays; give an .mcap file or drop them")
     scenario = load_scenario(args.scenario)
     player = MocapPlayer(scenario, _calibration(args.calibration), args.recording,
-                         dropouts=args.dropout)
+                         dropouts=args.dropout, topic=args.topic or DEFAULT_MCAP_TOPIC,
+                         recording_frame=args.recording_frame)
     lcm = _lcm(args.lcm_url)
     print(f"mock mocap on {args.lcm_url}: {ch.MOCAP} at {MOCAP_RATE:g} Hz, body "
           f"{player.body!r}, {player.t[-1]:.2f} s of recording then held", flush=True)

@@ -30,6 +30,7 @@ from __future__ import annotations
 import copy
 import csv
 import dataclasses
+import functools
 import io
 import json
 import logging
@@ -60,12 +61,15 @@ from handover_drake.geometry import (
 from handover_drake.resources import default_model_path
 from handover_drake.scenario.config import Scenario, load_scenario, scenario_to_yaml
 from handover_drake.scenario.faults import FaultConfig
+from handover_drake.scenario.recording import write_run_mcap
 from handover_drake.scenario.simulate import check_pose_model, simulate
 
 #: Seconds to wait for a Dask scheduler to answer.
 DASK_CONNECT_TIMEOUT = 10.0
 
 CSV_NAME = "episodes.csv"
+#: Subfolder of the episodes' MCAP logs (``sweep --record``).
+RECORDINGS_NAME = "recordings"
 SETTINGS_NAME = "sweep.json"
 SUMMARY_NAME = "summary.json"
 
@@ -346,11 +350,18 @@ def classify_outcome(success, dropped, released, in_giver, released_early,
     return "incomplete"
 
 
-def simulate_episode(scenario, inputs: dict, model=None) -> dict:
+def recording_path(folder, index: int) -> Path:
+    """The MCAP log of episode ``index`` in a sweep's ``recordings/`` folder."""
+    return Path(folder) / f"episode_{int(index):05d}.mcap"
+
+
+def simulate_episode(scenario, inputs: dict, model=None, record_dir=None) -> dict:
     """One episode on the real contact simulation (:func:`handover_drake.scenario.simulate`),
     ended once its outcome is physically settled (``stop_when_settled``: the object lying
     free on the floor, or held by the receiver's fingers only with both arms at rest at
-    their start; ``benchmarks/bench_settle.py`` shows the same outcomes as running on)."""
+    their start; ``benchmarks/bench_settle.py`` shows the same outcomes as running on).
+    With ``record_dir`` its MCAP log is written there (:func:`recording_path`) before its
+    row is returned, so every episode with a row has its recording."""
     s = apply_inputs(scenario, inputs)
     drake_log = logging.getLogger("drake")  # keep per-plant warnings off the progress bar
     level = drake_log.level
@@ -359,6 +370,8 @@ def simulate_episode(scenario, inputs: dict, model=None) -> dict:
         result = simulate(s, model=model, stop_when_settled=True)
     finally:
         drake_log.setLevel(level)
+    if record_dir is not None:
+        write_run_mcap(result, recording_path(record_dir, inputs["episode"]))
     return episode_row(result)
 
 
@@ -702,6 +715,17 @@ def summarize(rows: list[dict], requested: int, new_episodes: int, wall_s: float
     }
 
 
+def _recordings(out: Path, rows: list[dict], record: bool) -> dict:
+    """The summary's ``recordings``: the folder and the finished episodes without a log."""
+    folder = out / RECORDINGS_NAME
+    if not record and not folder.is_dir():
+        return {}
+    missing = [int(r["episode"]) for r in rows
+               if not recording_path(folder, int(r["episode"])).is_file()]
+    return {"recordings": {"folder": RECORDINGS_NAME, "count": len(rows) - len(missing),
+                           "episodes_without_recording": missing}}
+
+
 def _settings(scenario, seed, randomize, episode_name, model) -> dict:
     try:
         scenario_text = scenario_to_yaml(scenario)
@@ -728,6 +752,7 @@ def run_sweep(
     episode: str | Callable = "simulate",
     model=None,
     progress: bool = True,
+    record: bool = False,
 ) -> SweepResult:
     """Run ``episodes`` randomised episodes of ``scenario``; see the module docstring.
 
@@ -737,7 +762,10 @@ def run_sweep(
     :class:`Randomization`, ``True`` for the default one, ``False``/``None`` for none.
     ``episode``: ``"simulate"``, ``"kinematic"`` or a picklable function
     ``(scenario, inputs, model=None) -> dict``. ``model``: path of the pose DS (None =
-    the shipped default). Returns a :class:`SweepResult`.
+    the shipped default). ``record``: write each new episode's MCAP log to
+    ``out/recordings/episode_NNNNN.mcap`` (simulated episodes only; episodes finished
+    before, when resuming, keep what they have: the summary lists those without a log).
+    Returns a :class:`SweepResult`.
     """
     if isinstance(episodes, bool) or not isinstance(episodes, int | np.integer) or episodes < 1:
         raise HandoverError(f"episodes must be a positive integer; got {episodes!r}")
@@ -768,6 +796,9 @@ def run_sweep(
     else:
         episode_name = f"{episode.__module__}.{episode.__qualname__}"
         episode_fn = episode
+    if record and episode_name != "simulate":
+        raise HandoverError("--record writes the simulation's logs; it needs --episode "
+                            f"simulate, not {episode_name}")
     if model is not None and not isinstance(model, str | os.PathLike):
         raise HandoverError("model must be a path to a saved pose DS (.npz) for a sweep")
     model = None if model is None else str(model)
@@ -806,6 +837,8 @@ def run_sweep(
     csv_path = out / CSV_NAME
     done = {int(r["episode"]) for r in read_rows(csv_path) if r.get("episode", "").isdigit()}
     todo = [i for i in range(int(episodes)) if i not in done]
+    if record:
+        episode_fn = functools.partial(simulate_episode, record_dir=str(out / RECORDINGS_NAME))
     tasks = [(episode_fn, scenario, episode_inputs(randomize, seed, i), model) for i in todo]
     client = _connect_dask(dask_scheduler) if dask_scheduler and tasks else None
     if not settings_path.exists():
@@ -847,6 +880,6 @@ def run_sweep(
         summary = summarize(rows, episodes, n_new, wall, scenario=settings["scenario"],
                             seed=int(seed), backend=backend, jobs=int(jobs),
                             episode_function=episode_name, interrupted=interrupted,
-                            episodes_csv=CSV_NAME)
+                            episodes_csv=CSV_NAME, **_recordings(out, rows, record))
         write_json(out / SUMMARY_NAME, summary)
     return SweepResult(out=out, rows=rows, summary=summary)

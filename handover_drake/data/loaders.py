@@ -43,6 +43,10 @@
     pose ``receiver_x, ..., receiver_qz`` (turned into the target as for ``kth``).
     Without either, the target is the demonstration's final pose.
 
+``"mcap"``
+    MCAP recordings, one demonstration per file: a hand pose topic and a target or
+    receiver pose topic (:mod:`handover_drake.data.mcap_loader`).
+
 Every CSV file may also be gzip-compressed, named ``NAME.csv.gz`` (how the recordings
 in the repository's ``data/`` folder are stored): wherever a ``.csv`` file is read or
 searched for, ``.csv.gz`` is read the same way. A folder holding the same ``NAME`` both
@@ -65,10 +69,11 @@ from scipy.io import loadmat
 from scipy.io.matlab import MatReadError
 
 from handover_drake.data.demonstration import QUATERNION_TOLERANCE, Demonstration, giver_target_pose
+from handover_drake.data.mcap_loader import load_mcap
 from handover_drake.errors import DataError
 from handover_drake.fileio import atomic_path, write_text
 
-FORMATS = ("kth", "stl", "robottasks", "lasa", "csv")
+FORMATS = ("kth", "stl", "robottasks", "lasa", "csv", "mcap")
 
 #: File endings read as CSV: plain, and gzip-compressed.
 CSV_SUFFIXES = (".csv", ".csv.gz")
@@ -96,7 +101,7 @@ CSV_COLUMNS = {
 def load_demonstrations(path, format: str, **options) -> list[Demonstration]:
     """Read every demonstration under ``path`` in ``format`` (see the module docstring)."""
     readers = {"kth": load_kth, "stl": load_stl, "robottasks": load_robottasks,
-               "lasa": load_lasa, "csv": load_csv}
+               "lasa": load_lasa, "csv": load_csv, "mcap": load_mcap}
     if format not in readers:
         raise DataError(f"unknown data format {format!r}; choose one of {', '.join(FORMATS)}")
     path = Path(path)

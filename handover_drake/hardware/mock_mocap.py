@@ -1,7 +1,8 @@
 """The mock motion capture: a recorded human hand played on the mocap channel.
 
 The shipped KTH excerpt's taker's right hand (or another recording with ``t``, ``taker_p``,
-``taker_Q``, ``giver_p``) is placed in the world as the simulation's replayed receiver is
+``taker_Q``, ``giver_p``; an MCAP recording's pose topic is played as recorded instead) is
+placed in the world as the simulation's replayed receiver is
 (:func:`~handover_drake.scenario.builder.replay_poses`: cut at its recorded grasp, its grasp
 at the scenario's exchange site), expressed in the paper's hand frame H, and published in
 the *mocap's own frame* M: ``X_MH = (X_WB · X_BM)⁻¹ · X_WH`` with the calibration's X_BM, at
@@ -14,8 +15,11 @@ import time
 
 import numpy as np
 
+from handover_drake import geometry as geo
+from handover_drake.errors import DataError
 from handover_drake.hardware import channels as ch
 from handover_drake.hardware.systems import make_mocap_frame
+from handover_drake.logs import read_pose_topic
 from handover_drake.scenario import station as st
 from handover_drake.scenario.controllers import grasp_offset, replay_poses
 from handover_drake.systems.poses import pose_from_vector, pose_vector
@@ -44,15 +48,57 @@ def replay_hand_poses(scenario, recording=None):
     return t / max(s.receiver.replay_speed, 1e-9), H[:, :3], H[:, 3:]
 
 
+#: The hand pose topic played from an MCAP recording unless another is named.
+DEFAULT_MCAP_TOPIC = "/receiver/hand_pose"
+#: Frames an MCAP recording's poses may be in: the world (converted through the calibration
+#: into the mocap frame) or the mocap frame itself (published as recorded).
+RECORDING_FRAMES = ("world", "mocap")
+
+
+def is_mcap(path) -> bool:
+    return path is not None and str(path).lower().endswith(".mcap")
+
+
+def mcap_hand_poses(scenario, calibration, path, topic: str = DEFAULT_MCAP_TOPIC,
+                    frame: str | None = None):
+    """``(t, p, Q)``: the hand poses of ``topic`` of an MCAP recording, in the world, played
+    as recorded (times from its first message). ``frame`` says what frame the poses are in,
+    ``world`` or ``mocap``; by default the topic's own frame id, which must then be one of
+    them."""
+    track = read_pose_topic(path, topic)
+    frame = frame or track.frame_id
+    if frame not in RECORDING_FRAMES:
+        raise DataError(
+            f"{path}: the poses of {topic!r} are in frame {track.frame_id!r}; the mock mocap "
+            "plays poses in the world (converted into the mocap frame through the calibration) "
+            "or in the mocap frame (as they are): give --recording-frame world or mocap")
+    Q = geo.as_unit_quaternions(track.Q, f"{path} {topic} quaternion")
+    if frame == "mocap":
+        X_WM = st.pose_from_config(scenario.giver.base_xyz,
+                                   scenario.giver.base_rpy_deg) @ calibration.X_BM
+        H = np.array([pose_vector(X_WM @ pose_from_vector(np.concatenate([pi, qi])))
+                      for pi, qi in zip(track.p, Q, strict=True)])
+        return track.t - track.t[0], H[:, :3], H[:, 3:]
+    return track.t - track.t[0], track.p, Q
+
+
 class MocapPlayer:
     """Frames of a recorded hand in the mocap frame, by time since the start of playing.
 
-    ``dropouts`` is a list of ``(start_s, duration_s)`` during which no frame is published
-    (a person walking out of the tracked volume) — for tests of the watchdog.
+    ``recording``: an ``.npz`` of both hands (placed at the scenario's exchange site, see
+    :func:`replay_hand_poses`) or an ``.mcap`` file whose pose ``topic`` is played as recorded
+    (:func:`mcap_hand_poses`, ``recording_frame`` the poses' frame). ``dropouts`` is a list of
+    ``(start_s, duration_s)`` during which no frame is published (a person walking out of the
+    tracked volume) — for tests of the watchdog.
     """
 
-    def __init__(self, scenario, calibration, recording=None, dropouts=()):
-        self.t, self.p, self.Q = replay_hand_poses(scenario, recording)
+    def __init__(self, scenario, calibration, recording=None, dropouts=(),
+                 topic: str = DEFAULT_MCAP_TOPIC, recording_frame: str | None = None):
+        if is_mcap(recording):
+            self.t, self.p, self.Q = mcap_hand_poses(scenario, calibration, recording, topic,
+                                                     recording_frame)
+        else:
+            self.t, self.p, self.Q = replay_hand_poses(scenario, recording)
         X_WB = st.pose_from_config(scenario.giver.base_xyz, scenario.giver.base_rpy_deg)
         self._X_MW = (X_WB @ calibration.X_BM).inverse()
         self.body = calibration.hand_body

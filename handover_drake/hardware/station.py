@@ -389,6 +389,11 @@ def build_hardware_controller(lcm, scenario, calibration, q_measured, model=None
         "fault": LogVectorOutput(out("safety.fault"), builder, period),
         "giver_twist_command": LogVectorOutput(giver.GetOutputPort("twist_command"), builder,
                                                period),
+        # the rest of what the run's MCAP log holds
+        "giver_joints": LogVectorOutput(out("giver.state_estimated"), builder, period),
+        "giver_wrist_wrench": LogVectorOutput(out("giver.wrist_wrench"), builder, period),
+        "giver_gripper_width": LogVectorOutput(out("giver.gripper.width"), builder, period),
+        "pose_age": LogVectorOutput(out("safety.pose_age"), builder, period),
     }
     for name, logger in loggers.items():
         logger.set_name(f"log_{name}")
@@ -505,6 +510,8 @@ class HardwareControllerLoop:
         self.cycle_times: list[float] = []
         self.command_times: list[float] = []
         self.latest_status_time = None
+        #: ``(robot time s, wall time s since the epoch)`` at the start of each cycle.
+        self.wall_clock: list[tuple[float, float]] = []
         #: Robot time of the last cycle, s (None before the first).
         self.last_cycle = None
         self.monitor = MessageMonitor(lcm, controller.station.channels())
@@ -534,6 +541,7 @@ class HardwareControllerLoop:
         """One cycle for the status of robot time ``t`` (the two phases of the class
         docstring): the commands first, then the controllers for the next status."""
         t0 = time.perf_counter()
+        self.wall_clock.append((t, time.time()))
         lim = self.controller.station.limiter
         target = t + lim.offset + EVENT_SLACK
         if target > self.context.get_time():

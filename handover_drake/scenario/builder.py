@@ -141,6 +141,15 @@ def build_handover(scenario, model=None, meshcat=None) -> HandoverDiagram:
         "receiver_joints": sd.GetOutputPort("receiver.state_estimated"),
         "giver_joint_grasp": gd.GetOutputPort("joint_grasp"),
         "contact_forces": contacts.GetOutputPort("forces"),
+        # What the run's MCAP log adds: the wrist wrenches, the gripper openings and the
+        # receiver's hand as the giver's camera delivers it (late, noisy, held in dropouts).
+        "giver_wrist_wrench": sd.GetOutputPort("giver.wrist_wrench"),
+        "receiver_wrist_wrench": sd.GetOutputPort("receiver.wrist_wrench"),
+        "giver_gripper_width": sd.GetOutputPort("giver.gripper.width"),
+        "receiver_gripper_width": sd.GetOutputPort("receiver.gripper.width"),
+        "perceived_receiver_pose": gd.GetOutputPort("perceived_receiver_hand_pose"),
+        "perceived_receiver_tracking": gd.GetOutputPort("perceived_receiver_hand_tracking"),
+        "perceived_receiver_age": gd.GetOutputPort("perceived_receiver_hand_age"),
     }
     # One log of every signal: a Multiplexer (C++) into one log sink.
     layout = tuple((name, port.size()) for name, port in logged.items())

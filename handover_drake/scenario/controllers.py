@@ -22,7 +22,8 @@ gripper mass, gravity, finger positions) are numbers. Each controller is a ``Dia
         and with ``joint_grasp_input`` (hardware) joint_grasp (1), with
         ``speed_scale_input`` speed_scale (1)
     outputs: desired_state (14), gripper.desired_state (4), joint_grasp (1),
-        twist_command (6), load (1), release_phase (1), load_state, release_state
+        twist_command (6), load (1), release_phase (1), load_state, release_state,
+        perceived_receiver_hand_pose (7), _tracking (1), _age (1, s): its camera's view
 
 ``receiver_controller`` (an arm receiver, ``arm_ds`` / ``fixed_site``)::
 
@@ -392,6 +393,8 @@ def MakeGiverController(scenario, pose_ds, arm: ArmConstants, *,
         builder.Connect(latch.GetOutputPort("target_pose"), giver_ds.GetInputPort("target_pose"))
         systems["giver_exchange_target"] = latch
     builder.ExportOutput(cue_out, "joint_grasp")
+    for name in ("pose", "tracking", "age"):  # what the giver sees, for the logs
+        builder.ExportOutput(camera.GetOutputPort(name), f"perceived_receiver_hand_{name}")
     builder.ExportOutput(giver_filter.GetOutputPort("twist_command"), "twist_command")
     builder.ExportOutput(giver_load.GetOutputPort("load"), "load")
     builder.ExportOutput(release.GetOutputPort("phase"), "release_phase")
