@@ -880,7 +880,27 @@ def _run_diagram(args):
     return 0
 
 
-COMMANDS += [_add_simulate, _add_diagram]
+def _add_view_mcap(sub):
+    p = sub.add_parser("view-mcap", help="draw the Foxglove layout's panels (3-D paths, "
+                       "speeds, wrist loads, events) from a run's MCAP log as a PNG")
+    p.add_argument("mcap", help="a run.mcap written by simulate, hardware or mock-robot")
+    p.add_argument("--out", default=None, help="PNG to write (default: beside it, panels.png)")
+    p.set_defaults(run=_run_view_mcap)
+
+
+def _run_view_mcap(args):
+    # lazy import: matplotlib takes ~1.5 s to import and only figures need it
+    from handover_drake.evaluation.mcap_panels import render_run_panels
+
+    src = Path(args.mcap)
+    out = Path(args.out) if args.out else src.with_name("panels.png")
+    if out.suffix.lower() != ".png":
+        raise HandoverError(f"--out must name a .png file; got {out}")
+    print(f"wrote {render_run_panels(src, out)}")
+    return 0
+
+
+COMMANDS += [_add_simulate, _add_diagram, _add_view_mcap]
 
 
 # --- sweep (Monte-Carlo robustness runs) ------------------------------------------------
@@ -957,7 +977,8 @@ COMMANDS.append(_add_sweep)
 COMMANDS.extend(HARDWARE_COMMANDS)
 
 # --help lists the commands in the order of the work: learn, simulate, evaluate, scale out.
-_HELP_ORDER = ("train", "convert", "simulate", "diagram", "evaluate", "validate-mirroring",
+_HELP_ORDER = ("train", "convert", "simulate", "diagram", "view-mcap", "evaluate",
+               "validate-mirroring",
                "sweep", "report", *HARDWARE_COMMAND_NAMES)
 COMMANDS.sort(
     key=lambda add: _HELP_ORDER.index(add.__name__.removeprefix("_add_").replace("_", "-"))

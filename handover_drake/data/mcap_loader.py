@@ -38,9 +38,9 @@ def mcap_files(path) -> list[Path]:
     return files
 
 
-def _at(t, track):
-    """The poses of ``track`` at times ``t`` (see the module docstring)."""
-    tt = track.t
+def _at(ns, track):
+    """The poses of ``track`` at log times ``ns`` (see the module docstring)."""
+    t, tt = (ns - ns[0]) * 1e-9, (track.log_time_ns - ns[0]) * 1e-9
     p = np.column_stack([np.interp(t, tt, track.p[:, k]) for k in range(3)])
     Q = make_sign_continuous(track.Q)
     Q = np.column_stack([np.interp(t, tt, Q[:, k]) for k in range(4)])
@@ -62,13 +62,13 @@ def load_mcap(path, *, topic: str = DEFAULT_HAND_TOPIC, target_topic: str | None
             if track.frame_id != hand.frame_id:
                 raise DataError(f"{f}: {topic!r} is in frame {hand.frame_id!r} but {name!r} "
                                 f"in {track.frame_id!r}; both must be in one frame")
-        p_o, Q_o = _at(hand.t, other)
+        p_o, Q_o = _at(hand.log_time_ns, other)
         if receiver_topic is not None:
             p_d, Q_d = giver_target_pose(p_o, Q_o, target_offset)
         else:
             p_d, Q_d = p_o, Q_o
         demos.append(Demonstration(
-            t=hand.t - hand.t[0], p=hand.p, Q=hand.Q, target_p=p_d, target_Q=Q_d,
+            t=hand.t, p=hand.p, Q=hand.Q, target_p=p_d, target_Q=Q_d,
             source=f"{f} ({topic})",
             meta={"format": "mcap", "frame_id": hand.frame_id, "target_topic": target_topic,
                   "receiver_topic": receiver_topic,

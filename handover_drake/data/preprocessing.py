@@ -367,7 +367,8 @@ def make_training_set(
 
 
 #: Keyword options of :func:`load_training_set` that go to the loader.
-LOADER_OPTIONS = {"target_offset", "rate", "giver_bone", "taker_bone", "units"}
+LOADER_OPTIONS = {"target_offset", "rate", "giver_bone", "taker_bone", "units",
+                  "topic", "target_topic", "receiver_topic"}
 
 #: The value of ``target_offset`` that estimates the offset from the data.
 FINAL_MEAN = "final_mean"

@@ -78,8 +78,8 @@ def mcap_hand_poses(scenario, calibration, path, topic: str = DEFAULT_MCAP_TOPIC
                                    scenario.giver.base_rpy_deg) @ calibration.X_BM
         H = np.array([pose_vector(X_WM @ pose_from_vector(np.concatenate([pi, qi])))
                       for pi, qi in zip(track.p, Q, strict=True)])
-        return track.t - track.t[0], H[:, :3], H[:, 3:]
-    return track.t - track.t[0], track.p, Q
+        return track.t, H[:, :3], H[:, 3:]
+    return track.t, track.p, Q
 
 
 class MocapPlayer:

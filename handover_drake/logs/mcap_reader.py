@@ -54,8 +54,10 @@ class TopicInfo:
 
 @dataclasses.dataclass
 class PoseTrack:
-    """A pose topic's samples: ``t (N,)`` s (log times), ``p (N, 3)`` m, ``Q (N, 4)``
-    quaternions scalar-first as recorded, and the frame they are expressed in."""
+    """A pose topic's samples: ``t (N,)`` s since its first message (``log_time_ns`` are
+    the messages' log times, ns, as recorded: a wall clock's count from 1970 would lose its
+    sub-microsecond digits as seconds in a double), ``p (N, 3)`` m, ``Q (N, 4)`` quaternions
+    scalar-first as recorded, and the frame they are expressed in."""
 
     t: np.ndarray
     p: np.ndarray
@@ -184,4 +186,4 @@ def read_pose_topic(path, topic: str) -> PoseTrack:
     if np.any(bad):
         raise DataError(f"{path}: topic {topic!r}: message {int(np.argmax(bad))} holds a NaN "
                         "or infinite pose")
-    return PoseTrack(ns * 1e-9, p, Q, frames.pop(), ns)
+    return PoseTrack((ns - ns[0]) * 1e-9, p, Q, frames.pop(), ns)
