@@ -27,6 +27,7 @@ BENCHMARKS = (
     ("bench_sweep.py", [], ["--repeats", "1", "--throughput-episodes", "4",
                             "--fault-episodes", "40"]),
     ("bench_hardware.py", ["--repeats", "3"], ["--repeats", "1"]),
+    ("bench_mcap.py", ["--repeats", "3"], ["--repeats", "1"]),
 )
 
 

@@ -276,7 +276,7 @@ def test_train_reads_an_mcap_folder_with_named_topics(tmp_path):
         with open(tmp_path / f"take_{k}.mcap", "wb") as f:
             w = Writer(f)
             for i, ti in enumerate(d.t):
-                ns = int(round(ti * 1e9))
+                ns = round(ti * 1e9)
                 for topic, pose in (("/lab/giver", np.concatenate([d.p[i], d.Q[i]])),
                                     ("/lab/target", np.concatenate([
                                         d.target_positions()[i], d.target_quaternions()[i]]))):
@@ -361,7 +361,7 @@ def test_sweep_record_writes_one_log_per_episode_and_resumes(tmp_path):
     assert r.summary["recordings"]["count"] == 2
     info = topics(out / "recordings" / "episode_00002.mcap")
     assert info["/giver/hand_pose"].count == 31  # 0.3 s at 10 ms, both ends
-    with pytest.raises(HandoverError, match="--record .* needs --episode simulate"):
+    with pytest.raises(HandoverError, match=r"--record .* needs --episode simulate"):
         run_sweep(s, 3, out=tmp_path / "k", progress=False, record=True, episode="kinematic")
 
 
@@ -409,3 +409,26 @@ def test_bad_mcap_inputs_name_the_problem(run, tmp_path, capsys):
         assert main(argv) == 1, argv
         err = capsys.readouterr().err.strip()
         assert "\n" not in err and message in err, (argv, err)
+
+
+def test_the_foxglove_layout_names_topics_and_fields_a_run_has(run):
+    """Every message path of docs/foxglove/handover_layout.json is a field of a message of
+    the simulated run's topics (a renamed topic or field breaks the layout)."""
+    from pathlib import Path
+
+    out, _ = run
+    layout = json.loads((Path(__file__).resolve().parents[1] / "docs" / "foxglove" /
+                         "handover_layout.json").read_text())
+    paths = [p["value"] for cfg in layout["configById"].values() for p in cfg.get("paths", [])]
+    paths += list(layout["configById"]["3D!handover"]["topics"])
+    paths += [cfg["topicToRender"] for cfg in layout["configById"].values()
+              if "topicToRender" in cfg]
+    assert len(paths) >= 10
+    for value in paths:
+        topic, _, field = value.partition(".")
+        assert topic in SIMULATION_TOPICS, value
+        if field:
+            (_, _, msg), *_ = read_messages(out / "run.mcap", topic)
+            for key in field.split("."):
+                assert key in msg, value
+                msg = msg[key]
