@@ -22,6 +22,7 @@ from pathlib import Path
 
 from handover_drake import __version__
 from handover_drake.apps.hardware_commands import HARDWARE_COMMAND_NAMES, HARDWARE_COMMANDS
+from handover_drake.apps.log_commands import LOG_COMMANDS, add_topic_options, topic_options
 from handover_drake.errors import HandoverError
 
 # (name, add-arguments function) pairs, filled in below; order = order in --help.
@@ -210,7 +211,8 @@ def _add_evaluate(sub):
                    help="model file (.npz); default: the shipped default model")
     p.add_argument("--data", default=None,
                    help="demonstrations (file or folder); default: SYNTHETIC handovers")
-    p.add_argument("--format", default=None, help="kth, stl, robottasks, lasa or csv")
+    p.add_argument("--format", default=None, help="kth, stl, robottasks, lasa, csv or mcap")
+    add_topic_options(p)
     p.add_argument("--experiment", choices=("table1", "moving-target", "simulation"),
                    default="table1",
                    help="table1: roll out the model from every demonstration (fixed targets); "
@@ -259,7 +261,8 @@ def _run_evaluate(args):
                          "those flags set the moving-target experiment")
     if args.experiment == "simulation":
         _refuse_together("--experiment simulation",
-                         _given(args, defaults, "data", "format", "n_train", "split", "seed"),
+                         _given(args, defaults, "data", "format", "n_train", "split", "seed",
+                                "topic", "receiver_topic", "target_topic"),
                          "the simulation cases use the scenario presets, not demonstrations")
         # lazy import: the command's stack, loaded when it runs (fast --help)
         from handover_drake.scenario.simulate import check_pose_model
@@ -267,11 +270,13 @@ def _run_evaluate(args):
         check_pose_model(args.model)
     if args.experiment == "moving-target":
         _refuse_together("--experiment moving-target",
-                         _given(args, defaults, "model", "format", "n_train", "split"),
+                         _given(args, defaults, "model", "format", "n_train", "split", "topic",
+                                "receiver_topic", "target_topic"),
                          "it trains its own models on the STL KTH handovers given by --data")
     if args.experiment == "table1" and args.data is None:
-        _refuse_together("evaluate without --data", _given(args, defaults, "format", "n_train",
-                                                           "split"),
+        _refuse_together("evaluate without --data",
+                         _given(args, defaults, "format", "n_train", "split", "topic",
+                                "receiver_topic", "target_topic"),
                          "they choose how --data is read and split; the synthetic "
                          "demonstrations have a fixed split")
     out = Path(args.out)
@@ -290,14 +295,7 @@ def _run_evaluate(args):
             summary = experiments.run_moving_target(
                 args.data, stage, train_fraction=args.train_fraction,
                 n_components=args.n_components, seed=args.seed, max_test=args.max_test)
-            print(f"moving-target test on {summary['info']['n_test']} handovers "
-                  f"(trained on {summary['info']['n_train']}):")
-            for name, row in summary["methods"].items():
-                print(f"  {name:34s} M1={row['M1']:.4f} M2={row['M2']:.4f} "
-                      f"M3={row['M3']:.4f} gap={row['mean_aligned_position_gap_m'] * 100:.1f} cm")
-            for name, row in summary["paired_vs_stable_ds"].items():
-                print(f"  stable DS closer than {name}: in "
-                      f"{row['fraction_reference_gap_smaller']:.0%} of the test handovers")
+            print("\n".join(experiments.describe_moving_target(summary)))
         else:
             # lazy import: the command's stack, loaded when it runs (fast --help)
             from handover_drake.ds import load_model
@@ -307,23 +305,15 @@ def _run_evaluate(args):
             model = load_model(path)
             train, test, source, split = experiments.evaluation_demonstrations(
                 args.data, args.format, seed=args.seed, n_train=args.n_train,
-                split=args.split, with_info=True)
+                split=args.split, with_info=True,
+                loader_options=topic_options(args, args.format))
             experiments.check_model_dimension(model, path, train)
             summary = experiments.run_evaluation(
                 model, train, test, stage, source=f"{source}; model {path}",
                 figure5_skipped=None if split == "half-space" else
                 "the split is random: no side of x̂ = 0 was left untrained")
             print(f"Table 1 on {source} with model {path}:")
-            for name, row in summary["table1"].items():
-                print(f"  {name:5s} ({row['n_trajectories']:3d}) M1={row['M1']:.4f} "
-                      f"M2={row['M2']:.4f} M3={row['M3']:.4f}")
-            if summary["figure5"]:
-                for name, row in summary["figure5"].items():
-                    print(f"  x̂>0, {name:13s} M1={row['M1']:.4f} M2={row['M2']:.4f} "
-                          f"M3={row['M3']:.4f}")
-            else:
-                print("  Figure 5 (the untrained side x̂ > 0) skipped: "
-                      f"{summary['figure5_skipped']}")
+            print("\n".join(experiments.describe_evaluation(summary)))
     print(f"wrote {out}/summary.json")
     return 0
 
@@ -475,7 +465,7 @@ def _add_train(sub):
     p.add_argument("--half-space", action="store_true",
                    help="train on the half-space x̂ < 0 (the model is used with mirroring)")
     p.add_argument("--format", default=None,
-                   choices=("xy", "kth", "stl", "robottasks", "lasa", "csv"),
+                   choices=("xy", "kth", "stl", "robottasks", "lasa", "csv", "mcap"),
                    help="xy (default for .npz and .csv): ξ/V pairs; otherwise a "
                    "demonstration format")
     p.add_argument("--epsilon", type=_auto_or_float, default="auto",
@@ -488,6 +478,7 @@ def _add_train(sub):
                    "motion directions (direction), or auto")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--preset", default=None, help="a named recipe, e.g. 'default'")
+    add_topic_options(p)
     p.set_defaults(run=_run_train)
 
 
@@ -499,7 +490,8 @@ def _run_train(args):
     if args.preset is not None:
         _refuse_together("--preset", _given(args, defaults, "data", "format", "components",
                                             "method", "solver", "half_space", "epsilon",
-                                            "metric", "gating"),
+                                            "metric", "gating", "topic", "receiver_topic",
+                                            "target_topic"),
                          "a preset fixes its data and settings; drop them or drop --preset")
         if args.out is None:
             raise HandoverError("--preset needs --out MODEL (e.g. handover_drake/resources/"
@@ -534,7 +526,8 @@ def _run_train(args):
     model, summary = train_model(
         args.data, args.out, format=args.format, components=components, method=args.method,
         solver=args.solver, half_space=args.half_space, epsilon=args.epsilon,
-        metric=args.metric, gating=args.gating, seed=args.seed, command=_command_line(args))
+        metric=args.metric, gating=args.gating, seed=args.seed, command=_command_line(args),
+        loader_options=topic_options(args, args.format or "xy"))
     info = model.info
     print(f"trained {model.dim}-D model, K = {model.n_components}, {info['method_name']} "
           f"({info['solver']}), {info['metric']} metric, {info['gating']} gating, "
@@ -650,7 +643,11 @@ def _run_simulate(args):
         else:
             result = simulate(scenario, model=model, duration=args.duration)
         result.save_log(stage / "log.npz")
-        names = {"log": "log.npz"}
+        # lazy import: the command's stack, loaded when it runs (fast --help)
+        from handover_drake.scenario.recording import write_run_mcap
+
+        write_run_mcap(result, stage / "run.mcap")
+        names = {"log": "log.npz", "mcap": "run.mcap"}
         if args.html:
             names["replay"] = "replay.html"
         if args.plots:
@@ -709,7 +706,7 @@ def _run_diagram(args):
     return 0
 
 
-COMMANDS += [_add_simulate, _add_diagram]
+COMMANDS += [_add_simulate, _add_diagram, *LOG_COMMANDS]
 
 
 # --- sweep (Monte-Carlo robustness runs) ------------------------------------------------
@@ -735,6 +732,8 @@ def _add_sweep(sub):
                    "hands as pure DS, no physics (fast)")
     p.add_argument("--no-randomize", action="store_true",
                    help="run the scenario as it is in every episode")
+    p.add_argument("--record", action="store_true",
+                   help="write each episode's MCAP log to DIR/recordings/episode_NNNNN.mcap")
     p.set_defaults(run=_run_sweep)
 
 
@@ -750,7 +749,7 @@ def _run_sweep(args):
     result = run_sweep(
         args.scenario, args.episodes, jobs=args.jobs, seed=args.seed, out=args.out,
         dask_scheduler=args.dask_scheduler, randomize=not args.no_randomize,
-        episode=args.episode, model=args.model,
+        episode=args.episode, model=args.model, record=args.record,
     )
     # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.evaluation.statistics import format_rate
@@ -772,6 +771,12 @@ def _run_sweep(args):
     if summary["episodes"] > args.episodes:
         print(f"  note: {result.csv_path} holds {summary['episodes']} episodes from an earlier "
               f"run, more than the {args.episodes} asked for; the summary covers all of them")
+    if "recordings" in summary:
+        recordings = summary["recordings"]
+        print(f"  {recordings['count']} episode logs in {result.out / recordings['folder']}"
+              + (f"; {len(recordings['episodes_without_recording'])} finished episodes have "
+                 "none (run before --record)" if recordings["episodes_without_recording"]
+                 else ""))
     print(f"wrote {result.csv_path} and {result.out / 'summary.json'}")
     return 0
 
@@ -780,7 +785,8 @@ COMMANDS.append(_add_sweep)
 COMMANDS.extend(HARDWARE_COMMANDS)
 
 # --help lists the commands in the order of the work: learn, simulate, evaluate, scale out.
-_HELP_ORDER = ("train", "convert", "simulate", "diagram", "evaluate", "validate-mirroring",
+_HELP_ORDER = ("train", "convert", "simulate", "diagram", "view-mcap", "evaluate",
+               "validate-mirroring",
                "sweep", "report", *HARDWARE_COMMAND_NAMES)
 COMMANDS.sort(
     key=lambda add: _HELP_ORDER.index(add.__name__.removeprefix("_add_").replace("_", "-"))

@@ -31,6 +31,7 @@ RANKS = {
     "resources": 1,
     "models": 1,
     "ds": 2,
+    "logs": 2,
     "data": 3,
     "evaluation": 3,
     "systems": 4,
@@ -52,7 +53,7 @@ SCENARIO_RANKS = {
     "controller_parts": 3, "fault_injection": 3,
     "giver_controller": 4, "receiver_controller": 4,
     "builder": 5,
-    "simulate": 6, "approach": 6, "settle": 6, "plots": 6,
+    "simulate": 6, "approach": 6, "settle": 6, "plots": 6, "recording": 6,
     "replay": 7,
 }
 #: The settings layer: loading a scenario imports none of these (no system, no diagram).

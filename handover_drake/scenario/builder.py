@@ -174,6 +174,15 @@ def _add_log(builder, station: Station, giver: GiverController,
         "receiver_joints": station_out("receiver.state_estimated"),
         "giver_joint_grasp": giver_out("joint_grasp"),
         "contact_forces": contacts.GetOutputPort("forces"),
+        # What the run's MCAP log adds: the wrist wrenches, the gripper openings and the
+        # receiver's hand as the giver's camera delivers it (late, noisy, held in dropouts).
+        "giver_wrist_wrench": station_out("giver.wrist_wrench"),
+        "receiver_wrist_wrench": station_out("receiver.wrist_wrench"),
+        "giver_gripper_width": station_out("giver.gripper.width"),
+        "receiver_gripper_width": station_out("receiver.gripper.width"),
+        "perceived_receiver_pose": giver_out("perceived_receiver_hand_pose"),
+        "perceived_receiver_tracking": giver_out("perceived_receiver_hand_tracking"),
+        "perceived_receiver_age": giver_out("perceived_receiver_hand_age"),
     }
     layout = tuple((name, port.size()) for name, port in logged.items())
     mux = builder.AddNamedSystem(LOG_MULTIPLEXER, Multiplexer([n for _, n in layout]))

@@ -20,7 +20,9 @@ Inputs (declared in :attr:`GiverController.inputs`): ``hand_pose`` (7),
 (4; the fingers' own positions and rates, with the light hold), and for the hardware mode
 ``joint_grasp`` (1) and ``speed_scale`` (1). Outputs: ``desired_state`` (14),
 ``gripper.desired_state`` (4), ``joint_grasp`` (1), ``twist_command`` (6), ``load`` (1),
-``release_phase`` (1), ``load_state``, ``release_state`` (the logged state vectors).
+``release_phase`` (1), ``load_state``, ``release_state`` (the logged state vectors),
+``perceived_receiver_hand_pose`` (7), ``_tracking`` (1), ``_age`` (1, s): its camera's view,
+for the logs.
 """
 
 from __future__ import annotations
@@ -168,6 +170,8 @@ def MakeGiverController(scenario, pose_ds, arm: ArmConstants, *,
         builder.Connect(cue_out, latch.GetInputPort("joint_grasp"))
         builder.Connect(latch.GetOutputPort("target_pose"), giver_ds.GetInputPort("target_pose"))
     builder.ExportOutput(cue_out, "joint_grasp")
+    for name in ("pose", "tracking", "age"):  # what the giver sees, for the logs
+        builder.ExportOutput(camera.GetOutputPort(name), f"perceived_receiver_hand_{name}")
     builder.ExportOutput(velocity_filter.GetOutputPort("twist_command"), "twist_command")
     builder.ExportOutput(load_estimator.GetOutputPort("load"), "load")
     builder.ExportOutput(release.GetOutputPort("phase"), "release_phase")

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import functools
 import os
 import time
 from collections.abc import Callable
@@ -58,6 +59,7 @@ from handover_drake.apps.sweep.episodes import (
     classify_outcome,
     episode_row,
     kinematic_episode,
+    recordings_summary,
     simulate_episode,
 )
 from handover_drake.apps.sweep.store import CSV_NAME, read_rows
@@ -102,6 +104,7 @@ def run_sweep(
     episode: str | Callable = "simulate",
     model=None,
     progress: bool = True,
+    record: bool = False,
 ) -> SweepResult:
     """Run ``episodes`` randomised episodes of ``scenario``; see the module docstring.
 
@@ -111,7 +114,10 @@ def run_sweep(
     :class:`Randomization`, ``True`` for the default one, ``False``/``None`` for none.
     ``episode``: ``"simulate"``, ``"kinematic"`` or a picklable function
     ``(scenario, inputs, model=None) -> dict``. ``model``: path of the pose DS (None =
-    the shipped default). Returns a :class:`SweepResult`.
+    the shipped default). ``record``: write each new episode's MCAP log to
+    ``out/recordings/episode_NNNNN.mcap`` (simulated episodes only; episodes finished
+    before, when resuming, keep what they have: the summary lists those without a log).
+    Returns a :class:`SweepResult`.
     """
     for name, value, least in (("episodes", episodes, 1), ("jobs", jobs, 1), ("seed", seed, 0)):
         if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < least:
@@ -128,6 +134,9 @@ def run_sweep(
         randomize = NO_RANDOMIZATION
     randomize = draws.supported_randomization(draws.check_randomization(randomize), scenario)
     episode_name, episode_fn = _episode_function(episode)
+    if record and episode_name != "simulate":
+        raise HandoverError("--record writes the simulation's logs; it needs --episode "
+                            f"simulate, not {episode_name}")
     model = _checked_model(model, episode_name)
 
     out = Path(out)
@@ -139,6 +148,9 @@ def run_sweep(
     csv_path = out / CSV_NAME
     done = {int(r["episode"]) for r in read_rows(csv_path) if r.get("episode", "").isdigit()}
     todo = [i for i in range(int(episodes)) if i not in done]
+    if record:
+        episode_fn = functools.partial(simulate_episode,
+                                       record_dir=str(out / store.RECORDINGS_NAME))
     tasks = [(episode_fn, scenario, episode_inputs(randomize, seed, i), model) for i in todo]
     client = executors.connect_dask(dask_scheduler) if dask_scheduler and tasks else None
     if not (out / store.SETTINGS_NAME).exists():
@@ -172,7 +184,8 @@ def run_sweep(
         summary = summarize(rows, episodes, n_new, wall, scenario=settings["scenario"],
                             seed=int(seed), backend=backend, jobs=int(jobs),
                             episode_function=episode_name, interrupted=interrupted,
-                            episodes_csv=CSV_NAME)
+                            episodes_csv=CSV_NAME,
+                            **recordings_summary(out, rows, record))
         write_json(out / store.SUMMARY_NAME, summary)
     return SweepResult(out=out, rows=rows, summary=summary)
 

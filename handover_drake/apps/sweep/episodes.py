@@ -17,9 +17,11 @@ import numpy as np
 
 from handover_drake import geometry
 from handover_drake.apps.sweep.draws import apply_inputs
+from handover_drake.apps.sweep.store import RECORDINGS_NAME
 from handover_drake.ds import PoseDS, load_model
 from handover_drake.errors import HandoverError
 from handover_drake.resources import default_model_path
+from handover_drake.scenario.recording import write_run_mcap
 from handover_drake.scenario.simulate import simulate
 
 #: Outcomes an episode can have (the ``outcome`` column).
@@ -64,11 +66,30 @@ def classify_outcome(success, dropped, released, in_giver, released_early,
     return "incomplete"
 
 
-def simulate_episode(scenario, inputs: dict, model=None) -> dict:
+def recording_path(folder, index: int) -> Path:
+    """The MCAP log of episode ``index`` in a sweep's ``recordings/`` folder."""
+    return Path(folder) / f"episode_{int(index):05d}.mcap"
+
+
+def recordings_summary(out: Path, rows: list[dict], record: bool) -> dict:
+    """The summary's ``recordings``: the folder and the finished episodes without a log
+    (``{}`` when nothing was ever recorded)."""
+    folder = Path(out) / RECORDINGS_NAME
+    if not record and not folder.is_dir():
+        return {}
+    missing = [int(r["episode"]) for r in rows
+               if not recording_path(folder, int(r["episode"])).is_file()]
+    return {"recordings": {"folder": RECORDINGS_NAME, "count": len(rows) - len(missing),
+                           "episodes_without_recording": missing}}
+
+
+def simulate_episode(scenario, inputs: dict, model=None, record_dir=None) -> dict:
     """One episode on the real contact simulation (:func:`handover_drake.scenario.simulate`),
     ended once its outcome is physically settled (``stop_when_settled``: the object lying
     free on the floor, or held by the receiver's fingers only with both arms at rest at
-    their start; ``benchmarks/bench_settle.py`` shows the same outcomes as running on)."""
+    their start; ``benchmarks/bench_settle.py`` shows the same outcomes as running on).
+    With ``record_dir`` its MCAP log is written there (:func:`recording_path`) before its
+    row is returned, so every episode with a row has its recording."""
     varied = apply_inputs(scenario, inputs)
     drake_log = logging.getLogger("drake")  # keep per-plant warnings off the progress bar
     level = drake_log.level
@@ -77,6 +98,8 @@ def simulate_episode(scenario, inputs: dict, model=None) -> dict:
         result = simulate(varied, model=model, stop_when_settled=True)
     finally:
         drake_log.setLevel(level)
+    if record_dir is not None:
+        write_run_mcap(result, recording_path(record_dir, inputs["episode"]))
     return episode_row(result)
 
 

@@ -17,6 +17,8 @@ from handover_drake.errors import HandoverError
 from handover_drake.scenario.config import scenario_to_yaml
 
 CSV_NAME = "episodes.csv"
+#: Subfolder of the episodes' MCAP logs (``sweep --record``).
+RECORDINGS_NAME = "recordings"
 SETTINGS_NAME = "sweep.json"
 SUMMARY_NAME = "summary.json"
 
