@@ -185,6 +185,9 @@ CASES: list[Case] = [
          "--duration must be a number of seconds > 0; got nan", absent="s"),
     Case("unknown object", "simulate --scenario {d}/unknown_object.yaml --out {d}/s",
          "object 'anvil_50kg' unknown", absent="s"),
+    Case("unknown giver policy", "simulate --scenario {d}/unknown_policy.yaml --out {d}/s",
+         "giver.policy 'spline' unknown; use one of ('pose_ds', 'dmp', "
+         "'min_jerk_predicted', 'linear_ds')", absent="s"),
     Case("negative (or > 7 kg) object mass",
          "simulate --scenario {d}/negative_mass.yaml --out {d}/s",
          "object_mass must be a mass in kg, 0 < m <= 7.0 (the LWR4+ payload), or 0 for the "
@@ -437,6 +440,7 @@ def make_inputs(d: Path) -> None:
         "negative_duration.yaml": "duration: -1.0\n",
         "empty.yaml": "",
         "unknown_object.yaml": "object: anvil_50kg\n",
+        "unknown_policy.yaml": "giver: {policy: spline}\n",
         "joint_limit.yaml": "giver: {q0_deg: [0, 150, 0, 0, 0, 0, 0]}\n",
         "negative_mass.yaml": "object_mass: -0.3\n",
         "out_of_reach.yaml": "target_case: fixed\nreceiver: {behaviour: fixed_site}\n"

@@ -31,11 +31,13 @@ RANKS = {
     "ds": 2,
     "data": 3,
     "evaluation": 3,
-    "systems": 4,
-    "scenario": 5,
-    "hardware": 6,
-    "apps": 7,
-    "cli": 8,
+    # the rival giver policies: pure code fitted to the demonstrations (imports ``data``)
+    "policies": 4,
+    "systems": 5,
+    "scenario": 6,
+    "hardware": 7,
+    "apps": 8,
+    "cli": 9,
 }
 
 #: A function-level import must follow a comment starting with this, saying why it is lazy.

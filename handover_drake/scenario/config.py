@@ -26,6 +26,7 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from handover_drake.data.loaders import RECEIVER_REPLAY_KEYS
 from handover_drake.ds.mirroring import MIRRORING_MODES
 from handover_drake.errors import ScenarioError
+from handover_drake.policies import POLICY_NAMES
 from handover_drake.scenario.faults import FaultConfig, check_fault_config
 from handover_drake.scenario.guard import check_hands_can_meet
 from handover_drake.scenario.station import OBJECTS, pose_from_config
@@ -78,6 +79,10 @@ class GiverConfig:
     #: Finger speeds of the giver's gripper, m/s per finger (it opens fast at the release).
     finger_closing_speed: float = 0.2
     finger_opening_speed: float = 1.0
+    #: The giver's twist source (``handover_drake.policies``): ``pose_ds`` (the paper's),
+    #: ``dmp``, ``min_jerk_predicted`` or ``linear_ds``, the rivals fitted to the default
+    #: model's demonstrations.
+    policy: str = "pose_ds"
 
 
 @dataclasses.dataclass
@@ -488,6 +493,8 @@ def validate(s: Scenario) -> Scenario:
             f"reaches its site; receiver.behaviour {b!r} has no site to reach (use 'ds')"
         )
 
+    if s.giver.policy not in POLICY_NAMES:
+        raise ScenarioError(f"giver.policy {s.giver.policy!r} unknown; use one of {POLICY_NAMES}")
     if s.mirroring not in MIRRORING_MODES:
         raise ScenarioError(f"mirroring {s.mirroring!r} unknown; use one of {MIRRORING_MODES}")
     if s.object not in OBJECTS:

@@ -85,6 +85,7 @@ from handover_drake.systems import (
     ScriptedTarget,
 )
 from handover_drake.systems.coordinator import AddGiverCoordinator, ScaleProduct
+from handover_drake.systems.giver_policies import AddGiverPolicy
 from handover_drake.systems.gripper import ClosingAxisOffset
 from handover_drake.systems.hand_mount import AddHandMountReference, mount_coordinates
 from handover_drake.systems.ik import AddDifferentialIK
@@ -300,9 +301,11 @@ def MakeGiverController(scenario, pose_ds, arm: ArmConstants, *,
     q0 = np.radians(s.giver.q0_deg)
     # Moving and mixed cases: the DS target is the receiver's hand composed with the grasp
     # offset; fixed case: the exchange site itself (the giver's hand pose there).
-    giver_ds = AddDSVelocitySource(
-        builder, pose_ds, None if fixed else hand_target_offset(s.grasp_separation, True),
-        name="giver_ds",
+    # The giver's twist source: the pose DS, or a rival policy of ``giver.policy`` with the
+    # same ports (systems.giver_policies).
+    giver_ds = AddGiverPolicy(
+        builder, s.giver.policy, pose_ds, dt,
+        None if fixed else hand_target_offset(s.grasp_separation, True), name="giver_ds",
     )
     builder.ExportInput(giver_ds.GetInputPort("hand_pose"), "hand_pose")
     systems: dict = {}

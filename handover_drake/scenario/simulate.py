@@ -81,6 +81,7 @@ class HandoverResult:
             "scenario": self.scenario.name,
             "target_case": self.scenario.target_case,
             "receiver": self.scenario.receiver.behaviour,
+            "giver_policy": self.scenario.giver.policy,
             "object": self.scenario.object,
             "success": self.success,
             "outcome": self.outcome,
