@@ -24,7 +24,7 @@ from handover_drake.policies.dmp import (
     moving_part,
     representative_demonstration,
 )
-from handover_drake.policies.fitting import fitted_rival
+from handover_drake.policies.fitting import fitted_rival, with_settings
 from handover_drake.policies.linear_ds import fit_linear_ds
 from handover_drake.policies.min_jerk import (
     MinimumJerkPolicy,
@@ -368,6 +368,21 @@ def test_the_linear_ds_is_one_certified_gain_fitted_like_the_default_model(demos
     assert model.predict(xi) == pytest.approx(xi @ model.gains[0].T, abs=1e-12)
     pds = fitted_rival("linear_ds", "hard", 0.7)
     assert (pds.mirroring_mode, pds.speed_scale) == ("hard", 0.7)
+
+
+def test_a_memoised_rival_shares_its_fit_and_takes_its_own_settings():
+    a, b = fitted_rival("dmp"), fitted_rival("dmp", "off", 0.7)
+    assert b._dmps is a._dmps  # one fit
+    assert (a.speed_scale, a.mirroring, b.speed_scale, b.mirroring) == (1.0, True, 0.7, False)
+    slow = fitted_rival("min_jerk_predicted", speed_scale=0.5)
+    # the speed law's duration over the speed scale, exactly (one division)
+    assert slow.reach_duration(0.4) == 2.0 * fitted_rival("min_jerk_predicted").reach_duration(0.4)
+    with pytest.raises(HandoverError, match="speed_scale must be a positive"):
+        fitted_rival("dmp", speed_scale=0.0)
+    with pytest.raises(HandoverError, match="not a fitted rival"):
+        with_settings(object())
+    with pytest.raises(HandoverError, match="not a rival policy"):
+        fitted_rival("pose_ds")
 
 
 # -- the LeafSystems ----------------------------------------------------------------------

@@ -155,10 +155,7 @@ class CartesianDMPPolicy:
     def __init__(self, demo, law: SpeedLaw, parameters: DMPParameters | None = None,
                  mirroring="smooth", speed_scale: float = 1.0):
         self.parameters = DMPParameters() if parameters is None else parameters
-        if not (np.isfinite(speed_scale) and speed_scale > 0.0):
-            raise HandoverError(f"speed_scale must be a positive number; got {speed_scale}")
-        self.speed_scale = float(speed_scale)
-        self.mirroring = mirroring_mode(mirroring) != "off"
+        self.speed_scale, self.mirroring = _run_settings(mirroring, speed_scale)
         self.law = law
         self.source = demo.source
         demo = moving_part(demo)
@@ -168,6 +165,12 @@ class CartesianDMPPolicy:
         self._dmps = (imitated_dmp(t, Y, self.parameters),
                       imitated_dmp(*demonstration_in_target_frame(mirror_demonstration(demo)),
                                    self.parameters))
+
+    def with_settings(self, mirroring="smooth", speed_scale: float = 1.0):
+        """This policy with another mirroring and speed scale (the same learned DMPs)."""
+        out = copy.copy(self)
+        out.speed_scale, out.mirroring = _run_settings(mirroring, speed_scale)
+        return out
 
     @property
     def execution_time(self) -> float:
@@ -228,6 +231,12 @@ class CartesianDMPPolicy:
     def mirrored(self, state) -> bool:
         """Whether the run imitates the mirrored demonstration."""
         return bool(np.asarray(state)[_MIRRORED] > 0.5)
+
+
+def _run_settings(mirroring, speed_scale) -> tuple[float, bool]:
+    if not (np.isfinite(speed_scale) and speed_scale > 0.0):
+        raise HandoverError(f"speed_scale must be a positive number; got {speed_scale}")
+    return float(speed_scale), mirroring_mode(mirroring) != "off"
 
 
 def fit_dmp_policy(demos, parameters: DMPParameters | None = None, mirroring="smooth",
