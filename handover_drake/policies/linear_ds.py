@@ -10,9 +10,9 @@ default model does: the state ``ξ = [p̂; e_o]`` in the target frame, mirroring
 the target's yz-plane, the twist rotated to the world and scaled.
 
 Why not the validated choice of ε: the validation's score (the DTW distance of held-out
-rollouts to the demonstrations, plus the final error) ignores speed, and for K = 1 it
-picks the largest ε searched, a field several times faster than the demonstrations that
-would drive the hand at its speed limit. The default preset pins ε for the same reason.
+rollouts to the demonstrations, plus the final error) ignores speed, so it favours the
+fastest contraction searched, a field faster than the demonstrations that drives the
+hand toward its speed limit. The default preset pins ε for the same reason.
 """
 
 from __future__ import annotations
