@@ -34,11 +34,13 @@ RANKS = {
     "logs": 2,
     "data": 3,
     "evaluation": 3,
-    "systems": 4,
-    "scenario": 5,
-    "hardware": 6,
-    "apps": 7,
-    "cli": 8,
+    # the rival giver policies: pure code fitted to the demonstrations (imports ``data``)
+    "policies": 4,
+    "systems": 5,
+    "scenario": 6,
+    "hardware": 7,
+    "apps": 8,
+    "cli": 9,
 }
 
 #: Inside ``scenario``: the settings and their plant-free checks, below the station and the

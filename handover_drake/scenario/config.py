@@ -66,6 +66,10 @@ class GiverConfig:
     #: Finger speeds of the giver's gripper, m/s per finger (it opens fast at the release).
     finger_closing_speed: float = 0.2
     finger_opening_speed: float = 1.0
+    #: The giver's twist source (``handover_drake.policies``): ``pose_ds`` (the paper's),
+    #: ``dmp``, ``min_jerk_predicted`` or ``linear_ds``, the rivals fitted to the default
+    #: model's demonstrations.
+    policy: str = "pose_ds"
 
 
 @dataclasses.dataclass

@@ -43,7 +43,6 @@ from handover_drake.scenario.frames import hand_target_offset, pose_from_config
 from handover_drake.scenario.objects import held_mass
 from handover_drake.scenario.wiring import ControllerInputs
 from handover_drake.systems import (
-    AddDSVelocitySource,
     AddHandTarget,
     AddReleaseLogic,
     AddVelocityFilter,
@@ -56,6 +55,7 @@ from handover_drake.systems import (
     WristLoadEstimator,
 )
 from handover_drake.systems.coordinator import AddGiverCoordinator, GiverCoordinator, ScaleProduct
+from handover_drake.systems.giver_policies import AddGiverPolicy
 from handover_drake.systems.ik import DifferentialIK
 from handover_drake.systems.joint_grasp import (
     AddJointGraspDetection,
@@ -84,7 +84,7 @@ class GiverController:
     diagram: Diagram
     q0: np.ndarray  #: the arm's initial joint positions, rad
     inputs: ControllerInputs
-    ds: DSVelocitySource
+    ds: DSVelocitySource  #: or a rival policy's PolicyVelocitySource (the same ports)
     velocity_filter: VelocityFilter
     ik: DifferentialIK
     load_estimator: WristLoadEstimator
@@ -118,10 +118,12 @@ def MakeGiverController(scenario, pose_ds, arm: ArmConstants, *,
     fixed = s.target_case == "fixed"
     q0 = np.radians(s.giver.q0_deg)
     # Moving and mixed cases: the DS target is the receiver's hand composed with the grasp
-    # offset; fixed case: the exchange site itself (the giver's hand pose there).
-    giver_ds = AddDSVelocitySource(
-        builder, pose_ds, None if fixed else hand_target_offset(s.grasp_separation, True),
-        name="giver_ds",
+    # offset; fixed case: the exchange site itself (the giver's hand pose there). The twist
+    # source is the pose DS, or a rival policy of ``giver.policy`` with the same ports
+    # (systems.giver_policies).
+    giver_ds = AddGiverPolicy(
+        builder, s.giver.policy, pose_ds, s.control_period,
+        None if fixed else hand_target_offset(s.grasp_separation, True), name="giver_ds",
     )
     builder.ExportInput(giver_ds.GetInputPort("hand_pose"), "hand_pose")
     site = None
