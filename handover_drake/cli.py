@@ -217,7 +217,7 @@ def _add_evaluate(sub):
                    help="model file (.npz); default: the shipped default model")
     p.add_argument("--data", default=None,
                    help="demonstrations (file or folder); default: SYNTHETIC handovers")
-    p.add_argument("--format", default=None, help="kth, stl, robottasks, lasa or csv")
+    p.add_argument("--format", default=None, help="kth, stl, robottasks, lasa, csv or vicon")
     p.add_argument("--experiment", choices=("table1", "moving-target", "simulation"),
                    default="table1",
                    help="table1: roll out the model from every demonstration (fixed targets); "
@@ -238,6 +238,10 @@ def _add_evaluate(sub):
                    "and test on the rest (half-space), a seeded split of all (random), or "
                    "half-space when any demonstration starts in x̂ < 0, else random (auto, "
                    "the default; the summary says which)")
+    p.add_argument("--preset", default="default",
+                   help="table1 without --data: the demonstrations of this training preset "
+                   "(default: the shipped model's, synthetic; 'recorded': the held-out "
+                   "Vicon clips of the recorded recipe)")
     p.add_argument("--out", default="out/evaluate", help="output folder")
     p.set_defaults(run=_run_evaluate)
 
@@ -279,8 +283,16 @@ def _run_evaluate(args):
     if args.experiment == "table1" and args.data is None:
         _refuse_together("evaluate without --data", _given(args, d, "format", "n_train",
                                                            "split"),
-                         "they choose how --data is read and split; the synthetic "
+                         "they choose how --data is read and split; a preset's "
                          "demonstrations have a fixed split")
+    if _given(args, d, "preset") and (args.experiment != "table1" or args.data is not None):
+        raise HandoverError("--preset names the demonstrations of Table 1 without --data; "
+                            "drop --preset, or drop --data and --experiment")
+    # lazy import: the command's stack, loaded when it runs (fast --help)
+    from handover_drake.data.presets import PRESETS
+
+    if args.preset not in PRESETS:
+        raise HandoverError(f"unknown --preset {args.preset!r}; available: {', '.join(PRESETS)}")
     out = Path(args.out)
     with output_folder(out, _command_line(args)) as stage:
         if args.experiment == "simulation":
@@ -314,7 +326,7 @@ def _run_evaluate(args):
             model = load_model(path)
             train, test, source, split = ex.evaluation_demonstrations(
                 args.data, args.format, seed=args.seed, n_train=args.n_train,
-                split=args.split, with_info=True)
+                preset=args.preset, split=args.split, with_info=True)
             _check_same_dimension(model, path, train)
             s = ex.run_evaluation(
                 model, train, test, stage, source=f"{source}; model {path}",
@@ -493,7 +505,7 @@ def _add_train(sub):
     p.add_argument("--half-space", action="store_true",
                    help="train on the half-space x̂ < 0 (the model is used with mirroring)")
     p.add_argument("--format", default=None,
-                   choices=("xy", "kth", "stl", "robottasks", "lasa", "csv"),
+                   choices=("xy", "kth", "stl", "robottasks", "lasa", "csv", "vicon"),
                    help="xy (default for .npz and .csv): ξ/V pairs; otherwise a "
                    "demonstration format")
     p.add_argument("--epsilon", type=_auto_or_float, default="auto",
@@ -544,7 +556,7 @@ def _run_train(args):
         if data.suffix.lower() not in (".npz", ".csv"):
             raise HandoverError(
                 f"cannot tell the format of {data}; pass --format (xy for ξ/V pairs, or kth, "
-                "stl, robottasks, lasa, csv for demonstrations)")
+                "stl, robottasks, lasa, csv, vicon for demonstrations)")
         fmt = "xy"
     summary = {"data": str(data), "format": fmt, "half_space": bool(args.half_space)}
     fit_kw = {}

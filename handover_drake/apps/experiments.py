@@ -35,7 +35,7 @@ from handover_drake.data import (
     prepare,
     training_pairs,
 )
-from handover_drake.data.presets import preset_demonstrations
+from handover_drake.data.presets import PRESETS, preset_demonstrations
 from handover_drake.ds import PoseDS, fit_stable_ds, fit_unconstrained_gmr, rollout
 from handover_drake.ds.gmr import GMRDynamicalSystem
 from handover_drake.ds.learning import METHOD_NAMES
@@ -814,16 +814,19 @@ def evaluation_demonstrations(data=None, format: str | None = None, *, seed: int
     ``split``: ``"auto"`` (that split if a demonstration starts in ``x̂ < 0``, else a seeded
     split of all), ``"half-space"`` or ``"random"``; the description says which).
     ``with_info`` adds a fourth item: the split made (``"half-space"`` or ``"random"``).
-    Without: the SYNTHETIC train/test demonstrations of the training preset the shipped
-    default model was trained on (:func:`handover_drake.data.presets.preset_demonstrations`:
-    25 from ``x̂ < 0`` and 25 from anywhere, as section 4.1).
+    Without: the train/test demonstrations of the training ``preset``
+    (:func:`handover_drake.data.presets.preset_demonstrations`): by default the SYNTHETIC
+    ones the shipped default model was trained on (from ``x̂ < 0`` and from anywhere, as
+    section 4.1); ``preset="recorded"``: the recorded Vicon reaches, the test set being
+    the held-out clips.
     """
     if data is None:
         train, test = preset_demonstrations(preset, seed=seed)
-        source = f"SYNTHETIC: preset_demonstrations({preset!r}, seed={seed})"
+        kind = "RECORDED" if PRESETS[preset]["source"] == "recorded" else "SYNTHETIC"
+        source = f"{kind}: preset_demonstrations({preset!r}, seed={seed})"
         return (train, test, source, "half-space") if with_info else (train, test, source)
     if format is None:
-        raise DataError("--data needs --format (kth, stl, robottasks, lasa or csv)")
+        raise DataError("--data needs --format (kth, stl, robottasks, lasa, csv or vicon)")
     choice = {"auto": "auto", "half-space": True, "random": False}
     if split not in choice:
         raise DataError(f"split must be one of {sorted(choice)}; got {split!r}")

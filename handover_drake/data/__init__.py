@@ -1,11 +1,13 @@
 """Demonstrations: loaders for recorded data, section 4.1 preprocessing, a synthetic demonstrator.
 
-``load_demonstrations(path, format)`` reads ``kth``, ``stl``, ``robottasks``, ``lasa``
-or ``csv`` data (see :mod:`handover_drake.data.loaders`); ``load_training_set``
-turns them into target-frame training pairs ``(ξ, V̂)`` split into the training
-half-space ``x̂ < 0`` and the rest; ``synthetic_handovers`` generates SYNTHETIC
-reaches for tests and the default model; ``presets.train_preset`` reproduces
-the shipped default model.
+``load_demonstrations(path, format)`` reads ``kth``, ``stl``, ``robottasks``, ``lasa``,
+``csv`` or ``vicon`` data (see :mod:`handover_drake.data.loaders` and
+:mod:`handover_drake.data.vicon`); ``load_training_set`` turns them into target-frame
+training pairs ``(ξ, V̂)`` split into the training half-space ``x̂ < 0`` and the rest;
+``synthetic_handovers`` generates SYNTHETIC reaches for tests and the default model;
+``presets.train_preset`` reproduces the shipped default model (``"default"``, also named
+``"synthetic"``) or learns from recorded reaches only (``"recorded"``,
+:mod:`handover_drake.data.recorded`).
 """
 
 from handover_drake.data.demonstration import (

@@ -42,6 +42,12 @@
     target_z[, target_qw, target_qx, target_qy, target_qz]`` or the receiver's hand
     pose ``receiver_x, ..., receiver_qz`` (turned into the target as for ``kth``).
     Without either, the target is the demonstration's final pose.
+``"vicon"``
+    Vicon Nexus segment-pose exports with an ``NAME_info.json`` per clip, as in
+    ``data/human_robot_animations`` (a person presenting an object to a robot, or taking
+    one): the reach of the hand holding the object, ending still at its own final pose,
+    which is its target; 100 Hz, mm and rotation vectors converted to metres and
+    quaternions, glitches and short gaps repaired. See :mod:`handover_drake.data.vicon`.
 
 Every CSV file may also be gzip-compressed, named ``NAME.csv.gz`` (how the recordings
 in the repository's ``data/`` folder are stored): wherever a ``.csv`` file is read or
@@ -54,24 +60,20 @@ naming the file, the row or sample, and what is wrong.
 
 from __future__ import annotations
 
-import csv
-import gzip
 import math
-import zlib
 from pathlib import Path
 
 import numpy as np
 from scipy.io import loadmat
 from scipy.io.matlab import MatReadError
 
+from handover_drake.data.csvfiles import csv_files, read_csv_rows
 from handover_drake.data.demonstration import QUATERNION_TOLERANCE, Demonstration, giver_target_pose
+from handover_drake.data.vicon import load_vicon
 from handover_drake.errors import DataError
 from handover_drake.fileio import atomic_path, write_text
 
-FORMATS = ("kth", "stl", "robottasks", "lasa", "csv")
-
-#: File endings read as CSV: plain, and gzip-compressed.
-CSV_SUFFIXES = (".csv", ".csv.gz")
+FORMATS = ("kth", "stl", "robottasks", "lasa", "csv", "vicon")
 
 #: Header of a KTH/YCB bone-pose file (the quaternion is stored scalar-last).
 KTH_POSE_COLUMNS = ("x", "y", "z", "q0", "q1", "q2", "q3")
@@ -96,7 +98,7 @@ CSV_COLUMNS = {
 def load_demonstrations(path, format: str, **options) -> list[Demonstration]:
     """Read every demonstration under ``path`` in ``format`` (see the module docstring)."""
     readers = {"kth": load_kth, "stl": load_stl, "robottasks": load_robottasks,
-               "lasa": load_lasa, "csv": load_csv}
+               "lasa": load_lasa, "csv": load_csv, "vicon": load_vicon}
     if format not in readers:
         raise DataError(f"unknown data format {format!r}; choose one of {', '.join(FORMATS)}")
     path = Path(path)
@@ -108,53 +110,6 @@ def load_demonstrations(path, format: str, **options) -> list[Demonstration]:
         if "unexpected keyword" in str(exc):
             raise DataError(f"option not understood by the {format!r} loader: {exc}") from None
         raise
-
-
-# ---------------------------------------------------------------------------
-# CSV files, plain or gzip-compressed
-# ---------------------------------------------------------------------------
-
-
-def is_csv(path) -> bool:
-    """True if ``path`` is named like a CSV file, plain (``.csv``) or gzip (``.csv.gz``)."""
-    return Path(path).name.lower().endswith(CSV_SUFFIXES)
-
-
-def csv_stem(path) -> str:
-    """The file name without ``.csv`` or ``.csv.gz``."""
-    name = Path(path).name
-    for suffix in sorted(CSV_SUFFIXES, key=len, reverse=True):
-        if name.lower().endswith(suffix):
-            return name[: -len(suffix)]
-    return Path(path).stem
-
-
-def csv_files(folder, pattern: str = "*", *, recursive: bool = False) -> list[Path]:
-    """CSV files ``pattern + .csv`` or ``pattern + .csv.gz`` in ``folder``, sorted by name.
-
-    Raises :class:`DataError` if one name is there both plain and compressed.
-    """
-    folder = Path(folder)
-    find = folder.rglob if recursive else folder.glob
-    files = sorted({f for suffix in CSV_SUFFIXES for f in find(pattern + suffix) if f.is_file()})
-    seen: dict[Path, Path] = {}
-    for f in files:
-        key = f.parent / csv_stem(f)
-        if key in seen:
-            raise DataError(
-                f"{f.parent}: {seen[key].name} and {f.name} are the same recording, plain and "
-                "compressed; keep one of them in this folder."
-            )
-        seen[key] = f
-    return files
-
-
-def open_csv_text(path):
-    """Open a CSV file for reading as text, decompressing it if it ends in ``.gz``."""
-    path = Path(path)
-    if path.name.lower().endswith(".gz"):
-        return gzip.open(path, "rt", newline="", encoding="utf-8-sig")
-    return open(path, newline="", encoding="utf-8-sig")
 
 
 # ---------------------------------------------------------------------------
@@ -172,17 +127,7 @@ def read_numeric_csv(path, required=None, allowed=None):
     the sample).
     """
     path = Path(path)
-    try:
-        with open_csv_text(path) as f:
-            rows = list(csv.reader(f))
-    except UnicodeDecodeError:
-        raise DataError(f"{path}: not a text CSV file") from None
-    except (gzip.BadGzipFile, EOFError, zlib.error) as exc:
-        raise DataError(f"{path}: not a readable gzip-compressed CSV file ({exc or 'truncated'});"
-                        " decompress it with gunzip to check, or use the plain .csv") from None
-    except OSError as exc:
-        raise DataError(f"{path}: cannot read: {exc.strerror}") from None
-    rows = [r for r in rows if any(field.strip() for field in r)]
+    rows = [r for r in read_csv_rows(path) if any(field.strip() for field in r)]
     if not rows:
         raise DataError(f"{path}: the file is empty; expected a header row and data rows")
     header = [h.strip() for h in rows[0]]

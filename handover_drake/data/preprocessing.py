@@ -367,7 +367,7 @@ def make_training_set(
 
 
 #: Keyword options of :func:`load_training_set` that go to the loader.
-LOADER_OPTIONS = {"target_offset", "rate", "giver_bone", "taker_bone", "units"}
+LOADER_OPTIONS = {"target_offset", "rate", "giver_bone", "taker_bone", "units", "frame"}
 
 #: The value of ``target_offset`` that estimates the offset from the data.
 FINAL_MEAN = "final_mean"
@@ -390,8 +390,8 @@ def load_training_set(
     """Read demonstrations, preprocess them (section 4.1) and split them into train/test.
 
     ``format`` is one of :data:`handover_drake.data.loaders.FORMATS`; loader options
-    (``target_offset``, ``rate``, ``giver_bone``, ``taker_bone``, ``units``) are passed
-    on. ``target_offset="final_mean"`` (the default for the human-human handover sets
+    (``target_offset``, ``rate``, ``giver_bone``, ``taker_bone``, ``units``, ``frame``) are
+    passed on. ``target_offset="final_mean"`` (the default for the human-human handover sets
     ``stl`` and ``kth``, where the hands hold opposite ends of the baton, 0.35-0.4 m
     apart) estimates the constant offset as the mean final hand position in the
     target frame over all demonstrations after trimming (:func:`mean_final_offset`),
