@@ -42,7 +42,7 @@ from handover_drake.data import (
 )
 from handover_drake.data.moving_target import moving_target_inputs, offset_targets, split_by_pair
 from handover_drake.data.preprocessing import DEFAULT_FILTER_WINDOW
-from handover_drake.data.presets import preset_demonstrations
+from handover_drake.data.presets import PRESETS, preset_demonstrations
 from handover_drake.ds import PoseDS, fit_stable_ds, fit_unconstrained_gmr, rollout
 from handover_drake.ds.gmr import GMRDynamicalSystem
 from handover_drake.ds.learning import METHOD_NAMES
@@ -565,16 +565,20 @@ def evaluation_demonstrations(data=None, format: str | None = None, *, seed: int
     split of all), ``"half-space"`` or ``"random"``; the description says which).
     ``with_info`` adds a fourth item: the split made (``"half-space"`` or ``"random"``).
     ``loader_options`` go to the format's loader (e.g. the ``mcap`` format's topics).
-    Without: the SYNTHETIC train/test demonstrations of the training preset the shipped
-    default model was trained on (:func:`handover_drake.data.presets.preset_demonstrations`:
-    25 from ``x̂ < 0`` and 25 from anywhere, as section 4.1).
+    Without: the train/test demonstrations of the training ``preset``
+    (:func:`handover_drake.data.presets.preset_demonstrations`): by default the SYNTHETIC
+    ones the shipped default model was trained on (from ``x̂ < 0`` and from anywhere, as
+    section 4.1); ``preset="recorded"``: the recorded Vicon reaches, the test set being
+    the held-out clips.
     """
     if data is None:
         train, test = preset_demonstrations(preset, seed=seed)
-        source = f"SYNTHETIC: preset_demonstrations({preset!r}, seed={seed})"
+        kind = "RECORDED" if PRESETS[preset]["source"] == "recorded" else "SYNTHETIC"
+        source = f"{kind}: preset_demonstrations({preset!r}, seed={seed})"
         return (train, test, source, "half-space") if with_info else (train, test, source)
     if format is None:
-        raise DataError("--data needs --format (kth, stl, robottasks, lasa, csv or mcap)")
+        raise DataError("--data needs --format (kth, stl, robottasks, lasa, csv, vicon or "
+                        "mcap)")
     choice = {"auto": "auto", "half-space": True, "random": False}
     if split not in choice:
         raise DataError(f"split must be one of {sorted(choice)}; got {split!r}")
@@ -620,3 +624,12 @@ def describe_moving_target(summary: dict) -> list[str]:
     return lines + [f"  stable DS closer than {name}: in "
                     f"{row['fraction_reference_gap_smaller']:.0%} of the test handovers"
                     for name, row in summary["paired_vs_stable_ds"].items()]
+
+
+def check_preset_choice(preset: str, given: bool, experiment: str, data) -> None:
+    """``evaluate --preset``: a known training preset, given only for Table 1 without data."""
+    if given and (experiment != "table1" or data is not None):
+        raise HandoverError("--preset names the demonstrations of Table 1 without --data; "
+                            "drop --preset, or drop --data and --experiment")
+    if preset not in PRESETS:
+        raise HandoverError(f"unknown --preset {preset!r}; available: {', '.join(PRESETS)}")

@@ -46,7 +46,7 @@ def train_model(data, out, *, format=None, components="auto", method="sdp", solv
         if data.suffix.lower() not in (".npz", ".csv"):
             raise HandoverError(
                 f"cannot tell the format of {data}; pass --format (xy for ξ/V pairs, or kth, "
-                "stl, robottasks, lasa, csv, mcap for demonstrations)")
+                "stl, robottasks, lasa, csv, vicon, mcap for demonstrations)")
         fmt = "xy"
     loader_options = dict(loader_options or {})
     summary = {"data": str(data), "format": fmt, "half_space": bool(half_space),
