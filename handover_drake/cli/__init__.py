@@ -7,8 +7,9 @@ non-zero exit status, never as a traceback.
 
 Each command is a pair of functions: ``_add_<name>(subparsers)`` declares its
 arguments and ``_run_<name>(args)`` runs it; the command modules (``learning``,
-``simulation``, ``evaluation``, and :mod:`handover_drake.apps.hardware_commands`) list
-theirs in ``COMMANDS``, and ``--help`` lists them in the order of the work.
+``simulation``, ``evaluation``, ``comparison``, and
+:mod:`handover_drake.apps.hardware_commands`) list theirs in ``COMMANDS``, and ``--help``
+lists them in the order of the work.
 """
 
 from __future__ import annotations
@@ -22,17 +23,18 @@ import threading
 
 from handover_drake import __version__
 from handover_drake.apps.hardware_commands import HARDWARE_COMMAND_NAMES, HARDWARE_COMMANDS
-from handover_drake.cli import evaluation, learning, simulation
+from handover_drake.cli import comparison, evaluation, learning, simulation
 from handover_drake.cli.arguments import check_number
 from handover_drake.cli.simulation import EXIT_NOT_AS_EXPECTED  # noqa: F401  (the exit status)
 from handover_drake.errors import HandoverError
 
 # --help lists the commands in the order of the work: learn, simulate, evaluate, scale out.
 _HELP_ORDER = ("train", "convert", "simulate", "diagram", "view-mcap", "evaluate",
-               "validate-mirroring", "sweep", "report", *HARDWARE_COMMAND_NAMES)
+               "validate-mirroring", "sweep", "compare", "report", *HARDWARE_COMMAND_NAMES)
 #: The commands' add-arguments functions, in the order of --help.
 COMMANDS: list = sorted(
-    [*learning.COMMANDS, *simulation.COMMANDS, *evaluation.COMMANDS, *HARDWARE_COMMANDS],
+    [*learning.COMMANDS, *simulation.COMMANDS, *evaluation.COMMANDS, *comparison.COMMANDS,
+     *HARDWARE_COMMANDS],
     key=lambda add: _HELP_ORDER.index(add.__name__.removeprefix("_add_").replace("_", "-")))
 
 

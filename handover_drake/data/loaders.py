@@ -443,6 +443,9 @@ def load_csv(path, *, target_offset=(0.0, 0.0, 0.0)):
 HAND_POSE_KEYS = ("t", "giver_p", "giver_Q", "taker_p", "taker_Q")
 #: The arrays of them a replayed receiver needs (``receiver.replay_file`` of a scenario).
 RECEIVER_REPLAY_KEYS = ("t", "taker_p", "taker_Q", "giver_p")
+#: An optional array of a hand-pose file: the frame of its recorded grasp (one integer;
+#: without it a replay takes the shipped KTH sample's, ``KTH_GRASP_FRAME``).
+GRASP_FRAME_KEY = "grasp_frame"
 
 
 def export_hand_poses(folder, out, *, rate: float = KTH_RATE_HZ, giver_bone: str = "RHand",
@@ -465,13 +468,14 @@ def export_hand_poses(folder, out, *, rate: float = KTH_RATE_HZ, giver_bone: str
     return Path(out)
 
 
-def read_hand_poses(path, keys=HAND_POSE_KEYS) -> dict:
+def read_hand_poses(path, keys=HAND_POSE_KEYS, optional=()) -> dict:
     """Read the arrays ``keys`` (default :data:`HAND_POSE_KEYS`) of a hand-pose ``.npz``
     (written by :func:`export_hand_poses`, e.g. the shipped ``kth_sample_hands.npz``), as
-    floats; every hand with both ``_p`` and ``_Q`` among them is validated (shapes,
-    finiteness, unit quaternions). Raises :class:`DataError` for a missing or unreadable
-    file or a missing array. The one reader of these files (the replayed receiver of the
-    scenario and :class:`~handover_drake.systems.hand_targets.ReplayedHandTarget` use it)."""
+    floats, and those of ``optional`` that the file has; every hand with both ``_p`` and
+    ``_Q`` among them is validated (shapes, finiteness, unit quaternions). Raises
+    :class:`DataError` for a missing or unreadable file or a missing array. The one reader
+    of these files (the replayed receiver of the scenario and
+    :class:`~handover_drake.systems.hand_targets.ReplayedHandTarget` use it)."""
     path = Path(path)
     if not path.is_file():
         raise DataError(f"hand-pose file {path} not found; give an .npz with arrays "
@@ -483,6 +487,7 @@ def read_hand_poses(path, keys=HAND_POSE_KEYS) -> dict:
                 raise DataError(f"{path} lacks the array(s) {missing}; it has "
                                 f"{sorted(z.files)}")
             arrays = {k: np.array(z[k], dtype=float) for k in keys}
+            arrays.update({k: np.array(z[k], dtype=float) for k in optional if k in z.files})
     except DataError:
         raise
     except (OSError, ValueError, EOFError, AttributeError) as exc:

@@ -35,7 +35,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from handover_drake import geometry as geo
-from handover_drake.data.loaders import RECEIVER_REPLAY_KEYS, read_hand_poses
+from handover_drake.data.loaders import GRASP_FRAME_KEY, RECEIVER_REPLAY_KEYS, read_hand_poses
 from handover_drake.errors import ScenarioError
 from handover_drake.resources import resource_path
 from handover_drake.scenario.checks import ARM_RECEIVERS
@@ -173,7 +173,7 @@ def MakeReceiverController(scenario, pose_ds, arm: ArmConstants) -> ReceiverCont
         approach = arm_parts.site_reach or receiver_ds
     else:
         arm_parts = None
-        hand_parts = _add_human_hand(builder, s, arm, grasp_logic)
+        hand_parts = _add_human_hand(builder, s, grasp_logic)
         q0 = mount_coordinates(pose_from_vector(hand_parts.source.pose_at(0.0)))
         approach = receiver_ds
     # a start-delay fault holds whatever drives the approach (its speed_scale input)
@@ -320,19 +320,14 @@ def _add_impedance(builder, s, arm: ArmConstants, ik, grasp_logic):
     return impedance
 
 
-def _add_human_hand(builder, s, arm: ArmConstants, grasp_logic) -> ReceiverHand:
+def _add_human_hand(builder, s, grasp_logic) -> ReceiverHand:
     """The recorded (``replay``) or scripted (``scripted``) receiver's hand: its grasp
     frame's pose and twist, displaced by the grasp logic's pull, into the hand mount's
     reference (a pose-driven hand: the mount carries the grasp frame)."""
     if s.receiver.behaviour == "replay":
-        X_W_exchange = (  # the receiver's grasp frame at the exchange
-            _site_hand_pose(s) @ GIVER_HAND_IN_GRASP.inverse() @ grasp_offset(s.grasp_separation)
-        )
-        X_W_giver_base = pose_from_config(s.giver.base_xyz, s.giver.base_rpy_deg)
         t, p, Q = replay_poses(
-            s.receiver.replay_file, X_W_exchange,
-            arm.X_W_base.translation() - X_W_giver_base.translation(),
-            s.receiver.replay_start_frame, s.receiver.replay_rotation_scale,
+            s.receiver.replay_file, *replay_placement(s), s.receiver.replay_start_frame,
+            s.receiver.replay_rotation_scale,
         )
         hand = ReplayedHandTarget(t, p, Q, time_scale=s.receiver.replay_speed,
                                   smoothing_window=9)
@@ -355,6 +350,51 @@ def _add_human_hand(builder, s, arm: ArmConstants, grasp_logic) -> ReceiverHand:
     return ReceiverHand(source, mount)
 
 
+def replay_placement(s) -> tuple[RigidTransform, np.ndarray]:
+    """Where a scenario places a replayed recording (:func:`replay_poses`): the receiver's
+    grasp frame at the exchange (the exchange site composed with the grasp offset), world,
+    and the direction from the giver's base to the receiver's (m, world)."""
+    X_W_exchange = (
+        _site_hand_pose(s) @ GIVER_HAND_IN_GRASP.inverse() @ grasp_offset(s.grasp_separation)
+    )
+    X_W_giver_base = pose_from_config(s.giver.base_xyz, s.giver.base_rpy_deg)
+    X_W_receiver_base = pose_from_config(s.receiver.base_xyz, s.receiver.base_rpy_deg)
+    return X_W_exchange, X_W_receiver_base.translation() - X_W_giver_base.translation()
+
+
+def _recorded_hands(path, start_frame: int) -> dict:
+    """The replay file's arrays ``t``, ``taker_p``, ``taker_Q``, ``giver_p`` cut to
+    ``[start_frame, grasp]``: its ``grasp_frame`` if it has one, else
+    :data:`KTH_GRASP_FRAME` (the shipped sample's), at most its last frame."""
+    path = resource_path("kth_sample_hands.npz") if not path else Path(path)
+    if not Path(path).is_file():
+        raise ScenarioError(
+            f"the recorded receiver {path} is missing; give receiver.replay_file "
+            "(an npz with t, taker_p, taker_Q, giver_p)"
+        )
+    arrays = read_hand_poses(path, RECEIVER_REPLAY_KEYS, optional=(GRASP_FRAME_KEY,))
+    grasp = arrays.pop(GRASP_FRAME_KEY, np.array(KTH_GRASP_FRAME)).ravel()
+    if grasp.size != 1 or not float(grasp[0]).is_integer() or grasp[0] < 0:
+        raise ScenarioError(f"{path}: {GRASP_FRAME_KEY} must be one frame number; got "
+                            f"{grasp.tolist()}")
+    k = min(int(grasp[0]), arrays["t"].size - 1)
+    if not 0 <= start_frame < k - 1:
+        raise ScenarioError(
+            f"receiver.replay_start_frame {start_frame} must lie in [0, {k - 2}] (the recorded "
+            f"grasp is frame {k})"
+        )
+    return {name: a[start_frame:k + 1] for name, a in arrays.items()}
+
+
+def _placement_yaw(taker_p, giver_p, giver_direction) -> np.ndarray:
+    """The rotation about the vertical (3×3) that turns the recording's giver-to-taker
+    direction at its first frame onto ``giver_direction``'s horizontal part."""
+    d_rec = taker_p[0] - giver_p[0]
+    d_world = np.asarray(giver_direction, float)
+    yaw = np.arctan2(d_world[1], d_world[0]) - np.arctan2(d_rec[1], d_rec[0])
+    return RotationMatrix.MakeZRotation(yaw).matrix()
+
+
 def replay_poses(
     path: str | Path | None,
     X_W_exchange: RigidTransform,
@@ -364,33 +404,18 @@ def replay_poses(
 ):
     """The recorded taker's right hand placed in the world: ``(t, p (N, 3), Q (N, 4))``.
 
-    The recording is cut to ``[start_frame, KTH_GRASP_FRAME]`` (its grasp) and placed by a yaw
-    rotation (its giver-to-taker direction along ``giver_direction``'s horizontal part) and
-    a translation (its grasp position at ``X_W_exchange``). The hand's orientation is the
-    exchange orientation of ``X_W_exchange`` composed with the recorded rotation relative
-    to the grasp frame (scaled by ``rotation_scale`` in angle), so the person's wrist turns
-    are replayed on a robot-hand convention.
+    The recording is cut to ``[start_frame, grasp]`` (its ``grasp_frame``, or
+    :data:`KTH_GRASP_FRAME`) and placed by a yaw rotation (its giver-to-taker direction
+    along ``giver_direction``'s horizontal part) and a translation (its grasp position at
+    ``X_W_exchange``). The hand's orientation is the exchange orientation of
+    ``X_W_exchange`` composed with the recorded rotation relative to the grasp frame
+    (scaled by ``rotation_scale`` in angle), so the person's wrist turns are replayed on a
+    robot-hand convention.
     """
-    path = resource_path("kth_sample_hands.npz") if not path else Path(path)
-    if not Path(path).is_file():
-        raise ScenarioError(
-            f"the recorded receiver {path} is missing; give receiver.replay_file "
-            "(an npz with t, taker_p, taker_Q, giver_p)"
-        )
-    t, p, Q, pg = read_hand_poses(path, RECEIVER_REPLAY_KEYS).values()
-    k = min(KTH_GRASP_FRAME, t.size - 1)
-    if not 0 <= start_frame < k - 1:
-        raise ScenarioError(
-            f"receiver.replay_start_frame {start_frame} must lie in [0, {k - 2}] (the recorded "
-            f"grasp is frame {k})"
-        )
-    sl = slice(start_frame, k + 1)
-    t, p, Q, pg = t[sl], p[sl], Q[sl], pg[sl]
+    hands = _recorded_hands(path, start_frame)
+    t, p, Q, pg = (hands[k] for k in RECEIVER_REPLAY_KEYS)
     Q = geo.make_sign_continuous(geo.as_unit_quaternions(Q, "taker_Q"))
-    d_rec = p[0] - pg[0]
-    d_world = np.asarray(giver_direction, float)
-    yaw = np.arctan2(d_world[1], d_world[0]) - np.arctan2(d_rec[1], d_rec[0])
-    R_yaw = RotationMatrix.MakeZRotation(yaw).matrix()
+    R_yaw = _placement_yaw(p, pg, giver_direction)
     p_w = (p - p[-1]) @ R_yaw.T + X_W_exchange.translation()
     R_rec = geo.quaternion_to_rotation_matrix(Q)
     R_rel = np.einsum("ji,njk->nik", R_rec[-1], R_rec)  # R_rec(t_ex)ᵀ R_rec(t)
@@ -401,3 +426,19 @@ def replay_poses(
         )
     R_w = np.einsum("ij,njk->nik", X_W_exchange.rotation().matrix(), R_rel)
     return t - t[0], p_w, geo.rotation_matrix_to_quaternion(R_w)
+
+
+def replay_giver_path(
+    path: str | Path | None,
+    X_W_exchange: RigidTransform,
+    giver_direction,
+    start_frame: int = 0,
+):
+    """The recorded giver's right hand of the same recording, placed in the world as
+    :func:`replay_poses` places the taker's (the same cut, yaw and translation):
+    ``(t, p (N, 3))``, m. The person who handed the object over in the recording, to be
+    compared with the robot giver's path."""
+    hands = _recorded_hands(path, start_frame)
+    t, p, pg = hands["t"], hands["taker_p"], hands["giver_p"]
+    R_yaw = _placement_yaw(p, pg, giver_direction)
+    return t - t[0], (pg - p[-1]) @ R_yaw.T + X_W_exchange.translation()
