@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from tolerances import assert_same_bits
 
 from handover_drake import geometry as geo
 from handover_drake.data.preprocessing import demonstration_state
@@ -40,6 +41,9 @@ from handover_drake.scenario.config import load_scenario, scenario_from_yaml
 from handover_drake.scenario.frames import hand_target_offset
 from handover_drake.scenario.wiring import connections, cross_reads
 from handover_drake.systems.giver_policies import AddGiverPolicy, PolicyVelocitySource
+
+#: Why a context advanced alone and one advanced among others hold the same bits.
+ALONE = "the same arithmetic on the same inputs in one process: the contexts share nothing"
 
 DT = 0.01  # the scenarios' control period, s
 
@@ -417,9 +421,9 @@ def test_two_contexts_of_one_policy_system_stay_independent(policy):
         step(b)
         if k == 20:  # and a third context of the same system in between
             step(fresh(targets[1]))
-    assert np.array_equal(system.policy_state(a), alone[0])  # bits copied, same arithmetic
-    assert np.array_equal(system.policy_state(b), alone[1])
-    assert not np.array_equal(alone[0], alone[1])
+    assert_same_bits(system.policy_state(a), alone[0], why=ALONE)
+    assert_same_bits(system.policy_state(b), alone[1], why=ALONE)
+    assert np.abs(alone[0] - alone[1]).max() > 1e-6  # the two targets make two runs
 
 
 @pytest.mark.parametrize("policy", ["dmp", "min_jerk_predicted"])
@@ -433,17 +437,20 @@ def test_a_policy_system_has_the_ds_sources_ports_and_holds_at_zero_speed_scale(
     context = system.CreateDefaultContext()
     system.GetInputPort("hand_pose").FixValue(context, start_pose(-1.0))
     system.GetInputPort("target_pose").FixValue(context, TARGET)
-    assert np.array_equal(system.GetOutputPort("twist").Eval(context), np.zeros(6))  # not started
+    assert_same_bits(system.GetOutputPort("twist").Eval(context), np.zeros(6),
+                     why="a policy that has not started commands exactly zero")
     for _ in range(30):
         state = system.EvalUniquePeriodicDiscreteUpdate(context)
         context.SetDiscreteState(state.get_vector().value().copy())
     assert np.linalg.norm(system.GetOutputPort("twist").Eval(context)[:3]) > 0.01
     system.GetInputPort("speed_scale").FixValue(context, [0.0])
-    assert np.array_equal(system.GetOutputPort("twist").Eval(context), np.zeros(6))
+    assert_same_bits(system.GetOutputPort("twist").Eval(context), np.zeros(6),
+                     why="a zero speed scale makes the twist exactly zero")
     held = system.policy_state(context)
     state = system.EvalUniquePeriodicDiscreteUpdate(context)
     # the clock stops: nothing of the plan moves (the velocity estimate may, it is perception)
-    assert np.array_equal(state.get_vector().value()[1:11], held[:10])
+    assert_same_bits(state.get_vector().value()[1:11], held[:10],
+                     why="the plan is held, copied, while the clock stops")
     # the target port composes the offset as the DS source does
     target = system.GetOutputPort("target").Eval(context)
     X = pose_in_frame(target, TARGET)
