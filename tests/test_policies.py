@@ -98,9 +98,9 @@ class PoseOfTime(LeafSystem):
                                      prerequisites_of_calc={self.time_ticket()})
 
 
-def follow(policy, pose_ds, target_fn, hand0, duration):
-    """Drive a kinematic hand with ``policy``'s LeafSystem toward ``target_fn(t)``; return
-    the hand's and the target's final poses and the largest commanded speed."""
+def closed_loop(policy, pose_ds, target_fn, hand0):
+    """A kinematic hand driven by ``policy``'s LeafSystem toward ``target_fn(t)``:
+    ``(initialised simulator, policy system, hand system)``."""
     builder = DiagramBuilder()
     source = AddGiverPolicy(builder, policy, pose_ds, DT)
     hand = builder.AddSystem(KinematicHand(hand0, DT))
@@ -110,6 +110,13 @@ def follow(policy, pose_ds, target_fn, hand0, duration):
     builder.Connect(source.GetOutputPort("twist"), hand.get_input_port())
     simulator = Simulator(builder.Build())
     simulator.Initialize()
+    return simulator, source, hand
+
+
+def follow(policy, pose_ds, target_fn, hand0, duration):
+    """Drive a kinematic hand with ``policy``'s LeafSystem toward ``target_fn(t)``; return
+    the hand's and the target's final poses and the largest commanded speed."""
+    simulator, source, hand = closed_loop(policy, pose_ds, target_fn, hand0)
     root = simulator.get_context()
     peak = 0.0
     for k in range(1, round(duration / 0.1) + 1):
@@ -171,15 +178,8 @@ def test_the_minimum_jerk_reach_meets_a_target_moving_all_the_way(shipped_pose_d
     def moving(t):
         return np.r_[TARGET[:3] + u * t, TARGET[3:]]
 
-    builder = DiagramBuilder()
-    source = AddGiverPolicy(builder, "min_jerk_predicted", shipped_pose_ds, DT)
-    hand = builder.AddSystem(KinematicHand(start_pose(-1.0), DT))
-    target = builder.AddSystem(PoseOfTime(moving))
-    builder.Connect(hand.get_output_port(), source.GetInputPort("hand_pose"))
-    builder.Connect(target.get_output_port(), source.GetInputPort("target_pose"))
-    builder.Connect(source.GetOutputPort("twist"), hand.get_input_port())
-    simulator = Simulator(builder.Build())
-    simulator.Initialize()
+    simulator, source, hand = closed_loop("min_jerk_predicted", shipped_pose_ds, moving,
+                                          start_pose(-1.0))
     root = simulator.get_context()
     simulator.AdvanceTo(1.0)
     arrival = source.model.arrival(source.policy_state(source.GetMyContextFromRoot(root)))

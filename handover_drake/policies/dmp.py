@@ -54,7 +54,7 @@ from handover_drake.geometry import express_in_target_frame, make_sign_continuou
 from handover_drake.policies.poses import (
     pose_from_frame,
     pose_in_frame,
-    tracking_twist,
+    scaled_tracking_twist,
     twist_to_world,
 )
 from handover_drake.policies.speed_law import SpeedLaw, fit_speed_law
@@ -220,13 +220,9 @@ class CartesianDMPPolicy:
                 twist_to_world(state[_RATE] * state[_YD], frame))
 
     def twist(self, state, hand, scale: float) -> np.ndarray:
-        """The desired world twist: ``scale`` × (the reference's velocity + the pull toward
-        it from ``hand``)."""
-        scale = max(float(scale), 0.0)
-        if scale == 0.0:
-            return np.zeros(6)
-        x_ref, V_ref = self.reference(state)
-        return scale * tracking_twist(V_ref, x_ref, hand, self.parameters.tracking_gains)
+        """The desired world twist (:func:`~handover_drake.policies.poses
+        .scaled_tracking_twist`)."""
+        return scaled_tracking_twist(self, state, hand, scale)
 
     def mirrored(self, state) -> bool:
         """Whether the run imitates the mirrored demonstration."""

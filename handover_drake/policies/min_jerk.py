@@ -39,7 +39,7 @@ import numpy as np
 
 from handover_drake import geometry as geo
 from handover_drake.errors import HandoverError
-from handover_drake.policies.poses import rotation_error, tracking_twist
+from handover_drake.policies.poses import rotation_error, scaled_tracking_twist
 from handover_drake.policies.speed_law import SpeedLaw, fit_speed_law
 
 #: Pull toward the plan's reference, 1/s (linear, angular): those of the minimum-jerk site
@@ -265,13 +265,9 @@ class MinimumJerkPolicy:
         return x_ref, np.r_[v, R @ (right_jacobian(r) @ r_dot)]
 
     def twist(self, state, hand, scale: float) -> np.ndarray:
-        """The desired world twist: ``scale`` × (the reference's velocity + the pull toward
-        it from ``hand``)."""
-        scale = max(float(scale), 0.0)
-        if scale == 0.0:
-            return np.zeros(6)
-        x_ref, V_ref = self.reference(state)
-        return scale * tracking_twist(V_ref, x_ref, hand, self.parameters.tracking_gains)
+        """The desired world twist (:func:`~handover_drake.policies.poses
+        .scaled_tracking_twist`)."""
+        return scaled_tracking_twist(self, state, hand, scale)
 
     def site(self, state) -> np.ndarray:
         """The planned (predicted) exchange site, world 7-vector."""

@@ -57,3 +57,14 @@ def tracking_twist(reference_twist, x_ref, x_WH, gains) -> np.ndarray:
     V[:3] += k_v * (x_ref[:3] - x_WH[:3])
     V[3:] += k_w * rotation_error(x_ref[3:], x_WH[3:])
     return V
+
+
+def scaled_tracking_twist(policy, state, hand, scale: float) -> np.ndarray:
+    """A reference-following policy's desired world twist: ``scale`` × (its reference's
+    velocity + the pull toward the reference from ``hand``); zero for ``scale ≤ 0``.
+    ``policy`` has ``reference(state) -> (pose, twist)`` and ``parameters.tracking_gains``."""
+    scale = max(float(scale), 0.0)
+    if scale == 0.0:
+        return np.zeros(6)
+    x_ref, V_ref = policy.reference(state)
+    return scale * tracking_twist(V_ref, x_ref, hand, policy.parameters.tracking_gains)
