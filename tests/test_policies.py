@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from tolerances import assert_same_bits
 
 from handover_drake import geometry as geo
 from handover_drake.data.preprocessing import demonstration_state
@@ -40,6 +41,9 @@ from handover_drake.scenario.config import load_scenario, scenario_from_yaml
 from handover_drake.scenario.frames import hand_target_offset
 from handover_drake.scenario.wiring import connections, cross_reads
 from handover_drake.systems.giver_policies import AddGiverPolicy, PolicyVelocitySource
+
+#: Why a context advanced alone and one advanced among others hold the same bits.
+ALONE = "the same arithmetic on the same inputs in one process: the contexts share nothing"
 
 DT = 0.01  # the scenarios' control period, s
 
@@ -94,9 +98,9 @@ class PoseOfTime(LeafSystem):
                                      prerequisites_of_calc={self.time_ticket()})
 
 
-def follow(policy, pose_ds, target_fn, hand0, duration):
-    """Drive a kinematic hand with ``policy``'s LeafSystem toward ``target_fn(t)``; return
-    the hand's and the target's final poses and the largest commanded speed."""
+def closed_loop(policy, pose_ds, target_fn, hand0):
+    """A kinematic hand driven by ``policy``'s LeafSystem toward ``target_fn(t)``:
+    ``(initialised simulator, policy system, hand system)``."""
     builder = DiagramBuilder()
     source = AddGiverPolicy(builder, policy, pose_ds, DT)
     hand = builder.AddSystem(KinematicHand(hand0, DT))
@@ -106,6 +110,13 @@ def follow(policy, pose_ds, target_fn, hand0, duration):
     builder.Connect(source.GetOutputPort("twist"), hand.get_input_port())
     simulator = Simulator(builder.Build())
     simulator.Initialize()
+    return simulator, source, hand
+
+
+def follow(policy, pose_ds, target_fn, hand0, duration):
+    """Drive a kinematic hand with ``policy``'s LeafSystem toward ``target_fn(t)``; return
+    the hand's and the target's final poses and the largest commanded speed."""
+    simulator, source, hand = closed_loop(policy, pose_ds, target_fn, hand0)
     root = simulator.get_context()
     peak = 0.0
     for k in range(1, round(duration / 0.1) + 1):
@@ -167,15 +178,8 @@ def test_the_minimum_jerk_reach_meets_a_target_moving_all_the_way(shipped_pose_d
     def moving(t):
         return np.r_[TARGET[:3] + u * t, TARGET[3:]]
 
-    builder = DiagramBuilder()
-    source = AddGiverPolicy(builder, "min_jerk_predicted", shipped_pose_ds, DT)
-    hand = builder.AddSystem(KinematicHand(start_pose(-1.0), DT))
-    target = builder.AddSystem(PoseOfTime(moving))
-    builder.Connect(hand.get_output_port(), source.GetInputPort("hand_pose"))
-    builder.Connect(target.get_output_port(), source.GetInputPort("target_pose"))
-    builder.Connect(source.GetOutputPort("twist"), hand.get_input_port())
-    simulator = Simulator(builder.Build())
-    simulator.Initialize()
+    simulator, source, hand = closed_loop("min_jerk_predicted", shipped_pose_ds, moving,
+                                          start_pose(-1.0))
     root = simulator.get_context()
     simulator.AdvanceTo(1.0)
     arrival = source.model.arrival(source.policy_state(source.GetMyContextFromRoot(root)))
@@ -417,9 +421,9 @@ def test_two_contexts_of_one_policy_system_stay_independent(policy):
         step(b)
         if k == 20:  # and a third context of the same system in between
             step(fresh(targets[1]))
-    assert np.array_equal(system.policy_state(a), alone[0])  # bits copied, same arithmetic
-    assert np.array_equal(system.policy_state(b), alone[1])
-    assert not np.array_equal(alone[0], alone[1])
+    assert_same_bits(system.policy_state(a), alone[0], why=ALONE)
+    assert_same_bits(system.policy_state(b), alone[1], why=ALONE)
+    assert np.abs(alone[0] - alone[1]).max() > 1e-6  # the two targets make two runs
 
 
 @pytest.mark.parametrize("policy", ["dmp", "min_jerk_predicted"])
@@ -433,17 +437,20 @@ def test_a_policy_system_has_the_ds_sources_ports_and_holds_at_zero_speed_scale(
     context = system.CreateDefaultContext()
     system.GetInputPort("hand_pose").FixValue(context, start_pose(-1.0))
     system.GetInputPort("target_pose").FixValue(context, TARGET)
-    assert np.array_equal(system.GetOutputPort("twist").Eval(context), np.zeros(6))  # not started
+    assert_same_bits(system.GetOutputPort("twist").Eval(context), np.zeros(6),
+                     why="a policy that has not started commands exactly zero")
     for _ in range(30):
         state = system.EvalUniquePeriodicDiscreteUpdate(context)
         context.SetDiscreteState(state.get_vector().value().copy())
     assert np.linalg.norm(system.GetOutputPort("twist").Eval(context)[:3]) > 0.01
     system.GetInputPort("speed_scale").FixValue(context, [0.0])
-    assert np.array_equal(system.GetOutputPort("twist").Eval(context), np.zeros(6))
+    assert_same_bits(system.GetOutputPort("twist").Eval(context), np.zeros(6),
+                     why="a zero speed scale makes the twist exactly zero")
     held = system.policy_state(context)
     state = system.EvalUniquePeriodicDiscreteUpdate(context)
     # the clock stops: nothing of the plan moves (the velocity estimate may, it is perception)
-    assert np.array_equal(state.get_vector().value()[1:11], held[:10])
+    assert_same_bits(state.get_vector().value()[1:11], held[:10],
+                     why="the plan is held, copied, while the clock stops")
     # the target port composes the offset as the DS source does
     target = system.GetOutputPort("target").Eval(context)
     X = pose_in_frame(target, TARGET)
