@@ -115,11 +115,6 @@ def load_demonstrations(path, format: str, **options) -> list[Demonstration]:
 # ---------------------------------------------------------------------------
 
 
-def is_csv(path) -> bool:
-    """True if ``path`` is named like a CSV file, plain (``.csv``) or gzip (``.csv.gz``)."""
-    return Path(path).name.lower().endswith(CSV_SUFFIXES)
-
-
 def csv_stem(path) -> str:
     """The file name without ``.csv`` or ``.csv.gz``."""
     name = Path(path).name

@@ -47,9 +47,8 @@ def save_any_model(model: GMRDynamicalSystem, path, like=None) -> Path:
     return save_model(model, path)
 
 
-#: The first bytes of a NumPy ``.npy`` array file and of a zip archive (``.npz``).
+#: The first bytes of a NumPy ``.npy`` array file and of a MATLAB ``.mat`` file.
 _NPY_MAGIC = b"\x93NUMPY"
-_ZIP_MAGIC = b"PK"
 _MAT_MAGIC = b"MATLAB"
 
 

@@ -75,7 +75,6 @@ class PoseDS:
         blend_weight(0.0, mirroring_band)  # checks δ
         self.mirroring_band = float(mirroring_band)
         self.speed_scale = _check_speed_scale(speed_scale)
-        self._M = mirror_signs(6)
         self._M_model = mirror_signs(model.dim)
 
     @property
@@ -112,10 +111,6 @@ class PoseDS:
         if self.mirroring_mode == "hard":
             return hard_weight(x)
         return blend_weight(x, self.mirroring_band)
-
-    def target_frame_twist(self, p, Q, p_d, Q_d) -> np.ndarray:
-        """``V̂`` in the target frame after step 6 (un-mirrored), before ``speed_scale``."""
-        return self._evaluate(p, Q, p_d, Q_d)[1]
 
     def field(self, xi) -> np.ndarray:
         """``V̂`` of target-frame states ``xi`` ((d,) or (N, d)) with this DS's mirroring."""

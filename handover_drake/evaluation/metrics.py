@@ -37,7 +37,7 @@ Conventions (the paper leaves them open; these are the package's definitions):
 from __future__ import annotations
 
 from collections.abc import Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -299,7 +299,6 @@ class Metrics:
     n_trajectories: int
     n_samples: int
     position_only: bool
-    per_trajectory: list = field(default_factory=list, repr=False)
 
     def as_dict(self) -> dict:
         return {
@@ -321,11 +320,6 @@ def distance_metrics(comparisons: Iterable[TrajectoryComparison], position_only:
     d1 = np.concatenate([c.d1 for c in comps])
     d2 = np.concatenate([c.d2 for c in comps])
     d3 = np.concatenate([c.d3 for c in comps])
-    per = [
-        {"label": c.label, "M1": float(c.d1.mean()), "M2": float(c.d2.mean()),
-         "M3": float(c.d3.mean()), "n_samples": c.n_samples}
-        for c in comps
-    ]
     return Metrics(
         M1=float(d1.mean()),
         M2=float(d2.mean()),
@@ -333,7 +327,6 @@ def distance_metrics(comparisons: Iterable[TrajectoryComparison], position_only:
         n_trajectories=len(comps),
         n_samples=int(d1.size),
         position_only=bool(position_only) if position_only is not None else False,
-        per_trajectory=per,
     )
 
 

@@ -70,7 +70,6 @@ from handover_drake.hardware.systems import (
     JointTorqueWristWrench,
     MocapHandPose,
     PerceivedJointGrasp,
-    ScaleProduct,
     WsgStateToFingerState,
     gripper_tool_load,
 )
@@ -81,6 +80,7 @@ from handover_drake.scenario.objects import OBJECTS
 from handover_drake.scenario.station import FINGER_OPEN, FINGER_SQUEEZE, add_control_arm
 from handover_drake.scenario.wiring import connect_inputs, connect_outputs
 from handover_drake.systems.command_limits import CommandLimiter
+from handover_drake.systems.coordinator import ScaleProduct
 from handover_drake.systems.release import ReleasePhase
 from handover_drake.systems.watchdog import Watchdog
 

@@ -27,7 +27,6 @@ from handover_drake.errors import HandoverError
 from handover_drake.hardware.lcmtypes import mocap_frame_t
 from handover_drake.models import package_url
 from handover_drake.scenario.station import add_package
-from handover_drake.systems.coordinator import ScaleProduct  # noqa: F401 (hardware.station imports it here)
 from handover_drake.systems.named_state import Field, StateLayout
 from handover_drake.systems.poses import pose_from_vector, pose_vector
 

@@ -25,8 +25,7 @@ from pydrake.systems.primitives import LogVectorOutput, Multiplexer, VectorLogSi
 from handover_drake.errors import HandoverError
 from handover_drake.scenario.controller_parts import LOG_PERIOD, ArmConstants, load_pose_ds
 from handover_drake.scenario.giver_controller import GiverController, MakeGiverController
-from handover_drake.scenario.graphviz import LOG_MULTIPLEXER_NAME
-from handover_drake.scenario.graphviz import diagram_to_svg as render_diagram
+from handover_drake.scenario.graphviz import LOG_MULTIPLEXER_NAME, diagram_to_svg
 from handover_drake.scenario.preflight import preflight
 from handover_drake.scenario.receiver_controller import (
     MakeReceiverController,
@@ -249,14 +248,10 @@ def all_systems(diagram) -> list:
 
 
 def diagram_svg(scenario, model=None, max_depth: int = 1) -> str:
-    """SVG text of the scenario's diagram (Graphviz ``dot`` through pydot)."""
-    return diagram_to_svg(build_handover(scenario, model).diagram, max_depth)
+    """SVG text of the scenario's diagram, log sinks included (Graphviz ``dot`` through
+    pydot; :func:`handover_drake.scenario.graphviz.diagram_to_svg` draws them on request)."""
+    return diagram_to_svg(build_handover(scenario, model).diagram, max_depth=max_depth,
+                          with_loggers=True)
 
 
-def diagram_to_svg(diagram, max_depth: int = 1) -> str:
-    """SVG text of a built Drake ``diagram``, log sinks included (Graphviz ``dot`` through
-    pydot; :func:`handover_drake.scenario.graphviz.diagram_to_svg` hides them)."""
-    return render_diagram(diagram, max_depth=max_depth, with_loggers=True)
-
-
-__all__ = ["HandoverDiagram", "all_systems", "build_handover", "diagram_svg", "diagram_to_svg"]
+__all__ = ["HandoverDiagram", "all_systems", "build_handover", "diagram_svg"]

@@ -44,11 +44,6 @@ TRANSFER_FROM, TRANSFER_TO = 0.9, 0.1
 #: not decide).
 END_SAMPLES = 5
 
-FAILURE_REASONS = (
-    "hands_never_met", "receiver_never_pulled", "dropped_by_receiver", "dropped_by_giver",
-    "timed_out",
-)
-
 
 def opening_time(t, grip_command) -> float:
     """When the giver's gripper last let go of its firm grip for good, s (NaN if never).

@@ -70,11 +70,7 @@ from handover_drake.scenario.frames import (
 from handover_drake.scenario.objects import OBJECTS
 from handover_drake.scenario.wiring import ControllerInputs
 from handover_drake.systems.gripper import AddFingerSensor
-from handover_drake.systems.hand_mount import (  # noqa: F401  (re-exported)
-    R_NOMINAL_RECEIVER,
-    HandMountReference,
-    mount_coordinates,
-)
+from handover_drake.systems.hand_mount import R_NOMINAL_RECEIVER
 from handover_drake.systems.impedance import add_torque_controlled_arm
 from handover_drake.systems.load_estimator import AddWristWrenchSensor
 from handover_drake.systems.poses import AddPlantPoses
@@ -84,7 +80,6 @@ FINGER_OPEN = 0.09
 #: How far inside the object's surface a closed finger is commanded, m: with the finger PD
 #: stiffness of 1000 N/m each pad presses with about 35 N (below the 40 N effort limit).
 FINGER_SQUEEZE = 0.035
-ARM_JOINTS = 7
 #: The floor slab (m): wide enough for both arms and anything they drop.
 FLOOR_SIZE = 6.0
 FLOOR_THICKNESS = 0.5

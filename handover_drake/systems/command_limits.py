@@ -63,9 +63,9 @@ def limit_step(q, v, q_desired, dt, q_min, q_max, v_max, a_max, hold=False):
 class CommandLimiter(LeafSystem):
     """Joint position commands limited in position, velocity and acceleration (200 Hz).
 
-    The command state starts at the measured position (:meth:`set_initial_position`: the
-    first command equals the measured position, no jump) and every ``time_step`` moves
-    toward ``position_desired`` by :func:`limit_step`.
+    The command state starts at rest at ``q_initial`` (clipped to the limits; the measured
+    position, so that the first command does not jump) and every ``time_step`` moves toward
+    ``position_desired`` by :func:`limit_step`.
 
     Input ports:
         position_desired (n): joint references, e.g. the differential IK's
@@ -109,13 +109,6 @@ class CommandLimiter(LeafSystem):
         self.DeclareVectorOutputPort("velocity_command", n, self._calc_v,
                                      prerequisites_of_calc={self.xd_ticket()})
 
-    def set_initial_position(self, context, q_measured) -> None:
-        """Start the commands at the measured joint positions, at rest."""
-        q = np.clip(np.asarray(q_measured, float), self.q_min, self.q_max)
-        context.get_mutable_discrete_state_vector().SetFromVector(
-            np.concatenate([q, np.zeros(self._n)])
-        )
-
     def _update(self, context, discrete_state):
         x = context.get_discrete_state_vector().value()
         n = self._n
@@ -130,11 +123,3 @@ class CommandLimiter(LeafSystem):
     def _calc_v(self, context, output):
         output.SetFromVector(context.get_discrete_state_vector().value()[self._n :])
 
-
-def AddCommandLimiter(builder, q_min, q_max, v_max, a_max, time_step=0.005, q_initial=None,
-                      offset=0.0, name="command_limiter") -> CommandLimiter:
-    """Add a :class:`CommandLimiter` (ports left unconnected) and return it."""
-    system = builder.AddSystem(
-        CommandLimiter(q_min, q_max, v_max, a_max, time_step, q_initial, offset))
-    system.set_name(name)
-    return system

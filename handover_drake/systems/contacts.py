@@ -105,10 +105,3 @@ class ObjectContactForces(LeafSystem):
             self.forces(self._results.Eval(context))
         )
 
-
-def AddObjectContactForces(builder, plant, object_body, groups: dict, period: float,
-                           name: str = "object_contact_forces") -> ObjectContactForces:
-    """Add an :class:`ObjectContactForces` wired to the plant's contact results."""
-    system = builder.AddNamedSystem(name, ObjectContactForces(plant, object_body, groups, period))
-    builder.Connect(plant.get_contact_results_output_port(), system.GetInputPort("contact_results"))
-    return system

@@ -102,7 +102,6 @@ class HandPerceptionModel:
         self._lost = _NoiseStream(self.seed, 100 * self.stream + _DROPOUT, 1)
         #: Captures kept: every capture not yet delivered, and the newest delivered one.
         self.buffer_size = self.latency_ticks // self.capture_ticks + 2
-        self.state_size = _ROW * self.buffer_size + 9
 
     # -- the pieces ---------------------------------------------------------------
 

@@ -190,14 +190,3 @@ class Watchdog(LeafSystem):
         output.SetFromVector([s["status_count"], s["pose_count"]] + (
             [] if self._wrench is None else [s["wrench_count"]]))
 
-
-def AddWatchdog(builder, time_step: float = 0.005, max_pose_age: float = 0.1,
-                max_status_age: float = 0.05, deceleration_time: float = 0.3,
-                resume_time: float = 0.5, offset: float = 0.0,
-                max_wrench_age: float | None = None, name: str = "watchdog") -> Watchdog:
-    """Add a :class:`Watchdog` (its parameters: see there; ports left unconnected) and
-    return it."""
-    system = builder.AddSystem(Watchdog(time_step, max_pose_age, max_status_age,
-                                        deceleration_time, resume_time, offset, max_wrench_age))
-    system.set_name(name)
-    return system
