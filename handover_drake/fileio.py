@@ -69,27 +69,34 @@ def atomic_path(path: str | os.PathLike, suffix: str | None = None):
     path = Path(path)
     if path.exists() and path.is_dir():
         raise HandoverError(f"{path} is a folder; give a file name to write to")
-    parent = path.parent if str(path.parent) else Path(".")
-    _make_folder(parent)
+    tmp = _temporary_beside(path, path.suffix if suffix is None else suffix)
     try:
-        fd, tmp = tempfile.mkstemp(
-            prefix=f".{path.name}.tmp.", suffix=path.suffix if suffix is None else suffix,
-            dir=parent,
-        )
-    except OSError as exc:
-        raise _output_error(exc, path) from None
-    os.close(fd)
-    try:
-        yield Path(tmp)
-        # mkstemp creates the file private (0600); give it the usual umask-based mode.
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
+        yield tmp
+        _put_in_place(tmp, path)
     except OSError as exc:
         _unlink_quietly(tmp)
         raise _output_error(exc, path) from None
     except BaseException:
         _unlink_quietly(tmp)
         raise
+
+
+def _temporary_beside(path: Path, suffix: str) -> Path:
+    """A new empty file in ``path``'s folder (made if missing), named after ``path``."""
+    parent = path.parent if str(path.parent) else Path(".")
+    _make_folder(parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp.", suffix=suffix, dir=parent)
+    except OSError as exc:
+        raise _output_error(exc, path) from None
+    os.close(fd)
+    return Path(tmp)
+
+
+def _put_in_place(tmp, path) -> None:
+    """Rename ``tmp`` to ``path`` with the usual umask-based mode (mkstemp makes it 0600)."""
+    os.chmod(tmp, 0o666 & ~_umask())
+    os.replace(tmp, path)
 
 
 def _umask() -> int:
@@ -174,23 +181,15 @@ def staged_files(*paths) -> Iterator[list[Path]]:
         for path in targets:
             if path.is_dir():
                 raise OutputError(f"{path} is a folder; give a file name to write to")
-            parent = path.parent if str(path.parent) else Path(".")
-            _make_folder(parent)
-            try:
-                fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp.", suffix=path.suffix,
-                                           dir=parent)
-            except OSError as exc:
-                raise _output_error(exc, path) from None
-            os.close(fd)
+            tmp = _temporary_beside(path, path.suffix)
             os.unlink(tmp)  # the body writes it (writers such as np.savez insist on creating)
-            temps.append(Path(tmp))
+            temps.append(tmp)
         yield temps
         with _deferred_interrupts():
             for tmp, path in zip(temps, targets, strict=True):
                 if tmp.exists():
                     try:
-                        os.chmod(tmp, 0o666 & ~_umask())
-                        os.replace(tmp, path)
+                        _put_in_place(tmp, path)
                     except OSError as exc:
                         raise _output_error(exc, path) from None
     finally:

@@ -7,8 +7,9 @@ import pytest
 from tolerances import assert_same_bits
 
 from handover_drake import geometry
-from handover_drake.data import MIN_SAMPLES, QUATERNION_TOLERANCE, Demonstration
+from handover_drake.data import MIN_SAMPLES, Demonstration
 from handover_drake.errors import DataError, HandoverError
+from handover_drake.geometry import UNIT_QUATERNION_TOLERANCE
 
 
 def make(n=20, **kw):
@@ -54,10 +55,10 @@ def test_duplicated_time_stamp_is_rejected():
 def test_non_unit_quaternion_rejected_beyond_tolerance_renormalised_within():
     d = make()
     Q = d.Q.copy()
-    Q[3] *= 1.0 + 0.5 * QUATERNION_TOLERANCE
+    Q[3] *= 1.0 + 0.5 * UNIT_QUATERNION_TOLERANCE
     ok = make(Q=Q)
     np.testing.assert_allclose(np.linalg.norm(ok.Q, axis=1), 1.0, atol=1e-12)
-    Q[3] = d.Q[3] * (1.0 + 3.0 * QUATERNION_TOLERANCE)
+    Q[3] = d.Q[3] * (1.0 + 3.0 * UNIT_QUATERNION_TOLERANCE)
     with pytest.raises(DataError, match=r"demo\.csv: sample 3: quaternion is not unit length"):
         make(Q=Q)
 

@@ -414,12 +414,12 @@ def test_memq_handover_with_a_wrist_ft_sensor_whose_force_the_load_estimate_foll
     controller's, adding a known pull of 2 N down (world) between 0.25 and 0.45 s."""
     from drake import lcmt_force_torque
 
-    from handover_drake.hardware.calibration import PoseYaml
     from handover_drake.hardware.config import HardwareConfig
     from handover_drake.hardware.inprocess import start_in_process
     from handover_drake.hardware.systems import ft_message_vector
+    from handover_drake.scenario.config import PoseConfig
 
-    sensor = PoseYaml(xyz=[0.01, 0.0, 0.03], rpy_deg=[180.0, 0.0, 90.0])
+    sensor = PoseConfig(xyz=[0.01, 0.0, 0.03], rpy_deg=[180.0, 0.0, 90.0])
     config = HardwareConfig(ft_channel="TEST_WRIST_FT", ft_sensor_in_flange=sensor)
     run = start_in_process(scenario, config=config, mock_ft_channel="TEST_WRIST_FT_RAW")
     plant = run.mock.station.plant

@@ -10,7 +10,6 @@ the shipped default model.
 
 from handover_drake.data.demonstration import (
     MIN_SAMPLES,
-    QUATERNION_TOLERANCE,
     Demonstration,
     giver_target_pose,
 )
@@ -37,7 +36,6 @@ from handover_drake.data.synthetic import synthetic_handovers
 __all__ = [
     "FORMATS",
     "MIN_SAMPLES",
-    "QUATERNION_TOLERANCE",
     "Demonstration",
     "TrainingSet",
     "cut_at_closest",

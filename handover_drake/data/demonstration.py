@@ -54,12 +54,6 @@ def _offset(offset) -> np.ndarray:
 #: trimming need a few more).
 MIN_SAMPLES = 5
 
-#: A quaternion whose norm differs from 1 by at most this much is renormalised;
-#: beyond it the sample is rejected: the package's one tolerance
-#: (:data:`handover_drake.geometry.UNIT_QUATERNION_TOLERANCE`).
-QUATERNION_TOLERANCE = geometry.UNIT_QUATERNION_TOLERANCE
-
-
 @dataclass
 class Demonstration:
     """A giver-hand trajectory and its target pose.
@@ -219,13 +213,13 @@ def _finite(a, what: str, src: str, shape, fixed_ok: bool = False) -> np.ndarray
 def _unit(Q, what: str, src: str, n: int, fixed_ok: bool = False) -> np.ndarray:
     q = _finite(Q, what, src, (n, 4), fixed_ok=fixed_ok)
     norms = np.linalg.norm(q, axis=-1)
-    bad = np.abs(norms - 1.0) > QUATERNION_TOLERANCE
+    bad = np.abs(norms - 1.0) > geometry.UNIT_QUATERNION_TOLERANCE
     if np.any(bad):
         where = f"sample {int(np.argmax(np.atleast_1d(bad)))}: " if q.ndim == 2 else ""
         k = int(np.argmax(np.atleast_1d(bad)))
         raise DataError(
             f"{src}: {where}{what} is not unit length (|Q| = {np.atleast_1d(norms)[k]:.4g}, "
-            f"tolerance {QUATERNION_TOLERANCE:g}); check the column order "
+            f"tolerance {geometry.UNIT_QUATERNION_TOLERANCE:g}); check the column order "
             "(scalar-first w, x, y, z vs scalar-last) and the units."
         )
     return q / norms[..., None]

@@ -64,9 +64,10 @@ import numpy as np
 from scipy.io import loadmat
 from scipy.io.matlab import MatReadError
 
-from handover_drake.data.demonstration import QUATERNION_TOLERANCE, Demonstration, giver_target_pose
+from handover_drake.data.demonstration import Demonstration, giver_target_pose
 from handover_drake.errors import DataError
 from handover_drake.fileio import atomic_path, write_text
+from handover_drake.geometry import UNIT_QUATERNION_TOLERANCE
 
 FORMATS = ("kth", "stl", "robottasks", "lasa", "csv")
 
@@ -304,12 +305,12 @@ def _check_pose(p, q, path, what=""):
         i = int(np.argmax(bad_finite))
         raise DataError(f"{path}: sample {i}: {what}pose is NaN or inf; remove or fill that row")
     n = np.linalg.norm(q, axis=1)
-    bad = np.abs(n - 1) > QUATERNION_TOLERANCE
+    bad = np.abs(n - 1) > UNIT_QUATERNION_TOLERANCE
     if np.any(bad):
         i = int(np.argmax(bad))
         raise DataError(
             f"{path}: sample {i}: {what}quaternion is not unit length (|Q| = {n[i]:.4g}, "
-            f"tolerance {QUATERNION_TOLERANCE:g}); check the column order and units."
+            f"tolerance {UNIT_QUATERNION_TOLERANCE:g}); check the column order and units."
         )
 
 

@@ -29,6 +29,8 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 from handover_drake.errors import HandoverError
 from handover_drake.fileio import write_text
+from handover_drake.scenario.config import PoseConfig
+from handover_drake.scenario.frames import pose_from_config
 
 #: The tracked body that is the receiver's hand, unless the calibration file names another.
 DEFAULT_HAND_BODY = "receiver_hand"
@@ -39,33 +41,24 @@ class CalibrationError(HandoverError):
 
 
 @dataclasses.dataclass
-class PoseYaml:
-    """A pose: ``xyz`` in metres, ``rpy_deg`` roll-pitch-yaw in degrees."""
-
-    xyz: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
-    rpy_deg: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
-
-
-@dataclasses.dataclass
 class MocapCalibration:
     """X_BM, the mocap frame in the giver's base frame, and the hand's rigid-body name."""
 
-    mocap_in_base: PoseYaml = dataclasses.field(default_factory=PoseYaml)
+    mocap_in_base: PoseConfig = dataclasses.field(default_factory=PoseConfig)
     hand_body: str = DEFAULT_HAND_BODY
     rms_residual: float = 0.0
     num_points: int = 0
 
     @property
     def X_BM(self) -> RigidTransform:
-        rpy = RollPitchYaw(np.radians(np.asarray(self.mocap_in_base.rpy_deg, float)))
-        return RigidTransform(rpy, np.asarray(self.mocap_in_base.xyz, float))
+        return pose_from_config(self.mocap_in_base.xyz, self.mocap_in_base.rpy_deg)
 
     @staticmethod
     def from_transform(X_BM: RigidTransform, hand_body: str = DEFAULT_HAND_BODY,
                        rms_residual: float = 0.0, num_points: int = 0) -> "MocapCalibration":
         rpy = np.degrees(RollPitchYaw(X_BM.rotation()).vector())
         return MocapCalibration(
-            PoseYaml([float(v) for v in X_BM.translation()], [float(v) for v in rpy]),
+            PoseConfig([float(v) for v in X_BM.translation()], [float(v) for v in rpy]),
             hand_body, float(rms_residual), int(num_points),
         )
 
@@ -73,7 +66,7 @@ class MocapCalibration:
 #: The calibration that the mock processes use by default (and ``hardware`` with no
 #: ``--calibration``): a y-up mocap frame on the floor in front of the giver, turned, so
 #: that a missing or wrong transform shows at once.
-DEFAULT_CALIBRATION = MocapCalibration(PoseYaml([1.0, -0.5, -0.6], [90.0, 0.0, 150.0]))
+DEFAULT_CALIBRATION = MocapCalibration(PoseConfig([1.0, -0.5, -0.6], [90.0, 0.0, 150.0]))
 
 
 def load_calibration(path) -> MocapCalibration:

@@ -17,12 +17,12 @@ import dataclasses
 import math
 from pathlib import Path
 
-import numpy as np
 from pydrake.common.yaml import yaml_load_typed
-from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.math import RigidTransform
 
 from handover_drake.errors import HandoverError
-from handover_drake.hardware.calibration import PoseYaml
+from handover_drake.scenario.config import PoseConfig
+from handover_drake.scenario.frames import pose_from_config
 
 
 @dataclasses.dataclass
@@ -53,7 +53,7 @@ class HardwareConfig:
     #: load comes from the status's external joint torques.
     ft_channel: str = ""
     #: The sensor frame S in the flange frame F (``tool0``): m and roll-pitch-yaw degrees.
-    ft_sensor_in_flange: PoseYaml = dataclasses.field(default_factory=PoseYaml)
+    ft_sensor_in_flange: PoseConfig = dataclasses.field(default_factory=PoseConfig)
     #: The F/T reading may be this old (s, by its ``timestamp``) before the giver
     #: decelerates, holds and keeps its grip (a load it cannot measure must not open it).
     max_ft_age: float = 0.05
@@ -61,9 +61,7 @@ class HardwareConfig:
     @property
     def X_FS(self) -> RigidTransform:
         """The F/T sensor frame in the flange frame."""
-        p = self.ft_sensor_in_flange
-        return RigidTransform(RollPitchYaw(np.radians(np.asarray(p.rpy_deg, float))),
-                              np.asarray(p.xyz, float))
+        return pose_from_config(self.ft_sensor_in_flange.xyz, self.ft_sensor_in_flange.rpy_deg)
 
     def check(self, where: str = "hardware config") -> "HardwareConfig":
         """Raise :class:`HandoverError` naming the first bad setting; return ``self``."""

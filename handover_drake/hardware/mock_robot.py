@@ -42,7 +42,7 @@ from drake import (
     lcmt_schunk_wsg_command,
     lcmt_schunk_wsg_status,
 )
-from pydrake.geometry import Box, MeshcatVisualizer, MeshcatVisualizerParams, Role
+from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.lcm import DrakeLcm
 from pydrake.manipulation import (
     IiwaCommandReceiver,
@@ -55,7 +55,7 @@ from pydrake.manipulation import (
 )
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlant
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
@@ -70,7 +70,7 @@ from handover_drake.hardware.systems import (
     WristWrenchToForceTorque,
     WsgWidthToFingerTargets,
 )
-from handover_drake.models import models_dir, package_url
+from handover_drake.models import models_dir
 from handover_drake.scenario.controller_parts import load_pose_ds
 from handover_drake.scenario.faults import receiver_pull_settings
 from handover_drake.scenario.frames import (
@@ -81,12 +81,13 @@ from handover_drake.scenario.frames import (
 )
 from handover_drake.scenario.objects import OBJECTS
 from handover_drake.scenario.station import (
-    FLOOR_SIZE,
-    FLOOR_THICKNESS,
     Station,
     _mount_to_palm,
+    add_floating_hand_mount,
+    add_grippers_object_and_floor,
     add_package,
     set_initial_state,
+    station_of_plant,
 )
 from handover_drake.systems import (
     AddDSVelocitySource,
@@ -235,41 +236,14 @@ def _add_mock_plant(builder, s) -> Station:
     plant.set_name("plant")
     X_WG = pose_from_config(s.giver.base_xyz, s.giver.base_rpy_deg)
     giver_arm = _add_torque_arm(plant, "giver", X_WG)
-    parser = Parser(plant, "receiver")
-    add_package(parser)
-    (mount,) = parser.AddModels(url=package_url("floating_hand_mount.urdf"))
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("mount_base", mount))
-    grippers, welds = [], []
-    for prefix, arm, X_FP in (("giver", giver_arm, RigidTransform()),
-                              ("receiver", mount, _mount_to_palm())):
-        parser = Parser(plant, prefix)
-        add_package(parser)
-        (gripper,) = parser.AddModels(url=package_url("parallel_gripper.urdf"))
-        welds.append(plant.WeldFrames(plant.GetFrameByName("tool0", arm),
-                                      plant.GetFrameByName("palm", gripper), X_FP))
-        grippers.append(gripper)
-    file, half_width = OBJECTS[s.object].file, OBJECTS[s.object].half_width
-    parser = Parser(plant)
-    add_package(parser)
-    (obj,) = parser.AddModels(url=package_url(file))
-    plant.RegisterCollisionGeometry(
-        plant.world_body(), RigidTransform([0.0, 0.0, -FLOOR_THICKNESS / 2]),
-        Box(FLOOR_SIZE, FLOOR_SIZE, FLOOR_THICKNESS), "floor",
-        CoulombFriction(0.8, 0.6),
-    )
+    mount = add_floating_hand_mount(plant)
+    grippers, welds, obj = add_grippers_object_and_floor(plant, giver_arm, mount,
+                                                         _mount_to_palm(), s.object)
     plant.set_gravity_enabled(mount, False)  # the person's arm carries itself
     plant.Finalize()
-    gripper_mass = sum(plant.get_body(b).default_mass() for b in plant.GetBodyIndices(grippers[0]))
-    return Station(
-        plant=plant, scene_graph=scene_graph, giver_arm=giver_arm, giver_gripper=grippers[0],
-        receiver_arm=mount, receiver_gripper=grippers[1], object_instance=obj,
-        object_body=plant.GetBodyByName("object", obj), giver_weld=welds[0],
-        receiver_weld=welds[1], giver_grasp=plant.GetFrameByName("grasp", grippers[0]),
-        receiver_grasp=plant.GetFrameByName("grasp", grippers[1]), receiver_is_arm=False,
-        object_name=s.object, object_half_width=half_width, gripper_mass=float(gripper_mass),
-        X_W_giver_base=X_WG, X_W_receiver_base=pose_from_config(
-            s.receiver.base_xyz, s.receiver.base_rpy_deg),
-    )
+    X_WR = pose_from_config(s.receiver.base_xyz, s.receiver.base_rpy_deg)
+    return station_of_plant(plant, scene_graph, s, (giver_arm, mount), grippers, welds, obj,
+                            False, X_WG, X_WR)
 
 
 def _add_arm_driver(builder, lcm, station: Station):

@@ -175,17 +175,13 @@ def _add_log(builder, station: Station, giver: GiverController,
         "contact_forces": contacts.GetOutputPort("forces"),
     }
     layout = tuple((name, port.size()) for name, port in logged.items())
-    mux = builder.AddNamedSystem(LOG_MULTIPLEXER, Multiplexer([n for _, n in layout]))
+    mux = builder.AddNamedSystem(LOG_MULTIPLEXER_NAME, Multiplexer([n for _, n in layout]))
     for i, port in enumerate(logged.values()):
         builder.Connect(port, mux.get_input_port(i))
     log = LogVectorOutput(mux.get_output_port(), builder, LOG_PERIOD)
     log.set_name("log_signals")
     return log, layout
 
-
-#: Name of the Multiplexer that gathers the logged signals (hidden in the drawings with
-#: the log sink, :mod:`handover_drake.scenario.graphviz`).
-LOG_MULTIPLEXER = LOG_MULTIPLEXER_NAME
 
 #: Signals of the logs read from a logged state vector: ``name: (state, index)``.
 LOG_STATE_FIELDS = {

@@ -41,7 +41,7 @@ copyreg.pickle(MultibodyPlantConfig, _reduce_plant_config)
 
 @dataclasses.dataclass
 class PoseConfig:
-    """A pose: ``xyz`` in metres, ``rpy_deg`` roll-pitch-yaw in degrees (world frame)."""
+    """A pose: ``xyz`` in metres, ``rpy_deg`` roll-pitch-yaw in degrees (Drake's convention)."""
 
     xyz: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
     rpy_deg: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])

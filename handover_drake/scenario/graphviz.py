@@ -18,8 +18,8 @@ from handover_drake.errors import ScenarioError
 
 #: The class name Drake prints in bold at the top of a log sink's box.
 LOG_SINK_CLASS = "VectorLogSink"
-#: The name of the Multiplexer gathering the logged signals into one log sink (hidden
-#: with it: scenario.builder.LOG_MULTIPLEXER).
+#: The name of the Multiplexer gathering the logged signals into one log sink (the
+#: scenario builder names it so; hidden with the sink).
 LOG_MULTIPLEXER_NAME = "log_multiplexer"
 
 _NODE_START = re.compile(r"^\s*(s\d+)\s*\[")

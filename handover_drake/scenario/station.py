@@ -221,64 +221,69 @@ def add_plant(builder: DiagramBuilder, scenario) -> Station:
         receiver_arm = add_torque_controlled_arm(plant, X_WR, "receiver",
                                                  scenario.receiver.joint_damping)
     else:
-        parser = Parser(plant, "receiver")
-        add_package(parser)
-        (receiver_arm,) = parser.AddModels(url=package_url("floating_hand_mount.urdf"))
-        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("mount_base", receiver_arm))
-
-    grippers, welds = [], []
-    for prefix, arm in (("giver", giver_arm), ("receiver", receiver_arm)):
-        parser = Parser(plant, prefix)
-        add_package(parser)
-        (gripper,) = parser.AddModels(url=package_url("parallel_gripper.urdf"))
-        X_FP = RigidTransform() if receiver_is_arm or prefix == "giver" else _mount_to_palm()
-        weld = plant.WeldFrames(
-            plant.GetFrameByName("tool0", arm), plant.GetFrameByName("palm", gripper), X_FP
-        )
-        grippers.append(gripper)
-        welds.append(weld)
-
-    model = OBJECTS[scenario.object]
-    file, half_width = model.file, model.half_width
-    parser = Parser(plant)
-    add_package(parser)
-    (obj,) = parser.AddModels(url=package_url(file))
-
-    # The floor catches a dropped object: a thick slab with its top at z = 0 (a HalfSpace
-    # would make Drake warn on every build that it does not support deformable contact).
-    plant.RegisterCollisionGeometry(
-        plant.world_body(), RigidTransform([0.0, 0.0, -FLOOR_THICKNESS / 2]),
-        Box(FLOOR_SIZE, FLOOR_SIZE, FLOOR_THICKNESS), "floor", CoulombFriction(0.8, 0.6),
-    )
+        receiver_arm = add_floating_hand_mount(plant)
+    receiver_X_FP = RigidTransform() if receiver_is_arm else _mount_to_palm()
+    grippers, welds, obj = add_grippers_object_and_floor(plant, giver_arm, receiver_arm,
+                                                         receiver_X_FP, scenario.object)
     add_pedestals_and_table(plant, X_WG, X_WR if receiver_is_arm else None)
     plant.set_gravity_enabled(giver_arm, False)
     plant.set_gravity_enabled(receiver_arm, receiver_is_arm)  # compensated by its controller
     plant.Finalize()
     colour_by_role(plant, scene_graph, {"giver": [giver_arm], "receiver": [receiver_arm],
                                         "object": [obj]})
+    return station_of_plant(plant, scene_graph, scenario, (giver_arm, receiver_arm), grippers,
+                            welds, obj, receiver_is_arm, X_WG, X_WR)
 
-    gripper_mass = sum(
-        plant.get_body(b).default_mass() for b in plant.GetBodyIndices(grippers[0])
+
+def add_floating_hand_mount(plant):
+    """The receiver's floating hand mount (``models/floating_hand_mount.urdf``) welded to the
+    world; returns its model instance."""
+    parser = Parser(plant, "receiver")
+    add_package(parser)
+    (mount,) = parser.AddModels(url=package_url("floating_hand_mount.urdf"))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("mount_base", mount))
+    return mount
+
+
+def add_grippers_object_and_floor(plant, giver_arm, receiver_arm, receiver_X_FP,
+                                  object_name: str):
+    """A gripper welded to each arm's flange (the receiver's palm at ``receiver_X_FP`` in its
+    flange frame), the object ``object_name`` and the floor; returns ``(grippers, welds,
+    object instance)``."""
+    grippers, welds = [], []
+    for prefix, arm, X_FP in (("giver", giver_arm, RigidTransform()),
+                              ("receiver", receiver_arm, receiver_X_FP)):
+        parser = Parser(plant, prefix)
+        add_package(parser)
+        (gripper,) = parser.AddModels(url=package_url("parallel_gripper.urdf"))
+        welds.append(plant.WeldFrames(plant.GetFrameByName("tool0", arm),
+                                      plant.GetFrameByName("palm", gripper), X_FP))
+        grippers.append(gripper)
+    parser = Parser(plant)
+    add_package(parser)
+    (obj,) = parser.AddModels(url=package_url(OBJECTS[object_name].file))
+    # The floor catches a dropped object: a thick slab with its top at z = 0 (a HalfSpace
+    # would make Drake warn on every build that it does not support deformable contact).
+    plant.RegisterCollisionGeometry(
+        plant.world_body(), RigidTransform([0.0, 0.0, -FLOOR_THICKNESS / 2]),
+        Box(FLOOR_SIZE, FLOOR_SIZE, FLOOR_THICKNESS), "floor", CoulombFriction(0.8, 0.6),
     )
+    return grippers, welds, obj
+
+
+def station_of_plant(plant, scene_graph, scenario, arms, grippers, welds, obj,
+                     receiver_is_arm: bool, X_WG, X_WR) -> Station:
+    """The :class:`Station` record of a finalised plant (no diagram yet)."""
+    gripper_mass = sum(plant.get_body(b).default_mass() for b in plant.GetBodyIndices(grippers[0]))
     return Station(
-        plant=plant,
-        scene_graph=scene_graph,
-        giver_arm=giver_arm,
-        giver_gripper=grippers[0],
-        receiver_arm=receiver_arm,
-        receiver_gripper=grippers[1],
-        object_instance=obj,
-        object_body=plant.GetBodyByName("object", obj),
-        giver_weld=welds[0],
-        receiver_weld=welds[1],
-        giver_grasp=plant.GetFrameByName("grasp", grippers[0]),
+        plant=plant, scene_graph=scene_graph, giver_arm=arms[0], giver_gripper=grippers[0],
+        receiver_arm=arms[1], receiver_gripper=grippers[1], object_instance=obj,
+        object_body=plant.GetBodyByName("object", obj), giver_weld=welds[0],
+        receiver_weld=welds[1], giver_grasp=plant.GetFrameByName("grasp", grippers[0]),
         receiver_grasp=plant.GetFrameByName("grasp", grippers[1]),
-        receiver_is_arm=receiver_is_arm,
-        object_name=scenario.object,
-        object_half_width=half_width,
-        gripper_mass=float(gripper_mass),
-        X_W_giver_base=X_WG,
-        X_W_receiver_base=X_WR,
+        receiver_is_arm=receiver_is_arm, object_name=scenario.object,
+        object_half_width=OBJECTS[scenario.object].half_width,
+        gripper_mass=float(gripper_mass), X_W_giver_base=X_WG, X_W_receiver_base=X_WR,
     )
 
 

@@ -59,7 +59,9 @@ class _NoiseStream:
         return self._block[offset]
 
 
-def _check(name: str, value: float, positive: bool = False) -> float:
+def fault_setting(name: str, value: float, positive: bool = False) -> float:
+    """``value`` as a float, finite and ≥ 0 (> 0 with ``positive``); else a
+    :class:`~handover_drake.errors.ScenarioError` naming the setting ``name``."""
     value = float(value)
     if not math.isfinite(value) or value < 0.0 or (positive and value == 0.0):
         kind = "positive" if positive else "non-negative"
@@ -98,9 +100,9 @@ class LoadSensorFaults(LeafSystem):
         seed: int = 0,
     ):
         super().__init__()
-        self.period = _check("load sensor period", period, positive=True)
-        self.noise_sigma = _check("load sensor noise_sigma", noise_sigma)
-        self.bias_random_walk = _check("load sensor bias_random_walk", bias_random_walk)
+        self.period = fault_setting("load sensor period", period, positive=True)
+        self.noise_sigma = fault_setting("load sensor noise_sigma", noise_sigma)
+        self.bias_random_walk = fault_setting("load sensor bias_random_walk", bias_random_walk)
         self.bias = float(bias)
         self.bias_drift = float(bias_drift)
         if not (math.isfinite(self.bias) and math.isfinite(self.bias_drift)):
@@ -153,7 +155,7 @@ class ReceiverStartDelay(LeafSystem):
 
     def __init__(self, delay: float):
         super().__init__()
-        self.delay = _check("receiver start_delay", delay)
+        self.delay = fault_setting("receiver start_delay", delay)
         self.DeclareVectorOutputPort(
             "speed_scale", 1,
             lambda c, o: o.SetAtIndex(0, 0.0 if c.get_time() < self.delay else 1.0),
@@ -190,7 +192,7 @@ class ReceiverGripFaults(LeafSystem):
 
     def __init__(self, lets_go_after: float, regrasp_after: float = 0.5):
         super().__init__()
-        self.lets_go_after = _check("receiver lets_go_after", lets_go_after)
+        self.lets_go_after = fault_setting("receiver lets_go_after", lets_go_after)
         self.regrasp_after = float(regrasp_after)
         if not math.isfinite(self.regrasp_after):
             raise ScenarioError(f"receiver regrasp_after must be finite; got {regrasp_after}")
@@ -241,7 +243,7 @@ class ReceiverEarlyPull(LeafSystem):
 
     def __init__(self, pull_speed: float, pull_direction=(0.0, 0.0, 1.0)):
         super().__init__()
-        self.pull_speed = _check("receiver pull_speed", pull_speed, positive=True)
+        self.pull_speed = fault_setting("receiver pull_speed", pull_speed, positive=True)
         d = np.asarray(pull_direction, dtype=float)
         if d.shape != (3,) or not np.all(np.isfinite(d)) or np.linalg.norm(d) < 1e-9:
             raise ScenarioError(f"pull_direction must be a non-zero 3-vector; got {d}")

@@ -49,7 +49,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from handover_drake.errors import HandoverError
 from handover_drake.geometry import rotation_angle
-from handover_drake.systems.named_state import Field, StateLayout, phase_field
+from handover_drake.systems.named_state import TIME_SLACK, Field, StateLayout, phase_field
 from handover_drake.systems.parameters import checked, nonnegative, positive, store
 from handover_drake.systems.poses import (
     checked_pose_vector,
@@ -97,10 +97,6 @@ JOINT_GRASP_STATE = StateLayout("joint-grasp state", (
     Field("settle_reference", size=3), "force_changed_at",
     Field("filtered_force", size=3), "filtered_at",
 ))
-
-#: Slack on the time comparisons (s): a condition held for its duration up to rounding of
-#: the sample times counts as held.
-_TIME_SLACK = 1e-9
 
 _WHAT = "joint-grasp"
 
@@ -201,7 +197,7 @@ class JointGraspDetector:
         settle_time = self.parameters.settle_time
         if settle_time == 0.0 or not s.is_set("force_changed_at"):
             return 1.0
-        return 1.0 if t - s["force_changed_at"] >= settle_time - _TIME_SLACK else 0.0
+        return 1.0 if t - s["force_changed_at"] >= settle_time - TIME_SLACK else 0.0
 
     @staticmethod
     def joint_grasp_of(x) -> float:
@@ -309,7 +305,7 @@ class JointGraspDetector:
             s.clear("out_since")
             return
         s.set_once("out_since", t)
-        if t - s["out_since"] >= p.exit_time - _TIME_SLACK:
+        if t - s["out_since"] >= p.exit_time - TIME_SLACK:
             self._go(s, t, JointGraspPhase.SEARCHING)
             s.set_once("t_withdrawn", t)
 
@@ -317,7 +313,7 @@ class JointGraspDetector:
         """Inside the region: after the dwell, confirm (vision only) or start confirming
         with the wrist force as the reference."""
         p = self.parameters
-        if t - s["since"] < p.dwell_time - _TIME_SLACK:
+        if t - s["since"] < p.dwell_time - TIME_SLACK:
             return
         s.set_once("t_settled", t)
         use_force = p.force_signature and sensed
@@ -338,13 +334,13 @@ class JointGraspDetector:
             change = np.linalg.norm(wrist_force - s["reference_force"])
             if change >= p.force_threshold:
                 s.set_once("signature_since", t)
-                if t - s["signature_since"] >= p.force_confirm_time - _TIME_SLACK:
+                if t - s["signature_since"] >= p.force_confirm_time - TIME_SLACK:
                     s.set_once("t_signature", t)
                     self._confirm(s, t)
                     return
             else:
                 s.clear("signature_since")
-        if t - s["since"] >= p.vision_only_after - _TIME_SLACK:
+        if t - s["since"] >= p.vision_only_after - TIME_SLACK:
             self._confirm(s, t)
 
     def run(self, t, hand_pose, other_pose, tracking=None, wrist_force=None) -> np.ndarray:

@@ -37,6 +37,10 @@ from handover_drake.errors import HandoverError
 #: The value of a time (or "since") field whose moment has not come yet.
 NOT_YET = math.nan
 
+#: Slack on the state machines' time comparisons (s): a condition held for its duration up
+#: to the rounding of the sample times counts as held.
+TIME_SLACK = 1e-9
+
 
 @dataclass(frozen=True)
 class Field:

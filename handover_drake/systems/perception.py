@@ -35,7 +35,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from handover_drake.errors import ScenarioError
 from handover_drake.geometry import axis_angle_to_quaternion, quaternion_product
-from handover_drake.systems.faults import _NoiseStream
+from handover_drake.systems.faults import _NoiseStream, fault_setting
 
 #: Noise streams of a camera (second and third entries of the generator seed are the
 #: camera's ``stream`` and these).
@@ -45,14 +45,6 @@ _POSE_NOISE, _DROPOUT = 1, 2
 GIVER_CAMERA, RECEIVER_CAMERA = 10, 20
 #: A buffered capture: pose (7), capture time (s), lost flag (1 = the hand was not seen).
 _ROW = 9
-
-
-def _non_negative(name: str, value: float, positive: bool = False) -> float:
-    value = float(value)
-    if not math.isfinite(value) or value < 0.0 or (positive and value == 0.0):
-        kind = "positive" if positive else "non-negative"
-        raise ScenarioError(f"perception {name} must be a finite {kind} number; got {value}")
-    return value
 
 
 class HandPerceptionModel:
@@ -76,19 +68,19 @@ class HandPerceptionModel:
         seed: int = 0,
         stream: int = 0,
     ):
-        self.time_step = _non_negative("time_step", time_step, positive=True)
-        period = _non_negative("period", period) or self.time_step
+        self.time_step = fault_setting("perception time_step", time_step, positive=True)
+        period = fault_setting("perception period", period) or self.time_step
         self.capture_ticks = max(1, round(period / self.time_step))
-        self.latency_ticks = round(_non_negative("latency", latency) / self.time_step)
+        self.latency_ticks = round(fault_setting("perception latency", latency) / self.time_step)
         #: The realised capture period and latency (whole numbers of ticks), s.
         self.period = self.capture_ticks * self.time_step
         self.latency = self.latency_ticks * self.time_step
-        self.position_sigma = _non_negative("position_sigma", position_sigma)
-        self.orientation_sigma = _non_negative("orientation_sigma", orientation_sigma)
+        self.position_sigma = fault_setting("perception position_sigma", position_sigma)
+        self.orientation_sigma = fault_setting("perception orientation_sigma", orientation_sigma)
         self.dropout_start = float(dropout_start)
         if not math.isfinite(self.dropout_start):
             raise ScenarioError(f"perception dropout_start must be finite; got {dropout_start}")
-        self.dropout_duration = _non_negative("dropout_duration", dropout_duration)
+        self.dropout_duration = fault_setting("perception dropout_duration", dropout_duration)
         p = float(dropout_probability)
         if not (math.isfinite(p) and 0.0 <= p < 1.0):
             raise ScenarioError(
@@ -293,8 +285,8 @@ class LatencySlowdown(LeafSystem):
 
     def __init__(self, time_step: float, time_scale: float):
         super().__init__()
-        self.time_step = _non_negative("time_step", time_step, positive=True)
-        self.time_scale = _non_negative("time_scale", time_scale, positive=True)
+        self.time_step = fault_setting("perception time_step", time_step, positive=True)
+        self.time_scale = fault_setting("perception time_scale", time_scale, positive=True)
         self._age = self.DeclareVectorInputPort("age", 1)
         self.DeclareVectorOutputPort("scale", 1, self._calc)
 

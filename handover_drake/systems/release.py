@@ -44,7 +44,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from handover_drake.errors import HandoverError
-from handover_drake.systems.named_state import Field, StateLayout, phase_field
+from handover_drake.systems.named_state import TIME_SLACK, Field, StateLayout, phase_field
 from handover_drake.systems.parameters import checked, nonnegative, positive, store
 from handover_drake.systems.velocity_filter import lag_coefficient
 
@@ -82,10 +82,6 @@ RELEASE_STATE = StateLayout("release state", (
     "returned_since", Field("loosened", initial=0.0), "last_load",
     *(f"t_{name}" for name in RELEASE_EVENTS),
 ))
-
-#: Slack on the time comparisons (s): a condition held for its duration up to rounding
-#: of the sample times counts as held.
-_TIME_SLACK = 1e-9
 
 
 @dataclass(frozen=True)
@@ -286,13 +282,13 @@ class ReleaseStateMachine:
                 s.clear("relieved_since")
             since = s["relieved_since"]
             if (s["phase"] == ReleasePhase.JOINT_GRASP and relieved
-                    and t - since >= p.debounce_time - _TIME_SLACK):
+                    and t - since >= p.debounce_time - TIME_SLACK):
                 s["phase"] = ReleasePhase.LOAD_TRANSFER
                 s.set_once("t_load_transfer", since)
             if self._zero_crossed(t, load) and ready:
                 self._release(t)
                 return
-        if t - s["armed_at"] >= p.transfer_timeout - _TIME_SLACK:
+        if t - s["armed_at"] >= p.transfer_timeout - TIME_SLACK:
             s["phase"] = ReleasePhase.TIMED_OUT
             s.set_once("t_timeout", t)
             s.clear("zero_since", "below_since")
@@ -322,7 +318,7 @@ class ReleaseStateMachine:
             stopped = "t_timeout"
         else:
             return
-        if s.is_set(stopped) and t - s[stopped] >= p.deceleration_time - _TIME_SLACK:
+        if s.is_set(stopped) and t - s[stopped] >= p.deceleration_time - TIME_SLACK:
             s.set_once("t_retract", t)
             if phase == ReleasePhase.RELEASED:
                 s["phase"] = ReleasePhase.RETRACT
@@ -337,7 +333,7 @@ class ReleaseStateMachine:
             s.clear("zero_since")
         if load <= -p.release_threshold:
             s.set_once("below_since", t)
-            return t - s["below_since"] >= p.debounce_time - _TIME_SLACK
+            return t - s["below_since"] >= p.debounce_time - TIME_SLACK
         s.clear("below_since")
         return False
 
@@ -364,7 +360,7 @@ class ReleaseStateMachine:
         """While loosened: True (and grip again) once the load has come back; opens fully
         after ``loosen_time``."""
         s, p = self._state, self.parameters
-        if t - s["t_release"] >= p.loosen_time - _TIME_SLACK:
+        if t - s["t_release"] >= p.loosen_time - TIME_SLACK:
             s["loosened"] = 0.0
             return False
         if not valid:
@@ -373,7 +369,7 @@ class ReleaseStateMachine:
         # (a weight estimate the receiver's early pull dragged to zero or below is none)
         if math.isfinite(w) and w > 0.0 and load >= p.regrip_fraction * w:
             s.set_once("returned_since", t)
-            if t - s["returned_since"] >= p.debounce_time - _TIME_SLACK:
+            if t - s["returned_since"] >= p.debounce_time - TIME_SLACK:
                 self._regrip(t, grasped)
                 return True
         else:
