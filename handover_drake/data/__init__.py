@@ -32,28 +32,3 @@ from handover_drake.data.preprocessing import (
     trim_still,
 )
 from handover_drake.data.synthetic import synthetic_handovers
-
-__all__ = [
-    "FORMATS",
-    "MIN_SAMPLES",
-    "Demonstration",
-    "TrainingSet",
-    "cut_at_closest",
-    "demonstration_state",
-    "demonstration_twists",
-    "giver_target_pose",
-    "load_demonstrations",
-    "load_training_set",
-    "make_training_set",
-    "mean_final_offset",
-    "mirror_demonstration",
-    "prepare",
-    "read_numeric_csv",
-    "resample",
-    "shift_targets",
-    "split_half_space",
-    "start_side",
-    "synthetic_handovers",
-    "training_pairs",
-    "trim_still",
-]

@@ -26,28 +26,3 @@ from handover_drake.ds.stability import (
     lyapunov_moving_targets,
     stability_margin,
 )
-
-__all__ = [
-    "AUTO_COMPONENTS",
-    "FitOptions",
-    "GMRDynamicalSystem",
-    "PoseDS",
-    "Rollout",
-    "check_lyapunov_decrease",
-    "export_seds_mat",
-    "fit_joint_gmm",
-    "fit_stable_ds",
-    "fit_unconstrained_gmr",
-    "import_seds_mat",
-    "integrate_state",
-    "load_model",
-    "lyapunov_derivative",
-    "lyapunov_fixed_target",
-    "lyapunov_moving_targets",
-    "make_solver",
-    "rollout",
-    "save_model",
-    "seds_objective",
-    "select_n_components",
-    "stability_margin",
-]

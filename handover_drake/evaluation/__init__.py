@@ -26,26 +26,3 @@ from handover_drake.evaluation.metrics import (
     velocity_direction_distance,
     velocity_distance,
 )
-
-__all__ = [
-    "REST_SPEED",
-    "Alignment",
-    "Metrics",
-    "Trajectory",
-    "TrajectoryComparison",
-    "align_cost_matrix",
-    "align_poses",
-    "compare_trajectories",
-    "cosine_distance",
-    "demonstration_trajectory",
-    "distance_metrics",
-    "evaluate_pairs",
-    "normalized_distance",
-    "orientation_distance",
-    "pose_cost_matrix",
-    "pose_distance",
-    "quaternion_cosine_distance",
-    "trajectory_in_target_frame",
-    "velocity_direction_distance",
-    "velocity_distance",
-]

@@ -6,5 +6,3 @@ from handover_drake.scenario.config import (
     preset_names,
     scenario_from_yaml,
 )
-
-__all__ = ["Scenario", "load_scenario", "preset_names", "scenario_from_yaml"]

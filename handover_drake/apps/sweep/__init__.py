@@ -70,13 +70,6 @@ from handover_drake.scenario.config import Scenario, load_scenario
 from handover_drake.scenario.preflight import preflight
 from handover_drake.scenario.simulate import check_pose_model
 
-__all__ = [
-    "CSV_NAME", "FAULT_KINDS", "NO_RANDOMIZATION", "OUTCOME_COLUMNS", "RATE_NAMES", "Randomization",
-    "SweepResult", "apply_inputs", "classify_outcome", "episode_inputs", "episode_row",
-    "episode_scenario", "fault_config", "kinematic_episode", "read_rows",
-    "run_sweep", "simulate_episode", "summarize", "supported_fault_kinds",
-]
-
 
 @dataclasses.dataclass
 class SweepResult:

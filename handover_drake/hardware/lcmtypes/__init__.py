@@ -20,5 +20,3 @@ def _copy_by_codec(message, memo=None):
 
 
 mocap_frame_t.__deepcopy__ = _copy_by_codec
-
-__all__ = ["mocap_frame_t"]
