@@ -32,7 +32,6 @@ object is, who grips it.
 from __future__ import annotations
 
 import dataclasses
-import re
 
 import numpy as np
 from drake import (
@@ -54,7 +53,6 @@ from pydrake.manipulation import (
     SimIiwaDriver,
 )
 from pydrake.math import RigidTransform
-from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
@@ -70,7 +68,6 @@ from handover_drake.hardware.systems import (
     WristWrenchToForceTorque,
     WsgWidthToFingerTargets,
 )
-from handover_drake.models import models_dir
 from handover_drake.scenario.controller_parts import load_pose_ds
 from handover_drake.scenario.faults import receiver_pull_settings
 from handover_drake.scenario.frames import (
@@ -85,7 +82,6 @@ from handover_drake.scenario.station import (
     _mount_to_palm,
     add_floating_hand_mount,
     add_grippers_object_and_floor,
-    add_package,
     set_initial_state,
     station_of_plant,
 )
@@ -98,6 +94,7 @@ from handover_drake.systems import (
     AddWristWrenchSensor,
 )
 from handover_drake.systems.hand_mount import HandMountReference, mount_coordinates
+from handover_drake.systems.impedance import add_torque_controlled_arm
 from handover_drake.systems.poses import pose_from_vector, pose_vector
 from handover_drake.systems.receiver_grasp import ReceiverGraspParameters
 
@@ -112,25 +109,11 @@ FT_PERIOD = 0.005
 DRIVER_KP = 1000.0
 
 
-def arm_urdf_without_pd() -> str:
-    """The LWR4+ URDF text with its plant-internal PD gains removed (torque-driven arm)."""
-    text = (models_dir() / "lwr4.urdf").read_text()
-    return re.sub(r"<drake:controller_gains[^>]*/>", "", text)
-
-
-def _add_torque_arm(plant, prefix: str, X_WB: RigidTransform):
-    parser = Parser(plant, prefix)
-    add_package(parser)
-    (arm,) = parser.AddModelsFromString(arm_urdf_without_pd(), "urdf")
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm), X_WB)
-    return arm
-
-
 def driver_control_plant(X_WB: RigidTransform, M_tool: SpatialInertia) -> MultibodyPlant:
     """The driver's model: the arm alone with the gripper as one rigid tool body at the
     flange (a KUKA "tool load"), continuous, finalised."""
     plant = MultibodyPlant(0.0)
-    arm = _add_torque_arm(plant, "driver", X_WB)
+    arm = add_torque_controlled_arm(plant, X_WB, "driver")
     tool = plant.AddRigidBody("tool_load", arm, M_tool)
     plant.WeldFrames(plant.GetFrameByName("tool0", arm), tool.body_frame())
     plant.Finalize()
@@ -235,7 +218,7 @@ def _add_mock_plant(builder, s) -> Station:
     plant, scene_graph = AddMultibodyPlant(s.plant, builder)
     plant.set_name("plant")
     X_WG = pose_from_config(s.giver.base_xyz, s.giver.base_rpy_deg)
-    giver_arm = _add_torque_arm(plant, "giver", X_WG)
+    giver_arm = add_torque_controlled_arm(plant, X_WG, "giver")
     mount = add_floating_hand_mount(plant)
     grippers, welds, obj = add_grippers_object_and_floor(plant, giver_arm, mount,
                                                          _mount_to_palm(), s.object)

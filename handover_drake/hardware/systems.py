@@ -25,8 +25,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from handover_drake.errors import HandoverError
 from handover_drake.hardware.lcmtypes import mocap_frame_t
-from handover_drake.models import package_url
-from handover_drake.scenario.station import add_package
+from handover_drake.models import add_package, package_url
 from handover_drake.systems.named_state import Field, StateLayout
 from handover_drake.systems.poses import pose_from_vector, pose_vector
 

@@ -59,7 +59,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from handover_drake.errors import ScenarioError
 from handover_drake.evaluation.style import ROLE_COLOURS
-from handover_drake.models import models_dir, package_url
+from handover_drake.models import add_package, package_url
 from handover_drake.scenario.frames import (
     FLANGE_TO_GRASP,
     GIVER_HAND_IN_GRASP,
@@ -83,13 +83,6 @@ FINGER_SQUEEZE = 0.035
 #: The floor slab (m): wide enough for both arms and anything they drop.
 FLOOR_SIZE = 6.0
 FLOOR_THICKNESS = 0.5
-
-def add_package(parser: Parser) -> None:
-    """Register ``package://handover_drake_models`` with the parser (no network)."""
-    pm = parser.package_map()
-    if not pm.Contains("handover_drake_models"):
-        pm.AddPackageXml(str(models_dir() / "package.xml"))
-
 
 @dataclasses.dataclass
 class Station:

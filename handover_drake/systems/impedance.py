@@ -80,7 +80,7 @@ from scipy.linalg.lapack import dposv
 
 from handover_drake.errors import HandoverError
 from handover_drake.geometry import quaternion_error, skew
-from handover_drake.models import models_dir
+from handover_drake.models import add_package, models_dir
 
 _GAINS = re.compile(r"<drake:controller_gains[^>]*/>")
 
@@ -108,9 +108,7 @@ def add_torque_controlled_arm(plant, X_WB: RigidTransform, name: str = "receiver
     revolute joints' viscous damping raised by ``joint_damping`` (n, N·m·s/rad) above the
     model's own."""
     parser = Parser(plant, name)
-    pm = parser.package_map()
-    if not pm.Contains("handover_drake_models"):
-        pm.AddPackageXml(str(models_dir() / "package.xml"))
+    add_package(parser)
     (arm,) = parser.AddModelsFromString(torque_controlled_arm_urdf(), "urdf")
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm), X_WB)
     if joint_damping is not None:
@@ -129,7 +127,7 @@ def control_model(X_WB: RigidTransform, flange_to_grasp: float, finger_positions
     plant = MultibodyPlant(0.0)
     arm = add_torque_controlled_arm(plant, X_WB, "control")
     parser = Parser(plant, "control_gripper")
-    parser.package_map().AddPackageXml(str(models_dir() / "package.xml"))
+    add_package(parser)
     (gripper,) = parser.AddModels(str(models_dir() / "parallel_gripper.urdf"))
     plant.WeldFrames(plant.GetFrameByName("tool0", arm), plant.GetFrameByName("palm", gripper))
     grasp = plant.AddFrame(FixedOffsetFrame(
