@@ -243,24 +243,21 @@ def _add_arm_driver(builder, lcm, station: Station):
     driver = SimIiwaDriver.AddToBuilder(builder, plant, station.giver_arm, driver_config,
                                         control_plant)
     driver.set_name("sim_iiwa_driver")
-    command_sub = builder.AddSystem(LcmSubscriberSystem.Make(
+    command_sub = builder.AddNamedSystem("iiwa_command_subscriber", LcmSubscriberSystem.Make(
         ch.IIWA_COMMAND, lcmt_iiwa_command, lcm, use_cpp_serializer=True))
-    command_sub.set_name("iiwa_command_subscriber")
-    command_rx = builder.AddSystem(IiwaCommandReceiver(7, IiwaControlMode.kPositionOnly))
-    command_rx.set_name("iiwa_command_receiver")
+    command_rx = builder.AddNamedSystem("iiwa_command_receiver", IiwaCommandReceiver(
+        7, IiwaControlMode.kPositionOnly))
     builder.Connect(command_sub.get_output_port(), command_rx.GetInputPort("lcmt_iiwa_command"))
     builder.Connect(driver.GetOutputPort("position_measured"),
                     command_rx.GetInputPort("position_measured"))
     builder.Connect(command_rx.GetOutputPort("position"), driver.GetInputPort("position"))
-    status_tx = builder.AddSystem(IiwaStatusSender(7))
-    status_tx.set_name("iiwa_status_sender")
+    status_tx = builder.AddNamedSystem("iiwa_status_sender", IiwaStatusSender(7))
     for name in ("position_commanded", "position_measured", "velocity_estimated",
                  "torque_commanded", "torque_measured", "torque_external"):
         builder.Connect(driver.GetOutputPort(name), status_tx.GetInputPort(name))
-    status_pub = builder.AddSystem(LcmPublisherSystem.Make(
+    status_pub = builder.AddNamedSystem("iiwa_status_publisher", LcmPublisherSystem.Make(
         ch.IIWA_STATUS, lcmt_iiwa_status, lcm, publish_period=STATUS_PERIOD,
         use_cpp_serializer=True))
-    status_pub.set_name("iiwa_status_publisher")
     builder.Connect(status_tx.get_output_port(), status_pub.get_input_port())
     return driver, command_rx, status_tx
 
@@ -270,29 +267,24 @@ def _add_gripper_messages(builder, lcm, station: Station) -> None:
     and forces to the status."""
     plant, gripper = station.plant, station.giver_gripper
     closed = station.finger_positions(True)
-    wsg_sub = builder.AddSystem(LcmSubscriberSystem.Make(
+    wsg_sub = builder.AddNamedSystem("wsg_command_subscriber", LcmSubscriberSystem.Make(
         ch.WSG_COMMAND, lcmt_schunk_wsg_command, lcm, use_cpp_serializer=True))
-    wsg_sub.set_name("wsg_command_subscriber")
-    wsg_rx = builder.AddSystem(SchunkWsgCommandReceiver(float(np.sum(closed)), 40.0))
-    wsg_rx.set_name("wsg_command_receiver")
+    wsg_rx = builder.AddNamedSystem("wsg_command_receiver", SchunkWsgCommandReceiver(
+        float(np.sum(closed)), 40.0))
     builder.Connect(wsg_sub.get_output_port(), wsg_rx.GetInputPort("command_message"))
-    fingers_ref = builder.AddSystem(WsgWidthToFingerTargets())
-    fingers_ref.set_name("wsg_finger_targets")
+    fingers_ref = builder.AddNamedSystem("wsg_finger_targets", WsgWidthToFingerTargets())
     builder.Connect(wsg_rx.GetOutputPort("position"), fingers_ref.GetInputPort("position"))
     builder.Connect(fingers_ref.GetOutputPort("desired_state"),
                     plant.get_desired_state_input_port(gripper))
     giver_fingers = AddFingerSensor(builder, plant, gripper, "giver_finger_sensor")
-    wsg_state = builder.AddSystem(FingerStateToWsgState())
-    wsg_state.set_name("wsg_state")
+    wsg_state = builder.AddNamedSystem("wsg_state", FingerStateToWsgState())
     builder.Connect(plant.get_state_output_port(gripper), wsg_state.GetInputPort("state"))
-    wsg_tx = builder.AddSystem(SchunkWsgStatusSender())
-    wsg_tx.set_name("wsg_status_sender")
+    wsg_tx = builder.AddNamedSystem("wsg_status_sender", SchunkWsgStatusSender())
     builder.Connect(wsg_state.get_output_port(), wsg_tx.get_input_port(0))
     builder.Connect(giver_fingers.GetOutputPort("finger_force"), wsg_tx.get_input_port(1))
-    wsg_pub = builder.AddSystem(LcmPublisherSystem.Make(
+    wsg_pub = builder.AddNamedSystem("wsg_status_publisher", LcmPublisherSystem.Make(
         ch.WSG_STATUS, lcmt_schunk_wsg_status, lcm, publish_period=WSG_STATUS_PERIOD,
         use_cpp_serializer=True))
-    wsg_pub.set_name("wsg_status_publisher")
     builder.Connect(wsg_tx.get_output_port(), wsg_pub.get_input_port())
 
 
@@ -304,13 +296,11 @@ def _add_wrist_ft(builder, lcm, station: Station, channel: str, X_FS):
                                   plant.GetBodyByName("palm", station.giver_gripper),
                                   name="giver_wrist_sensor")
     flange = plant.GetFrameByName("tool0", station.giver_arm)
-    ft = builder.AddSystem(WristWrenchToForceTorque(plant, flange, X_FS))
-    ft.set_name("wrist_ft_sensor")
+    ft = builder.AddNamedSystem("wrist_ft_sensor", WristWrenchToForceTorque(plant, flange, X_FS))
     builder.Connect(sensor.get_output_port(), ft.GetInputPort("wrist_wrench"))
     builder.Connect(plant.get_body_poses_output_port(), ft.GetInputPort("body_poses"))
-    ft_pub = builder.AddSystem(LcmPublisherSystem.Make(
+    ft_pub = builder.AddNamedSystem("wrist_ft_publisher", LcmPublisherSystem.Make(
         channel, lcmt_force_torque, lcm, publish_period=FT_PERIOD))
-    ft_pub.set_name("wrist_ft_publisher")
     builder.Connect(ft.get_output_port(), ft_pub.get_input_port())
     return ft
 
@@ -322,17 +312,14 @@ def _add_person(builder, lcm, station: Station, s, calibration) -> dict:
     plant = station.plant
     X_WM = station.X_W_giver_base @ calibration.X_BM
     first_hand = first_person_hand_pose(s)
-    mocap_sub = builder.AddSystem(LcmSubscriberSystem.Make(ch.MOCAP, mocap_frame_t, lcm))
-    mocap_sub.set_name("mocap_subscriber")
-    tracked_hand = builder.AddSystem(MocapHandPose(X_WM, calibration.hand_body,
-                                                   s.plant.time_step, first_hand))
-    tracked_hand.set_name("person_tracked_hand")
+    mocap_sub = builder.AddNamedSystem("mocap_subscriber", LcmSubscriberSystem.Make(
+        ch.MOCAP, mocap_frame_t, lcm))
+    tracked_hand = builder.AddNamedSystem("person_tracked_hand", MocapHandPose(
+        X_WM, calibration.hand_body, s.plant.time_step, first_hand))
     builder.Connect(mocap_sub.get_output_port(), tracked_hand.GetInputPort("mocap_frame"))
-    hand_mount = builder.AddSystem(PersonHandMount())
-    hand_mount.set_name("person_hand_mount")
+    hand_mount = builder.AddNamedSystem("person_hand_mount", PersonHandMount())
     builder.Connect(tracked_hand.GetOutputPort("pose"), hand_mount.GetInputPort("hand_pose"))
-    mount_ref = builder.AddSystem(HandMountReference())
-    mount_ref.set_name("person_mount_reference")
+    mount_ref = builder.AddNamedSystem("person_mount_reference", HandMountReference())
     builder.Connect(hand_mount.GetOutputPort("pose"), mount_ref.GetInputPort("pose"))
     builder.Connect(mount_ref.GetOutputPort("state_desired"),
                     plant.get_desired_state_input_port(station.receiver_arm))

@@ -179,37 +179,32 @@ def add_hardware_station(builder, lcm, scenario, calibration,
     X_WB = pose_from_config(s.giver.base_xyz, s.giver.base_rpy_deg)
     control_plant, control_grasp = add_control_arm(X_WB)
 
-    status_sub = b.AddSystem(LcmSubscriberSystem.Make(ch.IIWA_STATUS, lcmt_iiwa_status, lcm,
-                                                      use_cpp_serializer=True))
-    status_sub.set_name("iiwa_status_subscriber")
-    status = b.AddSystem(IiwaStatusReceiver(7))
-    status.set_name("iiwa_status_receiver")
+    status_sub = b.AddNamedSystem("iiwa_status_subscriber", LcmSubscriberSystem.Make(
+        ch.IIWA_STATUS, lcmt_iiwa_status, lcm, use_cpp_serializer=True))
+    status = b.AddNamedSystem("iiwa_status_receiver", IiwaStatusReceiver(7))
     b.Connect(status_sub.get_output_port(), status.get_input_port())
-    state = b.AddSystem(Multiplexer([7, 7]))
-    state.set_name("giver_state_estimated")
+    state = b.AddNamedSystem("giver_state_estimated", Multiplexer([7, 7]))
     b.Connect(status.GetOutputPort("position_measured"), state.get_input_port(0))
     b.Connect(status.GetOutputPort("velocity_estimated"), state.get_input_port(1))
     b.ExportOutput(state.get_output_port(), "giver.state_estimated")
 
-    hand = b.AddSystem(ArmFramePose(control_plant, control_grasp, GIVER_HAND_IN_GRASP))
-    hand.set_name("giver_hand_kinematics")
+    hand = b.AddNamedSystem("giver_hand_kinematics", ArmFramePose(
+        control_plant, control_grasp, GIVER_HAND_IN_GRASP))
     b.Connect(status.GetOutputPort("position_measured"), hand.GetInputPort("position_measured"))
     b.ExportOutput(hand.GetOutputPort("pose"), "giver.hand_pose")
     tool_mass, tool_com = gripper_tool_load()
-    wrench = b.AddSystem(JointTorqueWristWrench(
+    wrench = b.AddNamedSystem("giver_wrist_wrench", JointTorqueWristWrench(
         control_plant, control_plant.GetFrameByName("tool0"), tool_mass, tool_com))
-    wrench.set_name("giver_wrist_wrench")
     b.Connect(status.GetOutputPort("position_measured"),
               wrench.GetInputPort("position_measured"))
     b.Connect(status.GetOutputPort("torque_external"), wrench.GetInputPort("torque_external"))
     b.ExportOutput(wrench.GetOutputPort("wrist_wrench"), "giver.wrist_wrench_from_torques")
     ft = None
     if config.ft_channel:
-        ft_sub = b.AddSystem(LcmSubscriberSystem.Make(config.ft_channel, lcmt_force_torque, lcm))
-        ft_sub.set_name("wrist_ft_subscriber")
-        ft = b.AddSystem(ForceTorqueWristWrench(
+        ft_sub = b.AddNamedSystem("wrist_ft_subscriber", LcmSubscriberSystem.Make(
+            config.ft_channel, lcmt_force_torque, lcm))
+        ft = b.AddNamedSystem("giver_wrist_ft", ForceTorqueWristWrench(
             control_plant, control_plant.GetFrameByName("tool0"), config.X_FS))
-        ft.set_name("giver_wrist_ft")
         b.Connect(ft_sub.get_output_port(), ft.GetInputPort("ft"))
         b.Connect(status.GetOutputPort("position_measured"),
                   ft.GetInputPort("position_measured"))
@@ -217,31 +212,26 @@ def add_hardware_station(builder, lcm, scenario, calibration,
     else:
         b.ExportOutput(wrench.GetOutputPort("wrist_wrench"), "giver.wrist_wrench")
 
-    mocap_sub = b.AddSystem(LcmSubscriberSystem.Make(ch.MOCAP, mocap_frame_t, lcm))
-    mocap_sub.set_name("mocap_subscriber")
-    receiver_hand = b.AddSystem(MocapHandPose(X_WB @ calibration.X_BM, calibration.hand_body,
-                                              dt))
-    receiver_hand.set_name("receiver_tracked_hand")
+    mocap_sub = b.AddNamedSystem("mocap_subscriber", LcmSubscriberSystem.Make(
+        ch.MOCAP, mocap_frame_t, lcm))
+    receiver_hand = b.AddNamedSystem("receiver_tracked_hand", MocapHandPose(
+        X_WB @ calibration.X_BM, calibration.hand_body, dt))
     b.Connect(mocap_sub.get_output_port(), receiver_hand.GetInputPort("mocap_frame"))
     b.ExportOutput(receiver_hand.GetOutputPort("pose"), "receiver.hand_pose")
 
-    wsg_sub = b.AddSystem(LcmSubscriberSystem.Make(ch.WSG_STATUS, lcmt_schunk_wsg_status, lcm,
-                                                   use_cpp_serializer=True))
-    wsg_sub.set_name("wsg_status_subscriber")
-    wsg = b.AddSystem(SchunkWsgStatusReceiver())
-    wsg.set_name("wsg_status_receiver")
+    wsg_sub = b.AddNamedSystem("wsg_status_subscriber", LcmSubscriberSystem.Make(
+        ch.WSG_STATUS, lcmt_schunk_wsg_status, lcm, use_cpp_serializer=True))
+    wsg = b.AddNamedSystem("wsg_status_receiver", SchunkWsgStatusReceiver())
     b.Connect(wsg_sub.get_output_port(), wsg.get_input_port())
-    fingers = b.AddSystem(WsgStateToFingerState())
-    fingers.set_name("wsg_finger_state")
+    fingers = b.AddNamedSystem("wsg_finger_state", WsgStateToFingerState())
     b.Connect(wsg.GetOutputPort("state"), fingers.GetInputPort("wsg_state"))
     b.ExportOutput(fingers.GetOutputPort("state"), "giver.gripper.state")
     b.ExportOutput(fingers.GetOutputPort("width"), "giver.gripper.width")
     b.ExportOutput(wsg.GetOutputPort("force"), "giver.gripper.force")
 
-    watchdog = b.AddSystem(Watchdog(dt, config.max_pose_age, config.max_status_age,
-                                    config.deceleration_time, config.resume_time, dt / 2,
-                                    config.max_ft_age if ft is not None else None))
-    watchdog.set_name("watchdog")
+    watchdog = b.AddNamedSystem("watchdog", Watchdog(
+        dt, config.max_pose_age, config.max_status_age, config.deceleration_time,
+        config.resume_time, dt / 2, config.max_ft_age if ft is not None else None))
     b.Connect(status.GetOutputPort("time_measured"), watchdog.GetInputPort("status_stamp"))
     b.Connect(receiver_hand.GetOutputPort("stamp"), watchdog.GetInputPort("pose_stamp"))
     safety = ["motion_scale", "keep_grip", "fault", "status_age", "pose_age", "counts"]
@@ -253,33 +243,29 @@ def add_hardware_station(builder, lcm, scenario, calibration,
         b.ExportOutput(watchdog.GetOutputPort(name), f"safety.{name}")
 
     q_min, q_max, v_max, a_max = arm_limits(control_plant, config)
-    limiter = b.AddSystem(CommandLimiter(q_min, q_max, v_max, a_max, dt, q_initial, dt / 2))
-    limiter.set_name("command_limiter")
-    desired = b.AddSystem(Demultiplexer([7, 7]))
-    desired.set_name("giver_desired_position")
+    limiter = b.AddNamedSystem("command_limiter", CommandLimiter(
+        q_min, q_max, v_max, a_max, dt, q_initial, dt / 2))
+    desired = b.AddNamedSystem("giver_desired_position", Demultiplexer([7, 7]))
     b.ExportInput(desired.get_input_port(), "giver.desired_state")
     b.Connect(desired.get_output_port(0), limiter.GetInputPort("position_desired"))
     b.Connect(watchdog.GetOutputPort("hold"), limiter.GetInputPort("hold"))
     b.ExportOutput(limiter.GetOutputPort("position_command"), "giver.position_commanded")
-    commanded_hand = b.AddSystem(ArmFramePose(control_plant, control_grasp,
-                                              GIVER_HAND_IN_GRASP))
-    commanded_hand.set_name("giver_commanded_hand_kinematics")
+    commanded_hand = b.AddNamedSystem("giver_commanded_hand_kinematics", ArmFramePose(
+        control_plant, control_grasp, GIVER_HAND_IN_GRASP))
     b.Connect(limiter.GetOutputPort("position_command"),
               commanded_hand.GetInputPort("position_measured"))
     b.ExportOutput(commanded_hand.GetOutputPort("pose"), "giver.hand_pose_commanded")
-    publisher = b.AddSystem(IiwaCommandPublisher(lcm))
-    publisher.set_name("iiwa_command_publisher")
+    publisher = b.AddNamedSystem("iiwa_command_publisher", IiwaCommandPublisher(lcm))
     b.Connect(limiter.GetOutputPort("position_command"), publisher.GetInputPort("position"))
     b.Connect(status.GetOutputPort("time_measured"), publisher.GetInputPort("time"))
 
     half_width = OBJECTS[s.object].half_width
     closed_width = 2.0 * max(half_width - FINGER_SQUEEZE, 0.0)
-    width = b.AddSystem(FingerTargetsToWsgWidth(closed_width))
-    width.set_name("wsg_width_command")
+    width = b.AddNamedSystem("wsg_width_command", FingerTargetsToWsgWidth(closed_width))
     b.ExportInput(width.GetInputPort("desired_state"), "giver.gripper.desired_state")
     b.Connect(watchdog.GetOutputPort("keep_grip"), width.GetInputPort("keep_grip"))
-    wsg_pub = b.AddSystem(WsgCommandPublisher(lcm, config.gripper_force_limit))
-    wsg_pub.set_name("wsg_command_publisher")
+    wsg_pub = b.AddNamedSystem("wsg_command_publisher", WsgCommandPublisher(
+        lcm, config.gripper_force_limit))
     b.Connect(width.GetOutputPort("position"), wsg_pub.GetInputPort("position"))
     b.ExportOutput(width.GetOutputPort("position"), "giver.gripper.width_commanded")
 
@@ -366,14 +352,12 @@ def build_hardware_controller(lcm, scenario, calibration, q_measured, model=None
     hand_sources = {"hand_pose": out("giver.hand_pose_commanded"),
                     "receiver_hand_pose": out("receiver.hand_pose"),
                     "wrist_wrench": out("giver.wrist_wrench")}
-    grasp = builder.AddSystem(PerceivedJointGrasp(
-        s.control_period, hand_target_offset(s.grasp_separation, True),
-        config.grasp_reach_distance, config.grasp_dwell_time))
-    grasp.set_name("perceived_joint_grasp")
+    grasp = builder.AddNamedSystem("perceived_joint_grasp", PerceivedJointGrasp(
+        s.control_period, hand_target_offset(s.grasp_separation, True), config.grasp_reach_distance,
+        config.grasp_dwell_time))
     builder.Connect(out("giver.hand_pose"), grasp.GetInputPort("hand_pose"))
     builder.Connect(out("receiver.hand_pose"), grasp.GetInputPort("receiver_hand_pose"))
-    scale = builder.AddSystem(ScaleProduct())
-    scale.set_name("receiver_motion_scale_and_watchdog")
+    scale = builder.AddNamedSystem("receiver_motion_scale_and_watchdog", ScaleProduct())
     builder.Connect(grasp.GetOutputPort("receiver_motion_scale"), scale.GetInputPort("a"))
     builder.Connect(out("safety.motion_scale"), scale.GetInputPort("b"))
     connect_inputs(builder, {**hand_sources, "joint_grasp": grasp.GetOutputPort("joint_grasp"),

@@ -92,15 +92,13 @@ def AddArmGripperCommand(builder, arm: ArmConstants, name: str, *, closing_speed
     ``gripper.state``: the light hold squeezes from where the fingers are)."""
     # Two-speed closing (fast while clear of the object) when the object's width is known.
     two_speed = free_closing_speed > 0.0 and arm.object_half_width > 0.0
-    system = builder.AddSystem(GripperCommand(
+    system = builder.AddNamedSystem(name, GripperCommand(
         arm.finger_open, arm.finger_closed, closing_speed=closing_speed,
         opening_speed=opening_speed, time_step=time_step, initially_closed=initially_closed,
         free_closing_speed=free_closing_speed if two_speed else None,
         contact_positions=np.full_like(arm.finger_open, arm.object_half_width
                                        + contact_clearance) if two_speed else None,
-        finger_stiffness=arm.finger_stiffness if light_hold else None,
-    ))
-    system.set_name(name)
+        finger_stiffness=arm.finger_stiffness if light_hold else None))
     if light_hold:  # the fingers' own sensing: the light hold squeezes from where they are
         builder.ExportInput(system.GetInputPort("finger_state"), "gripper.state")
     builder.ExportOutput(system.GetOutputPort("desired_state"), "gripper.desired_state")

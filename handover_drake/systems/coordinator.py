@@ -50,8 +50,7 @@ class GiverCoordinator(LeafSystem):
 
 def AddGiverCoordinator(builder, name: str = "giver_coordinator") -> GiverCoordinator:
     """Add a :class:`GiverCoordinator` (ports left to the caller) and return it."""
-    system = builder.AddSystem(GiverCoordinator())
-    system.set_name(name)
+    system = builder.AddNamedSystem(name, GiverCoordinator())
     return system
 
 

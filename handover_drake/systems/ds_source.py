@@ -119,8 +119,7 @@ def AddDSVelocitySource(
     name: str = "ds_velocity_source",
 ) -> DSVelocitySource:
     """Add a :class:`DSVelocitySource`; connect the hand and target pose ports if given."""
-    system = builder.AddSystem(DSVelocitySource(pose_ds, target_offset, retract_pose))
-    system.set_name(name)
+    system = builder.AddNamedSystem(name, DSVelocitySource(pose_ds, target_offset, retract_pose))
     if hand_pose_port is not None:
         builder.Connect(hand_pose_port, system.GetInputPort("hand_pose"))
     if target_pose_port is not None:

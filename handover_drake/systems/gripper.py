@@ -229,21 +229,20 @@ def AddGripperCommand(
     builder, plant, gripper_instance, open_positions, closed_positions, name=None, **kwargs
 ) -> GripperCommand:
     """Add a :class:`GripperCommand` wired to the plant's desired-state input of the gripper."""
-    system = builder.AddSystem(GripperCommand(open_positions, closed_positions, **kwargs))
-    system.set_name(name or f"{plant.GetModelInstanceName(gripper_instance)}_command")
-    builder.Connect(
-        system.GetOutputPort("desired_state"), plant.get_desired_state_input_port(gripper_instance)
-    )
+    system = builder.AddNamedSystem(
+        name or f"{plant.GetModelInstanceName(gripper_instance)}_command",
+        GripperCommand(open_positions, closed_positions, **kwargs))
+    builder.Connect(system.GetOutputPort("desired_state"),
+                    plant.get_desired_state_input_port(gripper_instance))
     return system
 
 
 def AddFingerSensor(builder, plant, gripper_instance, name=None) -> FingerSensor:
     """Add a :class:`FingerSensor` wired to the plant's contact forces and state of the gripper."""
-    system = builder.AddSystem(FingerSensor(plant, gripper_instance))
-    system.set_name(name or f"{plant.GetModelInstanceName(gripper_instance)}_fingers")
-    builder.Connect(
-        plant.get_generalized_contact_forces_output_port(gripper_instance),
-        system.GetInputPort("generalized_contact_forces"),
-    )
+    system = builder.AddNamedSystem(
+        name or f"{plant.GetModelInstanceName(gripper_instance)}_fingers",
+        FingerSensor(plant, gripper_instance))
+    builder.Connect(plant.get_generalized_contact_forces_output_port(gripper_instance),
+                    system.GetInputPort("generalized_contact_forces"))
     builder.Connect(plant.get_state_output_port(gripper_instance), system.GetInputPort("state"))
     return system

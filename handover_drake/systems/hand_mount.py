@@ -69,6 +69,5 @@ class HandMountReference(LeafSystem):
 
 def AddHandMountReference(builder, name: str = "receiver_hand_mount_reference"):
     """Add a :class:`HandMountReference` (ports left to the caller) and return it."""
-    system = builder.AddSystem(HandMountReference())
-    system.set_name(name)
+    system = builder.AddNamedSystem(name, HandMountReference())
     return system

@@ -277,6 +277,5 @@ def figure18_pose_changes(
 
 def AddHandTarget(builder, source, name: str) -> HandTargetSource:
     """Add a target source (fixed, replayed or scripted) and return it."""
-    system = builder.AddSystem(source)
-    system.set_name(name)
+    system = builder.AddNamedSystem(name, source)
     return system

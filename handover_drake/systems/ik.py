@@ -429,22 +429,17 @@ class DifferentialIK(Diagram):
                 f"{time_step} s a whole number of times"
             )
         builder = DiagramBuilder()
-        solver = builder.AddSystem(
-            DifferentialIKSolver(control_plant, frame_E, time_step, q0, parameters, **kwargs)
-        )
-        solver.set_name("solver")
+        solver = builder.AddNamedSystem("solver", DifferentialIKSolver(
+            control_plant, frame_E, time_step, q0, parameters, **kwargs))
         n = control_plant.num_positions()
         eye, zero = np.eye(n), np.zeros((n, n))
         # State x = q_ref - q0 - Δt_int v (what the reference was one integration step
         # ago); output q_ref = q0 + x + Δt_int v, so that a system updating at the same
         # instant reads the reference the velocity held until then has reached.
-        integrator = builder.AddSystem(AffineSystem(
+        integrator = builder.AddNamedSystem("integrator", AffineSystem(
             eye, h * eye, np.zeros(n), np.vstack([eye, zero]), np.vstack([h * eye, eye]),
-            np.concatenate([solver.q0, np.zeros(n)]), h,
-        ))
-        integrator.set_name("integrator")
-        split = builder.AddSystem(Demultiplexer([n, n]))
-        split.set_name("split")
+            np.concatenate([solver.q0, np.zeros(n)]), h))
+        split = builder.AddNamedSystem("split", Demultiplexer([n, n]))
         builder.Connect(solver.GetOutputPort("velocity"), integrator.get_input_port())
         builder.Connect(integrator.get_output_port(), split.get_input_port())
         builder.Connect(split.get_output_port(0), solver.GetInputPort("position"))
@@ -475,9 +470,6 @@ def AddDifferentialIK(
 ) -> DifferentialIK:
     """Add a :class:`DifferentialIK` to ``builder`` (ports left unconnected) and return it;
     ``kwargs`` go to its constructor."""
-    system = builder.AddSystem(
-        DifferentialIK(control_plant, frame_E, time_step, q0, parameters, integration_step,
-                       **kwargs)
-    )
-    system.set_name(name)
+    system = builder.AddNamedSystem(name, DifferentialIK(
+        control_plant, frame_E, time_step, q0, parameters, integration_step, **kwargs))
     return system

@@ -95,10 +95,8 @@ def AddWristWrenchSensor(builder, plant, weld_joint, gripper_body=None, name=Non
                          child_pose=None):
     """Add a :class:`WristWrenchSensor` wired to the plant's reaction forces and body poses
     (or, given ``child_pose``, an output port with the weld's child body pose, to it)."""
-    system = builder.AddSystem(
-        WristWrenchSensor(plant, weld_joint, gripper_body, child_pose_input=child_pose is not None)
-    )
-    system.set_name(name or f"{weld_joint.name()}_wrench")
+    system = builder.AddNamedSystem(name or f"{weld_joint.name()}_wrench", WristWrenchSensor(
+        plant, weld_joint, gripper_body, child_pose_input=child_pose is not None))
     builder.Connect(plant.get_reaction_forces_output_port(), system.GetInputPort("reaction_forces"))
     if child_pose is None:
         builder.Connect(plant.get_body_poses_output_port(), system.GetInputPort("body_poses"))
@@ -211,11 +209,9 @@ def AddWristLoadEstimator(
     time_step: float, name: str = "wrist_load",
 ) -> WristLoadEstimator:
     """Add a :class:`WristLoadEstimator`; connect ``wrist_wrench_port`` to it if given."""
-    system = builder.AddSystem(WristLoadEstimator(
+    system = builder.AddNamedSystem(name, WristLoadEstimator(
         gripper_mass=gripper_mass, gravity=gravity, time_constant=time_constant,
-        time_step=time_step,
-    ))
-    system.set_name(name)
+        time_step=time_step))
     if wrist_wrench_port is not None:
         builder.Connect(wrist_wrench_port, system.GetInputPort("wrist_wrench"))
     return system

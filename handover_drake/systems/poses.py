@@ -144,8 +144,8 @@ def AddFramePoseSource(
     builder, plant, frame, name: str | None = None, X_FP: RigidTransform | None = None
 ) -> FramePoseSource:
     """Add a :class:`FramePoseSource` for ``frame`` and connect the plant's body poses to it."""
-    system = builder.AddSystem(FramePoseSource(plant, frame, X_FP))
-    system.set_name(name or f"{frame.name()}_pose")
+    system = builder.AddNamedSystem(name or f"{frame.name()}_pose", FramePoseSource(
+        plant, frame, X_FP))
     builder.Connect(plant.get_body_poses_output_port(), system.get_input_port(0))
     return system
 
@@ -231,7 +231,6 @@ class PlantPoses(Diagram):
 
 def AddPlantPoses(builder, plant, frames: dict, name: str = "poses") -> PlantPoses:
     """Add a :class:`PlantPoses` of ``frames`` and connect the plant's state to it."""
-    system = builder.AddSystem(PlantPoses(plant, frames))
-    system.set_name(name)
+    system = builder.AddNamedSystem(name, PlantPoses(plant, frames))
     builder.Connect(plant.get_state_output_port(), system.get_input_port(0))
     return system

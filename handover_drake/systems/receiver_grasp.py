@@ -488,6 +488,5 @@ class ReceiverGraspLogic(LeafSystem):
 def AddReceiverGraspLogic(builder, time_step: float, parameters: ReceiverGraspParameters,
                           name: str = "receiver_grasp_logic") -> ReceiverGraspLogic:
     """Add a :class:`ReceiverGraspLogic` and return it (ports left to the caller)."""
-    system = builder.AddSystem(ReceiverGraspLogic(time_step, parameters))
-    system.set_name(name)
+    system = builder.AddNamedSystem(name, ReceiverGraspLogic(time_step, parameters))
     return system

@@ -521,8 +521,7 @@ def AddReleaseLogic(builder, load_estimator, time_step: float, parameters: Relea
                     name: str = "release_logic") -> ReleaseLogic:
     """Add a :class:`ReleaseLogic`; if ``load_estimator`` is not None, wire its ``load``
     and ``load_valid`` outputs in. ``joint_grasp`` is left for the caller to connect."""
-    system = builder.AddSystem(ReleaseLogic(time_step, parameters))
-    system.set_name(name)
+    system = builder.AddNamedSystem(name, ReleaseLogic(time_step, parameters))
     if load_estimator is not None:
         builder.Connect(load_estimator.GetOutputPort("load"), system.GetInputPort("load"))
         builder.Connect(

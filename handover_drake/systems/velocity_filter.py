@@ -73,6 +73,5 @@ def AddVelocityFilter(
     builder, time_step: float, time_constant: float, name: str = "velocity_filter"
 ) -> VelocityFilter:
     """Add a :class:`VelocityFilter` to ``builder`` and return it (ports left unconnected)."""
-    system = builder.AddSystem(VelocityFilter(time_step, time_constant))
-    system.set_name(name)
+    system = builder.AddNamedSystem(name, VelocityFilter(time_step, time_constant))
     return system
