@@ -6,7 +6,9 @@ outputs. Errors a user can cause are reported in one line on stderr with a
 non-zero exit status, never as a traceback.
 
 Each command is a pair of functions: ``_add_<name>(subparsers)`` declares its
-arguments and ``_run_<name>(args)`` runs it; ``COMMANDS`` lists the pairs.
+arguments and ``_run_<name>(args)`` runs it; ``COMMANDS`` lists the pairs. A ``_run_``
+function imports the library modules it needs when it runs, so that ``--help`` and a
+malformed command line answer at once.
 """
 
 from __future__ import annotations
@@ -111,7 +113,6 @@ def _main(argv: list[str] | None) -> int:
             return 130
         if not isinstance(exc, HandoverError | OSError):
             raise
-        # lazy import: the command's stack, loaded when it runs (fast --help)
         from handover_drake.fileio import os_error_message
 
         message = exc if isinstance(exc, HandoverError) else os_error_message(exc)
@@ -121,6 +122,14 @@ def _main(argv: list[str] | None) -> int:
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
         drake_log.removeFilter(_drop_info)
+
+
+def _use_file_backend() -> None:
+    """Figures go to files: matplotlib's Agg backend (imported here, where figures are made:
+    matplotlib is slow to import)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
 
 
 def _drop_info(record: logging.LogRecord) -> bool:
@@ -190,7 +199,6 @@ def _check_model_argument(flag: str, value):
     if value is None:
         return None
     _check_path_argument(flag, value)
-    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.ds import load_model
 
     load_model(value)
@@ -236,11 +244,7 @@ def _add_evaluate(sub):
 
 
 def _run_evaluate(args):
-    # lazy import: matplotlib is slow to import and only figures need it
-    import matplotlib
-
-    matplotlib.use("Agg")
-    # lazy import: the command's stack, loaded when it runs (fast --help)
+    _use_file_backend()
     from handover_drake.apps import experiments
     from handover_drake.fileio import output_folder
 
@@ -261,7 +265,6 @@ def _run_evaluate(args):
         _refuse_together("--experiment simulation",
                          _given(args, defaults, "data", "format", "n_train", "split", "seed"),
                          "the simulation cases use the scenario presets, not demonstrations")
-        # lazy import: the command's stack, loaded when it runs (fast --help)
         from handover_drake.scenario.simulate import check_pose_model
 
         check_pose_model(args.model)
@@ -299,7 +302,6 @@ def _run_evaluate(args):
                 print(f"  stable DS closer than {name}: in "
                       f"{row['fraction_reference_gap_smaller']:.0%} of the test handovers")
         else:
-            # lazy import: the command's stack, loaded when it runs (fast --help)
             from handover_drake.ds import load_model
             from handover_drake.resources import default_model_path
 
@@ -346,11 +348,7 @@ def _add_validate_mirroring(sub):
 
 
 def _run_validate_mirroring(args):
-    # lazy import: matplotlib is slow to import and only figures need it
-    import matplotlib
-
-    matplotlib.use("Agg")
-    # lazy import: the command's stack, loaded when it runs (fast --help)
+    _use_file_backend()
     from handover_drake.apps.experiments import run_mirroring_validation
     from handover_drake.evaluation.mirroring import synthetic_mirroring_demonstrations
     from handover_drake.fileio import output_folder
@@ -373,7 +371,6 @@ def _run_validate_mirroring(args):
     out = Path(args.out)
     with output_folder(out, _command_line(args)) as stage:
         if args.data_p is not None:
-            # lazy import: the command's stack, loaded when it runs (fast --help)
             from handover_drake.data import load_demonstrations
 
             A = load_demonstrations(args.data_p, args.format)
@@ -410,11 +407,7 @@ def _add_report(sub):
 
 
 def _run_report(args):
-    # lazy import: matplotlib is slow to import and only figures need it
-    import matplotlib
-
-    matplotlib.use("Agg")
-    # lazy import: the command's stack, loaded when it runs (fast --help)
+    _use_file_backend()
     from handover_drake.apps.report import build_report
     from handover_drake.fileio import output_folder
 
@@ -492,7 +485,6 @@ def _add_train(sub):
 
 
 def _run_train(args):
-    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.apps.train import summary_file, train_model, train_preset_model
 
     defaults = args.defaults
@@ -564,7 +556,6 @@ def _add_convert(sub):
 
 
 def _run_convert(args):
-    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.ds import load_model
     from handover_drake.ds.model_io import check_model_file, save_any_model
     from handover_drake.ds.seds_mat import import_seds_mat
@@ -627,7 +618,6 @@ def _add_simulate(sub):
 
 
 def _run_simulate(args):
-    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.fileio import output_folder, write_json
     from handover_drake.scenario.config import load_scenario
     from handover_drake.scenario.preflight import preflight
@@ -640,7 +630,6 @@ def _run_simulate(args):
     out = Path(args.out)
     with output_folder(out, _command_line(args)) as stage:
         if args.html:
-            # lazy import: the command's stack, loaded when it runs (fast --help)
             from handover_drake.scenario.replay import simulate_with_replay
 
             print("recording the replay through a local Meshcat server (it stops when the "
@@ -654,7 +643,6 @@ def _run_simulate(args):
         if args.html:
             names["replay"] = "replay.html"
         if args.plots:
-            # lazy import: the command's stack, loaded when it runs (fast --help)
             from handover_drake.scenario.plots import write_plots
 
             names.update({k: Path(v).name for k, v in write_plots(result, stage).items()})
@@ -686,7 +674,6 @@ def _add_diagram(sub):
 
 
 def _run_diagram(args):
-    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.fileio import staged_files, write_json, write_text
     from handover_drake.scenario.builder import all_systems, build_handover
     from handover_drake.scenario.config import load_scenario
@@ -739,7 +726,6 @@ def _add_sweep(sub):
 
 
 def _run_sweep(args):
-    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.apps.sweep import run_sweep
 
     _check_path_argument("--out", args.out)
@@ -752,7 +738,6 @@ def _run_sweep(args):
         dask_scheduler=args.dask_scheduler, randomize=not args.no_randomize,
         episode=args.episode, model=args.model,
     )
-    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.evaluation.statistics import format_rate
 
     summary = result.summary

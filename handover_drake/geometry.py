@@ -250,7 +250,7 @@ def quaternion_to_rotation_matrix(Q) -> np.ndarray:
     quaternion of another non-zero norm gives the rotation of its normalised value.
     """
     q = np.asarray(Q, dtype=float)
-    if q.ndim == 1:  # one pose: plain floats are several times faster than array ops
+    if q.ndim == 1:  # one pose: plain floats are cheaper than array operations
         w, x, y, z = q.tolist()
     else:
         w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]

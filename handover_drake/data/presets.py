@@ -8,14 +8,12 @@ starting anywhere used for testing. Everything is seeded, so
 ``train_preset("default", seed=0)`` gives the same model arrays every time.
 
 What is real and what is synthetic in it: the paths, wrist rotations and noise are
-synthetic; the speed law comes from the 888 real STL KTH giver reaches
-(``data/stl_kth_handovers``): their duration is ``0.79 s + 1.02 s/m`` × the hand's path
-(:data:`handover_drake.data.synthetic.KTH_DURATION_LAW`). The DS's state is the gap to the
-other hand, which both hands close in the moving case, so a demonstration over a gap
-``d`` lasts as long as a real hand takes for ``d/2``, twice over:
-``2 (0.79 + 1.02 d/2) = 1.58 s + 1.02 s/m · d`` (:data:`~handover_drake.data.synthetic.
-KTH_MOVING_DURATION_LAW`); each hand then moves at a real giver's speed when both move,
-and at about half of it toward a fixed site.
+synthetic; the speed law is the fit to the real STL KTH giver reaches
+(``data/stl_kth_handovers``, :data:`handover_drake.data.synthetic.KTH_DURATION_LAW`). The
+DS's state is the gap to the other hand, which both hands close in the moving case, so a
+demonstration over a gap ``d`` lasts twice as long as a real hand takes for ``d/2``
+(:data:`~handover_drake.data.synthetic.KTH_MOVING_DURATION_LAW`): each hand then moves at a
+real giver's speed when both move, and at about half of it toward a fixed site.
 The start region covers every state the shipped scenario presets pass through (both
 arms' DS states, the giver below and the receiver above its target, up to 0.9 m away),
 so the GMR does not extrapolate in them (``approach.outside_domain`` of a simulation).
@@ -56,16 +54,15 @@ PRESETS = {
         "rotation_scatter": 0.12,
         "rotation_coupling": 0.3,
         "duration_law": KTH_MOVING_DURATION_LAW,
-        # the learner (fit_stable_ds), every setting explicit; a covariance floor of
-        # 1e-2 (σ ≥ 10 cm, 0.1 in e_o) blends the components smoothly, so the speed
-        # along a rollout has a single peak (with 1e-6 a rollout's speed rose again by
-        # up to 60 % where the responsibilities switch)
+        # the learner (fit_stable_ds), every setting explicit; the covariance floor
+        # reg_covar (σ ≥ 10 cm, 0.1 in e_o) blends the components smoothly, so that the
+        # speed along a rollout has a single peak instead of rising again where the
+        # responsibilities switch
         "n_components": 4,
         "method": "sdp",
         "solver": "Clarabel",
-        # margin ε = 0.1 (A^k + A^kᵀ ⪯ −0.2 I): every start converges at least as
-        # e^{−0.1 t}; with 10⁻³ the broad components (all at the margin) left 84 % of
-        # random starts ±2 m away unconverged after 60 s. The RMSE rises by 1 %.
+        # margin ε (A^k + A^kᵀ ⪯ −2ε I): every start converges at least as e^{−ε t},
+        # also far from the data, where the broad components sit at the margin
         "epsilon": 0.1,
         "reg_covar": 1e-2,
         "ridge": 1e-9,

@@ -28,8 +28,8 @@ assumes:
   hypothesis of section 3 holds by construction.
 * **Motion.** Bell-shaped speed from the minimum-jerk profile
   ``s(τ) = 10τ³ − 15τ⁴ + 6τ⁵`` over a duration that grows with distance
-  (0.8 s + 1.3 s/m, ±10 %; ``duration_law``, the default model's preset uses
-  0.79 s + 1.02 s/m, the fit to the 888 real STL KTH giver reaches); a gently
+  (``duration_law`` ±10 %; the default model's preset uses :data:`KTH_DURATION_LAW`, the
+  fit to the real STL KTH giver reaches); a gently
   curved path, ``p(s) = (1 − s) p₀ + 4 s (1 − s) c`` with ``c`` lifting the hand
   3–8 cm and bowing it outward; the wrist rotation is coupled to the travel,
   following the geodesic from the start orientation to the target with the same
@@ -59,9 +59,9 @@ RECEIVER_ROTATION = np.array([[0.0, 0.0, -1.0], [-1.0, 0.0, 0.0], [0.0, 1.0, 0.0
 
 #: The start box of the reaches in the target frame (x̂, ŷ, ẑ ranges, m) by default.
 START_BOX = ((-0.30, -0.02), (-0.35, 0.05), (-0.55, -0.15))
-#: Reach duration ``T = a + b·d`` (s, s/m) by default, and that of real human reaches:
-#: the least-squares fit of the 888 STL KTH giver reaches (duration to 10 % of the peak
-#: speed against the path length; median path 0.34 m, peak speed 0.59 m/s).
+#: Reach duration ``T = a + b·d`` (s, s/m) by default, and that of real human reaches: the
+#: least-squares fit of the STL KTH giver reaches' durations (to 10 % of the peak speed)
+#: against their path lengths (docs: the README's default-model section).
 DURATION_LAW = (0.8, 1.3)
 KTH_DURATION_LAW = (0.79, 1.02)
 #: The same law for a reach over a GAP ``d`` that two hands close together (the moving

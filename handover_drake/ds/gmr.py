@@ -31,8 +31,8 @@ from handover_drake.errors import ModelError
 LOG_2PI = float(np.log(2.0 * np.pi))
 
 #: Log-responsibilities more than this far below the largest are clipped before exp():
-#: exp(-200) ≈ 1e-87 keeps every product with it a normal float (subnormal numbers make
-#: arithmetic ~100x slower) and is negligible against the largest weight, 1.
+#: exp(-200) ≈ 1e-87 keeps every product with it a normal float (arithmetic on subnormal
+#: numbers is slow) and is negligible against the largest weight, 1.
 LOG_WEIGHT_FLOOR = -200.0
 
 #: States per block of the batch path (its work arrays then stay in the CPU cache).

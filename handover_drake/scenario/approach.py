@@ -52,8 +52,8 @@ PEAK_PROMINENCE = 0.1
 #: The final part of the path over which the speed should fall, as a fraction of the path.
 FINAL_PART = 0.3
 #: A step of the smoothed speed counts as not rising if it rises by at most this fraction
-#: of the peak speed (per 10 ms sample: the hands' jitter while the fingers close is
-#: under 0.6 %, a DS whose speed rises again 2-6 % per sample).
+#: of the peak speed per log sample: above the hands' jitter while the fingers close,
+#: below the rise of a DS whose speed picks up again.
 MONOTONE_TOLERANCE = 0.01
 #: A hand sits at a speed cap while its smoothed speed is at least this fraction of it.
 CAP_FRACTION = 0.97
@@ -92,7 +92,7 @@ def smoothed(x, t) -> np.ndarray:
 
 def count_peaks(speed, prominence: float = PEAK_PROMINENCE) -> int:
     """Local maxima of ``speed`` that stand out by ``prominence`` × its maximum."""
-    # lazy import: scipy.signal takes ~1.5 s to import and only this check needs it
+    # lazy import: scipy.signal is slow to import and only this check needs it
     from scipy.signal import find_peaks
 
     speed = np.asarray(speed, float)
@@ -116,7 +116,7 @@ def count_motions(speed, min_speed: float = MOTION_SPEED,
     that reach ``min_speed``. With a receiver that changes its pose k times before the
     grasp, the giver following it may show up to one speed peak per segment between the
     changes: ``count_peaks(giver) <= 1 + count_motions(receiver)``."""
-    # lazy import: scipy.signal takes ~1.5 s to import and only this check needs it
+    # lazy import: scipy.signal is slow to import and only this check needs it
     from scipy.signal import find_peaks
 
     speed = np.asarray(speed, float)

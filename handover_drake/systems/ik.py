@@ -45,18 +45,15 @@ STATUS_CODES = {
 }
 
 
-#: How far inside the QP's limits the retreat keeps its joint references, rad (5°, so 6.15°
-#: from the joint limits, as a robot's software limits keep a few degrees from its hard
-#: stops). Measured with the QP's 1.15° margin alone: the compliant receiver's real elbow
-#: (a4; Cartesian impedance around the IK's reference) overshot its reference by up to
-#: 3.4° as the reference stopped against that margin, and reached its limit (mixed, fixed,
-#: heavy_cylinder); the stiff giver's came to 1.0° from it (moving). With this band and
-#: damper the receiver's real a4 stays at least 3.5° from its limit (heavy_cylinder, 1 kg;
-#: 4.9° with 300 g), the giver's joints 8.2° (README, "The haptic phase").
+#: How far inside the QP's limits the retreat keeps its joint references, rad, as a robot's
+#: software limits keep a few degrees from its hard stops: a compliant arm's real joints
+#: lag its references and overshoot where a reference stops, so a reference stopped at the
+#: QP's own margin can carry the real joint onto its limit (docs: the README's haptic-phase
+#: results give the margins kept).
 RETRACT_LIMIT_MARGIN = math.radians(5.0)
 #: The velocity damper's time constant, s: a joint at a distance d from its retreat limit
 #: moves toward it at most d / this, so its reference slows over a few tenths of a second
-#: (several times the compliant arm's 0.07 s lag) and comes to rest there.
+#: (several times the compliant arm's tracking lag) and comes to rest there.
 LIMIT_DAMPING_TIME = 0.4
 #: The withdraw turns into the joint-space return once a joint limit has slowed the hand
 #: to below this fraction of the withdraw speed, but not before the hand has withdrawn

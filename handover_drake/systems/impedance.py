@@ -19,14 +19,13 @@ arm's actuators **without** ``drake:controller_gains`` — with gains in the mod
 desired-state input unconnected, a discrete SAP plant ignores the actuation input (the
 arm falls). :func:`torque_controlled_arm_urdf` gives the shipped LWR4+ model without them.
 
-**Damping the plant integrates** (``plant_damping``): an arm joint of small inertia (the
-LWR4+'s a7 turns 0.0013 kg·m² about the tool axis) under the law's joint damping
-``JᵀDJ + N̄ᵀD_n`` of a few N·m·s/rad is stable with that damping explicit at a 1 ms plant
-step but not at 2 ms. A discrete plant integrates its joints' viscous damping implicitly;
-with ``plant_damping`` the arm's joints carry that much more damping in the plant
-(:func:`add_torque_controlled_arm`) and the controller adds ``plant_damping · v`` back to
-its output, so that the total law is unchanged (up to the effort limits, which clip the
-controller's part only).
+**Damping the plant integrates** (``plant_damping``): the law's joint damping
+``JᵀDJ + N̄ᵀD_n`` applied explicitly, once per plant step, limits the step on a joint of
+small inertia (the wrist's last); a discrete plant integrates its joints' viscous damping
+implicitly, without that limit. With ``plant_damping`` the arm's joints carry that much
+more damping in the plant (:func:`add_torque_controlled_arm`) and the controller adds
+``plant_damping · v`` back to its output, so that the total law is unchanged (up to the
+effort limits, which clip the controller's part only).
 
 **Multi-rate evaluation** (``update_period`` > 0), as torque-controlled arms run their
 Cartesian impedance: a discrete update every ``update_period`` s linearises the law at the
@@ -181,7 +180,7 @@ class CartesianImpedanceController(LeafSystem):
     #: Inputs that may stay unconnected, and what the system does then.
     OPTIONAL_INPUTS: ClassVar[dict[str, str]] = {
         "wrench_feedforward": "0: no feedforward wrench",
-        "holding": "0: free-motion gains",
+        "holding": "1: the compliant gains",
     }
 
     def __init__(self, control_plant, grasp_frame, stiffness, damping_ratio: float = 1.0,
@@ -326,8 +325,7 @@ class CartesianImpedanceController(LeafSystem):
     def gravity_linearisation(self, q, step: float = 1e-6):
         """``(τ_g(q), ∂τ_g/∂q)`` of the arm (and gripper) model at arm positions ``q``:
         ``CalcGravityGeneralizedForces`` and its forward difference quotients (``step``
-        rad; the error is of order ``step`` times the second derivative, ~1e-5 N·m/rad,
-        and automatic differentiation costs 5 times as much)."""
+        rad; the error is of order ``step`` times the second derivative)."""
         p, ctx, cols = self._plant, self._ctx_gravity, self._cols
         q = np.asarray(q, float)
         p.SetPositions(ctx, self._arm, q)

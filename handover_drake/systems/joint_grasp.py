@@ -105,9 +105,6 @@ _WHAT = "joint-grasp"
 class JointGraspParameters:
     """Settings of :class:`JointGraspDetector` (m, rad, s, N); the scenario's
     ``ReleaseConfig.joint_grasp_parameters()`` makes them from a scenario.
-
-    Every value is checked when the parameters are made (a
-    :class:`~handover_drake.errors.HandoverError` names the first bad one).
     """
 
     #: The grasp region: a ball of this radius around the expected receiver hand ...

@@ -20,7 +20,9 @@ Two conventions, both handled here and nowhere else:
   a flag beside each time) because the exported vectors and the ``event_times`` ports
   already mean "has not happened" by it.
 
-Pure numpy: the machines that use it stay testable without Drake.
+A state machine owns its state: the Drake system around it makes one machine per context
+it reads (e.g. :meth:`~handover_drake.systems.release.ReleaseLogic.machine_at`), so two
+contexts never share one. Pure numpy: the machines that use it stay testable without Drake.
 """
 
 from __future__ import annotations

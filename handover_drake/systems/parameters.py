@@ -1,9 +1,10 @@
 """Checks shared by the systems' frozen parameter dataclasses.
 
 Each state machine's parameters are a frozen dataclass (e.g.
-:class:`~handover_drake.systems.release.ReleaseParameters`) that checks its values in
-``__post_init__`` with these helpers, so a bad value is reported once, by name, when the
-parameters are made, and a system holding them can rely on them.
+:class:`~handover_drake.systems.release.ReleaseParameters`) that checks every value in
+``__post_init__`` with these helpers, so a bad value is reported once, by name (a
+:class:`~handover_drake.errors.HandoverError`), when the parameters are made, and a system
+holding them can rely on them.
 """
 
 from __future__ import annotations

@@ -81,9 +81,6 @@ class ReceiverGraspParameters:
     ``pulls`` false it closes but never pulls. It retracts ``retract_after`` after the pull
     ended (negative: never). A missed grasp is tried again ``retry_after`` after the miss
     (negative: never), up to ``retries`` times.
-
-    Every value is checked when the parameters are made (a
-    :class:`~handover_drake.errors.HandoverError` names the first bad one).
     """
 
     position_tolerance: float
@@ -152,10 +149,10 @@ class ReceiverGraspStateMachine:
 
     ``parameters``: a :class:`ReceiverGraspParameters` (what it does, and when).
     ``state``: a vector of :data:`RECEIVER_STATE` to start from (copied; default: before
-    the first sample). The machine owns its state: a Drake system makes one per context
-    read (:meth:`ReceiverGraspLogic.machine_at`), so two contexts never share one. A missed
-    grasp is tried again, as a person whose fingers closed on nothing reaches again: the
-    ``missed`` event is the last miss, and :attr:`gave_up` says that no retry is left.
+    the first sample); a machine owns its state (:mod:`~handover_drake.systems.named_state`).
+    A missed grasp is tried again, as a person whose fingers closed on nothing reaches
+    again: the ``missed`` event is the last miss, and :attr:`gave_up` says that no retry is
+    left.
     """
 
     def __init__(self, parameters: ReceiverGraspParameters, state=None):

@@ -1,32 +1,29 @@
 """The giver's haptic release strategy (section 5) as a state machine.
 
-Receiver-initiated: the giver holds the object until (a) its joint-grasp cue is on (the
-giver's own: the perceived receiver hand on the object's free part, confirmed by the
-wrist, :mod:`handover_drake.systems.joint_grasp`) and then (b) its own wrist load estimate
-along gravity has crossed zero beyond a threshold, i.e. the receiver carries the
-whole weight and pulls. Only then does it let go, decelerate to rest and
-retract to its initial pose. It lets go in two steps, feeling for the load's return: first
-it loosens to a light hold for ``loosen_time``: each finger squeezes in proportion to the
-load its wrist carries (``hold_force_per_load``, at least ``min_hold_force``), as a
-person's grip force follows the load force. While the receiver carries the object and
-pulls, the giver's load is at or below zero and its fingers barely touch (the receiver
-pulls the object out of them without a fight); if the receiver lets go meanwhile, the
-object starts to slide down through the fingers, the wrist feels it, and the squeeze
-grows with the load until the object is caught. Once the load is back at
-``regrip_fraction`` of the weight, the giver grips firmly again and waits for the next
-transfer as before the release. Otherwise it opens fully. Before a joint grasp the
-detector is not armed, so disturbances of the approach (arm inertia, the receiver's
-fingers closing) can never open the grip; the crossing must last a debounce time, so short contact
-spikes cannot either. A crossing also waits while the receiver's grasp still pushes the
-object sideways in the giver's grip (the optional ``settled`` input: one finger has
-touched, the other not yet). If no transfer happens within a time-out after the joint
-grasp, the giver keeps the object (phase 5). It still follows the receiver's lead
-then: while the joint grasp lasts, a load that crosses zero beyond the threshold (a
-receiver that takes the load late, e.g. after letting go and grasping again) releases
-it as before, so a timed-out giver never holds on against a receiver that carries the
-whole weight and pulls. Once the joint grasp is gone the time-out is final and the
-giver retracts with the object (the coordinator holds the retraction back while the
-receiver's hand is still seen on the object).
+Receiver-initiated: the giver holds the object until (a) its own joint-grasp cue is on
+(the perceived receiver hand on the object's free part, confirmed by the wrist,
+:mod:`handover_drake.systems.joint_grasp`) and then (b) its wrist load estimate along
+gravity has crossed zero beyond a threshold for a debounce time: the receiver carries the
+whole weight and pulls. Only then does it let go, decelerate to rest and retract. Before
+a joint grasp the detector is not armed, so the approach's disturbances (arm inertia, the
+receiver's fingers closing) never open the grip, nor do contact spikes shorter than the
+debounce; a crossing also waits while the receiver's grasp still pushes the object
+sideways (the optional ``settled`` input: one finger has touched, the other not yet).
+
+It lets go in two steps, feeling for the load's return: for ``loosen_time`` it loosens to
+a light hold whose squeeze follows the load on its wrist (``hold_force_per_load``, at
+least ``min_hold_force``), as a person's grip force follows the load force. A receiver
+that carries and pulls meets no resistance; if it lets go meanwhile, the object slides
+down through the fingers, the load comes back and the squeeze grows until the object is
+caught. A load back at ``regrip_fraction`` of the weight makes the giver grip firmly
+again and wait for the next transfer; otherwise it opens fully.
+
+Without a transfer within a time-out after the joint grasp the giver keeps the object
+(phase 5), but while the joint grasp lasts a late zero crossing still releases it, so a
+timed-out giver never holds on against a receiver that carries the whole weight and
+pulls. Once the joint grasp is gone the time-out is final and the giver retracts with the
+object (the coordinator holds the retraction back while the receiver's hand is still seen
+on the object).
 
 Phases (the ``phase`` output): 0 approach, 1 joint grasp, 2 load transfer,
 3 released (loosened, then open; decelerating), 4 retract, 5 timed out (keeps the object,
@@ -88,9 +85,6 @@ RELEASE_STATE = StateLayout("release state", (
 class ReleaseParameters:
     """Parameters of :class:`ReleaseStateMachine` (times in s, forces in N); the scenario's
     ``ReleaseConfig.machine_parameters()`` makes them from a scenario.
-
-    Every value is checked when the parameters are made (a
-    :class:`~handover_drake.errors.HandoverError` names the first bad one).
     """
 
     #: The load must fall to ``-release_threshold`` or below (zero crossed "beyond a
@@ -174,9 +168,8 @@ class ReleaseStateMachine:
     """Pure-Python release logic in one state; feed it samples with :meth:`step`.
 
     ``parameters``: a :class:`ReleaseParameters`. ``state``: a vector of
-    :data:`RELEASE_STATE` to start from (copied; default: before the first sample). The
-    machine owns its state: a Drake system makes one per context read
-    (:meth:`ReleaseLogic.machine_at`), so two contexts never share one.
+    :data:`RELEASE_STATE` to start from (copied; default: before the first sample); a
+    machine owns its state (:mod:`~handover_drake.systems.named_state`).
     """
 
     def __init__(self, parameters: ReleaseParameters, state=None):
