@@ -24,7 +24,7 @@ from handover_drake import __version__
 from handover_drake.apps.hardware_commands import HARDWARE_COMMAND_NAMES, HARDWARE_COMMANDS
 from handover_drake.cli import evaluation, learning, simulation
 from handover_drake.cli.arguments import check_number
-from handover_drake.cli.simulation import EXIT_NOT_AS_EXPECTED  # noqa: F401  (the exit status)
+from handover_drake.cli.simulation import EXIT_NOT_AS_EXPECTED
 from handover_drake.errors import HandoverError
 
 # --help lists the commands in the order of the work: learn, simulate, evaluate, scale out.

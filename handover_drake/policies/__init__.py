@@ -20,5 +20,3 @@ from handover_drake.policies.catalogue import (
     POLICY_NAMES,
     training_demonstrations,
 )
-
-__all__ = ["POLICY_DESCRIPTIONS", "POLICY_NAMES", "training_demonstrations"]
