@@ -1,6 +1,5 @@
 """The hardware commands of the CLI: ``hardware``, ``mock-robot``, ``mock-mocap``,
-``calibrate`` (arguments only; the work is done by the library, imported when a command
-runs, as in :mod:`handover_drake.cli`)."""
+``calibrate`` (arguments only; the work is done by the library)."""
 
 from __future__ import annotations
 
@@ -15,6 +14,7 @@ from handover_drake.hardware import channels as ch
 
 
 def _lcm(url: str):
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from pydrake.lcm import DrakeLcm
 
     try:
@@ -28,6 +28,7 @@ def _lcm(url: str):
 
 
 def _calibration(path):
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.hardware.calibration import DEFAULT_CALIBRATION, load_calibration
 
     return DEFAULT_CALIBRATION if path is None else load_calibration(path)
@@ -35,6 +36,7 @@ def _calibration(path):
 
 def _hardware_config(args):
     """The :class:`HardwareConfig` of ``--hardware-config`` with the command-line overrides."""
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.hardware.config import HardwareConfig, load_hardware_config
 
     config = (HardwareConfig() if args.hardware_config is None
@@ -84,6 +86,7 @@ def _add_hardware(sub):
 
 
 def _run_hardware(args):
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.fileio import write_json
     from handover_drake.hardware.station import (
         HardwareControllerLoop,
@@ -151,6 +154,7 @@ def _add_mock_robot(sub):
 
 
 def _run_mock_robot(args):
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from pydrake.systems.analysis import Simulator
 
     from handover_drake.fileio import write_json
@@ -263,6 +267,7 @@ def _add_calibrate(sub):
 
 
 def _run_calibrate(args):
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.hardware.calibration import calibrate_from_file
 
     s = calibrate_from_file(args.points, args.out, args.hand_body)
@@ -284,6 +289,7 @@ def _add_live(sub):
 
 
 def _run_live(args):
+    # lazy import: the command's stack, loaded when it runs (fast --help)
     from pydrake.geometry import StartMeshcat
 
     from handover_drake.hardware.live import run_live, start_live
