@@ -151,6 +151,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--skip-udpm", action="store_true")
+    parser.add_argument("--json", metavar="FILE", help="also write the table as JSON")
     parser.add_argument("--echo", default=None, help=argparse.SUPPRESS)
     parser.add_argument("--echo-duration", type=float, default=15.0, help=argparse.SUPPRESS)
     parser.add_argument("--echo-out", default=None, help=argparse.SUPPRESS)
@@ -197,6 +198,16 @@ def main(argv=None) -> int:
     for name, med, p99, target in rows:
         print(f"| {name:52s} | {med:9.3f} | {p99:6.2f} | {target:19s} | "
               f"{med / BUDGET_MS:13.3f} |")
+    if args.json:
+        from handover_drake.fileio import write_json
+
+        write_json(args.json, {
+            "repeats": args.repeats, "budget_ms": BUDGET_MS,
+            "load_average_start": list(load_start), "load_average_end": list(load_end),
+            "rows": [{"measure": name.strip(), "median_ms": med, "p99_ms": p99,
+                      "target_ms": target} for name, med, p99, target in rows],
+        })
+        print(f"wrote {args.json}")
     return 0
 
 

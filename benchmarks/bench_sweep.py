@@ -44,6 +44,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--episode", choices=("simulate", "kinematic"), default="simulate")
     parser.add_argument("--out", default=None, help="keep the fault sweep's folder here")
+    parser.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     args = parser.parse_args()
 
     scenario = load_scenario(args.scenario)
@@ -63,8 +64,22 @@ def main() -> None:
         print(f"{jobs:>6} {statistics.median(rates[jobs]):>20.3f} {runs:>28}")
     print(f"{'2 / 1':>6} {statistics.median(ratios):>20.2f}   (same-run ratio, median)")
 
-    if args.fault_episodes < 1:
-        return
+    figures = {"scenario": scenario.name, "episode": args.episode,
+               "throughput_episodes": args.throughput_episodes, "repeats": args.repeats,
+               "episodes_per_second": {str(j): statistics.median(rates[j]) for j in (1, 2)},
+               "ratio_2_over_1": statistics.median(ratios), "fault_sweep": None}
+    if args.fault_episodes >= 1:
+        figures["fault_sweep"] = fault_sweep(scenario, args, root)
+    if args.json:
+        from handover_drake.fileio import write_json
+
+        write_json(args.json, figures)
+        print(f"wrote {args.json}")
+
+
+def fault_sweep(scenario, args, root: Path) -> dict:
+    """The ``--fault-episodes`` sweep with every fault kind drawn; prints its tables and
+    returns its summary's rates, release times and per-fault rates."""
     out = Path(args.out) if args.out else root / "fault_sweep"
     result = run_sweep(scenario, args.fault_episodes, jobs=args.fault_jobs, seed=args.seed,
                        out=out, episode=args.episode,
@@ -93,6 +108,10 @@ def main() -> None:
             lo, hi = r["ci95"]
             cells.append(f"{r['count']:>4}/{r['of']:<4}[{100 * lo:5.1f},{100 * hi:5.1f}]%")
         print(f"{fault:30s}" + "".join(f"{c:>28}" for c in cells))
+    return {"episodes": s["episodes"], "jobs": args.fault_jobs,
+            "episodes_per_second": s["episodes_per_second"], "rates": s["rates"],
+            "cooperative": s.get("cooperative"), "release_time_s": s["release_time_s"],
+            "by_fault": {f: d["rates"] for f, d in s["by_fault"].items()}}
 
 
 if __name__ == "__main__":

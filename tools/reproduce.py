@@ -1,0 +1,247 @@
+"""Run the paper's evaluations and the benchmarks; write the JSON the docs render (``make results``).
+
+    .venv/bin/python tools/reproduce.py                      # everything, pipeline variant
+    .venv/bin/python tools/reproduce.py --only simulation     # one part
+    .venv/bin/python tools/reproduce.py --full                # the benchmarks' full runs
+
+Writes, under ``docs/results/`` (``--out``):
+
+* ``evaluation.json``: Table 1 and Figure 5 of the shipped default model on its synthetic
+  demonstrations, the mirroring test of section 3.2 on synthetic repetitions that obey and
+  that violate mirroring, and the moving-target test on the STL KTH handovers (the main
+  split and its participant-pair splits), as ``handover-drake evaluate`` and ``report``
+  compute them;
+* ``simulation.json``: every scenario preset simulated by ``handover-drake simulate``
+  (verdict, outcome, events, exchange pose, approach figures, timing);
+* ``example_summary.json``: the complete ``summary.json`` of ``handover-drake simulate``
+  (the ``moving`` preset), the example the ``summary.json`` reference describes;
+* ``benchmarks.json``: the JSON each benchmark of ``benchmarks/run_all.py`` writes with
+  ``--json``, run one after the other, each in its own process.
+
+Every file carries a ``stamp``: the commit (and whether the tree had changes), the UTC
+date, the CPU model, the core count, the load average at the start and at the end, and the
+Python, Drake and numpy versions. Floats are rounded to 6 significant digits, so the files
+stay small and a re-run changes only what changed. ``tools/render_results.py`` turns them
+into ``docs/results.md`` and ``docs/benchmarks.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "benchmarks"))
+
+from run_all import BENCHMARKS  # noqa: E402
+
+PARTS = ("evaluation", "simulation", "benchmarks")
+#: Significant digits kept of every float in the written JSON.
+DIGITS = 6
+#: The variant of each benchmark that ``make results`` runs (``--full``: run_all.py's full
+#: arguments), with why it is shorter than the full run.
+PIPELINE_VARIANT = {
+    "bench_learning": (["--quick", "--repeats", "3"], "K = 8 and N = 10,000 only"),
+    "bench_scaling": (["--quick"], "up to 100k pairs and 100 demonstrations"),
+    "bench_moving": (["--seeds", "0"], "one participant-pair split"),
+    "bench_lasa": ([], "needs the LASA data set, which is not shipped"),
+    "bench_simulation": (["--repeats", "2"], "2 repeats instead of 3"),
+    "bench_sweep": (["--repeats", "1", "--throughput-episodes", "4", "--fault-episodes", "40"],
+                    "a 40-episode fault sweep instead of 200, one throughput run"),
+    "bench_hardware": (["--repeats", "1"], "one handover per transport instead of 3"),
+}
+
+
+def _git(*args) -> str:
+    try:
+        return subprocess.run(["git", *args], cwd=REPO, capture_output=True, text=True,
+                              check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return ""
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def stamp() -> dict:
+    """Where and when: commit, date, machine, load, versions."""
+    from importlib.metadata import version
+
+    return {
+        "commit": _git("rev-parse", "--short=10", "HEAD") or "unknown",
+        "tree_had_changes": bool(_git("status", "--porcelain", "--untracked-files=no")),
+        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "cpu_model": _cpu_model(),
+        "cores": os.cpu_count(),
+        "load_average_start": [round(x, 2) for x in os.getloadavg()],
+        "python": platform.python_version(),
+        "drake": version("drake"),
+        "numpy": version("numpy"),
+    }
+
+
+def _rounded(value):
+    if isinstance(value, float):
+        if not math.isfinite(value) or value == 0.0:
+            return value if math.isfinite(value) else None
+        return float(f"{value:.{DIGITS}g}")
+    if isinstance(value, dict):
+        return {str(k): _rounded(v) for k, v in value.items() if not str(k).startswith("_")}
+    if isinstance(value, list | tuple):
+        return [_rounded(v) for v in value]
+    if hasattr(value, "tolist"):
+        return _rounded(value.tolist())
+    return value
+
+
+def write_result(out: Path, name: str, started: dict, body: dict) -> Path:
+    """``out/name.json`` with the stamp (load average at the end added), atomically."""
+    from handover_drake.fileio import write_text
+
+    started = dict(started, load_average_end=[round(x, 2) for x in os.getloadavg()])
+    path = out / f"{name}.json"
+    write_text(path, json.dumps(_rounded({"stamp": started, **body}), indent=1,
+                                ensure_ascii=False) + "\n")
+    print(f"wrote {path.relative_to(REPO) if path.is_relative_to(REPO) else path}", flush=True)
+    return path
+
+
+# --- the paper's evaluations ---------------------------------------------------------------
+
+
+def evaluation() -> dict:
+    """Table 1, Figure 5, the mirroring test and the moving-target test."""
+    from handover_drake.apps import experiments
+    from handover_drake.ds import load_model
+    from handover_drake.evaluation.mirroring import synthetic_mirroring_demonstrations
+    from handover_drake.resources import default_model_path
+
+    model = load_model(default_model_path())
+    train, test, source = experiments.evaluation_demonstrations(seed=0)
+    table1 = experiments.run_evaluation(model, train, test, source=source, figures=False)
+    table1["command"] = "handover-drake evaluate"
+    mirroring = {}
+    for kind in ("obey", "violate"):
+        A, B = synthetic_mirroring_demonstrations(10, obey=kind == "obey", seed=0)
+        result = experiments.run_mirroring_validation(A, B, source=f"SYNTHETIC ({kind})",
+                                                      figures=False)
+        result["command"] = f"handover-drake validate-mirroring --synthetic {kind}"
+        mirroring[kind] = result
+    kth = REPO / "data" / "stl_kth_handovers"
+    moving = experiments.run_moving_target(kth, figures=False, seed=0)
+    first = moving.pop("_result")
+    moving["splits"] = experiments.moving_target_splits(kth, seeds=(0, 1, 2), first=first)
+    moving["command"] = ("handover-drake evaluate --experiment moving-target --data "
+                         "data/stl_kth_handovers --seed S (S = 0, 1, 2)")
+    return {"table1": table1, "mirroring": mirroring, "moving_target": moving}
+
+
+# --- the simulated handovers ---------------------------------------------------------------
+
+
+def simulation() -> tuple[dict, dict]:
+    """Every preset through ``handover-drake simulate``; (all presets, the moving one's
+    complete summary.json)."""
+    from handover_drake.cli import main as cli_main
+    from handover_drake.scenario.config import preset_names
+
+    presets, example = {}, None
+    with tempfile.TemporaryDirectory(prefix="reproduce_sim_") as tmp:
+        for name in preset_names():
+            out = Path(tmp) / name
+            argv = ["simulate", "--scenario", name, "--out", str(out), "--no-html", "--no-plots"]
+            status = cli_main(argv)
+            summary = json.loads((out / "summary.json").read_text())
+            summary.pop("files", None)
+            summary["exit_status"] = status
+            summary["command"] = "handover-drake " + " ".join(argv[:3])
+            presets[name] = summary
+            if name == "moving":
+                example = dict(summary, command="handover-drake simulate --no-html --no-plots")
+    return {"presets": presets}, {"summary": example}
+
+
+# --- the benchmarks ------------------------------------------------------------------------
+
+
+def benchmarks(full: bool) -> dict:
+    """Each benchmark of run_all.py with ``--json``, one after the other."""
+    results = {}
+    for script, full_args, _quick in BENCHMARKS:
+        name = script.removesuffix(".py")
+        args, why = (full_args, "full run") if full else PIPELINE_VARIANT[name]
+        args = [a for a in args if a != "--json"]
+        if "--json" in full_args and full:  # drop run_all's own output file argument
+            i = full_args.index("--json")
+            args = full_args[:i] + full_args[i + 2:]
+        entry = {"arguments": args, "variant": why}
+        if name == "bench_lasa" and not (os.environ.get("LASA_DATA")):
+            entry.update(status="skipped", note="the LASA handwriting data set is not "
+                         "redistributable, so not shipped; set LASA_DATA=PATH to include it")
+            results[name] = entry
+            print(f"=== {name}: skipped (no LASA_DATA)", flush=True)
+            continue
+        with tempfile.TemporaryDirectory(prefix=f"reproduce_{name}_") as tmp:
+            json_path = Path(tmp) / "result.json"
+            cmd = [sys.executable, str(REPO / "benchmarks" / script), *args, "--json",
+                   str(json_path)]
+            print(f"=== {name}: {' '.join(cmd[1:-2])}", flush=True)
+            t0 = time.perf_counter()
+            proc = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True)
+            entry["wall_s"] = time.perf_counter() - t0
+            entry["exit_status"] = proc.returncode
+            if proc.returncode == 0 and json_path.is_file():
+                entry["status"] = "ok"
+                entry["result"] = json.loads(json_path.read_text())
+            else:
+                entry["status"] = "failed"
+                entry["stderr_tail"] = proc.stderr.strip().splitlines()[-5:]
+            print(f"=== {name}: {entry['status']}, {entry['wall_s']:.0f} s", flush=True)
+        results[name] = entry
+    return {"full": full, "benchmarks": results}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--only", choices=PARTS, action="append",
+                        help="run just this part (repeatable)")
+    parser.add_argument("--full", action="store_true",
+                        help="the benchmarks' full runs (longer: 200-episode fault sweep)")
+    parser.add_argument("--out", type=Path, default=REPO / "docs" / "results")
+    args = parser.parse_args(argv)
+    # lazy import: matplotlib is slow to import and only the figures of the runners need it
+    import matplotlib
+
+    matplotlib.use("Agg")
+    parts = args.only or PARTS
+    if "evaluation" in parts:
+        started = stamp()
+        write_result(args.out, "evaluation", started, evaluation())
+    if "simulation" in parts:
+        started = stamp()
+        presets, example = simulation()
+        write_result(args.out, "simulation", started, presets)
+        write_result(args.out, "example_summary", started, example)
+    if "benchmarks" in parts:
+        started = stamp()
+        write_result(args.out, "benchmarks", started, benchmarks(args.full))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
