@@ -242,7 +242,7 @@ def _run_evaluate(args):
     matplotlib.use("Agg")
     # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.apps import experiments
-    from handover_drake.fileio import output_folder
+    from handover_drake.fileio import output_folder, run_files
 
     defaults = args.defaults
     _check_path_argument("--data", args.data)
@@ -324,7 +324,7 @@ def _run_evaluate(args):
             else:
                 print("  Figure 5 (the untrained side x̂ > 0) skipped: "
                       f"{summary['figure5_skipped']}")
-    print(f"wrote {out}/summary.json")
+    print(f"wrote {out}/: {', '.join(run_files(out))}")
     return 0
 
 
@@ -353,7 +353,7 @@ def _run_validate_mirroring(args):
     # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.apps.experiments import run_mirroring_validation
     from handover_drake.evaluation.mirroring import synthetic_mirroring_demonstrations
-    from handover_drake.fileio import output_folder
+    from handover_drake.fileio import output_folder, run_files
 
     if (args.data_p is None) != (args.data_pm is None):
         raise HandoverError("give both --data-p and --data-pm, or neither (synthetic data)")
@@ -389,7 +389,7 @@ def _run_validate_mirroring(args):
           f"distance samples inside the admissible region (the repetitions from P themselves: "
           f"{summary['within_inside_fraction']:.1%}; ratio "
           f"{summary['relative_inside_fraction']:.2f})")
-    print(f"wrote {out}/summary.json")
+    print(f"wrote {out}/: {', '.join(run_files(out))}")
     return 0
 
 
@@ -753,12 +753,13 @@ def _run_sweep(args):
         episode=args.episode, model=args.model,
     )
     # lazy import: the command's stack, loaded when it runs (fast --help)
+    from handover_drake.apps.sweep.executors import describe_backend
     from handover_drake.evaluation.statistics import format_rate
 
     summary = result.summary
     print(f"sweep {summary['scenario']}: {summary['episodes']} episodes "
-          f"({summary['episodes_this_run']} run now, {summary['episodes_per_second']} "
-          f"episodes/s on {summary['backend']})")
+          f"({summary['episodes_this_run']} run now {describe_backend(summary['backend'])}, "
+          f"{summary['episodes_per_second']} episodes/s)")
     labels = {"success": "success", "dropped": "dropped", "dropped_by_giver": "dropped by the "
               "giver", "kept": "kept by the giver", "released_early": "released early",
               "error": "errors"}

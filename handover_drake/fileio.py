@@ -210,6 +210,12 @@ def _run_files(folder: Path) -> list[str]:
                   if p.is_file() and p.name != MANIFEST_NAME)
 
 
+def run_files(out) -> list[str]:
+    """The files of the finished run in the folder ``out``, as its manifest lists them
+    (paths relative to ``out``)."""
+    return list(json.loads((Path(out) / MANIFEST_NAME).read_text())["files"])
+
+
 def check_output_folder(out) -> Path:
     """Raise :class:`OutputError` unless ``out`` can take a new run: absent, an empty
     folder, or the folder of an earlier run (which the new run replaces as a whole)."""

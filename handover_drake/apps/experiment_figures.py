@@ -38,21 +38,39 @@ def figure5_cases(result: dict, max_cases: int = 4) -> list[dict]:
     ]
 
 
-def evaluation_figures(table1_result: dict, figure5_result: dict | None = None) -> dict:
-    """Table 1's metric bars and each set's first paths (human dashed, DS solid, target
-    frame, hand frames along them when there are orientations); Fig. 5's paths with
-    mirroring on and off when ``figure5_result`` is given."""
+#: What a demonstration is, by where it came from (its ``meta``): the figures' legend.
+SOURCE_LABELS = {"synthetic": "synthetic demonstration",
+                 "robottasks": "robot demonstration (kinesthetic)",
+                 "kth": "recorded person", "stl": "recorded person",
+                 "lasa": "recorded person (handwriting)", "csv": "recorded demonstration"}
+
+
+def demonstration_label(demos) -> str:
+    """The legend label of ``demos`` by their source: synthetic, a robot taught
+    kinesthetically, a recorded person (or "recorded demonstration" for a user's CSV files,
+    whose source the files do not say); "demonstration" for a mix."""
+    kinds = {"synthetic" if d.meta.get("synthetic") else d.meta.get("format", "csv")
+             for d in demos}
+    return SOURCE_LABELS.get(kinds.pop(), "demonstration") if len(kinds) == 1 else "demonstration"
+
+
+def evaluation_figures(table1_result: dict, figure5_result: dict | None = None, *,
+                       source: str = "demonstration") -> dict:
+    """Table 1's metric bars and each set's first paths (the demonstration dashed, labelled
+    ``source`` (:func:`demonstration_label`), DS solid, target frame, hand frames along them
+    when there are orientations); Fig. 5's paths with mirroring on and off when
+    ``figure5_result`` is given."""
     figures = {"table1": plot_metric_bars({k: v.as_dict() for k, v in table1_result.items()},
                                           title="Table 1: M1-M3 on the train and test sets")}
     for name, evaluation in table1_result.items():
         pairs = [(c["human"], c["model"]) for c in evaluation.cases[:4]]
         every = max(len(pairs[0][0][0]) // 6, 1) if pairs and pairs[0][0][1] is not None else 0
         figures[f"paths_{name}"] = plot_paths_3d(
-            pairs, title=f"{name} set: human (dashed) and DS (solid), target frame",
-            frames_every=every)
+            pairs, title=f"{name} set: {source} (dashed) and DS (solid), target frame",
+            labels=(source, "DS rollout"), frames_every=every)
     if figure5_result is not None:
         figures["figure5"] = plot_mirroring_paths(
-            figure5_cases(figure5_result),
+            figure5_cases(figure5_result), label=source,
             title="untrained half-space x̂ > 0: mirroring on vs off")
     return figures
 

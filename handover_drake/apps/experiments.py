@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from handover_drake.apps.experiment_figures import (
+    demonstration_label,
     evaluation_figures,
     mirroring_figures,
     moving_target_figures,
@@ -476,7 +477,8 @@ def run_evaluation(model, demos_train: Sequence, demos_test: Sequence, out=None,
     else:
         summary["figure5"] = None
         summary["figure5_skipped"] = figure5_skipped or "no test demonstration starts at x̂ > 0"
-    figs = evaluation_figures(table1_result, figure5_result) if figures else {}
+    figs = evaluation_figures(table1_result, figure5_result,
+                              source=demonstration_label(demos_train)) if figures else {}
     if out is not None:
         _write(out, summary, figs)
     summary["_figures"] = figs
@@ -509,9 +511,10 @@ def run_mirroring_validation(from_P, from_Pm, out=None, *, source: str = "",
 
 
 def run_simulation_cases(out=None, *, model=None, max_cases: int = 8,
-                         figures: bool = True) -> dict:
+                         figures: bool = True, on_case=None) -> dict:
     """Simulate the scenario presets (Table 2 cases and the Fig. 12-14 variations) with the
     pose DS ``model`` (default: the shipped one); figures side by side, three per row.
+    ``on_case(name)`` is called after each case is simulated (a progress bar's step).
 
     Returns the summary: one row per case (outcome, release time, timing). The
     :class:`~handover_drake.scenario.Scenario` objects are under ``"scenarios"`` and the
@@ -522,6 +525,8 @@ def run_simulation_cases(out=None, *, model=None, max_cases: int = 8,
     for scenario in scenarios:
         result = simulate(scenario, model=model)
         results.append(result)
+        if on_case is not None:
+            on_case(scenario.name)
         result_summary = result.summary()
         rows[scenario.name] = {"description": scenario.description or "–",
                                "target case": result_summary.get("target_case"),

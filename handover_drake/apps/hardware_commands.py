@@ -93,9 +93,11 @@ def _run_hardware(args):
         SigintStop,
         build_hardware_controller,
         latency_summary,
+        released_after_load_transfer,
         wait_for_status,
     )
     from handover_drake.scenario import load_scenario
+    from handover_drake.systems.release import ReleasePhase
 
     scenario = load_scenario(args.scenario)
     calibration = _calibration(args.calibration)
@@ -119,6 +121,8 @@ def _run_hardware(args):
     summary = {
         "command": "hardware", "lcm_url": args.lcm_url, "scenario": scenario.name,
         "ended": reason, "time_s": loop.time, "release_phase": loop.release_phase(),
+        "release_phase_name": ReleasePhase(loop.release_phase()).name.lower(),
+        "released_after_load_transfer": released_after_load_transfer(events),
         "events": {k: (None if not np.isfinite(v) else float(v)) for k, v in events.items()},
         "status_to_command_latency": latency_summary(loop.latencies),
         "cycle_time": latency_summary(loop.cycle_times),
@@ -131,7 +135,7 @@ def _run_hardware(args):
     out = Path(args.out)
     write_json(out / "summary.json", summary)
     lat = summary["status_to_command_latency"]
-    print(f"ended: {reason} at t = {loop.time:.2f} s; release phase {summary['release_phase']}; "
+    print(f"ended: {reason} at t = {loop.time:.2f} s; release phase {loop.release_status()}; "
           f"status-to-command latency median {lat['median_ms'] or 0:.3f} ms, p99 "
           f"{lat['p99_ms'] or 0:.2f} ms")
     print(f"wrote {out / 'summary.json'}")

@@ -17,11 +17,13 @@ import importlib.metadata
 import math
 import platform
 import re
+import sys
 import time
 import traceback
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from handover_drake.apps.experiments import (
     evaluation_demonstrations,
@@ -37,6 +39,7 @@ from handover_drake.evaluation.mirroring import synthetic_mirroring_demonstratio
 from handover_drake.evaluation.style import PNG_DPI, figure_to_base64, role_key_html
 from handover_drake.fileio import write_json, write_text
 from handover_drake.resources import default_model_path, repository_data_path
+from handover_drake.scenario import preset_names
 from handover_drake.scenario.builder import build_handover
 from handover_drake.scenario.graphviz import diagram_to_svg
 
@@ -320,8 +323,9 @@ def _section_moving(kth_path, seed: int, max_test, cmds: list, n_splits: int = 3
     return "\n".join(parts), summary
 
 
-def _section_simulation(model, max_cases: int, cmds: list) -> tuple[str, dict]:
-    summary = run_simulation_cases(model=model, max_cases=max_cases)
+def _section_simulation(model, max_cases: int, cmds: list, progress=None) -> tuple[str, dict]:
+    summary = run_simulation_cases(model=model, max_cases=max_cases,
+                                   on_case=progress and (lambda name: progress(1)))
     figs = summary.pop("_figures")
     cmds.append("handover-drake evaluate --experiment simulation --out out/simulation")
     cmds += [f"handover-drake simulate --scenario {n}" for n in summary["presets"]]
@@ -346,6 +350,13 @@ def _section_simulation(model, max_cases: int, cmds: list) -> tuple[str, dict]:
                  f"<p class=skip>Diagram SVG skipped: {_esc(svg)}</p>")
     summary.pop("scenarios")
     return "\n".join(parts), summary
+
+
+def section_progress(name: str, steps: int) -> tqdm:
+    """The progress bar of one report section on stderr: ``steps`` steps (the simulation
+    section one per simulated case)."""
+    return tqdm(total=steps, desc=f"report: {name}", unit="step", file=sys.stderr,
+                dynamic_ncols=True)
 
 
 def _diagram_svg(scenario, model) -> str:
@@ -386,10 +397,17 @@ def build_report(out, *, model_path=None, kth_path=None, seed: int = 0, max_test
     body: list[str] = []
     summary: dict = {"model": str(path), "seed": seed}
 
-    def run(name, section, *arguments):
+    def run(name, section, *arguments, steps: int = 1):
+        """One section, with its progress bar on stderr: one step for the section, or
+        ``steps`` of them that the section advances itself (``progress``, a callable)."""
         started = time.perf_counter()
+        bar = section_progress(name, steps)
         try:
-            section_html, section_summary = section(*arguments)
+            if steps > 1:
+                section_html, section_summary = section(*arguments, progress=bar.update)
+            else:
+                section_html, section_summary = section(*arguments)
+                bar.update(1)
             body.append(section_html)
             summary[name] = section_summary
             sections[name] = f"ok ({time.perf_counter() - started:.1f} s)"
@@ -400,6 +418,8 @@ def build_report(out, *, model_path=None, kth_path=None, seed: int = 0, max_test
                 detail = f"{type(exc).__name__}: {exc}"
             body.append(f"<h2>{_esc(name)}</h2><p class=skip>Skipped: {_esc(detail)}</p>")
             sections[name] = f"skipped: {detail}"
+        finally:
+            bar.close()
 
     run("table1", _section_table1, model, label, seed, cmds)
     run("mirroring", _section_mirroring, seed, cmds)
@@ -415,7 +435,8 @@ def build_report(out, *, model_path=None, kth_path=None, seed: int = 0, max_test
         run("moving_target", _section_moving, kth, seed, max_test, cmds, moving_splits,
             max_train)
     if simulation:
-        run("simulation", _section_simulation, model, max_simulation_cases, cmds)
+        run("simulation", _section_simulation, model, max_simulation_cases, cmds,
+            steps=len(preset_names()[:max_simulation_cases]))
     else:
         body.append("<h2>Simulated handovers</h2><p class=skip>Skipped: --no-simulation was "
                     "given.</p>")

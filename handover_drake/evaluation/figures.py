@@ -100,9 +100,11 @@ def plot_paths_3d(
     return fig
 
 
-def plot_mirroring_paths(cases: Sequence[Mapping], *, title: str = "") -> Figure:
-    """Fig. 5: human paths (dashed) and DS paths with mirroring on (solid, the giver's
-    colour) and off (dotted, grey), in the target frame; the mirroring plane x̂ = 0 shaded.
+def plot_mirroring_paths(cases: Sequence[Mapping], *, title: str = "",
+                         label: str = "human demonstration") -> Figure:
+    """Fig. 5: demonstrated paths (dashed, labelled ``label``) and DS paths with mirroring
+    on (solid, the giver's colour) and off (dotted, grey), in the target frame; the
+    mirroring plane x̂ = 0 shaded.
 
     Each case maps ``"human"``, ``"mirroring_on"``, ``"mirroring_off"`` to ``(T, 3)``
     positions in the target frame.
@@ -114,7 +116,7 @@ def plot_mirroring_paths(cases: Sequence[Mapping], *, title: str = "") -> Figure
         first = k == 0
         h, on, off = (np.asarray(c[key]) for key in ("human", "mirroring_on", "mirroring_off"))
         ax.plot(*h.T, color=HUMAN_COLOUR, ls=HUMAN_LINESTYLE, lw=1.3,
-                label="human demonstration" if first else None)
+                label=label if first else None)
         ax.plot(*on.T, color=GIVER_COLOUR, lw=1.5, label="DS, mirroring on" if first else None)
         ax.plot(*off.T, color="#7f7f7f", ls=(0, (1, 1.2)), lw=1.5,
                 label="DS, mirroring off" if first else None)

@@ -576,6 +576,13 @@ class HardwareControllerLoop:
         rel = self.controller.release
         return int(rel.phase(rel.GetMyContextFromRoot(self.context)))
 
+    def release_status(self) -> str:
+        """The release logic's phase by name and whether it released after the load
+        transfer, in words (:func:`describe_release`)."""
+        rel = self.controller.release
+        rctx = rel.GetMyContextFromRoot(self.context)
+        return describe_release(rel.phase(rctx), rel.events(rctx))
+
     def run_realtime(self, duration: float | None = None, should_stop=lambda: False,
                      log=print, log_period: float = 1.0, stop_when_done: bool = True) -> str:
         """Run until ``duration`` s, ``should_stop()`` (then stop smoothly: decelerate, hold,
@@ -621,7 +628,7 @@ class HardwareControllerLoop:
             if t >= next_log:
                 next_log = t + log_period
                 log(f"t={t:6.2f} s  {MessageMonitor.format(self.monitor.report())}  fault "
-                    f"{self.safety()['fault']}  release phase {self.release_phase()}")
+                    f"{self.safety()['fault']}  release phase {self.release_status()}")
             if stopping_since is None and should_stop():
                 self.request_stop()
                 stopping_since, reason = t, "stopped"
@@ -652,6 +659,27 @@ class HardwareControllerLoop:
             float(np.max(np.abs(q - self.controller.q_start))) < 0.05
             or (rel.phase(rctx) == ReleasePhase.TIMED_OUT and self.time - ev["retract"] > 4.0)
         )
+
+
+def released_after_load_transfer(events: dict) -> bool:
+    """The release logic let go (``release``) at or after its load-transfer event."""
+    release, transfer = events.get("release", math.nan), events.get("load_transfer", math.nan)
+    return math.isfinite(release) and math.isfinite(transfer) and transfer <= release
+
+
+def describe_release(phase, events: dict) -> str:
+    """The release phase by name and what it did, for the console: e.g. ``retract
+    (released after the load transfer)``, ``load transfer (not released yet)``, ``timed
+    out (not released: kept the object)``."""
+    name = ReleasePhase(int(phase)).name.lower().replace("_", " ")
+    if math.isfinite(events.get("release", math.nan)):
+        how = ("released after the load transfer" if released_after_load_transfer(events)
+               else "released without a load transfer")
+    elif int(phase) == ReleasePhase.TIMED_OUT:
+        how = "not released: kept the object"
+    else:
+        how = "not released yet"
+    return f"{name} ({how})"
 
 
 def latency_summary(values) -> dict:

@@ -51,6 +51,7 @@ class PoseConfig:
 class GiverConfig:
     """The robot giver: an LWR4+ at ``base_xyz``/``base_rpy_deg`` starting at ``q0_deg``."""
 
+    #: Where the arm's base stands and how it is turned (world frame; m, degrees).
     base_xyz: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.6])
     base_rpy_deg: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
     #: Holds the object upright low in front and to the side, the hand turned about the
@@ -75,7 +76,9 @@ class ReceiverConfig:
     human receiver (``replay``), or an arm whose target jumps three times (``scripted``).
     """
 
+    #: ``arm_ds``, ``fixed_site``, ``replay`` or ``scripted`` (the class docstring above).
     behaviour: str = "arm_ds"
+    #: Where the arm's base stands and how it is turned (world frame; m, degrees).
     base_xyz: list[float] = dataclasses.field(default_factory=lambda: [1.5, 0.0, 0.6])
     base_rpy_deg: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 180.0])
     #: The hand raised, turned and rolled away from facing the giver (so the DS has an
@@ -83,6 +86,7 @@ class ReceiverConfig:
     q0_deg: list[float] = dataclasses.field(
         default_factory=lambda: [34.38, 23.18, 15.05, -113.19, 66.53, -75.51, -25.73]
     )
+    #: Scales the receiver's DS output (figures 12-14 use 0.7 and 0.5).
     speed_scale: float = 1.0
     #: ``fixed_site`` (Table 2, cases 2-3): how the receiver reaches its site: ``ds`` (the
     #: learned DS) or ``minimum_jerk`` (the default model's demonstration of that reach: a
@@ -122,6 +126,8 @@ class ReceiverConfig:
     #: unstable when applied explicitly once per plant step.
     joint_damping: list[float] = dataclasses.field(
         default_factory=lambda: [0.0, 0.0, 0.0, 0.0, 9.0, 9.4, 3.2])
+    #: The receiver retracts to its start configuration this long after its pull ended (s;
+    #: negative: never).
     retract_after: float = 0.5
     #: The pull's speed ramps up (and down at its end) over this time (s): with the
     #: compliant receiver the force on the still-held object grows as stiffness x speed.
@@ -286,11 +292,15 @@ class ReleaseConfig:
 class Scenario:
     """One handover: everything :func:`handover_drake.scenario.simulate` needs."""
 
+    #: The scenario's name in summaries and figures (a YAML file's stem when left out).
     name: str = "custom"
+    #: One line saying what the scenario shows (the report's tables show it).
     description: str = ""
     #: Table 2: ``moving`` (both target the other's hand), ``mixed`` (giver -> receiver's
     #: hand, receiver -> exchange site), ``fixed`` (both -> exchange site).
     target_case: str = "moving"
+
+    #: The object handed over: ``cylinder_300g``, ``cuboid_100g`` or ``cylinder_1kg``.
     object: str = "cylinder_300g"
     #: The object's mass (kg), overriding its model's (0.3, 0.1 or 1.0 kg); 0 keeps the
     #: model's. The inertia scales with it.
@@ -337,6 +347,7 @@ class Scenario:
     release: ReleaseConfig = dataclasses.field(default_factory=ReleaseConfig)
     #: Injected faults (wrist sensor, perception, receiver); the defaults mean none.
     faults: FaultConfig = dataclasses.field(default_factory=FaultConfig)
+    #: Simulated time (s); the run ends earlier once the giver has retreated.
     duration: float = 8.0
 
 

@@ -26,6 +26,17 @@ def run_episodes(tasks: list, jobs: int, client=None,
     return _run_serial(tasks), "serial"
 
 
+def describe_backend(backend: str) -> str:
+    """Where the episodes ran, in words, from :func:`run_episodes`'s backend name:
+    "in this process", "on N local processes" or "on the Dask cluster at ADDRESS"."""
+    kind, _, detail = backend.partition(":")
+    if kind == "joblib":
+        return f"on {detail} local processes"
+    if kind == "dask":
+        return f"on the Dask cluster at {detail}"
+    return "in this process"
+
+
 def _run_serial(tasks) -> Iterator[dict]:
     for task in tasks:
         yield run_episode(*task)
