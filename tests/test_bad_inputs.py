@@ -26,9 +26,9 @@ from bad_input_cases import (
     CASES,
     FILE_SIZE_LIMIT,
     PREVIOUS_RUN,
+    catalogue_section,
+    catalogue_table,
     make_inputs,
-    readme_section,
-    readme_table,
 )
 
 from handover_drake.cli import main
@@ -135,11 +135,12 @@ def test_bad_input(case, inputs, capsys, monkeypatch):
     assert _temporaries(d) == [], "temporary files were left behind"
 
 
-def test_readme_table_is_generated_from_the_cases():
-    """README.md shows exactly the cases above (regenerate: make bad-input-table)."""
-    section = readme_section((REPO / "README.md").read_text())
-    assert section is not None, "README.md lacks the bad-input table markers"
-    assert section == readme_table(), "README.md's table is stale: run make bad-input-table"
+def test_the_catalogue_page_is_generated_from_the_cases():
+    """The docs' bad-input catalogue shows exactly the cases above (regenerate: make docs)."""
+    page = REPO / "docs" / "reference" / "bad-inputs.md"
+    section = catalogue_section(page.read_text())
+    assert section is not None, f"{page} lacks the bad-input table markers"
+    assert section == catalogue_table(), f"{page}'s table is stale: run make docs"
 
 
 def test_cases_are_unique_and_run_every_command():

@@ -1,4 +1,4 @@
-"""Run the paper's evaluations and the benchmarks; write the JSON the docs render (``make results``).
+"""Run the paper's evaluations and the benchmarks; write the JSON the docs show (make results).
 
     .venv/bin/python tools/reproduce.py                      # everything, pipeline variant
     .venv/bin/python tools/reproduce.py --only simulation     # one part
@@ -14,7 +14,8 @@ Writes, under ``docs/results/`` (``--out``):
 * ``simulation.json``: every scenario preset simulated by ``handover-drake simulate``
   (verdict, outcome, events, exchange pose, approach figures, timing);
 * ``example_summary.json``: the complete ``summary.json`` of ``handover-drake simulate``
-  (the ``moving`` preset), the example the ``summary.json`` reference describes;
+  (the ``moving`` preset), the example the ``summary.json`` reference describes, and
+  ``diagram.svg``, the README's figure (``handover-drake diagram``);
 * ``benchmarks.json``: the JSON each benchmark of ``benchmarks/run_all.py`` writes with
   ``--json``, run one after the other, each in its own process.
 
@@ -106,6 +107,8 @@ def _rounded(value):
         return [_rounded(v) for v in value]
     if hasattr(value, "tolist"):
         return _rounded(value.tolist())
+    if isinstance(value, str) and str(REPO) in value:  # paths relative to the repository
+        return value.replace(str(REPO) + os.sep, "").replace(str(REPO), ".")
     return value
 
 
@@ -156,7 +159,7 @@ def evaluation() -> dict:
 
 def simulation() -> tuple[dict, dict]:
     """Every preset through ``handover-drake simulate``; (all presets, the moving one's
-    complete summary.json)."""
+    complete summary.json as the command wrote it, its output folder named out/simulate)."""
     from handover_drake.cli import main as cli_main
     from handover_drake.scenario.config import preset_names
 
@@ -166,14 +169,27 @@ def simulation() -> tuple[dict, dict]:
             out = Path(tmp) / name
             argv = ["simulate", "--scenario", name, "--out", str(out), "--no-html", "--no-plots"]
             status = cli_main(argv)
-            summary = json.loads((out / "summary.json").read_text())
-            summary.pop("files", None)
-            summary["exit_status"] = status
-            summary["command"] = "handover-drake " + " ".join(argv[:3])
-            presets[name] = summary
+            text = (out / "summary.json").read_text().replace(str(out), "out/simulate")
+            summary = json.loads(text)
             if name == "moving":
-                example = dict(summary, command="handover-drake simulate --no-html --no-plots")
+                example = dict(summary)
+            summary.pop("files", None)
+            summary.pop("command", None)
+            presets[name] = {"command": f"handover-drake simulate --scenario {name}",
+                             "exit_status": status, "summary": summary}
     return {"presets": presets}, {"summary": example}
+
+
+def diagram(out: Path) -> None:
+    """The README's figure: ``handover-drake diagram`` of the moving preset (depth 1)."""
+    from handover_drake.cli import main as cli_main
+    from handover_drake.fileio import write_text
+
+    with tempfile.TemporaryDirectory(prefix="reproduce_diagram_") as tmp:
+        svg = Path(tmp) / "diagram.svg"
+        if cli_main(["diagram", "--out", str(svg)]) != 0:
+            raise RuntimeError("handover-drake diagram failed")
+        write_text(out / "diagram.svg", svg.read_text())
 
 
 # --- the benchmarks ------------------------------------------------------------------------
@@ -237,6 +253,7 @@ def main(argv=None) -> int:
         presets, example = simulation()
         write_result(args.out, "simulation", started, presets)
         write_result(args.out, "example_summary", started, example)
+        diagram(args.out)
     if "benchmarks" in parts:
         started = stamp()
         write_result(args.out, "benchmarks", started, benchmarks(args.full))
