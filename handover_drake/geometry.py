@@ -12,7 +12,7 @@ Conventions (as the paper and Drake's ``Quaternion(w, x, y, z)``):
 * the error quaternion is taken on the hemisphere ``Δη ≥ 0``: ``Q`` and ``-Q``
   are the same rotation and give the same orientation error.
 
-Equation numbers refer to the paper (README.md): appendix eq. 21-33,
+Equation numbers refer to the paper (docs/concepts/paper-to-systems.md): appendix eq. 21-33,
 section 2 eq. 3, section 3 eq. 12-16, Algorithm 1 and section 4.1.
 """
 

@@ -51,7 +51,7 @@ THRESHOLDS = {
     # Fig. 18: the receiver's hand changes its pose three times, and each change restarts
     # the giver's reach: one speed peak per segment between the changes, the changes
     # counted from the plant's poses of the receiver's hand (its own speed peaks above
-    # 0.1 m/s): giver n_peaks <= 1 + receiver n_motions (README, 'The approach').
+    # 0.1 m/s): giver n_peaks <= 1 + receiver n_motions.
     "pose_changes": {"hands": ("giver",), "peaks_per_segment_of": "receiver"},
 }
 #: The essential ones run by default (the three cases of Table 2), the rest are slow.

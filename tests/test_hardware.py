@@ -557,6 +557,14 @@ def test_udpm_three_processes_complete_a_handover(tmp_path):
                         "HANDOVER_WRIST_FT"):
             m = re.search(rf"{channel}\s+([0-9.]+) Hz age\s+([0-9.]+) ms", lines[-1])
             assert m and float(m.group(1)) > 10 and float(m.group(2)) < 500, (channel, lines[-1])
+        # The release phase by its name, and whether it let go after the load transfer.
+        phases = "approach|joint grasp|load transfer|released|retract|timed out"
+        assert all(re.search(rf"release phase ({phases}) \((not released yet|released "
+                             r"after the load transfer)\)", ln) for ln in lines), lines
+        ended = next(ln for ln in log.splitlines() if ln.startswith("ended: done"))
+        assert "release phase retract (released after the load transfer)" in ended, ended
+        assert summary["released_after_load_transfer"] is True
+        assert summary["release_phase_name"] == "retract"
         robot.send_signal(signal.SIGINT)
         assert robot.wait(60) == 0
         outcome = ps.summary("robot")["outcome"]
@@ -583,6 +591,7 @@ def test_udpm_sigint_mid_approach_stops_the_giver_holding_the_object(tmp_path):
         assert "stop requested" in rest
         summary = ps.summary("hw")
         assert summary["ended"] == "stopped" and summary["release_phase"] == 0
+        assert "release phase approach (not released yet)" in rest, rest
         # The processes talked (under load the controller coalesces statuses, so few cycles).
         assert summary["commands_sent"] > 20 and min(summary["safety"]["counts"]) > 20
         time.sleep(1.0)

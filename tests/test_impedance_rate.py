@@ -5,7 +5,7 @@ evaluates the stored affine law at every 1 ms plant step
 (:mod:`handover_drake.systems.impedance`); ``impedance_period: 0`` evaluates the exact law
 at every step. Criteria: the same outcome, every event within 20 ms, both hands' and the
 object's paths within 5 mm. The comparison is that of ``benchmarks/bench_rates.py
-impedance``, whose figures are in the README.
+impedance``.
 """
 
 import importlib.util

@@ -4,7 +4,7 @@ others, and imports sit at the top of a module unless a comment says why not.
 Read statically (``ast`` over every module, module-level and function-level imports
 alike), so an import hidden inside a function counts as much as one at the top.
 
-Ranks, lowest first (README "Layout", DESIGN "Layers"); a module may import a module of
+Ranks, lowest first (docs/concepts/architecture.md, "Layers"); a module may import a module of
 a lower rank or of its own layer (the same subpackage or file). Layers of one rank are
 siblings and do not import each other (``data`` and ``evaluation``; ``geometry``,
 ``fileio``, ``resources`` and ``models``). ``cli`` is the entry point above ``apps``.
@@ -136,7 +136,7 @@ def upward_imports(modules: dict[str, Path], ranks: dict[str, int]) -> list[str]
                 continue
             if dst not in ranks or src not in ranks:
                 bad.append(f"{module}:{line} -> {target}: layer {dst if dst not in ranks else src}"
-                           " has no rank; add it to RANKS (and README's Layout)")
+                           " has no rank; add it to RANKS (and docs/concepts/architecture.md)")
             elif ranks[dst] >= ranks[src]:
                 kind = "a sibling layer" if ranks[dst] == ranks[src] else "a higher layer"
                 bad.append(f"{path.relative_to(REPO) if path.is_relative_to(REPO) else path}"

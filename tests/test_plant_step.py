@@ -2,8 +2,8 @@
 
 The criteria: every preset and a randomised fault sweep with the same outcomes at 2 ms as
 at 1 ms, every event within 20 ms, the hands' and the object's paths within 5 mm. The
-comparison is that of ``benchmarks/bench_rates.py step`` (which also runs the 200-episode
-sweep of the README's figures); here a shorter sweep.
+comparison is that of ``benchmarks/bench_rates.py step`` (which also runs a 200-episode
+sweep); here a shorter sweep.
 """
 
 import importlib.util
@@ -84,4 +84,4 @@ def test_the_default_plant_step_is_2ms_only_if_2ms_reproduces_1ms(tmp_path):
     else:
         assert not holds, (
             "2 ms now reproduces every 1 ms run within the criteria: adopt it as the default "
-            "plant step (issue 15, item 6) and update the README's figures")
+            "plant step (issue 15, item 6) and re-measure the docs' figures: make results")

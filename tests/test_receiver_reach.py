@@ -130,7 +130,7 @@ def test_a_receiver_that_grasped_at_a_stale_view_reaches_again():
     """Episode 159's draw (seed 0) with the receiver's camera blind for 0.95 s from 1 s: it
     closes on its last view, on nothing, opens its fingers, reaches again once it sees and
     takes the object. (With the sweep's own 0.97 s the second reach stalls 4.5 cm from the
-    object until the giver's time-out: README, "The fault sweep".)"""
+    object until the giver's time-out.)"""
     from handover_drake.apps.sweep import episode_row, episode_scenario
     from handover_drake.scenario.simulate import simulate
 

@@ -134,6 +134,11 @@ def moving_target_section(mt: dict) -> str:
     return "".join(parts)
 
 
+def _limit_margins(dexterity: dict) -> str:
+    return " / ".join(num(dexterity.get(arm, {}).get("closest_limit_margin_deg"))
+                      for arm in ("giver", "receiver"))
+
+
 def simulation_section(sim: dict) -> str:
     presets = sim["presets"]
     parts = ["\n## Simulated handovers: every preset\n\n", stamp_line(sim, "simulation.json"),
@@ -151,10 +156,12 @@ def simulation_section(sim: dict) -> str:
                      if ev["joint_grasp"] is not None else "never",
                      num(ev["release"]), num(o["release_time_s"]),
                      num(o["transfer_time_s"]), num(o["giver_overshoot_N"]),
-                     num(o["receiver_peak_load_N"]), num(t["real_time_factor"])])
+                     num(o["receiver_peak_load_N"]), _limit_margins(o.get("dexterity") or {}),
+                     num(t["real_time_factor"])])
     parts.append(table(["preset", "verdict", "joint grasp", "release (s)", "fingers left (s)",
                         "transfer (s)", "giver overshoot (N)", "receiver peak load (N)",
-                        "real-time factor"], rows))
+                        "closest to a joint limit, giver / receiver (°)", "real-time factor"],
+                       rows))
     parts.append("\n### The approach (start to joint grasp), giver / receiver\n\n"
                  "From the plant's poses (`approach` in `summary.json`): path length, peak "
                  "speed, speed peaks, the monotone fraction of the final part, the fraction "

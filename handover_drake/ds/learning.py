@@ -56,7 +56,7 @@ from handover_drake.ds.solvers import make_solver
 from handover_drake.ds.stability import check_certificate, meets_margin
 from handover_drake.errors import DataError, SolverError
 
-#: The learners' honest names (README, summaries, figures, report).
+#: The learners' honest names (docs, summaries, figures, report).
 METHOD_NAMES = {
     "sdp": "stable GMR (EM + SDP gains)",
     "seds": "SEDS",

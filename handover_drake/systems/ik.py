@@ -52,7 +52,7 @@ STATUS_CODES = {
 #: 3.4° as the reference stopped against that margin, and reached its limit (mixed, fixed,
 #: heavy_cylinder); the stiff giver's came to 1.0° from it (moving). With this band and
 #: damper the receiver's real a4 stays at least 3.5° from its limit (heavy_cylinder, 1 kg;
-#: 4.9° with 300 g), the giver's joints 8.2° (README, "The haptic phase").
+#: 4.9° with 300 g), the giver's joints 8.2° (docs/results.md).
 RETRACT_LIMIT_MARGIN = math.radians(5.0)
 #: The velocity damper's time constant, s: a joint at a distance d from its retreat limit
 #: moves toward it at most d / this, so its reference slows over a few tenths of a second

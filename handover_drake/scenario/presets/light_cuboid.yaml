@@ -1,6 +1,6 @@
 # Figures 12a-14a: moving target, a 0.1 kg cuboid, giver velocity x1.2, receiver x0.7.
 # The compliant receiver's pull speed and the release threshold keep the load transfer
-# within 100-400 ms and the giver's overshoot below 0.3 of the weight (README).
+# within 100-400 ms and the giver's overshoot below 0.3 of the weight (docs/results.md).
 name: light_cuboid
 description: "Figs. 12-14 a: 0.1 kg cuboid, giver speed x1.2, receiver x0.7 (moving target)"
 target_case: moving

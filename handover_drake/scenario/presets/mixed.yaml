@@ -7,7 +7,7 @@ target_case: mixed
 object: cylinder_300g
 receiver:
   behaviour: fixed_site
-  # the reach of the default model's demonstrations (README, "The approach")
+  # the reach of the default model's demonstrations (docs/design-decisions.md)
   site_reach: minimum_jerk
   # with 2 cm the giver's hand passes the still-moving receiver's at 2.2 cm in case 2
   reach_tolerance: 0.025
@@ -19,6 +19,6 @@ exchange_site:
 duration: 8.0
 release:
   # a lower release threshold than the default 0.5 N and a 20 ms debounce keep the giver's
-  # overshoot below 0.3 of the weight (README, "The haptic phase")
+  # overshoot below 0.3 of the weight (docs/results.md)
   zero_crossing_threshold: 0.2
   debounce_time: 0.02

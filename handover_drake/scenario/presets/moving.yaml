@@ -2,7 +2,7 @@
 # targets the giver's hand, both through the learned DS; the exchange site is not told to
 # either of them. Cylinder of 0.3 kg (radius 4.4 cm, height 22 cm).
 # The compliant receiver's pull speed and the release threshold keep the load transfer
-# within 100-400 ms and the giver's overshoot below 0.3 of the weight (README).
+# within 100-400 ms and the giver's overshoot below 0.3 of the weight (docs/results.md).
 name: moving
 description: "Table 2 case 1: both hands target each other (moving target), 0.3 kg cylinder"
 target_case: moving

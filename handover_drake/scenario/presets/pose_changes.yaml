@@ -2,7 +2,7 @@
 # orientation three times after the robot has started its approach; the giver keeps
 # targeting the hand and hands over at the last pose.
 # The slow pull and the low release threshold keep the load transfer within 100-400 ms
-# and the giver's overshoot below 0.3 of the weight (README, "The haptic phase"). The
+# and the giver's overshoot below 0.3 of the weight (docs/results.md). The
 # hand closes only once the object has stayed in it for 0.2 s: a person does not close
 # while still moving to a new pose (closing during the last change grabbed the object
 # off-centre and the giver's overshoot reached 0.42 of the weight).

@@ -7,7 +7,7 @@
 # turn of the wrist during the reach the robot does not reach the hand (see the report);
 # the receiver closes once the robot's hand is within 2 cm.
 # The compliant receiver's pull speed and the release threshold keep the load transfer
-# within 100-400 ms and the giver's overshoot below 0.3 of the weight (README).
+# within 100-400 ms and the giver's overshoot below 0.3 of the weight (docs/results.md).
 name: replay_human
 description: "Section 7: the giver hands over to a replayed human receiver (KTH sample)"
 target_case: moving
