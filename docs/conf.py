@@ -11,7 +11,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE / "_ext"))
-sys.path.insert(0, str(HERE.parent))  # tools/ and benchmarks/ for the {const} role
+sys.path.insert(0, str(HERE.parent))  # tools/ and benchmarks/ for the {value} role
 
 from handover_drake import __version__  # noqa: E402
 

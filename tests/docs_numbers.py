@@ -6,7 +6,7 @@ the paper's section and equation numbers, versions, years, list numbering. A pag
 results must hold no other number than one of :func:`json_numbers` shown at the precision
 the page shows it (:func:`is_in_json`); a hand-written page, none at all: its measured
 numbers come through the ``{result}`` role (rendered from the JSON at build time) and
-its settings through ``{default}`` and ``{const}`` (rendered from the code).
+its settings through ``{default}`` and ``{value}`` (rendered from the code).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from pathlib import Path
 #: (pattern, why a number matched by it is not a measurement), removed before the search.
 ALLOWED = [
     (r"```.*?```", "fenced code: commands, YAML and Python, whose numbers are arguments"),
-    (r"`[^`]*`", "inline code and the roles {result}, {default}, {const}: identifiers, "
+    (r"`[^`]*`", "inline code and the roles {result}, {default}, {value}: identifiers, "
      "commands, and values rendered from the JSON or the code at build time"),
     (r"<!--.*?-->", "HTML comments (the generated pages' header)"),
     (r"\]\([^)]*\)", "link targets"),

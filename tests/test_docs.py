@@ -55,8 +55,10 @@ def test_the_site_builds_offline_with_no_warning(tmp_path):
         assert not remote.search(page.read_text()), f"{page} loads a remote asset"
     cli = (out / "reference" / "cli.html").read_text()
     assert "--dask-scheduler" in cli and "validate-mirroring" in cli  # from the parsers
-    design = (out / "design-decisions.html").read_text()
-    assert "{result}" not in design and "problematic" not in design  # every role rendered
+    # Every role rendered to its value: no role left as text, none read as another role.
+    left = re.compile(r"\{(?:result|default|value)\}|problematic|\|(?:num|pct|cm|mm|ms|hz|int)<")
+    for page in pages:
+        assert not left.search(page.read_text()), f"{page} shows a role unrendered"
 
 
 # --- generated pages -----------------------------------------------------------------------
@@ -98,7 +100,7 @@ def test_every_number_a_results_page_quotes_is_in_the_json(page):
 
 @pytest.mark.parametrize("page", hand_written_pages(), ids=lambda p: str(p.relative_to(DOCS)))
 def test_a_hand_written_page_types_no_number(page):
-    """Measured numbers come through {result}, settings through {default} and {const}."""
+    """Measured numbers come through {result}, settings through {default} and {value}."""
     typed = numbers_on_page(page.read_text())
     assert typed == [], f"{page} types numbers by hand: {typed}"
 

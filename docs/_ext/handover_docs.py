@@ -8,7 +8,7 @@ same functions), so the pages always show the diagram of the code being document
 
 Numbers in the hand-written pages: the role ``{result}`FILE:KEY.PATH|FORMAT``` shows a
 value of ``docs/results/FILE.json`` (written by ``make results``) and ``{default}`FIELD|FORMAT```
-the default of a scenario field (``plant.time_step``), and ``{const}`MODULE.NAME|FORMAT```
+the default of a scenario field (``plant.time_step``), and ``{value}`MODULE.NAME|FORMAT```
 a constant of the package (``handover_drake.scenario.controller_parts.LOG_PERIOD``), so a
 page quotes no number typed by hand. FORMAT is ``num`` (3 significant digits, the
 default), ``pct`` (a fraction in per cent), ``cm``, ``mm`` (a length in m), ``ms`` (a time
@@ -109,7 +109,7 @@ def default_value(spec: str) -> str:
 
 
 def const_value(spec: str) -> str:
-    """The text of ``{const}`MODULE.NAME|FORMAT```: a module constant of the package."""
+    """The text of ``{value}`MODULE.NAME|FORMAT```: a module constant of the package."""
     import importlib
 
     path, _, how = spec.partition("|")
@@ -140,7 +140,7 @@ def _role(compute):
 def setup(app):
     app.add_role("result", _role(result_value))
     app.add_role("default", _role(default_value))
-    app.add_role("const", _role(const_value))
+    app.add_role("value", _role(const_value))  # not "const": the Python domain has that
     app.connect("builder-inited", draw_diagrams)
     app.connect("autodoc-process-docstring", literal_if_not_rst)
     return {"version": "1", "parallel_read_safe": True, "parallel_write_safe": True}
