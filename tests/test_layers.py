@@ -31,13 +31,16 @@ RANKS = {
     "resources": 1,
     "models": 1,
     "ds": 2,
+    "logs": 2,
     "data": 3,
     "evaluation": 3,
-    "systems": 4,
-    "scenario": 5,
-    "hardware": 6,
-    "apps": 7,
-    "cli": 8,
+    # the rival giver policies: pure code fitted to the demonstrations (imports ``data``)
+    "policies": 4,
+    "systems": 5,
+    "scenario": 6,
+    "hardware": 7,
+    "apps": 8,
+    "cli": 9,
 }
 
 #: Inside ``scenario``: the settings and their plant-free checks, below the station and the
@@ -52,7 +55,7 @@ SCENARIO_RANKS = {
     "controller_parts": 3, "fault_injection": 3,
     "giver_controller": 4, "receiver_controller": 4,
     "builder": 5,
-    "simulate": 6, "approach": 6, "settle": 6, "plots": 6,
+    "simulate": 6, "approach": 6, "settle": 6, "plots": 6, "recording": 6,
     "replay": 7,
 }
 #: The settings layer: loading a scenario imports none of these (no system, no diagram).

@@ -23,6 +23,8 @@ SUMMARY_KEYS: dict[str, str] = {
     "target_case": "Table 2's case: `moving`, `mixed` or `fixed`",
     "receiver": "the receiver's behaviour (`receiver.behaviour` of the scenario)",
     "object": "the object handed over",
+    "giver_policy": "the giver's policy (`giver.policy` of the scenario): `pose_ds` (the "
+    "paper's), `dmp`, `min_jerk_predicted` or `linear_ds`",
     "success": "the handover succeeded, judged from the plant's contacts: at the end the "
     "object touches both of the receiver's fingers and none of the giver's bodies, and it "
     "never touched the floor (the same as `outcome.success`)",

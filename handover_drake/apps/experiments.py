@@ -43,7 +43,7 @@ from handover_drake.data import (
 )
 from handover_drake.data.moving_target import moving_target_inputs, offset_targets, split_by_pair
 from handover_drake.data.preprocessing import DEFAULT_FILTER_WINDOW
-from handover_drake.data.presets import preset_demonstrations
+from handover_drake.data.presets import PRESETS, preset_demonstrations
 from handover_drake.ds import PoseDS, fit_stable_ds, fit_unconstrained_gmr, rollout
 from handover_drake.ds.gmr import GMRDynamicalSystem
 from handover_drake.ds.learning import METHOD_NAMES
@@ -560,7 +560,8 @@ def _write(out, summary: dict, figs: dict) -> None:
 
 def evaluation_demonstrations(data=None, format: str | None = None, *, seed: int = 0,
                               n_train: int | None = None, preset: str = "default",
-                              split: str = "auto", with_info: bool = False):
+                              split: str = "auto", with_info: bool = False,
+                              loader_options: dict | None = None):
     """Train/test demonstrations for :func:`run_evaluation` and a description of them.
 
     With ``data`` (a path) and ``format``: :func:`handover_drake.data.load_training_set`
@@ -568,20 +569,26 @@ def evaluation_demonstrations(data=None, format: str | None = None, *, seed: int
     ``split``: ``"auto"`` (that split if a demonstration starts in ``x̂ < 0``, else a seeded
     split of all), ``"half-space"`` or ``"random"``; the description says which).
     ``with_info`` adds a fourth item: the split made (``"half-space"`` or ``"random"``).
-    Without: the SYNTHETIC train/test demonstrations of the training preset the shipped
-    default model was trained on (:func:`handover_drake.data.presets.preset_demonstrations`:
-    25 from ``x̂ < 0`` and 25 from anywhere, as section 4.1).
+    ``loader_options`` go to the format's loader (e.g. the ``mcap`` format's topics).
+    Without: the train/test demonstrations of the training ``preset``
+    (:func:`handover_drake.data.presets.preset_demonstrations`): by default the SYNTHETIC
+    ones the shipped default model was trained on (from ``x̂ < 0`` and from anywhere, as
+    section 4.1); ``preset="recorded"``: the recorded Vicon reaches, the test set being
+    the held-out clips.
     """
     if data is None:
         train, test = preset_demonstrations(preset, seed=seed)
-        source = f"SYNTHETIC: preset_demonstrations({preset!r}, seed={seed})"
+        kind = "RECORDED" if PRESETS[preset]["source"] == "recorded" else "SYNTHETIC"
+        source = f"{kind}: preset_demonstrations({preset!r}, seed={seed})"
         return (train, test, source, "half-space") if with_info else (train, test, source)
     if format is None:
-        raise DataError("--data needs --format (kth, stl, robottasks, lasa or csv)")
+        raise DataError("--data needs --format (kth, stl, robottasks, lasa, csv, vicon or "
+                        "mcap)")
     choice = {"auto": "auto", "half-space": True, "random": False}
     if split not in choice:
         raise DataError(f"split must be one of {sorted(choice)}; got {split!r}")
-    ts = load_training_set(data, format, seed=seed, n_train=n_train, half_space=choice[split])
+    ts = load_training_set(data, format, seed=seed, n_train=n_train, half_space=choice[split],
+                           **(loader_options or {}))
     source = f"{data} ({format}; {ts.info['split']} split)"
     if ts.info.get("split_note"):
         source += f"; {ts.info['split_note']}"
@@ -599,3 +606,35 @@ def check_model_dimension(model, path, demos) -> None:
                 f"the model {path} is {model.dim}-D but the demonstrations are {dim}-D; give a "
                 f"model trained on data of this kind (handover-drake train --data ... "
                 f"--format ...)")
+
+
+def describe_evaluation(summary: dict) -> list[str]:
+    """Table 1 and Figure 5 of :func:`run_evaluation`'s summary, a line per row."""
+    lines = [f"  {name:5s} ({row['n_trajectories']:3d}) M1={row['M1']:.4f} "
+             f"M2={row['M2']:.4f} M3={row['M3']:.4f}" for name, row in summary["table1"].items()]
+    if not summary["figure5"]:
+        return [*lines, "  Figure 5 (the untrained side x̂ > 0) skipped: "
+                        f"{summary['figure5_skipped']}"]
+    return lines + [f"  x̂>0, {name:13s} M1={row['M1']:.4f} M2={row['M2']:.4f} "
+                    f"M3={row['M3']:.4f}" for name, row in summary["figure5"].items()]
+
+
+def describe_moving_target(summary: dict) -> list[str]:
+    """:func:`run_moving_target`'s summary: each method's metrics and the paired comparison."""
+    info = summary["info"]
+    lines = [f"moving-target test on {info['n_test']} handovers (trained on {info['n_train']}):"]
+    lines += [f"  {name:34s} M1={row['M1']:.4f} M2={row['M2']:.4f} M3={row['M3']:.4f} "
+              f"gap={row['mean_aligned_position_gap_m'] * 100:.1f} cm"
+              for name, row in summary["methods"].items()]
+    return lines + [f"  stable DS closer than {name}: in "
+                    f"{row['fraction_reference_gap_smaller']:.0%} of the test handovers"
+                    for name, row in summary["paired_vs_stable_ds"].items()]
+
+
+def check_preset_choice(preset: str, given: bool, experiment: str, data) -> None:
+    """``evaluate --preset``: a known training preset, given only for Table 1 without data."""
+    if given and (experiment != "table1" or data is not None):
+        raise HandoverError("--preset names the demonstrations of Table 1 without --data; "
+                            "drop --preset, or drop --data and --experiment")
+    if preset not in PRESETS:
+        raise HandoverError(f"unknown --preset {preset!r}; available: {', '.join(PRESETS)}")

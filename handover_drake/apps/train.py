@@ -28,7 +28,7 @@ def summary_file(model_path) -> Path:
 
 def train_model(data, out, *, format=None, components="auto", method="sdp", solver=None,
                 half_space=False, epsilon="auto", metric="auto", gating="auto", seed=0,
-                command: str = ""):
+                command: str = "", loader_options: dict | None = None):
     """Fit :func:`~handover_drake.ds.fit_stable_ds` on ``data`` and write it to ``out``
     (``.npz``, or ``.mat`` in the SEDS toolbox layout): ``(model, summary)``.
 
@@ -36,8 +36,9 @@ def train_model(data, out, *, format=None, components="auto", method="sdp", solv
     demonstration format (:func:`~handover_drake.data.load_training_set`; a note on its
     split is printed). ``half_space``: train in ``x̂ < 0`` (a model used with
     mirroring). STL handovers whose receivers all move are validated by rollouts against
-    the recorded receiver hand. The other arguments go to ``fit_stable_ds``; ``command``
-    is recorded in the summary.
+    the recorded receiver hand. ``loader_options`` go to the format's loader (e.g. the
+    ``mcap`` format's topics). The other arguments go to ``fit_stable_ds``; ``command`` is
+    recorded in the summary.
     """
     data, model_path = Path(data), Path(out)
     fmt = format
@@ -45,9 +46,11 @@ def train_model(data, out, *, format=None, components="auto", method="sdp", solv
         if data.suffix.lower() not in (".npz", ".csv"):
             raise HandoverError(
                 f"cannot tell the format of {data}; pass --format (xy for ξ/V pairs, or kth, "
-                "stl, robottasks, lasa, csv for demonstrations)")
+                "stl, robottasks, lasa, csv, vicon, mcap for demonstrations)")
         fmt = "xy"
-    summary = {"data": str(data), "format": fmt, "half_space": bool(half_space)}
+    loader_options = dict(loader_options or {})
+    summary = {"data": str(data), "format": fmt, "half_space": bool(half_space),
+               **loader_options}
     fit_kw = {}
     if fmt == "xy":
         X, Y = load_training_pairs(data)
@@ -57,7 +60,7 @@ def train_model(data, out, *, format=None, components="auto", method="sdp", solv
     else:
         # --half-space: train in x̂ < 0; a set with no demonstration there is mirrored into it.
         training_set = load_training_set(data, fmt, half_space="mirror" if half_space else False,
-                                         seed=seed)
+                                         seed=seed, **loader_options)
         X, Y = training_set.X_train, training_set.Y_train
         X_test, Y_test = training_set.X_test, training_set.Y_test
         summary["data_info"] = training_set.info

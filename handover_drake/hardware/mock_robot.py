@@ -32,7 +32,6 @@ object is, who grips it.
 from __future__ import annotations
 
 import dataclasses
-import re
 
 import numpy as np
 from drake import (
@@ -42,7 +41,7 @@ from drake import (
     lcmt_schunk_wsg_command,
     lcmt_schunk_wsg_status,
 )
-from pydrake.geometry import Box, MeshcatVisualizer, MeshcatVisualizerParams, Role
+from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.lcm import DrakeLcm
 from pydrake.manipulation import (
     IiwaCommandReceiver,
@@ -54,8 +53,7 @@ from pydrake.manipulation import (
     SimIiwaDriver,
 )
 from pydrake.math import RigidTransform
-from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlant
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.lcm import LcmInterfaceSystem, LcmPublisherSystem, LcmSubscriberSystem
@@ -70,7 +68,6 @@ from handover_drake.hardware.systems import (
     WristWrenchToForceTorque,
     WsgWidthToFingerTargets,
 )
-from handover_drake.models import models_dir, package_url
 from handover_drake.scenario.controller_parts import load_pose_ds
 from handover_drake.scenario.faults import receiver_pull_settings
 from handover_drake.scenario.frames import (
@@ -81,12 +78,12 @@ from handover_drake.scenario.frames import (
 )
 from handover_drake.scenario.objects import OBJECTS
 from handover_drake.scenario.station import (
-    FLOOR_SIZE,
-    FLOOR_THICKNESS,
     Station,
     _mount_to_palm,
-    add_package,
+    add_floating_hand_mount,
+    add_grippers_object_and_floor,
     set_initial_state,
+    station_of_plant,
 )
 from handover_drake.systems import (
     AddDSVelocitySource,
@@ -97,6 +94,7 @@ from handover_drake.systems import (
     AddWristWrenchSensor,
 )
 from handover_drake.systems.hand_mount import HandMountReference, mount_coordinates
+from handover_drake.systems.impedance import add_torque_controlled_arm
 from handover_drake.systems.poses import pose_from_vector, pose_vector
 from handover_drake.systems.receiver_grasp import ReceiverGraspParameters
 
@@ -111,25 +109,11 @@ FT_PERIOD = 0.005
 DRIVER_KP = 1000.0
 
 
-def arm_urdf_without_pd() -> str:
-    """The LWR4+ URDF text with its plant-internal PD gains removed (torque-driven arm)."""
-    text = (models_dir() / "lwr4.urdf").read_text()
-    return re.sub(r"<drake:controller_gains[^>]*/>", "", text)
-
-
-def _add_torque_arm(plant, prefix: str, X_WB: RigidTransform):
-    parser = Parser(plant, prefix)
-    add_package(parser)
-    (arm,) = parser.AddModelsFromString(arm_urdf_without_pd(), "urdf")
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", arm), X_WB)
-    return arm
-
-
 def driver_control_plant(X_WB: RigidTransform, M_tool: SpatialInertia) -> MultibodyPlant:
     """The driver's model: the arm alone with the gripper as one rigid tool body at the
     flange (a KUKA "tool load"), continuous, finalised."""
     plant = MultibodyPlant(0.0)
-    arm = _add_torque_arm(plant, "driver", X_WB)
+    arm = add_torque_controlled_arm(plant, X_WB, "driver")
     tool = plant.AddRigidBody("tool_load", arm, M_tool)
     plant.WeldFrames(plant.GetFrameByName("tool0", arm), tool.body_frame())
     plant.Finalize()
@@ -234,42 +218,15 @@ def _add_mock_plant(builder, s) -> Station:
     plant, scene_graph = AddMultibodyPlant(s.plant, builder)
     plant.set_name("plant")
     X_WG = pose_from_config(s.giver.base_xyz, s.giver.base_rpy_deg)
-    giver_arm = _add_torque_arm(plant, "giver", X_WG)
-    parser = Parser(plant, "receiver")
-    add_package(parser)
-    (mount,) = parser.AddModels(url=package_url("floating_hand_mount.urdf"))
-    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("mount_base", mount))
-    grippers, welds = [], []
-    for prefix, arm, X_FP in (("giver", giver_arm, RigidTransform()),
-                              ("receiver", mount, _mount_to_palm())):
-        parser = Parser(plant, prefix)
-        add_package(parser)
-        (gripper,) = parser.AddModels(url=package_url("parallel_gripper.urdf"))
-        welds.append(plant.WeldFrames(plant.GetFrameByName("tool0", arm),
-                                      plant.GetFrameByName("palm", gripper), X_FP))
-        grippers.append(gripper)
-    file, half_width = OBJECTS[s.object].file, OBJECTS[s.object].half_width
-    parser = Parser(plant)
-    add_package(parser)
-    (obj,) = parser.AddModels(url=package_url(file))
-    plant.RegisterCollisionGeometry(
-        plant.world_body(), RigidTransform([0.0, 0.0, -FLOOR_THICKNESS / 2]),
-        Box(FLOOR_SIZE, FLOOR_SIZE, FLOOR_THICKNESS), "floor",
-        CoulombFriction(0.8, 0.6),
-    )
+    giver_arm = add_torque_controlled_arm(plant, X_WG, "giver")
+    mount = add_floating_hand_mount(plant)
+    grippers, welds, obj = add_grippers_object_and_floor(plant, giver_arm, mount,
+                                                         _mount_to_palm(), s.object)
     plant.set_gravity_enabled(mount, False)  # the person's arm carries itself
     plant.Finalize()
-    gripper_mass = sum(plant.get_body(b).default_mass() for b in plant.GetBodyIndices(grippers[0]))
-    return Station(
-        plant=plant, scene_graph=scene_graph, giver_arm=giver_arm, giver_gripper=grippers[0],
-        receiver_arm=mount, receiver_gripper=grippers[1], object_instance=obj,
-        object_body=plant.GetBodyByName("object", obj), giver_weld=welds[0],
-        receiver_weld=welds[1], giver_grasp=plant.GetFrameByName("grasp", grippers[0]),
-        receiver_grasp=plant.GetFrameByName("grasp", grippers[1]), receiver_is_arm=False,
-        object_name=s.object, object_half_width=half_width, gripper_mass=float(gripper_mass),
-        X_W_giver_base=X_WG, X_W_receiver_base=pose_from_config(
-            s.receiver.base_xyz, s.receiver.base_rpy_deg),
-    )
+    X_WR = pose_from_config(s.receiver.base_xyz, s.receiver.base_rpy_deg)
+    return station_of_plant(plant, scene_graph, s, (giver_arm, mount), grippers, welds, obj,
+                            False, X_WG, X_WR)
 
 
 def _add_arm_driver(builder, lcm, station: Station):
@@ -286,24 +243,21 @@ def _add_arm_driver(builder, lcm, station: Station):
     driver = SimIiwaDriver.AddToBuilder(builder, plant, station.giver_arm, driver_config,
                                         control_plant)
     driver.set_name("sim_iiwa_driver")
-    command_sub = builder.AddSystem(LcmSubscriberSystem.Make(
+    command_sub = builder.AddNamedSystem("iiwa_command_subscriber", LcmSubscriberSystem.Make(
         ch.IIWA_COMMAND, lcmt_iiwa_command, lcm, use_cpp_serializer=True))
-    command_sub.set_name("iiwa_command_subscriber")
-    command_rx = builder.AddSystem(IiwaCommandReceiver(7, IiwaControlMode.kPositionOnly))
-    command_rx.set_name("iiwa_command_receiver")
+    command_rx = builder.AddNamedSystem("iiwa_command_receiver", IiwaCommandReceiver(
+        7, IiwaControlMode.kPositionOnly))
     builder.Connect(command_sub.get_output_port(), command_rx.GetInputPort("lcmt_iiwa_command"))
     builder.Connect(driver.GetOutputPort("position_measured"),
                     command_rx.GetInputPort("position_measured"))
     builder.Connect(command_rx.GetOutputPort("position"), driver.GetInputPort("position"))
-    status_tx = builder.AddSystem(IiwaStatusSender(7))
-    status_tx.set_name("iiwa_status_sender")
+    status_tx = builder.AddNamedSystem("iiwa_status_sender", IiwaStatusSender(7))
     for name in ("position_commanded", "position_measured", "velocity_estimated",
                  "torque_commanded", "torque_measured", "torque_external"):
         builder.Connect(driver.GetOutputPort(name), status_tx.GetInputPort(name))
-    status_pub = builder.AddSystem(LcmPublisherSystem.Make(
+    status_pub = builder.AddNamedSystem("iiwa_status_publisher", LcmPublisherSystem.Make(
         ch.IIWA_STATUS, lcmt_iiwa_status, lcm, publish_period=STATUS_PERIOD,
         use_cpp_serializer=True))
-    status_pub.set_name("iiwa_status_publisher")
     builder.Connect(status_tx.get_output_port(), status_pub.get_input_port())
     return driver, command_rx, status_tx
 
@@ -313,29 +267,24 @@ def _add_gripper_messages(builder, lcm, station: Station) -> None:
     and forces to the status."""
     plant, gripper = station.plant, station.giver_gripper
     closed = station.finger_positions(True)
-    wsg_sub = builder.AddSystem(LcmSubscriberSystem.Make(
+    wsg_sub = builder.AddNamedSystem("wsg_command_subscriber", LcmSubscriberSystem.Make(
         ch.WSG_COMMAND, lcmt_schunk_wsg_command, lcm, use_cpp_serializer=True))
-    wsg_sub.set_name("wsg_command_subscriber")
-    wsg_rx = builder.AddSystem(SchunkWsgCommandReceiver(float(np.sum(closed)), 40.0))
-    wsg_rx.set_name("wsg_command_receiver")
+    wsg_rx = builder.AddNamedSystem("wsg_command_receiver", SchunkWsgCommandReceiver(
+        float(np.sum(closed)), 40.0))
     builder.Connect(wsg_sub.get_output_port(), wsg_rx.GetInputPort("command_message"))
-    fingers_ref = builder.AddSystem(WsgWidthToFingerTargets())
-    fingers_ref.set_name("wsg_finger_targets")
+    fingers_ref = builder.AddNamedSystem("wsg_finger_targets", WsgWidthToFingerTargets())
     builder.Connect(wsg_rx.GetOutputPort("position"), fingers_ref.GetInputPort("position"))
     builder.Connect(fingers_ref.GetOutputPort("desired_state"),
                     plant.get_desired_state_input_port(gripper))
     giver_fingers = AddFingerSensor(builder, plant, gripper, "giver_finger_sensor")
-    wsg_state = builder.AddSystem(FingerStateToWsgState())
-    wsg_state.set_name("wsg_state")
+    wsg_state = builder.AddNamedSystem("wsg_state", FingerStateToWsgState())
     builder.Connect(plant.get_state_output_port(gripper), wsg_state.GetInputPort("state"))
-    wsg_tx = builder.AddSystem(SchunkWsgStatusSender())
-    wsg_tx.set_name("wsg_status_sender")
+    wsg_tx = builder.AddNamedSystem("wsg_status_sender", SchunkWsgStatusSender())
     builder.Connect(wsg_state.get_output_port(), wsg_tx.get_input_port(0))
     builder.Connect(giver_fingers.GetOutputPort("finger_force"), wsg_tx.get_input_port(1))
-    wsg_pub = builder.AddSystem(LcmPublisherSystem.Make(
+    wsg_pub = builder.AddNamedSystem("wsg_status_publisher", LcmPublisherSystem.Make(
         ch.WSG_STATUS, lcmt_schunk_wsg_status, lcm, publish_period=WSG_STATUS_PERIOD,
         use_cpp_serializer=True))
-    wsg_pub.set_name("wsg_status_publisher")
     builder.Connect(wsg_tx.get_output_port(), wsg_pub.get_input_port())
 
 
@@ -347,13 +296,11 @@ def _add_wrist_ft(builder, lcm, station: Station, channel: str, X_FS):
                                   plant.GetBodyByName("palm", station.giver_gripper),
                                   name="giver_wrist_sensor")
     flange = plant.GetFrameByName("tool0", station.giver_arm)
-    ft = builder.AddSystem(WristWrenchToForceTorque(plant, flange, X_FS))
-    ft.set_name("wrist_ft_sensor")
+    ft = builder.AddNamedSystem("wrist_ft_sensor", WristWrenchToForceTorque(plant, flange, X_FS))
     builder.Connect(sensor.get_output_port(), ft.GetInputPort("wrist_wrench"))
     builder.Connect(plant.get_body_poses_output_port(), ft.GetInputPort("body_poses"))
-    ft_pub = builder.AddSystem(LcmPublisherSystem.Make(
+    ft_pub = builder.AddNamedSystem("wrist_ft_publisher", LcmPublisherSystem.Make(
         channel, lcmt_force_torque, lcm, publish_period=FT_PERIOD))
-    ft_pub.set_name("wrist_ft_publisher")
     builder.Connect(ft.get_output_port(), ft_pub.get_input_port())
     return ft
 
@@ -365,17 +312,14 @@ def _add_person(builder, lcm, station: Station, s, calibration) -> dict:
     plant = station.plant
     X_WM = station.X_W_giver_base @ calibration.X_BM
     first_hand = first_person_hand_pose(s)
-    mocap_sub = builder.AddSystem(LcmSubscriberSystem.Make(ch.MOCAP, mocap_frame_t, lcm))
-    mocap_sub.set_name("mocap_subscriber")
-    tracked_hand = builder.AddSystem(MocapHandPose(X_WM, calibration.hand_body,
-                                                   s.plant.time_step, first_hand))
-    tracked_hand.set_name("person_tracked_hand")
+    mocap_sub = builder.AddNamedSystem("mocap_subscriber", LcmSubscriberSystem.Make(
+        ch.MOCAP, mocap_frame_t, lcm))
+    tracked_hand = builder.AddNamedSystem("person_tracked_hand", MocapHandPose(
+        X_WM, calibration.hand_body, s.plant.time_step, first_hand))
     builder.Connect(mocap_sub.get_output_port(), tracked_hand.GetInputPort("mocap_frame"))
-    hand_mount = builder.AddSystem(PersonHandMount())
-    hand_mount.set_name("person_hand_mount")
+    hand_mount = builder.AddNamedSystem("person_hand_mount", PersonHandMount())
     builder.Connect(tracked_hand.GetOutputPort("pose"), hand_mount.GetInputPort("hand_pose"))
-    mount_ref = builder.AddSystem(HandMountReference())
-    mount_ref.set_name("person_mount_reference")
+    mount_ref = builder.AddNamedSystem("person_mount_reference", HandMountReference())
     builder.Connect(hand_mount.GetOutputPort("pose"), mount_ref.GetInputPort("pose"))
     builder.Connect(mount_ref.GetOutputPort("state_desired"),
                     plant.get_desired_state_input_port(station.receiver_arm))

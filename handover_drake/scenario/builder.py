@@ -25,8 +25,7 @@ from pydrake.systems.primitives import LogVectorOutput, Multiplexer, VectorLogSi
 from handover_drake.errors import HandoverError
 from handover_drake.scenario.controller_parts import LOG_PERIOD, ArmConstants, load_pose_ds
 from handover_drake.scenario.giver_controller import GiverController, MakeGiverController
-from handover_drake.scenario.graphviz import LOG_MULTIPLEXER_NAME
-from handover_drake.scenario.graphviz import diagram_to_svg as render_diagram
+from handover_drake.scenario.graphviz import LOG_MULTIPLEXER_NAME, diagram_to_svg
 from handover_drake.scenario.preflight import preflight
 from handover_drake.scenario.receiver_controller import (
     MakeReceiverController,
@@ -174,19 +173,24 @@ def _add_log(builder, station: Station, giver: GiverController,
         "receiver_joints": station_out("receiver.state_estimated"),
         "giver_joint_grasp": giver_out("joint_grasp"),
         "contact_forces": contacts.GetOutputPort("forces"),
+        # What the run's MCAP log adds: the wrist wrenches, the gripper openings and the
+        # receiver's hand as the giver's camera delivers it (late, noisy, held in dropouts).
+        "giver_wrist_wrench": station_out("giver.wrist_wrench"),
+        "receiver_wrist_wrench": station_out("receiver.wrist_wrench"),
+        "giver_gripper_width": station_out("giver.gripper.width"),
+        "receiver_gripper_width": station_out("receiver.gripper.width"),
+        "perceived_receiver_pose": giver_out("perceived_receiver_hand_pose"),
+        "perceived_receiver_tracking": giver_out("perceived_receiver_hand_tracking"),
+        "perceived_receiver_age": giver_out("perceived_receiver_hand_age"),
     }
     layout = tuple((name, port.size()) for name, port in logged.items())
-    mux = builder.AddNamedSystem(LOG_MULTIPLEXER, Multiplexer([n for _, n in layout]))
+    mux = builder.AddNamedSystem(LOG_MULTIPLEXER_NAME, Multiplexer([n for _, n in layout]))
     for i, port in enumerate(logged.values()):
         builder.Connect(port, mux.get_input_port(i))
     log = LogVectorOutput(mux.get_output_port(), builder, LOG_PERIOD)
     log.set_name("log_signals")
     return log, layout
 
-
-#: Name of the Multiplexer that gathers the logged signals (hidden in the drawings with
-#: the log sink, :mod:`handover_drake.scenario.graphviz`).
-LOG_MULTIPLEXER = LOG_MULTIPLEXER_NAME
 
 #: Signals of the logs read from a logged state vector: ``name: (state, index)``.
 LOG_STATE_FIELDS = {
@@ -249,14 +253,10 @@ def all_systems(diagram) -> list:
 
 
 def diagram_svg(scenario, model=None, max_depth: int = 1) -> str:
-    """SVG text of the scenario's diagram (Graphviz ``dot`` through pydot)."""
-    return diagram_to_svg(build_handover(scenario, model).diagram, max_depth)
+    """SVG text of the scenario's diagram, log sinks included (Graphviz ``dot`` through
+    pydot; :func:`handover_drake.scenario.graphviz.diagram_to_svg` draws them on request)."""
+    return diagram_to_svg(build_handover(scenario, model).diagram, max_depth=max_depth,
+                          with_loggers=True)
 
 
-def diagram_to_svg(diagram, max_depth: int = 1) -> str:
-    """SVG text of a built Drake ``diagram``, log sinks included (Graphviz ``dot`` through
-    pydot; :func:`handover_drake.scenario.graphviz.diagram_to_svg` hides them)."""
-    return render_diagram(diagram, max_depth=max_depth, with_loggers=True)
-
-
-__all__ = ["HandoverDiagram", "all_systems", "build_handover", "diagram_svg", "diagram_to_svg"]
+__all__ = ["HandoverDiagram", "all_systems", "build_handover", "diagram_svg"]

@@ -19,6 +19,7 @@ import numpy as np
 from handover_drake.data.loaders import RECEIVER_REPLAY_KEYS
 from handover_drake.ds.mirroring import MIRRORING_MODES
 from handover_drake.errors import ScenarioError
+from handover_drake.policies import POLICY_NAMES
 from handover_drake.scenario.faults import check_fault_config
 from handover_drake.scenario.frames import (
     ARM_REACH,
@@ -93,6 +94,7 @@ def _check_names(s) -> None:
             f"receiver.site_reach {s.receiver.site_reach!r} is how a fixed_site receiver "
             f"reaches its site; receiver.behaviour {b!r} has no site to reach (use 'ds')"
         )
+    _one_of("giver.policy", s.giver.policy, POLICY_NAMES)
     _one_of("mirroring", s.mirroring, MIRRORING_MODES)
     if s.object not in OBJECTS:
         raise ScenarioError(f"object {s.object!r} unknown; use one of {sorted(OBJECTS)}")

@@ -41,7 +41,7 @@ copyreg.pickle(MultibodyPlantConfig, _reduce_plant_config)
 
 @dataclasses.dataclass
 class PoseConfig:
-    """A pose: ``xyz`` in metres, ``rpy_deg`` roll-pitch-yaw in degrees (world frame)."""
+    """A pose: ``xyz`` in metres, ``rpy_deg`` roll-pitch-yaw in degrees (Drake's convention)."""
 
     xyz: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
     rpy_deg: list[float] = dataclasses.field(default_factory=lambda: [0.0, 0.0, 0.0])
@@ -67,6 +67,10 @@ class GiverConfig:
     #: Finger speeds of the giver's gripper, m/s per finger (it opens fast at the release).
     finger_closing_speed: float = 0.2
     finger_opening_speed: float = 1.0
+    #: The giver's twist source (``handover_drake.policies``): ``pose_ds`` (the paper's),
+    #: ``dmp``, ``min_jerk_predicted`` or ``linear_ds``, the rivals fitted to the default
+    #: model's demonstrations.
+    policy: str = "pose_ds"
 
 
 @dataclasses.dataclass
