@@ -66,7 +66,7 @@ def _run_evaluate(args):
     matplotlib.use("Agg")
     # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.apps import experiments
-    from handover_drake.fileio import output_folder
+    from handover_drake.fileio import output_folder, run_files
 
     defaults = args.defaults
     check_path_argument("--data", args.data)
@@ -138,7 +138,7 @@ def _run_evaluate(args):
                 "the split is random: no side of x̂ = 0 was left untrained")
             print(f"Table 1 on {source} with model {path}:")
             print("\n".join(experiments.describe_evaluation(summary)))
-    print(f"wrote {out}/summary.json")
+    print(f"wrote {out}/: {', '.join(run_files(out))}")
     return 0
 
 
@@ -167,7 +167,7 @@ def _run_validate_mirroring(args):
     # lazy import: the command's stack, loaded when it runs (fast --help)
     from handover_drake.apps.experiments import run_mirroring_validation
     from handover_drake.evaluation.mirroring import synthetic_mirroring_demonstrations
-    from handover_drake.fileio import output_folder
+    from handover_drake.fileio import output_folder, run_files
 
     if (args.data_p is None) != (args.data_pm is None):
         raise HandoverError("give both --data-p and --data-pm, or neither (synthetic data)")
@@ -203,7 +203,7 @@ def _run_validate_mirroring(args):
           f"distance samples inside the admissible region (the repetitions from P themselves: "
           f"{summary['within_inside_fraction']:.1%}; ratio "
           f"{summary['relative_inside_fraction']:.2f})")
-    print(f"wrote {out}/summary.json")
+    print(f"wrote {out}/: {', '.join(run_files(out))}")
     return 0
 
 

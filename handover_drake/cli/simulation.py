@@ -167,12 +167,13 @@ def _run_sweep(args):
         episode=args.episode, model=args.model, record=args.record,
     )
     # lazy import: the command's stack, loaded when it runs (fast --help)
+    from handover_drake.apps.sweep.executors import describe_backend
     from handover_drake.evaluation.statistics import format_rate
 
     summary = result.summary
     print(f"sweep {summary['scenario']}: {summary['episodes']} episodes "
-          f"({summary['episodes_this_run']} run now, {summary['episodes_per_second']} "
-          f"episodes/s on {summary['backend']})")
+          f"({summary['episodes_this_run']} run now {describe_backend(summary['backend'])}, "
+          f"{summary['episodes_per_second']} episodes/s)")
     labels = {"success": "success", "dropped": "dropped", "dropped_by_giver": "dropped by the "
               "giver", "kept": "kept by the giver", "released_early": "released early",
               "error": "errors"}
