@@ -124,16 +124,10 @@ def bench_robottasks(data=None, n_starts=1000, seed=0):
 
 
 def robottasks_pairs():
-    X, Y = [], []
-    for task in TASKS:
-        for demo in np.load(DATA / f"{task}.npy"):
-            p = demo[:, :3] / 100.0
-            Q = g.make_sign_continuous(g.as_unit_quaternions(demo[:, 3:]))
-            V = g.moving_average(g.twists_from_poses(np.arange(len(p)) / 100.0, p, Q), 5)
-            R_d = g.quaternion_to_rotation_matrix(Q[-1])
-            X.append(g.target_frame_state(p[:-1], Q[:-1], p[-1], Q[-1]))
-            Y.append(np.concatenate([V[:, :3] @ R_d, V[:, 3:] @ R_d], axis=1))
-    return np.concatenate(X), np.concatenate(Y), "real robottasks demonstrations (4 tasks)"
+    pairs = [task_pairs(task) for task in TASKS]
+    return (np.concatenate([X for X, _, _, _ in pairs]),
+            np.concatenate([Y for _, Y, _, _ in pairs]),
+            "real robottasks demonstrations (4 tasks)")
 
 
 def synthetic_pairs(n=40_000, seed=0):

@@ -20,32 +20,14 @@ import json
 import logging
 import os
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
+from handover_drake.provenance import cpu_model, git
+
 TARGET_FRACTION = 0.10
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown"
-
-
-def _commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                              text=True, cwd=Path(__file__).resolve().parent,
-                              check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def one_run(scenario: str, folder: Path) -> dict:
@@ -99,9 +81,10 @@ def main(argv=None) -> int:
           f"{', '.join(f'{v:.2f}' for v in load_end)}")
     if args.json:
         Path(args.json).write_text(json.dumps({
-            "benchmark": "bench_mcap", "commit": _commit(),
+            "benchmark": "bench_mcap",
+            "commit": git(Path(__file__).parent, "rev-parse", "--short", "HEAD") or "unknown",
             "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-            "cpu_model": _cpu_model(), "cores": os.cpu_count(),
+            "cpu_model": cpu_model(), "cores": os.cpu_count(),
             "load_average_start": load_start, "load_average_end": load_end,
             "scenario": args.scenario, "repeats": rows, "median_simulate_wall_s": sim,
             "median_mcap_write_s": mcap, "mcap_fraction_of_simulate": fraction,

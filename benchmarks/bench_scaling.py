@@ -36,6 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
+from handover_drake.provenance import cpu_model, git
+
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests"))  # the stacking of the real recordings, as the tests
 
@@ -48,14 +50,8 @@ QUICK_DEMO_COUNTS = (10, 100)
 
 
 def machine() -> dict:
-    model = next((line.split(":", 1)[1].strip() for line in
-                  Path("/proc/cpuinfo").read_text().splitlines()
-                  if line.startswith("model name")), "unknown")
-    try:
-        commit = subprocess.run(["git", "-C", str(REPO), "describe", "--always", "--dirty"],
-                                capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        commit = "unknown"
+    model = cpu_model()
+    commit = git(REPO, "describe", "--always", "--dirty") or "unknown"
     return {"commit": commit, "date": datetime.now(UTC).isoformat(timespec="seconds"),
             "cpu_model": model, "cpu_count": os.cpu_count(),
             "load_average_start": list(os.getloadavg())}

@@ -7,7 +7,8 @@ alike), so an import hidden inside a function counts as much as one at the top.
 Ranks, lowest first (docs/concepts/architecture.md, "Layers"); a module may import a module of
 a lower rank or of its own layer (the same subpackage or file). Layers of one rank are
 siblings and do not import each other (``data`` and ``evaluation``; ``geometry``,
-``fileio``, ``resources`` and ``models``). ``cli`` is the entry point above ``apps``.
+``fileio``, ``provenance``, ``resources`` and ``models``). ``cli`` is the entry point above
+``apps``.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ RANKS = {
     "errors": 0,
     "geometry": 1,
     "fileio": 1,
+    "provenance": 1,
     "resources": 1,
     "models": 1,
     "ds": 2,

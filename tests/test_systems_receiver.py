@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 import pytest
+from interleaved import advance_interleaved
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.analysis import Simulator
 
@@ -452,16 +453,12 @@ def test_two_contexts_of_one_grasp_logic_advance_apart():
     logic = ReceiverGraspLogic(DT, grasp(pull_delay=0.0, pull_ramp_time=0.0, pull_speed=0.1,
                                          pull_distance=0.05))
     at_target, far = logic.CreateDefaultContext(), logic.CreateDefaultContext()
-    sims = []
     for ctx, hand in ((at_target, TARGET), (far, RigidTransform([0.3, 0.0, 1.0]))):
         logic.GetInputPort("hand_pose").FixValue(ctx, pose_vector(hand))
         logic.GetInputPort("target_pose").FixValue(ctx, pose_vector(TARGET))
         logic.GetInputPort("finger_force").FixValue(ctx, [10.0])
         logic.GetInputPort("twist_approach").FixValue(ctx, APPROACH_TWIST)
-        sims.append(Simulator(logic, ctx))
-    for k in range(1, 11):  # interleaved: each context's updates between the other's
-        for sim in sims:
-            sim.AdvanceTo(k * 0.01)
+    advance_interleaved(logic, (at_target, far))
     pulling, approaching = logic.machine_at(at_target), logic.machine_at(far)
     assert pulling.phase == ReceiverPhase.PULLING and approaching.phase == ReceiverPhase.APPROACH
     assert logic.phase(at_target) == ReceiverPhase.PULLING

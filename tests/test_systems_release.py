@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from interleaved import advance_interleaved
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
@@ -412,14 +413,10 @@ def test_two_contexts_of_one_release_logic_advance_apart():
     context's after the other is read."""
     logic = ReleaseLogic(DT, params(release_threshold=0.1, debounce_time=0.02, loosen_time=0.0))
     grasped, alone = logic.CreateDefaultContext(), logic.CreateDefaultContext()
-    sims = []
     for ctx, cue in ((grasped, 1.0), (alone, 0.0)):
         logic.GetInputPort("load").FixValue(ctx, [-1.0])  # the receiver carries and pulls
         logic.GetInputPort("joint_grasp").FixValue(ctx, [cue])
-        sims.append(Simulator(logic, ctx))
-    for k in range(1, 11):  # interleaved: each context's updates between the other's
-        for sim in sims:
-            sim.AdvanceTo(k * 0.01)
+    advance_interleaved(logic, (grasped, alone))
     held, other = logic.machine_at(grasped), logic.machine_at(alone)
     assert held.phase == ReleasePhase.RELEASED and other.phase == ReleasePhase.APPROACH
     assert logic.phase(grasped) == ReleasePhase.RELEASED

@@ -44,6 +44,8 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 
 from run_all import BENCHMARKS  # noqa: E402
 
+from handover_drake.provenance import cpu_model, git  # noqa: E402
+
 PARTS = ("evaluation", "simulation", "benchmarks")
 #: Significant digits kept of every float in the written JSON.
 DIGITS = 6
@@ -62,21 +64,7 @@ PIPELINE_VARIANT = {
 
 
 def _git(*args) -> str:
-    try:
-        return subprocess.run(["git", *args], cwd=REPO, capture_output=True, text=True,
-                              check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return ""
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
+    return git(REPO, *args) or ""
 
 
 def stamp() -> dict:
@@ -87,7 +75,7 @@ def stamp() -> dict:
         "commit": _git("rev-parse", "--short=10", "HEAD") or "unknown",
         "tree_had_changes": bool(_git("status", "--porcelain", "--untracked-files=no")),
         "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "cpu_model": _cpu_model(),
+        "cpu_model": cpu_model(),
         "cores": os.cpu_count(),
         "load_average_start": [round(x, 2) for x in os.getloadavg()],
         "python": platform.python_version(),

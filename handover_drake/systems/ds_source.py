@@ -13,7 +13,57 @@ from handover_drake.geometry import target_frame_state
 from handover_drake.systems.poses import checked_pose_vector, compose_pose, pose_vector
 
 
-class DSVelocitySource(LeafSystem):
+class TargetTwistSource(LeafSystem):
+    """What every giver twist source shares: the driven hand's pose, the target pose and a
+    speed scale in; the target ``X_WD = X_WT · X_TD`` (the ``target_pose`` input composed
+    with the constant ``target_offset`` ``X_TD``), the hand's ``xi`` in that frame and the
+    target out. A subclass declares its ``twist`` computation (``_calc_twist``) and its
+    extra ports, then calls :meth:`_declare_outputs`."""
+
+    def __init__(self, target_offset=None):
+        super().__init__()
+        self._X_TD = RigidTransform() if target_offset is None else RigidTransform(target_offset)
+        offset = pose_vector(self._X_TD)
+        self._p_TD, self._q_TD = offset[:3].tolist(), offset[3:].tolist()
+        self._hand_pose = self.DeclareVectorInputPort("hand_pose", 7)
+        self._target_pose = self.DeclareVectorInputPort("target_pose", 7)
+        self._speed_scale = self.DeclareVectorInputPort("speed_scale", 1)
+
+    def _declare_outputs(self) -> None:
+        self.DeclareVectorOutputPort("twist", 6, self._calc_twist)
+        self.DeclareVectorOutputPort("xi", 6, self._calc_xi)
+        self.DeclareVectorOutputPort("target", 7, self._calc_target)
+
+    @property
+    def target_offset(self) -> RigidTransform:
+        return self._X_TD
+
+    def ds_target(self, context) -> np.ndarray:
+        """The target pose X_WD in use now, as a 7-vector."""
+        return compose_pose(checked_pose_vector(self._target_pose.Eval(context)), self._p_TD,
+                            self._q_TD)
+
+    def _hand(self, context) -> np.ndarray:
+        return checked_pose_vector(self._hand_pose.Eval(context))
+
+    def _scale(self, context) -> float:
+        if self._speed_scale.HasValue(context):
+            return float(self._speed_scale.Eval(context)[0])
+        return 1.0
+
+    def _calc_twist(self, context, output):
+        raise NotImplementedError
+
+    def _calc_xi(self, context, output):
+        hand = self._hand(context)
+        target = self.ds_target(context)
+        output.SetFromVector(target_frame_state(hand[:3], hand[3:], target[:3], target[3:]))
+
+    def _calc_target(self, context, output):
+        output.SetFromVector(self.ds_target(context))
+
+
+class DSVelocitySource(TargetTwistSource):
     """Desired twist of a hand from a :class:`~handover_drake.ds.PoseDS`.
 
     The DS target is ``X_WD = X_WT · X_TD``: the other hand's pose ``X_WT`` (the
@@ -50,31 +100,19 @@ class DSVelocitySource(LeafSystem):
     }
 
     def __init__(self, pose_ds, target_offset=None, retract_pose=None):
-        super().__init__()
+        super().__init__(target_offset)
         if not callable(getattr(pose_ds, "twist_one", None)):
             raise HandoverError(
                 "DSVelocitySource needs a PoseDS (an object with a twist_one(p, Q, p_d, "
                 f"Q_d) method); got {type(pose_ds).__name__}"
             )
         self.pose_ds = pose_ds
-        self._X_TD = RigidTransform() if target_offset is None else RigidTransform(target_offset)
-        offset = pose_vector(self._X_TD)
-        self._p_TD, self._q_TD = offset[:3].tolist(), offset[3:].tolist()
-        self._hand_pose = self.DeclareVectorInputPort("hand_pose", 7)
-        self._target_pose = self.DeclareVectorInputPort("target_pose", 7)
-        self._speed_scale = self.DeclareVectorInputPort("speed_scale", 1)
         self._retract_pose = None
         self._retract = None
         if retract_pose is not None:
             self._retract_pose = pose_vector(RigidTransform(retract_pose))
             self._retract = self.DeclareVectorInputPort("retract", 1)
-        self.DeclareVectorOutputPort("twist", 6, self._calc_twist)
-        self.DeclareVectorOutputPort("xi", 6, self._calc_xi)
-        self.DeclareVectorOutputPort("target", 7, self._calc_target)
-
-    @property
-    def target_offset(self) -> RigidTransform:
-        return self._X_TD
+        self._declare_outputs()
 
     def ds_target(self, context) -> np.ndarray:
         """The DS target pose X_WD in use now, as a 7-vector."""
@@ -84,29 +122,18 @@ class DSVelocitySource(LeafSystem):
             and self._retract.Eval(context)[0] >= 0.5
         ):
             return self._retract_pose
-        return compose_pose(checked_pose_vector(self._target_pose.Eval(context)), self._p_TD,
-                            self._q_TD)
+        return super().ds_target(context)
 
     def _calc_twist(self, context, output):
-        hand = checked_pose_vector(self._hand_pose.Eval(context))
+        hand = self._hand(context)
         target = self.ds_target(context)
-        scale = 1.0
-        if self._speed_scale.HasValue(context):
-            scale = float(self._speed_scale.Eval(context)[0])
+        scale = self._scale(context)
         if scale == 0.0:
             output.SetFromVector(np.zeros(6))
             return
         # Both poses are checked already (the hand here, the target by ds_target).
         V = self.pose_ds.twist_one(hand[:3], hand[3:], target[:3], target[3:])
         output.SetFromVector(V if scale == 1.0 else scale * V)
-
-    def _calc_xi(self, context, output):
-        hand = checked_pose_vector(self._hand_pose.Eval(context))
-        target = self.ds_target(context)
-        output.SetFromVector(target_frame_state(hand[:3], hand[3:], target[:3], target[3:]))
-
-    def _calc_target(self, context, output):
-        output.SetFromVector(self.ds_target(context))
 
 
 def AddDSVelocitySource(

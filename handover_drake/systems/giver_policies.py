@@ -21,18 +21,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.math import RigidTransform
-from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+from pydrake.systems.framework import BasicVector, EventStatus
 
 from handover_drake.errors import HandoverError, ScenarioError
-from handover_drake.geometry import target_frame_state
 from handover_drake.policies import POLICY_NAMES
 from handover_drake.policies.fitting import fit_rival, fitted_rival
-from handover_drake.systems.ds_source import AddDSVelocitySource
-from handover_drake.systems.poses import checked_pose_vector, compose_pose, pose_vector
+from handover_drake.systems.ds_source import AddDSVelocitySource, TargetTwistSource
 
 
-class PolicyVelocitySource(LeafSystem):
+class PolicyVelocitySource(TargetTwistSource):
     """Desired twist of a hand from a stateful policy model (a DMP, a minimum-jerk reach).
 
     The target is ``X_WD = X_WT · X_TD``: the ``target_pose`` input composed with the
@@ -60,7 +57,7 @@ class PolicyVelocitySource(LeafSystem):
     """
 
     def __init__(self, model, period: float, target_offset=None):
-        super().__init__()
+        super().__init__(target_offset)
         for method in ("initial_state", "updated", "reference", "twist"):
             if not callable(getattr(model, method, None)):
                 raise HandoverError(
@@ -73,27 +70,10 @@ class PolicyVelocitySource(LeafSystem):
         #: No pose DS: the approach summary's DS figures do not apply.
         self.pose_ds = None
         self._period = float(period)
-        self._X_TD = RigidTransform() if target_offset is None else RigidTransform(target_offset)
-        offset = pose_vector(self._X_TD)
-        self._p_TD, self._q_TD = offset[:3].tolist(), offset[3:].tolist()
-        self._hand_pose = self.DeclareVectorInputPort("hand_pose", 7)
-        self._target_pose = self.DeclareVectorInputPort("target_pose", 7)
-        self._speed_scale = self.DeclareVectorInputPort("speed_scale", 1)
         self.DeclareDiscreteState(BasicVector(np.zeros(1 + model.state_size)))
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._advance)
-        self.DeclareVectorOutputPort("twist", 6, self._calc_twist)
-        self.DeclareVectorOutputPort("xi", 6, self._calc_xi)
-        self.DeclareVectorOutputPort("target", 7, self._calc_target)
+        self._declare_outputs()
         self.DeclareVectorOutputPort("reference", 7, self._calc_reference)
-
-    @property
-    def target_offset(self) -> RigidTransform:
-        return self._X_TD
-
-    def ds_target(self, context) -> np.ndarray:
-        """The target pose X_WD in use now, as a 7-vector."""
-        return compose_pose(checked_pose_vector(self._target_pose.Eval(context)), self._p_TD,
-                            self._q_TD)
 
     def started(self, context) -> bool:
         """Whether the model's state has been set (the first update has run)."""
@@ -102,14 +82,6 @@ class PolicyVelocitySource(LeafSystem):
     def policy_state(self, context) -> np.ndarray:
         """A copy of the model's state in ``context`` (zeros before the first update)."""
         return context.get_discrete_state_vector().CopyToVector()[1:]
-
-    def _scale(self, context) -> float:
-        if self._speed_scale.HasValue(context):
-            return float(self._speed_scale.Eval(context)[0])
-        return 1.0
-
-    def _hand(self, context) -> np.ndarray:
-        return checked_pose_vector(self._hand_pose.Eval(context))
 
     def _advance(self, context, discrete_state):
         hand, target = self._hand(context), self.ds_target(context)
@@ -127,14 +99,6 @@ class PolicyVelocitySource(LeafSystem):
             return
         output.SetFromVector(self.model.twist(self.policy_state(context), self._hand(context),
                                               self._scale(context)))
-
-    def _calc_xi(self, context, output):
-        hand = self._hand(context)
-        target = self.ds_target(context)
-        output.SetFromVector(target_frame_state(hand[:3], hand[3:], target[:3], target[3:]))
-
-    def _calc_target(self, context, output):
-        output.SetFromVector(self.ds_target(context))
 
     def _calc_reference(self, context, output):
         if not self.started(context):

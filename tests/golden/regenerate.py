@@ -24,11 +24,13 @@ import datetime
 import json
 import math
 import platform
-import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
+
+from handover_drake.provenance import cpu_model
+from handover_drake.provenance import git as run_git
 
 #: Presets with a golden log; the first ones run in the default test suite.
 PRESETS = ("moving", "replay_human", "fixed", "mixed")
@@ -83,27 +85,15 @@ def made_on() -> dict:
 
     root = Path(__file__).resolve().parents[2]
 
-    def git(*args):
-        run = subprocess.run(["git", *args], cwd=root, capture_output=True, text=True)
-        return run.stdout.strip() if run.returncode == 0 else None
-
-    cpu = platform.processor()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
     blas = [{k: lib.get(k) for k in ("internal_api", "version", "architecture")}
             for lib in threadpool_info() if lib.get("user_api") == "blas"]
     return {
-        "commit": git("rev-parse", "HEAD"),
+        "commit": run_git(root, "rev-parse", "HEAD"),
         # the simulated behaviour comes from the package and the models alone
-        "uncommitted_changes": bool(git("status", "--porcelain", "--untracked-files=no",
-                                        "--", "handover_drake", "models")),
+        "uncommitted_changes": bool(run_git(root, "status", "--porcelain", "--untracked-files=no",
+                                            "--", "handover_drake", "models")),
         "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-        "cpu": cpu, "machine": platform.machine(), "python": platform.python_version(),
+        "cpu": cpu_model(), "machine": platform.machine(), "python": platform.python_version(),
         "numpy": np.__version__, "drake": getattr(pydrake, "__version__", None), "blas": blas,
     }
 
