@@ -73,7 +73,10 @@ def stamp() -> dict:
 
     return {
         "commit": _git("rev-parse", "--short=10", "HEAD") or "unknown",
-        "tree_had_changes": bool(_git("status", "--porcelain", "--untracked-files=no")),
+        # the files this pipeline writes are not changes to what it measures
+        "tree_had_changes": bool(_git("status", "--porcelain", "--untracked-files=no", "--",
+                                      ".", ":(exclude)docs/results", ":(exclude)docs/*.md",
+                                      ":(exclude)docs/reference")),
         "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "cpu_model": cpu_model(),
         "cores": os.cpu_count(),
