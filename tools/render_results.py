@@ -98,7 +98,29 @@ def evaluation_section(ev: dict) -> str:
         [[kind, f"`{m['command']}`", pct(m["inside_fraction"]),
           pct(m["within_inside_fraction"]), num(m["relative_inside_fraction"], 2)]
          for kind, m in mir.items()]))
+    if "recorded_reaches" in ev:
+        parts.append(recorded_reaches_section(ev["recorded_reaches"]))
     parts.append(moving_target_section(ev["moving_target"]))
+    return "".join(parts)
+
+
+def recorded_reaches_section(rr: dict) -> str:
+    """Table 1 on recorded reaches: the model learned from them beside the shipped one."""
+    parts = ["\n## Table 1 on recorded reaches: the recorded model and the shipped one\n\n",
+             f"`{rr['command']}`: both models rolled out from every recorded reach "
+             f"({rr['source']}) and compared with it by M1-M3. The recorded model is learned "
+             "from the training clips only; the test rows are reaches of clips it never saw. "
+             "The shipped default model is learned from synthetic reaches.\n\n"]
+    rows = []
+    for name, label in (("recorded", "recorded model"), ("default", "shipped default model")):
+        t1 = rr["models"][name]
+        sets = (_metrics_rows(t1["table1"], {"train": "train clips", "test": "test clips"})
+                + _metrics_rows(t1.get("figure5") or {},
+                                {"mirroring_off": "test, untrained side, mirroring off",
+                                 "mirroring_on": "test, untrained side, mirroring on"}))
+        rows += [[label, *row] for row in sets]
+    parts.append(table(["model", "reaches", "demonstrations", "M1", "M2", "M3",
+                        "mean aligned gap"], rows))
     return "".join(parts)
 
 
@@ -348,13 +370,22 @@ def _hardware(r: dict) -> str:
                       x["target_ms"] or "–"] for x in r["rows"]]))
 
 
+def _mcap(r: dict) -> str:
+    return (f"`handover-drake simulate --scenario {r['scenario']}` and then the writing of its "
+            f"`run.mcap`, timed apart: median simulation {num(r['median_simulate_wall_s'])} s, "
+            f"median MCAP write {num(1e3 * r['median_mcap_write_s'])} ms, "
+            f"{pct(r['mcap_fraction_of_simulate'])} of the simulation (target at most "
+            f"{pct(r['target_fraction'])}).\n")
+
+
 RENDERERS = {"bench_learning": _learning, "bench_scaling": _scaling, "bench_moving": _moving,
              "bench_simulation": _simulation, "bench_sweep": _sweep,
-             "bench_hardware": _hardware}
+             "bench_hardware": _hardware, "bench_mcap": _mcap}
 TITLES = {"bench_learning": "Learning: stable GMR and SEDS against the unconstrained GMR",
           "bench_scaling": "Scaling of the learner", "bench_moving": "Moving-target learners",
           "bench_lasa": "LASA handwriting", "bench_simulation": "Simulation cost",
-          "bench_sweep": "Sweeps", "bench_hardware": "The hardware controller's timing"}
+          "bench_sweep": "Sweeps", "bench_hardware": "The hardware controller's timing",
+          "bench_mcap": "Writing MCAP logs"}
 
 
 def benchmarks_page(folder: Path = RESULTS) -> str:

@@ -60,6 +60,7 @@ PIPELINE_VARIANT = {
     "bench_sweep": (["--repeats", "1", "--throughput-episodes", "4", "--fault-episodes", "40"],
                     "a 40-episode fault sweep instead of 200, one throughput run"),
     "bench_hardware": (["--repeats", "1"], "one handover per transport instead of 3"),
+    "bench_mcap": (["--repeats", "1"], "one simulate and MCAP write instead of 3"),
 }
 
 
@@ -142,7 +143,25 @@ def evaluation() -> dict:
     moving["splits"] = experiments.moving_target_splits(kth, seeds=(0, 1, 2), first=first)
     moving["command"] = ("handover-drake evaluate --experiment moving-target --data "
                          "data/stl_kth_handovers --seed S (S = 0, 1, 2)")
-    return {"table1": table1, "mirroring": mirroring, "moving_target": moving}
+    return {"table1": table1, "mirroring": mirroring, "moving_target": moving,
+            "recorded_reaches": recorded_reaches(model)}
+
+
+def recorded_reaches(default_model) -> dict:
+    """Table 1 and Figure 5 on the recorded Vicon reaches (the ``recorded`` preset's split
+    by clip) for the model learned from them and for the shipped default model."""
+    from handover_drake.apps import experiments
+    from handover_drake.data.presets import train_preset
+
+    train, test, source = experiments.evaluation_demonstrations(preset="recorded", seed=0)
+    recorded_model, _ = train_preset("recorded", seed=0)
+    rows = {}
+    for name, model in (("recorded", recorded_model), ("default", default_model)):
+        rows[name] = experiments.run_evaluation(model, train, test, source=source,
+                                                figures=False)
+    return {"command": ("handover-drake train --preset recorded --out recorded.npz; "
+                        "handover-drake evaluate --preset recorded [--model recorded.npz]"),
+            "source": source, "models": rows}
 
 
 # --- the simulated handovers ---------------------------------------------------------------
