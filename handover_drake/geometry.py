@@ -12,7 +12,7 @@ Conventions (as the paper and Drake's ``Quaternion(w, x, y, z)``):
 * the error quaternion is taken on the hemisphere ``Δη ≥ 0``: ``Q`` and ``-Q``
   are the same rotation and give the same orientation error.
 
-Equation numbers refer to the paper (README.md): appendix eq. 21-33,
+Equation numbers refer to the paper (docs/concepts/paper-to-systems.md): appendix eq. 21-33,
 section 2 eq. 3, section 3 eq. 12-16, Algorithm 1 and section 4.1.
 """
 
@@ -250,7 +250,7 @@ def quaternion_to_rotation_matrix(Q) -> np.ndarray:
     quaternion of another non-zero norm gives the rotation of its normalised value.
     """
     q = np.asarray(Q, dtype=float)
-    if q.ndim == 1:  # one pose: plain floats are several times faster than array ops
+    if q.ndim == 1:  # one pose: plain floats are cheaper than array operations
         w, x, y, z = q.tolist()
     else:
         w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]

@@ -14,6 +14,3 @@ from handover_drake.logs.mcap_reader import (
     topics,
 )
 from handover_drake.logs.mcap_writer import TOPICS, RunRecord, write_run_mcap
-
-__all__ = ["TOPICS", "PoseTrack", "RunRecord", "TopicInfo", "read_messages", "read_pose_topic",
-           "topics", "write_run_mcap"]

@@ -19,13 +19,12 @@ from handover_drake.scenario.frames import (
     GIVER_HAND_IN_GRASP,
     RECEIVER_HAND_IN_GRASP,
 )
-from handover_drake.scenario.station import ARM_JOINTS
 from handover_drake.systems.poses import pose_vector
 from handover_drake.systems.receiver_grasp import ReceiverPhase
 from handover_drake.systems.release import ReleasePhase
 
 #: Joint names of the arms (as in ``models/lwr4.urdf``) and of the floating hand mount.
-ARM_JOINT_NAMES = tuple(f"joint_a{i}" for i in range(1, ARM_JOINTS + 1))
+ARM_JOINT_NAMES = tuple(f"joint_a{i}" for i in range(1, 8))
 MOUNT_JOINT_NAMES = ("x", "y", "z", "rz", "ry", "rx")
 
 RELEASE_PHASE_NAMES = {int(p): p.name.lower() for p in ReleasePhase}
@@ -42,7 +41,7 @@ def wrist_in_hand(hand_in_grasp: RigidTransform) -> np.ndarray:
 
 def _joints(states: np.ndarray):
     n = states.shape[1] // 2
-    names = ARM_JOINT_NAMES if n == ARM_JOINTS else MOUNT_JOINT_NAMES
+    names = ARM_JOINT_NAMES if n == len(ARM_JOINT_NAMES) else MOUNT_JOINT_NAMES
     return names, states[:, :n], states[:, n:]
 
 

@@ -45,18 +45,15 @@ STATUS_CODES = {
 }
 
 
-#: How far inside the QP's limits the retreat keeps its joint references, rad (5°, so 6.15°
-#: from the joint limits, as a robot's software limits keep a few degrees from its hard
-#: stops). Measured with the QP's 1.15° margin alone: the compliant receiver's real elbow
-#: (a4; Cartesian impedance around the IK's reference) overshot its reference by up to
-#: 3.4° as the reference stopped against that margin, and reached its limit (mixed, fixed,
-#: heavy_cylinder); the stiff giver's came to 1.0° from it (moving). With this band and
-#: damper the receiver's real a4 stays at least 3.5° from its limit (heavy_cylinder, 1 kg;
-#: 4.9° with 300 g), the giver's joints 8.2° (README, "The haptic phase").
+#: How far inside the QP's limits the retreat keeps its joint references, rad, as a robot's
+#: software limits keep a few degrees from its hard stops: a compliant arm's real joints
+#: lag its references and overshoot where a reference stops, so a reference stopped at the
+#: QP's own margin can carry the real joint onto its limit (docs: the README's haptic-phase
+#: results give the margins kept).
 RETRACT_LIMIT_MARGIN = math.radians(5.0)
 #: The velocity damper's time constant, s: a joint at a distance d from its retreat limit
 #: moves toward it at most d / this, so its reference slows over a few tenths of a second
-#: (several times the compliant arm's 0.07 s lag) and comes to rest there.
+#: (several times the compliant arm's tracking lag) and comes to rest there.
 LIMIT_DAMPING_TIME = 0.4
 #: The withdraw turns into the joint-space return once a joint limit has slowed the hand
 #: to below this fraction of the withdraw speed, but not before the hand has withdrawn
@@ -429,22 +426,17 @@ class DifferentialIK(Diagram):
                 f"{time_step} s a whole number of times"
             )
         builder = DiagramBuilder()
-        solver = builder.AddSystem(
-            DifferentialIKSolver(control_plant, frame_E, time_step, q0, parameters, **kwargs)
-        )
-        solver.set_name("solver")
+        solver = builder.AddNamedSystem("solver", DifferentialIKSolver(
+            control_plant, frame_E, time_step, q0, parameters, **kwargs))
         n = control_plant.num_positions()
         eye, zero = np.eye(n), np.zeros((n, n))
         # State x = q_ref - q0 - Δt_int v (what the reference was one integration step
         # ago); output q_ref = q0 + x + Δt_int v, so that a system updating at the same
         # instant reads the reference the velocity held until then has reached.
-        integrator = builder.AddSystem(AffineSystem(
+        integrator = builder.AddNamedSystem("integrator", AffineSystem(
             eye, h * eye, np.zeros(n), np.vstack([eye, zero]), np.vstack([h * eye, eye]),
-            np.concatenate([solver.q0, np.zeros(n)]), h,
-        ))
-        integrator.set_name("integrator")
-        split = builder.AddSystem(Demultiplexer([n, n]))
-        split.set_name("split")
+            np.concatenate([solver.q0, np.zeros(n)]), h))
+        split = builder.AddNamedSystem("split", Demultiplexer([n, n]))
         builder.Connect(solver.GetOutputPort("velocity"), integrator.get_input_port())
         builder.Connect(integrator.get_output_port(), split.get_input_port())
         builder.Connect(split.get_output_port(0), solver.GetInputPort("position"))
@@ -475,9 +467,6 @@ def AddDifferentialIK(
 ) -> DifferentialIK:
     """Add a :class:`DifferentialIK` to ``builder`` (ports left unconnected) and return it;
     ``kwargs`` go to its constructor."""
-    system = builder.AddSystem(
-        DifferentialIK(control_plant, frame_E, time_step, q0, parameters, integration_step,
-                       **kwargs)
-    )
-    system.set_name(name)
+    system = builder.AddNamedSystem(name, DifferentialIK(
+        control_plant, frame_E, time_step, q0, parameters, integration_step, **kwargs))
     return system

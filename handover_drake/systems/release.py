@@ -1,32 +1,29 @@
 """The giver's haptic release strategy (section 5) as a state machine.
 
-Receiver-initiated: the giver holds the object until (a) its joint-grasp cue is on (the
-giver's own: the perceived receiver hand on the object's free part, confirmed by the
-wrist, :mod:`handover_drake.systems.joint_grasp`) and then (b) its own wrist load estimate
-along gravity has crossed zero beyond a threshold, i.e. the receiver carries the
-whole weight and pulls. Only then does it let go, decelerate to rest and
-retract to its initial pose. It lets go in two steps, feeling for the load's return: first
-it loosens to a light hold for ``loosen_time``: each finger squeezes in proportion to the
-load its wrist carries (``hold_force_per_load``, at least ``min_hold_force``), as a
-person's grip force follows the load force. While the receiver carries the object and
-pulls, the giver's load is at or below zero and its fingers barely touch (the receiver
-pulls the object out of them without a fight); if the receiver lets go meanwhile, the
-object starts to slide down through the fingers, the wrist feels it, and the squeeze
-grows with the load until the object is caught. Once the load is back at
-``regrip_fraction`` of the weight, the giver grips firmly again and waits for the next
-transfer as before the release. Otherwise it opens fully. Before a joint grasp the
-detector is not armed, so disturbances of the approach (arm inertia, the receiver's
-fingers closing) can never open the grip; the crossing must last a debounce time, so short contact
-spikes cannot either. A crossing also waits while the receiver's grasp still pushes the
-object sideways in the giver's grip (the optional ``settled`` input: one finger has
-touched, the other not yet). If no transfer happens within a time-out after the joint
-grasp, the giver keeps the object (phase 5). It still follows the receiver's lead
-then: while the joint grasp lasts, a load that crosses zero beyond the threshold (a
-receiver that takes the load late, e.g. after letting go and grasping again) releases
-it as before, so a timed-out giver never holds on against a receiver that carries the
-whole weight and pulls. Once the joint grasp is gone the time-out is final and the
-giver retracts with the object (the coordinator holds the retraction back while the
-receiver's hand is still seen on the object).
+Receiver-initiated: the giver holds the object until (a) its own joint-grasp cue is on
+(the perceived receiver hand on the object's free part, confirmed by the wrist,
+:mod:`handover_drake.systems.joint_grasp`) and then (b) its wrist load estimate along
+gravity has crossed zero beyond a threshold for a debounce time: the receiver carries the
+whole weight and pulls. Only then does it let go, decelerate to rest and retract. Before
+a joint grasp the detector is not armed, so the approach's disturbances (arm inertia, the
+receiver's fingers closing) never open the grip, nor do contact spikes shorter than the
+debounce; a crossing also waits while the receiver's grasp still pushes the object
+sideways (the optional ``settled`` input: one finger has touched, the other not yet).
+
+It lets go in two steps, feeling for the load's return: for ``loosen_time`` it loosens to
+a light hold whose squeeze follows the load on its wrist (``hold_force_per_load``, at
+least ``min_hold_force``), as a person's grip force follows the load force. A receiver
+that carries and pulls meets no resistance; if it lets go meanwhile, the object slides
+down through the fingers, the load comes back and the squeeze grows until the object is
+caught. A load back at ``regrip_fraction`` of the weight makes the giver grip firmly
+again and wait for the next transfer; otherwise it opens fully.
+
+Without a transfer within a time-out after the joint grasp the giver keeps the object
+(phase 5), but while the joint grasp lasts a late zero crossing still releases it, so a
+timed-out giver never holds on against a receiver that carries the whole weight and
+pulls. Once the joint grasp is gone the time-out is final and the giver retracts with the
+object (the coordinator holds the retraction back while the receiver's hand is still seen
+on the object).
 
 Phases (the ``phase`` output): 0 approach, 1 joint grasp, 2 load transfer,
 3 released (loosened, then open; decelerating), 4 retract, 5 timed out (keeps the object,
@@ -44,7 +41,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from handover_drake.errors import HandoverError
-from handover_drake.systems.named_state import Field, StateLayout, phase_field
+from handover_drake.systems.named_state import TIME_SLACK, Field, StateLayout, phase_field
 from handover_drake.systems.parameters import checked, nonnegative, positive, store
 from handover_drake.systems.velocity_filter import lag_coefficient
 
@@ -83,18 +80,11 @@ RELEASE_STATE = StateLayout("release state", (
     *(f"t_{name}" for name in RELEASE_EVENTS),
 ))
 
-#: Slack on the time comparisons (s): a condition held for its duration up to rounding
-#: of the sample times counts as held.
-_TIME_SLACK = 1e-9
-
 
 @dataclass(frozen=True)
 class ReleaseParameters:
     """Parameters of :class:`ReleaseStateMachine` (times in s, forces in N); the scenario's
     ``ReleaseConfig.machine_parameters()`` makes them from a scenario.
-
-    Every value is checked when the parameters are made (a
-    :class:`~handover_drake.errors.HandoverError` names the first bad one).
     """
 
     #: The load must fall to ``-release_threshold`` or below (zero crossed "beyond a
@@ -178,9 +168,8 @@ class ReleaseStateMachine:
     """Pure-Python release logic in one state; feed it samples with :meth:`step`.
 
     ``parameters``: a :class:`ReleaseParameters`. ``state``: a vector of
-    :data:`RELEASE_STATE` to start from (copied; default: before the first sample). The
-    machine owns its state: a Drake system makes one per context read
-    (:meth:`ReleaseLogic.machine_at`), so two contexts never share one.
+    :data:`RELEASE_STATE` to start from (copied; default: before the first sample); a
+    machine owns its state (:mod:`~handover_drake.systems.named_state`).
     """
 
     def __init__(self, parameters: ReleaseParameters, state=None):
@@ -286,13 +275,13 @@ class ReleaseStateMachine:
                 s.clear("relieved_since")
             since = s["relieved_since"]
             if (s["phase"] == ReleasePhase.JOINT_GRASP and relieved
-                    and t - since >= p.debounce_time - _TIME_SLACK):
+                    and t - since >= p.debounce_time - TIME_SLACK):
                 s["phase"] = ReleasePhase.LOAD_TRANSFER
                 s.set_once("t_load_transfer", since)
             if self._zero_crossed(t, load) and ready:
                 self._release(t)
                 return
-        if t - s["armed_at"] >= p.transfer_timeout - _TIME_SLACK:
+        if t - s["armed_at"] >= p.transfer_timeout - TIME_SLACK:
             s["phase"] = ReleasePhase.TIMED_OUT
             s.set_once("t_timeout", t)
             s.clear("zero_since", "below_since")
@@ -322,7 +311,7 @@ class ReleaseStateMachine:
             stopped = "t_timeout"
         else:
             return
-        if s.is_set(stopped) and t - s[stopped] >= p.deceleration_time - _TIME_SLACK:
+        if s.is_set(stopped) and t - s[stopped] >= p.deceleration_time - TIME_SLACK:
             s.set_once("t_retract", t)
             if phase == ReleasePhase.RELEASED:
                 s["phase"] = ReleasePhase.RETRACT
@@ -337,7 +326,7 @@ class ReleaseStateMachine:
             s.clear("zero_since")
         if load <= -p.release_threshold:
             s.set_once("below_since", t)
-            return t - s["below_since"] >= p.debounce_time - _TIME_SLACK
+            return t - s["below_since"] >= p.debounce_time - TIME_SLACK
         s.clear("below_since")
         return False
 
@@ -364,7 +353,7 @@ class ReleaseStateMachine:
         """While loosened: True (and grip again) once the load has come back; opens fully
         after ``loosen_time``."""
         s, p = self._state, self.parameters
-        if t - s["t_release"] >= p.loosen_time - _TIME_SLACK:
+        if t - s["t_release"] >= p.loosen_time - TIME_SLACK:
             s["loosened"] = 0.0
             return False
         if not valid:
@@ -373,7 +362,7 @@ class ReleaseStateMachine:
         # (a weight estimate the receiver's early pull dragged to zero or below is none)
         if math.isfinite(w) and w > 0.0 and load >= p.regrip_fraction * w:
             s.set_once("returned_since", t)
-            if t - s["returned_since"] >= p.debounce_time - _TIME_SLACK:
+            if t - s["returned_since"] >= p.debounce_time - TIME_SLACK:
                 self._regrip(t, grasped)
                 return True
         else:
@@ -525,8 +514,7 @@ def AddReleaseLogic(builder, load_estimator, time_step: float, parameters: Relea
                     name: str = "release_logic") -> ReleaseLogic:
     """Add a :class:`ReleaseLogic`; if ``load_estimator`` is not None, wire its ``load``
     and ``load_valid`` outputs in. ``joint_grasp`` is left for the caller to connect."""
-    system = builder.AddSystem(ReleaseLogic(time_step, parameters))
-    system.set_name(name)
+    system = builder.AddNamedSystem(name, ReleaseLogic(time_step, parameters))
     if load_estimator is not None:
         builder.Connect(load_estimator.GetOutputPort("load"), system.GetInputPort("load"))
         builder.Connect(
