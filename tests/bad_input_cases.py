@@ -315,6 +315,23 @@ CASES: list[Case] = [
     Case("unreachable Dask scheduler",
          f"sweep --episodes 1 --out {{d}}/w {_KIN} --dask-scheduler tcp://127.0.0.1:9",
          "cannot connect to the Dask scheduler at 'tcp://127.0.0.1:9'", absent="w"),
+    # --- comparisons -----------------------------------------------------------------------
+    Case("`compare --policies` an unknown policy",
+         "compare --policies pose_ds spline --out {d}/c", "unknown giver policy 'spline'",
+         absent="c"),
+    Case("`compare --policies` without pose_ds", "compare --policies dmp --out {d}/c",
+         "--policies must include pose_ds", absent="c"),
+    Case("`compare --scenes` an unknown scene", "compare --scenes moving beach --out {d}/c",
+         "unknown scene 'beach'", absent="c"),
+    Case("`compare --episodes 0`", "compare --episodes 0 --out {d}/c",
+         "--episodes must be an integer >= 1; got 0", absent="c"),
+    Case("`compare --kth` a missing folder", "compare --kth {d}/typo --out {d}/c",
+         "--kth {d}/typo is not a folder", absent="c"),
+    Case("`compare --kth` a folder without STL handovers",
+         "compare --kth {d}/empty_dir --episodes 1 --out {d}/c",
+         "has S1 handovers of 0 participant pairs, fewer than the 10 asked for", absent="c"),
+    Case("compare output that is a file", "compare --out {d}/a_file",
+         "--out {d}/a_file is a file; give a folder"),
 ]
 
 

@@ -213,15 +213,42 @@ def simulation_section(sim: dict) -> str:
     return "".join(parts)
 
 
+def comparison_section(cmp: dict) -> str:
+    """The giver policies compared (``comparison.json``): what ran, the table of
+    :mod:`handover_drake.apps.compare_table`, and the scenes a policy did not hand over in."""
+    from handover_drake.apps.compare_table import table_rows
+
+    s = cmp["settings"]
+    sweep = s["sweep"]
+    receivers = s["receivers"]["count"]
+    scenes = ", ".join(f"`{scene}`" for scene in s["scenes"])
+    rows = [[str(c).replace("|", "\\|") for c in row] for row in table_rows(cmp)]
+    return ("\n## Giver policies compared on the same scenes\n\n"
+            + stamp_line(cmp, "comparison.json")
+            + f"`{cmp['command']}`: each of {len(s['policies'])} giver policies on the same "
+            f"{len(s['scenes'])} scenes ({scenes}; the replayed receivers are the shipped KTH "
+            f"sample's and {receivers} STL KTH handovers') and a fault sweep of "
+            f"{sweep['episodes']} episodes of `{sweep['scenario']}` per policy, episode i "
+            "drawing the same inputs for every policy. A figure is its median over the "
+            "scenes that have it ([n k]: only k of them), with the two-sided Wilcoxon "
+            f"signed-rank test against `{cmp['reference']}` over the paired scenes (p …); "
+            "the outcomes are paired by the exact McNemar test; rates come with their 95 % "
+            "Wilson interval. The [how-to](how-to/compare-giver-policies.md) says what each "
+            "row measures.\n\n"
+            + table(rows[0], rows[1:]))
+
+
 def results_page(folder: Path = RESULTS) -> str:
     ev, sim = load("evaluation", folder), load("simulation", folder)
+    compared = (comparison_section(load("comparison", folder))
+                if (folder / "comparison.json").is_file() else "")
     return (HEADER + "# Results\n\nThe paper's evaluations as this package computes them, "
             "rendered from the JSON files `make results` writes (`tools/reproduce.py`); "
             "each section names its file, with the commit, date, machine and load it was "
             "measured on. Wall times and real-time factors depend on the machine and its "
             "load; M1-M3, outcomes and event times do not. [Concepts](concepts/glossary.md) "
             "defines M1-M3, ξ and the joint grasp.\n\n"
-            + evaluation_section(ev) + simulation_section(sim))
+            + evaluation_section(ev) + simulation_section(sim) + compared)
 
 
 # --- Benchmarks ----------------------------------------------------------------------------

@@ -16,6 +16,10 @@ Writes, under ``docs/results/`` (``--out``):
 * ``example_summary.json``: the complete ``summary.json`` of ``handover-drake simulate``
   (the ``moving`` preset), the example the ``summary.json`` reference describes, and
   ``diagram.svg``, the README's figure (``handover-drake diagram``);
+* ``comparison.json``: ``handover-drake compare``, the paper's giver policy against its
+  rivals on the same scenes and a fault sweep per policy (``--comparison-episodes``
+  episodes each, ``--comparison-receivers`` replayed STL KTH receivers; the file says both
+  in ``settings``);
 * ``benchmarks.json``: the JSON each benchmark of ``benchmarks/run_all.py`` writes with
   ``--json``, run one after the other, each in its own process.
 
@@ -32,7 +36,6 @@ import argparse
 import json
 import math
 import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -44,9 +47,9 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 
 from run_all import BENCHMARKS  # noqa: E402
 
-from handover_drake.provenance import cpu_model, git  # noqa: E402
+from handover_drake.provenance import load_average, run_stamp  # noqa: E402
 
-PARTS = ("evaluation", "simulation", "benchmarks")
+PARTS = ("evaluation", "simulation", "comparison", "benchmarks")
 #: Significant digits kept of every float in the written JSON.
 DIGITS = 6
 #: The variant of each benchmark that ``make results`` runs (``--full``: run_all.py's full
@@ -64,28 +67,13 @@ PIPELINE_VARIANT = {
 }
 
 
-def _git(*args) -> str:
-    return git(REPO, *args) or ""
+#: What this pipeline writes: not changes to what it measures (a stamp's tree_had_changes).
+OWN_OUTPUTS = ("docs/results", "docs/*.md", "docs/reference")
 
 
 def stamp() -> dict:
     """Where and when: commit, date, machine, load, versions."""
-    from importlib.metadata import version
-
-    return {
-        "commit": _git("rev-parse", "--short=10", "HEAD") or "unknown",
-        # the files this pipeline writes are not changes to what it measures
-        "tree_had_changes": bool(_git("status", "--porcelain", "--untracked-files=no", "--",
-                                      ".", ":(exclude)docs/results", ":(exclude)docs/*.md",
-                                      ":(exclude)docs/reference")),
-        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "cpu_model": cpu_model(),
-        "cores": os.cpu_count(),
-        "load_average_start": [round(x, 2) for x in os.getloadavg()],
-        "python": platform.python_version(),
-        "drake": version("drake"),
-        "numpy": version("numpy"),
-    }
+    return run_stamp(REPO, exclude=OWN_OUTPUTS)
 
 
 def _rounded(value):
@@ -108,7 +96,7 @@ def write_result(out: Path, name: str, started: dict, body: dict) -> Path:
     """``out/name.json`` with the stamp (load average at the end added), atomically."""
     from handover_drake.fileio import write_text
 
-    started = dict(started, load_average_end=[round(x, 2) for x in os.getloadavg()])
+    started = dict(started, load_average_end=load_average())
     path = out / f"{name}.json"
     write_text(path, json.dumps(_rounded({"stamp": started, **body}), indent=1,
                                 ensure_ascii=False) + "\n")
@@ -202,6 +190,24 @@ def diagram(out: Path) -> None:
         write_text(out / "diagram.svg", svg.read_text())
 
 
+# --- the giver policies compared ----------------------------------------------------------
+
+
+def comparison(episodes: int, receivers: int, jobs: int) -> dict:
+    """``handover-drake compare`` with every policy and scene: the compact results (the
+    stamp is the pipeline's)."""
+    from handover_drake.apps import compare
+
+    with tempfile.TemporaryDirectory(prefix="reproduce_compare_") as tmp:
+        summary = compare.run_comparison(tmp, episodes=episodes, receivers=receivers,
+                                         jobs=jobs)
+    body = compare.results_json(summary)
+    body.pop("stamp")
+    body["command"] = (f"handover-drake compare --episodes {episodes} --receivers "
+                       f"{receivers} --jobs {jobs}")
+    return body
+
+
 # --- the benchmarks ------------------------------------------------------------------------
 
 
@@ -248,6 +254,14 @@ def main(argv=None) -> int:
                         help="run just this part (repeatable)")
     parser.add_argument("--full", action="store_true",
                         help="the benchmarks' full runs (longer: 200-episode fault sweep)")
+    parser.add_argument("--comparison-episodes", type=int, default=None,
+                        help="fault-sweep episodes per policy of the comparison (default: "
+                        "the command's, the full run)")
+    parser.add_argument("--comparison-receivers", type=int, default=None,
+                        help="replayed STL KTH receivers of the comparison (default: the "
+                        "command's)")
+    parser.add_argument("--comparison-jobs", type=int, default=2,
+                        help="parallel processes of the comparison (default 2)")
     parser.add_argument("--out", type=Path, default=REPO / "docs" / "results")
     args = parser.parse_args(argv)
     # lazy import: matplotlib is slow to import and only the figures of the runners need it
@@ -264,6 +278,16 @@ def main(argv=None) -> int:
         write_result(args.out, "simulation", started, presets)
         write_result(args.out, "example_summary", started, example)
         diagram(args.out)
+    if "comparison" in parts:
+        from handover_drake.apps.compare import DEFAULT_EPISODES, DEFAULT_RECEIVERS
+
+        started = stamp()
+        episodes = (DEFAULT_EPISODES if args.comparison_episodes is None
+                    else args.comparison_episodes)
+        receivers = (DEFAULT_RECEIVERS if args.comparison_receivers is None
+                     else args.comparison_receivers)
+        write_result(args.out, "comparison", started,
+                     comparison(episodes, receivers, args.comparison_jobs))
     if "benchmarks" in parts:
         started = stamp()
         write_result(args.out, "benchmarks", started, benchmarks(args.full))

@@ -35,9 +35,6 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-import os
-import platform
-import subprocess
 import time
 from pathlib import Path
 
@@ -65,6 +62,7 @@ from handover_drake.evaluation.comparison import (
 )
 from handover_drake.evaluation.statistics import CONFIDENCE, CONFIDENCE_METHOD, rate_with_interval
 from handover_drake.policies import POLICY_DESCRIPTIONS, POLICY_NAMES
+from handover_drake.provenance import load_average, run_stamp
 from handover_drake.resources import repository_data_path
 from handover_drake.scenario.approach import hand_speeds, smoothed
 from handover_drake.scenario.checks import validate
@@ -79,9 +77,8 @@ REFERENCE = "pose_ds"
 SCENE_PRESETS = ("moving", "mixed", "fixed", "replay_human", "pose_changes")
 #: The scene of the shipped KTH sample's receiver (the ``replay_human`` preset as it is).
 SAMPLE_SCENE = "replay_human/kth_sample"
-#: Fault-sweep episodes per policy unless asked otherwise: with the scenes, a comparison that
-#: fits in 30 minutes on two free cores (docs: how-to, compare giver policies).
-DEFAULT_EPISODES = 30
+#: Fault-sweep episodes per policy unless asked otherwise (the full comparison's count).
+DEFAULT_EPISODES = 200
 #: The scenario of the fault sweeps unless asked otherwise.
 DEFAULT_SWEEP_SCENARIO = "moving"
 #: Folders of the output: the replay files of the STL receivers, the sweeps (one per policy).
@@ -341,44 +338,6 @@ def build_summary(scenes, policies, runs, sweeps, settings: dict) -> dict:
             "scenes": scene_table, "policies": out}
 
 
-def _git(*args) -> str:
-    try:
-        return subprocess.run(["git", *args], cwd=Path(__file__).resolve().parents[2],
-                              capture_output=True, text=True, check=True,
-                              timeout=10).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return ""
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
-def run_stamp() -> dict:
-    """Where and when a comparison ran, as the docs' results are stamped: the commit (and
-    whether the tree had changes), the UTC date, the CPU model, the cores, the load average
-    at the start, and the Python, Drake and numpy versions."""
-    from importlib.metadata import version
-
-    return {
-        "commit": _git("rev-parse", "--short=10", "HEAD") or "unknown",
-        "tree_had_changes": bool(_git("status", "--porcelain", "--untracked-files=no")),
-        "date_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-        "cpu_model": _cpu_model(),
-        "cores": os.cpu_count(),
-        "load_average_start": [round(x, 2) for x in os.getloadavg()],
-        "python": platform.python_version(),
-        "drake": version("drake"),
-        "numpy": version("numpy"),
-    }
-
-
 def run_comparison(out, policies=POLICY_NAMES, episodes: int = DEFAULT_EPISODES,
                    jobs: int = 1, receivers: int = DEFAULT_RECEIVERS,
                    presets=SCENE_PRESETS, duration: float | None = None, seed: int = 0,
@@ -399,7 +358,7 @@ def run_comparison(out, policies=POLICY_NAMES, episodes: int = DEFAULT_EPISODES,
                                ("receivers", receivers, 0)):
         if isinstance(value, bool) or not isinstance(value, int) or value < least:
             raise HandoverError(f"{name} must be an integer >= {least}; got {value!r}")
-    stamp = run_stamp()
+    stamp = run_stamp(Path(__file__).resolve().parents[2])
     out = Path(out)
     t0 = time.perf_counter()
     scenes = comparison_scenes(presets, receivers, stl, out / RECEIVERS_FOLDER)
@@ -419,7 +378,7 @@ def run_comparison(out, policies=POLICY_NAMES, episodes: int = DEFAULT_EPISODES,
         "duration_s": duration, "jobs": jobs,
     }
     summary = build_summary(scenes, policies, runs, sweeps, settings)
-    stamp["load_average_end"] = [round(x, 2) for x in os.getloadavg()]
+    stamp["load_average_end"] = load_average()
     summary["stamp"] = stamp
     summary["timing"] = {"wall_s": round(time.perf_counter() - t0, 1),
                          "scenes_wall_s": round(t_scenes, 1),
@@ -445,9 +404,15 @@ def receiver_rule() -> str:
 
 
 def results_json(summary: dict) -> dict:
-    """The compact results the docs render: the summary without its file names, floats to
-    six significant digits."""
-    return json_ready({k: v for k, v in summary.items() if k != "files"}, digits=6)
+    """The compact results the docs render: the summary without its file names and the
+    runs' event times (the figures keep the time to the joint grasp and the hand-over),
+    floats to six significant digits."""
+    compact = {k: v for k, v in summary.items() if k != "files"}
+    compact["scenes"] = {
+        scene: {**entry, "runs": {policy: {k: v for k, v in run.items() if k != "events"}
+                                  for policy, run in entry["runs"].items()}}
+        for scene, entry in summary["scenes"].items()}
+    return json_ready(compact, digits=6)
 
 
 def json_ready(value, digits: int | None = None):

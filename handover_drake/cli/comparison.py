@@ -10,7 +10,7 @@ from handover_drake.errors import HandoverError
 
 #: Shown by --help without importing the application (its constants are the truth;
 #: tests/test_compare.py holds the two together).
-EPISODES_HELP_DEFAULT = 30
+EPISODES_HELP_DEFAULT = 200
 RECEIVERS_HELP_DEFAULT = 10
 
 
@@ -23,9 +23,8 @@ def _add_compare(sub):
     p.add_argument("--out", default="out/compare",
                    help="output folder (summary.json, table.md/.csv, paths.png, speeds.png)")
     p.add_argument("--episodes", type=int, default=None,
-                   help="fault-sweep episodes per policy (default "
-                   f"{EPISODES_HELP_DEFAULT}: the whole comparison then fits in 30 minutes on "
-                   "two free cores; 200 for the full sweep)")
+                   help="fault-sweep episodes per policy, the same draws for each (default "
+                   f"{EPISODES_HELP_DEFAULT})")
     p.add_argument("--jobs", type=int, default=1, help="parallel processes (default 1)")
     p.add_argument("--policies", nargs="+", default=None, metavar="POLICY",
                    help="the policies compared (default: all: pose_ds dmp min_jerk_predicted "
@@ -50,7 +49,7 @@ def _add_compare(sub):
                    "repository's data/stl_kth_handovers")
     p.add_argument("--json", default=None, metavar="FILE",
                    help="also write the compact, stamped results the docs render (e.g. "
-                   "docs/results/compare.json)")
+                   "docs/results/comparison.json)")
     p.set_defaults(run=_run_compare)
 
 

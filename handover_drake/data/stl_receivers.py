@@ -93,8 +93,9 @@ def select_handovers(folder, count: int = DEFAULT_RECEIVERS) -> list[Path]:
     folder = stl_folder(folder)
     pairs = _parsed_names(folder)
     if len(pairs) < count:
-        raise DataError(f"{folder} has S1 handovers of {len(pairs)} participant pairs; "
-                        f"{count} asked for")
+        raise DataError(f"{folder} has {RECEIVER_SET} handovers of {len(pairs)} participant "
+                        f"pairs, fewer than the {count} asked for; give the STL KTH handovers "
+                        "(files P<pair>_S<set>_handover_<n>.csv) or ask for fewer receivers")
     chosen = []
     for pair in sorted(pairs)[:count]:
         timed = []
