@@ -18,7 +18,18 @@ class TargetTwistSource(LeafSystem):
     speed scale in; the target ``X_WD = X_WT · X_TD`` (the ``target_pose`` input composed
     with the constant ``target_offset`` ``X_TD``), the hand's ``xi`` in that frame and the
     target out. A subclass declares its ``twist`` computation (``_calc_twist``) and its
-    extra ports, then calls :meth:`_declare_outputs`."""
+    extra ports, then calls :meth:`_declare_outputs`.
+
+    Input ports:
+        hand_pose (7): X_WH of the driven hand, ``[x, y, z, qw, qx, qy, qz]``, world, m.
+        target_pose (7): X_WT of the other hand (or a target site), world frame.
+        speed_scale (1, optional): factor on the twist (unconnected: 1).
+
+    Output ports:
+        twist (6): desired V = [v; ω] of the hand, world frame, m/s and rad/s.
+        xi (6): ξ = [p̂; e_o] of the hand in the target frame X_WD (eq. 3), m and unitless.
+        target (7): the target pose X_WD in use, world frame.
+    """
 
     def __init__(self, target_offset=None):
         super().__init__()
