@@ -325,6 +325,8 @@ CASES: list[Case] = [
          "unknown scene 'beach'", absent="c"),
     Case("`compare --episodes 0`", "compare --episodes 0 --out {d}/c",
          "--episodes must be an integer >= 1; got 0", absent="c"),
+    Case("`compare --seed -1`", "compare --seed -1 --out {d}/c",
+         "--seed must be an integer >= 0; got -1", absent="c"),
     Case("`compare --kth` a missing folder", "compare --kth {d}/typo --out {d}/c",
          "--kth {d}/typo is not a folder", absent="c"),
     Case("`compare --kth` a folder without STL handovers",

@@ -26,6 +26,7 @@ from handover_drake.data.stl_receivers import (
     select_handovers,
 )
 from handover_drake.errors import DataError, HandoverError
+from handover_drake.policies import POLICY_NAMES
 from handover_drake.resources import resource_path
 from handover_drake.scenario.receiver_controller import (
     KTH_GRASP_FRAME,
@@ -62,14 +63,19 @@ def test_scenes_come_in_the_table_order_and_unknown_ones_are_refused():
         compare.check_scene_presets(["moving", "beach"])
 
 
-def test_the_help_shows_the_commands_defaults():
+def test_the_help_shows_the_commands_defaults(capsys):
     assert compare_cli.EPISODES_HELP_DEFAULT == compare.DEFAULT_EPISODES
     assert compare_cli.RECEIVERS_HELP_DEFAULT == compare.DEFAULT_RECEIVERS == DEFAULT_RECEIVERS
+    with pytest.raises(SystemExit):
+        main(["compare", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "(default: all: " + " ".join(POLICY_NAMES) + ")" in text
+    assert "(default: all: " + " ".join(compare.SCENE_PRESETS) + ")" in text
 
 
 def test_bad_counts_fail_before_any_run(tmp_path):
     for name, kwargs in (("episodes", {"episodes": 0}), ("receivers", {"receivers": -1}),
-                         ("jobs", {"jobs": 0})):
+                         ("jobs", {"jobs": 0}), ("seed", {"seed": -1})):
         with pytest.raises(HandoverError, match=f"{name} must be an integer"):
             compare.run_comparison(tmp_path, ["pose_ds"], presets=["moving"], **kwargs)
     assert list(tmp_path.iterdir()) == []

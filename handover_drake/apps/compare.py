@@ -355,7 +355,7 @@ def run_comparison(out, policies=POLICY_NAMES, episodes: int = DEFAULT_EPISODES,
 
     policies = check_policies(policies)
     for name, value, least in (("episodes", episodes, 1), ("jobs", jobs, 1),
-                               ("receivers", receivers, 0)):
+                               ("receivers", receivers, 0), ("seed", seed, 0)):
         if isinstance(value, bool) or not isinstance(value, int) or value < least:
             raise HandoverError(f"{name} must be an integer >= {least}; got {value!r}")
     stamp = run_stamp(Path(__file__).resolve().parents[2])

@@ -62,6 +62,8 @@ def _check_json_argument(value):
         raise HandoverError(f"--json must name a .json file; got {value}")
     if path.is_dir():
         raise HandoverError(f"--json {value} is a folder; give a file name")
+    if path.parent.exists() and not path.parent.is_dir():
+        raise HandoverError(f"--json {value}: {path.parent} is a file, not a folder")
     return path
 
 
@@ -83,6 +85,7 @@ def _run_compare(args):
     check_number("--episodes", episodes, minimum=1, integer=True)
     check_number("--jobs", args.jobs, minimum=1, integer=True)
     check_number("--receivers", receivers, minimum=0, integer=True)
+    check_number("--seed", args.seed, minimum=0, integer=True)
     for flag in ("duration", "sweep_duration"):
         check_number("--" + flag.replace("_", "-"), getattr(args, flag), minimum=0,
                      strict_minimum=True, unit="seconds")
