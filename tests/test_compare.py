@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tolerances import assert_same_bits
 
 from handover_drake.apps import compare
 from handover_drake.apps.compare_table import FIGURE_ROWS, table_rows
@@ -124,7 +125,8 @@ def test_the_scenes_replay_each_recorded_receiver_and_its_giver(tmp_path):
         assert t[-1] == recorded["t"][k]  # the resampling's last time is its stop, as it is
         np.testing.assert_allclose(taker[-1], placement[0].translation(),
                                    atol=PLACEMENT_TOLERANCE_M)
-        np.testing.assert_array_equal(t_giver, t)
+        assert_same_bits(t_giver, t, why="both replays resample the same file's times by the "
+                         "same elementwise arithmetic")
         gap_recorded = np.linalg.norm(recorded["taker_p"][k] - recorded["giver_p"][k])
         assert np.linalg.norm(taker[-1] - giver[-1]) == pytest.approx(
             gap_recorded, abs=PLACEMENT_TOLERANCE_M)
