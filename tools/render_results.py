@@ -235,7 +235,13 @@ def comparison_section(cmp: dict) -> str:
             "the outcomes are paired by the exact McNemar test; rates come with their 95 % "
             "Wilson interval. The [how-to](how-to/compare-giver-policies.md) says what each "
             "row measures.\n\n"
-            + table(rows[0], rows[1:]))
+            + (f"The comparison ran {num(cmp['wall_s'])} s on the machine above.\n\n"
+               if "wall_s" in cmp else "")
+            + table(rows[0], rows[1:])
+            + "".join(f"\n![{alt}](results/{name})\n" for name, alt in zip(
+                cmp.get("figures", ()),
+                ("The giver's paths of every policy, side by side, per scene",
+                 "The giver's speed profiles of every policy, per scene"), strict=False)))
 
 
 def results_page(folder: Path = RESULTS) -> str:

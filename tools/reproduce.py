@@ -193,18 +193,48 @@ def diagram(out: Path) -> None:
 # --- the giver policies compared ----------------------------------------------------------
 
 
-def comparison(episodes: int, receivers: int, jobs: int) -> dict:
+#: The comparison's figures the Results page shows, copied under these names.
+COMPARISON_FIGURES = {"paths.png": "comparison_paths.png", "speeds.png": "comparison_speeds.png"}
+
+
+#: The widest a figure copied for the web page is, in pixels (the command's own are print
+#: resolution).
+WEB_WIDTH = 1400
+
+
+def _web_png(source: Path, target: Path) -> None:
+    """``source`` scaled down to :data:`WEB_WIDTH` pixels wide, as a palette PNG."""
+    from PIL import Image
+
+    from handover_drake.fileio import atomic_path
+
+    with Image.open(source) as image:
+        if image.width > WEB_WIDTH:
+            height = round(image.height * WEB_WIDTH / image.width)
+            image = image.convert("RGB").resize((WEB_WIDTH, height), Image.LANCZOS)
+        # a palette of 128 colours keeps line plots sharp at a quarter of the bytes
+        with atomic_path(target, suffix=".png") as tmp:
+            image.convert("RGB").quantize(colors=128).save(tmp, format="png", optimize=True)
+
+
+def comparison(out: Path, episodes: int, receivers: int, jobs: int) -> dict:
     """``handover-drake compare`` with every policy and scene: the compact results (the
-    stamp is the pipeline's)."""
+    stamp is the pipeline's) and its two figures copied to ``out``."""
     from handover_drake.apps import compare
 
     with tempfile.TemporaryDirectory(prefix="reproduce_compare_") as tmp:
+        t0 = time.perf_counter()
         summary = compare.run_comparison(tmp, episodes=episodes, receivers=receivers,
                                          jobs=jobs)
+        wall = time.perf_counter() - t0
+        for name, copy in COMPARISON_FIGURES.items():
+            _web_png(Path(tmp) / name, out / copy)
     body = compare.results_json(summary)
     body.pop("stamp")
     body["command"] = (f"handover-drake compare --episodes {episodes} --receivers "
                        f"{receivers} --jobs {jobs}")
+    body["wall_s"] = wall
+    body["figures"] = list(COMPARISON_FIGURES.values())
     return body
 
 
@@ -287,7 +317,7 @@ def main(argv=None) -> int:
         receivers = (DEFAULT_RECEIVERS if args.comparison_receivers is None
                      else args.comparison_receivers)
         write_result(args.out, "comparison", started,
-                     comparison(episodes, receivers, args.comparison_jobs))
+                     comparison(args.out, episodes, receivers, args.comparison_jobs))
     if "benchmarks" in parts:
         started = stamp()
         write_result(args.out, "benchmarks", started, benchmarks(args.full))
